@@ -1,0 +1,38 @@
+# metro — quick start: `make demo` (the main job) and `make test`.
+# Both bootstrap .venv on first use (tools/setup.sh).
+
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.metro-installed
+export MPLBACKEND := Agg
+
+.PHONY: demo test test-all bench lint docs setup clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml tools/setup.sh
+	bash tools/setup.sh $(VENV)
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/metro demo --out out/demo
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -m "not slow" -q
+
+test-all: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/run.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+docs: $(STAMP)
+	$(PY) tools/gen_cli_docs.py
+
+clean:
+	rm -rf out .pytest_cache build *.egg-info

@@ -1,0 +1,1 @@
+"""Campaign manifests and the batch runner (ingest → pose → train → evaluate → compensate → report)."""

@@ -1,0 +1,1 @@
+"""The ``metro`` command line: thin commands over the library packages."""

@@ -1,0 +1,1 @@
+"""Photogrammetry ingest, circle fits, frames, pose series with uncertainty, campaign HDF5."""

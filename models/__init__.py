@@ -1,0 +1,1 @@
+"""Trajectory-error predictors (CNN-GRU, GRU, baselines), training, evaluation, compensation."""

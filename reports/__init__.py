@@ -1,0 +1,1 @@
+"""PDF and HTML error reports built from one report model."""
