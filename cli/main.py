@@ -29,6 +29,7 @@ COMMANDS: dict[str, str] = {
     "report": "cli.report:report",
     "campaign": "cli.campaign:campaign",
     "demo": "cli.demo:demo",
+    "reproduce": "cli.reproduce:reproduce",
 }
 
 
