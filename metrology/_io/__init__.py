@@ -1,0 +1,9 @@
+"""Readers and writers of photogrammetry target exports, and the canonical target table."""
+
+from ._table import TARGET_COLUMNS, TargetArrays, TargetTable
+
+__all__ = [
+    "TARGET_COLUMNS",
+    "TargetArrays",
+    "TargetTable",
+]
