@@ -1,0 +1,788 @@
+"""42-parameter kinematic calibration from measured poses and commanded leg lengths.
+
+Model (per leg ``i``, per pose ``n``; docs/calibration.md)::
+
+    r_ni = | p_n + R_n (a_i + da_i) - (b_i + db_i) | - (l_cmd_ni + o_i + dl_i)
+
+with ``a_i, b_i`` the nominal joints, ``o_i`` the nominal ``length_offset_mm`` and
+``l_cmd`` the lengths the controller commanded.  The 42 corrections
+``[da (6x3 row-major), db (6x3 row-major), dl (6)]`` are found by Levenberg-Marquardt
+on the IK residuals with the analytic Jacobian, each pose's six residuals whitened by
+the leg-space covariance ``J_pose Sigma_pose J_pose^T`` (+ actuator noise).
+
+Gauge: the poses are measured in the base and platform *kinematic* frames (target
+frames composed with the robot's fixed ``*_target2kinematic`` transforms), so no rigid
+motion of the joint sets is free; what the data cannot separate (for instance
+``da_i`` and ``db_i`` when the platform never rotates) lies in the null space of the
+identification Jacobian.  Steps are minimum-norm (truncated SVD), so those
+combinations stay at their nominal values; they are listed in ``Identifiability``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._atomic import atomic_path
+from ._errors import KinematicsError
+from ._poses import POSE_COLUMNS, check_poses, rotation_matrices
+from ._robot import StewartPlatform
+from ._version import software_version
+
+N_PARAMETERS = 42
+
+
+class CalibrationError(KinematicsError):
+    """Calibration input is inconsistent or the identification failed."""
+
+
+def _parameter_names() -> tuple[str, ...]:
+    names = [f"a{i + 1}_{c}_mm" for i in range(6) for c in "xyz"]
+    names += [f"b{i + 1}_{c}_mm" for i in range(6) for c in "xyz"]
+    names += [f"l{i + 1}_mm" for i in range(6)]
+    return tuple(names)
+
+
+PARAMETER_NAMES: tuple[str, ...] = _parameter_names()
+
+
+def _leg_columns(leg: int) -> np.ndarray:
+    """Return the indices of the 7 parameters of one leg in the 42-vector."""
+    return np.array([3 * leg, 3 * leg + 1, 3 * leg + 2,
+                     18 + 3 * leg, 18 + 3 * leg + 1, 18 + 3 * leg + 2, 36 + leg])
+
+
+def length_offset_of(robot: StewartPlatform) -> np.ndarray:
+    """Return the actuator zero offsets ``length_offset_mm`` (zeros when the robot has none).
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+    """
+    offset = getattr(robot, "length_offset_mm", None)
+    return np.zeros(6) if offset is None else np.asarray(offset, dtype=float).reshape(6)
+
+
+def command_lengths(robot: StewartPlatform, poses: ArrayLike) -> np.ndarray:
+    """Leg lengths a controller using ``robot`` commands for ``poses``.
+
+    ``l_cmd = robot.inverse(q) - robot.length_offset_mm`` (docs/architecture.md).
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+    poses : array_like, shape (N, 6)
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 6)
+    """
+    return robot.inverse(poses) - length_offset_of(robot)
+
+
+def with_parameters(robot: StewartPlatform, corrections: ArrayLike) -> StewartPlatform:
+    """Robot with the 42 corrections applied (joints moved, length offsets added).
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+        Nominal robot.
+    corrections : array_like, shape (42,)
+        ``[da (18), db (18), dl (6)]`` in mm.
+
+    Returns
+    -------
+    StewartPlatform
+    """
+    delta = np.asarray(corrections, dtype=float).reshape(N_PARAMETERS)
+    moved = robot.with_joints(robot.base_joints_mm + delta[18:36].reshape(6, 3),
+                              robot.platform_joints_mm + delta[:18].reshape(6, 3))
+    offset = length_offset_of(robot) + delta[36:]
+    if hasattr(robot, "length_offset_mm"):
+        return dataclasses.replace(moved, length_offset_mm=offset)
+    if np.any(offset != 0.0):
+        raise CalibrationError("StewartPlatform has no length_offset_mm field: cannot represent "
+                               "actuator offsets with this kinematics version")
+    return moved
+
+
+def solve_forward(robot: StewartPlatform, lengths_mm: ArrayLike, initial: ArrayLike,
+                  max_iterations: int = 20, tolerance_mm: float = 1e-10) -> np.ndarray:
+    """Poses whose geometric leg lengths are ``lengths_mm``, by Newton from ``initial``.
+
+    A local solver for poses close to ``initial`` (the commanded pose), as used
+    by calibration validation and compensation; it raises when a pose does not
+    converge instead of returning it silently.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+    lengths_mm : array_like, shape (N, 6)
+        Geometric leg lengths ``|p + R a_i - b_i|``.
+    initial : array_like, shape (N, 6) or (6,)
+        Starting poses (mm, deg).
+    max_iterations : int
+    tolerance_mm : float
+        Convergence test on the largest leg-length residual.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 6)
+    """
+    lengths = np.atleast_2d(np.asarray(lengths_mm, dtype=float))
+    poses = np.broadcast_to(check_poses(initial, "initial"), lengths.shape).copy()
+    for _ in range(max_iterations):
+        residual = robot.inverse(poses) - lengths  # -> (N, 6)
+        worst = np.max(np.abs(residual), axis=1)
+        active = worst > tolerance_mm
+        if not active.any():
+            return poses
+        jac = robot.jacobian(poses[active])  # -> (M, 6, 6)
+        poses[active] -= np.linalg.solve(jac, residual[active][..., None])[..., 0]
+    residual = np.max(np.abs(robot.inverse(poses) - lengths), axis=1)
+    if np.any(residual > max(tolerance_mm, 1e-6)):
+        bad = int(np.argmax(residual))
+        raise CalibrationError(f"forward kinematics: pose {bad} did not converge "
+                               f"(leg residual {residual[bad]:.3g} mm)")
+    return poses
+
+
+def _residuals_and_jacobian(robot: StewartPlatform, poses: np.ndarray, lengths_cmd: np.ndarray,
+                            corrections: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """IK residuals (N, 6) and their Jacobian (N, 6, 42) w.r.t. the corrections."""
+    platform_joints = robot.platform_joints_mm + corrections[:18].reshape(6, 3)
+    base_joints = robot.base_joints_mm + corrections[18:36].reshape(6, 3)
+    rot = rotation_matrices(poses[:, 3:6])  # -> (N, 3, 3)
+    legs = (poses[:, None, :3] + np.einsum("nij,kj->nki", rot, platform_joints)
+            - base_joints[None])  # -> (N, 6, 3)
+    length = np.linalg.norm(legs, axis=-1)  # -> (N, 6)
+    unit = legs / length[..., None]
+    residual = length - (lengths_cmd + length_offset_of(robot) + corrections[36:])
+    jac = np.zeros(poses.shape[:1] + (6, N_PARAMETERS))
+    legs_idx = np.arange(6)
+    d_da = np.einsum("nki,nij->nkj", unit, rot)  # u^T R -> (N, 6, 3)
+    for c in range(3):
+        jac[:, legs_idx, 3 * legs_idx + c] = d_da[..., c]
+        jac[:, legs_idx, 18 + 3 * legs_idx + c] = -unit[..., c]
+    jac[:, legs_idx, 36 + legs_idx] = -1.0
+    return residual, jac
+
+
+def _whitening(robot: StewartPlatform, poses: np.ndarray, covariance: np.ndarray | None,
+               leg_sigma_mm: float) -> np.ndarray | None:
+    """Inverse Cholesky factors (N, 6, 6) of each pose's leg-space residual covariance."""
+    if covariance is None and leg_sigma_mm <= 0.0:
+        return None
+    leg_cov = np.broadcast_to(np.eye(6) * leg_sigma_mm**2, poses.shape[:1] + (6, 6)).copy()
+    if covariance is not None:
+        jac = robot.jacobian(poses)  # -> (N, 6, 6) d length / d pose
+        leg_cov += jac @ covariance @ np.swapaxes(jac, 1, 2)
+    scale = np.trace(leg_cov, axis1=1, axis2=2)[:, None, None] / 6.0
+    leg_cov += 1e-12 * scale * np.eye(6)
+    try:
+        chol = np.linalg.cholesky(leg_cov)
+    except np.linalg.LinAlgError:
+        raise CalibrationError("pose covariance: not positive definite for some pose") from None
+    return np.linalg.inv(chol)
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """Settings of the identification.
+
+    Attributes
+    ----------
+    max_iterations : int
+        Levenberg-Marquardt iterations.
+    tolerance : float
+        Stop when the relative decrease of the cost falls below this.
+    rcond : float
+        Singular values of the column-scaled, whitened identification Jacobian
+        below ``rcond * s_max`` count as zero (the rank threshold).
+    leg_sigma_mm : float
+        Extra actuator (leg-length) noise, standard uncertainty, added to the
+        propagated pose covariance.
+    """
+
+    max_iterations: int = 50
+    tolerance: float = 1e-12
+    rcond: float = 1e-6
+    leg_sigma_mm: float = 0.0
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """How well the data determine the 42 parameters.
+
+    Attributes
+    ----------
+    singular_values : numpy.ndarray, shape (42,)
+        Of the whitened identification Jacobian with unit-norm columns, descending.
+    rank : int
+        Number above ``rcond * s_max``.
+    condition_number : float
+        ``s_max / s_min`` over the identifiable directions (``s_max / s_rank``).
+    condition_number_full : float
+        ``s_max / s_42`` (infinite when rank-deficient).
+    noise_amplification : float
+        ``s_rank**2 / s_max`` (Nahvi and Hollerbach's O4 index; larger is better).
+    identifiable : numpy.ndarray, shape (42,), bool
+        Parameters with no component in the numerical null space.
+    null_combinations : tuple of str
+        The non-identifiable parameter combinations, one per null direction,
+        in physical units (found per leg, since the legs decouple).
+    gauge : str
+        How the gauge (the null space) is fixed.
+    """
+
+    singular_values: np.ndarray
+    rank: int
+    condition_number: float
+    condition_number_full: float
+    noise_amplification: float
+    identifiable: np.ndarray
+    null_combinations: tuple[str, ...]
+    gauge: str
+
+
+_GAUGE = ("poses are measured in the base/platform kinematic frames (measured target frames "
+          "composed with the robot's fixed target2kinematic transforms), so no rigid motion of "
+          "the joints is free; the remaining null space is fixed by minimum-norm steps: those "
+          "combinations keep their nominal values")
+
+
+def _describe_null_vector(vector: np.ndarray, columns: np.ndarray) -> str:
+    vector = vector / np.max(np.abs(vector))
+    if vector[np.argmax(np.abs(vector))] < 0:
+        vector = -vector
+    terms = [f"{v:+.2f}*{PARAMETER_NAMES[c]}" for v, c in zip(vector, columns, strict=True)
+             if abs(v) >= 0.05]
+    return " ".join(terms).lstrip("+")
+
+
+def _identifiability(design_w: np.ndarray, design_raw: np.ndarray, rcond: float
+                     ) -> tuple[Identifiability, np.ndarray, np.ndarray]:
+    """Assess identifiability of the experiment design.
+
+    ``design_w`` (M, 42) is the whitened Jacobian and ``design_raw`` (N, 6, 42) the
+    raw one, both at the *commanded* (noise-free) poses: measurement noise in the
+    poses must not make a direction look identifiable.  Returns the assessment,
+    the column norms (42,) and the identifiable basis (42, rank) in scaled units.
+    """
+    norms = np.linalg.norm(design_w, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    _, singular, vt = np.linalg.svd(design_w / norms, full_matrices=False)
+    rank = int(np.sum(singular > rcond * singular[0]))
+    basis = vt[:rank].T
+    null_scaled = vt[rank:].T  # -> (42, 42 - rank)
+    identifiable = np.linalg.norm(null_scaled, axis=1) < 1e-3
+    combos: list[str] = []
+    for leg in range(6):
+        cols = _leg_columns(leg)
+        block = design_raw[:, leg, cols]  # -> (N, 7); the legs decouple, so does the null space
+        bnorm = np.linalg.norm(block, axis=0)
+        bnorm = np.where(bnorm > 0, bnorm, 1.0)
+        _, s_leg, vt_leg = np.linalg.svd(block / bnorm, full_matrices=False)
+        for vec in vt_leg[s_leg <= rcond * s_leg[0]]:
+            combos.append(f"leg {leg + 1}: " + _describe_null_vector(vec / bnorm, cols))
+    s_min_id = singular[rank - 1] if rank else 0.0
+    ident = Identifiability(
+        singular_values=singular,
+        rank=rank,
+        condition_number=float(singular[0] / s_min_id) if rank else math.inf,
+        condition_number_full=(float(singular[0] / singular[-1]) if singular[-1] > rcond * 1e-6
+                               * singular[0] else math.inf),
+        noise_amplification=float(s_min_id**2 / singular[0]) if rank else 0.0,
+        identifiable=identifiable,
+        null_combinations=tuple(combos),
+        gauge=_GAUGE,
+    )
+    return ident, norms, basis
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """The identified geometry and what the data say about it.
+
+    Attributes
+    ----------
+    nominal : StewartPlatform
+        Robot the identification started from.
+    robot : StewartPlatform
+        Calibrated robot: identified joints and ``length_offset_mm``.
+    parameters : numpy.ndarray, shape (42,)
+        Corrections ``[da (18), db (18), dl (6)]`` in mm (names: ``parameter_names``).
+    standard_uncertainty : numpy.ndarray, shape (42,)
+        Standard uncertainties in mm; NaN for non-identifiable parameters.
+    covariance : numpy.ndarray, shape (42, 42)
+        Covariance of the identifiable part (pseudo-inverse of the information).
+    identifiability : Identifiability
+    converged : bool
+    iterations : int
+    reason : str
+        Why the iteration stopped.
+    rms_residual_before_mm, rms_residual_after_mm : float
+        RMS leg residual at the nominal and calibrated parameters.
+    chi2_reduced : float
+        Whitened cost over the degrees of freedom (about 1 when the covariances
+        are right; uncertainties are scaled by it when no covariance was given).
+    weighted : bool
+        Whether pose covariances (or leg noise) weighted the fit.
+    n_poses : int
+    parameter_names : tuple of str
+    """
+
+    nominal: StewartPlatform
+    robot: StewartPlatform
+    parameters: np.ndarray
+    standard_uncertainty: np.ndarray
+    covariance: np.ndarray
+    identifiability: Identifiability
+    converged: bool
+    iterations: int
+    reason: str
+    rms_residual_before_mm: float
+    rms_residual_after_mm: float
+    chi2_reduced: float
+    weighted: bool
+    n_poses: int
+    parameter_names: tuple[str, ...] = PARAMETER_NAMES
+
+    @property
+    def delta_a_mm(self) -> np.ndarray:
+        """Spherical-joint corrections, shape (6, 3), platform frame, mm."""
+        return self.parameters[:18].reshape(6, 3)
+
+    @property
+    def delta_b_mm(self) -> np.ndarray:
+        """Universal-joint corrections, shape (6, 3), base frame, mm."""
+        return self.parameters[18:36].reshape(6, 3)
+
+    @property
+    def delta_l_mm(self) -> np.ndarray:
+        """Actuator length-offset corrections, shape (6,), mm."""
+        return self.parameters[36:]
+
+    def summary(self) -> dict:
+        """JSON-serialisable summary (parameters, uncertainties, identifiability)."""
+        ident = self.identifiability
+
+        def num(value: float) -> float | None:
+            return float(value) if np.isfinite(value) else None
+
+        return {
+            "software_version": software_version(),
+            "n_poses": self.n_poses,
+            "weighted": self.weighted,
+            "converged": self.converged,
+            "iterations": self.iterations,
+            "reason": self.reason,
+            "rms_residual_before_mm": self.rms_residual_before_mm,
+            "rms_residual_after_mm": self.rms_residual_after_mm,
+            "chi2_reduced": self.chi2_reduced,
+            "parameters": {
+                name: {"value_mm": float(v), "standard_uncertainty_mm": num(u),
+                       "identifiable": bool(ok)}
+                for name, v, u, ok in zip(self.parameter_names, self.parameters,
+                                          self.standard_uncertainty, ident.identifiable,
+                                          strict=True)},
+            "length_offset_mm": length_offset_of(self.robot).tolist(),
+            "identifiability": {
+                "rank": ident.rank,
+                "condition_number": num(ident.condition_number),
+                "condition_number_full": num(ident.condition_number_full),
+                "noise_amplification": ident.noise_amplification,
+                "singular_values": ident.singular_values.tolist(),
+                "null_combinations": list(ident.null_combinations),
+                "gauge": ident.gauge,
+            },
+        }
+
+    def write(self, robot_toml: str | Path, summary_json: str | Path | None = None) -> None:
+        """Write the calibrated robot TOML (and the JSON summary) atomically.
+
+        Parameters
+        ----------
+        robot_toml : str or Path
+        summary_json : str or Path, optional
+        """
+        text = (f"# calibrated by metro {software_version()} from {self.n_poses} poses; "
+                f"rank {self.identifiability.rank}/42\n" + self.robot.to_toml())
+        if "length_offset_mm" not in text and np.any(length_offset_of(self.robot) != 0):
+            raise CalibrationError("this StewartPlatform cannot store length_offset_mm in TOML")
+        if summary_json is not None:
+            with atomic_path(summary_json) as tmp:
+                tmp.write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+        with atomic_path(robot_toml) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+
+
+def _check_inputs(poses: ArrayLike, lengths: ArrayLike, covariance: ArrayLike | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    poses = check_poses(poses, "measured poses")
+    lengths = np.atleast_2d(np.asarray(lengths, dtype=float))
+    if lengths.shape != poses.shape:
+        raise CalibrationError(f"commanded lengths: expected shape {poses.shape}, "
+                               f"got {lengths.shape}")
+    if not np.all(np.isfinite(lengths)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(lengths), axis=1))[0])
+        raise CalibrationError(f"commanded lengths: row {bad} holds a non-finite value")
+    cov = None
+    if covariance is not None:
+        cov = np.asarray(covariance, dtype=float)
+        if cov.shape != (poses.shape[0], 6, 6):
+            raise CalibrationError(f"pose covariance: expected shape ({poses.shape[0]}, 6, 6), "
+                                   f"got {cov.shape}")
+        if not np.all(np.isfinite(cov)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(cov), axis=(1, 2)))[0])
+            raise CalibrationError(f"pose covariance: pose {bad} holds a non-finite value")
+    if poses.shape[0] < 7:
+        raise CalibrationError(f"calibration needs at least 7 poses, got {poses.shape[0]}")
+    return poses, lengths, cov
+
+
+def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengths_mm: ArrayLike,
+              pose_covariance: ArrayLike | None = None,
+              config: CalibrationConfig | None = None) -> CalibrationResult:
+    """Identify the 42 geometric parameters (Levenberg-Marquardt, analytic Jacobian).
+
+    The identifiable subspace is taken from the design (the Jacobian at the
+    commanded poses, i.e. the nominal FK of the commanded lengths); the fit is a
+    Levenberg-Marquardt in that subspace on the measured poses, so the
+    non-identifiable combinations keep their nominal values.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+        Nominal robot (start point; its ``length_offset_mm`` is the nominal offset).
+    measured_poses : array_like, shape (N, 6)
+        Measured platform2base poses, kinematic frames (mm, deg).
+    commanded_lengths_mm : array_like, shape (N, 6)
+        Leg lengths the controller commanded (see :func:`command_lengths`).
+    pose_covariance : array_like, shape (N, 6, 6), optional
+        Pose covariances (mm, deg); without them every leg residual weighs the
+        same and uncertainties come from the residual scatter.
+    config : CalibrationConfig, optional
+
+    Returns
+    -------
+    CalibrationResult
+    """
+    config = config or CalibrationConfig()
+    poses, lengths, cov = _check_inputs(measured_poses, commanded_lengths_mm, pose_covariance)
+    white = _whitening(robot, poses, cov, config.leg_sigma_mm)
+
+    def whiten(res: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if white is not None:
+            res = np.einsum("nij,nj->ni", white, res)
+            jac = np.einsum("nij,njk->nik", white, jac)
+        return res.reshape(-1), jac.reshape(-1, N_PARAMETERS)
+
+    design = solve_forward(robot, lengths + length_offset_of(robot), poses)
+    design_raw = _residuals_and_jacobian(robot, design, lengths, np.zeros(N_PARAMETERS))[1]
+    ident, norms, basis = _identifiability(whiten(np.zeros(design_raw.shape[:2]), design_raw)[1],
+                                           design_raw, config.rcond)
+    to_params = basis / norms[:, None]  # theta (rank,) -> corrections (42,)
+
+    def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        res, jac = _residuals_and_jacobian(robot, poses, lengths, to_params @ theta)
+        res_w, jac_w = whiten(res, jac)
+        return res, res_w, jac_w @ to_params
+
+    theta = np.zeros(ident.rank)
+    raw_res, res_w, jac_w = evaluate(theta)
+    rms_before = float(np.sqrt(np.mean(raw_res**2)))
+    cost = float(res_w @ res_w)
+    damping = 1e-3
+    converged, reason, iteration = False, "maximum iterations reached", 0
+    for iteration in range(1, config.max_iterations + 1):  # noqa: B007 - reported below
+        info = jac_w.T @ jac_w
+        grad = jac_w.T @ res_w
+        scale = float(np.max(np.diag(info)))
+        improved = False
+        while damping < 1e12:
+            step = -np.linalg.solve(info + damping * scale * np.eye(ident.rank), grad)
+            trial = theta + step
+            t_raw, t_res_w, t_jac_w = evaluate(trial)
+            t_cost = float(t_res_w @ t_res_w)
+            if t_cost <= cost:
+                improved = True
+                break
+            damping *= 10.0
+        if not improved:
+            converged, reason = True, "no further decrease of the cost"
+            break
+        decrease = (cost - t_cost) / max(cost, 1e-300)
+        theta, raw_res, res_w, jac_w, cost = trial, t_raw, t_res_w, t_jac_w, t_cost
+        damping = max(damping / 10.0, 1e-15)
+        if decrease < config.tolerance or cost == 0.0:
+            converged, reason = True, "relative cost decrease below tolerance"
+            break
+    params = to_params @ theta
+    cov_theta = np.linalg.pinv(jac_w.T @ jac_w)
+    covariance = to_params @ cov_theta @ to_params.T
+    dof = max(res_w.size - ident.rank, 1)
+    chi2_reduced = cost / dof
+    weighted = white is not None
+    if not weighted:
+        covariance = covariance * chi2_reduced
+    sigma = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    sigma = np.where(ident.identifiable, sigma, np.nan)
+    return CalibrationResult(
+        nominal=robot,
+        robot=with_parameters(robot, params),
+        parameters=params,
+        standard_uncertainty=sigma,
+        covariance=covariance,
+        identifiability=ident,
+        converged=converged,
+        iterations=iteration,
+        reason=reason,
+        rms_residual_before_mm=rms_before,
+        rms_residual_after_mm=float(np.sqrt(np.mean(raw_res**2))),
+        chi2_reduced=float(chi2_reduced),
+        weighted=weighted,
+        n_poses=int(poses.shape[0]),
+    )
+
+
+# ---------------------------------------------------------------- validation
+
+
+def predict_reached_poses(nominal: StewartPlatform, calibrated: StewartPlatform,
+                          commanded: ArrayLike) -> np.ndarray:
+    """Poses the calibrated model says the real robot reaches for commanded poses.
+
+    The controller (nominal model) commands ``l_cmd = command_lengths(nominal, q)``;
+    the real robot reaches ``calibrated.forward(l_cmd + calibrated.length_offset_mm)``.
+
+    Parameters
+    ----------
+    nominal, calibrated : StewartPlatform
+    commanded : array_like, shape (N, 6)
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 6)
+    """
+    commanded = check_poses(commanded, "commanded poses")
+    geometric = command_lengths(nominal, commanded) + length_offset_of(calibrated)
+    return solve_forward(calibrated, geometric, commanded)
+
+
+@dataclass(frozen=True)
+class PoseErrorStats:
+    """Per-DOF pose error statistics (mm for x, y, z; deg for the angles).
+
+    Attributes
+    ----------
+    mae, rmse, max_ae : numpy.ndarray, shape (6,)
+    position_mae_mm : float
+        Mean Euclidean position error.
+    """
+
+    mae: np.ndarray
+    rmse: np.ndarray
+    max_ae: np.ndarray
+    position_mae_mm: float
+
+    @classmethod
+    def from_errors(cls, errors: ArrayLike) -> PoseErrorStats:
+        """Statistics of an (N, 6) error array."""
+        err = np.asarray(errors, dtype=float)
+        return cls(mae=np.mean(np.abs(err), axis=0), rmse=np.sqrt(np.mean(err**2, axis=0)),
+                   max_ae=np.max(np.abs(err), axis=0),
+                   position_mae_mm=float(np.mean(np.linalg.norm(err[:, :3], axis=1))))
+
+    def as_dict(self) -> dict:
+        """JSON-serialisable form keyed by pose column."""
+        return {"mae": dict(zip(POSE_COLUMNS, self.mae.tolist(), strict=True)),
+                "rmse": dict(zip(POSE_COLUMNS, self.rmse.tolist(), strict=True)),
+                "max_ae": dict(zip(POSE_COLUMNS, self.max_ae.tolist(), strict=True)),
+                "position_mae_mm": self.position_mae_mm}
+
+
+@dataclass(frozen=True)
+class CalibrationValidation:
+    """Pose error on held-out data before and after calibration.
+
+    Attributes
+    ----------
+    before : PoseErrorStats
+        ``measured - commanded``.
+    after : PoseErrorStats
+        ``measured - predicted by the calibrated model``.
+    n_poses : int
+    """
+
+    before: PoseErrorStats
+    after: PoseErrorStats
+    n_poses: int
+
+    def as_dict(self) -> dict:
+        """JSON-serialisable form."""
+        return {"n_poses": self.n_poses, "before": self.before.as_dict(),
+                "after": self.after.as_dict()}
+
+
+def validate_calibration(nominal: StewartPlatform, calibrated: StewartPlatform,
+                         commanded: ArrayLike, measured: ArrayLike) -> CalibrationValidation:
+    """Compare measured poses with the commands and with the calibrated model's prediction.
+
+    Parameters
+    ----------
+    nominal, calibrated : StewartPlatform
+    commanded, measured : array_like, shape (N, 6)
+
+    Returns
+    -------
+    CalibrationValidation
+    """
+    commanded = check_poses(commanded, "commanded poses")
+    measured = check_poses(measured, "measured poses")
+    if measured.shape != commanded.shape:
+        raise CalibrationError(f"validation: {measured.shape[0]} measured poses for "
+                               f"{commanded.shape[0]} commanded")
+    predicted = predict_reached_poses(nominal, calibrated, commanded)
+    return CalibrationValidation(before=PoseErrorStats.from_errors(measured - commanded),
+                                 after=PoseErrorStats.from_errors(measured - predicted),
+                                 n_poses=int(commanded.shape[0]))
+
+
+# ---------------------------------------------------------- pose suggestion
+
+
+def sample_reachable_poses(robot: StewartPlatform, count: int, rng: np.random.Generator,
+                           translation_mm: float = 50.0, rotation_deg: float = 5.0) -> np.ndarray:
+    """Random poses around home whose leg lengths are within the stroke.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+    count : int
+        Number of poses wanted.
+    rng : numpy.random.Generator
+    translation_mm, rotation_deg : float
+        Half-widths of the uniform box around ``robot.home_pose``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (count, 6)
+    """
+    half = np.array([translation_mm] * 3 + [rotation_deg] * 3)
+    found: list[np.ndarray] = []
+    total = 0
+    for _ in range(100):
+        trial = robot.home_pose + rng.uniform(-1.0, 1.0, (2 * count, 6)) * half
+        ok = trial[robot.within_stroke(command_lengths(robot, trial))]
+        found.append(ok)
+        total += ok.shape[0]
+        if total >= count:
+            return np.concatenate(found)[:count]
+    raise CalibrationError(f"could not find {count} reachable poses within +-{translation_mm} mm, "
+                           f"+-{rotation_deg} deg of home")
+
+
+@dataclass(frozen=True)
+class PoseSuggestion:
+    """Extra poses that improve the conditioning of the identification.
+
+    Attributes
+    ----------
+    poses : numpy.ndarray, shape (K, 6)
+        Chosen candidates, in the order chosen.
+    criterion : str
+        ``"d-optimal"`` (log-determinant of the information) or ``"min-singular"``.
+    min_singular_before, min_singular_after : float
+        Smallest singular value of the (column-scaled, whitened) Jacobian.
+    condition_before, condition_after : float
+    """
+
+    poses: np.ndarray
+    criterion: str
+    min_singular_before: float
+    min_singular_after: float
+    condition_before: float
+    condition_after: float
+
+
+def suggest_poses(robot: StewartPlatform, poses: ArrayLike, candidates: ArrayLike, count: int,
+                  criterion: str = "d-optimal", pose_sigma: ArrayLike | None = None
+                  ) -> PoseSuggestion:
+    """Greedy choice of ``count`` candidate poses that best improve identifiability.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+        Robot (nominal or calibrated) at which the Jacobian is evaluated.
+    poses : array_like, shape (N, 6)
+        Poses already measured.
+    candidates : array_like, shape (C, 6)
+        Reachable candidate poses (e.g. :func:`sample_reachable_poses`).
+    count : int
+        Number of poses to add.
+    criterion : {"d-optimal", "min-singular"}
+    pose_sigma : array_like, shape (6,), optional
+        Standard uncertainty of a measured pose per DOF (mm, deg), used to weight
+        every pose; unweighted when omitted.
+
+    Returns
+    -------
+    PoseSuggestion
+    """
+    if criterion not in ("d-optimal", "min-singular"):
+        raise CalibrationError(f"criterion: expected 'd-optimal' or 'min-singular', got {criterion!r}")
+    poses = check_poses(poses, "poses")
+    candidates = check_poses(candidates, "candidates")
+    if not 0 < count <= candidates.shape[0]:
+        raise CalibrationError(f"count: expected 1..{candidates.shape[0]}, got {count}")
+
+    def blocks(p: np.ndarray) -> np.ndarray:
+        lengths = command_lengths(robot, p)
+        _, jac = _residuals_and_jacobian(robot, p, lengths, np.zeros(N_PARAMETERS))
+        cov = None if pose_sigma is None else np.broadcast_to(
+            np.diag(np.asarray(pose_sigma, dtype=float) ** 2), p.shape[:1] + (6, 6))
+        white = _whitening(robot, p, cov, 0.0)
+        return jac if white is None else white @ jac  # -> (N, 6, 42)
+
+    data = blocks(poses).reshape(-1, N_PARAMETERS)
+    norms = np.linalg.norm(data, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    info = (data / norms).T @ (data / norms)
+    cand = blocks(candidates) / norms  # -> (C, 6, 42)
+
+    def spectrum(matrix: np.ndarray) -> tuple[float, float]:
+        singular = np.sqrt(np.clip(np.linalg.eigvalsh(matrix), 0.0, None))  # ascending
+        cond = float(singular[-1] / singular[0]) if singular[0] > 0 else math.inf
+        return float(singular[0]), cond
+
+    s_min0, cond0 = spectrum(info)
+    available = np.ones(candidates.shape[0], dtype=bool)
+    chosen: list[int] = []
+    ridge = 1e-9 * np.trace(info) / N_PARAMETERS
+    for _ in range(count):
+        if criterion == "d-optimal":
+            inv = np.linalg.inv(info + ridge * np.eye(N_PARAMETERS))
+            gain = np.linalg.slogdet(np.eye(6) + cand @ inv @ np.swapaxes(cand, 1, 2))[1]
+        else:
+            updated = info[None] + np.swapaxes(cand, 1, 2) @ cand  # -> (C, 42, 42)
+            gain = np.linalg.eigvalsh(updated)[:, 0]
+        gain = np.where(available, gain, -np.inf)
+        best = int(np.argmax(gain))
+        chosen.append(best)
+        available[best] = False
+        info = info + cand[best].T @ cand[best]
+    s_min1, cond1 = spectrum(info)
+    return PoseSuggestion(poses=candidates[chosen], criterion=criterion,
+                          min_singular_before=s_min0, min_singular_after=s_min1,
+                          condition_before=cond0, condition_after=cond1)
