@@ -5,7 +5,14 @@ gamma`` in degrees with ``R = Rz(gamma) Ry(beta) Rx(alpha)``.
 """
 
 from ._atomic import atomic_path
-from ._errors import KinematicsError, MetroError, RobotDescriptionError, TrajectoryError
+from ._errors import (
+    KinematicsError,
+    MetroError,
+    RobotDescriptionError,
+    SingularityWarning,
+    TrajectoryError,
+)
+from ._fk import ForwardResult
 from ._poses import (
     POSE_COLUMNS,
     POSE_UNIT_ATTR,
@@ -17,7 +24,7 @@ from ._poses import (
     poses_from_matrices,
     rotation_matrices,
 )
-from ._robot import StewartPlatform
+from ._robot import StewartPlatform, WorkspaceCheck
 from ._trajectory import TRAJECTORY_COLUMNS, Trajectory
 from ._version import software_version
 
@@ -26,12 +33,15 @@ __all__ = [
     "POSE_UNITS",
     "POSE_UNIT_ATTR",
     "TRAJECTORY_COLUMNS",
+    "ForwardResult",
     "KinematicsError",
     "MetroError",
     "RobotDescriptionError",
+    "SingularityWarning",
     "StewartPlatform",
     "Trajectory",
     "TrajectoryError",
+    "WorkspaceCheck",
     "atomic_path",
     "check_poses",
     "euler_deg_from_matrices",

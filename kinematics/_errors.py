@@ -21,3 +21,7 @@ class RobotDescriptionError(KinematicsError):
 
 class TrajectoryError(KinematicsError):
     """A trajectory file or array is malformed or leaves the workspace."""
+
+
+class SingularityWarning(UserWarning):
+    """Poses close to a singular configuration (ill-conditioned Jacobian)."""

@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import tomllib
 from numpy.typing import ArrayLike
 
-from ._errors import RobotDescriptionError
+from ._errors import KinematicsError, RobotDescriptionError, SingularityWarning, TrajectoryError
 from ._poses import check_poses, euler_rate_matrices, matrices_from_poses, rotation_matrices
+
+if TYPE_CHECKING:
+    from ._fk import ForwardResult
 
 _DEG = math.pi / 180.0
 
@@ -73,6 +78,9 @@ class StewartPlatform:
         base (platform) targets into the base (platform) kinematic frame.
     name : str
         Human-readable name.
+    length_offset_mm : array_like, shape (6,), optional
+        Actuator zero errors: a commanded length ``l_cmd`` gives the geometric leg
+        length ``l_cmd + length_offset_mm`` (default zeros; see docs/conventions.md).
     """
 
     base_joints_mm: np.ndarray
@@ -83,6 +91,7 @@ class StewartPlatform:
     base_target2kinematic: np.ndarray = field(default_factory=lambda: np.zeros(6))
     platform_target2kinematic: np.ndarray = field(default_factory=lambda: np.zeros(6))
     name: str = "hexapod"
+    length_offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -94,6 +103,7 @@ class StewartPlatform:
         if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo < 0) or np.any(hi <= lo):
             raise RobotDescriptionError(
                 "stroke: need 0 <= min_length_mm < max_length_mm for every leg")
+        set_(self, "length_offset_mm", _per_leg(self.length_offset_mm, "joints.length_offset_mm"))
         set_(self, "min_length_mm", lo)
         set_(self, "max_length_mm", hi)
         set_(self, "base_target2kinematic",
@@ -173,6 +183,9 @@ class StewartPlatform:
             "platform_joints_mm": _check_joints(joints["platform_mm"], "joints.platform_mm"),
             "name": str(meta.get("name", "hexapod")),
         }
+        if "length_offset_mm" in joints:
+            kwargs["length_offset_mm"] = _per_leg(joints["length_offset_mm"],
+                                                  "joints.length_offset_mm")
         if "min_length_mm" in stroke:
             kwargs["min_length_mm"] = _per_leg(stroke["min_length_mm"], "stroke.min_length_mm")
         if "max_length_mm" in stroke:
@@ -205,7 +218,9 @@ class StewartPlatform:
             "# universal joint centres b_i, base kinematic frame, mm",
             f"base_mm = {rows(self.base_joints_mm)}",
             "# spherical joint centres a_i, platform kinematic frame, mm",
-            f"platform_mm = {rows(self.platform_joints_mm)}", "",
+            f"platform_mm = {rows(self.platform_joints_mm)}",
+            "# actuator zero errors: geometric length = commanded length + offset, mm",
+            f"length_offset_mm = {vec(self.length_offset_mm)}", "",
         ]
         if np.any(self.min_length_mm > 0) or np.any(np.isfinite(self.max_length_mm)):
             lines += ["[stroke]", f"min_length_mm = {vec(self.min_length_mm)}"]
@@ -221,7 +236,7 @@ class StewartPlatform:
 
     def with_joints(self, base_joints_mm: ArrayLike, platform_joints_mm: ArrayLike
                     ) -> StewartPlatform:
-        """Return a copy with other joint centres (stroke, home and frames kept)."""
+        """Return a copy with other joint centres (stroke, home, frames and offsets kept)."""
         return replace(self, base_joints_mm=np.asarray(base_joints_mm, dtype=float),
                        platform_joints_mm=np.asarray(platform_joints_mm, dtype=float))
 
@@ -316,3 +331,230 @@ class StewartPlatform:
         """
         return (matrices_from_poses(self.base_target2kinematic)[0],
                 matrices_from_poses(self.platform_target2kinematic)[0])
+
+    # ------------------------------------------------------ forward kinematics
+    def forward(self, lengths_mm: ArrayLike, initial: ArrayLike | None = None,
+                tol_mm: float = 1e-10, max_iterations: int = 100) -> ForwardResult:
+        """Forward kinematics: platform poses for geometric leg lengths (batched).
+
+        Damped Newton (preconditioned Newton-chord, falling back to a step-limited
+        Levenberg-Marquardt iteration) on the analytic Jacobian, vectorised over the
+        samples.  It converges to the assembly mode nearest the initial guess; a pose
+        is marked converged only when its largest leg residual is at most ``tol_mm``.
+
+        Parameters
+        ----------
+        lengths_mm : array_like, shape (N, 6) or (6,)
+            Geometric leg lengths ``|p + R a_i - b_i|`` (add ``length_offset_mm`` to
+            commanded lengths first).
+        initial : array_like, shape (6,) or (N, 6), optional
+            One initial pose for every sample, or one per sample; default: home.
+        tol_mm : float
+            Convergence tolerance on the largest leg-length residual.
+        max_iterations : int
+            Iteration limit of the robust fallback.
+
+        Returns
+        -------
+        ForwardResult
+            ``poses`` (N, 6), ``converged`` (N,), ``iterations`` (N,), ``residual_mm`` (N,).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> b = np.array([[100.0 * np.cos(t), 100.0 * np.sin(t), 0.0]
+        ...               for t in np.deg2rad([0, 50, 120, 170, 240, 290])])
+        >>> robot = StewartPlatform(base_joints_mm=b, platform_joints_mm=0.5 * b[[1, 2, 3, 4, 5, 0]])
+        >>> pose = np.array([[3.0, -2.0, 110.0, 2.0, -1.0, 4.0]])
+        >>> result = robot.forward(robot.inverse(pose))
+        >>> bool(result.converged[0]), bool(np.allclose(result.poses, pose, atol=1e-9))
+        (True, True)
+        """
+        from ._fk import forward_kinematics
+
+        start = self.home_pose if initial is None else initial
+        return forward_kinematics(self.base_joints_mm, self.platform_joints_mm, lengths_mm,
+                                  start, tol_mm=tol_mm, max_iterations=max_iterations)
+
+    def forward_trajectory(self, lengths_mm: ArrayLike, initial: ArrayLike | None = None,
+                           tol_mm: float = 1e-10, max_iterations: int = 100,
+                           chunk: int = 32) -> ForwardResult:
+        """Forward kinematics along a time series, warm-started sample block by block.
+
+        The series is cut into blocks of ``chunk`` samples.  Each block starts from a
+        first-order prediction off the last solved pose of the block before
+        (``q_last + J(q_last)^-1 (l_n - l_last)``), so the solution follows the
+        assembly mode of ``initial`` along a continuous motion; within a block the
+        solve is batched.
+
+        Parameters
+        ----------
+        lengths_mm : array_like, shape (N, 6)
+            Geometric leg lengths in time order.
+        initial : array_like, shape (6,), optional
+            Pose near the first sample; default: home.
+        tol_mm, max_iterations
+            As in :meth:`forward`.
+        chunk : int
+            Samples per warm-started block.
+
+        Returns
+        -------
+        ForwardResult
+        """
+        from ._fk import ForwardResult
+
+        lengths = np.atleast_2d(np.asarray(lengths_mm, dtype=float))
+        if lengths.ndim != 2 or lengths.shape[1] != 6:
+            raise KinematicsError(
+                f"forward_trajectory: lengths must have shape (N, 6), got {np.shape(lengths_mm)}")
+        if chunk < 1:
+            raise KinematicsError(f"forward_trajectory: chunk must be >= 1, got {chunk}")
+        last = check_poses(self.home_pose if initial is None else initial,
+                           "forward_trajectory: initial")
+        if last.shape[0] != 1:
+            raise KinematicsError("forward_trajectory: initial must be one pose")
+        last_lengths: np.ndarray | None = None
+        parts = []
+        for lo in range(0, lengths.shape[0], chunk):
+            block = lengths[lo:lo + chunk]
+            if last_lengths is None:
+                guess = last
+            else:
+                jac = self.jacobian(last)[0]
+                try:
+                    delta = np.linalg.solve(jac, (block - last_lengths).T).T  # -> (m, 6)
+                except np.linalg.LinAlgError:
+                    delta = np.zeros_like(block)
+                guess = last + delta
+            part = self.forward(block, initial=guess, tol_mm=tol_mm,
+                                max_iterations=max_iterations)
+            parts.append(part)
+            ok = np.flatnonzero(part.converged)
+            if ok.size:
+                last = part.poses[ok[-1]][None]
+                last_lengths = block[ok[-1]]
+        return ForwardResult(
+            poses=np.concatenate([p.poses for p in parts]),
+            converged=np.concatenate([p.converged for p in parts]),
+            iterations=np.concatenate([p.iterations for p in parts]),
+            residual_mm=np.concatenate([p.residual_mm for p in parts]))
+
+    # ------------------------------------------------- workspace and conditioning
+    @property
+    def platform_radius_mm(self) -> float:
+        """Mean distance of the spherical joints from the platform origin, mm."""
+        return float(np.mean(np.linalg.norm(self.platform_joints_mm, axis=1)))
+
+    def condition_number(self, poses: ArrayLike) -> np.ndarray:
+        """Condition number of the dimensionless Jacobian at each pose.
+
+        The Jacobian of the leg lengths with respect to the platform twist (velocity of
+        the platform origin and angular velocity) has rows ``[u_i, ((R a_i) x u_i) / r]``
+        with ``r`` the platform joint radius, so every entry is dimensionless.  It
+        grows without bound at a singular pose.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6) or (6,)
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+        """
+        arr = check_poses(poses)
+        rot = rotation_matrices(arr[:, 3:6])
+        lever = np.einsum("nij,kj->nki", rot, self.platform_joints_mm)  # -> (N, 6, 3)
+        legs = arr[:, None, :3] + lever - self.base_joints_mm[None]
+        unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
+        jac = np.concatenate([unit, np.cross(lever, unit) / self.platform_radius_mm], axis=-1)
+        singular_values = np.linalg.svd(jac, compute_uv=False)  # -> (N, 6)
+        with np.errstate(divide="ignore"):
+            return singular_values[:, 0] / singular_values[:, -1]
+
+    def check_workspace(self, poses: ArrayLike, max_condition: float = 1000.0,
+                        warn: bool = True) -> WorkspaceCheck:
+        """Stroke limits and conditioning at each pose.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6) or (6,)
+        max_condition : float
+            Condition number (see :meth:`condition_number`) above which a pose counts
+            as near singular.
+        warn : bool
+            Emit a :class:`SingularityWarning` when any pose is near singular.
+
+        Returns
+        -------
+        WorkspaceCheck
+        """
+        arr = check_poses(poses)
+        lengths = self.inverse(arr)
+        margin = np.minimum(lengths - self.min_length_mm, self.max_length_mm - lengths).min(axis=1)
+        cond = self.condition_number(arr)
+        near = ~(cond <= max_condition)
+        if warn and near.any():
+            row = int(np.flatnonzero(near)[0])
+            warnings.warn(f"{int(near.sum())} pose(s) near a singularity (first: row {row}, "
+                          f"condition number {cond[row]:.3g} > {max_condition:g})",
+                          SingularityWarning, stacklevel=2)
+        return WorkspaceCheck(lengths_mm=lengths, within_stroke=margin >= 0,
+                              stroke_margin_mm=margin, condition_number=cond,
+                              near_singular=near)
+
+    def check_reachable(self, poses: ArrayLike, name: str = "poses") -> np.ndarray:
+        """Return the leg lengths of the poses, or raise naming the first pose out of stroke.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6) or (6,)
+        name : str
+            What the poses are, for the message (a file name, for instance).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 6)
+            Leg lengths in mm.
+
+        Raises
+        ------
+        TrajectoryError
+            If a pose needs a leg outside ``[min_length_mm, max_length_mm]``.
+        """
+        arr = check_poses(poses, name)
+        lengths = self.inverse(arr)
+        outside = (lengths < self.min_length_mm) | (lengths > self.max_length_mm)
+        if outside.any():
+            row, leg = (int(v) for v in np.argwhere(outside)[0])
+            limit = ("min", self.min_length_mm[leg]) if lengths[row, leg] < self.min_length_mm[leg] \
+                else ("max", self.max_length_mm[leg])
+            raise TrajectoryError(
+                f"{name}: row {row}: pose {np.round(arr[row], 4).tolist()} is beyond the stroke "
+                f"(leg {leg + 1} = {lengths[row, leg]:.3f} mm, {limit[0]} {limit[1]:.3f} mm)")
+        return lengths
+
+
+@dataclass(frozen=True)
+class WorkspaceCheck:
+    """Per-pose stroke and conditioning check (:meth:`StewartPlatform.check_workspace`).
+
+    Attributes
+    ----------
+    lengths_mm : numpy.ndarray, shape (N, 6)
+        Leg lengths.
+    within_stroke : numpy.ndarray, shape (N,), bool
+        Every leg within its stroke.
+    stroke_margin_mm : numpy.ndarray, shape (N,)
+        Smallest distance of any leg to its nearest limit; negative outside.
+    condition_number : numpy.ndarray, shape (N,)
+        Condition number of the dimensionless Jacobian.
+    near_singular : numpy.ndarray, shape (N,), bool
+        ``condition_number`` above the threshold given.
+    """
+
+    lengths_mm: np.ndarray
+    within_stroke: np.ndarray
+    stroke_margin_mm: np.ndarray
+    condition_number: np.ndarray
+    near_singular: np.ndarray
