@@ -1,1 +1,61 @@
-"""Campaign manifests and the batch runner (ingest → pose → train → evaluate → compensate → report)."""
+"""Campaign manifests and the batch runner (ingest → pose → train → evaluate → compensate → report).
+
+The orchestration layer above every other package: a TOML manifest
+(:class:`Manifest`, docs/campaigns.md) names the robot, the target layout, the
+instrument, the runs and the processing plan; :func:`run_campaign` runs every
+available step into one campaign HDF5, a model, compensated trajectories and a
+report folder, resumably and in parallel across runs.
+"""
+
+from ._digest import TIME_ATTRS, campaign_differences, campaign_digest, campaign_items
+from ._errors import CampaignError
+from ._executors import EXECUTORS, DaskExecutor, LocalExecutor, default_jobs, make_executor
+from ._manifest import (
+    ROLES,
+    STEPS,
+    CampaignInfo,
+    CompensationPlan,
+    InstrumentSpec,
+    Manifest,
+    ModelPlan,
+    PosePlan,
+    ProcessingPlan,
+    ReportPlan,
+    RunSpec,
+)
+from ._runner import CampaignResult, RunSummary, StepOutcome, format_summary, run_campaign
+from ._state import StepState, sha256_file, sha256_json
+from ._steps import step_availability
+
+__all__ = [
+    "EXECUTORS",
+    "ROLES",
+    "STEPS",
+    "TIME_ATTRS",
+    "CampaignError",
+    "CampaignInfo",
+    "CampaignResult",
+    "CompensationPlan",
+    "DaskExecutor",
+    "InstrumentSpec",
+    "LocalExecutor",
+    "Manifest",
+    "ModelPlan",
+    "PosePlan",
+    "ProcessingPlan",
+    "ReportPlan",
+    "RunSpec",
+    "RunSummary",
+    "StepOutcome",
+    "StepState",
+    "campaign_differences",
+    "campaign_digest",
+    "campaign_items",
+    "default_jobs",
+    "format_summary",
+    "make_executor",
+    "run_campaign",
+    "sha256_file",
+    "sha256_json",
+    "step_availability",
+]

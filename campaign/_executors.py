@@ -1,0 +1,153 @@
+"""Where per-run work runs: in-process, a local process pool, or a Dask cluster.
+
+Executors only compute: ``map_unordered(fn, tasks)`` yields ``(index, result)`` as tasks
+finish, and the caller (the runner, the one writer of the campaign HDF5) stores each
+result.  ``fn`` must be a module-level function and tasks and results picklable.
+A task that raises yields the exception object as its result, so one failing run
+never stops the others.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from ._errors import CampaignError
+
+EXECUTORS: tuple[str, ...] = ("local", "dask")
+
+
+def default_jobs() -> int:
+    """Return the number of CPU cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _guarded(fn: Callable[[Any], Any], task: Any) -> Any:
+    try:
+        return fn(task)
+    except Exception as exc:  # noqa: BLE001 - returned to the parent, which reports it
+        return exc
+
+
+@dataclass(frozen=True)
+class LocalExecutor:
+    """Run tasks in this process (``jobs == 1``) or a local process pool.
+
+    Parameters
+    ----------
+    jobs : int
+        Worker processes; 1 runs the tasks in-process, one after the other.
+    """
+
+    jobs: int = 1
+
+    @property
+    def description(self) -> str:
+        """Human-readable description for progress output."""
+        return "in-process" if self.jobs == 1 else f"local pool, {self.jobs} processes"
+
+    def map_unordered(self, fn: Callable[[Any], Any],
+                      tasks: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, result or exception)`` for each task as it completes."""
+        if self.jobs <= 1 or len(tasks) <= 1:
+            for index, task in enumerate(tasks):
+                yield index, _guarded(fn, task)
+            return
+        import concurrent.futures
+        import multiprocessing
+
+        # forkserver: workers start clean (no copy of a parent that may hold torch
+        # threads or an open HDF5 handle), yet cheaper than spawn per task.
+        context = multiprocessing.get_context("forkserver")
+        workers = min(self.jobs, len(tasks))
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers,
+                                                    mp_context=context) as pool:
+            futures = {pool.submit(_guarded, fn, task): i for i, task in enumerate(tasks)}
+            for future in concurrent.futures.as_completed(futures):
+                try:
+                    result = future.result()
+                except Exception as exc:  # noqa: BLE001 - a worker died (killed, OOM)
+                    result = CampaignError(f"worker process failed ({type(exc).__name__}: {exc})")
+                yield futures[future], result
+
+
+@dataclass(frozen=True)
+class DaskExecutor:
+    """Run tasks on an existing Dask distributed cluster.
+
+    Parameters
+    ----------
+    scheduler : str
+        Scheduler address (``tcp://host:8786``), or a ``distributed.Client`` /
+        ``LocalCluster`` object's address.
+    """
+
+    scheduler: str
+
+    @property
+    def description(self) -> str:
+        """Human-readable description for progress output."""
+        return f"dask cluster at {self.scheduler}"
+
+    def map_unordered(self, fn: Callable[[Any], Any],
+                      tasks: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, result or exception)`` for each task as it completes."""
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise CampaignError("--executor dask needs the 'distributed' package "
+                                "(pip install 'metro-toolkit[dask]')") from None
+        try:
+            client = Client(self.scheduler, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"--scheduler {self.scheduler}: cannot connect to the Dask "
+                                f"scheduler ({exc})") from None
+        try:
+            futures = [client.submit(_guarded, fn, task, pure=False, key=f"metro-run-{i}-{uuid.uuid4().hex}")
+                       for i, task in enumerate(tasks)]
+            index = {future.key: i for i, future in enumerate(futures)}
+            for future in as_completed(futures):
+                try:
+                    result = future.result()
+                except Exception as exc:  # noqa: BLE001 - a worker was lost
+                    result = CampaignError(f"dask worker failed ({type(exc).__name__}: {exc})")
+                yield index[future.key], result
+        finally:
+            client.close()
+
+
+def make_executor(kind: str = "local", jobs: int | None = None,
+                  scheduler: str | None = None) -> LocalExecutor | DaskExecutor:
+    """Build an executor from the CLI's ``--executor``, ``--jobs`` and ``--scheduler``.
+
+    Parameters
+    ----------
+    kind : str
+        ``local`` or ``dask``.
+    jobs : int or None
+        Local worker processes; default: the number of cores.
+    scheduler : str or None
+        Dask scheduler address (required for ``dask``).
+
+    Returns
+    -------
+    LocalExecutor or DaskExecutor
+    """
+    if kind == "local":
+        if scheduler is not None:
+            raise CampaignError("--scheduler: only used with --executor dask")
+        jobs = default_jobs() if jobs is None else jobs
+        if jobs < 1:
+            raise CampaignError(f"--jobs: must be at least 1, got {jobs}")
+        return LocalExecutor(jobs=jobs)
+    if kind == "dask":
+        if not scheduler:
+            raise CampaignError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+        return DaskExecutor(scheduler=scheduler)
+    raise CampaignError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")

@@ -1,0 +1,661 @@
+"""The campaign runner: ingest → pose → train → evaluate → compensate → report.
+
+Per-run steps run on an executor (in-process, a local process pool or Dask); the
+runner is the only writer of the outputs and stores each result as it arrives.
+Every step records the hash of its inputs (``state.json``, see ``_state``) after
+its outputs are written, so a rerun skips what is up to date and a killed run is
+completed by rerunning it.  Outputs under ``OUT``::
+
+    campaign.h5                 the campaign HDF5 (metrology.Campaign)
+    model.pt                    the trained error model (plan.model)
+    compensated/<run>.<method>.csv  compensated commanded trajectories
+    reports/campaign.html|.pdf  the campaign report
+    summary.json                the summary table as data
+    state.json                  step records (input hashes)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from kinematics import atomic_path, software_version
+
+from ._errors import CampaignError
+from ._executors import DaskExecutor, LocalExecutor
+from ._manifest import STEPS, Manifest, RunSpec
+from ._state import StepState, sha256_file, sha256_json
+from ._steps import MeasureTask, RunMeasurement, TargetIds, measure_run, step_availability
+
+CAMPAIGN_FILE = "campaign.h5"
+MODEL_FILE = "model.pt"
+SUMMARY_FILE = "summary.json"
+# Bump when a step's recipe changes in a way its inputs do not show.
+_RECIPE = {"metadata": 1, "ingest": 1, "pose": 1, "train": 1, "evaluate": 1, "compensate": 1,
+           "report": 1}
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """One row of the summary table.
+
+    Attributes
+    ----------
+    run : str
+    roles : tuple of str
+    frames, flagged : int or None
+        Posed frames and frames with any flag set.
+    error_before_mm : float or None
+        Mean Euclidean position error (measured − commanded) over valid frames, mm.
+    error_after_mm : float or None
+        The same after subtracting the model's predicted error (test runs), mm.
+    status : str
+        ``ok``, ``failed`` or ``pending`` (not processed: its steps are not available).
+    reason : str
+        Why the run failed (``"ingest: ..."``), or notes.
+    """
+
+    run: str
+    roles: tuple[str, ...]
+    frames: int | None
+    flagged: int | None
+    error_before_mm: float | None
+    error_after_mm: float | None
+    status: str
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What one step did in this invocation.
+
+    Attributes
+    ----------
+    step : str
+    status : str
+        ``done`` (something computed), ``up to date`` (all skipped), ``failed``,
+        ``partial`` (some runs failed), ``not available`` (the library function
+        does not exist yet), ``not in plan`` or ``blocked`` (an upstream step is
+        missing or failed).
+    detail : str
+    computed, skipped, failed : int
+        Counts of items (runs, models, reports).
+    """
+
+    step: str
+    status: str
+    detail: str = ""
+    computed: int = 0
+    skipped: int = 0
+    failed: int = 0
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """What ``run_campaign`` produced.
+
+    Attributes
+    ----------
+    manifest : Path
+    out_dir : Path
+    campaign_path : Path or None
+        The campaign HDF5 (``None`` when the ingest step is not available).
+    model_path : Path or None
+    compensated : tuple of Path
+    reports : tuple of Path
+    runs : tuple of RunSummary
+    steps : tuple of StepOutcome
+    executor : str
+    """
+
+    manifest: Path
+    out_dir: Path
+    campaign_path: Path | None
+    model_path: Path | None
+    compensated: tuple[Path, ...]
+    reports: tuple[Path, ...]
+    runs: tuple[RunSummary, ...]
+    steps: tuple[StepOutcome, ...]
+    executor: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True when no run and no step failed."""
+        return (not self.failed_runs
+                and not any(s.status in ("failed", "partial") for s in self.steps))
+
+    @property
+    def failed_runs(self) -> tuple[RunSummary, ...]:
+        """The runs that failed."""
+        return tuple(r for r in self.runs if r.status == "failed")
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any]) -> CampaignResult:
+        """Inverse of :meth:`to_dict` (reads ``summary.json``)."""
+        def path(value: str | None) -> Path | None:
+            return Path(value) if value else None
+
+        return cls(manifest=Path(doc["manifest"]), out_dir=Path(doc["out_dir"]),
+                   campaign_path=path(doc.get("campaign")), model_path=path(doc.get("model")),
+                   compensated=tuple(Path(p) for p in doc.get("compensated", [])),
+                   reports=tuple(Path(p) for p in doc.get("reports", [])),
+                   runs=tuple(RunSummary(**dict(r, roles=tuple(r["roles"]))) for r in doc["runs"]),
+                   steps=tuple(StepOutcome(**s) for s in doc["steps"]),
+                   executor=doc.get("executor", ""))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the result as JSON-serialisable data (``summary.json``)."""
+        return {
+            "manifest": str(self.manifest), "out_dir": str(self.out_dir),
+            "campaign": str(self.campaign_path) if self.campaign_path else None,
+            "model": str(self.model_path) if self.model_path else None,
+            "compensated": [str(p) for p in self.compensated],
+            "reports": [str(p) for p in self.reports],
+            "ok": self.ok, "executor": self.executor,
+            "runs": [dict(vars(r), roles=list(r.roles)) for r in self.runs],
+            "steps": [vars(s) for s in self.steps],
+        }
+
+
+def _fmt(value: float | int | None, spec: str = "") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def format_summary(result: CampaignResult) -> str:
+    """Render the step list and the per-run summary table as plain text.
+
+    Parameters
+    ----------
+    result : CampaignResult
+
+    Returns
+    -------
+    str
+    """
+    lines = ["Steps:"]
+    width = max(len(s.step) for s in result.steps) if result.steps else 0
+    for step in result.steps:
+        counts = f" ({step.computed} computed, {step.skipped} up to date, {step.failed} failed)" \
+            if step.computed + step.skipped + step.failed else ""
+        detail = f": {step.detail}" if step.detail else ""
+        lines.append(f"  {step.step:<{width}}  {step.status}{counts}{detail}")
+    header = ("run", "role", "frames", "flagged", "error before mm", "error after mm", "status")
+    rows = [(r.run, ",".join(r.roles) or "-", _fmt(r.frames), _fmt(r.flagged),
+             _fmt(r.error_before_mm, ".4f"), _fmt(r.error_after_mm, ".4f"),
+             {"ok": "ok", "failed": f"FAILED: {r.reason}"}.get(r.status, f"{r.status}: {r.reason}"))
+            for r in result.runs]
+    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h)
+              for i, h in enumerate(header)]
+    right = {2, 3, 4, 5}
+
+    def line(cells: tuple[str, ...]) -> str:
+        out = []
+        for i, cell in enumerate(cells):
+            last = i == len(cells) - 1
+            out.append(cell if last else (cell.rjust(widths[i]) if i in right else cell.ljust(widths[i])))
+        return "  ".join(out).rstrip()
+
+    lines += ["", line(header), line(tuple("-" * w for w in widths))]
+    lines += [line(row) for row in rows]
+    lines.append("")
+    lines.append("error = mean Euclidean position error |measured - commanded| over valid frames; "
+                 "after = residual once the model's predicted error is removed.")
+    failed = result.failed_runs
+    if failed:
+        lines.append(f"{len(failed)} of {len(result.runs)} run(s) FAILED: "
+                     + "; ".join(f"{r.run} ({r.reason})" for r in failed))
+    return "\n".join(lines)
+
+
+@contextlib.contextmanager
+def _locked(out_dir: Path) -> Iterator[None]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with (out_dir / ".lock").open("w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise CampaignError(f"{out_dir}: another `metro campaign run` is writing this folder") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _remove_stale_temporaries(out_dir: Path) -> None:
+    # A process killed inside atomic_path leaves its temporary sibling behind.
+    for folder in (out_dir, out_dir / "reports", out_dir / "compensated"):
+        if folder.is_dir():
+            for tmp in folder.glob(".*.tmp"):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+
+
+class _Progress:
+    """A tqdm bar per step on stderr (silent when ``enabled`` is false)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+
+    def bar(self, desc: str, total: int) -> Any:
+        from tqdm import tqdm
+
+        return tqdm(total=total, desc=f"{desc:<12}", unit="run", disable=not self.enabled,
+                    file=sys.stderr, leave=True, dynamic_ncols=True)
+
+
+@dataclass
+class _Context:
+    manifest: Manifest
+    out_dir: Path
+    state: StepState
+    force: bool
+    available: dict[str, str | None]
+    progress: _Progress
+    file_hashes: dict[Path, str] = field(default_factory=dict)
+    run_hash: dict[tuple[str, str], str] = field(default_factory=dict)
+    run_info: dict[str, dict[str, Any]] = field(default_factory=dict)
+    run_failure: dict[str, str] = field(default_factory=dict)
+    outcomes: list[StepOutcome] = field(default_factory=list)
+
+    @property
+    def campaign_path(self) -> Path:
+        return self.out_dir / CAMPAIGN_FILE
+
+    def file_hash(self, path: Path | None) -> str | None:
+        if path is None:
+            return None
+        if path not in self.file_hashes:
+            self.file_hashes[path] = sha256_file(path) if path.exists() else "missing"
+        return self.file_hashes[path]
+
+    def current(self, step: str, run: str | None, digest: str) -> dict[str, Any] | None:
+        return None if self.force else self.state.current(step, run, digest)
+
+    def planned(self, step: str) -> bool:
+        return step in self.manifest.plan.steps
+
+    def fail_run(self, run: str, step: str, reason: str) -> None:
+        self.run_failure.setdefault(run, f"{step}: {reason}")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    message = text[0] if text else ""
+    from kinematics import MetroError
+
+    if isinstance(exc, MetroError | OSError):
+        return message or type(exc).__name__
+    return f"{type(exc).__name__}: {message}" if message else type(exc).__name__
+
+
+def run_campaign(manifest: Manifest | str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None,
+                 *, executor: LocalExecutor | DaskExecutor | None = None, force: bool = False,
+                 progress: bool = False) -> CampaignResult:
+    """Run (or resume) a campaign: every available step of the manifest's plan.
+
+    Parameters
+    ----------
+    manifest : Manifest or path-like
+        The campaign manifest (a path is loaded with :meth:`Manifest.from_toml`).
+    out_dir : path-like, optional
+        Output folder; default ``out/<campaign name>`` in the current folder.
+    executor : LocalExecutor or DaskExecutor, optional
+        Where the per-run steps run; default in-process.
+    force : bool
+        Redo every step even when its record is up to date.
+    progress : bool
+        Show a progress bar per step on stderr.
+
+    Returns
+    -------
+    CampaignResult
+        Per-run rows and per-step outcomes; ``result.ok`` is false when any run or
+        step failed (the other runs are complete).
+    """
+    if not isinstance(manifest, Manifest):
+        manifest = Manifest.from_toml(manifest)
+    out = Path(out_dir) if out_dir is not None else Path("out") / manifest.campaign.name
+    out = out.resolve()
+    executor = executor or LocalExecutor(jobs=1)
+    with _locked(out):
+        _remove_stale_temporaries(out)
+        ctx = _Context(manifest=manifest, out_dir=out, state=StepState(out), force=force,
+                       available=step_availability(), progress=_Progress(progress))
+        campaign_path = _step_metadata(ctx)
+        _step_measure(ctx, executor)
+        model_path = _step_train(ctx)
+        predictions = _step_evaluate(ctx, model_path)
+        compensated = _step_compensate(ctx, model_path)
+        reports = _step_report(ctx, model_path)
+        result = CampaignResult(
+            manifest=manifest.path, out_dir=out, campaign_path=campaign_path,
+            model_path=model_path, compensated=tuple(compensated), reports=tuple(reports),
+            runs=tuple(_run_summaries(ctx, predictions)), steps=tuple(ctx.outcomes),
+            executor=executor.description)
+        with atomic_path(out / SUMMARY_FILE) as tmp:
+            tmp.write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
+    return result
+
+
+# --------------------------------------------------------------------- steps
+def _blocked(ctx: _Context, step: str, needs: tuple[str, ...] = ()) -> str | None:
+    """Return why ``step`` cannot run now (and record the outcome), or None."""
+    if not ctx.planned(step):
+        ctx.outcomes.append(StepOutcome(step, "not in plan"))
+        return "not in plan"
+    if ctx.available.get(step):
+        ctx.outcomes.append(StepOutcome(step, "not available", ctx.available[step]))
+        return ctx.available[step]
+    for need in needs:
+        done = {o.step: o for o in ctx.outcomes}.get(need)
+        if done is None or done.status in ("not available", "not in plan", "blocked", "failed"):
+            why = f"needs step {need} ({done.status if done else 'not run'})"
+            ctx.outcomes.append(StepOutcome(step, "blocked", why))
+            return why
+    return None
+
+
+def _step_metadata(ctx: _Context) -> Path | None:
+    manifest = ctx.manifest
+    if ctx.available.get("ingest"):
+        return None
+    import metrology
+
+    metadata = manifest.metadata()
+    for key, path in (("robot_toml", manifest.robot), ("layout_toml", manifest.layout)):
+        if path is not None and path.exists():
+            metadata[key] = path.read_text(encoding="utf-8")
+    digest = sha256_json({"recipe": _RECIPE["metadata"], "metadata": metadata,
+                          "version": software_version()})
+    camp = metrology.Campaign(ctx.campaign_path)
+    if ctx.current("metadata", None, digest) and camp.exists():
+        return ctx.campaign_path
+    if camp.exists() and not ctx.force:
+        camp.update_metadata(metadata)
+    else:
+        # --force starts a fresh file: runs that left the manifest leave the campaign too.
+        metrology.Campaign.create(ctx.campaign_path, metadata, overwrite=True)
+        ctx.state.records.clear()
+    ctx.state.record("metadata", None, digest)
+    return ctx.campaign_path
+
+
+def _ingest_digest(ctx: _Context, run: RunSpec) -> str:
+    return sha256_json({
+        "recipe": _RECIPE["ingest"], "version": software_version(),
+        "files": [ctx.file_hash(f) for f in run.files], "format": run.format,
+        "format_options": run.format_options, "commands": ctx.file_hash(run.commands),
+        "truth": ctx.file_hash(run.truth), "roles": run.roles, "trajectory": run.trajectory})
+
+
+def _pose_digest(ctx: _Context, run: RunSpec, ingest_digest: str) -> str:
+    manifest = ctx.manifest
+    return sha256_json({
+        "recipe": _RECIPE["pose"], "ingest": ingest_digest, "layout": ctx.file_hash(manifest.layout),
+        "robot": ctx.file_hash(manifest.robot), "instrument": manifest.instrument.as_dict(),
+        "pose": vars(manifest.plan.pose), "align": run.align})
+
+
+def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None:
+    if _blocked(ctx, "ingest"):
+        if ctx.planned("pose"):
+            _blocked(ctx, "pose", ("ingest",))
+        return
+    import metrology
+
+    manifest = ctx.manifest
+    do_pose = ctx.planned("pose") and not ctx.available.get("pose")
+    target_ids = TargetIds.from_layout_toml(manifest.layout) if manifest.layout else None
+    campaign = metrology.Campaign(ctx.campaign_path)
+    stored = set(campaign.run_names())
+    tasks: list[tuple[RunSpec, str, str | None]] = []
+    skipped = 0
+    for run in manifest.runs:
+        ingest_digest = _ingest_digest(ctx, run)
+        pose_digest = _pose_digest(ctx, run, ingest_digest) if do_pose else None
+        ctx.run_hash[("ingest", run.name)] = ingest_digest
+        if pose_digest:
+            ctx.run_hash[("pose", run.name)] = pose_digest
+        last = ("pose", pose_digest) if pose_digest else ("ingest", ingest_digest)
+        record = ctx.current(last[0], run.name, last[1])
+        if record is not None and run.name in stored:
+            ctx.run_info[run.name] = dict(record.get("summary", {}))
+            skipped += 1
+        else:
+            tasks.append((run, ingest_digest, pose_digest))
+    failed = 0
+    task_objects = [MeasureTask(run=run, target_ids=target_ids, robot=manifest.robot,
+                                instrument=manifest.instrument, pose=manifest.plan.pose,
+                                do_pose=do_pose) for run, _, _ in tasks]
+    with ctx.progress.bar("ingest+pose", len(tasks)) as bar:
+        for index, result in executor.map_unordered(measure_run, task_objects):
+            run, ingest_digest, pose_digest = tasks[index]
+            if isinstance(result, BaseException):
+                failed += 1
+                reason = _one_line(result)
+                _drop_run(campaign, run.name, stored)
+                step = _failed_step(result)
+                ctx.fail_run(run.name, step, reason)
+                ctx.state.forget("pose", run.name)
+                ctx.state.record("ingest", run.name, ingest_digest, status="failed",
+                                 reason=f"{step}: {reason}")
+            else:
+                _store_measurement(campaign, result)
+                stored.add(run.name)
+                summary = result.summary()
+                ctx.run_info[run.name] = summary
+                ctx.state.record("ingest", run.name, ingest_digest, summary=summary)
+                if pose_digest:
+                    ctx.state.record("pose", run.name, pose_digest, summary=summary)
+            bar.update(1)
+    computed = len(tasks) - failed
+    status = "done" if computed else ("up to date" if not failed else "failed")
+    if failed and computed + skipped:
+        status = "partial"
+    detail = f"on {executor.description}" if tasks else ""
+    ctx.outcomes.append(StepOutcome("ingest", status, detail, computed, skipped, failed))
+    if ctx.planned("pose"):
+        if ctx.available.get("pose"):
+            ctx.outcomes.append(StepOutcome("pose", "not available", ctx.available["pose"]))
+        else:
+            ctx.outcomes.append(StepOutcome("pose", status, "with ingest, per run", computed,
+                                            skipped, failed))
+
+
+def _failed_step(exc: BaseException) -> str:
+    # Which sub-step raised: readers raise IngestError, the pose chain the others.
+    name = type(exc).__name__
+    return "ingest" if name in ("IngestError", "FileNotFoundError", "CampaignError") else "pose"
+
+
+def _drop_run(campaign: Any, name: str, stored: set[str]) -> None:
+    """Remove a run whose inputs now fail, so no stale data stays in the campaign."""
+    if name in stored:
+        campaign.write(lambda _handle: None, drop=[f"/runs/{name}"])
+        stored.discard(name)
+
+
+def _store_measurement(campaign: Any, m: RunMeasurement) -> None:
+    campaign.write_run(m.name, targets=m.targets, poses=m.poses, commands=m.commands,
+                       errors=m.errors, truth=m.truth, provenance=m.provenance, attrs=m.attrs,
+                       replace=True)
+
+
+def _good_runs(ctx: _Context, role: str) -> list[RunSpec]:
+    return [r for r in ctx.manifest.runs_with_role(role)
+            if r.name not in ctx.run_failure and ("pose", r.name) in ctx.run_hash]
+
+
+def _train_digest(ctx: _Context, train_runs: list[RunSpec]) -> str:
+    plan = ctx.manifest.plan.model
+    return sha256_json({"recipe": _RECIPE["train"], "version": software_version(),
+                        "runs": {r.name: ctx.run_hash[("pose", r.name)] for r in train_runs},
+                        "model": vars(plan)})
+
+
+def _step_train(ctx: _Context) -> Path | None:
+    if _blocked(ctx, "train", ("ingest", "pose")):
+        return None
+    from ._steps import train_model
+
+    train_runs = _good_runs(ctx, "train")
+    if not train_runs:
+        ctx.outcomes.append(StepOutcome("train", "failed", "no training run was ingested and posed",
+                                        failed=1))
+        return None
+    digest = _train_digest(ctx, train_runs)
+    model_path = ctx.out_dir / MODEL_FILE
+    if ctx.current("train", None, digest) and model_path.exists():
+        ctx.run_hash[("train", "")] = digest
+        ctx.outcomes.append(StepOutcome("train", "up to date", skipped=1))
+        return model_path
+    with ctx.progress.bar("train", 1) as bar:
+        try:
+            detail = train_model(ctx.campaign_path, [r.name for r in train_runs],
+                                 ctx.manifest.plan.model, model_path)
+        except Exception as exc:  # noqa: BLE001 - reported in the summary
+            ctx.state.forget("train")
+            ctx.outcomes.append(StepOutcome("train", "failed", _one_line(exc), failed=1))
+            return None
+        bar.update(1)
+    ctx.state.record("train", None, digest, runs=[r.name for r in train_runs])
+    ctx.run_hash[("train", "")] = digest
+    ctx.outcomes.append(StepOutcome("train", "done", detail, computed=1))
+    return model_path
+
+
+def _step_evaluate(ctx: _Context, model_path: Path | None) -> dict[str, float | None]:
+    after: dict[str, float | None] = {}
+    if _blocked(ctx, "evaluate", ("train",)) or model_path is None:
+        return after
+    from ._steps import evaluate_runs
+
+    runs = _good_runs(ctx, "test") + [r for r in _good_runs(ctx, "compensate")
+                                      if not r.has_role("test")]
+    todo, skipped = [], 0
+    digests = {}
+    for run in runs:
+        digests[run.name] = sha256_json({"recipe": _RECIPE["evaluate"],
+                                         "train": ctx.run_hash[("train", "")],
+                                         "pose": ctx.run_hash[("pose", run.name)]})
+        record = ctx.current("evaluate", run.name, digests[run.name])
+        if record is not None:
+            after[run.name] = record.get("error_after_mm")
+            skipped += 1
+        else:
+            todo.append(run)
+    failed = 0
+    if todo:
+        with ctx.progress.bar("evaluate", len(todo)) as bar:
+            try:
+                results = evaluate_runs(ctx.campaign_path, model_path, [r.name for r in todo])
+            except Exception as exc:  # noqa: BLE001 - reported in the summary
+                ctx.outcomes.append(StepOutcome("evaluate", "failed", _one_line(exc),
+                                                skipped=skipped, failed=len(todo)))
+                return after
+            for run in todo:
+                value = results.get(run.name)
+                after[run.name] = value
+                ctx.state.record("evaluate", run.name, digests[run.name], error_after_mm=value)
+                bar.update(1)
+    status = "done" if todo else "up to date"
+    ctx.outcomes.append(StepOutcome("evaluate", status, "", len(todo), skipped, failed))
+    return after
+
+
+def _step_compensate(ctx: _Context, model_path: Path | None) -> list[Path]:
+    paths: list[Path] = []
+    if _blocked(ctx, "compensate", ("train",)) or model_path is None:
+        return paths
+    from ._steps import compensate_run
+
+    plan = ctx.manifest.plan.compensation
+    computed = skipped = failed = 0
+    runs = [r for r in _good_runs(ctx, "compensate") if r.commands is not None]
+    jobs = [(run, method) for run in runs for method in plan.methods]
+    reasons = []
+    with ctx.progress.bar("compensate", len(jobs)) as bar:
+        for run, method in jobs:
+            target = ctx.out_dir / "compensated" / f"{run.name}.{method}.csv"
+            digest = sha256_json({"recipe": _RECIPE["compensate"], "train": ctx.run_hash[("train", "")],
+                                  "commands": ctx.file_hash(run.commands),
+                                  "robot": ctx.file_hash(ctx.manifest.robot), "method": method,
+                                  "options": plan.options})
+            if ctx.current("compensate", f"{run.name}.{method}", digest) and target.exists():
+                skipped += 1
+            else:
+                try:
+                    compensate_run(ctx.campaign_path, model_path, run.name, run.commands, method,
+                                   plan.options, ctx.manifest.robot, target)
+                except Exception as exc:  # noqa: BLE001 - reported in the summary
+                    failed += 1
+                    reasons.append(f"{run.name}/{method}: {_one_line(exc)}")
+                    ctx.state.forget("compensate", f"{run.name}.{method}")
+                    bar.update(1)
+                    continue
+                ctx.state.record("compensate", f"{run.name}.{method}", digest)
+                computed += 1
+            paths.append(target)
+            bar.update(1)
+    status = "failed" if failed and not (computed + skipped) else "partial" if failed else \
+        "done" if computed else "up to date"
+    detail = "; ".join(reasons) if reasons else ("no run has role 'compensate' with commands"
+                                                 if not jobs else "")
+    ctx.outcomes.append(StepOutcome("compensate", status, detail, computed, skipped, failed))
+    return paths
+
+
+def _step_report(ctx: _Context, model_path: Path | None) -> list[Path]:
+    if _blocked(ctx, "report", ("ingest",)):
+        return []
+    from ._steps import build_reports
+
+    plan = ctx.manifest.plan.report
+    stem = ctx.out_dir / "reports" / "campaign"
+    targets = [stem.with_suffix(f".{fmt}") for fmt in plan.formats]
+    upstream = {k[0] + "/" + k[1]: v for k, v in sorted(ctx.run_hash.items())}
+    evaluated = {k: v for k, v in ctx.state.records.items()
+                 if k.startswith(("evaluate/", "compensate/"))}
+    digest = sha256_json({"recipe": _RECIPE["report"], "upstream": upstream,
+                          "evaluated": {k: v.get("hash") for k, v in sorted(evaluated.items())},
+                          "failed": sorted(ctx.run_failure), "plan": vars(plan),
+                          "model": model_path is not None})
+    if ctx.current("report", None, digest) and all(t.exists() for t in targets):
+        ctx.outcomes.append(StepOutcome("report", "up to date", skipped=1))
+        return targets
+    with ctx.progress.bar("report", 1) as bar:
+        try:
+            written = build_reports(ctx.campaign_path, stem, plan, model_path,
+                                    [r.name for r in ctx.manifest.runs if r.name not in ctx.run_failure])
+        except Exception as exc:  # noqa: BLE001 - reported in the summary
+            ctx.state.forget("report")
+            ctx.outcomes.append(StepOutcome("report", "failed", _one_line(exc), failed=1))
+            return []
+        bar.update(1)
+    ctx.state.record("report", None, digest)
+    ctx.outcomes.append(StepOutcome("report", "done", computed=1))
+    return written
+
+
+def _run_summaries(ctx: _Context, after: dict[str, float | None]) -> list[RunSummary]:
+    rows = []
+    for run in ctx.manifest.runs:
+        info = ctx.run_info.get(run.name, {})
+        failure = ctx.run_failure.get(run.name)
+        status, reason = ("failed", failure) if failure else ("ok", "")
+        if not failure and run.name not in ctx.run_info:
+            status, reason = "pending", "not processed (ingest not available)"
+        rows.append(RunSummary(run=run.name, roles=run.roles, frames=info.get("frames"),
+                               flagged=info.get("flagged"), error_before_mm=info.get("error_mm"),
+                               error_after_mm=after.get(run.name), status=status, reason=reason))
+    return rows
+
+
+__all__ = ["STEPS", "CampaignResult", "RunSummary", "StepOutcome", "format_summary", "run_campaign"]

@@ -1,0 +1,391 @@
+"""The pipeline steps: which library function each one calls, and whether it exists yet.
+
+This module is the only place that touches the other packages' APIs.  Per-run work
+(:func:`measure_run`: ingest, pose and pose errors of one run) is a pure function of
+a picklable :class:`MeasureTask`, so it can run in a worker process or on a Dask
+worker; it returns a :class:`RunMeasurement` and writes nothing.  The runner (the
+only writer) stores it in the campaign HDF5.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomllib
+
+from ._errors import CampaignError
+from ._manifest import InstrumentSpec, ModelPlan, PosePlan, RunSpec
+
+# step -> library attributes it calls ("package.attribute").  A step whose
+# attributes are not all importable is reported as "not available" and skipped.
+STEP_REQUIREMENTS: dict[str, tuple[str, ...]] = {
+    "ingest": ("metrology.read_targets", "metrology.Campaign"),
+    "pose": ("metrology.derive_poses", "metrology.compute_errors"),
+    "train": ("models.train", "models.save_predictor", "models.ModelConfig"),
+    "evaluate": ("models.load_predictor", "models.evaluate", "models.file_sha256"),
+    "compensate": ("models.load_predictor", "models.compensate", "models.CompensationConfig"),
+    "report": ("reports.build_report", "reports.render_html", "reports.render_pdf"),
+}
+
+
+def _resolve(dotted: str) -> Any:
+    module_name, attr = dotted.split(".", 1)
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError:
+        return None
+    return getattr(module, attr, None)
+
+
+def missing_requirements(step: str) -> tuple[str, ...]:
+    """Return the library functions ``step`` needs that do not exist (yet).
+
+    Parameters
+    ----------
+    step : str
+        A pipeline step name.
+
+    Returns
+    -------
+    tuple of str
+        Empty when the step is available.
+    """
+    return tuple(name for name in STEP_REQUIREMENTS[step] if _resolve(name) is None)
+
+
+def step_availability() -> dict[str, str | None]:
+    """Return ``{step: None if available else the reason it is not}``.
+
+    Returns
+    -------
+    dict of str to (str or None)
+    """
+    out: dict[str, str | None] = {}
+    for step in STEP_REQUIREMENTS:
+        missing = missing_requirements(step)
+        out[step] = f"{', '.join(missing)} not implemented yet" if missing else None
+    return out
+
+
+@dataclass(frozen=True)
+class TargetIds:
+    """The base and platform target ids, in layout order (counter-clockwise from +z)."""
+
+    base: tuple[str, ...]
+    platform: tuple[str, ...]
+
+    @classmethod
+    def from_layout_toml(cls, path: Path) -> TargetIds:
+        """Read ``[base] ids`` and ``[platform] ids`` from a target layout TOML.
+
+        Parameters
+        ----------
+        path : Path
+
+        Returns
+        -------
+        TargetIds
+        """
+        try:
+            doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise CampaignError(f"{path}: no such layout file (layout.file)") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise CampaignError(f"{path}: not valid TOML ({exc})") from None
+        groups = []
+        for group in ("base", "platform"):
+            ids = doc.get(group, {}).get("ids") if isinstance(doc.get(group), dict) else None
+            if not isinstance(ids, list) or len(ids) < 3 or not all(isinstance(i, str) for i in ids):
+                raise CampaignError(f"{path}: {group}.ids: expected a list of at least 3 target "
+                                    f"id strings")
+            groups.append(tuple(ids))
+        return cls(base=groups[0], platform=groups[1])
+
+
+@dataclass(frozen=True)
+class MeasureTask:
+    """Everything one worker needs to ingest and pose one run (picklable).
+
+    Attributes
+    ----------
+    run : RunSpec
+    target_ids : TargetIds or None
+        ``None`` when the campaign has no layout: the pose step cannot run.
+    robot : Path or None
+        Robot description (target-frame to kinematic-frame transforms).
+    instrument : InstrumentSpec
+    pose : PosePlan
+    do_pose : bool
+        Derive poses (and errors, when the run has commands) after ingest.
+    """
+
+    run: RunSpec
+    target_ids: TargetIds | None
+    robot: Path | None
+    instrument: InstrumentSpec
+    pose: PosePlan
+    do_pose: bool
+
+
+@dataclass(frozen=True, eq=False)
+class RunMeasurement:
+    """What :func:`measure_run` returns for one run (nothing is written by workers).
+
+    Attributes
+    ----------
+    name : str
+    targets : metrology.TargetTable
+    poses : metrology.PoseSeries or None
+    commands : kinematics.Trajectory or None
+    errors : metrology.ErrorSeries or None
+    truth : kinematics.Trajectory or None
+    provenance : dict
+        Sources with SHA-256, format, parameters, software version.
+    attrs : dict
+        Run attributes (roles, trajectory description).
+    warnings : list of str
+    """
+
+    name: str
+    targets: Any
+    poses: Any = None
+    commands: Any = None
+    errors: Any = None
+    truth: Any = None
+    provenance: dict[str, Any] = field(default_factory=dict)
+    attrs: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """Return frames, flagged frames and the mean position error (JSON-serialisable)."""
+        out: dict[str, Any] = {"targets_rows": len(self.targets.data)}
+        if self.poses is not None:
+            flags = np.asarray(self.poses.flags)
+            out["frames"] = int(flags.shape[0])
+            out["flagged"] = int(np.count_nonzero(flags))
+        if self.errors is not None:
+            out["error_mm"] = position_error_mm(self.errors.error, self.errors.valid)
+        return out
+
+
+def position_error_mm(error: np.ndarray, valid: np.ndarray | None = None) -> float | None:
+    """Mean Euclidean position error over the valid frames, mm.
+
+    Parameters
+    ----------
+    error : numpy.ndarray, shape (F, 6)
+        Pose errors (mm, deg); only the x, y, z columns are used.
+    valid : numpy.ndarray, shape (F,), bool, optional
+
+    Returns
+    -------
+    float or None
+        ``None`` when no frame is valid.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> position_error_mm(np.array([[3.0, 4.0, 0, 0, 0, 0], [0, 0, 1.0, 0, 0, 0]]))
+    3.0
+    """
+    error = np.asarray(error, dtype=float)
+    keep = np.all(np.isfinite(error[:, :3]), axis=1)
+    if valid is not None:
+        keep &= np.asarray(valid, dtype=bool)
+    if not keep.any():
+        return None
+    return float(np.mean(np.linalg.norm(error[keep, :3], axis=1)))
+
+
+def _instrument_model(spec: InstrumentSpec) -> Any:
+    import metrology
+
+    model_cls = getattr(metrology, "InstrumentModel", None)
+    if model_cls is None:
+        return None
+    return model_cls(constant_mm=spec.constant_mm, per_metre_mm=spec.per_metre_mm,
+                     interpretation=spec.interpretation)
+
+
+def measure_run(task: MeasureTask) -> RunMeasurement:
+    """Ingest one run's export files and, when asked, derive its poses and pose errors.
+
+    Pure: reads the run's files, writes nothing.
+
+    Parameters
+    ----------
+    task : MeasureTask
+
+    Returns
+    -------
+    RunMeasurement
+
+    Raises
+    ------
+    MetroError
+        Any domain error of the readers or the pose chain (the runner reports it as the
+        run's failure).
+    """
+    import kinematics
+    import metrology
+
+    from ._state import sha256_file
+
+    run = task.run
+    for key, file in [*(("files", f) for f in run.files), ("commands", run.commands),
+                      ("truth", run.truth)]:
+        if file is not None and not Path(file).exists():
+            raise CampaignError(f"run {run.name}: {key}: no such file {file}")
+    paths = [str(f) for f in run.files]
+    targets = metrology.read_targets(paths if len(paths) > 1 else paths[0], format=run.format,
+                                     **run.format_options)
+    commands = kinematics.Trajectory.from_csv(run.commands) if run.commands else None
+    truth = kinematics.Trajectory.from_csv(run.truth) if run.truth else None
+    sources = [{"path": str(f), "sha256": sha256_file(f)} for f in run.files]
+    provenance = {"sources": sources, "format": targets.format,
+                  "parameters": {"format_options": run.format_options, "align": run.align,
+                                 "pose": vars(task.pose), "instrument": task.instrument.as_dict()},
+                  "software_version": kinematics.software_version()}
+    attrs = {"roles": ",".join(run.roles), **{f"trajectory_{k}" if k == "kind" else k: v
+                                              for k, v in run.trajectory.items()}}
+    poses = errors = None
+    if task.do_pose:
+        if task.target_ids is None:
+            raise CampaignError(f"run {run.name}: no target layout (layout.file) to pose with")
+        robot = kinematics.StewartPlatform.from_toml(task.robot) if task.robot else None
+        poses = metrology.derive_poses(
+            targets, task.target_ids.base, task.target_ids.platform, robot=robot,
+            uncertainty=task.pose.uncertainty, instrument=_instrument_model(task.instrument),
+            gate_k=task.pose.gate_k, mc_samples=task.pose.mc_samples, rng=task.pose.seed)
+        if commands is not None:
+            errors = metrology.compute_errors(poses, commands, align=run.align)
+    return RunMeasurement(name=run.name, targets=targets, poses=poses, commands=commands,
+                          errors=errors, truth=truth, provenance=provenance, attrs=attrs,
+                          warnings=list(targets.warnings))
+
+
+# ------------------------------------------------------------- campaign-level steps
+def train_model(campaign_path: Path, run_names: list[str], plan: ModelPlan, model_path: Path) -> str:
+    """Train ``plan.kind`` on the named runs of the campaign and save the checkpoint.
+
+    Parameters
+    ----------
+    campaign_path : Path
+        The campaign HDF5 holding the runs' pose errors.
+    run_names : list of str
+        Training runs.
+    plan : ModelPlan
+    model_path : Path
+        Checkpoint destination (written atomically by ``models.save_predictor``).
+
+    Returns
+    -------
+    str
+        A one-line description for the step list.
+    """
+    import metrology
+    import models
+
+    campaign = metrology.Campaign(campaign_path)
+    runs = [campaign.read_run(name) for name in run_names]
+    config = models.ModelConfig.from_dict({"kind": plan.kind, **plan.options},
+                                          source="manifest plan.model")
+    predictor = models.train(runs, config, seed=plan.seed)
+    models.save_predictor(predictor, model_path)
+    return f"{plan.kind} on {len(runs)} run(s)"
+
+
+def evaluate_runs(campaign_path: Path, model_path: Path, run_names: list[str]) -> dict[str, float | None]:
+    """Predict the error of the named runs, store the predictions, return the residuals.
+
+    Parameters
+    ----------
+    campaign_path : Path
+    model_path : Path
+        Checkpoint from :func:`train_model`.
+    run_names : list of str
+        Runs not used in training.
+
+    Returns
+    -------
+    dict of str to (float or None)
+        Per run, the mean Euclidean position error left after subtracting the
+        predicted error (mm), over the valid frames.
+    """
+    import metrology
+    import models
+
+    campaign = metrology.Campaign(campaign_path)
+    predictor = models.load_predictor(model_path)
+    runs = [campaign.read_run(name) for name in run_names]
+    result = models.evaluate(predictor, runs)
+    model_sha256 = models.file_sha256(model_path)
+    residual: dict[str, float | None] = {}
+    for run in runs:
+        predicted = result.predictions[run.name]
+        campaign.write_predictions(run.name, predictor.kind, predicted,
+                                   attrs={"model_sha256": model_sha256, "model_kind": predictor.kind})
+        residual[run.name] = position_error_mm(run.errors.error - predicted, run.errors.valid)
+    return residual
+
+
+def compensate_run(campaign_path: Path, model_path: Path, run_name: str, commands: Path, method: str,
+                   options: dict[str, Any], robot: Path | None, target: Path) -> dict[str, Any]:
+    """Compensate one run's commanded (desired) trajectory with the trained model.
+
+    Writes the compensated command CSV to ``target`` (atomically) and stores it with
+    its predicted residual under ``/compensation/<run>/<method>`` in the campaign.
+
+    Parameters
+    ----------
+    campaign_path : Path
+    model_path : Path
+    run_name : str
+    commands : Path
+        The run's commanded trajectory CSV, taken as the desired trajectory.
+    method : str
+        ``dual-loop``, ``iterative`` ... (``models.compensate``).
+    options : dict
+        ``models.CompensationConfig`` fields (``dual_loop_form``, ``tolerance`` ...).
+    robot : Path or None
+        Nominal robot: stroke check and leg-length columns.
+    target : Path
+        Output CSV.
+
+    Returns
+    -------
+    dict
+        The compensator's JSON summary.
+    """
+    import dataclasses
+
+    import kinematics
+    import metrology
+    import models
+
+    known = {f.name for f in dataclasses.fields(models.CompensationConfig)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise CampaignError(f"plan.compensation.options: unknown key(s) {', '.join(unknown)} "
+                            f"(known: {', '.join(sorted(known))})")
+    predictor = models.load_predictor(model_path)
+    desired = kinematics.Trajectory.from_csv(commands)
+    nominal = kinematics.StewartPlatform.from_toml(robot) if robot else None
+    result = models.compensate(method, desired.time_s, desired.poses, model=predictor, robot=nominal,
+                               config=models.CompensationConfig(**options))
+    result.write_csv(target)
+    summary = result.summary()
+    datasets = {"time_s": (result.time_s, "s"), "commanded": (result.commanded, _POSE_UNIT),
+                "predicted_error": (result.predicted_error, _POSE_UNIT),
+                "residual": (result.residual, _POSE_UNIT)}
+    metrology.Campaign(campaign_path).write_group(
+        f"/compensation/{run_name}/{method}", datasets,
+        attrs={"summary": summary, "model_sha256": models.file_sha256(model_path)})
+    return summary
+
+
+_POSE_UNIT = "mm,mm,mm,deg,deg,deg"

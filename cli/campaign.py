@@ -1,0 +1,106 @@
+"""``metro campaign``: run, validate and inspect measurement campaigns (manifest TOML)."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.group()
+def campaign() -> None:
+    """Process whole measurement campaigns described by a manifest TOML.
+
+    The manifest (docs/campaigns.md) names the robot, target layout, instrument,
+    runs (export files, commanded trajectory, role train/test/compensate) and the
+    processing plan.  `metro campaign run` does ingest, pose, train, evaluate,
+    compensate and report in one go, resumably.
+    """
+
+
+@campaign.command("run")
+@click.argument("manifest", type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+              help="Output folder  [default: out/<campaign name>]")
+@click.option("--jobs", "-j", type=int, default=None,
+              help="Worker processes for the per-run steps  [default: number of cores]")
+@click.option("--force", is_flag=True, help="Redo every step, even those that are up to date.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+              help="Where per-run steps run: a local process pool, or a Dask cluster.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Dask scheduler address (tcp://host:8786), with --executor dask.")
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Show a progress bar per step on stderr.")
+def run(manifest: str, out_dir: str | None, jobs: int | None, force: bool, executor: str,
+        scheduler: str | None, progress: bool) -> None:
+    """Run (or resume) the campaign MANIFEST into one campaign HDF5 and a reports folder.
+
+    Each step records the hashes of its inputs: a rerun skips what is up to date, and
+    a killed run completes when rerun.  A run that fails (corrupt file, missing
+    targets) fails alone; the summary names it and the exit status is 1.
+    """
+    import campaign as campaign_lib
+
+    pool = campaign_lib.make_executor(executor, jobs=jobs, scheduler=scheduler)
+    result = campaign_lib.run_campaign(manifest, out_dir, executor=pool, force=force,
+                                       progress=progress)
+    click.echo(campaign_lib.format_summary(result))
+    _echo_outputs(result)
+    if not result.ok:
+        click.get_current_context().exit(1)
+
+
+def _echo_outputs(result) -> None:
+    click.echo("")
+    click.echo(f"Outputs in {result.out_dir}:")
+    if result.campaign_path is not None:
+        click.echo(f"  campaign HDF5  {result.campaign_path}")
+    if result.model_path is not None:
+        click.echo(f"  model          {result.model_path}")
+    for path in result.compensated:
+        click.echo(f"  compensated    {path}")
+    for path in result.reports:
+        click.echo(f"  report         {path}")
+    click.echo(f"  summary        {result.out_dir / 'summary.json'}")
+
+
+@campaign.command()
+@click.argument("manifest", type=click.Path(exists=True, dir_okay=False))
+def validate(manifest: str) -> None:
+    """Check a manifest: keys, values, referenced files, and which steps are available."""
+    import campaign as campaign_lib
+
+    loaded = campaign_lib.Manifest.from_toml(manifest)
+    click.echo(f"campaign {loaded.campaign.name!r}: {len(loaded.runs)} run(s)")
+    for run in loaded.runs:
+        roles = ",".join(run.roles) or "-"
+        click.echo(f"  {run.name:<20} {roles:<16} {len(run.files)} file(s)"
+                   f"{'  commands' if run.commands else ''}{'  truth' if run.truth else ''}")
+    click.echo(f"plan: {', '.join(loaded.plan.steps)}")
+    for step, why in campaign_lib.step_availability().items():
+        if step in loaded.plan.steps:
+            click.echo(f"  {step:<11} {why or 'available'}")
+    missing = loaded.missing_files()
+    for problem in missing:
+        click.echo(f"missing file: {problem}", err=True)
+    if missing:
+        raise click.ClickException(f"{len(missing)} referenced file(s) missing (first: {missing[0]})")
+    click.echo("manifest OK")
+
+
+@campaign.command()
+@click.argument("out_dir", type=click.Path(exists=True, file_okay=False))
+def status(out_dir: str) -> None:
+    """Show the last summary of a campaign output folder (written by `metro campaign run`)."""
+    import json
+    from pathlib import Path
+
+    import campaign as campaign_lib
+
+    summary = Path(out_dir) / "summary.json"
+    if not summary.exists():
+        raise click.ClickException(f"{summary}: no summary yet (run `metro campaign run` first)")
+    try:
+        result = campaign_lib.CampaignResult.from_dict(json.loads(summary.read_text(encoding="utf-8")))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise click.ClickException(f"{summary}: unreadable summary ({exc})") from None
+    click.echo(campaign_lib.format_summary(result))
+    _echo_outputs(result)
