@@ -59,7 +59,7 @@ def _leg_columns(leg: int) -> np.ndarray:
 
 
 def length_offset_of(robot: StewartPlatform) -> np.ndarray:
-    """Return the actuator zero offsets ``length_offset_mm`` (zeros when the robot has none).
+    """Return the robot's actuator zero offsets ``length_offset_mm``.
 
     Parameters
     ----------
@@ -69,8 +69,7 @@ def length_offset_of(robot: StewartPlatform) -> np.ndarray:
     -------
     numpy.ndarray, shape (6,)
     """
-    offset = getattr(robot, "length_offset_mm", None)
-    return np.zeros(6) if offset is None else np.asarray(offset, dtype=float).reshape(6)
+    return np.asarray(robot.length_offset_mm, dtype=float).reshape(6)
 
 
 def command_lengths(robot: StewartPlatform, poses: ArrayLike) -> np.ndarray:
@@ -107,22 +106,15 @@ def with_parameters(robot: StewartPlatform, corrections: ArrayLike) -> StewartPl
     delta = np.asarray(corrections, dtype=float).reshape(N_PARAMETERS)
     moved = robot.with_joints(robot.base_joints_mm + delta[18:36].reshape(6, 3),
                               robot.platform_joints_mm + delta[:18].reshape(6, 3))
-    offset = length_offset_of(robot) + delta[36:]
-    if hasattr(robot, "length_offset_mm"):
-        return dataclasses.replace(moved, length_offset_mm=offset)
-    if np.any(offset != 0.0):
-        raise CalibrationError("StewartPlatform has no length_offset_mm field: cannot represent "
-                               "actuator offsets with this kinematics version")
-    return moved
+    return dataclasses.replace(moved, length_offset_mm=robot.length_offset_mm + delta[36:])
 
 
 def solve_forward(robot: StewartPlatform, lengths_mm: ArrayLike, initial: ArrayLike,
-                  max_iterations: int = 20, tolerance_mm: float = 1e-10) -> np.ndarray:
-    """Poses whose geometric leg lengths are ``lengths_mm``, by Newton from ``initial``.
+                  tolerance_mm: float = 1e-10) -> np.ndarray:
+    """Poses whose geometric leg lengths are ``lengths_mm``; raise if any does not converge.
 
-    A local solver for poses close to ``initial`` (the commanded pose), as used
-    by calibration validation and compensation; it raises when a pose does not
-    converge instead of returning it silently.
+    :meth:`StewartPlatform.forward` from ``initial`` (the commanded pose, close to
+    the answer), as used by calibration validation and compensation.
 
     Parameters
     ----------
@@ -131,7 +123,6 @@ def solve_forward(robot: StewartPlatform, lengths_mm: ArrayLike, initial: ArrayL
         Geometric leg lengths ``|p + R a_i - b_i|``.
     initial : array_like, shape (N, 6) or (6,)
         Starting poses (mm, deg).
-    max_iterations : int
     tolerance_mm : float
         Convergence test on the largest leg-length residual.
 
@@ -139,22 +130,12 @@ def solve_forward(robot: StewartPlatform, lengths_mm: ArrayLike, initial: ArrayL
     -------
     numpy.ndarray, shape (N, 6)
     """
-    lengths = np.atleast_2d(np.asarray(lengths_mm, dtype=float))
-    poses = np.broadcast_to(check_poses(initial, "initial"), lengths.shape).copy()
-    for _ in range(max_iterations):
-        residual = robot.inverse(poses) - lengths  # -> (N, 6)
-        worst = np.max(np.abs(residual), axis=1)
-        active = worst > tolerance_mm
-        if not active.any():
-            return poses
-        jac = robot.jacobian(poses[active])  # -> (M, 6, 6)
-        poses[active] -= np.linalg.solve(jac, residual[active][..., None])[..., 0]
-    residual = np.max(np.abs(robot.inverse(poses) - lengths), axis=1)
-    if np.any(residual > max(tolerance_mm, 1e-6)):
-        bad = int(np.argmax(residual))
+    result = robot.forward(lengths_mm, initial=initial, tol_mm=tolerance_mm)
+    if not np.all(result.converged):
+        bad = int(np.flatnonzero(~result.converged)[0])
         raise CalibrationError(f"forward kinematics: pose {bad} did not converge "
-                               f"(leg residual {residual[bad]:.3g} mm)")
-    return poses
+                               f"(leg residual {result.residual_mm[bad]:.3g} mm)")
+    return result.poses
 
 
 def _residuals_and_jacobian(robot: StewartPlatform, poses: np.ndarray, lengths_cmd: np.ndarray,
@@ -418,8 +399,6 @@ class CalibrationResult:
         """
         text = (f"# calibrated by metro {software_version()} from {self.n_poses} poses; "
                 f"rank {self.identifiability.rank}/42\n" + self.robot.to_toml())
-        if "length_offset_mm" not in text and np.any(length_offset_of(self.robot) != 0):
-            raise CalibrationError("this StewartPlatform cannot store length_offset_mm in TOML")
         if summary_json is not None:
             with atomic_path(summary_json) as tmp:
                 tmp.write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
@@ -786,3 +765,78 @@ def suggest_poses(robot: StewartPlatform, poses: ArrayLike, candidates: ArrayLik
     return PoseSuggestion(poses=candidates[chosen], criterion=criterion,
                           min_singular_before=s_min0, min_singular_after=s_min1,
                           condition_before=cond0, condition_after=cond1)
+
+
+# ------------------------------------------------------------ campaign runs
+
+
+@dataclass(frozen=True)
+class CalibrationData:
+    """Calibration input gathered from measured runs.
+
+    Attributes
+    ----------
+    measured : numpy.ndarray, shape (N, 6)
+        Measured poses (kinematic frames).
+    commanded : numpy.ndarray, shape (N, 6)
+        Commanded poses at the same instants.
+    commanded_lengths_mm : numpy.ndarray, shape (N, 6)
+        ``command_lengths(robot, commanded)``.
+    covariance : numpy.ndarray or None, shape (N, 6, 6)
+        Pose covariances, when every run has them.
+    runs : tuple of str
+    """
+
+    measured: np.ndarray
+    commanded: np.ndarray
+    commanded_lengths_mm: np.ndarray
+    covariance: np.ndarray | None
+    runs: tuple[str, ...]
+
+
+def calibration_data(robot: StewartPlatform, runs: list) -> CalibrationData:
+    """Collect valid measured/commanded pairs (and covariances) from campaign runs.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+        The controller's nominal robot (turns commanded poses into leg commands).
+    runs : list of metrology.RunData
+        Runs with an ``errors`` part (and ``poses`` for the covariance).
+
+    Returns
+    -------
+    CalibrationData
+    """
+    measured, commanded, covariance = [], [], []
+    have_cov = True
+    for run in runs:
+        errors = getattr(run, "errors", None)
+        if errors is None:
+            raise CalibrationError(f"run {run.name}: has no errors part (run `metro pose` first)")
+        valid = np.asarray(errors.valid, dtype=bool) & np.all(np.isfinite(errors.measured), axis=1)
+        valid &= np.all(np.isfinite(errors.commanded), axis=1)
+        if not valid.any():
+            raise CalibrationError(f"run {run.name}: no valid measured pose")
+        measured.append(np.asarray(errors.measured)[valid])
+        commanded.append(np.asarray(errors.commanded)[valid])
+        poses = getattr(run, "poses", None)
+        cov = None if poses is None else poses.covariance
+        if cov is not None and cov.shape[0] == valid.shape[0]:
+            covariance.append(np.asarray(cov)[valid])
+        else:
+            have_cov = False
+    commanded_all = np.concatenate(commanded)
+    lengths = command_lengths(robot, commanded_all)
+    geometric = lengths + length_offset_of(robot)
+    outside = (geometric < robot.min_length_mm - 1.0) | (geometric > robot.max_length_mm + 1.0)
+    if outside.any():
+        row, leg = (int(v) for v in np.argwhere(outside)[0])
+        raise CalibrationError(
+            f"robot {robot.name!r} does not match the campaign: commanded pose {row} needs leg "
+            f"{leg + 1} = {geometric[row, leg]:.1f} mm, outside its stroke "
+            f"[{robot.min_length_mm[leg]:g}, {robot.max_length_mm[leg]:g}] mm")
+    return CalibrationData(measured=np.concatenate(measured), commanded=commanded_all,
+                           commanded_lengths_mm=lengths,
+                           covariance=np.concatenate(covariance) if have_cov else None,
+                           runs=tuple(run.name for run in runs))

@@ -29,10 +29,13 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-from kinematics import POSE_COLUMNS, StewartPlatform, Trajectory, atomic_path, check_poses
-from kinematics._calibration import (
+from kinematics import (
+    POSE_COLUMNS,
+    StewartPlatform,
+    Trajectory,
+    atomic_path,
+    check_poses,
     command_lengths,
-    length_offset_of,
     predict_reached_poses,
     solve_forward,
 )
@@ -371,7 +374,7 @@ def check_within_stroke(robot: StewartPlatform, poses: np.ndarray, what: str,
         ``l1_mm ... l6_mm`` commanded.
     """
     lengths = command_lengths(robot, poses)
-    geometric = lengths + length_offset_of(robot)
+    geometric = lengths + robot.length_offset_mm
     outside = (geometric < robot.min_length_mm) | (geometric > robot.max_length_mm)
     if outside.any():
         row, leg = (int(v) for v in np.argwhere(outside)[0])
@@ -485,7 +488,7 @@ def calibrated_command(nominal: StewartPlatform, calibrated: StewartPlatform,
     numpy.ndarray, shape (N, 6)
     """
     leg_commands = command_lengths(calibrated, desired)
-    return solve_forward(nominal, leg_commands + length_offset_of(nominal), desired)
+    return solve_forward(nominal, leg_commands + nominal.length_offset_mm, desired)
 
 
 def compensate(method: str, time_s: ArrayLike, desired: ArrayLike, *,
@@ -568,3 +571,188 @@ def compensate(method: str, time_s: ArrayLike, desired: ArrayLike, *,
         residual=commanded + error - desired, iterations=evaluations, converged=converged,
         reason=reason, leg_lengths_mm=legs, fit=fit,
         model_kind=str(getattr(used, "kind", type(used).__name__)))
+
+
+# ------------------------------------------------------------ file workflows
+
+
+@dataclass(frozen=True)
+class CampaignCalibration:
+    """Outcome of :func:`calibrate_campaign`.
+
+    Attributes
+    ----------
+    result : kinematics.CalibrationResult
+    validation : kinematics.CalibrationValidation or None
+        Held-out runs, when given.
+    suggestion : kinematics.PoseSuggestion or None
+    runs, validation_runs : tuple of str
+    """
+
+    result: object
+    validation: object | None
+    suggestion: object | None
+    runs: tuple[str, ...]
+    validation_runs: tuple[str, ...]
+
+    def summary(self) -> dict:
+        """JSON-serialisable summary (calibration, validation, suggested poses)."""
+        out = self.result.summary()
+        out["runs"] = list(self.runs)
+        out["validation_runs"] = list(self.validation_runs)
+        out["validation"] = None if self.validation is None else self.validation.as_dict()
+        if self.suggestion is not None:
+            s = self.suggestion
+            out["suggested_poses"] = {
+                "criterion": s.criterion, "columns": list(POSE_COLUMNS), "poses": s.poses.tolist(),
+                "min_singular_before": s.min_singular_before, "min_singular_after": s.min_singular_after,
+                "condition_before": s.condition_before, "condition_after": s.condition_after}
+        return out
+
+
+def _robot_matches_campaign(robot: StewartPlatform, robot_path: Path, metadata: dict,
+                            campaign_path: Path) -> None:
+    stored = metadata.get("robot_toml")
+    if not stored:
+        return
+    import tomllib
+
+    try:
+        reference = StewartPlatform.from_dict(tomllib.loads(str(stored)))
+    except (tomllib.TOMLDecodeError, Exception) as exc:  # noqa: BLE001 - reported as mismatch context
+        raise CompensationError(f"{campaign_path}: /metadata robot_toml is not a readable robot "
+                                f"({exc})") from None
+    for field_name in ("base_joints_mm", "platform_joints_mm"):
+        if not np.allclose(getattr(reference, field_name), getattr(robot, field_name), atol=1e-6):
+            worst = float(np.max(np.abs(getattr(reference, field_name) - getattr(robot, field_name))))
+            raise CompensationError(
+                f"{robot_path}: does not match the robot of {campaign_path} (/metadata robot_toml): "
+                f"{field_name} differs by up to {worst:.3g} mm")
+
+
+def calibrate_campaign(campaign_path: str | Path, runs: list[str], robot_path: str | Path,
+                       validate_runs: list[str] | None = None, config: object | None = None,
+                       suggest: int = 0, seed: int = 0) -> CampaignCalibration:
+    """Calibrate the robot from campaign runs and validate on held-out runs.
+
+    Parameters
+    ----------
+    campaign_path : str or Path
+        Campaign HDF5 file.
+    runs : list of str
+        Runs used for the identification.
+    robot_path : str or Path
+        Nominal robot TOML (the controller's model).
+    validate_runs : list of str, optional
+        Held-out runs: pose error before/after calibration.
+    config : kinematics.CalibrationConfig, optional
+    suggest : int
+        Number of extra poses to suggest (greedy D-optimal over reachable candidates).
+    seed : int
+        Seeds the candidate poses of the suggestion.
+
+    Returns
+    -------
+    CampaignCalibration
+    """
+    import metrology
+    from kinematics import (
+        calibrate,
+        calibration_data,
+        sample_reachable_poses,
+        suggest_poses,
+        validate_calibration,
+    )
+
+    campaign_path, robot_path = Path(campaign_path), Path(robot_path)
+    robot = StewartPlatform.from_toml(robot_path)
+    campaign = metrology.Campaign(campaign_path)
+    available = campaign.run_names()
+    validate_runs = list(validate_runs or [])
+    for name in [*runs, *validate_runs]:
+        if name not in available:
+            raise CompensationError(f"{campaign_path}: no run {name!r} (runs: {', '.join(available)})")
+    if not runs:
+        raise CompensationError("--runs: give at least one run")
+    overlap = sorted(set(runs) & set(validate_runs))
+    if overlap:
+        raise CompensationError(f"--validate-runs: {', '.join(overlap)} also used for calibration")
+    _robot_matches_campaign(robot, robot_path, campaign.metadata(), campaign_path)
+    data = calibration_data(robot, [campaign.read_run(n) for n in runs])
+    result = calibrate(robot, data.measured, data.commanded_lengths_mm, data.covariance, config)
+    if result.rms_residual_before_mm > 50.0:
+        raise CompensationError(f"{robot_path}: does not match the campaign: RMS leg residual "
+                                f"{result.rms_residual_before_mm:.1f} mm at the nominal geometry")
+    validation = None
+    if validate_runs:
+        held = calibration_data(robot, [campaign.read_run(n) for n in validate_runs])
+        validation = validate_calibration(robot, result.robot, held.commanded, held.measured)
+    suggestion = None
+    if suggest > 0:
+        candidates = sample_reachable_poses(robot, max(20 * suggest, 500), np.random.default_rng(seed))
+        sigma = None
+        if data.covariance is not None:
+            sigma = np.sqrt(np.median(np.diagonal(data.covariance, axis1=1, axis2=2), axis=0))
+        suggestion = suggest_poses(robot, data.commanded, candidates, suggest, pose_sigma=sigma)
+    return CampaignCalibration(result=result, validation=validation, suggestion=suggestion,
+                               runs=tuple(runs), validation_runs=tuple(validate_runs))
+
+
+def compensate_files(model_or_robot: str | Path, trajectory_path: str | Path, method: str,
+                     output: str | Path, robot_path: str | Path | None = None,
+                     residual_model: str | Path | None = None,
+                     config: CompensationConfig | None = None,
+                     summary_path: str | Path | None = None) -> CompensationResult:
+    """Compensate a desired trajectory CSV and write the commanded CSV (the CLI's work).
+
+    Parameters
+    ----------
+    model_or_robot : str or Path
+        A model checkpoint (``.pt``, any kind) or a calibrated robot TOML.
+    trajectory_path : str or Path
+        Desired trajectory CSV.
+    method : str
+        One of :data:`METHODS`.
+    output : str or Path
+        Commanded trajectory CSV (written only when everything succeeded).
+    robot_path : str or Path, optional
+        Nominal robot TOML: stroke checks and ``l1_mm ... l6_mm`` columns.
+    residual_model : str or Path, optional
+        Residual predictor for ``calibrated+residual``.
+    config : CompensationConfig, optional
+    summary_path : str or Path, optional
+        JSON summary.
+
+    Returns
+    -------
+    CompensationResult
+    """
+    from ._checkpoint import load_predictor
+
+    source = Path(model_or_robot)
+    trajectory = Trajectory.from_csv(trajectory_path)
+    robot = StewartPlatform.from_toml(robot_path) if robot_path is not None else None
+    model = calibrated = None
+    if source.suffix.lower() == ".toml":
+        calibrated = StewartPlatform.from_toml(source)
+        if method == "dual-loop":
+            raise CompensationError(f"{source}: dual-loop needs a learned error model, not a robot file")
+    else:
+        if method in ("calibrated", "calibrated+residual"):
+            raise CompensationError(f"{source}: method {method} needs a calibrated robot TOML as "
+                                    f"MODEL_OR_ROBOT")
+        model = load_predictor(source)
+    if residual_model is not None:
+        if method != "calibrated+residual":
+            raise CompensationError("--residual-model is only used by --method calibrated+residual")
+        model = load_predictor(residual_model)
+    if calibrated is not None and robot is None:
+        raise CompensationError(f"{source}: a calibrated robot needs the nominal robot (--robot)")
+    if robot is not None:
+        check_within_stroke(robot, trajectory.poses, str(trajectory_path), first_line=2)
+    result = compensate(method, trajectory.time_s, trajectory.poses, model=model, robot=robot,
+                        calibrated=calibrated, config=config)
+    result.write_csv(output)
+    if summary_path is not None:
+        result.write_summary(summary_path)
+    return result
