@@ -32,7 +32,9 @@ from ._errors import (
     SingularityWarning,
     TrajectoryError,
 )
+from ._errors_model import N_GEOMETRIC_PARAMETERS, GeometricErrors
 from ._fk import ForwardResult
+from ._layout import TargetLayout
 from ._poses import (
     POSE_COLUMNS,
     POSE_UNIT_ATTR,
@@ -49,6 +51,7 @@ from ._trajectory import TRAJECTORY_COLUMNS, Trajectory
 from ._version import software_version
 
 __all__ = [
+    "N_GEOMETRIC_PARAMETERS",
     "PARAMETER_NAMES",
     "POSE_COLUMNS",
     "POSE_UNITS",
@@ -60,6 +63,7 @@ __all__ = [
     "CalibrationResult",
     "CalibrationValidation",
     "ForwardResult",
+    "GeometricErrors",
     "Identifiability",
     "KinematicsError",
     "MetroError",
@@ -68,6 +72,7 @@ __all__ = [
     "RobotDescriptionError",
     "SingularityWarning",
     "StewartPlatform",
+    "TargetLayout",
     "Trajectory",
     "TrajectoryError",
     "WorkspaceCheck",
