@@ -1,0 +1,107 @@
+"""Reading training/test runs from a campaign and storing predictions back.
+
+Runs are read only through ``metrology.Campaign``; a run is usable when it was
+ingested with its commanded trajectory and posed (it has an ``errors`` part).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ._dataset import RunSeries
+from ._errors import ModelError
+
+
+def parse_run_list(text: str) -> list[str]:
+    """Split ``"R1,R2, R3"`` into run names (empty items refused).
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    list of str
+
+    Examples
+    --------
+    >>> parse_run_list("sine_10, sine_30,sine_50")
+    ['sine_10', 'sine_30', 'sine_50']
+    """
+    names = [item.strip() for item in str(text).split(",")]
+    if not names or any(not n for n in names):
+        raise ModelError(f"--runs {text!r}: expected comma-separated run names")
+    return names
+
+
+def read_runs(campaign: str | Path, names: Sequence[str]) -> list[RunSeries]:
+    """Read runs (commanded poses, measured error, truth when simulated) for models.
+
+    Parameters
+    ----------
+    campaign : str or Path
+        Campaign HDF5 file.
+    names : sequence of str
+        Run names; each must exist and hold commanded-vs-measured errors.
+
+    Returns
+    -------
+    list of RunSeries
+    """
+    import metrology
+
+    path = Path(campaign)
+    if not path.is_file():
+        raise ModelError(f"{path}: no such campaign file")
+    store = metrology.Campaign(path)
+    known = store.run_names()
+    missing = [n for n in names if n not in known]
+    if missing:
+        raise ModelError(f"{path}: no run {missing[0]!r} (runs: {', '.join(known) or 'none'})")
+    series = []
+    for name in names:
+        data = store.read_run(name, parts=("commands", "errors", "truth"))
+        if data.errors is None:
+            hint = ("it has no commanded trajectory: ingest it with --commands CMD.csv"
+                    if data.commands is None else "derive its poses first (metro pose)")
+            raise ModelError(f"{path}: run {name!r} has no commanded-vs-measured errors; {hint}")
+        try:
+            series.append(RunSeries.from_run_data(data))
+        except ModelError as exc:
+            raise ModelError(f"{path}: {exc}") from None
+    return series
+
+
+def store_predictions(campaign: str | Path, runs: Sequence[RunSeries],
+                      predictions: dict[str, np.ndarray], model_name: str,
+                      attrs: dict | None = None) -> None:
+    """Write predicted errors into ``/runs/<run>/predictions/<model_name>``.
+
+    Samples that were left out of a run (frames outside the commanded span) are
+    stored as NaN so the dataset aligns with the run's error series.
+
+    Parameters
+    ----------
+    campaign : str or Path
+    runs : sequence of RunSeries
+        As returned by :func:`read_runs`.
+    predictions : dict of str to numpy.ndarray
+        Per run name, (N, 6) predictions on the RunSeries' samples.
+    model_name : str
+        Group name under ``predictions/``.
+    attrs : dict, optional
+        ``model_sha256``, ``model_kind``, ...
+    """
+    import metrology
+
+    store = metrology.Campaign(campaign)
+    for run in runs:
+        values = predictions[run.name]
+        if run.source_rows is not None:
+            full = np.full((run.source_length, 6), np.nan)
+            full[run.source_rows] = values
+            values = full
+        store.write_predictions(run.name, model_name, values, attrs=attrs or {})

@@ -1,0 +1,9 @@
+"""The models package's domain error."""
+
+from __future__ import annotations
+
+from kinematics import MetroError
+
+
+class ModelError(MetroError):
+    """A model configuration, checkpoint, data set or prediction request is invalid."""

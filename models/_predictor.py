@@ -1,0 +1,184 @@
+"""The trained predictor: ``kind`` and ``predict(time_s, commanded) -> (N, 6)``.
+
+Every kind is the sum of an optional regression base (:class:`LinearBase`: offset,
+linear) and an optional sequence network evaluated with NumPy
+(:func:`models._nets.numpy_forward`):
+
+============  ===================  =====================================
+kind          base                 network
+============  ===================  =====================================
+zero          —                    —
+offset        intercept            —
+linear        intercept + features —
+cnn-gru, gru  —                    on the error (paper)
+recommended   intercept + features on the base's residual (if it helps)
+============  ===================  =====================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._baselines import LinearBase
+from ._config import ModelConfig
+from ._dataset import Normalisation, causal_windows, input_features
+from ._errors import ModelError
+from ._nets import numpy_forward
+
+
+@dataclass(frozen=True)
+class TrainingHistory:
+    """What happened during training.
+
+    Attributes
+    ----------
+    train_loss, validation_loss : tuple of float
+        Per epoch, in normalised target units (empty for models without a network).
+    learning_rate : tuple of float
+        Per epoch.
+    best_epoch : int
+        Epoch (1-based) whose weights were kept; 0 without a network.
+    epochs_run : int
+    wall_s : float
+        Training wall time.
+    validation_mae_mm_deg : dict of str to float
+        Validation MAE (mean over DOF, native units) of the final model and, for the
+        recommended model, of its base alone (``"base"``) and base + network (``"base+net"``).
+    residual_net_kept : bool
+        Recommended model only: whether the residual network lowered the validation MAE.
+    """
+
+    train_loss: tuple[float, ...] = ()
+    validation_loss: tuple[float, ...] = ()
+    learning_rate: tuple[float, ...] = ()
+    best_epoch: int = 0
+    epochs_run: int = 0
+    wall_s: float = 0.0
+    validation_mae_mm_deg: dict[str, float] = field(default_factory=dict)
+    residual_net_kept: bool = False
+
+    def to_dict(self) -> dict:
+        """JSON-friendly mapping.
+
+        Returns
+        -------
+        dict
+        """
+        return {"train_loss": list(self.train_loss), "validation_loss": list(self.validation_loss),
+                "learning_rate": list(self.learning_rate), "best_epoch": self.best_epoch,
+                "epochs_run": self.epochs_run, "wall_s": self.wall_s,
+                "validation_mae_mm_deg": dict(self.validation_mae_mm_deg),
+                "residual_net_kept": self.residual_net_kept}
+
+    @classmethod
+    def from_dict(cls, values: dict) -> TrainingHistory:
+        """Inverse of :meth:`to_dict`.
+
+        Returns
+        -------
+        TrainingHistory
+        """
+        return cls(train_loss=tuple(values["train_loss"]),
+                   validation_loss=tuple(values["validation_loss"]),
+                   learning_rate=tuple(values["learning_rate"]), best_epoch=int(values["best_epoch"]),
+                   epochs_run=int(values["epochs_run"]), wall_s=float(values["wall_s"]),
+                   validation_mae_mm_deg=dict(values["validation_mae_mm_deg"]),
+                   residual_net_kept=bool(values["residual_net_kept"]))
+
+
+@dataclass(frozen=True, eq=False)
+class Predictor:
+    """A trained trajectory-error predictor (any kind).
+
+    Attributes
+    ----------
+    config : ModelConfig
+    base : LinearBase or None
+    net_state : dict of str to torch.Tensor, or None
+        The network's exact (float32) state dict, as trained and as checkpointed.
+    input_normalisation, target_normalisation : Normalisation or None
+        Network input channels and network target (error or residual) scaling.
+    history : TrainingHistory
+    seed : int
+    training_runs : tuple of str
+    versions : dict of str to str
+        Library versions at training time.
+    config_differences : tuple of str
+        Set by :func:`models.load_predictor`: stored config vs the expected one.
+    """
+
+    config: ModelConfig
+    base: LinearBase | None = None
+    net_state: dict | None = None
+    input_normalisation: Normalisation | None = None
+    target_normalisation: Normalisation | None = None
+    history: TrainingHistory = field(default_factory=TrainingHistory)
+    seed: int = 0
+    training_runs: tuple[str, ...] = ()
+    versions: dict = field(default_factory=dict)
+    config_differences: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        weights = None
+        if self.net_state is not None:
+            weights = {k: v.detach().cpu().double().numpy() for k, v in self.net_state.items()}
+        object.__setattr__(self, "_weights", weights)
+
+    @property
+    def kind(self) -> str:
+        """Model kind (``recommended``, ``cnn-gru``, ``gru``, ``linear``, ``offset``, ``zero``)."""
+        return self.config.kind
+
+    @property
+    def uses_network(self) -> bool:
+        """Whether predictions include a sequence network."""
+        return self._weights is not None
+
+    def network_windows(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
+        """Normalised causal input windows of the network.
+
+        Parameters
+        ----------
+        time_s : numpy.ndarray, shape (N,)
+        commanded : numpy.ndarray, shape (N, 6)
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, T, C)
+        """
+        features = self.input_normalisation.apply(input_features(time_s, commanded, self.config.inputs))
+        return causal_windows(features, self.config.window)
+
+    def predict(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
+        """Predicted pose error (measured − commanded) along a commanded trajectory.
+
+        Parameters
+        ----------
+        time_s : array_like, shape (N,)
+            Strictly increasing sample times in seconds.
+        commanded : array_like, shape (N, 6)
+            Commanded poses (mm, deg).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 6)
+            Per DOF: mm for x, y, z and deg for alpha, beta, gamma.
+        """
+        time_s = np.asarray(time_s, dtype=float).reshape(-1)
+        commanded = np.asarray(commanded, dtype=float)
+        if commanded.ndim != 2 or commanded.shape[1] != 6 or commanded.shape[0] != time_s.shape[0]:
+            raise ModelError(f"predict: expected time_s (N,) and commanded (N, 6), got {time_s.shape} "
+                             f"and {commanded.shape}")
+        if not (np.all(np.isfinite(commanded)) and np.all(np.isfinite(time_s))):
+            raise ModelError("predict: commanded poses or time_s hold non-finite values")
+        if time_s.shape[0] > 1 and np.any(np.diff(time_s) <= 0):
+            raise ModelError("predict: time_s does not increase")
+        prediction = np.zeros_like(commanded)
+        if self.base is not None:
+            prediction += self.base.predict(time_s, commanded)
+        if self._weights is not None:
+            raw = numpy_forward(self._weights, self.network_windows(time_s, commanded))
+            prediction += self.target_normalisation.invert(raw)
+        return prediction

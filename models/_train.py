@@ -1,0 +1,255 @@
+"""Training: run-wise data, least-squares bases, and the network training loop.
+
+The loop is deliberately lean because the paper's protocol is thousands of tiny
+steps (500 epochs of batch 32): the whole training set lives in one tensor on the
+device, an epoch is one permutation and a split into batches (no DataLoader, no
+per-step host synchronisation), the loss is summed on the device and read once per
+epoch, and small problems run on one intra-op thread (thread hand-off costs more
+than it saves on 32-window batches).  Everything is seeded: the same seed gives the
+same weights on CPU.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from ._baselines import LinearBase
+from ._config import ModelConfig
+from ._dataset import Normalisation, RunSeries, causal_windows, input_features, split_runs
+from ._errors import ModelError
+from ._nets import SequenceNet
+from ._predictor import Predictor, TrainingHistory
+
+_LOSSES = {"mae": torch.nn.functional.l1_loss, "mse": torch.nn.functional.mse_loss}
+
+
+def library_versions() -> dict[str, str]:
+    """Versions recorded in checkpoints.
+
+    Returns
+    -------
+    dict of str to str
+    """
+    import scipy
+
+    from kinematics import software_version
+
+    return {"metro": software_version(), "torch": str(torch.__version__), "numpy": str(np.__version__),
+            "scipy": str(scipy.__version__)}
+
+
+def resolve_device(device: str) -> torch.device:
+    """``auto`` -> CUDA when available, else CPU; ``cuda`` without a GPU is an error.
+
+    Parameters
+    ----------
+    device : str
+
+    Returns
+    -------
+    torch.device
+    """
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ModelError("model config: device = 'cuda' but no CUDA device is available")
+    return torch.device(device)
+
+
+def as_run_series(runs: Sequence[object]) -> list[RunSeries]:
+    """Accept :class:`RunSeries` or ``metrology.RunData`` items.
+
+    Returns
+    -------
+    list of RunSeries
+    """
+    return [r if isinstance(r, RunSeries) else RunSeries.from_run_data(r) for r in runs]
+
+
+def _mae(prediction: np.ndarray, target: np.ndarray) -> float:
+    return float(np.mean(np.abs(prediction - target)))
+
+
+def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: np.ndarray,
+                validation_windows: np.ndarray, validation_targets: np.ndarray, seed: int,
+                progress: bool = False) -> tuple[dict, TrainingHistory]:
+    """Train a :class:`SequenceNet` on normalised windows and targets.
+
+    Parameters
+    ----------
+    config : ModelConfig
+    train_windows : numpy.ndarray, shape (n, T, C)
+    train_targets : numpy.ndarray, shape (n, 6)
+    validation_windows : numpy.ndarray, shape (m, T, C)
+        May be empty (m = 0): then no validation loss and no early stopping.
+    validation_targets : numpy.ndarray, shape (m, 6)
+    seed : int
+    progress : bool
+        Show a tqdm progress bar with the losses.
+
+    Returns
+    -------
+    state_dict : dict of str to torch.Tensor
+        Weights of the last epoch, or of the best validation epoch with early stopping.
+    history : TrainingHistory
+    """
+    from tqdm import tqdm
+
+    device = resolve_device(config.device)
+    previous_threads = torch.get_num_threads()
+    if device.type == "cpu" and train_windows.shape[0] <= 100_000:
+        torch.set_num_threads(1)
+    try:
+        torch.manual_seed(seed)
+        generator = torch.Generator().manual_seed(seed)
+        net = SequenceNet(config.input_channels, config.conv_filters, config.kernel_size,
+                          config.gru_units).to(device)
+        optimizer = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+        loss_fn = _LOSSES[config.loss]
+        x_train = torch.as_tensor(np.ascontiguousarray(train_windows), dtype=torch.float32, device=device)
+        y_train = torch.as_tensor(train_targets, dtype=torch.float32, device=device)
+        x_val = torch.as_tensor(np.ascontiguousarray(validation_windows), dtype=torch.float32,
+                                device=device)
+        y_val = torch.as_tensor(validation_targets, dtype=torch.float32, device=device)
+        has_validation = x_val.shape[0] > 0
+        n = x_train.shape[0]
+        train_loss, validation_loss, rates = [], [], []
+        best_loss, best_epoch, best_state, stale = float("inf"), 0, None, 0
+        start = time.perf_counter()
+        bar = tqdm(range(config.epochs), desc=f"train {config.kind}", unit="epoch", disable=not progress,
+                   leave=False)
+        for epoch in bar:
+            rate = config.learning_rate * (config.lr_decay_rate if epoch >= config.lr_decay_epoch else 1.0)
+            for group in optimizer.param_groups:
+                group["lr"] = rate
+            order = torch.randperm(n, generator=generator).to(device)
+            total = torch.zeros((), device=device)
+            net.train()
+            for x_batch, y_batch in zip(x_train[order].split(config.batch_size),
+                                        y_train[order].split(config.batch_size), strict=True):
+                optimizer.zero_grad(set_to_none=True)
+                loss = loss_fn(net(x_batch), y_batch)
+                loss.backward()
+                optimizer.step()
+                total += loss.detach() * x_batch.shape[0]
+            train_loss.append(float(total) / n)
+            rates.append(rate)
+            if has_validation:
+                net.eval()
+                with torch.inference_mode():
+                    validation_loss.append(float(loss_fn(net(x_val), y_val)))
+            if progress and (epoch % 10 == 0 or epoch == config.epochs - 1):
+                bar.set_postfix(loss=f"{train_loss[-1]:.4g}",
+                                val=f"{validation_loss[-1]:.4g}" if has_validation else "-")
+            if config.early_stopping_patience and has_validation:
+                if validation_loss[-1] < best_loss:
+                    best_loss, best_epoch, stale = validation_loss[-1], epoch + 1, 0
+                    best_state = copy.deepcopy(net.state_dict())
+                else:
+                    stale += 1
+                    if stale >= config.early_stopping_patience:
+                        break
+        bar.close()
+        wall_s = time.perf_counter() - start
+        if best_state is not None:
+            net.load_state_dict(best_state)
+        else:
+            best_epoch = len(train_loss)
+    finally:
+        torch.set_num_threads(previous_threads)
+    state = {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}
+    history = TrainingHistory(train_loss=tuple(train_loss), validation_loss=tuple(validation_loss),
+                              learning_rate=tuple(rates), best_epoch=best_epoch,
+                              epochs_run=len(train_loss), wall_s=wall_s)
+    return state, history
+
+
+def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int = 0,
+          progress: bool = False) -> Predictor:
+    """Train a predictor of the pose error on whole training runs.
+
+    Parameters
+    ----------
+    runs : sequence of RunSeries or metrology.RunData
+        The training runs (with measured error).  Test runs are not passed here:
+        the train/test split is by run; inside these runs the chronological tail
+        ``config.validation_fraction`` validates.
+    config : ModelConfig, optional
+        Defaults to ``ModelConfig.for_kind("recommended")``.
+    seed : int
+        Seeds the weights' initialisation and the batch order.
+    progress : bool
+        Show a progress bar with the training and validation loss.
+
+    Returns
+    -------
+    Predictor
+    """
+    config = config or ModelConfig.for_kind("recommended")
+    series = as_run_series(runs)
+    split = split_runs(series, config.validation_fraction)
+    names = tuple(split.run_names)
+    versions = library_versions()
+    common = {"config": config, "seed": seed, "training_runs": names, "versions": versions}
+    times = [r.time_s for r in series]
+    commands = [r.commanded for r in series]
+    errors = [r.error for r in series]
+    if config.kind == "zero":
+        return Predictor(**common)
+    base = None
+    if config.kind in ("offset", "linear", "recommended"):
+        base = LinearBase.fit(times, commands, errors, list(split.train),
+                              None if config.kind == "offset" else config.base_features)
+    if not config.has_network:
+        return Predictor(base=base, **common)
+
+    base_predictions = [base.predict(t, c) if base is not None else np.zeros_like(c)
+                        for t, c in zip(times, commands, strict=True)]
+    targets = [e - b for e, b in zip(errors, base_predictions, strict=True)]
+    features = [input_features(t, c, config.inputs) for t, c in zip(times, commands, strict=True)]
+    input_norm = Normalisation.fit(np.concatenate([f[i] for f, i in zip(features, split.train,
+                                                                          strict=True)]))
+    target_norm = Normalisation.fit(np.concatenate([y[i] for y, i in zip(targets, split.train,
+                                                                          strict=True)]))
+    windows = [causal_windows(input_norm.apply(f), config.window) for f in features]
+
+    def gather(parts: Sequence[np.ndarray], index: Sequence[np.ndarray]) -> np.ndarray:
+        return np.concatenate([p[i] for p, i in zip(parts, index, strict=True)])
+
+    scaled_targets = [target_norm.apply(y) for y in targets]
+    state, history = fit_network(config, gather(windows, split.train), gather(scaled_targets, split.train),
+                                 gather(windows, split.validation),
+                                 gather(scaled_targets, split.validation), seed, progress)
+    predictor = Predictor(base=base, net_state=state, input_normalisation=input_norm,
+                          target_normalisation=target_norm, history=history, **common)
+    validation_error = gather(errors, split.validation)
+    if validation_error.shape[0] == 0:
+        return predictor
+    validation_runs = [(t, c, i) for t, c, i in zip(times, commands, split.validation, strict=True)
+                       if i.size]
+    with_net = np.concatenate([predictor.predict(t, c)[i] for t, c, i in validation_runs])
+    scores = {"final": _mae(with_net, validation_error)}
+    if config.kind != "recommended":
+        return _with_history(predictor, history, scores, kept=False)
+    base_only = np.concatenate([base.predict(t, c)[i] for t, c, i in validation_runs])
+    scores.update({"base": _mae(base_only, validation_error), "base+net": scores["final"]})
+    kept = scores["base+net"] < scores["base"]
+    if not kept:
+        # The residual network did not help on held-out data: the recommended
+        # model falls back to its regression base instead of adding noise.
+        scores["final"] = scores["base"]
+        predictor = Predictor(base=base, history=history, **common)
+    return _with_history(predictor, history, scores, kept=kept)
+
+
+def _with_history(predictor: Predictor, history: TrainingHistory, scores: dict[str, float],
+                  kept: bool) -> Predictor:
+    import dataclasses
+
+    history = dataclasses.replace(history, validation_mae_mm_deg=scores, residual_net_kept=kept)
+    return dataclasses.replace(predictor, history=history)
