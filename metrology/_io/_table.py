@@ -68,6 +68,9 @@ class TargetTable:
     source: list[str] = field(default_factory=list)
     format: str = ""
     warnings: list[str] = field(default_factory=list)
+    # (target_id array object, id codes (rows,), id uniques, frame index (rows,), frames (F,)) computed
+    # by the readers' validation, reused by as_arrays; ignored when the column object was replaced.
+    _index: tuple | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         missing = [c for c in TARGET_COLUMNS if c not in self.data.columns]
@@ -119,6 +122,8 @@ class TargetTable:
         frame = np.asarray(frame, dtype=np.int64).reshape(-1)
         time_s = np.asarray(time_s, dtype=float).reshape(-1)
         ids = [str(t) for t in target_ids]
+        if len(set(ids)) != len(ids):
+            raise IngestError(f"target arrays: duplicate target IDs in {ids}")
         xyz_mm = np.asarray(xyz_mm, dtype=float)
         n_frames, n_ids = frame.shape[0], len(ids)
         if time_s.shape != frame.shape or xyz_mm.shape != (n_frames, n_ids, 3):
@@ -143,15 +148,22 @@ class TargetTable:
         frame_index, id_index = np.nonzero(keep)  # row-major: sorted by frame, then layout order
         points = xyz_mm[frame_index, id_index]  # -> (rows, 3)
         sigmas = sigma[frame_index, id_index]  # -> (rows, 3)
-        id_values = np.asarray(ids, dtype=object)[id_index]
+        # Categorical -> str is far cheaper than building one Python string per row.
+        id_column = pd.Series(pd.Categorical.from_codes(id_index, categories=ids)).astype("str")
         data = pd.DataFrame({
             "frame": frame[frame_index],
             "time_s": time_s[frame_index],
-            "target_id": pd.array(id_values, dtype="str") if len(id_values) else pd.array([], dtype="str"),
+            "target_id": id_column,
             "x_mm": points[:, 0], "y_mm": points[:, 1], "z_mm": points[:, 2],
             "sigma_x_mm": sigmas[:, 0], "sigma_y_mm": sigmas[:, 1], "sigma_z_mm": sigmas[:, 2],
-        })
-        return cls(data=data, source=[str(s) for s in source], format=format, warnings=list(warnings))
+        }, copy=False)
+        index = None
+        if frame_index.shape[0] and np.all(frame[1:] > frame[:-1]):
+            frames, first_row, row_frame = frame_runs(data["frame"].to_numpy())
+            index = (data["target_id"].array, id_index, np.asarray(ids, dtype=object), row_frame, frames,
+                     first_row)
+        return cls(data=data, source=[str(s) for s in source], format=format, warnings=list(warnings),
+                   _index=index)
 
     # ------------------------------------------------------------------ views
     @property
@@ -172,7 +184,8 @@ class TargetTable:
     def as_arrays(self, ids: Sequence[str] | None = None) -> TargetArrays:
         """Dense per-frame arrays for the given target IDs.
 
-        Vectorised (one ``searchsorted`` per key, one scatter): no per-frame loop.
+        Vectorised: a reshape when every frame lists the IDs in one order (the
+        usual export), one scatter otherwise; no per-frame loop.
 
         Parameters
         ----------
@@ -188,17 +201,45 @@ class TargetTable:
         """
         ids = self.target_ids if ids is None else [str(t) for t in ids]
         data = self.data
-        frame_col = data["frame"].to_numpy(dtype=np.int64)
-        frames, first_row, frame_index = np.unique(frame_col, return_index=True, return_inverse=True)
+        row_codes, uniques, frame_index, frames, first_row = self._row_index()
         time_s = data["time_s"].to_numpy(dtype=float)[first_row]
-        codes = _id_codes(data["target_id"], ids)  # -> (rows,), -1 for IDs not requested
+        wanted = pd.Index(list(ids), dtype=object)
+        lookup = np.append(wanted.get_indexer(np.asarray(uniques, dtype=object)), -1)
+        codes = lookup[row_codes]  # -> (rows,), -1 for IDs not requested (sentinel -1 -> appended -1)
         keep = codes >= 0
-        xyz = np.full((frames.shape[0], len(ids), 3), np.nan)
+        all_rows = bool(keep.all())
+        n_frames, n_ids = frames.shape[0], len(ids)
+        xyz_columns = [data[name].to_numpy(dtype=float) for name in XYZ_COLUMNS]
+        sigma_columns = [data[name].to_numpy(dtype=float) for name in SIGMA_COLUMNS]
+        if not all_rows:
+            codes, frame_index = codes[keep], frame_index[keep]
+            xyz_columns = [column[keep] for column in xyz_columns]
+            sigma_columns = [column[keep] for column in sigma_columns]
+        layout = _regular_layout(codes, n_frames, n_ids)
+        if layout is not None:
+            # Every frame lists the requested targets in one fixed order: a reshape, no scatter.
+            slot = slice(None) if np.array_equal(layout, np.arange(n_ids)) else layout
+            xyz = np.empty((n_frames, n_ids, 3))  # -> (F, n, 3)
+            sigma = np.empty((n_frames, n_ids, 3))  # -> (F, n, 3)
+            for axis in range(3):
+                xyz[:, slot, axis] = xyz_columns[axis].reshape(n_frames, n_ids)
+                sigma[:, slot, axis] = sigma_columns[axis].reshape(n_frames, n_ids)
+            return TargetArrays(frame=frames, time_s=time_s, xyz_mm=xyz, sigma_mm=sigma)
+        xyz = np.full((n_frames, n_ids, 3), np.nan)
         sigma = np.full_like(xyz, np.nan)
-        rows_f, rows_t = frame_index[keep], codes[keep]
-        xyz[rows_f, rows_t] = data[list(XYZ_COLUMNS)].to_numpy(dtype=float)[keep]
-        sigma[rows_f, rows_t] = data[list(SIGMA_COLUMNS)].to_numpy(dtype=float)[keep]
+        for axis in range(3):
+            xyz[frame_index, codes, axis] = xyz_columns[axis]
+            sigma[frame_index, codes, axis] = sigma_columns[axis]
         return TargetArrays(frame=frames, time_s=time_s, xyz_mm=xyz, sigma_mm=sigma)
+
+    def _row_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per-row ID codes, ID uniques, per-row frame index, frames, first row of each frame."""
+        column = self.data["target_id"]
+        if self._index is not None and self._index[0] is column.array and len(self._index[1]) == len(column):
+            return self._index[1:]
+        row_codes, uniques = pd.factorize(column, use_na_sentinel=True)
+        frames, first_row, frame_index = frame_runs(self.data["frame"].to_numpy(dtype=np.int64))
+        return row_codes, uniques, frame_index, frames, first_row
 
     def select(self, ids: Sequence[str]) -> TargetTable:
         """Restrict the table to the given target IDs (same source, format, warnings)."""
@@ -207,11 +248,28 @@ class TargetTable:
                            list(self.warnings))
 
 
-def _id_codes(target_id: pd.Series, ids: Sequence[str]) -> np.ndarray:
-    """Index of each row's ID in ``ids`` (-1 when not listed), shape (rows,), vectorised."""
-    row_codes, uniques = pd.factorize(target_id, use_na_sentinel=True)
-    lookup = np.append(pd.Index(list(ids), dtype=object).get_indexer(np.asarray(uniques, dtype=object)), -1)
-    return lookup[row_codes].astype(np.int64)  # sentinel -1 indexes the appended -1
+def _regular_layout(codes: np.ndarray, n_frames: int, n_ids: int) -> np.ndarray | None:
+    """Return the per-frame order of the requested IDs when every frame holds exactly them in one order."""
+    if n_ids == 0 or codes.shape[0] != n_frames * n_ids:
+        return None
+    block = codes.reshape(n_frames, n_ids)  # -> (F, n)
+    first = block[0]
+    if first.min() < 0 or np.unique(first).shape[0] != n_ids or not np.all(block == first):
+        return None
+    return first
+
+
+def frame_runs(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct frames (F,), the first row of each (F,) and each row's frame index (rows,).
+
+    O(rows) when the rows are sorted by frame (as every reader returns them), a sort otherwise.
+    """
+    if frame.shape[0] and np.all(frame[1:] >= frame[:-1]):
+        starts = np.flatnonzero(np.r_[True, frame[1:] != frame[:-1]])
+        frame_index = np.repeat(np.arange(starts.shape[0]), np.diff(np.r_[starts, frame.shape[0]]))
+        return frame[starts], starts, frame_index
+    frames, first_row, frame_index = np.unique(frame, return_index=True, return_inverse=True)
+    return frames, first_row, frame_index
 
 
 def empty_frame() -> pd.DataFrame:

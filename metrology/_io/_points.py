@@ -1,0 +1,353 @@
+"""The ``points`` format: a long point list, one row per target per frame.
+
+Reading sniffs the preamble, header, delimiter, decimal mark and units from the
+first KB, then parses the whole file with ONE ``pandas.read_csv`` call (C engine,
+explicit dtypes, only the needed columns) and validates it vectorised.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .._errors import IngestError
+from ._sniff import (
+    ALIAS_TO_KEY,
+    SAMPLE_LINES,
+    WHITESPACE,
+    ColumnSpec,
+    Dialect,
+    TextHead,
+    detect_dialect,
+    file_encoding,
+    is_comment,
+    is_number,
+    iter_data_lines,
+    length_unit_factor,
+    line_of_row,
+    map_columns,
+    merge_whitespace_header,
+    normalise_name,
+    parse_columns_override,
+    parse_preamble_line,
+    read_head,
+    split_line,
+    time_unit_factor,
+)
+from ._table import TargetTable
+from ._validate import build_table
+from ._writers import write_text_atomic
+
+_REQUIRED = ("id", "x", "y", "z")
+_UNIT_KEYS = ("units", "unit", "length unit", "length units", "coordinate units", "unit of length")
+
+
+@dataclass(frozen=True)
+class PointsLayout:
+    """The sniffed layout of a points file (everything the single parse needs).
+
+    Attributes
+    ----------
+    header_index : int
+        0-based line index of the header row.
+    header : list of str
+    dialect : Dialect
+    columns : dict of str to ColumnSpec
+    preamble : dict of str to str
+    encoding : str
+    """
+
+    header_index: int
+    header: list[str]
+    dialect: Dialect
+    columns: dict[str, ColumnSpec]
+    preamble: dict[str, str]
+    encoding: str
+
+
+def sniff_points(path: Path, columns: str | dict[str, str] | None = None,
+                 head: TextHead | None = None) -> PointsLayout:
+    """Find the header, delimiter, decimal mark and columns of a points file.
+
+    Parameters
+    ----------
+    path : Path
+    columns : str or dict or None
+        ``"frame=Epoch,time=T,..."`` override.
+    head : TextHead or None
+        Already-read start of the file.
+
+    Returns
+    -------
+    PointsLayout
+    """
+    head = head or read_head(path)
+    override = parse_columns_override(columns)
+    preamble: dict[str, str] = {}
+    for index, line in enumerate(head.lines):
+        if is_comment(line):
+            kv = parse_preamble_line(line.strip().lstrip("#/").strip())
+            if kv:
+                preamble.setdefault(*kv)
+            continue
+        candidate = _header_candidate(line, override)
+        if candidate:
+            data_lines = _sample_after(head.lines, index)
+            if not data_lines:
+                if head.complete:
+                    raise IngestError(f"{path}: line {index + 1}: header found but no data rows follow")
+                raise IngestError(f"{path}: line {index + 1}: no data rows within the first KB after the "
+                                  "header")
+            dialect, header = detect_dialect(line, data_lines, path, index + 1)
+            specs = map_columns(header, override, path, index + 1)
+            numeric = [s.position for k, s in specs.items() if k != "id"]
+            dialect = detect_dialect(line, data_lines, path, index + 1, numeric, dialect.delimiter)[0]
+            return PointsLayout(index, header, dialect, specs, preamble, file_encoding(path))
+        if _looks_like_data(line):
+            raise IngestError(f"{path}: line {index + 1}: data before any header row; expected a header "
+                              "naming the point ID and X, Y, Z columns (or pass columns=...)")
+        kv = parse_preamble_line(line)
+        if kv:
+            preamble.setdefault(*kv)
+    raise IngestError(f"{path}: no header row with point ID and X, Y, Z columns in the first "
+                      f"{len(head.lines)} line(s)")
+
+
+def _header_candidate(line: str, override: dict[str, str] | None) -> bool:
+    for delimiter in ("\t", ";", ",", WHITESPACE):
+        fields = split_line(line, delimiter)
+        if delimiter == WHITESPACE:
+            fields = merge_whitespace_header(fields)
+        if len(fields) < 4 or all(is_number(f) for f in fields if f):
+            continue
+        keys = {ALIAS_TO_KEY.get(normalise_name(f)[0]) for f in fields}
+        if override:
+            lowered = {f.lower() for f in fields}
+            keys |= {k for k, v in override.items() if v.lower() in lowered or v.isdigit()}
+        if {"x", "y", "z"} <= keys:
+            return True
+    return False
+
+
+def _looks_like_data(line: str) -> bool:
+    for delimiter in ("\t", ";", ",", " "):
+        fields = split_line(line, delimiter)
+        if len(fields) >= 4 and sum(is_number(f) for f in fields) >= 3:
+            return True
+    return False
+
+
+def _sample_after(lines: list[str], index: int) -> list[tuple[int, str]]:
+    sample = []
+    for number in range(index + 1, len(lines)):
+        if not is_comment(lines[number]):
+            sample.append((number + 1, lines[number]))
+            if len(sample) >= SAMPLE_LINES:
+                break
+    return sample
+
+
+def resolve_length_unit(specs: dict[str, ColumnSpec], preamble: dict[str, str], units: str | None,
+                        path: Path, header_line: int) -> tuple[float, str]:
+    """Decide the coordinate unit from header, preamble and argument; reject conflicts.
+
+    Returns
+    -------
+    tuple of (float, str)
+        Factor to mm and a note saying where the unit came from.
+    """
+    header_units = {k: specs[k].unit for k in ("x", "y", "z") if k in specs and specs[k].unit}
+    distinct = sorted(set(header_units.values()))
+    if len(distinct) > 1:
+        listed = ", ".join(f"{specs[k].name!r}" for k in header_units)
+        raise IngestError(f"{path}: line {header_line}: mixed units in the coordinate columns ({listed})")
+    preamble_unit = next((preamble[k] for k in _UNIT_KEYS if k in preamble), None)
+    declared = [(u, where) for u, where in (
+        (distinct[0] if distinct else None, f"header line {header_line}"),
+        (preamble_unit, "the Units line"),
+        (units, "units=")) if u]
+    if not declared:
+        return 1.0, "no unit declared, mm assumed"
+    factors = {length_unit_factor(u, f"{path}: {where}") for u, where in declared}
+    if len(factors) > 1:
+        listed = ", ".join(f"{u!r} from {where}" for u, where in declared)
+        raise IngestError(f"{path}: conflicting units: {listed}")
+    unit, where = declared[0]
+    return factors.pop(), f"unit {unit} from {where}"
+
+
+def read_points(path: str | os.PathLike[str], *, units: str | None = None,
+                columns: str | dict[str, str] | None = None, rate_hz: float | None = None,
+                layout_groups: dict[str, list[str]] | None = None) -> TargetTable:
+    """Read a long point-list export (``points`` format).
+
+    Parameters
+    ----------
+    path : path-like
+    units : str or None
+        Length unit of the coordinates when the file does not say (must agree when it does).
+    columns : str or dict or None
+        Column override, ``"frame=Epoch,time=T,id=Name,x=X,y=Y,z=Z"``.
+    rate_hz : float or None
+        Frame rate used for the time when the file has no time column.
+    layout_groups : dict or None
+        Group name -> IDs, for the "fewer than 3 targets" warning.
+
+    Returns
+    -------
+    TargetTable
+    """
+    path = Path(path)
+    layout = sniff_points(path, columns)
+    specs, header_line = layout.columns, layout.header_index + 1
+    missing = [k for k in _REQUIRED if k not in specs]
+    if "frame" not in specs and "time" not in specs:
+        missing.append("frame or time")
+    if missing:
+        raise IngestError(f"{path}: line {header_line}: missing column(s) {', '.join(missing)} "
+                          f"(header: {', '.join(layout.header)}); name them with columns='x=...'")
+    if "time" not in specs and rate_hz is None:
+        raise IngestError(f"{path}: line {header_line}: no time column; pass the frame rate (rate_hz / "
+                          "--rate-hz) or map one with columns='time=...'")
+    factor, unit_note = resolve_length_unit(specs, layout.preamble, units, path, header_line)
+    warnings = [] if "unit" in unit_note else [f"{path}: {unit_note}"]
+    frame_data = _parse(path, layout)
+
+    def locate(row: int, key: str) -> str:
+        return _locate(path, layout, row, key)
+
+    n_rows = len(frame_data)
+    if n_rows == 0:
+        raise IngestError(f"{path}: line {header_line}: no data rows after the header")
+    time_factor = 1.0
+    if "time" in specs:
+        time_factor = time_unit_factor(specs["time"].unit, f"{path}: line {header_line}")
+    if "time" in specs:
+        time_s = frame_data[specs["time"].position].to_numpy(dtype=float) * time_factor
+    if "frame" in specs:
+        frame = frame_data[specs["frame"].position].to_numpy(dtype=np.int64)
+    else:
+        frame = np.unique(time_s, return_inverse=True)[1].astype(np.int64)
+    if "time" not in specs:
+        time_s = frame / float(rate_hz)
+    xyz = [frame_data[specs[k].position].to_numpy(dtype=float) for k in "xyz"]
+    if factor != 1.0:
+        xyz = [column * factor for column in xyz]
+    sigma = None
+    if any(k in specs for k in ("sx", "sy", "sz")):
+        sigma = []
+        for key in ("sx", "sy", "sz"):
+            if key not in specs:
+                sigma.append(np.full(n_rows, np.nan))
+                continue
+            sigma_unit = specs[key].unit
+            sigma_factor = factor if sigma_unit is None else length_unit_factor(
+                sigma_unit, f"{path}: line {header_line}, column {specs[key].name!r}")
+            sigma.append(frame_data[specs[key].position].to_numpy(dtype=float) * sigma_factor)
+    return build_table(frame, time_s, frame_data[specs["id"].position], xyz, sigma, path=path,
+                       source=[path], format="points", locate=locate, unit_note=unit_note,
+                       warnings=warnings, layout_groups=layout_groups)
+
+
+def _parse(path: Path, layout: PointsLayout) -> pd.DataFrame:
+    """Parse with one ``pandas.read_csv`` call; on failure, find the offending line for the message."""
+    dtypes = {spec.position: ("int64" if key == "frame" else "str" if key == "id" else "float64")
+              for key, spec in layout.columns.items()}
+    kwargs = {"skipinitialspace": True} if layout.dialect.delimiter != " " else {}
+    try:
+        return pd.read_csv(
+            path, sep=layout.dialect.sep, decimal=layout.dialect.decimal, header=None,
+            skiprows=layout.header_index + 1, usecols=sorted(dtypes), dtype=dtypes, comment="#",
+            skip_blank_lines=True, engine="c", encoding=layout.encoding, **kwargs)
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise IngestError(_diagnose(path, layout, exc)) from None
+
+
+def _diagnose(path: Path, layout: PointsLayout, exc: Exception) -> str:
+    n_fields = len(layout.header)
+    for number, text in iter_data_lines(path, layout.header_index + 2, layout.encoding):
+        fields = split_line(text.split("#", 1)[0], layout.dialect.delimiter)
+        if len(fields) != n_fields:
+            hint = " (truncated line?)" if len(fields) < n_fields else ""
+            return (f"{path}: line {number}: {len(fields)} field(s), the header (line "
+                    f"{layout.header_index + 1}) has {n_fields}{hint}")
+        for key, spec in layout.columns.items():
+            if key == "id":
+                continue
+            value = fields[spec.position]
+            ok = value.lstrip("+-").isdigit() if key == "frame" else _reads_as_float(value, layout.dialect)
+            if not ok:
+                expected = "an integer" if key == "frame" else "a number"
+                return (f"{path}: line {number}, column {spec.name!r}: {value!r} is not {expected} "
+                        f"(delimiter {layout.dialect.delimiter!r}, decimal {layout.dialect.decimal!r})")
+    return f"{path}: cannot parse ({str(exc).splitlines()[0]})"
+
+
+def _reads_as_float(value: str, dialect: Dialect) -> bool:
+    text = value.replace(",", ".") if dialect.decimal == "," else value
+    try:
+        float(text)
+    except ValueError:
+        return value == ""  # empty cells are reported by the finite check with their line
+    return True
+
+
+def _locate(path: Path, layout: PointsLayout, row: int, key: str) -> str:
+    spec = layout.columns.get(key)
+    column = f", column {spec.name!r}" if spec else ""
+    return f"line {line_of_row(path, layout.header_index + 2, row, layout.encoding)}{column}"
+
+
+def write_points_csv(table: TargetTable, path: str | os.PathLike[str], delimiter: str = ",",
+                     decimal: str = ".", digits: int = 10, header_style: str = "metro") -> Path:
+    r"""Write a table as a long point list (``points`` format), atomically.
+
+    Parameters
+    ----------
+    table : TargetTable
+    path : path-like
+    delimiter : str
+        ``","``, ``";"``, ``"\\t"`` or ``" "``.
+    decimal : str
+        ``"."`` or ``","`` (not with a comma delimiter).
+    digits : int
+        Decimals written for coordinates, sigmas and times (10 keeps 1e-10 mm).
+    header_style : str
+        ``"metro"`` (``Frame,Time [s],Point ID,X [mm],...``) or ``"vendor"``
+        (``Epoch;Timestamp;Target;X(mm);...;Sigma X(mm)``), both readable.
+
+    Returns
+    -------
+    Path
+    """
+    if delimiter not in (",", ";", "\t", " "):
+        raise IngestError(f"write_points_csv: delimiter {delimiter!r} not one of ',', ';', tab, space")
+    if decimal not in (".", ",") or (decimal == "," and delimiter == ","):
+        raise IngestError(f"write_points_csv: decimal {decimal!r} is not usable with delimiter {delimiter!r}")
+    headers = {
+        "metro": ["Frame", "Time [s]", "Point ID", "X [mm]", "Y [mm]", "Z [mm]", "SX [mm]", "SY [mm]",
+                  "SZ [mm]"],
+        "vendor": ["Epoch", "Timestamp[s]", "Target", "X(mm)", "Y(mm)", "Z(mm)", "SigmaX(mm)", "SigmaY(mm)",
+                   "SigmaZ(mm)"],
+    }
+    if header_style not in headers:
+        raise IngestError(f"write_points_csv: header_style {header_style!r} not one of {sorted(headers)}")
+    header = headers[header_style]
+    if delimiter == " ":
+        header = [h.replace(" ", "") for h in header]
+    data = table.data
+    has_sigma = table.has_sigma
+    names = ["frame", "time_s", "target_id", "x_mm", "y_mm", "z_mm"]
+    if has_sigma:
+        names += ["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]
+    else:
+        header = header[:6]
+    if delimiter == " " and data["target_id"].str.contains(r"\s", regex=True).any():
+        raise IngestError("write_points_csv: target IDs contain whitespace; use another delimiter")
+    lines = ["# metro points export", "# Units: mm", delimiter.join(header)]
+    write_text_atomic(path, lines, data[names], delimiter=delimiter, decimal=decimal, digits=digits)
+    return Path(path)

@@ -1,0 +1,280 @@
+"""Vectorised validation shared by every reader: one place decides what is fatal and what is a warning.
+
+Fatal (an :class:`~metrology.IngestError` naming file, line or frame, and column):
+non-finite coordinates or times, coordinates implausible for the declared unit,
+negative or absurd sigmas, duplicate target IDs in one frame, times that are not
+strictly increasing with the frame number or differ within one frame.
+
+Warnings (recorded in :attr:`TargetTable.warnings`, frames kept): targets missing
+in some frames, frames with fewer than 3 targets of a layout group.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .._errors import IngestError
+from ._table import TargetTable, frame_runs
+
+#: |coordinate| above this (in mm) is not a photogrammetric measurement in a lab (100 m)
+MAX_ABS_COORDINATE_MM = 1e5
+#: all targets within a box this small (in mm) means the unit is wrong (metres read as mm)
+MIN_SPAN_MM = 1.0
+#: a sigma above this (in mm) is not an uncertainty of a target coordinate
+MAX_SIGMA_MM = 100.0
+
+#: locate(row, column_key) -> "line 12, column 'X [mm]'" (or "frame 3, point 'B1'" for binary formats)
+Locator = Callable[[int, str], str]
+
+
+def build_table(
+    frame: np.ndarray,
+    time_s: np.ndarray,
+    target_id: pd.Series | np.ndarray | Sequence[str],
+    xyz_mm: np.ndarray | Sequence[np.ndarray],
+    sigma_mm: np.ndarray | Sequence[np.ndarray] | None,
+    *,
+    path: Path | str,
+    source: Sequence[str | Path],
+    format: str,
+    locate: Locator,
+    unit_note: str,
+    warnings: Sequence[str] = (),
+    layout_groups: dict[str, list[str]] | None = None,
+) -> TargetTable:
+    """Validate long-form target rows and assemble a :class:`TargetTable`.
+
+    Parameters
+    ----------
+    frame : numpy.ndarray, shape (n,), int64
+        Frame number of each row, in file order.
+    time_s : numpy.ndarray, shape (n,)
+        Time of each row in seconds.
+    target_id : array_like of str, shape (n,)
+    xyz_mm : numpy.ndarray, shape (n, 3), or three arrays of shape (n,)
+        Coordinates already converted to mm.
+    sigma_mm : numpy.ndarray, shape (n, 3), or three arrays (n,), or None
+        Standard uncertainties in mm (NaN allowed: not exported).
+    path : Path or str
+        File named in messages.
+    source : sequence of path
+        Stored on the table.
+    format : str
+        Reader name.
+    locate : callable
+        ``locate(row, key)`` describes where row ``row`` (file order) and column
+        ``key`` (``frame``, ``time``, ``id``, ``x``, ``y``, ``z``, ``sx`` ...) are.
+    unit_note : str
+        How the length unit was decided (for magnitude messages), e.g. ``"unit mm from the header"``.
+    warnings : sequence of str
+        Warnings gathered by the reader.
+    layout_groups : dict or None
+        Group name -> target IDs (``{"base": [...], "platform": [...]}``) for the
+        "fewer than 3 targets of a group" warning.
+
+    Returns
+    -------
+    TargetTable
+    """
+    frame = np.asarray(frame, dtype=np.int64)
+    time_s = np.asarray(time_s, dtype=float)
+    n_rows = frame.shape[0]
+    if n_rows == 0:
+        raise IngestError(f"{path}: no target rows")
+    ids = target_id if isinstance(target_id, pd.Series) else pd.Series(np.asarray(target_id, dtype=object),
+                                                                         dtype="str")
+    ids = ids.reset_index(drop=True)
+    xyz_columns = _columns(xyz_mm, n_rows)
+    sigma_columns = _columns(sigma_mm, n_rows) if sigma_mm is not None else None
+    id_codes, id_uniques = pd.factorize(ids, use_na_sentinel=True)
+    _check_ids(id_codes, id_uniques, locate, path)
+    _check_values(time_s, xyz_columns, sigma_columns, locate, path, unit_note)
+
+    order = np.argsort(frame, kind="stable") if np.any(frame[1:] < frame[:-1]) else None
+    if order is not None:
+        frame, time_s, id_codes = frame[order], time_s[order], id_codes[order]
+        ids = ids.take(order).reset_index(drop=True)
+        xyz_columns = [c[order] for c in xyz_columns]
+        sigma_columns = None if sigma_columns is None else [c[order] for c in sigma_columns]
+    original_row = np.arange(n_rows) if order is None else order
+    frames, first_row, frame_index = frame_runs(frame)
+    _check_duplicates(frame_index, id_codes, len(id_uniques), original_row, locate, path, frames, id_uniques)
+    _check_time(time_s, frames, first_row, frame_index, original_row, locate, path)
+
+    nan_column = np.full(n_rows, np.nan) if sigma_columns is None else None
+    sigma_columns = sigma_columns or [nan_column, nan_column.copy(), nan_column.copy()]
+    data = pd.DataFrame({
+        "frame": frame, "time_s": time_s, "target_id": ids,
+        "x_mm": xyz_columns[0], "y_mm": xyz_columns[1], "z_mm": xyz_columns[2],
+        "sigma_x_mm": sigma_columns[0], "sigma_y_mm": sigma_columns[1], "sigma_z_mm": sigma_columns[2],
+    }, copy=False)
+    id_names = [str(u) for u in id_uniques]
+    all_warnings = list(warnings)
+    all_warnings += missing_target_warnings(frame_index, id_codes, id_names, len(frames), path)
+    if layout_groups:
+        all_warnings += group_warnings(frame_index, id_codes, id_names, frames, layout_groups, path)
+    return TargetTable(data=data, source=[str(s) for s in source], format=format, warnings=all_warnings,
+                       _index=(data["target_id"].array, id_codes, id_uniques, frame_index, frames, first_row))
+
+
+def _columns(values, n_rows: int) -> list[np.ndarray]:
+    """Three contiguous float64 columns from an (n, 3) array or a sequence of three (n,) arrays."""
+    if isinstance(values, np.ndarray) and values.ndim == 2:
+        return [np.ascontiguousarray(values[:, axis], dtype=float) for axis in range(3)]
+    columns = [np.asarray(c, dtype=float) for c in values]
+    if len(columns) != 3 or any(c.shape != (n_rows,) for c in columns):
+        raise IngestError(f"target rows: expected three coordinate columns of length {n_rows}")
+    return columns
+
+
+def _check_ids(codes: np.ndarray, uniques, locate: Locator, path: Path | str) -> None:
+    empty = [i for i, u in enumerate(uniques) if not str(u).strip()]
+    bad = (codes < 0) | np.isin(codes, empty) if empty else codes < 0
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        raise IngestError(f"{path}: {locate(row, 'id')}: empty or NA target ID ({int(bad.sum())} row(s); "
+                          "truncated line?)")
+
+
+def _check_values(time_s: np.ndarray, xyz_columns: list[np.ndarray], sigma_columns: list[np.ndarray] | None,
+                  locate: Locator, path: Path | str, unit_note: str) -> None:
+    """Finite times and coordinates, plausible magnitudes and sigmas; reductions first, search on failure."""
+    _check_finite(time_s, "time", locate, path)
+    lows, highs = [], []
+    for key, column in zip("xyz", xyz_columns, strict=True):
+        low, high = column.min(), column.max()  # NaN propagates: one pass finds NaN, inf and range
+        if not (np.isfinite(low) and np.isfinite(high)):
+            _check_finite(column, key, locate, path)
+        if max(-low, high) > MAX_ABS_COORDINATE_MM:
+            row = int(np.flatnonzero(np.abs(column) > MAX_ABS_COORDINATE_MM)[0])
+            raise IngestError(
+                f"{path}: {locate(row, key)}: coordinate {column[row]:.6g} mm is implausible "
+                f"(beyond {MAX_ABS_COORDINATE_MM:.0f} mm; {unit_note}); check the unit")
+        lows.append(low)
+        highs.append(high)
+    span = max(h - lo for h, lo in zip(highs, lows, strict=True))
+    if xyz_columns[0].shape[0] >= 3 and span < MIN_SPAN_MM:
+        raise IngestError(f"{path}: all targets lie within {span:.3g} mm of each other: implausible "
+                          f"({unit_note}); are the coordinates in metres? declare the unit")
+    for key, column in zip(("sx", "sy", "sz"), sigma_columns or [], strict=False):
+        bad = np.isinf(column) | (column < 0) | (column > MAX_SIGMA_MM)  # NaN (not exported) passes
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise IngestError(f"{path}: {locate(row, key)}: sigma {column[row]:.6g} mm is not a plausible "
+                              f"standard uncertainty (expected 0 to {MAX_SIGMA_MM:g} mm; {unit_note})")
+
+
+def _check_finite(values: np.ndarray, key: str, locate: Locator, path: Path | str) -> None:
+    finite = np.isfinite(values)
+    if finite.all():
+        return
+    bad = np.flatnonzero(~finite)
+    row = int(bad[0])
+    value = values[row]
+    what = "empty or NaN" if np.isnan(value) else f"infinite ({value})"
+    raise IngestError(f"{path}: {locate(row, key)}: value is {what} ({bad.shape[0]} non-finite value(s) "
+                      "in this column)")
+
+
+def _check_duplicates(frame_index: np.ndarray, codes: np.ndarray, n_ids: int, original_row: np.ndarray,
+                      locate: Locator, path: Path | str, frames: np.ndarray, id_uniques) -> None:
+    key = frame_index.astype(np.int64) * n_ids + codes  # -> (rows,), unique per (frame, id)
+    counts = np.bincount(key, minlength=frames.shape[0] * n_ids)
+    if counts.max(initial=0) <= 1:
+        return
+    duplicated = counts[key] > 1
+    rows = np.flatnonzero(duplicated)
+    second = rows[1] if rows.shape[0] > 1 else rows[0]
+    frame_number = int(frames[frame_index[second]])
+    target = str(id_uniques[codes[second]])
+    n_frames = int(np.unique(frame_index[rows]).shape[0])
+    raise IngestError(f"{path}: {locate(int(original_row[second]), 'id')}: duplicate target ID {target!r} in "
+                      f"frame {frame_number} ({n_frames} frame(s) with duplicates)")
+
+
+def _check_time(time_sorted: np.ndarray, frames: np.ndarray, first_row: np.ndarray, frame_index: np.ndarray,
+                original_row: np.ndarray, locate: Locator, path: Path | str) -> None:
+    frame_time = time_sorted[first_row]
+    inconsistent = time_sorted != frame_time[frame_index]
+    if inconsistent.any():
+        row = int(np.flatnonzero(inconsistent)[0])
+        raise IngestError(
+            f"{path}: {locate(int(original_row[row]), 'time')}: time {time_sorted[row]:.9g} s differs from "
+            f"{frame_time[frame_index[row]]:.9g} s of the other rows of frame "
+            f"{int(frames[frame_index[row]])}")
+    if frames.shape[0] > 1:
+        step = np.diff(frame_time)
+        if np.any(step <= 0):
+            k = int(np.flatnonzero(step <= 0)[0]) + 1
+            raise IngestError(
+                f"{path}: {locate(int(original_row[first_row[k]]), 'time')}: time is not increasing: frame "
+                f"{int(frames[k])} at {frame_time[k]:.9g} s follows frame {int(frames[k - 1])} at "
+                f"{frame_time[k - 1]:.9g} s")
+
+
+def missing_target_warnings(frame_index: np.ndarray, codes: np.ndarray, ids: Sequence[str], n_frames: int,
+                            path: Path | str) -> list[str]:
+    """One warning line counting frames where some target is absent, with the worst targets.
+
+    Parameters
+    ----------
+    frame_index : numpy.ndarray, shape (rows,)
+        0-based frame index of each row.
+    codes : numpy.ndarray, shape (rows,)
+        Index of each row's target in ``ids``.
+    ids : sequence of str
+    n_frames : int
+    path : Path or str
+
+    Returns
+    -------
+    list of str
+        Empty when every target is present in every frame.
+    """
+    per_target = np.bincount(codes, minlength=len(ids))  # -> (n_ids,) frames seen
+    absent = n_frames - per_target
+    if not absent.any():
+        return []
+    per_frame = np.bincount(frame_index, minlength=n_frames)
+    incomplete = int(np.count_nonzero(per_frame < len(ids)))
+    worst = np.argsort(-absent, kind="stable")
+    listed = ", ".join(f"{ids[i]} absent in {int(absent[i])}" for i in worst[:6] if absent[i] > 0)
+    more = int(np.count_nonzero(absent)) - min(6, int(np.count_nonzero(absent)))
+    return [f"{path}: {incomplete} of {n_frames} frame(s) miss at least one target ({listed}"
+            f"{f', and {more} more target(s)' if more > 0 else ''})"]
+
+
+def group_warnings(frame_index: np.ndarray, codes: np.ndarray, ids: Sequence[str], frames: np.ndarray,
+                   layout_groups: dict[str, list[str]], path: Path | str) -> list[str]:
+    """Warnings for frames with fewer than 3 targets of a layout group (no frame can be built there).
+
+    Parameters
+    ----------
+    frame_index, codes, ids, path
+        As in :func:`missing_target_warnings`.
+    frames : numpy.ndarray, shape (F,)
+        Frame numbers (for the message).
+    layout_groups : dict
+        Group name -> target IDs.
+
+    Returns
+    -------
+    list of str
+    """
+    messages = []
+    n_frames = frames.shape[0]
+    for group, members in layout_groups.items():
+        member_mask = np.isin(np.asarray(ids, dtype=object), list(members))
+        in_group = member_mask[codes]
+        counts = np.bincount(frame_index[in_group], minlength=n_frames)
+        short = np.flatnonzero(counts < 3)
+        if short.shape[0]:
+            first = int(short[0])
+            messages.append(f"{path}: {short.shape[0]} of {n_frames} frame(s) have fewer than 3 {group} "
+                            f"targets (first: frame {int(frames[first])}, {int(counts[first])} target(s)); "
+                            "no frame can be fitted there")
+    return messages
