@@ -7,6 +7,7 @@ available step into one campaign HDF5, a model, compensated trajectories and a
 report folder, resumably and in parallel across runs.
 """
 
+from ._demo import SAMPLE_MANIFEST, DemoResult, run_demo
 from ._digest import TIME_ATTRS, campaign_differences, campaign_digest, campaign_items
 from ._errors import CampaignError
 from ._executors import EXECUTORS, DaskExecutor, LocalExecutor, default_jobs, make_executor
@@ -29,6 +30,7 @@ from ._steps import step_availability
 
 __all__ = [
     "EXECUTORS",
+    "SAMPLE_MANIFEST",
     "ROLES",
     "STEPS",
     "TIME_ATTRS",
@@ -37,6 +39,7 @@ __all__ = [
     "CampaignResult",
     "CompensationPlan",
     "DaskExecutor",
+    "DemoResult",
     "InstrumentSpec",
     "LocalExecutor",
     "Manifest",
@@ -55,6 +58,7 @@ __all__ = [
     "format_summary",
     "make_executor",
     "run_campaign",
+    "run_demo",
     "sha256_file",
     "sha256_json",
     "step_availability",

@@ -86,9 +86,12 @@ class DaskExecutor:
     scheduler : str
         Scheduler address (``tcp://host:8786``), or a ``distributed.Client`` /
         ``LocalCluster`` object's address.
+    connect_timeout_s : float
+        How long to wait for the scheduler before giving up.
     """
 
     scheduler: str
+    connect_timeout_s: float = 10.0
 
     @property
     def description(self) -> str:
@@ -104,7 +107,8 @@ class DaskExecutor:
             raise CampaignError("--executor dask needs the 'distributed' package "
                                 "(pip install 'metro-toolkit[dask]')") from None
         try:
-            client = Client(self.scheduler, timeout="10s", set_as_default=False)
+            client = Client(self.scheduler, timeout=f"{self.connect_timeout_s}s",
+                            set_as_default=False)
         except (OSError, TimeoutError) as exc:
             raise CampaignError(f"--scheduler {self.scheduler}: cannot connect to the Dask "
                                 f"scheduler ({exc})") from None

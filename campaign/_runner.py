@@ -415,6 +415,9 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
     target_ids = TargetIds.from_layout_toml(manifest.layout) if manifest.layout else None
     campaign = metrology.Campaign(ctx.campaign_path)
     stored = set(campaign.run_names())
+    # Runs that left the manifest leave the campaign: its content follows the manifest.
+    for name in sorted(stored - {r.name for r in manifest.runs}):
+        _drop_run(campaign, name, stored)
     tasks: list[tuple[RunSpec, str, str | None]] = []
     skipped = 0
     for run in manifest.runs:

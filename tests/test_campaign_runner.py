@@ -1,0 +1,312 @@
+"""The campaign runner end to end on a small synthetic campaign.
+
+The mini campaign is made here with numpy (no simulator): a base ring of 4 targets and
+a platform ring of 4 targets seen by a tilted camera, the platform following a sine in x
+(or a circle in xy) with a known linear pose error, written as long point-list CSVs.
+Acceptance: kill-and-resume gives the same outputs as a clean run, a corrupt file fails
+alone, the Dask executor gives the same campaign as the local pool.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import campaign
+from campaign import (
+    CampaignError,
+    LocalExecutor,
+    Manifest,
+    campaign_differences,
+    campaign_digest,
+    format_summary,
+    run_campaign,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+BASE_IDS = ("B1", "B2", "B3", "B4")
+PLATFORM_IDS = ("P1", "P2", "P3", "P4")
+
+needs_pipeline = pytest.mark.skipif(
+    any(campaign.step_availability()[s] for s in ("ingest", "pose", "train", "evaluate")),
+    reason="the ingest/pose/train/evaluate library functions are not all available yet")
+
+
+def _ring(radius_mm: float) -> np.ndarray:
+    angles = np.deg2rad([0.0, 90.0, 180.0, 270.0])  # counter-clockwise seen from +z
+    return np.column_stack([radius_mm * np.cos(angles), radius_mm * np.sin(angles), np.zeros(4)])
+
+
+def _rotation_z_x(gamma_deg: float, alpha_deg: float) -> np.ndarray:
+    g, a = np.deg2rad(gamma_deg), np.deg2rad(alpha_deg)
+    rz = np.array([[np.cos(g), -np.sin(g), 0], [np.sin(g), np.cos(g), 0], [0, 0, 1]])
+    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    return rz @ rx
+
+
+def make_run(folder: Path, name: str, kind: str, amplitude_mm: float, seed: int,
+             frames: int = 60, rate_hz: float = 4.0) -> tuple[Path, Path]:
+    """Write ``<name>.csv`` (targets, camera frame) and ``<name>.commands.csv``."""
+    rng = np.random.default_rng(seed)
+    time_s = np.arange(frames) / rate_hz
+    phase = 2 * np.pi * 0.1 * time_s
+    commanded = np.zeros((frames, 6))
+    commanded[:, 2] = 600.0
+    if kind == "sine":
+        commanded[:, 0] = amplitude_mm * np.sin(phase)
+    else:
+        commanded[:, 0] = amplitude_mm * np.cos(phase)
+        commanded[:, 1] = amplitude_mm * np.sin(phase)
+    # A known, smooth pose error: offset plus a term linear in the motion.
+    actual = commanded.copy()
+    actual[:, 0] += 0.05 + 0.004 * commanded[:, 0]
+    actual[:, 1] += -0.03 + 0.002 * commanded[:, 0]
+    actual[:, 2] += 0.02 + 0.003 * commanded[:, 1]
+    platform_in_base = _ring(200.0)[None, :, :] + actual[:, None, :3]    # -> (F, 4, 3), no rotation
+    base_in_base = np.broadcast_to(_ring(450.0), (frames, 4, 3))
+    base2cam_rotation = _rotation_z_x(20.0, 15.0)
+    base2cam_translation = np.array([120.0, -80.0, 2500.0])
+    points = np.concatenate([base_in_base, platform_in_base], axis=1) @ base2cam_rotation.T
+    points = points + base2cam_translation + rng.normal(0.0, 0.002, size=points.shape)
+    ids = np.array(BASE_IDS + PLATFORM_IDS)
+    table = pd.DataFrame({
+        "frame": np.repeat(np.arange(frames), 8),
+        "time_s": np.repeat(time_s, 8),
+        "target_id": np.tile(ids, frames),
+        "x_mm": points[:, :, 0].reshape(-1),
+        "y_mm": points[:, :, 1].reshape(-1),
+        "z_mm": points[:, :, 2].reshape(-1),
+    })
+    targets = folder / f"{name}.csv"
+    table.to_csv(targets, index=False, float_format="%.6f")
+    commands = folder / f"{name}.commands.csv"
+    pd.DataFrame(np.column_stack([time_s, commanded]),
+                 columns=["time_s", "x_mm", "y_mm", "z_mm", "alpha_deg", "beta_deg", "gamma_deg"]
+                 ).to_csv(commands, index=False, float_format="%.9g")
+    return targets, commands
+
+
+RUNS = (("sine_10", "sine", 10.0, "train"), ("circle_10", "circle", 10.0, "train"),
+        ("sine_20", "sine", 20.0, '["test", "compensate"]'))
+
+
+def make_campaign(folder: Path, runs=RUNS, report: bool = False) -> Path:
+    """Write a mini campaign (layout, runs, manifest) into ``folder``; return the manifest."""
+    folder.mkdir(parents=True, exist_ok=True)
+    layout = ["[base]", f"ids = {list(BASE_IDS)}".replace("'", '"'),
+              f"positions_mm = {_ring(450.0).tolist()}",
+              "[platform]", f"ids = {list(PLATFORM_IDS)}".replace("'", '"'),
+              f"positions_mm = {_ring(200.0).tolist()}"]
+    (folder / "layout.toml").write_text("\n".join(layout) + "\n", encoding="utf-8")
+    blocks = []
+    for seed, (name, kind, amplitude, role) in enumerate(runs):
+        make_run(folder, name, kind, amplitude, seed)
+        role_value = role if role.startswith("[") else f'"{role}"'
+        blocks.append(textwrap.dedent(f"""
+            [[runs]]
+            name = "{name}"
+            files = ["{name}.csv"]
+            commands = "{name}.commands.csv"
+            role = {role_value}
+            trajectory = {{ kind = "{kind}", amplitude_mm = {amplitude} }}
+            """))
+    report_block = '[plan.report]\ntitle = "Mini campaign"\n' if report else ""
+    manifest = textwrap.dedent("""
+        [campaign]
+        name = "mini"
+        operator = "pytest"
+        lab = "synthetic"
+
+        [layout]
+        file = "layout.toml"
+
+        [instrument]
+        name = "synthetic camera"
+
+        [plan.pose]
+        uncertainty = "linear"
+
+        [plan.model]
+        kind = "linear"
+
+        [plan.compensation]
+        methods = ["dual-loop"]
+        """) + report_block + "".join(blocks)
+    path = folder / "campaign.toml"
+    path.write_text(manifest, encoding="utf-8")
+    return path
+
+
+def test_nothing_is_faked_when_steps_are_missing(tmp_path, monkeypatch):
+    manifest = make_campaign(tmp_path / "c")
+    monkeypatch.setattr("campaign._runner.step_availability",
+                        lambda: {"ingest": "metrology.read_targets not implemented yet",
+                                 "pose": None, "train": None, "evaluate": None, "compensate": None,
+                                 "report": None})
+    result = run_campaign(manifest, tmp_path / "out")
+    steps = {s.step: s for s in result.steps}
+    assert steps["ingest"].status == "not available"
+    assert steps["pose"].status == "blocked"
+    assert steps["train"].status == "blocked"
+    assert result.campaign_path is None
+    assert not (tmp_path / "out" / "campaign.h5").exists()
+    assert all(r.status == "pending" for r in result.runs)
+    assert "read_targets not implemented yet" in format_summary(result)
+
+
+@needs_pipeline
+def test_mini_campaign_runs_and_resumes(tmp_path):
+    manifest = make_campaign(tmp_path / "c")
+    out = tmp_path / "out"
+    result = run_campaign(manifest, out)
+    assert result.ok, format_summary(result)
+    rows = {r.run: r for r in result.runs}
+    assert rows["sine_10"].frames == 60
+    # the synthetic error is about 0.05-0.1 mm; a linear model removes nearly all of it
+    assert rows["sine_20"].error_before_mm > 0.04
+    assert rows["sine_20"].error_after_mm < 0.2 * rows["sine_20"].error_before_mm
+    assert rows["sine_10"].error_after_mm is None  # training runs are not scored
+    steps = {s.step: s.status for s in result.steps}
+    assert steps == {"ingest": "done", "pose": "done", "train": "done", "evaluate": "done",
+                     "compensate": "done", "report": "not in plan"}
+    compensated = out / "compensated" / "sine_20.dual-loop.csv"
+    assert result.compensated == (compensated,)
+    camp = __import__("metrology").Campaign(out / "campaign.h5")
+    assert camp.run_names() == ["circle_10", "sine_10", "sine_20"]
+    assert camp.metadata()["operator"] == "pytest"
+    assert "linear" in camp.read_run("sine_20").predictions
+    digest = campaign_digest(out / "campaign.h5")
+
+    again = run_campaign(manifest, out)
+    assert {s.step: s.status for s in again.steps if s.step != "report"} == {
+        "ingest": "up to date", "pose": "up to date", "train": "up to date",
+        "evaluate": "up to date", "compensate": "up to date"}
+    assert [vars(r) for r in again.runs] == [vars(r) for r in result.runs]
+    assert campaign_digest(out / "campaign.h5") == digest
+
+    # Change one run's file: only that run is redone, then everything downstream.
+    make_run(tmp_path / "c", "sine_20", "sine", 20.0, seed=99)
+    third = run_campaign(manifest, out)
+    ingest = next(s for s in third.steps if s.step == "ingest")
+    assert (ingest.computed, ingest.skipped) == (1, 2)
+    assert next(s for s in third.steps if s.step == "train").status == "up to date"
+    assert next(s for s in third.steps if s.step == "evaluate").status == "done"
+
+    forced = run_campaign(manifest, out, force=True)
+    assert next(s for s in forced.steps if s.step == "ingest").computed == 3
+
+
+@needs_pipeline
+def test_corrupt_file_fails_alone(tmp_path):
+    manifest = make_campaign(tmp_path / "c")
+    (tmp_path / "c" / "circle_10.csv").write_text("frame,time_s,target_id,x_mm\n0,0.0,B1,abc\n1,\n",
+                                                  encoding="utf-8")
+    out = tmp_path / "out"
+    result = run_campaign(manifest, out, executor=LocalExecutor(jobs=2))
+    assert not result.ok
+    rows = {r.run: r for r in result.runs}
+    assert rows["circle_10"].status == "failed"
+    assert "circle_10.csv" in rows["circle_10"].reason
+    assert rows["sine_10"].status == "ok"
+    assert rows["sine_20"].status == "ok"
+    assert rows["sine_20"].error_after_mm is not None  # trained on the remaining training run
+    assert "FAILED" in format_summary(result)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] is False
+    assert __import__("metrology").Campaign(out / "campaign.h5").run_names() == ["sine_10", "sine_20"]
+
+    cli = subprocess.run([sys.executable, "-m", "cli.main", "campaign", "run", str(manifest),
+                          "--out", str(out), "--jobs", "1", "--no-progress"],
+                         capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert cli.returncode == 1
+    assert "Traceback" not in cli.stderr
+    assert "circle_10" in cli.stdout
+    assert "1 of 3 run(s) FAILED" in cli.stdout
+
+
+def _cli_run(manifest: Path, out: Path, jobs: int = 1) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "cli.main", "campaign", "run", str(manifest),
+                             "--out", str(out), "--jobs", str(jobs), "--no-progress"],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+
+
+def _outputs(out: Path) -> dict[str, str]:
+    files = {"campaign.h5": campaign_digest(out / "campaign.h5")}
+    for path in sorted((out / "compensated").glob("*.csv")):
+        files[path.name] = path.read_text(encoding="utf-8")
+    summary = json.loads((out / "summary.json").read_text())
+    files["runs"] = json.dumps(summary["runs"], sort_keys=True)
+    return files
+
+
+@needs_pipeline
+def test_kill_and_resume_gives_identical_outputs(tmp_path):
+    manifest = make_campaign(tmp_path / "c")
+    clean = tmp_path / "clean"
+    start = time.perf_counter()
+    proc = _cli_run(manifest, clean)
+    assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
+    duration = time.perf_counter() - start
+    reference = _outputs(clean)
+
+    resumed = tmp_path / "resumed"
+    rng = np.random.default_rng(7)
+    kills = 0
+    for delay in rng.uniform(0.2 * duration, 0.95 * duration, size=3):
+        proc = _cli_run(manifest, resumed)
+        time.sleep(delay)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            kills += 1
+        proc.wait(timeout=60)
+    assert kills >= 1
+    proc = _cli_run(manifest, resumed)
+    assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
+    assert campaign_differences(clean / "campaign.h5", resumed / "campaign.h5") == []
+    assert _outputs(resumed) == reference
+
+
+@needs_pipeline
+def test_dask_executor_gives_the_same_campaign(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    manifest = make_campaign(tmp_path / "c")
+    local = run_campaign(manifest, tmp_path / "local", executor=LocalExecutor(jobs=1))
+    assert local.ok
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        executor = campaign.DaskExecutor(scheduler=cluster.scheduler_address)
+        remote = run_campaign(manifest, tmp_path / "dask", executor=executor)
+    assert remote.ok, format_summary(remote)
+    assert "dask cluster" in next(s for s in remote.steps if s.step == "ingest").detail
+    assert campaign_differences(tmp_path / "local" / "campaign.h5",
+                                tmp_path / "dask" / "campaign.h5") == []
+
+
+def test_dask_executor_unreachable_scheduler_is_one_line(tmp_path):
+    pytest.importorskip("distributed")
+    executor = campaign.DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
+    with pytest.raises(CampaignError, match="cannot connect to the Dask scheduler"):
+        list(executor.map_unordered(len, ["ab"]))
+
+
+def test_output_folder_is_locked(tmp_path):
+    import fcntl
+
+    manifest = Manifest.from_toml(make_campaign(tmp_path / "c"))
+    out = tmp_path / "out"
+    out.mkdir()
+    with (out / ".lock").open("w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        with pytest.raises(CampaignError, match="another `metro campaign run` is writing"):
+            run_campaign(manifest, out)
