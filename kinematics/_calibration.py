@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike
 
 from ._atomic import atomic_path
 from ._errors import KinematicsError
+from ._errors_model import GeometricErrors
 from ._poses import POSE_COLUMNS, check_poses, rotation_matrices
 from ._robot import StewartPlatform
 from ._version import software_version
@@ -338,6 +339,11 @@ class CalibrationResult:
     weighted: bool
     n_poses: int
     parameter_names: tuple[str, ...] = PARAMETER_NAMES
+
+    @property
+    def errors(self) -> GeometricErrors:
+        """The identified corrections as :class:`GeometricErrors`."""
+        return GeometricErrors.from_vector(self.parameters, source="metro calibration")
 
     @property
     def delta_a_mm(self) -> np.ndarray:
