@@ -8,7 +8,7 @@
 from ._baselines import LinearBase
 from ._campaign_io import parse_run_list, read_runs, store_predictions
 from ._checkpoint import SCHEMA, SCHEMA_VERSION, file_sha256, load_predictor, save_predictor
-from ._config import MODEL_KINDS, ModelConfig
+from ._config import MODEL_KINDS, ModelConfig, config_from_sources, parse_int_list
 from ._dataset import (
     Normalisation,
     RunSeries,
@@ -20,11 +20,17 @@ from ._dataset import (
 )
 from ._errors import ModelError
 from ._evaluate import EvaluationResult, RunEvaluation, Scores, evaluate
+from ._io import predict_trajectory_csv, training_summary, write_metrics_json
 from ._nets import SequenceNet, numpy_forward, numpy_weights
 from ._predictor import Predictor, TrainingHistory
 from ._train import fit_network, library_versions, resolve_device, train
 
 __all__ = [
+    "write_metrics_json",
+    "training_summary",
+    "predict_trajectory_csv",
+    "parse_int_list",
+    "config_from_sources",
     "MODEL_KINDS",
     "SCHEMA",
     "SCHEMA_VERSION",

@@ -80,16 +80,14 @@ def store_predictions(campaign: str | Path, runs: Sequence[RunSeries],
                       attrs: dict | None = None) -> None:
     """Write predicted errors into ``/runs/<run>/predictions/<model_name>``.
 
-    Samples that were left out of a run (frames outside the commanded span) are
-    stored as NaN so the dataset aligns with the run's error series.
-
     Parameters
     ----------
     campaign : str or Path
     runs : sequence of RunSeries
         As returned by :func:`read_runs`.
     predictions : dict of str to numpy.ndarray
-        Per run name, (N, 6) predictions on the RunSeries' samples.
+        Per run name, (F, 6) predictions aligned with the run's error series, as in
+        ``EvaluationResult.predictions``.
     model_name : str
         Group name under ``predictions/``.
     attrs : dict, optional
@@ -99,9 +97,4 @@ def store_predictions(campaign: str | Path, runs: Sequence[RunSeries],
 
     store = metrology.Campaign(campaign)
     for run in runs:
-        values = predictions[run.name]
-        if run.source_rows is not None:
-            full = np.full((run.source_length, 6), np.nan)
-            full[run.source_rows] = values
-            values = full
-        store.write_predictions(run.name, model_name, values, attrs=attrs or {})
+        store.write_predictions(run.name, model_name, predictions[run.name], attrs=attrs or {})

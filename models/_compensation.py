@@ -42,7 +42,7 @@ from kinematics import (
 
 from ._errors import ModelError
 
-METHODS: tuple[str, ...] = ("dual-loop", "iterative", "calibrated", "calibrated+residual")
+COMPENSATION_METHODS: tuple[str, ...] = ("dual-loop", "iterative", "calibrated", "calibrated+residual")
 DUAL_LOOP_FORMS: tuple[str, ...] = ("phase-aware", "amplitude-offset")
 
 
@@ -519,8 +519,8 @@ def compensate(method: str, time_s: ArrayLike, desired: ArrayLike, *,
     CompensationResult
     """
     config = config or CompensationConfig()
-    if method not in METHODS:
-        raise CompensationError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if method not in COMPENSATION_METHODS:
+        raise CompensationError(f"method: expected one of {', '.join(COMPENSATION_METHODS)}, got {method!r}")
     trajectory = Trajectory(time_s=time_s, poses=check_poses(desired, "desired trajectory"))
     time_s, desired = trajectory.time_s, trajectory.poses
     if time_s.size > 1 and np.any(np.diff(time_s) <= 0):
@@ -712,7 +712,7 @@ def compensate_files(model_or_robot: str | Path, trajectory_path: str | Path, me
     trajectory_path : str or Path
         Desired trajectory CSV.
     method : str
-        One of :data:`METHODS`.
+        One of :data:`COMPENSATION_METHODS`.
     output : str or Path
         Commanded trajectory CSV (written only when everything succeeded).
     robot_path : str or Path, optional

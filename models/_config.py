@@ -249,3 +249,49 @@ class ModelConfig:
     def input_channels(self) -> int:
         """Channels of the network input (6 for ``pose``, 12 for ``pose+velocity``)."""
         return 6 if self.inputs == "pose" else 12
+
+
+def parse_int_list(text: str, name: str = "value") -> tuple[int, ...]:
+    """Parse ``"6,3"`` (or ``"none"`` / ``""`` for no items) into integers.
+
+    Parameters
+    ----------
+    text : str
+    name : str
+        Option name for the error message.
+
+    Returns
+    -------
+    tuple of int
+
+    Examples
+    --------
+    >>> parse_int_list("6,3"), parse_int_list("none")
+    ((6, 3), ())
+    """
+    text = str(text).strip()
+    if text.lower() in ("", "none"):
+        return ()
+    try:
+        return tuple(int(item) for item in text.split(","))
+    except ValueError:
+        raise ModelError(f"{name} {text!r}: expected comma-separated integers or 'none'") from None
+
+
+def config_from_sources(toml_path: str | Path | None, overrides: dict[str, Any]) -> ModelConfig:
+    """Config from an optional TOML file and explicit overrides (overrides win).
+
+    Parameters
+    ----------
+    toml_path : str or Path or None
+    overrides : dict
+        Field values (``kind`` included); without a file, the kind's defaults apply
+        (``recommended`` when no kind is given).
+
+    Returns
+    -------
+    ModelConfig
+    """
+    if toml_path is not None:
+        return ModelConfig.from_toml(toml_path, **overrides)
+    return ModelConfig.from_dict(dict(overrides), source="options")

@@ -94,7 +94,8 @@ class EvaluationResult:
     model_kind : str
     runs : dict of str to RunEvaluation
     predictions : dict of str to numpy.ndarray
-        Per run, the (N, 6) predicted error at every sample.
+        Per run, the (F, 6) predicted error at every frame of the run's error series
+        (NaN for frames outside the commanded span, where nothing can be predicted).
     """
 
     model_kind: str
@@ -178,5 +179,10 @@ def evaluate(predictor: object, runs: Sequence[object],
         results[run.name] = RunEvaluation(run=run.name, samples=int(mask.sum()),
                                           measured=Scores.of(predicted[mask] - run.error[mask]),
                                           truth=truth, uncorrected=Scores.of(run.error[mask]))
+        if run.source_rows is not None:
+            # align with the campaign's error series (frames outside the commanded span: NaN)
+            full = np.full((run.source_length, 6), np.nan)
+            full[run.source_rows] = predicted
+            predicted = full
         predictions[run.name] = predicted
     return EvaluationResult(model_kind=predictor.kind, runs=results, predictions=predictions)

@@ -1,0 +1,63 @@
+"""``metro train``: fit a trajectory-error predictor on whole runs of a campaign."""
+
+from __future__ import annotations
+
+import click
+
+# Mirrors models.MODEL_KINDS (kept here so `metro train --help` does not import torch).
+_KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
+
+
+@click.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--runs", "runs", required=True, metavar="R1,R2,...",
+              help="Training runs (whole runs; test on other runs).")
+@click.option("--model", "kind", type=click.Choice(_KINDS), default=None,
+              help="Model kind [default: recommended, or the config file's kind].")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Checkpoint file to write (MODEL.pt).")
+@click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
+              help="TOML file with ModelConfig fields (top level or [model]); options below win.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of weights and batch order.")
+@click.option("--epochs", type=int, help="Training epochs [paper: 500].")
+@click.option("--batch-size", type=int, help="Batch size [paper: 32].")
+@click.option("--learning-rate", type=float, help="Initial Adam learning rate [paper: 0.01].")
+@click.option("--lr-decay-epoch", type=int, help="Epoch of the learning-rate decay [paper: 400].")
+@click.option("--lr-decay-rate", type=float, help="Learning-rate factor at that epoch [paper: 0.1].")
+@click.option("--loss", type=click.Choice(["mae", "mse"]), help="Training loss [paper: mae].")
+@click.option("--window", type=int, help="Samples per causal input window [10].")
+@click.option("--inputs", type=click.Choice(["pose", "pose+velocity"]),
+              help="Network input channels [paper models: pose; recommended: pose+velocity].")
+@click.option("--conv-filters", metavar="F1,F2|none",
+              help="Conv1d filters per layer [cnn-gru: 6,3; gru and recommended: none].")
+@click.option("--kernel-size", type=int, help="Conv1d kernel width [3].")
+@click.option("--gru-units", type=int, help="GRU hidden units [6].")
+@click.option("--base-features", type=click.Choice(["pose", "pose+velocity", "pose+velocity+quadratic"]),
+              help="Regression features of linear / the recommended base [pose+velocity].")
+@click.option("--validation-fraction", type=float,
+              help="Chronological tail of each training run used for validation [0.4 = 3:2].")
+@click.option("--early-stopping", "early_stopping_patience", type=int,
+              help="Stop after N epochs without a better validation loss [0 = off].")
+@click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), help="Training device [auto].")
+@click.option("--progress/--no-progress", default=True, show_default=True, help="Show a progress bar.")
+def train(campaign: str, runs: str, kind: str | None, output: str, config_path: str | None, seed: int,
+          progress: bool, **options: object) -> None:
+    """Train an error predictor (measured − commanded pose) on runs of CAMPAIGN.
+
+    The runs must have been ingested with --commands and posed. Inside each run the
+    chronological first 60 % trains and the last 40 % validates; evaluate on other
+    runs with `metro evaluate`.
+    """
+    import models
+
+    overrides = {k: v for k, v in options.items() if v is not None}
+    if "conv_filters" in overrides:
+        overrides["conv_filters"] = models.parse_int_list(str(overrides["conv_filters"]), "--conv-filters")
+    if kind is not None:
+        overrides["kind"] = kind
+    config = models.config_from_sources(config_path, overrides)
+    series = models.read_runs(campaign, models.parse_run_list(runs))
+    predictor = models.train(series, config, seed=seed, progress=progress)
+    path = models.save_predictor(predictor, output)
+    click.echo(models.training_summary(predictor))
+    click.echo(f"wrote {path}")

@@ -1,0 +1,91 @@
+"""File outputs of the model commands: metrics JSON, predicted-error CSV, summaries."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from kinematics import Trajectory, atomic_path
+
+from ._checkpoint import load_predictor
+from ._evaluate import EvaluationResult
+from ._predictor import Predictor
+
+
+def write_metrics_json(result: EvaluationResult, path: str | Path) -> Path:
+    """Write ``result.to_json_dict()`` atomically (NaN written as null).
+
+    Parameters
+    ----------
+    result : EvaluationResult
+    path : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    def clean(value: object) -> object:
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, float) and value != value:
+            return None
+        return value
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(clean(result.to_json_dict()), indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def predict_trajectory_csv(model: str | Path, trajectory: str | Path, output: str | Path) -> Path:
+    """Predict the pose error along a trajectory CSV and write it as a CSV.
+
+    The output has the trajectory CSV's columns (``time_s, x_mm, ..., gamma_deg``)
+    holding the predicted error (measured − commanded) per DOF.
+
+    Parameters
+    ----------
+    model : str or Path
+        Checkpoint.
+    trajectory : str or Path
+        Commanded trajectory CSV.
+    output : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    predictor = load_predictor(model)
+    commanded = Trajectory.from_csv(trajectory)
+    predicted = predictor.predict(commanded.time_s, commanded.poses)
+    Trajectory(time_s=commanded.time_s, poses=predicted).to_csv(output)
+    return Path(output)
+
+
+def training_summary(predictor: Predictor) -> str:
+    """Describe in a few lines what was trained.
+
+    Parameters
+    ----------
+    predictor : Predictor
+
+    Returns
+    -------
+    str
+    """
+    history = predictor.history
+    lines = [f"model {predictor.kind} trained on {', '.join(predictor.training_runs)} "
+             f"(seed {predictor.seed})"]
+    if history.epochs_run:
+        lines.append(f"  {history.epochs_run} epochs in {history.wall_s:.1f} s; kept epoch "
+                     f"{history.best_epoch}; final train loss {history.train_loss[-1]:.4g}"
+                     + (f", validation loss {history.validation_loss[-1]:.4g}"
+                        if history.validation_loss else ""))
+    for label, value in history.validation_mae_mm_deg.items():
+        lines.append(f"  validation MAE ({label}): {value:.5f} (mean over DOF, mm / deg)")
+    if predictor.kind == "recommended":
+        lines.append("  residual network " + ("kept: it lowered the validation MAE"
+                                              if history.residual_net_kept else
+                                              "dropped: it did not lower the validation MAE; "
+                                              "the regression base predicts alone"))
+    return "\n".join(lines)
