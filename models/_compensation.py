@@ -609,6 +609,13 @@ class CampaignCalibration:
                 "condition_before": s.condition_before, "condition_after": s.condition_after}
         return out
 
+    def write(self, robot_toml: str | Path, summary_json: str | Path | None = None) -> None:
+        """Write the calibrated robot TOML and (optionally) the JSON summary, atomically."""
+        if summary_json is not None:
+            with atomic_path(summary_json) as tmp:
+                tmp.write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+        self.result.write(robot_toml)
+
 
 def _robot_matches_campaign(robot: StewartPlatform, robot_path: Path, metadata: dict,
                             campaign_path: Path) -> None:

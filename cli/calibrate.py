@@ -1,0 +1,61 @@
+"""``metro calibrate``: identify the 42 geometric parameters from campaign runs."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--runs", required=True, metavar="R1,R2,...", help="Runs used for the identification.")
+@click.option("--robot", "robot_path", required=True, type=click.Path(exists=True, dir_okay=False),
+              help="Nominal robot TOML (the controller's model).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Calibrated robot TOML to write (identified joints + length_offset_mm).")
+@click.option("--json", "summary_path", type=click.Path(dir_okay=False),
+              help="JSON summary: parameters, uncertainties, identifiability, validation.")
+@click.option("--validate-runs", metavar="R3,...", help="Held-out runs: pose error before/after.")
+@click.option("--suggest", type=int, default=0, show_default=True,
+              help="Suggest N extra poses that best improve the conditioning (D-optimal).")
+@click.option("--rcond", type=float, default=1e-6, show_default=True,
+              help="Relative singular-value threshold of the rank decision.")
+@click.option("--leg-sigma-mm", type=float, default=0.0, show_default=True,
+              help="Actuator noise (standard uncertainty) added to the propagated pose covariance.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the suggestion candidates.")
+def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_path: str | None,
+              validate_runs: str | None, suggest: int, rcond: float, leg_sigma_mm: float,
+              seed: int) -> None:
+    """Calibrate ROBOT from measured poses and commanded leg lengths in CAMPAIGN.
+
+    Levenberg-Marquardt on the IK residuals of the runs' valid frames, weighted by
+    the pose covariances; reports rank, condition number, the non-identifiable
+    parameter combinations and the parameters' standard uncertainties.
+    """
+    import kinematics
+    import models
+
+    config = kinematics.CalibrationConfig(rcond=rcond, leg_sigma_mm=leg_sigma_mm)
+    held = models.parse_run_list(validate_runs) if validate_runs else []
+    outcome = models.calibrate_campaign(campaign, models.parse_run_list(runs), robot_path,
+                                        validate_runs=held, config=config, suggest=suggest, seed=seed)
+    result = outcome.result
+    ident = result.identifiability
+    click.echo(f"{result.n_poses} poses from {len(outcome.runs)} run(s), "
+               f"{'covariance-weighted' if result.weighted else 'unweighted'}; {result.reason} "
+               f"after {result.iterations} iterations")
+    click.echo(f"rank {ident.rank}/42, condition number {ident.condition_number:.3g}; RMS leg residual "
+               f"{result.rms_residual_before_mm:.4g} -> {result.rms_residual_after_mm:.4g} mm, "
+               f"chi2/dof {result.chi2_reduced:.3g}")
+    if ident.null_combinations:
+        click.echo(f"{len(ident.null_combinations)} non-identifiable combinations (kept nominal), e.g. "
+                   f"{ident.null_combinations[0]}")
+    if outcome.validation is not None:
+        val = outcome.validation
+        click.echo(f"validation on {', '.join(outcome.validation_runs)} ({val.n_poses} poses): position "
+                   f"MAE {val.before.position_mae_mm:.4g} -> {val.after.position_mae_mm:.4g} mm")
+    if outcome.suggestion is not None:
+        s = outcome.suggestion
+        click.echo(f"{len(s.poses)} suggested poses: smallest singular value {s.min_singular_before:.3g} "
+                   f"-> {s.min_singular_after:.3g} (in the JSON summary)")
+    outcome.write(output, summary_path)
+    click.echo(f"wrote {output}" + (f" and {summary_path}" if summary_path else ""))
