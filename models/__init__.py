@@ -8,6 +8,22 @@
 from ._baselines import LinearBase
 from ._campaign_io import parse_run_list, read_runs, store_predictions
 from ._checkpoint import SCHEMA, SCHEMA_VERSION, file_sha256, load_predictor, save_predictor
+from ._compensation import (
+    COMPENSATION_METHODS,
+    DUAL_LOOP_FORMS,
+    CampaignCalibration,
+    CompensationConfig,
+    CompensationError,
+    CompensationResult,
+    KinematicErrorModel,
+    SinusoidFit,
+    SumErrorModel,
+    calibrate_campaign,
+    compensate,
+    compensate_files,
+    estimate_frequency_hz,
+    fit_sinusoid,
+)
 from ._config import MODEL_KINDS, ModelConfig, config_from_sources, parse_int_list
 from ._dataset import (
     Normalisation,
@@ -63,4 +79,18 @@ __all__ = [
     "split_runs",
     "store_predictions",
     "train",
+    "COMPENSATION_METHODS",
+    "DUAL_LOOP_FORMS",
+    "CampaignCalibration",
+    "CompensationConfig",
+    "CompensationError",
+    "CompensationResult",
+    "KinematicErrorModel",
+    "SinusoidFit",
+    "SumErrorModel",
+    "calibrate_campaign",
+    "compensate",
+    "compensate_files",
+    "estimate_frequency_hz",
+    "fit_sinusoid",
 ]
