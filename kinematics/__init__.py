@@ -4,7 +4,7 @@ Poses everywhere public are (N, 6) arrays ``x, y, z`` in mm and ``alpha, beta,
 gamma`` in degrees with ``R = Rz(gamma) Ry(beta) Rx(alpha)``.
 """
 
-from ._atomic import atomic_path
+from ._atomic import atomic_directory, atomic_path
 from ._calibration import (
     PARAMETER_NAMES,
     CalibrationConfig,
@@ -25,6 +25,7 @@ from ._calibration import (
     validate_calibration,
     with_parameters,
 )
+from ._effects import NonGeometricEffects, first_order_lag, gravity_leg_forces, play_operator
 from ._errors import (
     KinematicsError,
     MetroError,
@@ -47,12 +48,22 @@ from ._poses import (
     rotation_matrices,
 )
 from ._robot import StewartPlatform, WorkspaceCheck
+from ._simulate import (
+    CameraSetup,
+    SimulationResult,
+    load_trajectory,
+    simulate,
+    write_ground_truth,
+)
+from ._trajectories import AXES, PLANES, circle_trajectory, sine_trajectory
 from ._trajectory import TRAJECTORY_COLUMNS, Trajectory
 from ._version import software_version
 
 __all__ = [
+    "AXES",
     "N_GEOMETRIC_PARAMETERS",
     "PARAMETER_NAMES",
+    "PLANES",
     "POSE_COLUMNS",
     "POSE_UNITS",
     "POSE_UNIT_ATTR",
@@ -62,35 +73,47 @@ __all__ = [
     "CalibrationError",
     "CalibrationResult",
     "CalibrationValidation",
+    "CameraSetup",
     "ForwardResult",
     "GeometricErrors",
     "Identifiability",
     "KinematicsError",
     "MetroError",
+    "NonGeometricEffects",
     "PoseErrorStats",
     "PoseSuggestion",
     "RobotDescriptionError",
+    "SimulationResult",
     "SingularityWarning",
     "StewartPlatform",
     "TargetLayout",
     "Trajectory",
     "TrajectoryError",
     "WorkspaceCheck",
+    "atomic_directory",
     "atomic_path",
     "calibrate",
     "calibration_data",
     "check_poses",
+    "circle_trajectory",
     "command_lengths",
     "euler_deg_from_matrices",
     "euler_rate_matrices",
+    "first_order_lag",
+    "gravity_leg_forces",
+    "load_trajectory",
     "matrices_from_poses",
+    "play_operator",
     "poses_from_matrices",
     "predict_reached_poses",
     "rotation_matrices",
     "sample_reachable_poses",
+    "simulate",
+    "sine_trajectory",
     "software_version",
     "solve_forward",
     "suggest_poses",
     "validate_calibration",
     "with_parameters",
+    "write_ground_truth",
 ]

@@ -308,6 +308,28 @@ class StewartPlatform:
         jac[..., 3:] = np.einsum("nki,nij->nkj", moment, rate_map) * _DEG
         return jac
 
+    def twist_jacobian(self, poses: ArrayLike) -> np.ndarray:
+        """Jacobian of the leg lengths with respect to the platform twist.
+
+        Row ``i`` is ``[u_i, (R a_i) x u_i]``: leg rates for the velocity of the
+        platform origin (mm/s) and the angular velocity (rad/s), both in the base
+        frame.  Its transpose maps leg forces to the wrench at the platform origin.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6) or (6,)
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 6, 6)
+        """
+        arr = check_poses(poses)
+        rot = rotation_matrices(arr[:, 3:6])
+        lever = np.einsum("nij,kj->nki", rot, self.platform_joints_mm)  # -> (N, 6, 3)
+        legs = arr[:, None, :3] + lever - self.base_joints_mm[None]
+        unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
+        return np.concatenate([unit, np.cross(lever, unit)], axis=-1)
+
     def within_stroke(self, lengths_mm: ArrayLike) -> np.ndarray:
         """Per-sample flag: every leg length within its stroke limits.
 
@@ -462,12 +484,8 @@ class StewartPlatform:
         -------
         numpy.ndarray, shape (N,)
         """
-        arr = check_poses(poses)
-        rot = rotation_matrices(arr[:, 3:6])
-        lever = np.einsum("nij,kj->nki", rot, self.platform_joints_mm)  # -> (N, 6, 3)
-        legs = arr[:, None, :3] + lever - self.base_joints_mm[None]
-        unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-        jac = np.concatenate([unit, np.cross(lever, unit) / self.platform_radius_mm], axis=-1)
+        jac = self.twist_jacobian(poses)
+        jac[:, :, 3:] /= self.platform_radius_mm
         singular_values = np.linalg.svd(jac, compute_uv=False)  # -> (N, 6)
         with np.errstate(divide="ignore"):
             return singular_values[:, 0] / singular_values[:, -1]
@@ -503,7 +521,8 @@ class StewartPlatform:
                               stroke_margin_mm=margin, condition_number=cond,
                               near_singular=near)
 
-    def check_reachable(self, poses: ArrayLike, name: str = "poses") -> np.ndarray:
+    def check_reachable(self, poses: ArrayLike, name: str = "poses", row_word: str = "row",
+                        row_offset: int = 0) -> np.ndarray:
         """Return the leg lengths of the poses, or raise naming the first pose out of stroke.
 
         Parameters
@@ -511,6 +530,9 @@ class StewartPlatform:
         poses : array_like, shape (N, 6) or (6,)
         name : str
             What the poses are, for the message (a file name, for instance).
+        row_word, row_offset : str, int
+            How the message names pose ``k``: ``f"{row_word} {k + row_offset}"`` (for a
+            CSV file: ``"line"`` and 2).
 
         Returns
         -------
@@ -530,7 +552,8 @@ class StewartPlatform:
             limit = ("min", self.min_length_mm[leg]) if lengths[row, leg] < self.min_length_mm[leg] \
                 else ("max", self.max_length_mm[leg])
             raise TrajectoryError(
-                f"{name}: row {row}: pose {np.round(arr[row], 4).tolist()} is beyond the stroke "
+                f"{name}: {row_word} {row + row_offset}: pose {np.round(arr[row], 4).tolist()} "
+                f"is beyond the stroke "
                 f"(leg {leg + 1} = {lengths[row, leg]:.3f} mm, {limit[0]} {limit[1]:.3f} mm)")
         return lengths
 
