@@ -10,15 +10,19 @@ from ._campaign import (
     GroupData,
     RunData,
 )
+from ._circle import Circle3D, CircleFits, circle_sensitivity, fit_circles, residual_gate
 from ._commands import AlignmentWarning, ErrorSeries
 from ._errors import CampaignError, GeometryError, IngestError, MetrologyError
+from ._frames import poses_from_targets
 from ._io import *  # noqa: F403 - the readers/writers API is owned by metrology/_io
 from ._io import __all__ as _io_all
 from ._pose import FLAG_REASONS, INVALID_FLAGS, SUSPECT_FLAGS, PoseSeries, derive_poses
+from ._uncertainty import COVERAGE_FACTOR, InstrumentModel, expanded_uncertainty
 
 __all__ = [
     *_io_all,
     "COVARIANCE_UNIT",
+    "COVERAGE_FACTOR",
     "FLAG_REASONS",
     "INVALID_FLAGS",
     "POSE_UNIT",
@@ -29,12 +33,20 @@ __all__ = [
     "AlignmentWarning",
     "Campaign",
     "CampaignError",
+    "Circle3D",
+    "CircleFits",
     "ErrorSeries",
     "GeometryError",
     "GroupData",
     "IngestError",
+    "InstrumentModel",
     "MetrologyError",
     "PoseSeries",
     "RunData",
+    "circle_sensitivity",
     "derive_poses",
+    "expanded_uncertainty",
+    "fit_circles",
+    "poses_from_targets",
+    "residual_gate",
 ]

@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from ._errors import MetrologyError
+
 if TYPE_CHECKING:
     from kinematics import StewartPlatform
 
@@ -112,8 +114,6 @@ class PoseSeries:
         if self.expanded_uncertainty is not None:
             shapes.append(self.expanded_uncertainty.shape[0])
         if any(s != n for s in shapes):
-            from ._errors import MetrologyError
-
             raise MetrologyError(f"pose series: inconsistent lengths {[n, *shapes]}")
 
     def __len__(self) -> int:
@@ -132,6 +132,16 @@ class PoseSeries:
         return np.sqrt(np.maximum(np.diagonal(self.covariance, axis1=1, axis2=2), 0.0))
 
 
+def _check_ids(ids: Sequence[str], group: str) -> list[str]:
+    ids = [str(t).strip() for t in ids]
+    if len(ids) < 3:
+        raise MetrologyError(f"{group} targets: need at least 3 ids, got {len(ids)} ({','.join(ids)})")
+    duplicates = sorted({t for t in ids if ids.count(t) > 1})
+    if duplicates:
+        raise MetrologyError(f"{group} targets: id {duplicates[0]!r} listed twice")
+    return ids
+
+
 def derive_poses(
     table: TargetTable,
     base_ids: Sequence[str],
@@ -140,8 +150,9 @@ def derive_poses(
     uncertainty: Literal["linear", "mc", "none"] = "linear",
     instrument: InstrumentModel | None = None,
     gate_k: float = 3.0,
-    mc_samples: int = 2000,
+    mc_samples: int = 1000,
     rng: np.random.Generator | int | None = None,
+    chunk_frames: int = 8192,
 ) -> PoseSeries:
     """Derive the platform pose series from a target table (pure: no I/O).
 
@@ -150,7 +161,8 @@ def derive_poses(
     ``platform2base = base_target2kinematic . inv(base2cam) . platform2cam .
     inv(platform_target2kinematic)``. Frames with fewer than 3 targets of a group,
     collinear targets, or a missing first-listed target get an invalid flag and NaN
-    poses; frames failing the residual gate keep their pose but are flagged.
+    poses; frames failing the residual gate keep their pose but are flagged
+    (:attr:`PoseSeries.valid` is False for them).
 
     Parameters
     ----------
@@ -166,20 +178,157 @@ def derive_poses(
         First-order propagation (analytic Jacobian of the whole chain), Monte Carlo
         (JCGM 101) or none.
     instrument : InstrumentModel, optional
-        Target uncertainty where the table has no sigma (default 5 um + 10 um/m).
+        Target uncertainty where the table has no sigma (default 5 um + 10 um/m,
+        standard uncertainty).
     gate_k : float
         Residual gate: a target farther than ``gate_k`` sigma from its fitted circle
-        flags the frame.
+        flags the frame, and the warnings name it.
     mc_samples : int
         Monte Carlo draws per frame (``uncertainty="mc"``).
     rng : numpy.random.Generator or int, optional
         Seed or generator for the Monte Carlo draws.
+    chunk_frames : int
+        Frames processed per vectorised block (bounds memory, keeps data in cache).
 
     Returns
     -------
     PoseSeries
+        ``covariance`` and ``expanded_uncertainty`` (k = 2) unless ``uncertainty="none"``.
     """
-    from ._frames import pose_chain
+    from ._circle import fit_rings, residual_gate, ring_sensitivity
+    from ._frames import compose, frame_sensitivity, pose_sensitivity, ring_frame
+    from ._uncertainty import (
+        InstrumentModel,
+        covariance_from_jacobian,
+        expanded_uncertainty,
+        monte_carlo_covariance,
+        target_sigma,
+    )
 
-    return pose_chain(table, base_ids, platform_ids, robot=robot, uncertainty=uncertainty,
-                      instrument=instrument, gate_k=gate_k, mc_samples=mc_samples, rng=rng)
+    if uncertainty not in ("linear", "mc", "none"):
+        raise MetrologyError(f"uncertainty: expected linear, mc or none, got {uncertainty!r}")
+    if not gate_k > 0:
+        raise MetrologyError(f"gate_k: must be > 0, got {gate_k}")
+    base_ids = _check_ids(base_ids, "base")
+    platform_ids = _check_ids(platform_ids, "platform")
+    shared = sorted(set(base_ids) & set(platform_ids))
+    if shared:
+        raise MetrologyError(f"target {shared[0]!r} is listed for both the base and the platform")
+    present = set(table.target_ids)
+    absent = [t for t in (*base_ids, *platform_ids) if t not in present]
+    if absent:
+        known = ", ".join(sorted(present)[:20]) or "none"
+        raise MetrologyError(f"target {absent[0]!r} does not occur in the table (targets: {known})")
+    instrument = instrument or InstrumentModel()
+    generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    eye = np.eye(4)
+    base_k, platform_k = robot.target_frames() if robot is not None else (eye, eye)
+
+    arrays = table.as_arrays([*base_ids, *platform_ids])
+    n_frames, n_base = arrays.frame.shape[0], len(base_ids)
+    points_all = np.ascontiguousarray(arrays.xyz_mm.transpose(2, 1, 0))  # -> (3, n, F)
+    sigma_all = np.ascontiguousarray(arrays.sigma_mm.transpose(2, 1, 0))
+    poses = np.full((n_frames, 6), np.nan)
+    covariance = None if uncertainty == "none" else np.full((n_frames, 6, 6), np.nan)
+    flags = np.zeros(n_frames, dtype=np.uint32)
+    worst_target = np.full((2, n_frames), -1)
+    worst_ratio = np.full((2, n_frames), np.nan)
+    sigma_sources = np.zeros(2, dtype=np.int64)  # [from export, from instrument] coordinate counts
+
+    for start in range(0, n_frames, max(1, chunk_frames)):  # blocks of frames, vectorised inside
+        sl = slice(start, min(start + chunk_frames, n_frames))
+        rings = []
+        for g, group in enumerate((slice(0, n_base), slice(n_base, None))):
+            points = np.ascontiguousarray(points_all[:, group, sl])
+            sigma, from_instrument = target_sigma(points, sigma_all[:, group, sl], instrument)
+            measured = np.isfinite(points).all(axis=0)
+            sigma_sources += [int((~from_instrument & measured).sum()),
+                              int((from_instrument & measured).sum())]
+            fit = fit_rings(points, measured)
+            frame = ring_frame(fit, points)
+            bits = _GROUP_BITS[g]
+            flags[sl] |= np.where(fit.count < 3, bits["too_few"], 0).astype(np.uint32)
+            flags[sl] |= np.where(fit.degenerate, bits["degenerate"], 0).astype(np.uint32)
+            flags[sl] |= np.where(fit.ok & ~frame.first_present, bits["no_x"], 0).astype(np.uint32)
+            flags[sl] |= np.where(fit.ok & ~fit.converged, bits["not_converged"], 0).astype(np.uint32)
+            flags[sl] |= np.where(fit.ok & (fit.count == 3), bits["unchecked"], 0).astype(np.uint32)
+            residual = np.hypot(fit.normal_res, fit.radial_res)  # -> (n, C)
+            gate_sigma = np.sqrt((sigma**2).mean(axis=0))
+            flagged, worst, ratio = residual_gate(residual.T, gate_sigma.T, gate_k)
+            flags[sl] |= np.where(flagged, bits["gate"], 0).astype(np.uint32)
+            worst_target[g, sl] = np.where(flagged, worst, -1)
+            worst_ratio[g, sl] = ratio
+            rings.append((points, sigma, from_instrument, fit, frame))
+        (pb, sb, ib, fit_b, frame_b), (pp, sp, ip, fit_p, frame_p) = rings
+        chain = compose(frame_b, frame_p, base_k, platform_k)
+        block = np.concatenate([chain.position_mm, chain.angles_deg])  # -> (6, C)
+        good = frame_b.ok & frame_p.ok
+        poses[sl] = np.where(good, block, np.nan).T
+        if uncertainty == "linear":
+            sens_b = frame_sensitivity(frame_b, *ring_sensitivity(fit_b, pb))
+            sens_p = frame_sensitivity(frame_p, *ring_sensitivity(fit_p, pp))
+            jac_b, jac_p = pose_sensitivity(chain, sens_b, sens_p)
+            covariance[sl] = covariance_from_jacobian([jac_b, jac_p], [sb, sp])
+        elif uncertainty == "mc":
+            rect = instrument.kind == "bound"
+            covariance[sl] = monte_carlo_covariance(
+                pb, pp, sb, sp, ib & rect, ip & rect, base_k, platform_k, block, mc_samples, generator)
+    invalid = (flags & np.uint32(INVALID_FLAGS)) != 0
+    poses[invalid] = np.nan
+    expanded = None
+    if covariance is not None:
+        covariance[invalid] = np.nan
+        expanded = expanded_uncertainty(covariance)
+    warnings = _summarise(flags, arrays.frame, worst_target, worst_ratio, (base_ids, platform_ids), gate_k)
+    parameters = {
+        "base_ids": base_ids, "platform_ids": platform_ids, "gate_k": float(gate_k),
+        "uncertainty": uncertainty, "instrument": instrument.assumption(),
+        "sigma_coordinates_from_export": int(sigma_sources[0]),
+        "sigma_coordinates_from_instrument": int(sigma_sources[1]),
+        "base_target2kinematic": [float(v) for v in (robot.base_target2kinematic if robot else np.zeros(6))],
+        "platform_target2kinematic": [float(v) for v in
+                                      (robot.platform_target2kinematic if robot else np.zeros(6))],
+    }
+    if uncertainty == "mc":
+        parameters["mc_samples"] = int(mc_samples)
+        if isinstance(rng, (int, np.integer)):
+            parameters["seed"] = int(rng)
+    return PoseSeries(frame=arrays.frame, time_s=arrays.time_s, poses=poses, covariance=covariance,
+                      expanded_uncertainty=expanded, flags=flags, flag_reasons=dict(FLAG_REASONS),
+                      coverage_factor=2.0, uncertainty_method=uncertainty, warnings=warnings,
+                      parameters=parameters)
+
+
+_GROUP_BITS = (
+    {"too_few": FLAG_BASE_TOO_FEW, "degenerate": FLAG_BASE_DEGENERATE, "no_x": FLAG_BASE_NO_X_TARGET,
+     "gate": FLAG_BASE_GATE, "not_converged": FLAG_BASE_NOT_CONVERGED, "unchecked": FLAG_BASE_UNCHECKED},
+    {"too_few": FLAG_PLATFORM_TOO_FEW, "degenerate": FLAG_PLATFORM_DEGENERATE,
+     "no_x": FLAG_PLATFORM_NO_X_TARGET, "gate": FLAG_PLATFORM_GATE,
+     "not_converged": FLAG_PLATFORM_NOT_CONVERGED, "unchecked": FLAG_PLATFORM_UNCHECKED},
+)
+
+
+def _summarise(flags: np.ndarray, frame: np.ndarray, worst_target: np.ndarray, worst_ratio: np.ndarray,
+               ids: tuple[list[str], list[str]], gate_k: float) -> list[str]:
+    """One line per flag bit that occurs, and per target beyond the gate, with counts."""
+    lines = []
+    total = flags.shape[0]
+    for bit, reason in FLAG_REASONS.items():
+        hit = (flags & np.uint32(bit)) != 0
+        count = int(hit.sum())
+        if count:
+            first = int(frame[np.argmax(hit)])
+            lines.append(f"{count} of {total} frames: {reason} (first: frame {first})")
+    for g, group in enumerate(("base", "platform")):
+        flagged = worst_target[g] >= 0
+        if not flagged.any():
+            continue
+        # with few targets an outlier spreads over the ring: name the largest residual
+        counts = np.bincount(worst_target[g][flagged], minlength=len(ids[g]))
+        first = int(np.argmax(flagged))
+        largest = ", ".join(f"{ids[g][i]} in {int(counts[i])}" for i in np.flatnonzero(counts))
+        lines.append(f"{group} ring beyond the {gate_k:g} sigma gate in {int(flagged.sum())} frames "
+                     f"(first: frame {int(frame[first])}, target {ids[g][worst_target[g][first]]} "
+                     f"{worst_ratio[g][first]:.1f} sigma off the fitted circle); largest residual at: "
+                     f"{largest}")
+    return lines
