@@ -7,3 +7,23 @@ from kinematics import MetroError
 
 class CampaignError(MetroError):
     """A campaign manifest is invalid, or the campaign runner cannot proceed."""
+
+
+class RunStepError(CampaignError):
+    """One run failed in one step; ``step`` names it (``ingest``, ``pose``).
+
+    Parameters
+    ----------
+    step : str
+        The step that failed.
+    message : str
+        One line naming the file, line or field at fault.
+    """
+
+    def __init__(self, step: str, message: str) -> None:
+        super().__init__(message)
+        self.step = step
+
+    def __reduce__(self) -> tuple:
+        # Exceptions travel back from worker processes by pickle.
+        return (type(self), (self.step, str(self)))

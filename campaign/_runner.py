@@ -434,7 +434,8 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
         else:
             tasks.append((run, ingest_digest, pose_digest))
     failed = 0
-    task_objects = [MeasureTask(run=run, target_ids=target_ids, robot=manifest.robot,
+    task_objects = [MeasureTask(run=run, target_ids=target_ids, layout=manifest.layout,
+                                robot=manifest.robot,
                                 instrument=manifest.instrument, pose=manifest.plan.pose,
                                 do_pose=do_pose) for run, _, _ in tasks]
     with ctx.progress.bar("ingest+pose", len(tasks)) as bar:
@@ -473,9 +474,7 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
 
 
 def _failed_step(exc: BaseException) -> str:
-    # Which sub-step raised: readers raise IngestError, the pose chain the others.
-    name = type(exc).__name__
-    return "ingest" if name in ("IngestError", "FileNotFoundError", "CampaignError") else "pose"
+    return getattr(exc, "step", "ingest")
 
 
 def _drop_run(campaign: Any, name: str, stored: set[str]) -> None:

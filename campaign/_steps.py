@@ -17,18 +17,18 @@ from typing import Any
 import numpy as np
 import tomllib
 
-from ._errors import CampaignError
-from ._manifest import InstrumentSpec, ModelPlan, PosePlan, RunSpec
+from ._errors import CampaignError, RunStepError
+from ._manifest import InstrumentSpec, ModelPlan, PosePlan, ReportPlan, RunSpec
 
 # step -> library attributes it calls ("package.attribute").  A step whose
 # attributes are not all importable is reported as "not available" and skipped.
 STEP_REQUIREMENTS: dict[str, tuple[str, ...]] = {
     "ingest": ("metrology.read_targets", "metrology.Campaign"),
-    "pose": ("metrology.derive_poses", "metrology.compute_errors"),
+    "pose": ("metrology.derive_poses", "metrology.compute_errors", "metrology.InstrumentModel"),
     "train": ("models.train", "models.save_predictor", "models.ModelConfig"),
     "evaluate": ("models.load_predictor", "models.evaluate", "models.file_sha256"),
     "compensate": ("models.load_predictor", "models.compensate", "models.CompensationConfig"),
-    "report": ("reports.build_report", "reports.render_html", "reports.render_pdf"),
+    "report": ("reports.build_report", "reports.write_html", "reports.render_pdf"),
 }
 
 
@@ -115,6 +115,8 @@ class MeasureTask:
     run : RunSpec
     target_ids : TargetIds or None
         ``None`` when the campaign has no layout: the pose step cannot run.
+    layout : Path or None
+        The target layout TOML (checks target groups; assigns ids of uncoded targets).
     robot : Path or None
         Robot description (target-frame to kinematic-frame transforms).
     instrument : InstrumentSpec
@@ -125,6 +127,7 @@ class MeasureTask:
 
     run: RunSpec
     target_ids: TargetIds | None
+    layout: Path | None
     robot: Path | None
     instrument: InstrumentSpec
     pose: PosePlan
@@ -204,11 +207,22 @@ def position_error_mm(error: np.ndarray, valid: np.ndarray | None = None) -> flo
 def _instrument_model(spec: InstrumentSpec) -> Any:
     import metrology
 
-    model_cls = getattr(metrology, "InstrumentModel", None)
-    if model_cls is None:
-        return None
-    return model_cls(constant_mm=spec.constant_mm, per_metre_mm=spec.per_metre_mm,
-                     interpretation=spec.interpretation)
+    return metrology.InstrumentModel(constant_mm=spec.constant_mm, per_metre_mm=spec.per_metre_mm,
+                                     kind=spec.interpretation, name=spec.name)
+
+
+def _without_sigmas(targets: Any) -> Any:
+    """Blank the export sigmas (for instrument.uncertainty.use_export_sigmas = false)."""
+    import dataclasses
+
+    data = targets.data.copy()
+    data[["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]] = np.nan
+    return dataclasses.replace(targets, data=data)
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
 
 
 def measure_run(task: MeasureTask) -> RunMeasurement:
@@ -239,12 +253,15 @@ def measure_run(task: MeasureTask) -> RunMeasurement:
     for key, file in [*(("files", f) for f in run.files), ("commands", run.commands),
                       ("truth", run.truth)]:
         if file is not None and not Path(file).exists():
-            raise CampaignError(f"run {run.name}: {key}: no such file {file}")
-    paths = [str(f) for f in run.files]
-    targets = metrology.read_targets(paths if len(paths) > 1 else paths[0], format=run.format,
-                                     **run.format_options)
-    commands = kinematics.Trajectory.from_csv(run.commands) if run.commands else None
-    truth = kinematics.Trajectory.from_csv(run.truth) if run.truth else None
+            raise RunStepError("ingest", f"{key}: no such file {file}")
+    try:
+        paths = [str(f) for f in run.files]
+        targets = metrology.read_targets(paths if len(paths) > 1 else paths[0], format=run.format,
+                                         layout=task.layout, **run.format_options)
+        commands = kinematics.Trajectory.from_csv(run.commands) if run.commands else None
+        truth = kinematics.Trajectory.from_csv(run.truth) if run.truth else None
+    except (kinematics.MetroError, OSError) as exc:
+        raise RunStepError("ingest", _first_line(exc)) from None
     sources = [{"path": str(f), "sha256": sha256_file(f)} for f in run.files]
     provenance = {"sources": sources, "format": targets.format,
                   "parameters": {"format_options": run.format_options, "align": run.align,
@@ -255,14 +272,18 @@ def measure_run(task: MeasureTask) -> RunMeasurement:
     poses = errors = None
     if task.do_pose:
         if task.target_ids is None:
-            raise CampaignError(f"run {run.name}: no target layout (layout.file) to pose with")
-        robot = kinematics.StewartPlatform.from_toml(task.robot) if task.robot else None
-        poses = metrology.derive_poses(
-            targets, task.target_ids.base, task.target_ids.platform, robot=robot,
-            uncertainty=task.pose.uncertainty, instrument=_instrument_model(task.instrument),
-            gate_k=task.pose.gate_k, mc_samples=task.pose.mc_samples, rng=task.pose.seed)
-        if commands is not None:
-            errors = metrology.compute_errors(poses, commands, align=run.align)
+            raise RunStepError("pose", "no target layout (layout.file) to pose with")
+        try:
+            robot = kinematics.StewartPlatform.from_toml(task.robot) if task.robot else None
+            table = targets if task.instrument.use_export_sigmas else _without_sigmas(targets)
+            poses = metrology.derive_poses(
+                table, task.target_ids.base, task.target_ids.platform, robot=robot,
+                uncertainty=task.pose.uncertainty, instrument=_instrument_model(task.instrument),
+                gate_k=task.pose.gate_k, mc_samples=task.pose.mc_samples, rng=task.pose.seed)
+            if commands is not None:
+                errors = metrology.compute_errors(poses, commands, align=run.align)
+        except (kinematics.MetroError, OSError) as exc:
+            raise RunStepError("pose", _first_line(exc)) from None
     return RunMeasurement(name=run.name, targets=targets, poses=poses, commands=commands,
                           errors=errors, truth=truth, provenance=provenance, attrs=attrs,
                           warnings=list(targets.warnings))
@@ -389,3 +410,34 @@ def compensate_run(campaign_path: Path, model_path: Path, run_name: str, command
 
 
 _POSE_UNIT = "mm,mm,mm,deg,deg,deg"
+
+
+def build_reports(campaign_path: Path, stem: Path, plan: ReportPlan, model_path: Path | None,
+                  run_names: list[str]) -> list[Path]:
+    """Build the campaign report once and render it to ``stem.html`` / ``stem.pdf``.
+
+    Parameters
+    ----------
+    campaign_path : Path
+    stem : Path
+        Output path without suffix.
+    plan : ReportPlan
+    model_path : Path or None
+        The trained model, when there is one (its history and comparison go in).
+    run_names : list of str
+        Runs to include (the failed ones are left out).
+
+    Returns
+    -------
+    list of Path
+        The files written (each atomically).
+    """
+    import reports
+
+    report = reports.build_report(campaign_path, runs=run_names, model=model_path, title=plan.title)
+    written = []
+    if "html" in plan.formats:
+        written.append(reports.write_html(report, stem.with_suffix(".html")))
+    if "pdf" in plan.formats:
+        written.append(reports.render_pdf(report, stem.with_suffix(".pdf")))
+    return [Path(p) for p in written]
