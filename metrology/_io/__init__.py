@@ -1,12 +1,41 @@
-"""Readers and writers of photogrammetry target exports, and the canonical target table."""
+"""Readers and writers of photogrammetry target exports, and the canonical target table.
 
+Entry points: :func:`read_targets` (any format, auto-detected), :func:`detect_format`,
+one ``read_*`` / ``write_*`` pair per format, :func:`assign_target_ids` for uncoded
+targets and :func:`write_simulated_run` for simulator output. Layouts and detection
+rules: docs/formats.md.
+"""
+
+from ._c3d import read_c3d, write_c3d
+from ._detect import FORMATS, detect_format, read_targets
+from ._epochs import read_points_per_epoch, write_points_per_epoch
 from ._points import read_points, write_points_csv
+from ._qualisys import read_qualisys_tsv, write_qualisys_tsv
+from ._simfiles import ALL_FORMATS, EXPORT_NAMES, table_from_simulation, write_simulated_run
 from ._table import TARGET_COLUMNS, TargetArrays, TargetTable
+from ._uncoded import assign_target_ids
+from ._vicon import read_vicon_csv, write_vicon_csv
 
 __all__ = [
+    "ALL_FORMATS",
+    "EXPORT_NAMES",
+    "FORMATS",
     "TARGET_COLUMNS",
     "TargetArrays",
     "TargetTable",
+    "assign_target_ids",
+    "detect_format",
+    "read_c3d",
     "read_points",
+    "read_points_per_epoch",
+    "read_qualisys_tsv",
+    "read_targets",
+    "read_vicon_csv",
+    "table_from_simulation",
+    "write_c3d",
     "write_points_csv",
+    "write_points_per_epoch",
+    "write_qualisys_tsv",
+    "write_simulated_run",
+    "write_vicon_csv",
 ]

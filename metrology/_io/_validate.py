@@ -278,3 +278,78 @@ def group_warnings(frame_index: np.ndarray, codes: np.ndarray, ids: Sequence[str
                             f"targets (first: frame {int(frames[first])}, {int(counts[first])} target(s)); "
                             "no frame can be fitted there")
     return messages
+
+
+def build_table_from_dense(
+    frame: np.ndarray,
+    time_s: np.ndarray,
+    target_ids: Sequence[str],
+    xyz_mm: np.ndarray,
+    visible: np.ndarray,
+    *,
+    path: Path | str,
+    format: str,
+    locate: Callable[[int, int, str], str],
+    unit_note: str,
+    warnings: Sequence[str] = (),
+    layout_groups: dict[str, list[str]] | None = None,
+) -> TargetTable:
+    """Validate and assemble a table from per-frame arrays (C3D, Qualisys, Vicon readers).
+
+    Parameters
+    ----------
+    frame : numpy.ndarray, shape (F,)
+    time_s : numpy.ndarray, shape (F,)
+    target_ids : sequence of str, length n
+    xyz_mm : numpy.ndarray, shape (F, n, 3)
+        Coordinates in mm; entries where ``visible`` is False are ignored.
+    visible : numpy.ndarray of bool, shape (F, n)
+    path, format, unit_note, warnings, layout_groups
+        As in :func:`build_table`.
+    locate : callable
+        ``locate(frame_position, target_position, key)`` -> location text.
+
+    Returns
+    -------
+    TargetTable
+    """
+    frame_pos, target_pos = np.nonzero(visible)  # row-major: by frame, then by target
+    if frame_pos.shape[0] == 0:
+        raise IngestError(f"{path}: no visible target in any frame")
+    ids = np.asarray([str(t) for t in target_ids], dtype=object)
+    id_column = pd.Series(pd.Categorical.from_codes(target_pos, categories=list(ids))).astype("str") \
+        if len(set(ids)) == len(ids) else pd.Series(ids[target_pos], dtype="str")
+    points = xyz_mm[frame_pos, target_pos]  # -> (rows, 3)
+
+    def locate_row(row: int, key: str) -> str:
+        return locate(int(frame_pos[row]), int(target_pos[row]), key)
+
+    never = [str(t) for t, seen in zip(ids, visible.any(axis=0), strict=True) if not seen]
+    if never:
+        listed = ", ".join(never[:8]) + (f" and {len(never) - 8} more" if len(never) > 8 else "")
+        warnings = [*warnings, f"{path}: {len(never)} declared target(s) never visible in the "
+                    f"{visible.shape[0]} frame(s): {listed}"]
+
+    return build_table(np.asarray(frame)[frame_pos], np.asarray(time_s)[frame_pos], id_column, points, None,
+                       path=path, source=[path], format=format, locate=locate_row, unit_note=unit_note,
+                       warnings=warnings, layout_groups=layout_groups)
+
+
+def with_group_warnings(table: TargetTable, layout_groups: dict[str, list[str]]) -> TargetTable:
+    """Return the table with the "fewer than 3 targets of a group" warnings appended.
+
+    Parameters
+    ----------
+    table : TargetTable
+    layout_groups : dict
+        Group name -> IDs.
+
+    Returns
+    -------
+    TargetTable
+    """
+    codes, uniques, frame_index, frames, _ = table._row_index()
+    path = table.source[0] if len(table.source) == 1 else (
+        Path(table.source[0]).parent if table.source else "")
+    extra = group_warnings(frame_index, codes, [str(u) for u in uniques], frames, layout_groups, path)
+    return TargetTable(table.data, list(table.source), table.format, [*table.warnings, *extra], table._index)

@@ -1,0 +1,91 @@
+"""Small text helpers of the block formats (Qualisys TSV, Vicon CSV): last-line and block parsing."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pandas as pd
+
+from .._errors import IngestError
+
+
+def last_line(path: Path, encoding: str) -> tuple[int, str]:
+    """Return the 1-based number and text of the last non-blank line (reads the tail and counts lines)."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as handle:
+        n_newlines = sum(chunk.count(b"\n") for chunk in iter(lambda: handle.read(1 << 20), b""))
+        handle.seek(max(0, size - 65536))
+        tail = handle.read()
+    lines = tail.decode(encoding, errors="replace").splitlines()
+    trailing_blank = 0
+    for text in reversed(lines):
+        if text.strip():
+            break
+        trailing_blank += 1
+    if trailing_blank == len(lines):
+        return 0, ""
+    ends_with_newline = tail.endswith(b"\n")
+    number = n_newlines + (0 if ends_with_newline else 1) - trailing_blank
+    return number, lines[len(lines) - 1 - trailing_blank]
+
+
+def check_last_line(path: Path, delimiter: str, n_columns: int, encoding: str, what: str) -> None:
+    """Reject a file whose last line has fewer fields than the header promises (a truncated file)."""
+    number, text = last_line(path, encoding)
+    n_fields = len(text.split(delimiter))
+    if number and n_fields < n_columns:
+        raise IngestError(f"{path}: line {number}: the last {what} has {n_fields} of {n_columns} field(s) "
+                          "(truncated file?)")
+
+
+def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding: str,
+               nrows: int | None = None, decimal: str = ".") -> pd.DataFrame:
+    """Parse a numeric block with one ``read_csv`` call; empty cells are NaN; errors name the line.
+
+    Parameters
+    ----------
+    path : Path
+    skiprows : int
+        Lines before the block.
+    sep, decimal : str
+    n_columns : int
+        Columns every row must have.
+    encoding : str
+    nrows : int or None
+        Rows of the block (None: to the end of the file).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Float columns ``0 .. n_columns - 1``.
+    """
+    try:
+        block = pd.read_csv(path, sep=sep, header=None, skiprows=skiprows, nrows=nrows, engine="c",
+                            names=list(range(n_columns)), dtype=float, encoding=encoding, decimal=decimal,
+                            skip_blank_lines=True, index_col=False)
+    except ValueError as exc:
+        raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal)) from None
+    except pd.errors.ParserError as exc:
+        raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal)) from None
+    return block
+
+
+def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str, exc: Exception,
+              decimal: str) -> str:
+    with open(path, encoding=encoding, errors="replace") as handle:
+        for number, text in enumerate(handle, start=1):
+            if number <= skiprows or not text.strip():
+                continue
+            fields = text.rstrip("\r\n").split(sep)
+            if len(fields) > n_columns:
+                return f"{path}: line {number}: {len(fields)} fields, expected {n_columns} (wrong delimiter?)"
+            for column, value in enumerate(fields):
+                value = value.strip()
+                if not value:
+                    continue
+                try:
+                    float(value.replace(",", ".") if decimal == "," else value)
+                except ValueError:
+                    return f"{path}: line {number}, column {column + 1}: {value!r} is not a number"
+    return f"{path}: cannot parse the data block ({str(exc).splitlines()[0]})"

@@ -1,0 +1,263 @@
+"""Uncoded targets: assign layout IDs to anonymous points by registration, tracked across epochs.
+
+An export of uncoded targets numbers its points arbitrarily in each epoch. The
+IDs are recovered from the nominal :class:`kinematics.TargetLayout` (base and
+platform positions, each in its own target frame):
+
+1. Initialisation, on the first epoch that shows every layout target: for each
+   group, every ordered choice of measured points is rigidly fitted (Kabsch,
+   proper rotations only, batched) to the nominal positions. Exactly one joint
+   (base, platform) assignment must fit within ``tolerance_mm`` RMS: none is an
+   error, several (a symmetric layout, a loose tolerance) is an ambiguity error.
+2. Tracking, epoch by epoch: each group's previous pose seeds an open3d
+   point-to-point ICP of the nominal group onto the epoch's points; the
+   registered targets are matched to their nearest measured point with an open3d
+   KD-tree. A target whose nearest point is beyond ``tolerance_mm`` is absent in
+   that epoch; two points within the tolerance of one target, or one point
+   claimed by two targets, is an ambiguity error naming the epoch.
+
+The epoch loop is sequential by nature (each epoch starts from the previous pose);
+the maths inside is vectorised.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pandas as pd
+
+from .._errors import IngestError
+from ._table import TargetTable
+from ._validate import build_table
+
+#: at most this many ordered point choices are tried per group during initialisation
+MAX_CANDIDATES = 200_000
+
+
+def _kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Best rigid transforms mapping ``source`` (m, 3) onto each ``target`` (K, m, 3).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Rotations (K, 3, 3) and RMS residuals (K,) in mm.
+    """
+    source_centre = source.mean(axis=0)
+    target_centre = target.mean(axis=1, keepdims=True)  # -> (K, 1, 3)
+    a = source - source_centre  # -> (m, 3)
+    b = target - target_centre  # -> (K, m, 3)
+    covariance = np.einsum("mi,kmj->kij", a, b)  # -> (K, 3, 3)
+    u, _, vt = np.linalg.svd(covariance)
+    sign = np.sign(np.linalg.det(np.einsum("kij,kjl->kil", u, vt)))  # proper rotations only
+    u[:, :, 2] *= sign[:, None]
+    rotation = np.einsum("kij,kjl->kil", u, vt).transpose(0, 2, 1)  # -> (K, 3, 3), target = R source
+    residual = b - np.einsum("kij,mj->kmi", rotation, a)  # -> (K, m, 3)
+    rms = np.sqrt((residual ** 2).sum(axis=2).mean(axis=1))
+    return rotation, rms
+
+
+def _transform(rotation: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Homogeneous (4, 4) transform for one Kabsch rotation and the centroids of the matched sets."""
+    out = np.eye(4)
+    out[:3, :3] = rotation
+    out[:3, 3] = target.mean(axis=0) - rotation @ source.mean(axis=0)
+    return out
+
+
+def _group_candidates(nominal: np.ndarray, points: np.ndarray,
+                      tolerance_mm: float) -> list[tuple[tuple, float]]:
+    """Every ordered choice of measured points that fits a nominal group within tolerance."""
+    m, n = nominal.shape[0], points.shape[0]
+    count = int(np.prod(np.arange(n - m + 1, n + 1))) if n >= m else 0
+    if count == 0:
+        return []
+    if count > MAX_CANDIDATES:
+        raise IngestError(f"uncoded targets: {n} points give {count} candidate assignments for a group of "
+                          f"{m}; "
+                          f"too many to search (limit {MAX_CANDIDATES})")
+    choices = np.asarray(list(itertools.permutations(range(n), m)), dtype=np.int64)  # -> (K, m)
+    _, rms = _kabsch(nominal, points[choices])
+    good = np.flatnonzero(rms < tolerance_mm)
+    return [(tuple(int(i) for i in choices[k]), float(rms[k])) for k in good[np.argsort(rms[good])]]
+
+
+def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
+                      max_step_mm: float | None = None) -> TargetTable:
+    """Replace arbitrary per-epoch point numbers by the layout's target IDs.
+
+    Parameters
+    ----------
+    table : TargetTable
+        Points with unstable IDs (any per-epoch numbering).
+    layout : kinematics.TargetLayout
+        Nominal base and platform positions, each in its own target frame.
+    tolerance_mm : float
+        Largest RMS of the initial rigid fit, and largest distance between a
+        registered nominal target and its measured point.
+    max_step_mm : float or None
+        Largest motion of a target between consecutive epochs (ICP correspondence
+        distance); default: a third of the smallest distance between two targets
+        of a group.
+
+    Returns
+    -------
+    TargetTable
+        Same rows minus the unmatched points, IDs from the layout, with a warning
+        counting unmatched points and the usual missing-target warnings.
+    """
+    import open3d as o3d  # only this code path needs open3d
+
+    groups = {"base": (list(layout.base_ids), np.asarray(layout.base_positions_mm, dtype=float)),
+              "platform": (list(layout.platform_ids), np.asarray(layout.platform_positions_mm, dtype=float))}
+    spacing = min(float(np.min(_pairwise(nominal)[np.triu_indices(len(nominal), 1)])) for _, nominal in
+                  groups.values())
+    step = spacing / 3.0 if max_step_mm is None else float(max_step_mm)
+    if tolerance_mm >= spacing / 2:
+        raise IngestError(f"uncoded targets: tolerance {tolerance_mm} mm is not below half the smallest "
+                          "target "
+                          f"spacing ({spacing:.3g} mm); matches would be ambiguous")
+    data = table.data
+    codes, _, frame_index, frames, first_row = table._row_index()
+    del codes
+    ends = np.r_[first_row[1:], len(data)]
+    xyz = data[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float)
+    where = table.source[0] if table.source else "targets"
+    n_layout = sum(len(ids) for ids, _ in groups.values())
+
+    start = next((k for k in range(len(frames)) if ends[k] - first_row[k] >= n_layout), None)
+    if start is None:
+        raise IngestError(f"{where}: uncoded targets: no epoch shows all {n_layout} layout targets; cannot "
+                          "initialise the identification")
+    poses = _initialise(xyz[first_row[start]:ends[start]], groups, tolerance_mm, where, int(frames[start]))
+
+    assigned = np.full(len(data), -1, dtype=np.int64)  # row -> index into all layout ids
+    all_ids = [i for ids, _ in groups.values() for i in ids]
+    offsets = {"base": 0, "platform": len(groups["base"][0])}
+    estimation = o3d.pipelines.registration.TransformationEstimationPointToPoint()
+    sources = {name: o3d.geometry.PointCloud(o3d.utility.Vector3dVector(nominal))
+               for name, (_, nominal) in groups.items()}
+    order = list(range(start, len(frames))) + list(range(start - 1, -1, -1))
+    start_poses = dict(poses)
+    previous: dict[str, np.ndarray] = {}
+    for k in order:  # sequential: each epoch starts from its neighbours' poses
+        if k == start - 1:
+            poses, previous = dict(start_poses), {}  # track backwards from the initial epoch
+        rows = slice(int(first_row[k]), int(ends[k]))
+        points = xyz[rows]
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+        tree = o3d.geometry.KDTreeFlann(cloud)
+        claimed: dict[int, str] = {}
+        for name, (ids, nominal) in groups.items():
+            # constant-velocity prior from the two previous epochs, then ICP onto this epoch's points
+            prior = poses[name] if name not in previous else poses[name] @ np.linalg.inv(previous[name]) @ \
+                poses[name]
+            result = o3d.pipelines.registration.registration_icp(sources[name], cloud, step, prior,
+                                                                  estimation)
+            registered = result.fitness >= 3 / len(ids) - 1e-9
+            guess = result.transformation if registered else prior
+            # a registered group matches within the tolerance; a prior alone within the motion bound
+            gate = tolerance_mm if registered else step
+            predicted = nominal @ guess[:3, :3].T + guess[:3, 3]  # -> (m, 3)
+            matches = []
+            for j, target in enumerate(predicted):
+                found, index, dist2 = tree.search_knn_vector_3d(target, 2)
+                if found == 0 or dist2[0] > gate ** 2:
+                    continue
+                if found > 1 and dist2[1] <= gate ** 2:
+                    raise IngestError(f"{where}: uncoded targets: frame {int(frames[k])}: two points within "
+                                      f"{gate:.3g} mm of target {ids[j]}; the match is ambiguous")
+                point = int(index[0])
+                if point in claimed:
+                    raise IngestError(f"{where}: uncoded targets: frame {int(frames[k])}: one point matches "
+                                      "both "
+                                      f"{claimed[point]} and {ids[j]}; the match is ambiguous")
+                claimed[point] = ids[j]
+                matches.append((j, point))
+                assigned[rows.start + point] = offsets[name] + j
+            if len(matches) >= 3:
+                chosen = np.asarray(matches)
+                rotation, _ = _kabsch(nominal[chosen[:, 0]], points[chosen[:, 1]][None])
+                previous[name] = poses[name]
+                poses[name] = _transform(rotation[0], nominal[chosen[:, 0]], points[chosen[:, 1]])
+            else:
+                previous[name], poses[name] = poses[name], prior
+
+    keep = assigned >= 0
+    unmatched = int((~keep).sum())
+    warnings = [w for w in table.warnings if "miss at least one target" not in w]
+    if unmatched:
+        warnings.append(f"{where}: uncoded targets: {unmatched} point(s) matched no layout target and were "
+                        "dropped")
+    kept = data.loc[keep]
+    new_ids = pd.Series(pd.Categorical.from_codes(assigned[keep], categories=all_ids)).astype("str")
+    frame_of_row = kept["frame"].to_numpy()
+    layout_groups = {name: ids for name, (ids, _) in groups.items()}
+
+    def locate(row: int, key: str) -> str:
+        return f"frame {int(frame_of_row[row])}, target {new_ids.iloc[row]}, {key}"
+
+    sigma = kept[["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]].to_numpy(dtype=float)
+    return build_table(frame_of_row, kept["time_s"].to_numpy(dtype=float), new_ids,
+                       kept[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float), sigma, path=where,
+                       source=table.source, format=table.format, locate=locate,
+                       unit_note="as read", warnings=warnings, layout_groups=layout_groups)
+
+
+def _pairwise(points: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+
+
+def _initialise(points: np.ndarray, groups: dict, tolerance_mm: float, where: str,
+                frame: int) -> dict[str, np.ndarray]:
+    """Find the unique joint assignment of the first complete epoch; return each group's pose (4, 4)."""
+    candidates = {name: _group_candidates(nominal, points, tolerance_mm)
+                  for name, (_, nominal) in groups.items()}
+    for name, found in candidates.items():
+        if not found:
+            _, best = _kabsch(groups[name][1], points[np.asarray(list(itertools.islice(
+                itertools.permutations(range(len(points)), len(groups[name][1])), MAX_CANDIDATES)))])
+            raise IngestError(f"{where}: uncoded targets: frame {frame}: no choice of points fits the {name} "
+                              "layout "
+                              f"within {tolerance_mm} mm RMS (best {best.min():.3g} mm)")
+    joint = [(b, p) for b in candidates["base"] for p in candidates["platform"] if not set(b[0]) & set(p[0])]
+    if not joint:
+        raise IngestError(f"{where}: uncoded targets: frame {frame}: the base and platform fits share points")
+    if len(joint) > 1:
+        listed = ", ".join(f"{b[1]:.3g}/{p[1]:.3g}" for b, p in joint[:4])
+        raise IngestError(f"{where}: uncoded targets: frame {frame}: {len(joint)} assignments fit the layout "
+                          "within "
+                          f"{tolerance_mm} mm (base/platform RMS {listed} mm); the layout is symmetric or "
+                          "the "
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          ""
+                          "tolerance too loose: use coded targets or an asymmetric layout")
+    poses = {}
+    for name, (choice, _) in zip(("base", "platform"), joint[0], strict=True):
+        nominal = groups[name][1]
+        matched = points[list(choice)]
+        rotation, _ = _kabsch(nominal, matched[None])
+        poses[name] = _transform(rotation[0], nominal, matched)
+    return poses
