@@ -1,0 +1,442 @@
+"""The closed-loop compensation study behind ``metro reproduce compensation``.
+
+For each scenario (geometric: the paper's Table 1 errors + uniform +-0.04 mm;
+dynamic: servo lag, backlash and actuator gain error; combined: both):
+
+1. simulate the paper's training runs (sine x and circle xy, 10/30/50 mm, 0.1 Hz,
+   10 cycles, 40 samples per cycle) and re-measure them through the normal path
+   (targets -> points export file -> ``read_points`` -> ``derive_poses``);
+2. train the error predictor, calibrate the 42 parameters from the same runs
+   and train a residual predictor on what calibration leaves;
+3. compensate the test trajectories (20/40/60 mm, plus a figure-eight that no
+   model saw) with every method, run the new commands on the simulated robot
+   and re-measure them the same way.
+
+Reported per trajectory: max AE and MAE of the tracking error against the desired
+trajectory, measured (photogrammetry) and true (noise-free actual pose).  Sine:
+the x error; circle and figure-eight: the Euclidean xy error.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from kinematics import (
+    GeometricErrors,
+    NonGeometricEffects,
+    StewartPlatform,
+    Trajectory,
+    atomic_path,
+    calibrate,
+    circle_trajectory,
+    command_lengths,
+    simulate,
+    sine_trajectory,
+)
+
+from ._compensation import CompensationConfig, CompensationError, KinematicErrorModel, compensate
+
+SCENARIOS: tuple[str, ...] = ("geometric", "dynamic", "combined")
+STUDY_METHODS: tuple[str, ...] = ("none", "offset only", "dual-loop (paper)", "dual-loop (phase-aware)",
+                                  "iterative", "calibrated", "calibrated+residual")
+TRAIN_AMPLITUDES_MM = (10.0, 30.0, 50.0)
+TEST_AMPLITUDES_MM = (20.0, 40.0, 60.0)
+
+# Zhou et al. 2025: Table 4 (simulation) and Table 6 (experiment), before -> after, mm.
+PAPER_TABLE4 = {
+    ("sine", 20): (0.7822, 0.6887, 0.0059, 0.0024), ("sine", 40): (0.8699, 0.6888, 0.0058, 0.0025),
+    ("sine", 60): (0.9579, 0.6889, 0.0064, 0.0026), ("circle", 20): (0.4682, 0.4001, 0.0316, 0.0164),
+    ("circle", 40): (0.5323, 0.4012, 0.0545, 0.0319), ("circle", 60): (0.5974, 0.4029, 0.0814, 0.0475),
+}
+PAPER_TABLE6 = {
+    ("sine", 20): (2.3170, 1.4921, 0.0730, 0.0295), ("sine", 40): (3.1579, 1.5212, 0.0822, 0.0400),
+    ("sine", 60): (4.0367, 1.8820, 0.0627, 0.0544), ("circle", 20): (1.6981, 0.9757, 0.0652, 0.0326),
+    ("circle", 40): (2.4819, 1.2051, 0.0987, 0.0499), ("circle", 60): (3.2555, 1.6180, 0.0979, 0.0389),
+}
+
+
+def scenario_setup(name: str, table1: GeometricErrors) -> tuple[GeometricErrors, NonGeometricEffects]:
+    """Geometric errors and non-geometric effects of one scenario.
+
+    Parameters
+    ----------
+    name : {"geometric", "dynamic", "combined"}
+    table1 : GeometricErrors
+        The paper's Table 1.
+
+    Returns
+    -------
+    errors : GeometricErrors
+    effects : NonGeometricEffects
+    """
+    dynamic = {"servo_gain_per_s": 30.0, "backlash_mm": 0.02, "leg_gain_error": 2e-4}
+    if name == "geometric":
+        return table1, NonGeometricEffects(random_error_mm=0.04)
+    if name == "dynamic":
+        return GeometricErrors.zeros(), NonGeometricEffects(**dynamic)
+    if name == "combined":
+        return table1, NonGeometricEffects(random_error_mm=0.04, **dynamic)
+    raise CompensationError(f"scenario: expected one of {', '.join(SCENARIOS)} or all, got {name!r}")
+
+
+def figure_eight(robot: StewartPlatform, amplitude_mm: float, frequency_hz: float = 0.1,
+                 cycles: int = 10, samples_per_cycle: int = 40) -> Trajectory:
+    """Multi-axis figure-eight with rotations (x at f, y at 2f, alpha and gamma at f).
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+        Centred on its home pose.
+    amplitude_mm : float
+    frequency_hz : float
+    cycles, samples_per_cycle : int
+
+    Returns
+    -------
+    Trajectory
+    """
+    time_s = np.arange(cycles * samples_per_cycle) / (frequency_hz * samples_per_cycle)
+    phase = 2 * np.pi * frequency_hz * time_s
+    poses = np.tile(robot.home_pose, (time_s.size, 1))
+    poses[:, 0] += amplitude_mm * np.sin(phase)
+    poses[:, 1] += 0.5 * amplitude_mm * np.sin(2 * phase)
+    poses[:, 3] += 1.5 * np.sin(phase)
+    poses[:, 5] += 2.0 * np.cos(phase)
+    return Trajectory(time_s=time_s, poses=poses)
+
+
+@dataclass(frozen=True)
+class Measured:
+    """A simulated run re-measured through the points export and ``derive_poses``."""
+
+    time_s: np.ndarray
+    commanded: np.ndarray
+    measured: np.ndarray
+    covariance: np.ndarray | None
+    valid: np.ndarray
+    truth: np.ndarray  # noise-free actual pose (no random error, no measurement noise)
+
+
+def run_and_measure(robot: StewartPlatform, trajectory: Trajectory, errors: GeometricErrors,
+                    effects: NonGeometricEffects, seed: int, workdir: Path) -> Measured:
+    """Simulate a commanded trajectory and re-measure it through the normal ingest path.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+    trajectory : Trajectory
+        Commanded poses.
+    errors, effects
+        The scenario.
+    seed : int
+    workdir : Path
+        Where the points export is written and read back.
+
+    Returns
+    -------
+    Measured
+    """
+    from dataclasses import replace
+
+    from metrology import TargetTable, derive_poses, read_points, write_points_csv
+
+    result = simulate(robot, trajectory, errors=errors, effects=effects, seed=seed)
+    n = result.time_s.size
+    table = TargetTable.from_arrays(np.arange(n), result.time_s, result.target_ids, result.targets_cam_mm,
+                                    np.repeat(result.target_sigma_mm[..., None], 3, axis=2),
+                                    result.visible)
+    export = workdir / f"run-{seed}.csv"
+    write_points_csv(table, export)
+    layout = result.layout
+    series = derive_poses(read_points(export), layout.base_ids, layout.platform_ids, robot=robot,
+                          uncertainty="linear")
+    quiet = simulate(robot, trajectory, errors=errors,
+                     effects=replace(effects, random_error_mm=None, measurement_noise=False), seed=seed)
+    valid = series.valid & np.all(np.isfinite(series.poses), axis=1)
+    return Measured(time_s=result.time_s, commanded=result.commanded, measured=series.poses,
+                    covariance=series.covariance, valid=valid, truth=quiet.actual)
+
+
+def _tracking_error(kind: str, error: np.ndarray) -> np.ndarray:
+    if kind == "sine":
+        return np.abs(error[:, 0])
+    return np.linalg.norm(error[:, :2], axis=1)
+
+
+@dataclass(frozen=True)
+class StudyRow:
+    """One trajectory, one method: tracking error after compensation (mm).
+
+    Attributes
+    ----------
+    scenario, kind, method : str
+    amplitude_mm : float
+    measured_max_ae, measured_mae : float
+        Against the re-measured pose.
+    truth_max_ae, truth_mae : float
+        Against the noise-free true pose.
+    note : str
+    """
+
+    scenario: str
+    kind: str
+    amplitude_mm: float
+    method: str
+    measured_max_ae: float
+    measured_mae: float
+    truth_max_ae: float
+    truth_mae: float
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class CompensationStudy:
+    """All rows of the study and how they were produced."""
+
+    rows: list[StudyRow]
+    parameters: dict = field(default_factory=dict)
+
+    def table_markdown(self, scenario: str, basis: str = "truth") -> str:
+        """Return the markdown table (Tables 4/6 layout: max AE / MAE, mm) of one scenario."""
+        rows = [r for r in self.rows if r.scenario == scenario]
+        header = "| trajectory | " + " | ".join(STUDY_METHODS) + " |"
+        if scenario == "geometric":
+            header += " paper Table 4 before -> after |"
+        lines = [header, "|" + "---|" * (header.count("|") - 1)]
+        keys = sorted({(r.kind, r.amplitude_mm) for r in rows},
+                      key=lambda k: (("sine", "circle", "eight").index(k[0]), k[1]))
+        for kind, amp in keys:
+            label = {"sine": f"Ax = {amp:g}", "circle": f"rxoy = {amp:g}", "eight": f"eight {amp:g}"}[kind]
+            cells = []
+            for method in STUDY_METHODS:
+                match = [r for r in rows if (r.kind, r.amplitude_mm, r.method) == (kind, amp, method)]
+                if not match:
+                    cells.append("—")
+                    continue
+                r = match[0]
+                mx, mae = ((r.truth_max_ae, r.truth_mae) if basis == "truth"
+                           else (r.measured_max_ae, r.measured_mae))
+                cells.append(f"{mx:.4f} / {mae:.4f}" + (f" ({r.note})" if r.note else ""))
+            line = f"| {label} | " + " | ".join(cells) + " |"
+            if scenario == "geometric":
+                paper = PAPER_TABLE4.get((kind, int(amp)))
+                line += (f" {paper[0]:.4f} / {paper[1]:.4f} -> {paper[2]:.4f} / {paper[3]:.4f} |"
+                         if paper else " — |")
+            lines.append(line)
+        return "\n".join(lines)
+
+    def markdown(self) -> str:
+        """Return the whole report (every scenario, truth and measured bases) as markdown."""
+        parts = ["Each cell: max AE / MAE in mm of the tracking error after compensation "
+                 "(sine: x error; circle and figure-eight: Euclidean xy error). "
+                 "\"none\" is the uncompensated run (the paper's \"before\").", ""]
+        for scenario in dict.fromkeys(r.scenario for r in self.rows):
+            for basis, title in (("truth", "against the noise-free true pose"),
+                                 ("measured", "as re-measured (photogrammetry, with the random error)")):
+                parts += [f"#### {scenario} scenario, {title}", "", self.table_markdown(scenario, basis), ""]
+        parts += ["Paper, Table 6 (experiment), before -> after (max AE / MAE, mm): " + "; ".join(
+            f"{'Ax' if k == 'sine' else 'rxoy'} = {a}: {v[0]:.4f} / {v[1]:.4f} -> {v[2]:.4f} / {v[3]:.4f}"
+            for (k, a), v in PAPER_TABLE6.items()), ""]
+        parts += ["Settings: " + json.dumps(self.parameters, sort_keys=True), ""]
+        return "\n".join(parts)
+
+    def as_dict(self) -> dict:
+        """JSON-serialisable form."""
+        return {"parameters": self.parameters, "rows": [r.__dict__ for r in self.rows]}
+
+
+def _train_model(runs: list, kind: str) -> object:
+    from ._config import ModelConfig
+    from ._train import train
+
+    config = (ModelConfig.for_kind("linear", base_features="pose+velocity+quadratic") if kind == "linear"
+              else ModelConfig.for_kind(kind))
+    return train(runs, config, seed=0)
+
+
+def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[str, ...] = SCENARIOS,
+              model_kind: str = "linear", seed: int = 0, quick: bool = False) -> CompensationStudy:
+    """Run the closed-loop compensation study.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+        Nominal robot.
+    table1 : GeometricErrors
+        The paper's Table 1 errors.
+    scenarios : tuple of str
+    model_kind : str
+        Learned predictor kind (``linear`` by default: pose, velocity and quadratic
+        features; ``cnn-gru`` for the paper's model, much slower to train).
+    seed : int
+    quick : bool
+        Fewer cycles per run (3 instead of 10) for a fast check.
+
+    Returns
+    -------
+    CompensationStudy
+    """
+    from ._dataset import RunSeries
+
+    cycles = 3 if quick else 10
+    rows: list[StudyRow] = []
+    with tempfile.TemporaryDirectory(prefix="metro-comp-") as tmp:
+        workdir = Path(tmp)
+        for s_index, scenario in enumerate(scenarios):
+            errors, effects = scenario_setup(scenario, table1)
+            base_seed = seed + 1000 * s_index
+            train_runs, cal_measured, cal_lengths, cal_cov = [], [], [], []
+            trajs = [(f"sine{a:g}", sine_trajectory("x", a, cycles=cycles, center=robot))
+                     for a in TRAIN_AMPLITUDES_MM]
+            trajs += [(f"circle{a:g}", circle_trajectory("xy", a, cycles=cycles, center=robot))
+                      for a in TRAIN_AMPLITUDES_MM]
+            measured_runs = []
+            for k, (name, traj) in enumerate(trajs):
+                m = run_and_measure(robot, traj, errors, effects, base_seed + k, workdir)
+                measured_runs.append((name, m))
+                train_runs.append(RunSeries(name=name, time_s=m.time_s, commanded=m.commanded,
+                                            error=np.where(m.valid[:, None], m.measured - m.commanded, 0.0),
+                                            valid=m.valid))
+                cal_measured.append(m.measured[m.valid])
+                cal_lengths.append(command_lengths(robot, m.commanded[m.valid]))
+                if m.covariance is not None:
+                    cal_cov.append(m.covariance[m.valid])
+            model = _train_model(train_runs, model_kind)
+            cov = np.concatenate(cal_cov) if len(cal_cov) == len(trajs) else None
+            calibration = calibrate(robot, np.concatenate(cal_measured), np.concatenate(cal_lengths), cov)
+            kinematic = KinematicErrorModel(robot, calibration.robot)
+            residual_runs = [RunSeries(name=r.name, time_s=r.time_s, commanded=r.commanded,
+                                       error=r.error - kinematic.predict(r.time_s, r.commanded),
+                                       valid=r.valid) for r in train_runs]
+            residual = _train_model(residual_runs, model_kind)
+
+            tests = [("sine", a, sine_trajectory("x", a, cycles=cycles, center=robot))
+                     for a in TEST_AMPLITUDES_MM]
+            tests += [("circle", a, circle_trajectory("xy", a, cycles=cycles, center=robot))
+                      for a in TEST_AMPLITUDES_MM]
+            tests.append(("eight", 40.0, figure_eight(robot, 40.0, cycles=cycles)))
+            for t_index, (kind, amplitude, desired) in enumerate(tests):
+                t, q = desired.time_s, desired.poses
+                commands: dict[str, tuple[np.ndarray, str]] = {"none": (q, "")}
+                commands["offset only"] = (q - model.predict(t, q).mean(axis=0), "")
+                for label, form in (("dual-loop (paper)", "amplitude-offset"),
+                                    ("dual-loop (phase-aware)", "phase-aware")):
+                    res = compensate("dual-loop", t, q, model=model, robot=robot,
+                                     config=CompensationConfig(dual_loop_form=form, frequency_hz=0.1))
+                    commands[label] = (res.commanded, "")
+                res = compensate("iterative", t, q, model=model, robot=robot)
+                commands["iterative"] = (res.commanded, "" if res.converged else "not converged")
+                res = compensate("calibrated", t, q, robot=robot, calibrated=calibration.robot)
+                commands["calibrated"] = (res.commanded, "")
+                res = compensate("calibrated+residual", t, q, robot=robot, calibrated=calibration.robot,
+                                 model=residual)
+                commands["calibrated+residual"] = (res.commanded, "" if res.converged else "not converged")
+                for m_index, (method, (command, note)) in enumerate(commands.items()):
+                    run_seed = base_seed + 100 + 10 * t_index + m_index
+                    m = run_and_measure(robot, Trajectory(time_s=t, poses=command), errors, effects,
+                                        run_seed, workdir)
+                    measured_err = _tracking_error(kind, (m.measured - q)[m.valid])
+                    truth_err = _tracking_error(kind, m.truth - q)
+                    rows.append(StudyRow(scenario=scenario, kind=kind, amplitude_mm=amplitude, method=method,
+                                         measured_max_ae=float(measured_err.max()),
+                                         measured_mae=float(measured_err.mean()),
+                                         truth_max_ae=float(truth_err.max()),
+                                         truth_mae=float(truth_err.mean()), note=note))
+    parameters = {"scenarios": list(scenarios), "model_kind": model_kind, "seed": seed, "cycles": cycles,
+                  "samples_per_cycle": 40, "frequency_hz": 0.1,
+                  "train_amplitudes_mm": list(TRAIN_AMPLITUDES_MM),
+                  "test_amplitudes_mm": list(TEST_AMPLITUDES_MM),
+                  "dynamic": {"servo_gain_per_s": 30.0, "backlash_mm": 0.02, "leg_gain_error": 2e-4},
+                  "random_error_mm": 0.04, "robot": robot.name}
+    return CompensationStudy(rows=rows, parameters=parameters)
+
+
+BEGIN_MARK = "<!-- BEGIN compensation -->"
+END_MARK = "<!-- END compensation -->"
+
+
+def _read_results_block(results_md: Path) -> str:
+    try:
+        doc = results_md.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise CompensationError(f"{results_md}: no such file") from None
+    start, end = doc.find(BEGIN_MARK), doc.find(END_MARK)
+    if start < 0 or end < start:
+        raise CompensationError(f"{results_md}: no {BEGIN_MARK} ... {END_MARK} block")
+    return doc
+
+
+def write_study(study: CompensationStudy, out_dir: str | Path,
+                results_md: str | Path | None = None) -> list[Path]:
+    """Write the study (markdown + JSON) and optionally fill the block of a results file.
+
+    Parameters
+    ----------
+    study : CompensationStudy
+    out_dir : str or Path
+    results_md : str or Path, optional
+        A markdown file holding the ``<!-- BEGIN compensation -->`` ...
+        ``<!-- END compensation -->`` block; only that block is replaced.
+
+    Returns
+    -------
+    list of Path
+        Files written.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    text = study.markdown()
+    written = []
+    for name, content in (("compensation_tables.md", text),
+                          ("compensation_study.json", json.dumps(study.as_dict(), indent=2) + "\n")):
+        with atomic_path(out_dir / name) as tmp:
+            tmp.write_text(content, encoding="utf-8")
+        written.append(out_dir / name)
+    if results_md is not None:
+        results_md = Path(results_md)
+        doc = _read_results_block(results_md)
+        start, end = doc.find(BEGIN_MARK), doc.find(END_MARK)
+        new = doc[:start + len(BEGIN_MARK)] + "\n" + text + "\n" + doc[end:]
+        with atomic_path(results_md) as tmp:
+            tmp.write_text(new, encoding="utf-8")
+        written.append(results_md)
+    return written
+
+
+def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compensation",
+              robot_path: str | Path | None = None, errors_path: str | Path | None = None,
+              model_kind: str = "linear", seed: int = 0, quick: bool = False,
+              results_md: str | Path | None = None) -> tuple[CompensationStudy, list[Path]]:
+    """Run the study for ``metro reproduce compensation`` and write its outputs.
+
+    Parameters
+    ----------
+    scenario : {"geometric", "dynamic", "combined", "all"}
+    out_dir : str or Path
+    robot_path, errors_path : str or Path, optional
+        Default: the sample robot and the paper's Table 1 in ``sample_data``.
+    model_kind, seed, quick
+        See :func:`run_study`.
+    results_md : str or Path, optional
+        Markdown file whose compensation block is replaced.
+
+    Returns
+    -------
+    study : CompensationStudy
+    written : list of Path
+    """
+    sample = Path(__file__).resolve().parent.parent / "sample_data"
+    robot = StewartPlatform.from_toml(robot_path or sample / "robots" / "lab_hexapod.toml")
+    table1 = GeometricErrors.from_toml(errors_path or sample / "errors" / "paper_table1.toml")
+    scenarios = SCENARIOS if scenario == "all" else (scenario,)
+    for name in scenarios:
+        scenario_setup(name, table1)  # validates the name before any work
+    if results_md is not None:
+        _read_results_block(Path(results_md))
+    study = run_study(robot, table1, scenarios=scenarios, model_kind=model_kind, seed=seed, quick=quick)
+    return study, write_study(study, out_dir, results_md)
