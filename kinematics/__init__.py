@@ -52,7 +52,9 @@ from ._simulate import (
     CameraSetup,
     SimulationResult,
     load_trajectory,
+    sample_data_dir,
     simulate,
+    trajectory_from_spec,
     write_ground_truth,
 )
 from ._trajectories import AXES, PLANES, circle_trajectory, sine_trajectory
@@ -108,11 +110,13 @@ __all__ = [
     "predict_reached_poses",
     "rotation_matrices",
     "sample_reachable_poses",
+    "sample_data_dir",
     "simulate",
     "sine_trajectory",
     "software_version",
     "solve_forward",
     "suggest_poses",
+    "trajectory_from_spec",
     "validate_calibration",
     "with_parameters",
     "write_ground_truth",

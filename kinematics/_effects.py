@@ -14,8 +14,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline
-from scipy.signal import lfilter
 
 from ._errors import KinematicsError
 
@@ -184,6 +182,9 @@ def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike
     -------
     numpy.ndarray, same shape as ``command``
     """
+    from scipy.interpolate import CubicSpline  # scipy.signal/interpolate: ~1 s to import
+    from scipy.signal import lfilter
+
     t = np.asarray(time_s, dtype=float)
     u = np.asarray(command, dtype=float)
     single = u.ndim == 1

@@ -355,3 +355,52 @@ def load_trajectory(path: str | Path, robot: StewartPlatform) -> Trajectory:
     trajectory = Trajectory.from_csv(path)
     robot.check_reachable(trajectory.poses, name=str(path), row_word="line", row_offset=2)
     return trajectory
+
+
+def sample_data_dir() -> Path:
+    """Return the repository's ``sample_data`` directory (robots, errors, layouts)."""
+    return Path(__file__).resolve().parent.parent / "sample_data"
+
+
+def trajectory_from_spec(spec: str, robot: StewartPlatform, axis: str = "x",
+                         amplitude: float = 20.0, plane: str = "xy", radius_mm: float = 20.0,
+                         frequency_hz: float = 0.1, cycles: float = 10,
+                         samples_per_cycle: int = 40) -> tuple[Trajectory, dict]:
+    """Build the commanded trajectory named by ``spec``: ``"sine"``, ``"circle"`` or a CSV path.
+
+    Generated trajectories are centred on the robot's home pose; a CSV file is read
+    with :func:`load_trajectory` (stroke-checked, errors name the line).
+
+    Parameters
+    ----------
+    spec : str
+    robot : StewartPlatform
+    axis, amplitude
+        Sine: degree of freedom and amplitude (mm, or deg for angles).
+    plane, radius_mm
+        Circle: plane and radius.
+    frequency_hz, cycles, samples_per_cycle
+        Both generators.
+
+    Returns
+    -------
+    tuple of (Trajectory, dict)
+        The trajectory and a JSON-serialisable description of it.
+    """
+    timing = {"frequency_hz": frequency_hz, "cycles": cycles, "samples_per_cycle": samples_per_cycle}
+    if spec == "sine":
+        from ._trajectories import sine_trajectory
+
+        trajectory = sine_trajectory(axis, amplitude, center=robot, **timing)
+        info = {"kind": "sine", "axis": axis, "amplitude": amplitude,
+                "amplitude_unit": "deg" if axis in ("alpha", "beta", "gamma") else "mm", **timing}
+    elif spec == "circle":
+        from ._trajectories import circle_trajectory
+
+        trajectory = circle_trajectory(plane, radius_mm, center=robot, **timing)
+        info = {"kind": "circle", "plane": plane, "radius_mm": radius_mm, **timing}
+    else:
+        trajectory = load_trajectory(spec, robot)
+        return trajectory, {"kind": "file", "path": str(spec), "samples": len(trajectory)}
+    robot.check_reachable(trajectory.poses, name=f"{spec} trajectory")
+    return trajectory, info

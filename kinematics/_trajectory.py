@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from ._atomic import atomic_path
 from ._errors import TrajectoryError
@@ -58,6 +57,8 @@ class Trajectory:
         -------
         Trajectory
         """
+        import pandas as pd  # lazy: pandas costs ~0.7 s of `metro --help`
+
         path = Path(path)
         try:
             frame = pd.read_csv(path, comment="#", skipinitialspace=True)
@@ -101,6 +102,8 @@ class Trajectory:
             Extra columns appended after the pose columns (for instance leg lengths
             ``l1_mm`` ... ``l6_mm``), each of shape (N,).
         """
+        import pandas as pd
+
         table = pd.DataFrame(np.column_stack([self.time_s, self.poses]),
                              columns=list(TRAJECTORY_COLUMNS))
         for name, column in (extra or {}).items():

@@ -1,0 +1,137 @@
+"""``metro simulate``: run a commanded trajectory on a simulated "real" robot."""
+
+from __future__ import annotations
+
+import click
+
+_AXES = ("x", "y", "z", "alpha", "beta", "gamma")
+
+
+def _parse_formats(text: str, known: tuple[str, ...]) -> tuple[str, ...]:
+    if text == "all":
+        return known
+    if text == "none":
+        return ()
+    chosen = tuple(f.strip() for f in text.split(",") if f.strip())
+    unknown = [f for f in chosen if f not in known]
+    if unknown:
+        raise click.BadParameter(f"unknown format(s) {', '.join(unknown)}; expected all, none or "
+                                 f"some of {', '.join(known)}", param_hint="--formats")
+    return chosen
+
+
+@click.command()
+@click.option("--robot", "robot_path", type=click.Path(dir_okay=False),
+              help="Nominal robot TOML.  [default: sample_data/robots/lab_hexapod.toml]")
+@click.option("--errors", "errors_path", type=click.Path(dir_okay=False),
+              help="Geometric errors TOML of the real robot, e.g. "
+                   "sample_data/errors/paper_table1.toml.  [default: none]")
+@click.option("--trajectory", default="sine", show_default=True, metavar="sine|circle|FILE.csv",
+              help="Generated sine or circle about the home pose, or a trajectory CSV "
+                   "(time_s,x_mm,y_mm,z_mm,alpha_deg,beta_deg,gamma_deg).")
+@click.option("--axis", type=click.Choice(_AXES), default="x", show_default=True,
+              help="Sine: degree of freedom.")
+@click.option("--amplitude-mm", type=float, default=20.0, show_default=True,
+              help="Sine amplitude on x, y or z.")
+@click.option("--amplitude-deg", type=float, default=2.0, show_default=True,
+              help="Sine amplitude on alpha, beta or gamma.")
+@click.option("--plane", type=click.Choice(["xy", "yz", "zx", "xz"]), default="xy", show_default=True,
+              help="Circle: plane.")
+@click.option("--radius-mm", type=float, default=20.0, show_default=True, help="Circle: radius.")
+@click.option("--frequency-hz", type=float, default=0.1, show_default=True)
+@click.option("--cycles", type=float, default=10, show_default=True)
+@click.option("--samples-per-cycle", type=int, default=40, show_default=True)
+@click.option("--effects", "preset", type=click.Choice(["none", "typical"]), default="none",
+              show_default=True,
+              help="Non-geometric effects preset; 'typical' = servo lag K_v 30/s, gain error 2e-4, "
+                   "backlash 0.02 mm, leg stiffness 2e4 N/mm, random error 0.04 mm.  The options "
+                   "below override single values.")
+@click.option("--servo-gain", type=float, metavar="PER_S", help="Servo velocity gain K_v [1/s].")
+@click.option("--dead-time-s", type=float, help="Servo dead time [s].")
+@click.option("--leg-gain-error", type=float, help="Relative actuator scale error, e.g. 2e-4.")
+@click.option("--backlash-mm", type=float, help="Play width per leg [mm].")
+@click.option("--stiffness-n-per-mm", type=float, help="Leg stiffness for gravity deflection [N/mm].")
+@click.option("--payload-kg", type=float, help="Moving mass for the deflection [kg].  [default: 50]")
+@click.option("--random-error-mm", type=float,
+              help="Bound of the uniform random error on x, y, z (the paper: 0.04).")
+@click.option("--no-servo", is_flag=True, help="Switch the servo lag off.")
+@click.option("--no-random-error", is_flag=True, help="Switch the bounded random error off.")
+@click.option("--no-noise", is_flag=True, help="No photogrammetric measurement noise.")
+@click.option("--noise-floor-mm", type=float, default=0.005, show_default=True,
+              help="Measurement noise: constant part (standard uncertainty).")
+@click.option("--noise-per-m-mm", type=float, default=0.010, show_default=True,
+              help="Measurement noise: part per metre of distance to the camera.")
+@click.option("--layout", "layout_path", type=click.Path(dir_okay=False),
+              help="Target layout TOML.  [default: sample_data/layouts/default.toml]")
+@click.option("--camera-distance-mm", type=float, default=2500.0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Output directory.")
+@click.option("--formats", default="all", show_default=True, metavar="all|none|F1,F2",
+              help="Target exports: points, points-per-epoch, qualisys-tsv, vicon-csv, c3d.")
+def simulate(robot_path: str | None, errors_path: str | None, trajectory: str, axis: str,
+             amplitude_mm: float, amplitude_deg: float, plane: str, radius_mm: float,
+             frequency_hz: float, cycles: float, samples_per_cycle: int, preset: str,
+             servo_gain: float | None, dead_time_s: float | None, leg_gain_error: float | None,
+             backlash_mm: float | None, stiffness_n_per_mm: float | None, payload_kg: float | None,
+             random_error_mm: float | None, no_servo: bool, no_random_error: bool, no_noise: bool,
+             noise_floor_mm: float, noise_per_m_mm: float, layout_path: str | None,
+             camera_distance_mm: float, seed: int, out_dir: str, formats: str) -> None:
+    """Simulate a lab run: commands, real robot, camera, and the files a lab run produces.
+
+    Commanded poses -> nominal IK -> actuator effects -> real-geometry FK -> targets
+    seen by the camera -> noise.  Writes commands.csv (with l1_mm..l6_mm),
+    truth.csv (actual poses), layout.toml, simulation.json (every parameter and the
+    seed) and the target exports.  Nothing is written when an input is invalid.
+    """
+    import dataclasses
+
+    import kinematics
+
+    try:
+        from metrology import ALL_FORMATS, write_simulated_run
+    except ImportError:
+        ALL_FORMATS, write_simulated_run = (), None  # noqa: N806 - ingestion layer not installed
+    chosen = _parse_formats(formats, ALL_FORMATS)
+    samples = kinematics.sample_data_dir()
+    robot = kinematics.StewartPlatform.from_toml(robot_path or samples / "robots" / "lab_hexapod.toml")
+    errors = kinematics.GeometricErrors.from_toml(errors_path) if errors_path else None
+    layout = kinematics.TargetLayout.from_toml(layout_path or samples / "layouts" / "default.toml")
+    angular = axis in ("alpha", "beta", "gamma")
+    commanded, info = kinematics.trajectory_from_spec(
+        trajectory, robot, axis=axis, amplitude=amplitude_deg if angular else amplitude_mm,
+        plane=plane, radius_mm=radius_mm, frequency_hz=frequency_hz, cycles=cycles,
+        samples_per_cycle=samples_per_cycle)
+    base = (kinematics.NonGeometricEffects.typical() if preset == "typical"
+            else kinematics.NonGeometricEffects())
+    overrides = {"servo_gain_per_s": servo_gain, "dead_time_s": dead_time_s,
+                 "leg_gain_error": leg_gain_error, "backlash_mm": backlash_mm,
+                 "leg_stiffness_n_per_mm": stiffness_n_per_mm, "payload_kg": payload_kg,
+                 "random_error_mm": random_error_mm}
+    changes = {k: v for k, v in overrides.items() if v is not None}
+    if no_servo:
+        changes["servo_gain_per_s"] = None
+    if no_random_error:
+        changes["random_error_mm"] = None
+    changes.update(measurement_noise=not no_noise, noise_floor_mm=noise_floor_mm,
+                   noise_per_m_mm=noise_per_m_mm)
+    effects = dataclasses.replace(base, **changes)
+    camera = kinematics.CameraSetup(distance_mm=camera_distance_mm)
+    result = kinematics.simulate(robot, commanded, errors=errors, effects=effects, layout=layout,
+                                 camera=camera, seed=seed, trajectory_info=info)
+    with kinematics.atomic_directory(out_dir) as staging:
+        if write_simulated_run is None:
+            written = kinematics.write_ground_truth(result, staging)
+        else:
+            written = write_simulated_run(result, staging, chosen)
+    names = sorted({p.name for p in written.values()})
+    summary = result.summary()
+    worst = summary["max_abs_error"]
+    click.echo(f"simulated {summary['samples']} samples ({summary['duration_s']:g} s) of "
+               f"{info['kind']} on {robot.name}; max |pose error| "
+               f"x {worst['x_mm']:.4f}, y {worst['y_mm']:.4f}, z {worst['z_mm']:.4f} mm, "
+               f"alpha {worst['alpha_deg']:.4f}, beta {worst['beta_deg']:.4f}, "
+               f"gamma {worst['gamma_deg']:.4f} deg")
+    if write_simulated_run is None:
+        click.echo("target exports skipped: metrology.write_simulated_run is not available")
+    click.echo(f"wrote {len(names)} outputs to {out_dir}: {', '.join(names)}")
