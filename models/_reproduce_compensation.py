@@ -5,7 +5,7 @@ dynamic: servo lag, backlash and actuator gain error; combined: both):
 
 1. simulate the paper's training runs (sine x and circle xy, 10/30/50 mm, 0.1 Hz,
    10 cycles, 40 samples per cycle) and re-measure them through the normal path
-   (targets -> points export file -> ``read_points`` -> ``derive_poses``);
+   (``metrology.write_simulated_run`` -> ``read_targets`` -> ``derive_poses``);
 2. train the error predictor, calibrate the 42 parameters from the same runs
    and train a residual predictor on what calibration leaves;
 3. compensate the test trajectories (20/40/60 mm, plus a figure-eight that no
@@ -123,7 +123,8 @@ class Measured:
 
 
 def run_and_measure(robot: StewartPlatform, trajectory: Trajectory, errors: GeometricErrors,
-                    effects: NonGeometricEffects, seed: int, workdir: Path) -> Measured:
+                    effects: NonGeometricEffects, seed: int, workdir: Path,
+                    export_format: str = "points") -> Measured:
     """Simulate a commanded trajectory and re-measure it through the normal ingest path.
 
     Parameters
@@ -135,7 +136,10 @@ def run_and_measure(robot: StewartPlatform, trajectory: Trajectory, errors: Geom
         The scenario.
     seed : int
     workdir : Path
-        Where the points export is written and read back.
+        Where the simulated run's files are written and read back.
+    export_format : str
+        Target export written by ``metrology.write_simulated_run`` and read back
+        by ``metrology.read_targets`` (one of ``metrology.ALL_FORMATS``).
 
     Returns
     -------
@@ -143,20 +147,18 @@ def run_and_measure(robot: StewartPlatform, trajectory: Trajectory, errors: Geom
     """
     from dataclasses import replace
 
-    from metrology import TargetTable, derive_poses, read_points, write_points_csv
+    from metrology import derive_poses, read_targets, write_simulated_run
 
     result = simulate(robot, trajectory, errors=errors, effects=effects, seed=seed)
-    n = result.time_s.size
-    table = TargetTable.from_arrays(np.arange(n), result.time_s, result.target_ids, result.targets_cam_mm,
-                                    np.repeat(result.target_sigma_mm[..., None], 3, axis=2),
-                                    result.visible)
-    export = workdir / f"run-{seed}.csv"
-    write_points_csv(table, export)
+    files = write_simulated_run(result, workdir / f"run-{seed}", formats=(export_format,))
     layout = result.layout
-    series = derive_poses(read_points(export), layout.base_ids, layout.platform_ids, robot=robot,
-                          uncertainty="linear")
+    series = derive_poses(read_targets(files[export_format]), layout.base_ids, layout.platform_ids,
+                          robot=robot, uncertainty="linear")
     quiet = simulate(robot, trajectory, errors=errors,
                      effects=replace(effects, random_error_mm=None, measurement_noise=False), seed=seed)
+    if series.time_s.shape != result.time_s.shape:
+        raise CompensationError(f"{files[export_format]}: {series.time_s.size} frames read back for "
+                                f"{result.time_s.size} simulated samples")
     valid = series.valid & np.all(np.isfinite(series.poses), axis=1)
     return Measured(time_s=result.time_s, commanded=result.commanded, measured=series.poses,
                     covariance=series.covariance, valid=valid, truth=quiet.actual)
