@@ -491,6 +491,59 @@ class Campaign:
             group.visititems(visit)
             return GroupData(datasets=datasets, units=units, attrs=_attrs(group))
 
+    def describe(self) -> dict[str, Any]:
+        """Summarise the file (shapes, counts and attributes; no bulk data read).
+
+        Returns
+        -------
+        dict
+            ``file``, ``size_bytes``, ``root``, ``metadata`` (stored TOML texts replaced
+            by a note), ``runs`` (name -> parts, counts, key attributes) and ``groups``
+            (other top-level groups such as ``/models``).
+        """
+        with self._open() as handle:
+            meta = _attrs(handle["metadata"]) if "metadata" in handle else {}
+            for key in ("robot_toml", "layout_toml"):
+                if meta.get(key):
+                    meta[key] = f"<stored, {len(str(meta[key]))} characters>"
+            runs: dict[str, Any] = {}
+            for name, group in (handle["runs"].items() if "runs" in handle else []):
+                attrs = _attrs(group)
+                entry: dict[str, Any] = {"parts": [p for p in RUN_PARTS if p in group]}
+                for key in ("trajectory_kind", "amplitude_mm", "frequency_hz"):
+                    if key in attrs:
+                        entry[key] = attrs[key]
+                provenance = attrs.get("provenance") or {}
+                if isinstance(provenance, dict):
+                    entry["format"] = provenance.get("format")
+                    entry["sources"] = [s.get("path") for s in provenance.get("sources", [])]
+                if "targets" in group:
+                    targets = group["targets"]
+                    entry["target_rows"] = int(targets["frame"].shape[0])
+                    if entry["target_rows"]:
+                        time_s = targets["time_s"]
+                        entry["time_span_s"] = [float(time_s[0]), float(time_s[-1])]
+                if "poses" in group:
+                    poses = group["poses"]
+                    flags = poses["flags"][...]
+                    entry["frames"] = int(flags.shape[0])
+                    entry["clean_frames"] = int((flags == 0).sum())
+                    entry["uncertainty"] = _decode_attr(poses.attrs.get("uncertainty_method", "none"))
+                    entry["pose_warnings"] = _decode_attr(poses.attrs.get("warnings", "[]"))
+                if "errors" in group:
+                    errors = group["errors"]
+                    entry["error_frames_valid"] = int(errors["valid"][...].astype(bool).sum())
+                    entry["alignment"] = _decode_attr(errors.attrs.get("alignment"))
+                    entry["offset_s"] = _decode_attr(errors.attrs.get("offset_s"))
+                if "commands" in group:
+                    entry["command_samples"] = int(group["commands"]["time_s"].shape[0])
+                if "predictions" in group:
+                    entry["predictions"] = sorted(group["predictions"])
+                runs[name] = entry
+            groups = sorted(k for k in handle if k not in ("metadata", "runs"))
+            return {"file": str(self.path), "size_bytes": self.path.stat().st_size, "root": _attrs(handle),
+                    "metadata": meta, "runs": runs, "groups": groups}
+
     # ------------------------------------------------------------------ writing
     def update_metadata(self, updates: Mapping[str, Any]) -> None:
         """Set ``/metadata`` attributes (others kept)."""
