@@ -124,11 +124,13 @@ def _header_candidate(line: str, override: dict[str, str] | None) -> bool:
             fields = merge_whitespace_header(fields)
         if len(fields) < 4 or all(is_number(f) for f in fields if f):
             continue
-        keys = {ALIAS_TO_KEY.get(normalise_name(f)[0]) for f in fields}
+        keys = {ALIAS_TO_KEY.get(normalise_name(f)[0]) for f in fields} - {None}
         if override:
             lowered = {f.lower() for f in fields}
             keys |= {k for k, v in override.items() if v.lower() in lowered or v.isdigit()}
-        if {"x", "y", "z"} <= keys:
+        # a header names the coordinates; with one of them missing it still names 3 known columns,
+        # so that the reader can say which column is missing
+        if {"x", "y", "z"} <= keys or (len(keys) >= 3 and keys & {"x", "y", "z"}):
             return True
     return False
 
@@ -299,7 +301,12 @@ def _reads_as_float(value: str, dialect: Dialect) -> bool:
 def _locate(path: Path, layout: PointsLayout, row: int, key: str) -> str:
     spec = layout.columns.get(key)
     column = f", column {spec.name!r}" if spec else ""
-    return f"line {line_of_row(path, layout.header_index + 2, row, layout.encoding)}{column}"
+    number = line_of_row(path, layout.header_index + 2, row, layout.encoding)
+    text = next((t for n, t in iter_data_lines(path, number, layout.encoding) if n == number), "")
+    n_fields = len(split_line(text.split("#", 1)[0], layout.dialect.delimiter))
+    short = (f" (the line has {n_fields} of {len(layout.header)} fields: truncated?)"
+             if n_fields < len(layout.header) else "")
+    return f"line {number}{column}{short}"
 
 
 def write_points_csv(table: TargetTable, path: str | os.PathLike[str], delimiter: str = ",",

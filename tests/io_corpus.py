@@ -1,0 +1,38 @@
+"""The bad-input corpus (tests/data/bad_inputs/EXPECTED.toml) as plain data, for any test to reuse.
+
+``CASES`` lists :class:`BadInput` records; the CLI-level ingest test can use the same
+table (``from io_corpus import CASES``, with ``tests/`` on ``sys.path`` as pytest sets it).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+CORPUS = Path(__file__).resolve().parent / "data" / "bad_inputs"
+DEFAULT_LAYOUT = Path(__file__).resolve().parent.parent / "sample_data" / "layouts" / "default.toml"
+
+
+@dataclass(frozen=True)
+class BadInput:
+    path: Path          # file or directory to read
+    message: str        # fragment of the error (fatal) or of one warning (not fatal)
+    fatal: bool
+    format: str | None  # --format override, if any
+    layout: Path | None  # layout TOML to pass, if any
+
+    @property
+    def id(self) -> str:
+        return self.path.name
+
+
+def load_cases() -> list[BadInput]:
+    document = tomllib.loads((CORPUS / "EXPECTED.toml").read_text(encoding="utf-8"))
+    return [BadInput(path=CORPUS / case["file"], message=case["message"], fatal=bool(case["fatal"]),
+                     format=case.get("format"),
+                     layout=DEFAULT_LAYOUT if case.get("layout") == "default" else None)
+            for case in document["case"]]
+
+
+CASES = load_cases()
