@@ -13,8 +13,9 @@ dynamic: servo lag, backlash and actuator gain error; combined: both):
    and re-measure them the same way.
 
 Reported per trajectory: max AE and MAE of the tracking error against the desired
-trajectory, measured (photogrammetry) and true (noise-free actual pose).  Sine:
-the x error; circle and figure-eight: the Euclidean xy error.
+trajectory, measured (photogrammetry) and true (noise-free actual pose), over the
+steady state (the first cycle, which starts from rest at full speed, is not
+scored).  Sine: the x error; circle and figure-eight: the Euclidean xy error.
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ STUDY_METHODS: tuple[str, ...] = ("none", "offset only", "dual-loop (paper)", "d
                                   "iterative", "calibrated", "calibrated+residual")
 TRAIN_AMPLITUDES_MM = (10.0, 30.0, 50.0)
 TEST_AMPLITUDES_MM = (20.0, 40.0, 60.0)
+FREQUENCY_HZ = 0.1
+SETTLE_CYCLES = 1  # cycles at the start of each test run left out of the scores
 
 # Zhou et al. 2025: Table 4 (simulation) and Table 6 (experiment), before -> after, mm.
 PAPER_TABLE4 = {
@@ -235,7 +238,8 @@ class CompensationStudy:
     def markdown(self) -> str:
         """Return the whole report (every scenario, truth and measured bases) as markdown."""
         parts = ["Each cell: max AE / MAE in mm of the tracking error after compensation "
-                 "(sine: x error; circle and figure-eight: Euclidean xy error). "
+                 "(sine: x error; circle and figure-eight: Euclidean xy error), steady state "
+                 f"(first {SETTLE_CYCLES} cycle not scored). "
                  "\"none\" is the uncompensated run (the paper's \"before\").", ""]
         for scenario in dict.fromkeys(r.scenario for r in self.rows):
             for basis, title in (("truth", "against the noise-free true pose"),
@@ -342,15 +346,18 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                     run_seed = base_seed + 100 + 10 * t_index + m_index
                     m = run_and_measure(robot, Trajectory(time_s=t, poses=command), errors, effects,
                                         run_seed, workdir)
-                    measured_err = _tracking_error(kind, (m.measured - q)[m.valid])
-                    truth_err = _tracking_error(kind, m.truth - q)
+                    # steady state: the first cycle (start from rest at full speed) is not scored
+                    scored = t >= t[0] + SETTLE_CYCLES / FREQUENCY_HZ
+                    measured_err = _tracking_error(kind, (m.measured - q)[m.valid & scored])
+                    truth_err = _tracking_error(kind, (m.truth - q)[scored])
                     rows.append(StudyRow(scenario=scenario, kind=kind, amplitude_mm=amplitude, method=method,
                                          measured_max_ae=float(measured_err.max()),
                                          measured_mae=float(measured_err.mean()),
                                          truth_max_ae=float(truth_err.max()),
                                          truth_mae=float(truth_err.mean()), note=note))
     parameters = {"scenarios": list(scenarios), "model_kind": model_kind, "seed": seed, "cycles": cycles,
-                  "samples_per_cycle": 40, "frequency_hz": 0.1,
+                  "samples_per_cycle": 40, "frequency_hz": FREQUENCY_HZ,
+                  "scored": f"cycles {SETTLE_CYCLES + 1}..{cycles} (steady state)",
                   "train_amplitudes_mm": list(TRAIN_AMPLITUDES_MM),
                   "test_amplitudes_mm": list(TEST_AMPLITUDES_MM),
                   "dynamic": {"servo_gain_per_s": 30.0, "backlash_mm": 0.02, "leg_gain_error": 2e-4},
