@@ -25,6 +25,8 @@ the last update, is at most ``tol_mm``.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +35,7 @@ from numpy.typing import ArrayLike
 from ._errors import KinematicsError
 from ._poses import check_poses, euler_deg_from_matrices
 
-_CHUNK = 8192  # poses per block: the block's working set stays in the L2 cache
+_CHUNK = 4096  # poses per block: the block's working set stays in the L2 cache
 # Matrix products are issued in sub-blocks small enough for OpenBLAS to run them on one
 # thread: its threaded small GEMM is many times slower when the other cores are busy.
 _GEMM_BLOCK = 1024
@@ -112,14 +114,24 @@ def _rotate_quat(quat: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """
     vx, vy, vz = 0.5 * omega
     w, x, y, z = quat
-    new = np.stack([
-        w - vx * x - vy * y - vz * z,
-        x + vx * w + vy * z - vz * y,
-        y + vy * w + vz * x - vx * z,
-        z + vz * w + vx * y - vy * x,
-    ])
+    new = np.empty_like(quat)
+    new[0] = w - vx * x - vy * y - vz * z
+    new[1] = x + vx * w + vy * z - vz * y
+    new[2] = y + vy * w + vz * x - vx * z
+    new[3] = z + vz * w + vx * y - vy * x
     new *= 1.0 / np.sqrt(np.einsum("kn,kn->n", new, new))
     return new
+
+
+def _move_origin(pos: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """Platform origin after a base-origin twist step: ``p + v0 + omega x p``, (3, n)."""
+    px, py, pz = pos
+    wx, wy, wz = twist[3], twist[4], twist[5]
+    out = pos + twist[:3]
+    out[0] += wy * pz - wz * py
+    out[1] += wz * px - wx * pz
+    out[2] += wx * py - wy * px
+    return out
 
 
 def _poses_from_state(quat: np.ndarray, pos: np.ndarray) -> np.ndarray:
@@ -205,16 +217,17 @@ def _lu_inplace(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Returns the reciprocal pivots (6, n) and the smallest absolute pivot per matrix.
     """
     inv = np.empty((6, mat.shape[2]))
-    smallest = np.abs(mat[0, 0])
+    scratch = np.empty((5, mat.shape[2]))
     for k in range(6):
-        pivot = mat[k, k]
-        if k:
-            np.minimum(smallest, np.abs(pivot), out=smallest)
-        np.divide(1.0, pivot, out=inv[k])
-        if k < 5:
-            factors = mat[k + 1:, k]
-            factors *= inv[k]
-            mat[k + 1:, k + 1:] -= factors[:, None] * mat[k, None, k + 1:]
+        np.divide(1.0, mat[k, k], out=inv[k])
+        row = mat[k, k + 1:]
+        for i in range(k + 1, 6):
+            factor = mat[i, k]
+            factor *= inv[k]
+            part = scratch[:5 - k]
+            np.multiply(factor, row, out=part)
+            mat[i, k + 1:] -= part
+    smallest = 1.0 / np.abs(inv).max(axis=0)
     return inv, smallest
 
 
@@ -296,10 +309,8 @@ def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: 
                     mat, inv, rhs, previous = mat[:, :, keep], inv[:, keep], rhs[:, keep], previous[keep]
                 factors = (mat, inv)
             twist = jac0_inv @ _lu_solve(factors[0], factors[1], rhs)
-        velocity, omega = twist[:3], twist[3:]
-        # The platform origin moves with v0 + omega x p (base-origin twist).
-        pos = pos + velocity + np.cross(omega, pos, axis=0)
-        quat = _rotate_quat(quat, omega)
+        pos = _move_origin(pos, twist)
+        quat = _rotate_quat(quat, twist[3:])
     return out_quat, out_pos, residual, iterations, status
 
 
@@ -370,7 +381,7 @@ def _levenberg_marquardt(problem: _Problem, target: np.ndarray, quat: np.ndarray
 # ----------------------------------------------------------------- public
 def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarray,
                        lengths_mm: ArrayLike, initial: ArrayLike, tol_mm: float = 1e-10,
-                       max_iterations: int = 100) -> ForwardResult:
+                       max_iterations: int = 100, workers: int | None = None) -> ForwardResult:
     """Solve ``|p + R a_i - b_i| = l_i`` for the pose, batched over samples.
 
     Parameters
@@ -385,6 +396,9 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
         Convergence tolerance on the largest leg-length residual.
     max_iterations : int
         Iteration limit of the robust fallback (the fast path uses at most 12).
+    workers : int, optional
+        Threads solving blocks of 4096 poses concurrently; default: the CPU count.
+        Results do not depend on it.
 
     Returns
     -------
@@ -421,7 +435,8 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
     start_pos = np.ascontiguousarray(start[:, :3].T)
     target_all = np.ascontiguousarray(lengths.T)
     fast_iterations = min(12, max_iterations)
-    for lo in range(0, n, _CHUNK):
+
+    def solve_block(lo: int) -> None:
         sl = slice(lo, min(lo + _CHUNK, n))
         m = sl.stop - sl.start
         if shared:
@@ -432,6 +447,16 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
         result = _newton_chord(problem, target_all[:, sl], quat0, pos0, jac0_inv, blocks_t,
                                shared, tol_mm, fast_iterations)
         quat_all[:, sl], pos_all[:, sl], residual[sl], iterations[sl], status[sl] = result
+
+    starts = range(0, n, _CHUNK)
+    threads = min(workers if workers is not None else (os.cpu_count() or 1), len(starts))
+    if threads > 1:
+        # numpy releases the GIL inside its loops; blocks write disjoint slices.
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(solve_block, starts))
+    else:
+        for lo in starts:
+            solve_block(lo)
 
     retry = np.flatnonzero(status != 1)
     if retry.size:

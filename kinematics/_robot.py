@@ -356,7 +356,8 @@ class StewartPlatform:
 
     # ------------------------------------------------------ forward kinematics
     def forward(self, lengths_mm: ArrayLike, initial: ArrayLike | None = None,
-                tol_mm: float = 1e-10, max_iterations: int = 100) -> ForwardResult:
+                tol_mm: float = 1e-10, max_iterations: int = 100,
+                workers: int | None = None) -> ForwardResult:
         """Forward kinematics: platform poses for geometric leg lengths (batched).
 
         Damped Newton (preconditioned Newton-chord, falling back to a step-limited
@@ -375,6 +376,8 @@ class StewartPlatform:
             Convergence tolerance on the largest leg-length residual.
         max_iterations : int
             Iteration limit of the robust fallback.
+        workers : int, optional
+            Threads for large batches (blocks of 4096 poses); default: the CPU count.
 
         Returns
         -------
@@ -396,7 +399,8 @@ class StewartPlatform:
 
         start = self.home_pose if initial is None else initial
         return forward_kinematics(self.base_joints_mm, self.platform_joints_mm, lengths_mm,
-                                  start, tol_mm=tol_mm, max_iterations=max_iterations)
+                                  start, tol_mm=tol_mm, max_iterations=max_iterations,
+                                  workers=workers)
 
     def forward_trajectory(self, lengths_mm: ArrayLike, initial: ArrayLike | None = None,
                            tol_mm: float = 1e-10, max_iterations: int = 100,
