@@ -131,6 +131,26 @@ class PoseSeries:
             return None
         return np.sqrt(np.maximum(np.diagonal(self.covariance, axis1=1, axis2=2), 0.0))
 
+    def summary(self) -> dict:
+        """Summarise counts and the median expanded uncertainty of the valid frames.
+
+        Returns
+        -------
+        dict
+            ``frames``, ``valid``, ``flag_counts`` (bit -> frames), ``uncertainty_method`` and
+            ``median_expanded_uncertainty`` (dict per pose column, or None).
+        """
+        from kinematics import POSE_COLUMNS
+
+        bits = [1 << b for b in range(32) if np.any(self.flags & np.uint32(1 << b))]
+        median = None
+        if self.expanded_uncertainty is not None and self.valid.any():
+            values = np.nanmedian(self.expanded_uncertainty[self.valid], axis=0)
+            median = {name: float(v) for name, v in zip(POSE_COLUMNS, values, strict=True)}
+        return {"frames": len(self), "valid": int(self.valid.sum()),
+                "flag_counts": {bit: int(np.count_nonzero(self.flags & np.uint32(bit))) for bit in bits},
+                "uncertainty_method": self.uncertainty_method, "median_expanded_uncertainty": median}
+
 
 def _check_ids(ids: Sequence[str], group: str) -> list[str]:
     ids = [str(t).strip() for t in ids]

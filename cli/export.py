@@ -1,0 +1,20 @@
+"""``metro export``: write a run's poses, targets or errors as CSV."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--run", "run", required=True, help="Run to export.")
+@click.option("--what", type=click.Choice(["poses", "targets", "errors"]), required=True,
+              help="poses: frame,time_s,x_mm..gamma_deg,U_x_mm..U_gamma_deg (k=2),flags; targets: the "
+                   "points CSV; errors: commanded, measured, error per DOF.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="CSV file to write.")
+def export(campaign: str, run: str, what: str, output: str) -> None:
+    """Export one part of RUN from CAMPAIGN as a CSV file (written atomically)."""
+    import metrology
+
+    path = metrology.export_run(campaign, run, what, output)
+    click.echo(f"wrote {path}")

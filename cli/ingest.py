@@ -1,0 +1,50 @@
+"""``metro ingest``: read photogrammetry target exports into a campaign run."""
+
+from __future__ import annotations
+
+import click
+
+_FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d")
+
+
+@click.command()
+@click.argument("inputs", metavar="FILE_OR_DIR...", nargs=-1, required=True, type=click.Path())
+@click.option("-o", "--output", "campaign", required=True, type=click.Path(dir_okay=False),
+              help="Campaign HDF5 file (created when missing).")
+@click.option("--run", "run", required=True, help="Run name inside the campaign.")
+@click.option("--format", "format_", type=click.Choice(_FORMATS),
+              help="Export format (default: detected from the file).")
+@click.option("--units", help="Length unit of the coordinates when the file does not say (mm, m, cm, um).")
+@click.option("--columns", metavar="MAP", help="Column names, e.g. frame=Epoch,time=T,id=Name,x=X,y=Y,z=Z.")
+@click.option("--rate-hz", type=float, help="Frame rate for exports without a time column.")
+@click.option("--commands", type=click.Path(dir_okay=False),
+              help="Commanded trajectory CSV (time_s,x_mm,...,gamma_deg).")
+@click.option("--truth", type=click.Path(dir_okay=False),
+              help="Ground-truth pose CSV of a simulated run (stored in /runs/<run>/truth).")
+@click.option("--layout", type=click.Path(dir_okay=False),
+              help="Target layout TOML (base and platform ids; stored with the run).")
+@click.option("--robot", type=click.Path(dir_okay=False),
+              help="Robot description TOML (target-to-kinematic frames; stored with the run).")
+@click.option("--instrument", type=click.Choice(["standard", "bound"]), default="standard", show_default=True,
+              help="Read the instrument figure (5 um + 10 um/m) as a standard uncertainty or as a "
+                   "rectangular bound (/sqrt 3); recorded when the campaign is created.")
+@click.option("--replace", is_flag=True, help="Replace an existing run of that name.")
+def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None, units: str | None,
+           columns: str | None, rate_hz: float | None, commands: str | None, truth: str | None,
+           layout: str | None, robot: str | None, instrument: str, replace: bool) -> None:
+    """Read target exports FILE_OR_DIR... into run RUN of a campaign file.
+
+    Formats: point lists (any delimiter, decimal comma, vendor headers), a directory
+    of per-epoch point files, Qualisys TSV, Vicon CSV, C3D. Errors name the file,
+    line and column; the campaign is only changed when everything was read.
+    """
+    import metrology
+
+    result = metrology.ingest_run(
+        campaign, list(inputs), run, format=format_, units=units, columns=columns, rate_hz=rate_hz,
+        commands=commands, truth=truth, layout=layout, robot=robot,
+        instrument=metrology.InstrumentModel(kind=instrument), replace=replace)
+    click.echo(f"{result.campaign}: run {result.run!r}: {result.n_rows} target rows, {result.n_frames} "
+               f"frames, {result.n_targets} targets ({result.format}); stored {', '.join(result.parts)}")
+    for warning in result.warnings:
+        click.echo(f"warning: {warning}")

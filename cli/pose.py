@@ -1,0 +1,61 @@
+"""``metro pose``: derive a run's 6-DOF platform poses with uncertainty."""
+
+from __future__ import annotations
+
+import click
+
+
+def _ids(value: str | None) -> list[str] | None:
+    return None if value is None else [part.strip() for part in value.split(",") if part.strip()]
+
+
+@click.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--run", "run", required=True, help="Run to pose.")
+@click.option("--base-targets", metavar="B1,B2,...",
+              help="Base target ids, counter-clockwise, the first on +x (default: the stored layout).")
+@click.option("--platform-targets", metavar="P1,P2,...",
+              help="Platform target ids, counter-clockwise, the first on +x (default: the stored layout).")
+@click.option("--uncertainty", type=click.Choice(["linear", "mc", "none"]), default="linear",
+              show_default=True, help="First-order propagation, Monte Carlo (JCGM 101), or none.")
+@click.option("--robot", type=click.Path(exists=True, dir_okay=False),
+              help="Robot TOML for the target-to-kinematic frames (default: the one stored).")
+@click.option("--gate-k", type=float, default=3.0, show_default=True,
+              help="Flag frames with a target more than k sigma off its fitted circle.")
+@click.option("--mc-samples", type=int, default=1000, show_default=True, help="Monte Carlo draws per frame.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the Monte Carlo draws.")
+@click.option("--align", default="shared-clock", show_default=True, metavar="shared-clock|xcorr|offset=S",
+              help="Clock alignment of measured and commanded poses for the errors.")
+def pose(campaign: str, run: str, base_targets: str | None, platform_targets: str | None, uncertainty: str,
+         robot: str | None, gate_k: float, mc_samples: int, seed: int, align: str) -> None:
+    """Derive the platform's pose series of RUN from its targets, and its errors.
+
+    Per frame: circle fits of the base and platform targets, their frames, and
+    platform2base (mm, deg) with a 6x6 covariance and U (k = 2); frames with too
+    few targets or a target beyond the residual gate are flagged. With commanded
+    poses stored, the errors (measured - commanded) are computed too.
+    """
+    import warnings
+
+    import metrology
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", metrology.AlignmentWarning)
+        result = metrology.pose_run(campaign, run, base_ids=_ids(base_targets),
+                                    platform_ids=_ids(platform_targets), uncertainty=uncertainty,
+                                    robot=robot, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
+                                    align=align)
+    series = result.poses
+    summary = series.summary()
+    click.echo(f"{campaign}: run {run!r}: {summary['frames']} frames, {summary['valid']} valid; "
+               f"uncertainty {summary['uncertainty_method']}")
+    if summary["median_expanded_uncertainty"]:
+        click.echo("median U (k=2): " + ", ".join(
+            f"{name} {value:.4g}" for name, value in summary["median_expanded_uncertainty"].items()))
+    if result.errors is not None:
+        click.echo(f"errors: {int(result.errors.valid.sum())} frames matched to the commands "
+                   f"({result.errors.alignment}, offset {result.errors.offset_s:.6g} s)")
+    for line in series.warnings:
+        click.echo(f"warning: {line}")
+    for item in caught:
+        click.echo(f"warning: {item.message}")

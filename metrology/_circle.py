@@ -1,0 +1,511 @@
+"""Best-fit 3D circles through coded targets, one or many frames at a time.
+
+Algorithm (METHODS.md section 1), vectorised over frames with a mask for missing
+targets:
+
+1. Plane: the total-least-squares plane through the centroid (the smallest
+   eigenvector of the scatter matrix, taken in closed form as the dominant column
+   of its adjugate); its sign follows the listed target order (Newell's area
+   vector: counter-clockwise seen from +normal).
+2. 2D circle: Taubin's algebraic fit of the projected points (no essential bias,
+   Chernov), again through a closed-form smallest eigenvector.
+3. Geometric refinement: Levenberg-Marquardt on the in-plane orthogonal
+   distances. The out-of-plane distances are minimised exactly by the plane of
+   step 1; the coupling between the two blocks is second order in the noise, so
+   the result is the geometric 3D circle fit to first order.
+
+The same block structure gives the first-order sensitivity of centre and normal
+to every target coordinate (:func:`circle_sensitivity`), used by the pose
+uncertainty.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._errors import GeometryError
+
+# Smallest in-plane spread (as a fraction of the largest) that still defines a plane.
+_COLLINEAR_RATIO = 1e-10
+
+
+@dataclass(frozen=True, eq=False)
+class CircleFits:
+    """Circle fits of many frames (batched result of :func:`fit_circles`).
+
+    Attributes
+    ----------
+    centre_mm : numpy.ndarray, shape (F, 3)
+        Circle centres; NaN where no fit.
+    normal : numpy.ndarray, shape (F, 3)
+        Unit plane normals, counter-clockwise target order seen from +normal.
+    radius_mm : numpy.ndarray, shape (F,)
+        Radii.
+    residuals_mm : numpy.ndarray, shape (F, n)
+        Distance of each target from the fitted circle; NaN for missing targets.
+    normal_residuals_mm, radial_residuals_mm : numpy.ndarray, shape (F, n)
+        Signed out-of-plane and in-plane radial components of the residuals.
+    count : numpy.ndarray, shape (F,), int
+        Targets used per frame.
+    degenerate : numpy.ndarray, shape (F,), bool
+        Collinear or coincident targets, or an order that does not go round the
+        circle: no fit.
+    converged : numpy.ndarray, shape (F,), bool
+        Geometric refinement converged.
+    iterations : int
+        Refinement iterations run (the same for every frame).
+    basis : numpy.ndarray, shape (F, 2, 3)
+        Orthonormal in-plane axes used by the fit (``basis[:, 1] = normal x basis[:, 0]``).
+    """
+
+    centre_mm: np.ndarray
+    normal: np.ndarray
+    radius_mm: np.ndarray
+    residuals_mm: np.ndarray
+    normal_residuals_mm: np.ndarray
+    radial_residuals_mm: np.ndarray
+    count: np.ndarray
+    degenerate: np.ndarray
+    converged: np.ndarray
+    iterations: int
+    basis: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Frames with a circle (at least 3 targets, not degenerate), shape (F,), bool."""
+        return (self.count >= 3) & ~self.degenerate
+
+
+@dataclass(frozen=True, eq=False)
+class Circle3D:
+    """A circle in space fitted to target points.
+
+    Attributes
+    ----------
+    centre_mm : numpy.ndarray, shape (3,)
+        Centre.
+    normal : numpy.ndarray, shape (3,)
+        Unit normal; the points, in the order given, run counter-clockwise seen
+        from its tip.
+    radius_mm : float
+        Radius.
+    residuals_mm : numpy.ndarray, shape (n,)
+        Distance of each point from the circle.
+    converged : bool
+        Whether the geometric refinement converged.
+    iterations : int
+        Refinement iterations.
+    """
+
+    centre_mm: np.ndarray
+    normal: np.ndarray
+    radius_mm: float
+    residuals_mm: np.ndarray
+    converged: bool
+    iterations: int
+
+    @classmethod
+    def best_fit(cls, points_mm: ArrayLike) -> Circle3D:
+        """Fit a circle to 3 or more points (plane, Taubin, geometric refinement).
+
+        Parameters
+        ----------
+        points_mm : array_like, shape (n, 3)
+            Points in mm, in ring order (the order fixes the normal's sign).
+
+        Returns
+        -------
+        Circle3D
+
+        Raises
+        ------
+        GeometryError
+            Fewer than 3 points, non-finite values, or collinear points.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> angle = np.deg2rad([0, 90, 180, 270])
+        >>> ring = np.c_[200 * np.cos(angle) + 5, 200 * np.sin(angle), np.full(4, 30.0)]
+        >>> circle = Circle3D.best_fit(ring)
+        >>> circle.centre_mm.round(6).tolist(), round(circle.radius_mm, 6), circle.normal.round(6).tolist()
+        ([5.0, 0.0, 30.0], 200.0, [0.0, 0.0, 1.0])
+        """
+        points = check_points(points_mm, min_count=3)
+        fits = fit_circles(points[None])
+        if fits.degenerate[0]:
+            raise GeometryError(f"cannot fit a circle: the {len(points)} points are collinear or "
+                                "coincident")
+        return cls(centre_mm=fits.centre_mm[0], normal=fits.normal[0], radius_mm=float(fits.radius_mm[0]),
+                   residuals_mm=fits.residuals_mm[0], converged=bool(fits.converged[0]),
+                   iterations=fits.iterations)
+
+
+def check_points(points_mm: ArrayLike, min_count: int = 3) -> np.ndarray:
+    """Validate and return points as a float64 array of shape (n, 3).
+
+    Parameters
+    ----------
+    points_mm : array_like, shape (n, 3)
+        Points.
+    min_count : int
+        Fewest points accepted.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 3)
+    """
+    try:
+        points = np.asarray(points_mm, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GeometryError(f"points: not numeric ({exc})") from None
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise GeometryError(f"points: expected shape (n, 3), got {points.shape}")
+    if points.shape[0] < min_count:
+        raise GeometryError(f"cannot fit a circle: need at least {min_count} points, got {points.shape[0]}")
+    if not np.all(np.isfinite(points)):
+        row = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
+        raise GeometryError(f"points: row {row} holds a non-finite value")
+    return points
+
+
+# --------------------------------------------------------------------------- component algebra
+# Hot-path arrays keep the frame axis last and contiguous: a vector is (3, ..., C), a
+# symmetric 3x3 matrix is its 6 components (xx, yy, zz, xy, xz, yz), each (..., C). Sums over
+# the few targets then add whole rows, which is much faster than reducing short inner axes.
+def dot0(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product over the leading component axis, (3, ...) x (3, ...) -> (...)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross0(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the leading component axis, (3, ...) x (3, ...) -> (3, ...)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _normalise0(a: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return a / np.sqrt(dot0(a, a))
+
+
+def _adjugate6(s: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Adjugate of symmetric 3x3 matrices given as (xx, yy, zz, xy, xz, yz) components."""
+    a, d, f, b, c, e = s
+    return (d * f - e * e, a * f - c * c, a * d - b * b, c * e - b * f, b * e - c * d, b * c - a * e)
+
+
+def _smallest_eigenvector6(s: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Eigenvector of the smallest eigenvalue of PSD 3x3 matrices (well separated), (3, C).
+
+    ``adj(M) = sum_k (product of the other two eigenvalues) v_k v_k^T`` is dominated by
+    the smallest eigenvalue's vector; its column with the largest diagonal is the
+    best-conditioned multiple of it.
+    """
+    a00, a11, a22, a01, a02, a12 = _adjugate6(s)
+    pick1 = (a11 >= a00) & (a11 >= a22)
+    pick2 = ~pick1 & (a22 >= a00)
+    col = np.stack([np.where(pick1, a01, np.where(pick2, a02, a00)),
+                    np.where(pick1, a11, np.where(pick2, a12, a01)),
+                    np.where(pick1, a12, np.where(pick2, a22, a02))])
+    return _normalise0(col)
+
+
+def _solve6(s: tuple[np.ndarray, ...], rhs: np.ndarray) -> np.ndarray:
+    """Solve symmetric 3x3 systems, components (..., C) and rhs (3, ..., C) -> (3, ..., C)."""
+    a00, a11, a22, a01, a02, a12 = _adjugate6(s)
+    det = s[0] * a00 + s[3] * a01 + s[4] * a02
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # singular: no-fit frames
+        inv_det = 1.0 / det
+        return np.stack([(a00 * rhs[0] + a01 * rhs[1] + a02 * rhs[2]) * inv_det,
+                         (a01 * rhs[0] + a11 * rhs[1] + a12 * rhs[2]) * inv_det,
+                         (a02 * rhs[0] + a12 * rhs[1] + a22 * rhs[2]) * inv_det])
+
+
+def _moments6(a: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Components of sum_i a_i a_i^T for a (3, n, C) -> 6 arrays (C,)."""
+    return ((a[0] * a[0]).sum(0), (a[1] * a[1]).sum(0), (a[2] * a[2]).sum(0),
+            (a[0] * a[1]).sum(0), (a[0] * a[2]).sum(0), (a[1] * a[2]).sum(0))
+
+
+def _next_present(use: np.ndarray) -> np.ndarray:
+    """Index of the next present target in listed (cyclic) order, shape (n, C)."""
+    n = use.shape[0]
+    index = np.arange(n)
+    following = np.broadcast_to(index[:, None], use.shape).copy()
+    for step in range(n - 1, 0, -1):  # loop over ring offsets (n small), not frames
+        candidate = (index + step) % n
+        following = np.where(use[candidate], candidate[:, None], following)
+    return following
+
+
+@dataclass(frozen=True, eq=False)
+class RingFit:
+    """Circle fits in component layout (frame axis last) — the internal hot-path result.
+
+    Attributes
+    ----------
+    centre : (3, C) ; normal : (3, C) ; axis_u, axis_v : (3, C) in-plane axes
+    radius : (C,) ; normal_res, radial_res : (n, C), NaN where unused
+    use : (n, C) bool ; count : (C,) ; ok, degenerate, converged : (C,) bool ; iterations : int
+    """
+
+    centre: np.ndarray
+    normal: np.ndarray
+    axis_u: np.ndarray
+    axis_v: np.ndarray
+    radius: np.ndarray
+    normal_res: np.ndarray
+    radial_res: np.ndarray
+    use: np.ndarray
+    count: np.ndarray
+    ok: np.ndarray
+    degenerate: np.ndarray
+    converged: np.ndarray
+    iterations: int
+
+
+def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
+              tolerance: float = 1e-10) -> RingFit:
+    """Fit circles in component layout: points (3, n, C), use (n, C) bool.
+
+    See the module docstring for the algorithm; :func:`fit_circles` is the
+    (F, n, 3) front end.
+    """
+    weight = use.astype(float)
+    count = use.sum(axis=0)
+    n_safe = np.maximum(count, 1)
+    pts = np.where(use[None], points, 0.0)
+    centroid = pts.sum(axis=1) / n_safe  # -> (3, C)
+    centred = (pts - centroid[:, None, :]) * weight  # -> (3, n, C)
+
+    # 1. plane: smallest eigenvector of the scatter, sign from Newell's area vector
+    scatter = _moments6(centred)
+    following = _next_present(use)
+    area = cross0(centred, np.take_along_axis(centred, following[None], axis=1)).sum(axis=1)  # (3, C)
+    normal = _smallest_eigenvector6(scatter)
+    side = dot0(normal, area)
+    normal = np.where(side < 0, -normal, normal)
+    trace = scatter[0] + scatter[1] + scatter[2]
+    adj = _adjugate6(scatter)
+    with np.errstate(invalid="ignore"):
+        flat = ~(adj[0] + adj[1] + adj[2] > _COLLINEAR_RATIO * trace**2)  # lambda1*lambda2 ~ 0
+        no_winding = ~(np.abs(side) > 1e-6 * trace)  # the listed order must go round the ring
+    degenerate = (count >= 3) & (flat | no_winding | ~np.isfinite(normal).all(axis=0))
+
+    # in-plane axes: toward the first present target, then normal x that
+    first = np.argmax(use, axis=0)
+    toward = np.take_along_axis(centred, first[None, None, :], axis=1)[:, 0]  # -> (3, C)
+    axis_u = _normalise0(toward - dot0(toward, normal) * normal)
+    axis_v = cross0(normal, axis_u)
+    u = dot0(centred, axis_u[:, None, :])  # -> (n, C), 0 where unused
+    v = dot0(centred, axis_v[:, None, :])
+
+    # 2. Taubin: smallest eigenvector of the moment matrix of (z0, u, v)
+    zsq = u * u + v * v
+    z_mean = zsq.sum(axis=0) / n_safe
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = 2.0 * np.sqrt(z_mean)
+        z0 = (zsq - z_mean) / root * weight
+        coeff = _smallest_eigenvector6(_moments6(np.stack([z0, u, v])))
+        a0 = coeff[0] / root
+        a3 = -z_mean * a0
+        centre_u = -coeff[1] / (2.0 * a0)
+        centre_v = -coeff[2] / (2.0 * a0)
+        radius = np.sqrt(coeff[1] ** 2 + coeff[2] ** 2 - 4.0 * a0 * a3) / (2.0 * np.abs(a0))
+        sane = np.isfinite(radius) & (radius < 1e6 * np.sqrt(np.maximum(trace, 0.0)) + 1.0)
+    degenerate |= (count >= 3) & ~sane
+    ok = (count >= 3) & ~degenerate
+
+    # 3. geometric Levenberg-Marquardt on the in-plane distances (centre_u, centre_v, radius)
+    params = np.where(ok, np.stack([centre_u, centre_v, radius]), 0.0)  # -> (3, C)
+    damping = np.full(count.shape, 1e-6)
+    converged = np.zeros(count.shape, dtype=bool)
+    active = ok.copy()
+
+    def evaluate(p: np.ndarray) -> tuple[np.ndarray, ...]:
+        du = u - p[0]
+        dv = v - p[1]
+        rho = np.hypot(du, dv)
+        res = (rho - p[2]) * weight
+        return (res * res).sum(axis=0), res, du, dv, rho
+
+    cost, res, du, dv, rho = evaluate(params)
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 - loop over iterations, not frames
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ju = np.where(use, -du / rho, 0.0)
+            jv = np.where(use, -dv / rho, 0.0)
+        jr = -weight
+        jtj = ((ju * ju).sum(0), (jv * jv).sum(0), count.astype(float), (ju * jv).sum(0),
+               (ju * jr).sum(0), (jv * jr).sum(0))
+        grad = np.stack([(ju * res).sum(0), (jv * res).sum(0), (jr * res).sum(0)])
+        scale = 1.0 + damping
+        step = -_solve6((jtj[0] * scale, jtj[1] * scale, jtj[2] * scale, *jtj[3:]), grad)
+        step = np.where(active, step, 0.0)
+        trial = params + step
+        trial_cost, trial_res, trial_du, trial_dv, trial_rho = evaluate(trial)
+        better = active & np.isfinite(trial_cost) & (trial_cost <= cost)
+        params = np.where(better, trial, params)
+        cost = np.where(better, trial_cost, cost)
+        res = np.where(better, trial_res, res)
+        du = np.where(better, trial_du, du)
+        dv = np.where(better, trial_dv, dv)
+        rho = np.where(better, trial_rho, rho)
+        damping = np.where(better, np.maximum(damping * 0.1, 1e-12), damping * 10.0)
+        small = np.abs(step).max(axis=0) <= tolerance * np.maximum(np.abs(params[2]), 1.0)
+        converged |= active & small
+        active &= ~converged & (damping < 1e8)
+        if not active.any():
+            break
+
+    centre = centroid + params[0] * axis_u + params[1] * axis_v
+    offset = (pts - centre[:, None, :]) * weight  # -> (3, n, C)
+    normal_res = dot0(offset, normal[:, None, :])
+    in_plane = offset - normal_res * normal[:, None, :]
+    radial_res = np.sqrt(dot0(in_plane, in_plane)) - params[2]
+    unused = ~use | ~ok
+    normal_res[unused] = np.nan
+    radial_res[unused] = np.nan
+    nan3 = np.where(ok, 0.0, np.nan)
+    return RingFit(centre=centre + nan3, normal=normal + nan3, axis_u=axis_u, axis_v=axis_v,
+                   radius=params[2] + nan3, normal_res=normal_res, radial_res=radial_res, use=use & ok,
+                   count=count, ok=ok, degenerate=degenerate, converged=converged & ok,
+                   iterations=iterations)
+
+
+def ring_sensitivity(fit: RingFit, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First-order sensitivity of centre and normal to every target coordinate.
+
+    From the implicit-function theorem at the least-squares solution (Gauss-Newton
+    form): the plane block (offset and two tilts, from the out-of-plane residuals)
+    and the in-plane block (centre and radius, from the radial residuals).
+
+    Parameters
+    ----------
+    fit : RingFit
+        Result of :func:`fit_rings` on ``points``.
+    points : numpy.ndarray, shape (3, n, C)
+        The fitted points.
+
+    Returns
+    -------
+    d_centre, d_normal : numpy.ndarray, shape (3, 3, n, C)
+        ``d[a, k, i, c] = d centre_a / d point_i,k`` (and likewise for the normal) in
+        frame ``c``; zero for unused targets and frames without a fit.
+    """
+    use = fit.use
+    weight = use.astype(float)
+    normal = np.nan_to_num(fit.normal)
+    axis_u, axis_v = fit.axis_u, fit.axis_v
+    offset = np.where(use[None], points - np.nan_to_num(fit.centre)[:, None, :], 0.0)  # -> (3, n, C)
+    height = dot0(offset, normal[:, None, :])
+    radial = _normalise0(offset - height * normal[:, None, :])
+    radial = np.where(use[None], radial, 0.0)  # -> (3, n, C)
+    # plane block: residual_i = (p_i - c) . n ; params (c_n, t_u, t_v)
+    jn = np.stack([-weight, dot0(offset, axis_u[:, None, :]) * weight,
+                   dot0(offset, axis_v[:, None, :]) * weight])  # -> (3, n, C)
+    # in-plane block: residual_i = |w_i| - r ; params (c_u, c_v, r)
+    jr = np.stack([-dot0(radial, axis_u[:, None, :]), -dot0(radial, axis_v[:, None, :]), -weight])
+    gn = _solve6(_moments6(jn), jn)  # -> (3, n, C): (J^T J)^-1 J^T
+    gr = _solve6(_moments6(jr), jr)
+    gn = np.where(np.isfinite(gn), gn, 0.0)
+    gr = np.where(np.isfinite(gr), gr, 0.0)
+    # d params / d p_i = -G[:, i] (x) (d residual_i / d p_i): n (plane), radial (in-plane)
+    centre_dir = -(gr[0] * axis_u[:, None, :] + gr[1] * axis_v[:, None, :])  # -> (3, n, C)
+    d_centre = (centre_dir[:, None] * radial[None]
+                - gn[0] * normal[:, None, None, :] * normal[None, :, None, :])  # -> (3, 3, n, C)
+    tilt_dir = -(gn[1] * axis_u[:, None, :] + gn[2] * axis_v[:, None, :])
+    d_normal = tilt_dir[:, None] * normal[None, :, None, :]
+    return d_centre, d_normal
+
+
+# --------------------------------------------------------------------------- (F, n, 3) front end
+def fit_circles(points_mm: ArrayLike, mask: ArrayLike | None = None, *, max_iterations: int = 20,
+                tolerance: float = 1e-10) -> CircleFits:
+    """Fit one circle per frame to (F, n, 3) points, vectorised over frames.
+
+    Parameters
+    ----------
+    points_mm : array_like, shape (F, n, 3)
+        Points of each frame, in ring order; NaN marks a missing target.
+    mask : array_like of bool, shape (F, n), optional
+        Targets to use; default: the finite ones.
+    max_iterations : int
+        Cap on geometric refinement iterations.
+    tolerance : float
+        Convergence: largest parameter step below ``tolerance * radius``.
+
+    Returns
+    -------
+    CircleFits
+        Frames with fewer than 3 targets or degenerate geometry carry NaN.
+    """
+    points = np.asarray(points_mm, dtype=float)
+    if points.ndim != 3 or points.shape[2] != 3:
+        raise GeometryError(f"points: expected shape (F, n, 3), got {points.shape}")
+    use = np.isfinite(points).all(axis=2)
+    if mask is not None:
+        use &= np.asarray(mask, dtype=bool)
+    fit = fit_rings(np.ascontiguousarray(points.transpose(2, 1, 0)), np.ascontiguousarray(use.T),
+                    max_iterations=max_iterations, tolerance=tolerance)
+    normal_res, radial_res = fit.normal_res.T, fit.radial_res.T
+    return CircleFits(centre_mm=fit.centre.T, normal=fit.normal.T, radius_mm=fit.radius,
+                      residuals_mm=np.hypot(normal_res, radial_res), normal_residuals_mm=normal_res,
+                      radial_residuals_mm=radial_res, count=fit.count, degenerate=fit.degenerate,
+                      converged=fit.converged, iterations=fit.iterations,
+                      basis=np.stack([fit.axis_u.T, fit.axis_v.T], axis=1))
+
+
+def circle_sensitivity(points_mm: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """First-order sensitivity of fitted centres and normals to the target coordinates.
+
+    Parameters
+    ----------
+    points_mm : array_like, shape (F, n, 3)
+        Points (NaN for missing targets).
+
+    Returns
+    -------
+    d_centre, d_normal : numpy.ndarray, shape (F, n, 3, 3)
+        ``d_centre[f, i, a, k] = d centre_a / d point_i,k``.
+    """
+    points = np.ascontiguousarray(np.asarray(points_mm, dtype=float).transpose(2, 1, 0))
+    use = np.isfinite(points).all(axis=0)
+    fit = fit_rings(points, use)
+    d_centre, d_normal = ring_sensitivity(fit, points)
+    return d_centre.transpose(3, 2, 0, 1), d_normal.transpose(3, 2, 0, 1)
+
+
+def residual_gate(residuals_mm: np.ndarray, sigma_mm: np.ndarray, k: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flag frames with a target farther than ``k`` sigma from its fitted circle.
+
+    Parameters
+    ----------
+    residuals_mm : numpy.ndarray, shape (F, n)
+        Distances from the circle (NaN for missing targets).
+    sigma_mm : numpy.ndarray, shape (F, n)
+        Standard uncertainty of each target (per coordinate).
+    k : float
+        Gate width in sigmas.
+
+    Returns
+    -------
+    flagged : numpy.ndarray, shape (F,), bool
+    worst : numpy.ndarray, shape (F,), int
+        Index of the target with the largest normalised residual (-1 when none).
+    ratio : numpy.ndarray, shape (F,)
+        Largest ``residual / sigma`` per frame (NaN when no residuals).
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normalised = residuals_mm / sigma_mm
+    filled = np.where(np.isfinite(normalised), normalised, -np.inf)
+    worst = np.argmax(filled, axis=1)
+    ratio = np.take_along_axis(filled, worst[:, None], axis=1)[:, 0]
+    has = np.isfinite(ratio)
+    worst = np.where(has, worst, -1)
+    ratio = np.where(has, ratio, np.nan)
+    return has & (ratio > k), worst, ratio
