@@ -1,0 +1,204 @@
+"""Target uncertainty model and pose covariance propagation (GUM: JCGM 100/101/102).
+
+First order: the analytic Jacobian of the whole chain (circle fits -> frames ->
+platform2base -> Euler angles) from :mod:`metrology._frames`, ``C = J S J^T`` with
+``S`` the diagonal target covariance. Monte Carlo (JCGM 101): the target
+coordinates are drawn from their distributions (normal for standard
+uncertainties, rectangular when the instrument figure is read as a bound) and the
+chain is rerun for every draw.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ._circle import fit_rings
+from ._errors import MetrologyError
+from ._frames import compose, ring_frame
+
+COVERAGE_FACTOR = 2.0
+
+
+@dataclass(frozen=True)
+class InstrumentModel:
+    """Per-coordinate target uncertainty from an instrument specification ``a + b L``.
+
+    ``L`` is the target's distance from the camera-frame origin in metres. The
+    figure is used as a standard uncertainty (``kind="standard"``) or read as the
+    half-width of a rectangular distribution (``kind="bound"``: ``u = value/sqrt(3)``).
+
+    Attributes
+    ----------
+    constant_mm : float
+        ``a`` in mm (default 0.005 mm = 5 um, MoveInspect XR).
+    per_metre_mm : float
+        ``b`` in mm per metre of distance (default 0.010 mm/m).
+    kind : {"standard", "bound"}
+        How the figure is read.
+    name : str
+        Instrument name, recorded with the assumption.
+    """
+
+    constant_mm: float = 0.005
+    per_metre_mm: float = 0.010
+    kind: Literal["standard", "bound"] = "standard"
+    name: str = "MoveInspect XR specification (5 um + 10 um/m)"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("standard", "bound"):
+            raise MetrologyError(f"instrument kind: expected 'standard' or 'bound', got {self.kind!r}")
+        if not (self.constant_mm >= 0 and self.per_metre_mm >= 0):
+            raise MetrologyError("instrument: constant_mm and per_metre_mm must be >= 0")
+
+    @property
+    def divisor(self) -> float:
+        """1 for a standard uncertainty, sqrt(3) for a rectangular bound."""
+        return math.sqrt(3.0) if self.kind == "bound" else 1.0
+
+    def figure_mm(self, xyz_mm: np.ndarray) -> np.ndarray:
+        """Specification value ``a + b L`` for points (3, ...) in component layout."""
+        distance_m = np.sqrt((np.asarray(xyz_mm) ** 2).sum(axis=0)) / 1000.0
+        return self.constant_mm + self.per_metre_mm * distance_m
+
+    def standard_uncertainty_mm(self, xyz_mm: np.ndarray) -> np.ndarray:
+        """Per-coordinate standard uncertainty for points (3, ...) -> (...)."""
+        return self.figure_mm(xyz_mm) / self.divisor
+
+    def assumption(self) -> dict:
+        """JSON-serialisable record of the assumption (stored in the campaign)."""
+        return {"source": "export sigmas where present, else instrument specification",
+                "instrument": self.name, "constant_mm": self.constant_mm,
+                "per_metre_mm": self.per_metre_mm,
+                "distance": "target distance from the camera-frame origin",
+                "kind": self.kind, "divisor": self.divisor, "coverage_factor": COVERAGE_FACTOR}
+
+
+def target_sigma(xyz: np.ndarray, exported_sigma: np.ndarray, instrument: InstrumentModel
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-coordinate standard uncertainties: the export's where present, else the instrument's.
+
+    Parameters
+    ----------
+    xyz, exported_sigma : numpy.ndarray, shape (3, n, C)
+        Points and exported sigmas (NaN where none) in component layout.
+    instrument : InstrumentModel
+        Fallback specification.
+
+    Returns
+    -------
+    sigma : numpy.ndarray, shape (3, n, C)
+    from_instrument : numpy.ndarray, shape (3, n, C), bool
+    """
+    from_instrument = ~(np.isfinite(exported_sigma) & (exported_sigma > 0))
+    fallback = np.broadcast_to(instrument.standard_uncertainty_mm(xyz), xyz.shape)
+    return np.where(from_instrument, fallback, exported_sigma), from_instrument
+
+
+def covariance_from_jacobian(jacobians: list[np.ndarray], sigmas: list[np.ndarray]) -> np.ndarray:
+    """``C = sum_g J_g diag(sigma_g^2) J_g^T`` in component layout.
+
+    Parameters
+    ----------
+    jacobians : list of numpy.ndarray, each shape (6, 3, n_g, C)
+        Pose Jacobians per ring.
+    sigmas : list of numpy.ndarray, each shape (3, n_g, C)
+        Per-coordinate standard uncertainties (zero contribution where NaN).
+
+    Returns
+    -------
+    numpy.ndarray, shape (C, 6, 6)
+    """
+    scaled = np.concatenate([(jac * np.nan_to_num(sig)[None]).reshape(6, -1, jac.shape[-1])
+                             for jac, sig in zip(jacobians, sigmas, strict=True)], axis=1)  # -> (6, m, C)
+    n_frames = scaled.shape[-1]
+    cov = np.empty((n_frames, 6, 6))
+    for a in range(6):  # loop over the 21 covariance entries, not frames
+        for b in range(a, 6):
+            value = (scaled[a] * scaled[b]).sum(axis=0)
+            cov[:, a, b] = value
+            cov[:, b, a] = value
+    return cov
+
+
+def monte_carlo_covariance(base_points: np.ndarray, platform_points: np.ndarray,
+                           base_sigma: np.ndarray, platform_sigma: np.ndarray,
+                           base_rectangular: np.ndarray, platform_rectangular: np.ndarray,
+                           base_target2kinematic: np.ndarray, platform_target2kinematic: np.ndarray,
+                           reference_poses: np.ndarray, samples: int, rng: np.random.Generator,
+                           batch_frames: int = 200_000) -> np.ndarray:
+    """Monte Carlo pose covariance (JCGM 101): redraw the targets, rerun the chain.
+
+    Parameters
+    ----------
+    base_points, platform_points : numpy.ndarray, shape (3, n_g, C)
+        Measured targets (NaN for missing) in component layout.
+    base_sigma, platform_sigma : numpy.ndarray, shape (3, n_g, C)
+        Standard uncertainties.
+    base_rectangular, platform_rectangular : numpy.ndarray of bool, shape (3, n_g, C)
+        Draw from a rectangular distribution (the instrument figure read as a bound).
+    base_target2kinematic, platform_target2kinematic : numpy.ndarray, shape (4, 4)
+        Fixed transforms.
+    reference_poses : numpy.ndarray, shape (6, C)
+        Poses from the measured targets (angles are unwrapped around them).
+    samples : int
+        Draws per frame (M).
+    rng : numpy.random.Generator
+        Source of the draws.
+    batch_frames : int
+        ``M x frames`` evaluated per batch (memory bound).
+
+    Returns
+    -------
+    numpy.ndarray, shape (C, 6, 6)
+    """
+    if samples < 2:
+        raise MetrologyError(f"mc_samples: need at least 2 draws, got {samples}")
+    n_frames = base_points.shape[-1]
+    cov = np.full((n_frames, 6, 6), np.nan)
+    step = max(1, batch_frames // samples)
+    for start in range(0, n_frames, step):  # batches of frames, each vectorised over M x frames
+        sl = slice(start, min(start + step, n_frames))
+        width = sl.stop - sl.start
+        drawn = []
+        for points, sigma, rect in ((base_points, base_sigma, base_rectangular),
+                                    (platform_points, platform_sigma, platform_rectangular)):
+            shape = points.shape[:2] + (samples, width)
+            normal = rng.standard_normal(shape)
+            uniform = rng.uniform(-math.sqrt(3.0), math.sqrt(3.0), shape)  # unit-variance rectangular
+            noise = np.where(rect[:, :, None, sl], uniform, normal) * sigma[:, :, None, sl]
+            drawn.append((points[:, :, None, sl] + noise).reshape(points.shape[:2] + (samples * width,)))
+        frames = []
+        for points in drawn:
+            fit = fit_rings(points, np.isfinite(points).all(axis=0))
+            frames.append(ring_frame(fit, points))
+        chain = compose(frames[0], frames[1], base_target2kinematic, platform_target2kinematic)
+        poses = np.concatenate([chain.position_mm, chain.angles_deg]).reshape(6, samples, width)
+        deviation = poses - reference_poses[:, None, sl]
+        deviation[3:] = (deviation[3:] + 180.0) % 360.0 - 180.0
+        deviation -= deviation.mean(axis=1, keepdims=True)
+        for a in range(6):
+            for b in range(a, 6):
+                value = (deviation[a] * deviation[b]).sum(axis=0) / (samples - 1)
+                cov[sl, a, b] = value
+                cov[sl, b, a] = value
+    return cov
+
+
+def expanded_uncertainty(covariance: np.ndarray, k: float = COVERAGE_FACTOR) -> np.ndarray:
+    """Return the expanded uncertainty ``U = k sqrt(diag(C))`` per DOF.
+
+    Parameters
+    ----------
+    covariance : numpy.ndarray, shape (F, 6, 6)
+    k : float
+        Coverage factor (2: about 95 % for a normal distribution).
+
+    Returns
+    -------
+    numpy.ndarray, shape (F, 6)
+    """
+    return k * np.sqrt(np.maximum(np.diagonal(covariance, axis1=1, axis2=2), 0.0))
