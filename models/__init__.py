@@ -39,6 +39,8 @@ from ._evaluate import EvaluationResult, RunEvaluation, Scores, evaluate
 from ._io import predict_trajectory_csv, training_summary, write_metrics_json
 from ._nets import SequenceNet, numpy_forward, numpy_weights
 from ._predictor import Predictor, TrainingHistory
+from ._reproduce_compensation import CompensationStudy, StudyRow
+from ._reproduce_compensation import reproduce as reproduce_compensation
 from ._train import fit_network, library_versions, resolve_device, train
 
 __all__ = [
@@ -93,4 +95,7 @@ __all__ = [
     "compensate_files",
     "estimate_frequency_hz",
     "fit_sinusoid",
+    "CompensationStudy",
+    "StudyRow",
+    "reproduce_compensation",
 ]
