@@ -6,9 +6,10 @@ table (``from io_corpus import CASES``, with ``tests/`` on ``sys.path`` as pytes
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+
+import tomllib
 
 CORPUS = Path(__file__).resolve().parent / "data" / "bad_inputs"
 DEFAULT_LAYOUT = Path(__file__).resolve().parent.parent / "sample_data" / "layouts" / "default.toml"

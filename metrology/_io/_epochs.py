@@ -199,7 +199,7 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
             factor if specs[k].unit is None
             else length_unit_factor(specs[k].unit, f"{first_path}: {specs[k].name}"))
             if k in specs else np.full(len(block), np.nan) for k in ("sx", "sy", "sz")]
-    warnings = [] if "unit" in unit_note else [f"{first_path.parent}: {unit_note}"]
+    warnings = [f"{first_path.parent}: {unit_note}"] if unit_note.startswith("no unit") else []
     where = files[0].parent if len({f.parent for f in files}) == 1 else files[0]
     return build_table(frame, time_s, block[specs["id"].position], xyz, sigma, path=where, source=files,
                        format="points-per-epoch", locate=locate, unit_note=unit_note, warnings=warnings,

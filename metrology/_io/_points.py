@@ -88,6 +88,7 @@ def sniff_points(path: Path, columns: str | dict[str, str] | None = None,
     head = head or read_head(path)
     override = parse_columns_override(columns)
     preamble: dict[str, str] = {}
+    previous: tuple[int, str] | None = None  # last non-comment line that was not taken as a header
     for index, line in enumerate(head.lines):
         if is_comment(line):
             kv = parse_preamble_line(line.strip().lstrip("#/").strip())
@@ -108,8 +109,13 @@ def sniff_points(path: Path, columns: str | dict[str, str] | None = None,
             dialect = detect_dialect(line, data_lines, path, index + 1, numeric, dialect.delimiter)[0]
             return PointsLayout(index, header, dialect, specs, preamble, file_encoding(path))
         if _looks_like_data(line):
+            if previous is not None and _named_fields(previous[1]) >= 4:
+                raise IngestError(f"{path}: line {previous[0]}: missing column(s): the header "
+                                  f"{previous[1].strip()[:80]!r} names no X, Y, Z columns; map them with "
+                                  "columns='frame=...,time=...,id=...,x=...,y=...,z=...'")
             raise IngestError(f"{path}: line {index + 1}: data before any header row; expected a header "
                               "naming the point ID and X, Y, Z columns (or pass columns=...)")
+        previous = (index + 1, line)
         kv = parse_preamble_line(line)
         if kv:
             preamble.setdefault(*kv)
@@ -133,6 +139,11 @@ def _header_candidate(line: str, override: dict[str, str] | None) -> bool:
         if {"x", "y", "z"} <= keys or (len(keys) >= 3 and keys & {"x", "y", "z"}):
             return True
     return False
+
+
+def _named_fields(line: str) -> int:
+    """Most non-numeric fields of a line under any delimiter (a header has several)."""
+    return max(sum(1 for f in split_line(line, d) if f and not is_number(f)) for d in ("\t", ";", ",", " "))
 
 
 def _looks_like_data(line: str) -> bool:
@@ -216,7 +227,7 @@ def read_points(path: str | os.PathLike[str], *, units: str | None = None,
         raise IngestError(f"{path}: line {header_line}: no time column; pass the frame rate (rate_hz / "
                           "--rate-hz) or map one with columns='time=...'")
     factor, unit_note = resolve_length_unit(specs, layout.preamble, units, path, header_line)
-    warnings = [] if "unit" in unit_note else [f"{path}: {unit_note}"]
+    warnings = [f"{path}: {unit_note}"] if unit_note.startswith("no unit") else []
     frame_data = _parse(path, layout)
 
     def locate(row: int, key: str) -> str:
