@@ -213,3 +213,22 @@ def test_real_c3d_rewritten_and_read_back(tmp_path, real_data):
     assert back.target_ids == table.target_ids
     np.testing.assert_array_equal(back.frames, table.frames)
     np.testing.assert_array_equal(back.as_arrays().xyz_mm, table.as_arrays().xyz_mm)  # float32 both ways
+
+
+def test_sample_exports_agree_across_formats(repo):
+    from kinematics import TargetLayout
+
+    folder = repo / "sample_data" / "exports"
+    layout = TargetLayout.from_toml(folder / "layout.toml")
+    reference = read_targets(folder / "targets_points.csv").as_arrays(layout.target_ids)
+    names = {"targets_points.csv": "points", "targets_epochs": "points-per-epoch",
+             "targets_qualisys.tsv": "qualisys-tsv", "targets_vicon.csv": "vicon-csv", "targets.c3d": "c3d",
+             "targets_uncoded.csv": "points"}
+    tolerances = {"targets.c3d": np.spacing(np.float32(4096.0)), "targets_uncoded.csv": 5e-5 + 1e-9}
+    for name, fmt in names.items():
+        table = read_targets(folder / name, layout=layout)
+        assert table.format == fmt
+        arrays = table.as_arrays(layout.target_ids)
+        assert np.array_equal(np.isnan(arrays.xyz_mm), np.isnan(reference.xyz_mm)), name
+        assert np.nanmax(np.abs(arrays.xyz_mm - reference.xyz_mm)) <= tolerances.get(name, 1e-9), name
+        assert any("P3 absent in 3" in w for w in table.warnings), name
