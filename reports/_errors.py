@@ -1,0 +1,9 @@
+"""Domain error of the reports package."""
+
+from __future__ import annotations
+
+from kinematics import MetroError
+
+
+class ReportError(MetroError):
+    """A report cannot be built or written (missing run, unreadable campaign, bad option)."""

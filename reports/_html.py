@@ -1,0 +1,91 @@
+"""Render a :class:`reports.Report` as one self-contained HTML file.
+
+Figures are inline SVG (text kept as text), the style sheet is inlined, and the
+page references no external resource, so it reads offline and prints on A4.
+"""
+
+from __future__ import annotations
+
+import re
+from importlib import resources
+from pathlib import Path
+
+from kinematics import atomic_path, software_version
+
+from ._figures import svg_of
+from ._model import Report
+
+_NUMBER = re.compile(r"^[-+]?(\d+(\.\d*)?|n/a)$")
+_HASH = re.compile(r"^[0-9a-f]{64}$")
+
+
+def _classify(value: str) -> str:
+    if _HASH.match(value):
+        return "hash"
+    return "num" if _NUMBER.match(value) else "text"
+
+
+def _environment():
+    import jinja2
+
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader("reports", "templates"),
+        autoescape=jinja2.select_autoescape(["html", "j2"]),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=False,
+        lstrip_blocks=False,
+    )
+
+
+def _svg_ids_unique(svg: str, prefix: str) -> str:
+    """Make the ids inside one SVG unique in the page (matplotlib reuses clip-path ids)."""
+    ids = set(re.findall(r'id="([^"]+)"', svg))
+    for ident in sorted(ids, key=len, reverse=True):
+        svg = svg.replace(f'id="{ident}"', f'id="{prefix}-{ident}"')
+        svg = svg.replace(f"url(#{ident})", f"url(#{prefix}-{ident})")
+        svg = svg.replace(f'href="#{ident}"', f'href="#{prefix}-{ident}"')
+    return svg
+
+
+def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = None) -> str:
+    """Render the report as a self-contained HTML document.
+
+    Parameters
+    ----------
+    report : Report
+    layouts : dict, optional
+        Filled with each figure's layout (for :func:`render_pdf` to reuse).
+
+    Returns
+    -------
+    str
+        The HTML text.
+    """
+    css = resources.files("reports").joinpath("templates/report.css").read_text(encoding="utf-8")
+    figures = report.figures
+    svgs = {f.key: _svg_ids_unique(svg_of(f, layouts), f"f{i}") for i, f in enumerate(figures)}
+    numbers = {f.key: i + 1 for i, f in enumerate(figures)}
+    template = _environment().get_template("report.html.j2")
+    return template.render(report=report, css=css, svgs=svgs, figure_numbers=numbers,
+                           classify=_classify, version=software_version())
+
+
+def write_html(report: Report, path: str | Path,
+               layouts: dict[str, dict[str, float]] | None = None) -> Path:
+    """Write the report's HTML atomically to ``path``.
+
+    Parameters
+    ----------
+    report : Report
+    path : str or Path
+    layouts : dict, optional
+        Filled with each figure's layout (see :func:`render_html`).
+
+    Returns
+    -------
+    Path
+    """
+    text = render_html(report, layouts)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)

@@ -1,0 +1,436 @@
+"""Render a :class:`reports.Report` as a multi-page A4 PDF with matplotlib.
+
+Text and tables are real PDF text (TrueType fonts embedded, ``pdf.fonttype =
+42``), so ``pdftotext`` and a reader's search find every number; figures are
+vector graphics drawn straight onto the page.  A small flow layout places the
+blocks top to bottom, measures text with the Agg renderer, wraps paragraphs and
+wide table cells, splits long tables across pages (repeating the header) and
+keeps headings with what follows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from kinematics import atomic_path, software_version
+
+from ._figures import STYLE, Canvas, draw
+from ._model import Figure, KeyValues, Paragraph, Report, Table
+
+PAGE_W_IN, PAGE_H_IN = 8.27, 11.69          # A4
+MARGIN_X_IN, MARGIN_TOP_IN, MARGIN_BOTTOM_IN = 0.7, 0.75, 0.8
+TEXT_W_IN = PAGE_W_IN - 2 * MARGIN_X_IN
+ACCENT, MUTED, WARN, RULE = "#1f4e79", "#555555", "#8a4b00", "#b0b0b0"
+BODY_PT, TABLE_PT, CAPTION_PT = 9.0, 7.5, 8.0
+CELL_PAD_IN = 0.06
+
+
+class _Measure:
+    """Text widths in inches, measured with the Agg renderer (the fonts the PDF embeds)."""
+
+    def __init__(self) -> None:
+        from matplotlib.backends.backend_agg import RendererAgg
+        from matplotlib.font_manager import FontProperties
+
+        self._renderer = RendererAgg(10, 10, 72)
+        self._props = FontProperties
+        self._cache: dict[tuple[str, float, str], float] = {}
+
+    def width(self, text: str, size: float, weight: str = "normal") -> float:
+        key = (text, size, weight)
+        if key not in self._cache:
+            prop = self._props(family=STYLE["font.family"], size=size, weight=weight)
+            w, _, _ = self._renderer.get_text_width_height_descent(text, prop, ismath=False)
+            self._cache[key] = w / 72.0
+        return self._cache[key]
+
+    def wrap(self, text: str, width_in: float, size: float, weight: str = "normal") -> list[str]:
+        """Greedy word wrap; words longer than a line are broken by characters."""
+        width_in += 1e-6          # widths are sums of measured widths: allow rounding
+        lines: list[str] = []
+        for paragraph in text.split("\n"):
+            current = ""
+            for word in paragraph.split(" "):
+                candidate = f"{current} {word}" if current else word
+                if self.width(candidate, size, weight) <= width_in:
+                    current = candidate
+                    continue
+                if current:
+                    lines.append(current)
+                current = ""
+                while self.width(word, size, weight) > width_in:
+                    cut = len(word)
+                    while cut > 1 and self.width(word[:cut], size, weight) > width_in:
+                        cut -= 1
+                    lines.append(word[:cut])
+                    word = word[cut:]
+                current = word
+            lines.append(current)
+        return lines
+
+
+def _line_h(size: float) -> float:
+    return size * 1.38 / 72.0
+
+
+@dataclass
+class _Page:
+    ops: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+
+
+class _Flow:
+    """Top-to-bottom placement of blocks on A4 pages (coordinates in inches from the top left)."""
+
+    def __init__(self) -> None:
+        self.pages: list[_Page] = [_Page()]
+        self.y = MARGIN_TOP_IN
+
+    @property
+    def bottom(self) -> float:
+        return PAGE_H_IN - MARGIN_BOTTOM_IN
+
+    def room(self) -> float:
+        return self.bottom - self.y
+
+    def new_page(self) -> None:
+        self.pages.append(_Page())
+        self.y = MARGIN_TOP_IN
+
+    def ensure(self, height: float) -> None:
+        if height > self.room() and self.y > MARGIN_TOP_IN + 1e-6:
+            self.new_page()
+
+    def text(self, x: float, y: float, text: str, size: float, **kw: Any) -> None:
+        self.pages[-1].ops.append(("text", {"x": x, "y": y, "s": text, "size": size, **kw}))
+
+    def line(self, x0: float, x1: float, y: float, width: float = 0.5, color: str = RULE) -> None:
+        self.pages[-1].ops.append(("line", {"x0": x0, "x1": x1, "y": y, "width": width, "color": color}))
+
+    def rect(self, x: float, y: float, w: float, h: float, color: str) -> None:
+        self.pages[-1].ops.append(("rect", {"x": x, "y": y, "w": w, "h": h, "color": color}))
+
+    def figure(self, spec: Figure, x: float, y: float, w: float, h: float) -> None:
+        self.pages[-1].ops.append(("figure", {"spec": spec, "x": x, "y": y, "w": w, "h": h}))
+
+
+class _Layout:
+    def __init__(self, report: Report) -> None:
+        self.report = report
+        self.measure = _Measure()
+        self.flow = _Flow()
+        self.figure_number = 0
+        self.table_number = 0
+
+    # -- primitives -----------------------------------------------------------------------
+    def paragraph_lines(self, text: str, size: float, width: float = TEXT_W_IN,
+                        weight: str = "normal") -> list[str]:
+        return self.measure.wrap(text, width, size, weight)
+
+    def put_lines(self, lines: list[str], size: float, x: float = MARGIN_X_IN, **kw: Any) -> None:
+        flow = self.flow
+        for line in lines:
+            flow.ensure(_line_h(size))
+            flow.text(x, flow.y, line, size, **kw)
+            flow.y += _line_h(size)
+
+    # -- blocks ---------------------------------------------------------------------------
+    def title(self) -> None:
+        flow = self.flow
+        flow.text(MARGIN_X_IN, flow.y, self.report.title, 17, weight="bold", color=ACCENT)
+        flow.y += _line_h(17) + 0.02
+        flow.text(MARGIN_X_IN, flow.y, f"{self.report.subtitle} · created {self.report.created_utc}",
+                  9, color=MUTED)
+        flow.y += _line_h(9) + 0.05
+        flow.line(MARGIN_X_IN, PAGE_W_IN - MARGIN_X_IN, flow.y, 1.5, ACCENT)
+        flow.y += 0.15
+
+    def heading(self, number: int, text: str, next_height: float) -> None:
+        flow = self.flow
+        height = _line_h(13) + 0.25
+        flow.ensure(height + min(next_height, 2.0))
+        if flow.y > MARGIN_TOP_IN + 1e-6:
+            flow.y += 0.12
+        flow.text(MARGIN_X_IN, flow.y, f"{number}. {text}", 13, weight="bold", color=ACCENT)
+        flow.y += _line_h(13)
+        flow.line(MARGIN_X_IN, PAGE_W_IN - MARGIN_X_IN, flow.y, 0.6, RULE)
+        flow.y += 0.1
+
+    def paragraph(self, block: Paragraph) -> None:
+        size = BODY_PT
+        style = {"body": {}, "verdict": {"weight": "bold", "color": ACCENT},
+                 "missing": {"color": WARN, "style": "italic"}}[block.style]
+        lines = self.paragraph_lines(block.text, size, TEXT_W_IN - (0.15 if block.style == "verdict" else 0),
+                                     style.get("weight", "normal"))
+        height = len(lines) * _line_h(size)
+        if height <= 3.0:
+            self.flow.ensure(height)
+        if block.style == "verdict":
+            self.flow.rect(MARGIN_X_IN, self.flow.y - 0.03, 0.05, height + 0.04, ACCENT)
+            self.put_lines(lines, size, MARGIN_X_IN + 0.15, **style)
+        else:
+            self.put_lines(lines, size, **style)
+        self.flow.y += 0.08
+
+    def estimate(self, block: Any) -> float:
+        """Height of the first unbreakable part of a block (to keep headings with it)."""
+        if isinstance(block, Figure):
+            w = min(block.size_in[0], TEXT_W_IN)
+            return block.size_in[1] * w / block.size_in[0] + 0.4
+        if isinstance(block, Paragraph):
+            return min(3, len(self.paragraph_lines(block.text, BODY_PT))) * _line_h(BODY_PT)
+        if isinstance(block, Table | KeyValues):
+            return 0.9
+        return 0.3
+
+    def keyvalues(self, block: KeyValues) -> None:
+        size = BODY_PT - 0.5
+        label_w = min(2.3, max(self.measure.width(k, size) for k, _ in block.items) + 0.15)
+        value_w = TEXT_W_IN - label_w
+        if block.caption:
+            self.flow.ensure(_line_h(size) * 3)
+            self.put_lines([block.caption], size, weight="bold")
+        for label, value in block.items:
+            label_lines = self.paragraph_lines(label, size, label_w - 0.1)
+            value_lines = self.paragraph_lines(value, size, value_w)
+            n = max(len(label_lines), len(value_lines))
+            height = n * _line_h(size) + 0.04
+            self.flow.ensure(height)
+            y0 = self.flow.y
+            for i, line in enumerate(label_lines):
+                self.flow.text(MARGIN_X_IN, y0 + i * _line_h(size), line, size, color=MUTED)
+            for i, line in enumerate(value_lines):
+                self.flow.text(MARGIN_X_IN + label_w, y0 + i * _line_h(size), line, size)
+            self.flow.y = y0 + height
+            self.flow.line(MARGIN_X_IN, PAGE_W_IN - MARGIN_X_IN, self.flow.y - 0.02, 0.3)
+        self.flow.y += 0.12
+
+    def table(self, block: Table) -> None:
+        from ._html import _classify
+
+        self.table_number += 1
+        size = TABLE_PT
+        ncol = block.n_columns
+        pad = CELL_PAD_IN
+        natural = [0.0] * ncol
+        for row in block.rows:
+            for j, cell in enumerate(row):
+                natural[j] = max(natural[j], self.measure.width(cell, size) + 2 * pad)
+        # single-span header cells set a minimum width; spanned ones widen their last column
+        for row in block.header:
+            j = 0
+            for cell in row:
+                need = self.measure.width(cell.text, size, "bold") + 2 * pad
+                if cell.span == 1:
+                    natural[j] = max(natural[j], need)
+                else:
+                    have = sum(natural[j:j + cell.span])
+                    if need > have:
+                        for k in range(j, j + cell.span):
+                            natural[k] += (need - have) / cell.span
+                j += cell.span
+        widths = list(natural)
+        if sum(widths) > TEXT_W_IN:
+            minimum = [self._min_width(block, j, size) for j in range(ncol)]
+            while sum(widths) > TEXT_W_IN + 1e-6:
+                shrinkable = [j for j in range(ncol) if widths[j] > minimum[j] + 1e-6]
+                if not shrinkable:
+                    break
+                j = max(shrinkable, key=lambda k: widths[k] - minimum[k])
+                widths[j] = max(minimum[j], widths[j] - (sum(widths) - TEXT_W_IN))
+        line_h = _line_h(size)
+
+        def cell_lines(text: str, width: float, weight: str = "normal") -> list[str]:
+            return self.measure.wrap(text, width - 2 * pad, size, weight)
+
+        header_rows = []
+        for row in block.header:
+            j, cells = 0, []
+            for cell in row:
+                w = sum(widths[j:j + cell.span])
+                cells.append((j, cell.span, cell_lines(cell.text, w, "bold")))
+                j += cell.span
+            header_rows.append((cells, max(len(c[2]) for c in cells) * line_h + 2 * 0.03))
+        body_rows = []
+        for row in block.rows:
+            lines = [cell_lines(c, widths[j]) for j, c in enumerate(row)]
+            body_rows.append((row, lines, max(len(x) for x in lines) * line_h + 2 * 0.025))
+        header_h = sum(h for _, h in header_rows)
+        total_w = sum(widths)
+        x0 = MARGIN_X_IN
+        xs = [x0 + sum(widths[:j]) for j in range(ncol + 1)]
+        caption = f"Table {self.table_number}. {block.caption}"
+        caption_lines = self.paragraph_lines(caption, CAPTION_PT + 0.5, TEXT_W_IN, "bold")
+
+        def start(continued: bool) -> None:
+            flow = self.flow
+            first = body_rows[0][2] if body_rows else 0.0
+            flow.ensure(len(caption_lines) * _line_h(CAPTION_PT + 0.5) + header_h + first + 0.1)
+            text = caption_lines if not continued else [f"Table {self.table_number} (continued)"]
+            self.put_lines(text, CAPTION_PT + 0.5, weight="bold")
+            flow.y += 0.03
+            flow.rect(x0, flow.y, total_w, header_h, "#eef1f5")
+            flow.line(x0, x0 + total_w, flow.y, 0.9, "#222222")
+            for cells, h in header_rows:
+                for j, span, lines in cells:
+                    cx = (xs[j] + xs[j + span]) / 2.0
+                    for i, line in enumerate(lines):
+                        flow.text(cx, flow.y + 0.03 + i * line_h, line, size, weight="bold", ha="center")
+                    if span > 1:
+                        flow.line(xs[j] + 0.04, xs[j + span] - 0.04, flow.y + h - 0.01, 0.4, "#666666")
+                flow.y += h
+            flow.line(x0, x0 + total_w, flow.y, 0.9, "#222222")
+
+        notes_lines = self.paragraph_lines(block.notes, CAPTION_PT - 0.5) if block.notes else []
+        notes_h = len(notes_lines) * _line_h(CAPTION_PT - 0.5) + 0.06
+        start(False)
+        for index, (row, lines, h) in enumerate(body_rows):
+            last = index == len(body_rows) - 1
+            if h + (notes_h if last else 0.0) > self.flow.room() and index > 0:
+                self.flow.line(x0, x0 + total_w, self.flow.y, 0.9, "#222222")
+                self.flow.new_page()
+                start(True)
+            y = self.flow.y + 0.025
+            for j, cell_text in enumerate(row):
+                numeric = _classify(cell_text) == "num"
+                for i, line in enumerate(lines[j]):
+                    if numeric:
+                        self.flow.text(xs[j + 1] - pad, y + i * line_h, line, size, ha="right")
+                    else:
+                        self.flow.text(xs[j] + pad, y + i * line_h, line, size,
+                                       family="DejaVu Sans Mono" if _classify(cell_text) == "hash"
+                                       else None)
+            self.flow.y += h
+            self.flow.line(x0, x0 + total_w, self.flow.y, 0.3)
+        self.flow.line(x0, x0 + total_w, self.flow.y, 0.9, "#222222")
+        self.flow.y += 0.06
+        if notes_lines:
+            self.put_lines(notes_lines, CAPTION_PT - 0.5, color=MUTED)
+        self.flow.y += 0.14
+
+    def _min_width(self, block: Table, column: int, size: float) -> float:
+        """Narrowest a column may get: its longest header word, numbers unbroken, text words."""
+        from ._html import _classify
+
+        words = [w for row in block.header for cell in self._single_cells(row, column)
+                 for w in cell.text.split()]
+        need = max((self.measure.width(w, size, "bold") for w in words), default=0.0)
+        for row in block.rows:
+            text = row[column]
+            if _classify(text) == "num":
+                need = max(need, self.measure.width(text, size))
+            else:
+                need = max(need, min(1.2, max(self.measure.width(w, size) for w in text.split(" "))))
+        return need + 2 * CELL_PAD_IN
+
+    @staticmethod
+    def _single_cells(row, column: int) -> list:
+        out, j = [], 0
+        for cell in row:
+            if j == column and cell.span == 1:
+                out.append(cell)
+            j += cell.span
+        return out
+
+    def figure(self, block: Figure) -> None:
+        self.figure_number += 1
+        w = min(block.size_in[0], TEXT_W_IN)
+        h = block.size_in[1] * w / block.size_in[0]
+        caption = f"Figure {self.figure_number}. {block.caption}"
+        lines = self.paragraph_lines(caption, CAPTION_PT)
+        self.flow.ensure(h + len(lines) * _line_h(CAPTION_PT) + 0.1)
+        x = MARGIN_X_IN + (TEXT_W_IN - w) / 2.0
+        self.flow.figure(block, x, self.flow.y, w, h)
+        self.flow.y += h + 0.04
+        self.put_lines(lines, CAPTION_PT, color=MUTED)
+        self.flow.y += 0.16
+
+    def run(self) -> list[_Page]:
+        self.title()
+        for number, section in enumerate(self.report.sections, start=1):
+            first = self.estimate(section.blocks[0]) if section.blocks else 0.3
+            self.heading(number, section.title, first)
+            for block in section.blocks:
+                if isinstance(block, Paragraph):
+                    self.paragraph(block)
+                elif isinstance(block, KeyValues):
+                    self.keyvalues(block)
+                elif isinstance(block, Table):
+                    self.table(block)
+                elif isinstance(block, Figure):
+                    self.figure(block)
+        return self.flow.pages
+
+
+def _draw_page(fig, page: _Page, number: int, total: int, title: str,
+               layouts: dict[str, dict[str, float]]) -> None:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Rectangle
+
+    def fx(x: float) -> float:
+        return x / PAGE_W_IN
+
+    def fy(y: float) -> float:
+        return 1.0 - y / PAGE_H_IN
+
+    for kind, op in page.ops:
+        if kind == "text":
+            kw = {"fontsize": op["size"], "va": "top", "ha": op.get("ha", "left"),
+                  "color": op.get("color") or "#1a1a1a", "fontweight": op.get("weight", "normal"),
+                  "fontstyle": op.get("style", "normal"), "parse_math": False}
+            if op.get("family"):
+                kw["family"] = op["family"]
+            fig.text(fx(op["x"]), fy(op["y"]), op["s"], **kw)
+        elif kind == "line":
+            fig.add_artist(Line2D([fx(op["x0"]), fx(op["x1"])], [fy(op["y"])] * 2,
+                                  linewidth=op["width"], color=op["color"], transform=fig.transFigure))
+        elif kind == "rect":
+            fig.add_artist(Rectangle((fx(op["x"]), fy(op["y"] + op["h"])), op["w"] / PAGE_W_IN,
+                                     op["h"] / PAGE_H_IN, facecolor=op["color"], edgecolor="none",
+                                     transform=fig.transFigure, zorder=-1))
+        else:
+            rect = (fx(op["x"]), fy(op["y"] + op["h"]), fx(op["x"] + op["w"]), fy(op["y"]))
+            spec = op["spec"]
+            same_size = abs(op["w"] - spec.size_in[0]) < 1e-6
+            draw(spec, Canvas(fig, rect, layouts.get(spec.key) if same_size else None))
+    footer_y = PAGE_H_IN - MARGIN_BOTTOM_IN + 0.35
+    fig.add_artist(Line2D([fx(MARGIN_X_IN), fx(PAGE_W_IN - MARGIN_X_IN)], [fy(footer_y - 0.08)] * 2,
+                          linewidth=0.4, color=RULE, transform=fig.transFigure))
+    fig.text(fx(MARGIN_X_IN), fy(footer_y), f"{title} · metro {software_version()}", fontsize=7,
+             color=MUTED, va="top", parse_math=False)
+    fig.text(fx(PAGE_W_IN - MARGIN_X_IN), fy(footer_y), f"page {number} of {total}", fontsize=7,
+             color=MUTED, va="top", ha="right", parse_math=False)
+
+
+def render_pdf(report: Report, path: str | Path,
+               layouts: dict[str, dict[str, float]] | None = None) -> Path:
+    """Write the report as an A4 PDF, atomically.
+
+    Parameters
+    ----------
+    report : Report
+    path : str or Path
+    layouts : dict, optional
+        Figure layouts measured by :func:`render_html` (same figure sizes), which
+        spare the PDF its own layout pass.
+
+    Returns
+    -------
+    Path
+    """
+    import matplotlib as mpl
+    from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.figure import Figure as MplFigure
+
+    with mpl.rc_context(STYLE):
+        pages = _Layout(report).run()
+        with atomic_path(path) as tmp:
+            metadata = {"Title": report.title, "Creator": f"metro {software_version()}",
+                        "Subject": report.subtitle}
+            with PdfPages(tmp, metadata=metadata) as pdf:
+                for number, page in enumerate(pages, start=1):
+                    fig = MplFigure(figsize=(PAGE_W_IN, PAGE_H_IN))
+                    _draw_page(fig, page, number, len(pages), report.title, layouts or {})
+                    pdf.savefig(fig)
+    return Path(path)
