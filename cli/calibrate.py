@@ -22,9 +22,12 @@ import click
 @click.option("--leg-sigma-mm", type=float, default=0.0, show_default=True,
               help="Actuator noise (standard uncertainty) added to the propagated pose covariance.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the suggestion candidates.")
+@click.option("--store/--no-store", default=True, show_default=True,
+              help="Also store the result in CAMPAIGN under /calibration/NAME (read by metro report).")
+@click.option("--name", help="Group name under /calibration [default: the output file's stem].")
 def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_path: str | None,
               validate_runs: str | None, suggest: int, rcond: float, leg_sigma_mm: float,
-              seed: int) -> None:
+              seed: int, store: bool, name: str | None) -> None:
     """Calibrate ROBOT from measured poses and commanded leg lengths in CAMPAIGN.
 
     Levenberg-Marquardt on the IK residuals of the runs' valid frames, weighted by
@@ -59,3 +62,8 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
                    f"-> {s.min_singular_after:.3g} (in the JSON summary)")
     outcome.write(output, summary_path)
     click.echo(f"wrote {output}" + (f" and {summary_path}" if summary_path else ""))
+    if store:
+        from pathlib import Path
+
+        group = outcome.store(campaign, name or Path(output).stem)
+        click.echo(f"stored {group} in {campaign}")

@@ -616,6 +616,39 @@ class CampaignCalibration:
                 tmp.write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
         self.result.write(robot_toml)
 
+    def store(self, campaign_path: str | Path, name: str) -> str:
+        """Store the calibration in the campaign under ``/calibration/<name>``.
+
+        Datasets ``parameters_mm``, ``standard_uncertainty_mm`` (NaN: not
+        identifiable), ``identifiable``, ``singular_values``, ``length_offset_mm``;
+        attributes ``summary`` (:meth:`summary`, JSON) and ``robot_toml``.
+
+        Parameters
+        ----------
+        campaign_path : str or Path
+        name : str
+            Group name (no '/').
+
+        Returns
+        -------
+        str
+            The group path.
+        """
+        import metrology
+
+        if not name or "/" in name:
+            raise CompensationError(f"--name: expected a group name without '/', got {name!r}")
+        result = self.result
+        group = f"/calibration/{name}"
+        metrology.Campaign(campaign_path).write_group(group, {
+            "parameters_mm": (result.parameters, "mm"),
+            "standard_uncertainty_mm": (result.standard_uncertainty, "mm"),
+            "identifiable": (result.identifiability.identifiable, "1"),
+            "singular_values": (result.identifiability.singular_values, "1"),
+            "length_offset_mm": (result.robot.length_offset_mm, "mm"),
+        }, attrs={"summary": self.summary(), "robot_toml": result.robot.to_toml()})
+        return group
+
 
 def _robot_matches_campaign(robot: StewartPlatform, robot_path: Path, metadata: dict,
                             campaign_path: Path) -> None:

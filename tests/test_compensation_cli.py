@@ -66,6 +66,15 @@ def test_calibrate_writes_robot_and_summary(campaign_file, sample_robot_path, tm
     validation = doc["validation"]
     assert validation["after"]["position_mae_mm"] < 0.05 * validation["before"]["position_mae_mm"]
     assert len(doc["suggested_poses"]["poses"]) == 5
+    assert "stored /calibration/calibrated" in result.output
+    from metrology import Campaign
+
+    group = Campaign(campaign_file).read_group("/calibration/calibrated")
+    assert group.units["parameters_mm"] == "mm"
+    stored = group.attrs["summary"]
+    stored = json.loads(stored) if isinstance(stored, str) else stored
+    assert stored["identifiability"]["rank"] == 42
+    np.testing.assert_allclose(group.datasets["length_offset_mm"], robot.length_offset_mm)
 
 
 def test_compensate_with_calibrated_robot(campaign_file, sample_robot, sample_robot_path, tmp_path):
