@@ -657,9 +657,11 @@ def _robot_matches_campaign(robot: StewartPlatform, robot_path: Path, metadata: 
         return
     import tomllib
 
+    from kinematics import MetroError
+
     try:
         reference = StewartPlatform.from_dict(tomllib.loads(str(stored)))
-    except (tomllib.TOMLDecodeError, Exception) as exc:  # noqa: BLE001 - reported as mismatch context
+    except (tomllib.TOMLDecodeError, MetroError) as exc:
         raise CompensationError(f"{campaign_path}: /metadata robot_toml is not a readable robot "
                                 f"({exc})") from None
     for field_name in ("base_joints_mm", "platform_joints_mm"):
