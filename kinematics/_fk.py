@@ -13,8 +13,10 @@ Design (speed matters: see benchmarks/bench_fk.py)
   home) pose makes the matrix to factorise close to identity in the workspace, so an
   unrolled, vectorised LU without pivoting is accurate; any pose whose pivots come out
   small is handed to the robust solver instead of trusting the factorisation.
-* From one shared initial pose the first step needs no factorisation at all.  Once the
-  residual is small, the last factorisation is reused (chord steps).
+* From one shared initial pose the first step needs no factorisation at all: it
+  inverts the second-order expansion of the leg lengths about that pose (constant
+  coefficients, a few fixed-point sweeps).  Once the residual is small, the last
+  factorisation is reused (chord steps).
 * Converged poses leave the active set.  Poses that diverge, stall or hit a poor pivot
   are re-solved from their initial guesses by a damped, step-limited
   Levenberg-Marquardt iteration (batched ``numpy.linalg.solve``).
@@ -41,6 +43,8 @@ _CHUNK = 4096  # poses per block: the block's working set stays in the L2 cache
 _GEMM_BLOCK = 1024
 _CHORD_BELOW_MM = 1e-3  # reuse the factorisation once every residual is below this
 _MIN_PIVOT = 1e-6  # pivots of the preconditioned (near-identity) matrix below this: fall back
+_PAIRS = np.triu_indices(6)  # the 21 products x_a x_b, a <= b, of the second-order expansion
+_PREDICTOR_SWEEPS = 2
 
 
 @dataclass(frozen=True)
@@ -188,12 +192,19 @@ class _Problem:
         jac[:, 5] = b[:, 0:1] * uy - b[:, 1:2] * ux
         return jac
 
-    def preconditioner(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``J0^-1`` (6, 6) at one pose and the row blocks ``G_i = C_i J0^-1``, (6, 6, 3)."""
+    def preconditioner(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Constant matrices of the expansion about one pose.
+
+        Returns ``J0^-1`` (6, 6); the row blocks ``G_i^T`` (6, 6, 3) with
+        ``G_i = C_i J0^-1``; and the second-order coefficients (6, 21) of the leg
+        lengths along the retraction, ``l(x) = l0 + J0 x + 1/2 q(x)`` with
+        ``q_i(x) = coefficients[i] @ [x_a x_b for a <= b]``.
+        """
         quat = _quat_from_poses(pose[None])
-        legs = self.legs(quat, pose[None, :3].T)
-        unit = legs / np.sqrt(np.einsum("cin,cin->in", legs, legs))
-        jac0 = self.twist_jacobian(unit)[:, :, 0]
+        legs = self.legs(quat, pose[None, :3].T)[:, :, 0].T  # -> (6, 3)
+        lengths = np.linalg.norm(legs, axis=1)
+        unit = legs / lengths[:, None]
+        jac0 = np.hstack([unit, np.cross(self.base, unit)])
         try:
             jac0_inv = np.linalg.inv(jac0)
         except np.linalg.LinAlgError:
@@ -204,10 +215,26 @@ class _Problem:
                 f"forward: the initial pose {np.round(pose, 6).tolist()} is singular")
         # Row i of J is u_i^T C_i with C_i = [I, [b_i]_x^T]; so row i of J J0^-1 is u_i^T G_i.
         blocks = np.empty((6, 3, 6))
+        quadratic = np.empty((6, 6, 6))
+        joints = legs + self.base  # platform joint centres in the base frame, P_i
+        lever = joints - pose[:3]  # R a_i
         for i, b in enumerate(self.base):
-            cross_t = np.array([[0.0, b[2], -b[1]], [-b[2], 0.0, b[0]], [b[1], -b[0], 0.0]])
-            blocks[i] = np.hstack([np.eye(3), cross_t]) @ jac0_inv
-        return jac0_inv, np.ascontiguousarray(blocks.transpose(0, 2, 1))  # G_i^T: (6, 6, 3)
+            blocks[i] = np.hstack([np.eye(3), _skew(b).T]) @ jac0_inv
+            # first-order displacement of P_i: d = v0 + omega x P_i = D x
+            disp = np.hstack([np.eye(3), -_skew(joints[i])])
+            transverse = disp.T @ (np.eye(3) - np.outer(unit[i], unit[i])) @ disp / lengths[i]
+            # second-order part of the rotation: 1/2 omega x (omega x R a_i), along u_i
+            outer = np.outer(unit[i], lever[i])
+            quadratic[i] = transverse
+            quadratic[i, 3:, 3:] += 0.5 * (outer + outer.T) - np.dot(unit[i], lever[i]) * np.eye(3)
+        first, second = _PAIRS
+        coefficients = quadratic[:, first, second] * np.where(first == second, 1.0, 2.0)
+        return jac0_inv, np.ascontiguousarray(blocks.transpose(0, 2, 1)), coefficients
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """Return the cross-product matrix ``[v]_x`` (3, 3)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 # ------------------------------------------------------- unrolled LU (SoA)
@@ -244,8 +271,9 @@ def _lu_solve(mat: np.ndarray, inv: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------- fast path
 def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: np.ndarray,
-                  jac0_inv: np.ndarray, blocks_t: np.ndarray, shared_start: bool,
-                  tol_mm: float, max_iterations: int) -> tuple[np.ndarray, ...]:
+                  jac0_inv: np.ndarray, blocks_t: np.ndarray, quadratic: np.ndarray,
+                  shared_start: bool, tol_mm: float, max_iterations: int
+                  ) -> tuple[np.ndarray, ...]:
     """Preconditioned Newton-chord iteration on one block.
 
     Parameters
@@ -291,7 +319,12 @@ def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: 
         previous = worst
         rhs = -error
         if it == 0 and shared_start:
-            twist = jac0_inv @ rhs  # J = J0 at the shared start: no factorisation needed
+            # All poses start at the same pose: invert its second-order expansion
+            # l0 + J0 x + q(x)/2 = l by fixed-point sweeps; no factorisation needed.
+            twist = jac0_inv @ rhs
+            first, second = _PAIRS
+            for _ in range(_PREDICTOR_SWEEPS):
+                twist = jac0_inv @ (rhs - 0.5 * (quadratic @ (twist[first] * twist[second])))
         else:
             if factors is None or worst.max() > _CHORD_BELOW_MM:
                 unit = legs / lengths  # -> (3, 6, m)
@@ -424,7 +457,7 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
             f"forward: initial must hold 1 or {n} poses, got {start.shape[0]}")
     problem = _Problem(np.asarray(base_joints_mm, float), np.asarray(platform_joints_mm, float))
     reference = start[0] if shared else np.median(start, axis=0)
-    jac0_inv, blocks_t = problem.preconditioner(reference)
+    jac0_inv, blocks_t, quadratic = problem.preconditioner(reference)
 
     quat_all = np.empty((4, n))
     pos_all = np.empty((3, n))
@@ -445,7 +478,7 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
         else:
             quat0, pos0 = start_quat[:, sl].copy(), start_pos[:, sl].copy()
         result = _newton_chord(problem, target_all[:, sl], quat0, pos0, jac0_inv, blocks_t,
-                               shared, tol_mm, fast_iterations)
+                               quadratic, shared, tol_mm, fast_iterations)
         quat_all[:, sl], pos_all[:, sl], residual[sl], iterations[sl], status[sl] = result
 
     starts = range(0, n, _CHUNK)
