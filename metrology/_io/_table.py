@@ -130,9 +130,8 @@ class TargetTable:
             raise IngestError(
                 f"target arrays: expected frame (F,), time_s (F,), xyz_mm (F, {n_ids}, 3); got "
                 f"{frame.shape}, {time_s.shape}, {xyz_mm.shape}")
-        if sigma_mm is None:
-            sigma = np.full_like(xyz_mm, np.nan)
-        else:
+        sigma = None
+        if sigma_mm is not None:
             sigma = np.asarray(sigma_mm, dtype=float)
             if sigma.shape == (n_frames, n_ids):
                 sigma = np.repeat(sigma[:, :, None], 3, axis=2)
@@ -145,17 +144,32 @@ class TargetTable:
             if visible.shape != (n_frames, n_ids):
                 raise IngestError(f"target arrays: visible shape {visible.shape} != {(n_frames, n_ids)}")
             keep &= visible
-        frame_index, id_index = np.nonzero(keep)  # row-major: sorted by frame, then layout order
-        points = xyz_mm[frame_index, id_index]  # -> (rows, 3)
-        sigmas = sigma[frame_index, id_index]  # -> (rows, 3)
+        flat_xyz = xyz_mm.reshape(-1, 3)  # -> (F n, 3), row-major: by frame, then in ids order
+        flat_sigma = None if sigma is None else sigma.reshape(-1, 3)
+        if keep.all():
+            flat_index = None
+            frame_index = np.repeat(np.arange(n_frames), n_ids)
+            id_index = np.tile(np.arange(n_ids), n_frames)
+            points, sigmas = flat_xyz, flat_sigma
+        else:
+            flat_index = np.flatnonzero(keep.ravel())
+            frame_index, id_index = np.divmod(flat_index, n_ids)
+            points = flat_xyz[flat_index]  # -> (rows, 3)
+            sigmas = None if flat_sigma is None else flat_sigma[flat_index]
+        if sigmas is None:
+            nan_column = np.full(points.shape[0], np.nan)
+            sigma_columns = [nan_column, nan_column.copy(), nan_column.copy()]
+        else:
+            sigma_columns = [np.ascontiguousarray(sigmas[:, axis]) for axis in range(3)]
         # Categorical -> str is far cheaper than building one Python string per row.
         id_column = pd.Series(pd.Categorical.from_codes(id_index, categories=ids)).astype("str")
         data = pd.DataFrame({
             "frame": frame[frame_index],
             "time_s": time_s[frame_index],
             "target_id": id_column,
-            "x_mm": points[:, 0], "y_mm": points[:, 1], "z_mm": points[:, 2],
-            "sigma_x_mm": sigmas[:, 0], "sigma_y_mm": sigmas[:, 1], "sigma_z_mm": sigmas[:, 2],
+            "x_mm": np.ascontiguousarray(points[:, 0]), "y_mm": np.ascontiguousarray(points[:, 1]),
+            "z_mm": np.ascontiguousarray(points[:, 2]),
+            "sigma_x_mm": sigma_columns[0], "sigma_y_mm": sigma_columns[1], "sigma_z_mm": sigma_columns[2],
         }, copy=False)
         index = None
         if frame_index.shape[0] and np.all(frame[1:] > frame[:-1]):
