@@ -44,7 +44,8 @@ def test_simulate_writes_a_lab_run(repo, tmp_path):
     # same seed, same files
     again = tmp_path / "again"
     run("simulate", "-o", str(again), "--errors", str(errors), "--effects", "typical",
-        "--cycles", "2", "--seed", "4")
+        "--cycles", "2", "--seed", "4", "--formats", "points")
+    assert (again / "targets_points.csv").read_bytes() == (out / "targets_points.csv").read_bytes()
     assert (again / "truth.csv").read_bytes() == (out / "truth.csv").read_bytes()
     assert k.TargetLayout.from_toml(out / "layout.toml").target_ids[0] == "B1"
 
