@@ -158,3 +158,25 @@ def test_failed_read_never_half_writes_and_writer_is_atomic(tmp_path, rng):
         write_points_csv(table, path, delimiter="|")
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["p.csv"]
+
+
+def test_time_in_milliseconds_and_latin1_micrometre_header(tmp_path):
+    path = tmp_path / "latin1.csv"
+    text = ("Frame;Time [ms];Point;X [\u00b5m];Y [\u00b5m];Z [\u00b5m]\n"
+            "0;0;B1;450000;0;0\n0;0;B2;39000;448000;0\n0;0;B3;-450000;0;0\n"
+            "1;250;B1;450500;0;0\n1;250;B2;39000;448000;0\n1;250;B3;-450000;0;0\n")
+    path.write_bytes(text.encode("latin-1"))
+    table = read_targets(path)
+    arrays = table.as_arrays(["B1", "B2", "B3"])
+    np.testing.assert_allclose(arrays.time_s, [0.0, 0.25])
+    np.testing.assert_allclose(arrays.xyz_mm[1, 0], [450.5, 0.0, 0.0])
+
+
+def test_cached_row_index_is_not_used_after_the_id_column_is_replaced(tmp_path, rng):
+    table, xyz, _, visible = _table(rng, n_frames=5, visible_fraction=1.0)
+    back = read_points(write_points_csv(table, tmp_path / "p.csv"))
+    back.as_arrays(IDS)  # uses the index computed while reading
+    back.data["target_id"] = back.data["target_id"].str.replace("B1", "Q1")
+    arrays = back.as_arrays(["Q1", "B1"])
+    np.testing.assert_allclose(arrays.xyz_mm[:, 0], xyz[:, 0], atol=1e-9)
+    assert np.isnan(arrays.xyz_mm[:, 1]).all()

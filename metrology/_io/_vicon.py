@@ -27,7 +27,7 @@ import pandas as pd
 from .._errors import IngestError
 from ._sniff import file_encoding, length_unit_factor
 from ._table import TargetTable
-from ._text import read_block
+from ._text import check_last_line, read_block
 from ._validate import build_table_from_dense
 from ._writers import uniform_rate_hz, write_text_atomic
 
@@ -128,7 +128,8 @@ def read_vicon_csv(path: str | os.PathLike[str], *, units: str | None = None, st
     factor = length_unit_factor(unit, f"{path}: line {line + 4}") if unit else 1.0
     unit_note = f"unit {unit} from {'the unit row' if file_unit else 'units='}" if unit else "mm assumed"
     skip = title + 5
-    if n_rows is None:
+    if n_rows is None:  # the block runs to the end of the file: its last row must be complete
+        check_last_line(path, ",", len(axes_row), encoding, what="row")
         block = read_block(path, skiprows=skip, sep=",", n_columns=max(n_columns, len(axes_row)),
                            encoding=encoding)
     else:
