@@ -414,7 +414,7 @@ def _levenberg_marquardt(problem: _Problem, target: np.ndarray, quat: np.ndarray
 # ----------------------------------------------------------------- public
 def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarray,
                        lengths_mm: ArrayLike, initial: ArrayLike, tol_mm: float = 1e-10,
-                       max_iterations: int = 100, workers: int | None = None) -> ForwardResult:
+                       max_iterations: int = 200, workers: int | None = None) -> ForwardResult:
     """Solve ``|p + R a_i - b_i| = l_i`` for the pose, batched over samples.
 
     Parameters

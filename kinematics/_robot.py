@@ -356,7 +356,7 @@ class StewartPlatform:
 
     # ------------------------------------------------------ forward kinematics
     def forward(self, lengths_mm: ArrayLike, initial: ArrayLike | None = None,
-                tol_mm: float = 1e-10, max_iterations: int = 100,
+                tol_mm: float = 1e-10, max_iterations: int = 200,
                 workers: int | None = None) -> ForwardResult:
         """Forward kinematics: platform poses for geometric leg lengths (batched).
 
@@ -403,7 +403,7 @@ class StewartPlatform:
                                   workers=workers)
 
     def forward_trajectory(self, lengths_mm: ArrayLike, initial: ArrayLike | None = None,
-                           tol_mm: float = 1e-10, max_iterations: int = 100,
+                           tol_mm: float = 1e-10, max_iterations: int = 200,
                            chunk: int = 32) -> ForwardResult:
         """Forward kinematics along a time series, warm-started sample block by block.
 
