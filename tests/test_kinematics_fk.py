@@ -125,3 +125,28 @@ def test_length_offset_round_trips_through_toml(sample_robot, tmp_path):
     again = StewartPlatform.from_toml(path)
     np.testing.assert_array_equal(again.length_offset_mm, robot.length_offset_mm)
     np.testing.assert_array_equal(sample_robot.length_offset_mm, np.zeros(6))
+
+
+def test_twist_jacobian_matches_central_differences(rng):
+    from scipy.spatial.transform import Rotation
+
+    robot = general_robot(rng)
+    pose = np.array([10.0, -5.0, 410.0, 3.0, -2.0, 7.0])
+    jac = robot.twist_jacobian(pose)[0]
+    step = 1e-4
+    rot = Rotation.from_euler("xyz", pose[3:], degrees=True)
+    for j in range(6):
+        lengths = []
+        for sign in (1, -1):
+            moved_pos = pose[:3].copy()
+            moved_rot = rot
+            if j < 3:
+                moved_pos[j] += sign * step
+            else:
+                omega = np.zeros(3)
+                omega[j - 3] = sign * step
+                moved_rot = Rotation.from_rotvec(omega) * rot  # base-frame rotation
+            moved = np.concatenate([moved_pos, moved_rot.as_euler("xyz", degrees=True)])
+            lengths.append(robot.inverse(moved)[0])
+        numeric = (lengths[0] - lengths[1]) / (2 * step)
+        np.testing.assert_allclose(jac[:, j], numeric, rtol=1e-6, atol=1e-7)
