@@ -2,9 +2,12 @@
 
 HDF5 files are not byte-reproducible (object addresses, and the store stamps
 ``created_utc`` times), so two campaigns are compared by content: every group,
-dataset (dtype, shape, bytes) and attribute, except the attributes that record
-*when* something was written.  Those are ``created_utc`` and ``creator`` as plain
-attributes, and ``created_utc`` keys inside JSON-valued attributes (provenance).
+dataset (dtype, shape, bytes) and attribute, except the attributes that depend on
+*when* something was written.  Those are ``created_utc``, ``creator`` and
+``modified_utc`` as plain attributes, ``created_utc`` keys inside JSON-valued
+attributes (provenance), and ``model_sha256``: the hash of a model checkpoint, which
+records its creation time and training wall time (the model's predictions, stored
+in the campaign, are compared).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-TIME_ATTRS: frozenset[str] = frozenset({"created_utc", "creator", "modified_utc"})
+TIME_ATTRS: frozenset[str] = frozenset({"created_utc", "creator", "modified_utc", "model_sha256"})
 
 
 def _strip_times(value: object) -> object:
@@ -42,7 +45,8 @@ def _attr_bytes(value: object) -> bytes:
     return array.dtype.str.encode() + repr(array.shape).encode() + array.tobytes()
 
 
-def campaign_items(path: str | os.PathLike[str]) -> dict[str, str]:
+def campaign_items(path: str | os.PathLike[str],
+                   ignore_attrs: frozenset[str] = TIME_ATTRS) -> dict[str, str]:
     """Return ``{object path or 'path@attr': sha256}`` for every object of an HDF5 file.
 
     Time-stamp attributes (``TIME_ATTRS``) are left out; JSON attributes are compared
@@ -52,6 +56,8 @@ def campaign_items(path: str | os.PathLike[str]) -> dict[str, str]:
     ----------
     path : path-like
         An HDF5 file.
+    ignore_attrs : frozenset of str
+        Attribute names left out (default :data:`TIME_ATTRS`).
 
     Returns
     -------
@@ -63,7 +69,7 @@ def campaign_items(path: str | os.PathLike[str]) -> dict[str, str]:
 
     def add_attrs(name: str, obj: h5py.HLObject) -> None:
         for attr in sorted(obj.attrs):
-            if attr in TIME_ATTRS:
+            if attr in ignore_attrs:
                 continue
             items[f"{name}@{attr}"] = hashlib.sha256(_attr_bytes(obj.attrs[attr])).hexdigest()
 
@@ -88,36 +94,41 @@ def campaign_items(path: str | os.PathLike[str]) -> dict[str, str]:
     return dict(sorted(items.items()))
 
 
-def campaign_digest(path: str | os.PathLike[str]) -> str:
+def campaign_digest(path: str | os.PathLike[str], ignore_attrs: frozenset[str] = TIME_ATTRS) -> str:
     """Return one SHA-256 over a campaign HDF5's content, time stamps excluded.
 
     Parameters
     ----------
     path : path-like
         An HDF5 file.
+    ignore_attrs : frozenset of str
+        Attribute names left out (default :data:`TIME_ATTRS`).
 
     Returns
     -------
     str
         Equal for two files with the same groups, datasets and attributes.
     """
-    items = campaign_items(path)
+    items = campaign_items(path, ignore_attrs)
     return hashlib.sha256(json.dumps(items, sort_keys=True).encode()).hexdigest()
 
 
-def campaign_differences(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> list[str]:
+def campaign_differences(a: str | os.PathLike[str], b: str | os.PathLike[str],
+                         ignore_attrs: frozenset[str] = TIME_ATTRS) -> list[str]:
     """List the objects whose content differs between two campaign files.
 
     Parameters
     ----------
     a, b : path-like
+    ignore_attrs : frozenset of str
+        Attribute names left out (default :data:`TIME_ATTRS`).
 
     Returns
     -------
     list of str
         ``"only in a: /runs/x"``, ``"differs: /runs/x/poses/pose"`` ...; empty when equal.
     """
-    left, right = campaign_items(a), campaign_items(b)
+    left, right = campaign_items(a, ignore_attrs), campaign_items(b, ignore_attrs)
     out = [f"only in {a}: {k}" for k in left if k not in right]
     out += [f"only in {b}: {k}" for k in right if k not in left]
     out += [f"differs: {k}" for k in left if k in right and left[k] != right[k]]

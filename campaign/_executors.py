@@ -116,7 +116,7 @@ class DaskExecutor:
             futures = [client.submit(_guarded, fn, task, pure=False, key=f"metro-run-{i}-{uuid.uuid4().hex}")
                        for i, task in enumerate(tasks)]
             index = {future.key: i for i, future in enumerate(futures)}
-            for future in as_completed(futures):
+            for future in as_completed(futures, loop=client.loop):
                 try:
                     result = future.result()
                 except Exception as exc:  # noqa: BLE001 - a worker was lost

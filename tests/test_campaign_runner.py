@@ -241,6 +241,28 @@ def _cli_run(manifest: Path, out: Path, jobs: int = 1) -> subprocess.Popen:
                             start_new_session=True)
 
 
+def _records(out: Path) -> int:
+    try:
+        return len(json.loads((out / "state.json").read_text())["records"])
+    except (FileNotFoundError, ValueError, KeyError):
+        return 0
+
+
+def _kill_during_work(manifest: Path, out: Path, rng: np.random.Generator, jobs: int = 1) -> bool:
+    """Start a run, kill it at a random point after it recorded one more step; True if killed."""
+    before = _records(out)
+    proc = _cli_run(manifest, out, jobs)
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and _records(out) <= before and time.monotonic() < deadline:
+        time.sleep(0.005)
+    time.sleep(float(rng.uniform(0.0, 0.3)))  # somewhere inside the next step(s)
+    killed = proc.poll() is None
+    if killed:
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    return killed
+
+
 def _outputs(out: Path) -> dict[str, str]:
     files = {"campaign.h5": campaign_digest(out / "campaign.h5")}
     for path in sorted((out / "compensated").glob("*.csv")):
@@ -250,31 +272,46 @@ def _outputs(out: Path) -> dict[str, str]:
     return files
 
 
-@needs_pipeline
-def test_kill_and_resume_gives_identical_outputs(tmp_path):
+def _same_model(a: Path, b: Path) -> None:
+    import models
+
+    time_s = np.arange(50) / 4.0
+    commanded = np.zeros((50, 6))
+    commanded[:, 2] = 600.0
+    commanded[:, 0] = 15.0 * np.sin(2 * np.pi * 0.1 * time_s)
+    np.testing.assert_array_equal(models.load_predictor(a).predict(time_s, commanded),
+                                  models.load_predictor(b).predict(time_s, commanded))
+
+
+def _kill_and_resume(tmp_path: Path, kills: int, seed: int) -> None:
     manifest = make_campaign(tmp_path / "c")
     clean = tmp_path / "clean"
-    start = time.perf_counter()
-    proc = _cli_run(manifest, clean)
-    assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
-    duration = time.perf_counter() - start
+    assert run_campaign(manifest, clean).ok
     reference = _outputs(clean)
-
     resumed = tmp_path / "resumed"
-    rng = np.random.default_rng(7)
-    kills = 0
-    for delay in rng.uniform(0.2 * duration, 0.95 * duration, size=3):
-        proc = _cli_run(manifest, resumed)
-        time.sleep(delay)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            kills += 1
-        proc.wait(timeout=60)
-    assert kills >= 1
+    rng = np.random.default_rng(seed)
+    done = 0
+    for _ in range(kills):
+        done += _kill_during_work(manifest, resumed, rng)
+    assert done >= 1, "the run finished before it could be killed"
     proc = _cli_run(manifest, resumed)
     assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
+    assert not list(resumed.glob(".*.tmp")), "a temporary file was left behind"
     assert campaign_differences(clean / "campaign.h5", resumed / "campaign.h5") == []
     assert _outputs(resumed) == reference
+    _same_model(clean / "model.pt", resumed / "model.pt")
+
+
+@needs_pipeline
+def test_kill_and_resume_gives_identical_outputs(tmp_path):
+    _kill_and_resume(tmp_path, kills=2, seed=7)
+
+
+@pytest.mark.slow
+@needs_pipeline
+def test_kill_and_resume_many_times(tmp_path):
+    # Killed again and again, each time a little further on, until every step has been hit.
+    _kill_and_resume(tmp_path, kills=8, seed=11)
 
 
 @needs_pipeline
