@@ -125,7 +125,7 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
                               "share "
                               "one layout")
         frames.append(_epoch_number(path, preamble, rank))
-        times.append(_epoch_time(path, preamble, rate_hz))
+        times.append(_epoch_time(path, preamble))
         buffers.append("\n".join(text for _, text in rows))
         line_starts.append([number for number, _ in rows])
         row_counts.append(len(rows))
@@ -137,7 +137,7 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
                                    for key, spec in specs.items()},
                             usecols=sorted(spec.position for spec in specs.values()), comment="#")
     except (ValueError, pd.errors.ParserError) as exc:
-        raise IngestError(_diagnose(files, line_starts, parsed, dialect, n_columns, specs, exc)) from None
+        raise IngestError(_diagnose(files, parsed, dialect, n_columns, specs, exc)) from None
     counts = np.asarray(row_counts)
     file_of_row = np.repeat(np.arange(len(files)), counts)
     row_in_file = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
@@ -298,7 +298,8 @@ def _epoch_number(path: Path, preamble: dict[str, str], rank: int) -> int:
     return int(match.group(1)) if match else rank
 
 
-def _epoch_time(path: Path, preamble: dict[str, str], rate_hz: float | None) -> float | None:
+def _epoch_time(path: Path, preamble: dict[str, str]) -> float | None:
+    """Time of an epoch from its ``Time:`` line or its file name; None when neither gives it."""
     for key in _TIME_KEYS:
         if key in preamble:
             value = preamble[key].split()[0] if preamble[key] else ""
@@ -310,11 +311,11 @@ def _epoch_time(path: Path, preamble: dict[str, str], rate_hz: float | None) -> 
     match = _TIME_IN_NAME.search(path.stem)
     if match:
         return float(match.group(1).replace("p", "."))
-    del rate_hz  # the rate is applied by the caller, once the frame number is known
     return None
 
 
-def _diagnose(files, line_starts, parsed, dialect, n_columns, specs, exc) -> str:
+def _diagnose(files, parsed, dialect, n_columns, specs, exc) -> str:
+    """Find the first malformed row of the epoch files (error path only)."""
     for path, (_, _, rows) in zip(files, parsed, strict=True):
         for number, text in rows:
             fields = split_line(text.split("#", 1)[0], dialect.delimiter)
@@ -329,7 +330,6 @@ def _diagnose(files, line_starts, parsed, dialect, n_columns, specs, exc) -> str
                     float(value)
                 except ValueError:
                     return f"{path}: line {number}, column {spec.name!r}: {raw!r} is not a number"
-    del line_starts
     return f"{files[0].parent}: cannot parse the epoch files ({str(exc).splitlines()[0]})"
 
 
