@@ -216,6 +216,7 @@ def simulate(robot: StewartPlatform, trajectory: Trajectory,
     if not np.all(np.isfinite(time_s)) or np.any(np.diff(time_s) <= 0):
         raise TrajectoryError("trajectory: time_s must be finite and increasing")
     leg_commands = robot.check_reachable(commanded, name="trajectory")
+    robot.check_workspace(commanded)  # SingularityWarning near singular commanded poses
     real = errors.apply(robot)
 
     # Actuators: the controller drives each leg to l_cmd; what the leg really does.

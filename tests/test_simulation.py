@@ -198,3 +198,14 @@ def test_unreachable_trajectory_is_refused(sample_robot, tmp_path):
     first_bad = int(np.flatnonzero(~sample_robot.within_stroke(sample_robot.inverse(traj.poses)))[0])
     with pytest.raises(k.TrajectoryError, match=rf"t.csv: line {first_bad + 2}: "):
         k.load_trajectory(path, sample_robot)
+
+
+def test_near_singular_commands_warn(sample_robot):
+    unlimited = k.StewartPlatform(base_joints_mm=sample_robot.base_joints_mm,
+                                  platform_joints_mm=sample_robot.platform_joints_mm,
+                                  home_pose=sample_robot.home_pose)
+    poses = np.tile(sample_robot.home_pose, (4, 1))
+    poses[:, 5] = [0.0, 30.0, 60.0, 89.99]  # gamma = 90 deg is singular for this geometry
+    traj = k.Trajectory(time_s=np.arange(4.0), poses=poses)
+    with pytest.warns(k.SingularityWarning, match="row 3"):
+        k.simulate(unlimited, traj, effects=k.NonGeometricEffects.none())
