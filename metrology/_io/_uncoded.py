@@ -149,31 +149,23 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
         tree = o3d.geometry.KDTreeFlann(cloud)
         claimed: dict[int, str] = {}
         for name, (ids, nominal) in groups.items():
-            # constant-velocity prior from the two previous epochs, then ICP onto this epoch's points
+            # constant-velocity prior from the two previous epochs
             prior = poses[name] if name not in previous else poses[name] @ np.linalg.inv(previous[name]) @ \
                 poses[name]
-            result = o3d.pipelines.registration.registration_icp(sources[name], cloud, step, prior,
-                                                                  estimation)
-            registered = result.fitness >= 3 / len(ids) - 1e-9
-            guess = result.transformation if registered else prior
-            # a registered group matches within the tolerance; a prior alone within the motion bound
-            gate = tolerance_mm if registered else step
-            predicted = nominal @ guess[:3, :3].T + guess[:3, 3]  # -> (m, 3)
-            matches = []
-            for j, target in enumerate(predicted):
-                found, index, dist2 = tree.search_knn_vector_3d(target, 2)
-                if found == 0 or dist2[0] > gate ** 2:
-                    continue
-                if found > 1 and dist2[1] <= gate ** 2:
-                    raise IngestError(f"{where}: uncoded targets: frame {int(frames[k])}: two points within "
-                                      f"{gate:.3g} mm of target {ids[j]}; the match is ambiguous")
-                point = int(index[0])
+            label = f"{where}: uncoded targets: frame {int(frames[k])}"
+            matches = _nearest(tree, _apply(prior, nominal), tolerance_mm, ids, label)
+            if len(matches) < len(ids):  # the prior does not explain every target: register first (ICP)
+                result = o3d.pipelines.registration.registration_icp(sources[name], cloud, step, prior,
+                                                                      estimation)
+                registered = result.fitness >= 3 / len(ids) - 1e-9
+                # a registered group matches within the tolerance; a prior alone within the motion bound
+                guess, gate = (result.transformation, tolerance_mm) if registered else (prior, step)
+                matches = _nearest(tree, _apply(guess, nominal), gate, ids, label)
+            for j, point in matches:
                 if point in claimed:
-                    raise IngestError(f"{where}: uncoded targets: frame {int(frames[k])}: one point matches "
-                                      "both "
-                                      f"{claimed[point]} and {ids[j]}; the match is ambiguous")
+                    raise IngestError(f"{label}: one point matches both {claimed[point]} and {ids[j]}; the "
+                                      "match is ambiguous")
                 claimed[point] = ids[j]
-                matches.append((j, point))
                 assigned[rows.start + point] = offsets[name] + j
             if len(matches) >= 3:
                 chosen = np.asarray(matches)
@@ -202,6 +194,26 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
                        kept[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float), sigma, path=where,
                        source=table.source, format=table.format, locate=locate,
                        unit_note="as read", warnings=warnings, layout_groups=layout_groups)
+
+
+def _apply(group2cam: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """Nominal group positions (m, 3) mapped by a (4, 4) transform."""
+    return nominal @ group2cam[:3, :3].T + group2cam[:3, 3]
+
+
+def _nearest(tree, predicted: np.ndarray, gate_mm: float, ids: list[str],
+             label: str) -> list[tuple[int, int]]:
+    """(target, point) pairs: each predicted target's nearest point within the gate; ambiguity is an error."""
+    matches = []
+    for j, target in enumerate(predicted):  # m <= a few targets per group
+        found, index, dist2 = tree.search_knn_vector_3d(target, 2)
+        if found == 0 or dist2[0] > gate_mm ** 2:
+            continue
+        if found > 1 and dist2[1] <= gate_mm ** 2:
+            raise IngestError(f"{label}: two points within {gate_mm:.3g} mm of target {ids[j]}; the match is "
+                              "ambiguous")
+        matches.append((j, int(index[0])))
+    return matches
 
 
 def _pairwise(points: np.ndarray) -> np.ndarray:
