@@ -9,12 +9,14 @@ platform positions, each in its own target frame):
    proper rotations only, batched) to the nominal positions. Exactly one joint
    (base, platform) assignment must fit within ``tolerance_mm`` RMS: none is an
    error, several (a symmetric layout, a loose tolerance) is an ambiguity error.
-2. Tracking, epoch by epoch: each group's previous pose seeds an open3d
-   point-to-point ICP of the nominal group onto the epoch's points; the
-   registered targets are matched to their nearest measured point with an open3d
-   KD-tree. A target whose nearest point is beyond ``tolerance_mm`` is absent in
-   that epoch; two points within the tolerance of one target, or one point
-   claimed by two targets, is an ambiguity error naming the epoch.
+2. Tracking, epoch by epoch: each group's pose is predicted from the two
+   previous epochs (constant velocity) and every predicted target takes its
+   nearest measured point (open3d KD-tree) within ``tolerance_mm``. When the
+   prediction does not explain every target, an open3d point-to-point ICP of the
+   nominal group onto the epoch's points, seeded with the prediction, runs first.
+   A target whose nearest point is beyond the gate is absent in that epoch; two
+   points within the gate of one target, or one point claimed by two targets, is
+   an ambiguity error naming the epoch.
 
 The epoch loop is sequential by nature (each epoch starts from the previous pose);
 the maths inside is vectorised.
