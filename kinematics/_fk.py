@@ -293,6 +293,12 @@ def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: 
     active = np.arange(n)
     previous = np.full(n, np.inf)
     factors: tuple[np.ndarray, np.ndarray] | None = None
+
+    def retire(rows: np.ndarray, worst: np.ndarray, code: np.ndarray | int, it: int) -> None:
+        idx = active[rows]
+        out_quat[:, idx], out_pos[:, idx] = quat[:, rows], pos[:, rows]
+        residual[idx], iterations[idx], status[idx] = worst[rows], it, code
+
     for it in range(max_iterations + 1):
         legs = problem.legs(quat, pos)  # -> (3, 6, m)
         lengths = np.sqrt(np.einsum("cin,cin->in", legs, legs))  # -> (6, m)
@@ -304,18 +310,16 @@ def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: 
         if it == max_iterations:
             finished[:] = True
         if finished.any():
-            idx = active[finished]
-            out_quat[:, idx], out_pos[:, idx] = quat[:, finished], pos[:, finished]
-            residual[idx] = worst[finished]
-            iterations[idx] = it
-            status[idx] = np.where(done[finished], 1, np.where(bad[finished], -1, 0))
-            keep = ~finished
-            if not keep.any():
+            rows = np.flatnonzero(finished)
+            retire(rows, worst, np.where(done[rows], 1, np.where(bad[rows], -1, 0)), it)
+            if rows.size == finished.size:
                 break
-            active, quat, pos, target = active[keep], quat[:, keep], pos[:, keep], target[:, keep]
-            legs, lengths, error, worst = legs[:, :, keep], lengths[:, keep], error[:, keep], worst[keep]
-            if factors is not None:
-                factors = (factors[0][:, :, keep], factors[1][:, keep])
+            # integer take: cost grows with the poses kept, not with the block
+            kept = np.flatnonzero(~finished)
+            active, quat, pos, target = active[kept], quat[:, kept], pos[:, kept], target[:, kept]
+            error, worst = error[:, kept], worst[kept]
+        else:
+            kept = None
         previous = worst
         rhs = -error
         if it == 0 and shared_start:
@@ -327,20 +331,22 @@ def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: 
                 twist = jac0_inv @ (rhs - 0.5 * (quadratic @ (twist[first] * twist[second])))
         else:
             if factors is None or worst.max() > _CHORD_BELOW_MM:
-                unit = legs / lengths  # -> (3, 6, m)
+                if kept is not None:
+                    legs, lengths = legs[:, :, kept], lengths[:, kept]
+                unit = legs * (1.0 / lengths)  # -> (3, 6, m)
                 mat = np.matmul(blocks_t, unit.transpose(1, 0, 2))  # -> (6, 6, m)
                 inv, smallest = _lu_inplace(mat)
                 poor = ~(smallest >= _MIN_PIVOT)
                 if poor.any():
-                    idx = active[poor]
-                    out_quat[:, idx], out_pos[:, idx] = quat[:, poor], pos[:, poor]
-                    residual[idx], iterations[idx], status[idx] = worst[poor], it, -1
-                    keep = ~poor
-                    if not keep.any():
+                    retire(np.flatnonzero(poor), worst, -1, it)
+                    good = np.flatnonzero(~poor)
+                    if not good.size:
                         break
-                    active, quat, pos, target = active[keep], quat[:, keep], pos[:, keep], target[:, keep]
-                    mat, inv, rhs, previous = mat[:, :, keep], inv[:, keep], rhs[:, keep], previous[keep]
+                    active, quat, pos, target = active[good], quat[:, good], pos[:, good], target[:, good]
+                    mat, inv, rhs, previous = mat[:, :, good], inv[:, good], rhs[:, good], previous[good]
                 factors = (mat, inv)
+            elif kept is not None:
+                factors = (factors[0][:, :, kept], factors[1][:, kept])
             twist = jac0_inv @ _lu_solve(factors[0], factors[1], rhs)
         pos = _move_origin(pos, twist)
         quat = _rotate_quat(quat, twist[3:])
