@@ -180,3 +180,11 @@ def test_cached_row_index_is_not_used_after_the_id_column_is_replaced(tmp_path, 
     arrays = back.as_arrays(["Q1", "B1"])
     np.testing.assert_allclose(arrays.xyz_mm[:, 0], xyz[:, 0], atol=1e-9)
     assert np.isnan(arrays.xyz_mm[:, 1]).all()
+
+
+def test_cached_row_index_is_not_used_after_the_frame_column_is_replaced(tmp_path, rng):
+    table, xyz, _, _ = _table(rng, n_frames=5, visible_fraction=1.0)
+    back = read_points(write_points_csv(table, tmp_path / "p.csv"))
+    back.as_arrays(IDS)
+    back.data["frame"] = back.data["frame"] + 100
+    np.testing.assert_array_equal(back.as_arrays(IDS).frame, np.arange(5) + 100)

@@ -68,8 +68,9 @@ class TargetTable:
     source: list[str] = field(default_factory=list)
     format: str = ""
     warnings: list[str] = field(default_factory=list)
-    # (target_id array object, id codes (rows,), id uniques, frame index (rows,), frames (F,)) computed
-    # by the readers' validation, reused by as_arrays; ignored when the column object was replaced.
+    # (columns key, id codes (rows,), id uniques, frame index (rows,), frames (F,), first row (F,))
+    # computed by the readers' validation and reused by as_arrays; ignored once the target_id or
+    # frame column was replaced (see index_key).
     _index: tuple | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -174,8 +175,7 @@ class TargetTable:
         index = None
         if frame_index.shape[0] and np.all(frame[1:] > frame[:-1]):
             frames, first_row, row_frame = frame_runs(data["frame"].to_numpy())
-            index = (data["target_id"].array, id_index, np.asarray(ids, dtype=object), row_frame, frames,
-                     first_row)
+            index = (index_key(data), id_index, np.asarray(ids, dtype=object), row_frame, frames, first_row)
         return cls(data=data, source=[str(s) for s in source], format=format, warnings=list(warnings),
                    _index=index)
 
@@ -249,7 +249,7 @@ class TargetTable:
     def _row_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per-row ID codes, ID uniques, per-row frame index, frames, first row of each frame."""
         column = self.data["target_id"]
-        if self._index is not None and self._index[0] is column.array and len(self._index[1]) == len(column):
+        if self._index is not None and _same_key(self._index[0], index_key(self.data)):
             return self._index[1:]
         row_codes, uniques = pd.factorize(column, use_na_sentinel=True)
         frames, first_row, frame_index = frame_runs(self.data["frame"].to_numpy(dtype=np.int64))
@@ -260,6 +260,16 @@ class TargetTable:
         mask = self.data["target_id"].isin([str(t) for t in ids]).to_numpy()
         return TargetTable(self.data.loc[mask].reset_index(drop=True), list(self.source), self.format,
                            list(self.warnings))
+
+
+def index_key(data: pd.DataFrame) -> tuple:
+    """Identity of the ``target_id`` and ``frame`` columns (array objects / buffers) and the row count."""
+    frame = data["frame"].to_numpy()
+    return data["target_id"].array, frame.__array_interface__["data"][0], len(data)
+
+
+def _same_key(stored: tuple, current: tuple) -> bool:
+    return stored[0] is current[0] and stored[1:] == current[1:]
 
 
 def _regular_layout(codes: np.ndarray, n_frames: int, n_ids: int) -> np.ndarray | None:

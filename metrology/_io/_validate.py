@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .._errors import IngestError
-from ._table import TargetTable, frame_runs
+from ._table import TargetTable, frame_runs, index_key
 
 #: |coordinate| above this (in mm) is not a photogrammetric measurement in a lab (100 m)
 MAX_ABS_COORDINATE_MM = 1e5
@@ -118,7 +118,7 @@ def build_table(
     if layout_groups:
         all_warnings += group_warnings(frame_index, id_codes, id_names, frames, layout_groups, path)
     return TargetTable(data=data, source=[str(s) for s in source], format=format, warnings=all_warnings,
-                       _index=(data["target_id"].array, id_codes, id_uniques, frame_index, frames, first_row))
+                       _index=(index_key(data), id_codes, id_uniques, frame_index, frames, first_row))
 
 
 def _columns(values, n_rows: int) -> list[np.ndarray]:
