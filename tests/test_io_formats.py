@@ -232,3 +232,17 @@ def test_sample_exports_agree_across_formats(repo):
         assert np.array_equal(np.isnan(arrays.xyz_mm), np.isnan(reference.xyz_mm)), name
         assert np.nanmax(np.abs(arrays.xyz_mm - reference.xyz_mm)) <= tolerances.get(name, 1e-9), name
         assert any("P3 absent in 3" in w for w in table.warnings), name
+
+
+def test_detection_by_content_not_by_name(tmp_path, table_and_truth):
+    table, *_ = table_and_truth
+    c3d = write_c3d(table, tmp_path / "run.c3d")
+    renamed = tmp_path / "run.dat"
+    renamed.write_bytes(c3d.read_bytes())
+    assert detect_format(renamed) == "c3d"
+    tsv = write_qualisys_tsv(table, tmp_path / "qtm.txt")
+    assert detect_format(tsv) == "qualisys-tsv"
+    vicon = write_vicon_csv(table, tmp_path / "vicon.txt")
+    assert detect_format(vicon) == "vicon-csv"
+    assert detect_format(str(tmp_path / "*.txt")) == "points-per-epoch"
+    assert len(read_targets(renamed).frames) == 30
