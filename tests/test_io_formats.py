@@ -246,3 +246,27 @@ def test_detection_by_content_not_by_name(tmp_path, table_and_truth):
     assert detect_format(vicon) == "vicon-csv"
     assert detect_format(str(tmp_path / "*.txt")) == "points-per-epoch"
     assert len(read_targets(renamed).frames) == 30
+
+
+def test_c3d_in_metres_and_residual_minus_one(tmp_path):
+    import ezc3d
+
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [50.0]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = ("P1", "P2", "P3")
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["m"]
+    points = np.ones((4, 3, 4))
+    points[:3] = np.array([[0.25], [0.5], [2.0]])[:, :, None] * np.arange(1, 4)[None, :, None]
+    residuals = np.zeros((1, 3, 4))
+    residuals[0, 1, 2] = -1.0  # invalid although its coordinates are finite
+    c3d["data"]["points"] = points
+    c3d["data"]["meta_points"] = {"residuals": residuals}
+    c3d.write(str(tmp_path / "metres.c3d"))
+    table = read_c3d(tmp_path / "metres.c3d")
+    arrays = table.as_arrays(["P1", "P2", "P3"])
+    np.testing.assert_allclose(arrays.xyz_mm[0, 2], [750.0, 1500.0, 6000.0])
+    assert np.isnan(arrays.xyz_mm[2, 1]).all()
+    assert len(table) == 11
+    np.testing.assert_allclose(arrays.time_s, [0.0, 0.02, 0.04, 0.06])
+    with pytest.raises(IngestError, match="POINT:UNITS is 'm' but units='mm'"):
+        read_c3d(tmp_path / "metres.c3d", units="mm")
