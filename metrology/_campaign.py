@@ -100,8 +100,16 @@ def _attrs(obj: h5py.HLObject) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- datasets
-def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str) -> h5py.Dataset:
-    """Write a chunked, compressed, resizable series with its ``unit`` attribute."""
+COMPRESSIONS: tuple[str, ...] = ("gzip", "lzf", "none")
+
+
+def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str, compression: str = "gzip"
+         ) -> h5py.Dataset:
+    """Write a chunked, compressed, resizable series with its ``unit`` attribute.
+
+    ``compression``: ``gzip`` (level 1 + shuffle, readable by every HDF5 tool), ``lzf``
+    (+ shuffle, about 3x faster, ships with h5py) or ``none`` (chunked only).
+    """
     values = np.asarray(values)
     if values.dtype.kind == "U":
         values = _encode_strings(values)
@@ -112,9 +120,14 @@ def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str) -> h5py.Da
     else:
         row_bytes = max(1, values.itemsize * math.prod(values.shape[1:]))
         rows = max(1, min(max(values.shape[0], 1), _CHUNK_BYTES // row_bytes))
+        filters: dict[str, Any] = {}
+        if compression == "gzip":
+            filters = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+        elif compression == "lzf":
+            filters = {"compression": "lzf", "shuffle": True}
         dset = group.create_dataset(
             name, data=values, chunks=(rows, *values.shape[1:]), maxshape=(None, *values.shape[1:]),
-            compression="gzip", compression_opts=1, shuffle=True)
+            **filters)
     dset.attrs["unit"] = unit
     return dset
 
@@ -240,6 +253,10 @@ class Campaign:
     ----------
     path : str or Path
         The campaign file.
+    compression : {"gzip", "lzf", "none"}
+        Filter for the series this object writes (existing datasets keep theirs):
+        ``gzip`` level 1 with shuffle (default; readable by any HDF5 tool), ``lzf``
+        (faster, readable by h5py), ``none`` (chunked only, fastest).
 
     Examples
     --------
@@ -251,8 +268,12 @@ class Campaign:
     ('demo', [])
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, compression: str = "gzip") -> None:
+        if compression not in COMPRESSIONS:
+            raise CampaignError(f"compression: expected one of {', '.join(COMPRESSIONS)}, "
+                                f"got {compression!r}")
         self.path = Path(path)
+        self.compression = compression
 
     def __repr__(self) -> str:
         return f"Campaign({str(self.path)!r})"
@@ -601,16 +622,16 @@ class Campaign:
             for key, value in (attrs or {}).items():
                 group.attrs[str(key)] = _encode_attr(value)
             if targets is not None:
-                _write_targets(group.create_group("targets"), targets)
+                _write_targets(group.create_group("targets"), targets, self.compression)
             if poses is not None:
-                _write_poses(group.create_group("poses"), poses)
+                _write_poses(group.create_group("poses"), poses, self.compression)
             for part, trajectory in (("commands", commands), ("truth", truth)):
                 if trajectory is not None:
                     sub = group.create_group(part)
-                    _put(sub, "time_s", trajectory.time_s, "s")
-                    _put(sub, "pose", trajectory.poses, POSE_UNIT)
+                    _put(sub, "time_s", trajectory.time_s, "s", self.compression)
+                    _put(sub, "pose", trajectory.poses, POSE_UNIT, self.compression)
             if errors is not None:
-                _write_errors(group.create_group("errors"), errors)
+                _write_errors(group.create_group("errors"), errors, self.compression)
 
         self.write(apply, drop=drop)
 
@@ -638,7 +659,7 @@ class Campaign:
 
         def apply(handle: h5py.File) -> None:
             sub = handle["runs"][run].require_group("predictions").create_group(model)
-            _put(sub, "error", error, POSE_UNIT)
+            _put(sub, "error", error, POSE_UNIT, self.compression)
             sub.attrs["created_utc"] = _utc_now()
             for key, value in (attrs or {}).items():
                 sub.attrs[str(key)] = _encode_attr(value)
@@ -673,32 +694,33 @@ class Campaign:
                 group.attrs[str(key)] = _encode_attr(value)
             for key, (values, unit) in prepared.items():
                 parent, _, leaf = key.rpartition("/")
-                _put(group.require_group(parent) if parent else group, leaf, values, unit)
+                _put(group.require_group(parent) if parent else group, leaf, values, unit, self.compression)
 
         self.write(apply, drop=[path_in_file])
 
 
-def _write_targets(group: h5py.Group, table: TargetTable) -> None:
+def _write_targets(group: h5py.Group, table: TargetTable, compression: str) -> None:
     data = table.data
-    _put(group, "frame", data["frame"].to_numpy(dtype=np.int64), "1")
-    _put(group, "time_s", data["time_s"].to_numpy(dtype=float), "s")
-    _put(group, "target_id", _encode_strings(data["target_id"].to_numpy()), "1")
-    _put(group, "xyz_mm", data[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float), "mm")
-    _put(group, "sigma_mm", data[["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]].to_numpy(dtype=float), "mm")
+    _put(group, "frame", data["frame"].to_numpy(dtype=np.int64), "1", compression)
+    _put(group, "time_s", data["time_s"].to_numpy(dtype=float), "s", compression)
+    _put(group, "target_id", _encode_strings(data["target_id"].to_numpy()), "1", compression)
+    _put(group, "xyz_mm", data[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float), "mm", compression)
+    sigma = data[["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]].to_numpy(dtype=float)
+    _put(group, "sigma_mm", sigma, "mm", compression)
     group.attrs["source"] = _encode_attr([str(s) for s in table.source])
     group.attrs["format"] = str(table.format)
     group.attrs["warnings"] = _encode_attr(list(table.warnings))
 
 
-def _write_poses(group: h5py.Group, series: PoseSeries) -> None:
-    _put(group, "frame", series.frame, "1")
-    _put(group, "time_s", series.time_s, "s")
-    _put(group, "pose", series.poses, POSE_UNIT)
+def _write_poses(group: h5py.Group, series: PoseSeries, compression: str) -> None:
+    _put(group, "frame", series.frame, "1", compression)
+    _put(group, "time_s", series.time_s, "s", compression)
+    _put(group, "pose", series.poses, POSE_UNIT, compression)
     if series.covariance is not None:
-        _put(group, "covariance", series.covariance, COVARIANCE_UNIT)
+        _put(group, "covariance", series.covariance, COVARIANCE_UNIT, compression)
     if series.expanded_uncertainty is not None:
-        _put(group, "expanded_uncertainty", series.expanded_uncertainty, POSE_UNIT)
-    _put(group, "flags", series.flags.astype(np.uint32), "1")
+        _put(group, "expanded_uncertainty", series.expanded_uncertainty, POSE_UNIT, compression)
+    _put(group, "flags", series.flags.astype(np.uint32), "1", compression)
     group.attrs["flag_reasons"] = _encode_attr({str(k): v for k, v in series.flag_reasons.items()})
     group.attrs["coverage_factor"] = float(series.coverage_factor)
     group.attrs["uncertainty_method"] = series.uncertainty_method
@@ -706,14 +728,14 @@ def _write_poses(group: h5py.Group, series: PoseSeries) -> None:
     group.attrs["parameters"] = _encode_attr(dict(series.parameters))
 
 
-def _write_errors(group: h5py.Group, errors: ErrorSeries) -> None:
-    _put(group, "time_s", errors.time_s, "s")
-    _put(group, "commanded", errors.commanded, POSE_UNIT)
-    _put(group, "measured", errors.measured, POSE_UNIT)
-    _put(group, "error", errors.error, POSE_UNIT)
-    _put(group, "valid", errors.valid.astype(np.uint8), "1")
+def _write_errors(group: h5py.Group, errors: ErrorSeries, compression: str) -> None:
+    _put(group, "time_s", errors.time_s, "s", compression)
+    _put(group, "commanded", errors.commanded, POSE_UNIT, compression)
+    _put(group, "measured", errors.measured, POSE_UNIT, compression)
+    _put(group, "error", errors.error, POSE_UNIT, compression)
+    _put(group, "valid", errors.valid.astype(np.uint8), "1", compression)
     if errors.frame is not None:
-        _put(group, "frame", errors.frame, "1")
+        _put(group, "frame", errors.frame, "1", compression)
     group.attrs["alignment"] = errors.alignment
     group.attrs["offset_s"] = float(errors.offset_s)
     group.attrs["notes"] = _encode_attr(list(errors.notes))

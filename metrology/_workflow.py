@@ -143,6 +143,7 @@ def ingest_run(
     metadata: Mapping[str, Any] | None = None,
     attrs: Mapping[str, Any] | None = None,
     replace: bool = False,
+    compression: str = "gzip",
 ) -> IngestResult:
     """Read target exports (and optional commands, truth, layout, robot) into a campaign run.
 
@@ -174,6 +175,8 @@ def ingest_run(
         Extra run attributes.
     replace : bool
         Replace an existing run of that name.
+    compression : {"gzip", "lzf", "none"}
+        HDF5 filter of the stored series (:class:`Campaign`).
 
     Returns
     -------
@@ -184,7 +187,7 @@ def ingest_run(
     from ._io import read_targets
 
     run = _check_run_name(run)
-    store = Campaign(campaign)
+    store = Campaign(campaign, compression=compression)
     exists = store.exists()
     if exists and not replace and run in store.run_names():
         raise CampaignError(f"{store.path}: run {run!r} already exists (use --replace to overwrite it)")
@@ -299,6 +302,7 @@ def pose_run(
     mc_samples: int = 1000,
     seed: int | None = None,
     align: str | float = "shared-clock",
+    compression: str = "gzip",
 ) -> PoseRunResult:
     """Derive a run's poses (and errors against its commands) and store them.
 
@@ -320,6 +324,8 @@ def pose_run(
         Seed of the Monte Carlo draws.
     align : str or float
         Clock alignment for the errors (:func:`metrology.compute_errors`).
+    compression : {"gzip", "lzf", "none"}
+        HDF5 filter of the stored series (:class:`Campaign`).
 
     Returns
     -------
@@ -331,7 +337,7 @@ def pose_run(
     from ._pose import derive_poses
 
     parse_alignment(align)  # refuse a bad spec before the work
-    store = Campaign(campaign)
+    store = Campaign(campaign, compression=compression)
     data = store.read_run(run, parts=("targets", "commands"))
     if data.targets is None:
         raise CampaignError(f"{store.path}: run {run!r} has no targets (ingest it first)")

@@ -71,7 +71,8 @@ def test_run_round_trip(campaign, rng):
     assert run.attrs["amplitude_mm"] == 20.0
     for col in table.data.columns:
         np.testing.assert_array_equal(run.targets.data[col].to_numpy(), table.data[col].to_numpy())
-    assert run.targets.format == "points" and run.targets.source == ["a.csv"]
+    assert run.targets.format == "points"
+    assert run.targets.source == ["a.csv"]
     assert run.targets.warnings == ["1 target missing"]
     np.testing.assert_array_equal(run.poses.poses, poses.poses)
     np.testing.assert_array_equal(run.poses.covariance, poses.covariance)
@@ -81,7 +82,8 @@ def test_run_round_trip(campaign, rng):
     np.testing.assert_array_equal(run.commands.poses, commands.poses)
     np.testing.assert_array_equal(run.truth.time_s, truth.time_s)
     np.testing.assert_array_equal(run.errors.valid, errors.valid)
-    assert run.errors.alignment == "offset" and run.errors.offset_s == 0.25
+    assert run.errors.alignment == "offset"
+    assert run.errors.offset_s == 0.25
     assert campaign.run_parts("run1") == ["targets", "poses", "commands", "errors", "truth"]
 
 
@@ -135,7 +137,8 @@ def test_every_dataset_has_a_unit_and_series_are_chunked(campaign, rng):
             if isinstance(obj, h5py.Dataset):
                 seen.append(name)
                 assert "unit" in obj.attrs, name
-                assert obj.chunks is not None and obj.compression == "gzip", name
+                assert obj.chunks is not None, name
+                assert obj.compression == "gzip", name
         handle.visititems(visit)
         # plain h5py access: coordinates and ids readable without metro
         assert handle["runs/r/targets/xyz_mm"].shape[1] == 3
@@ -180,3 +183,18 @@ def test_failed_write_leaves_file_byte_identical(campaign, rng):
         campaign.write(boom)
     assert _sha(campaign.path) == before
     assert sorted(p.name for p in campaign.path.parent.iterdir()) == ["c.h5"]
+
+
+@pytest.mark.parametrize("compression", ["lzf", "none"])
+def test_other_compressions_round_trip(tmp_path, rng, compression):
+    camp = Campaign.create(tmp_path / "c.h5")
+    writer = Campaign(camp.path, compression=compression)
+    table = _table(rng)
+    writer.write_run("r", targets=table)
+    with h5py.File(camp.path, "r") as handle:
+        dset = handle["runs/r/targets/xyz_mm"]
+        assert dset.compression == (None if compression == "none" else compression)
+        assert dset.chunks is not None
+    np.testing.assert_array_equal(camp.read_run("r").targets.data["x_mm"], table.data["x_mm"])
+    with pytest.raises(CampaignError, match="compression: expected one of gzip, lzf, none"):
+        Campaign(camp.path, compression="zstd")

@@ -1,0 +1,152 @@
+"""Ingest + pose of a 1-hour 100 Hz campaign (360,000 frames x 8 targets, points CSV).
+
+Measured in one run: a bare ``pandas.read_csv`` of the same file (the baseline) and
+metro's whole path: ``metrology.ingest_run`` (sniff, parse, validate, store targets in
+the campaign HDF5) followed by ``metrology.pose_run`` (read the targets back, circle
+fits, frames, platform2base, first-order 6x6 covariance and U, flags, store the
+poses).  Wall time (a pass without tracemalloc) and peak traced memory (a second pass
+with tracemalloc), each beside the baseline's, with ratios.  Goal: ingest + pose
+within 2x the bare parse, peak memory within 3x the table's in-memory size.
+``--quick`` uses 36,000 frames (6 minutes).
+"""
+
+from __future__ import annotations
+
+import gc
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+ROBOT = REPO / "sample_data" / "robots" / "lab_hexapod.toml"
+LAYOUT = REPO / "sample_data" / "layouts" / "default.toml"
+
+
+def _write_campaign_file(path: Path, n_frames: int, rate_hz: float = 100.0) -> int:
+    """Points CSV of a smooth synthetic motion seen by a camera; returns the row count."""
+    import pandas as pd
+
+    from kinematics import StewartPlatform, TargetLayout, matrices_from_poses
+
+    robot = StewartPlatform.from_toml(ROBOT)
+    layout = TargetLayout.from_toml(LAYOUT)
+    rng = np.random.default_rng(2026)
+    time_s = np.arange(n_frames) / rate_hz
+    truth = np.tile(robot.home_pose, (n_frames, 1))
+    truth[:, 0] += 20.0 * np.sin(2 * np.pi * 0.1 * time_s)
+    truth[:, 1] += 20.0 * np.cos(2 * np.pi * 0.1 * time_s)
+    truth[:, 5] += 2.0 * np.sin(2 * np.pi * 0.05 * time_s)
+    base_k, platform_k = robot.target_frames()
+    base2cam = matrices_from_poses([150.0, -2400.0, 900.0, -70.0, 5.0, 10.0])[0]
+    platform2cam = base2cam @ np.linalg.inv(base_k) @ matrices_from_poses(truth) @ platform_k
+    base = layout.base_positions_mm @ base2cam[:3, :3].T + base2cam[:3, 3]
+    platform = (np.einsum("fij,nj->fni", platform2cam[:, :3, :3], layout.platform_positions_mm)
+                + platform2cam[:, None, :3, 3])
+    xyz = np.concatenate([np.broadcast_to(base, (n_frames, *base.shape)), platform], axis=1)
+    xyz = xyz + rng.normal(size=xyz.shape) * 0.02
+    ids = list(layout.target_ids)
+    n_ids = len(ids)
+    table = pd.DataFrame({
+        "Frame": np.repeat(np.arange(n_frames), n_ids),
+        "Time [s]": np.repeat(time_s, n_ids),
+        "Point ID": np.tile(np.asarray(ids, dtype=object), n_frames),
+        "X [mm]": xyz[..., 0].ravel(), "Y [mm]": xyz[..., 1].ravel(), "Z [mm]": xyz[..., 2].ravel(),
+        "SX [mm]": 0.02, "SY [mm]": 0.02, "SZ [mm]": 0.02,
+    })
+    table.to_csv(path, index=False, float_format="%.4f")
+    return len(table)
+
+
+def _bare_parse(path: Path):
+    import pandas as pd
+
+    return pd.read_csv(path)
+
+
+def _metro(path: Path, campaign: Path, compression: str = "gzip"):
+    import metrology
+
+    if campaign.exists():
+        campaign.unlink()
+    metrology.ingest_run(campaign, [path], "bench", layout=LAYOUT, robot=ROBOT, compression=compression)
+    return metrology.pose_run(campaign, "bench", uncertainty="linear", compression=compression)
+
+
+def _in_memory(path: Path):
+    import metrology
+    from kinematics import StewartPlatform, TargetLayout
+
+    layout = TargetLayout.from_toml(LAYOUT)
+    table = metrology.read_targets(path)
+    return metrology.derive_poses(table, layout.base_ids, layout.platform_ids,
+                                  robot=StewartPlatform.from_toml(ROBOT), uncertainty="linear")
+
+
+def _timed(fn, *args):
+    gc.collect()
+    start = time.perf_counter()
+    value = fn(*args)
+    return time.perf_counter() - start, value
+
+
+def _peak(fn, *args) -> int:
+    gc.collect()
+    tracemalloc.start()
+    try:
+        fn(*args)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def main(quick: bool = False) -> None:
+    import metrology
+
+    n_frames = 36_000 if quick else 360_000
+    with tempfile.TemporaryDirectory() as folder:
+        csv = Path(folder) / "targets_points.csv"
+        campaign = Path(folder) / "campaign.h5"
+        rows = _write_campaign_file(csv, n_frames)
+        print(f"{n_frames} frames x 8 targets = {rows} rows, points CSV {csv.stat().st_size / 1e6:.0f} MB")
+
+        bare_s, frame = _timed(_bare_parse, csv)
+        del frame
+        read_s, table = _timed(metrology.read_targets, csv)
+        table_bytes = int(table.data.memory_usage(deep=True).sum())
+        del table
+        memory_s, series = _timed(_in_memory, csv)
+        print(f"poses: {int(series.valid.sum())} of {len(series)} valid, median U (k=2) "
+              f"x {np.nanmedian(series.expanded_uncertainty[:, 0]) * 1000:.1f} um, "
+              f"gamma {np.nanmedian(series.expanded_uncertainty[:, 5]):.2e} deg")
+        del series
+        results = {name: _timed(_metro, csv, campaign, name)[0] for name in ("gzip", "lzf", "none")}
+        size_mb = campaign.stat().st_size / 1e6
+
+        def line(label: str, seconds: float, goal: bool = False) -> None:
+            verdict = f"; goal <= 2x: {'met' if seconds <= 2 * bare_s else 'MISSED'}" if goal else ""
+            print(f"{label:<44}{seconds:8.2f} s  ({seconds / bare_s:5.2f}x bare{verdict})")
+
+        line("bare pandas.read_csv (baseline)", bare_s)
+        line("read_targets (sniff, parse, validate)", read_s)
+        line("read_targets + derive_poses (in memory)", memory_s, goal=True)
+        for name, seconds in results.items():
+            line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
+        print(f"campaign file (compression none): {size_mb:.0f} MB")
+
+        bare_peak = _peak(_bare_parse, csv)
+        metro_peak = _peak(_metro, csv, campaign, "gzip")
+        print(f"{'table in memory':<44}{table_bytes / 1e6:8.1f} MB")
+        print(f"{'peak traced, bare read_csv':<44}{bare_peak / 1e6:8.1f} MB  "
+              f"({bare_peak / table_bytes:.2f}x table)")
+        print(f"{'peak traced, ingest_run + pose_run (gzip)':<44}{metro_peak / 1e6:8.1f} MB  "
+              f"({metro_peak / table_bytes:.2f}x table; goal <= 3x: "
+              f"{'met' if metro_peak <= 3 * table_bytes else 'MISSED'})")
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(quick="--quick" in sys.argv)
