@@ -21,8 +21,8 @@ Design (speed matters: see benchmarks/bench_fk.py)
   are re-solved from their initial guesses by a damped, step-limited
   Levenberg-Marquardt iteration (batched ``numpy.linalg.solve``).
 
-A pose is marked converged only when its largest leg-length residual, evaluated after
-the last update, is at most ``tol_mm``.
+A pose is marked converged only when its largest leg-length residual, evaluated for
+the returned pose (to rounding), is at most ``tol_mm``.
 """
 
 from __future__ import annotations
@@ -509,5 +509,15 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
         residual[pick] = lm_res[better]
         iterations[retry] += lm_it
     poses = _poses_from_state(quat_all, pos_all)
+    # The residual was measured on the quaternion state; the Euler angles returned
+    # reproduce it to rounding (~1e-13 mm).  Re-measure on the returned poses wherever
+    # that rounding could matter for the tolerance test.
+    recheck = np.flatnonzero(~(residual <= 0.5 * tol_mm)) if tol_mm >= 1e-11 else np.arange(n)
+    if recheck.size:
+        subset = poses[recheck]
+        _, _, final_error = _evaluate(problem, _quat_from_poses(subset),
+                                      np.ascontiguousarray(subset[:, :3].T), target_all[:, recheck])
+        final = np.abs(final_error).max(axis=0)
+        residual[recheck] = np.where(np.isfinite(final), final, np.inf)
     return ForwardResult(poses=poses, converged=residual <= tol_mm, iterations=iterations,
                          residual_mm=residual)
