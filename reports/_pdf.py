@@ -318,7 +318,7 @@ class _Layout:
         need = max((self.measure.width(w, size, "bold") for w in words), default=0.0)
         for row in block.rows:
             text = row[column]
-            if _classify(text) == "num":
+            if _classify(text) in ("num", "hash"):         # numbers and checksums never wrap
                 need = max(need, self.measure.width(text, size))
             else:
                 need = max(need, min(1.2, max(self.measure.width(w, size) for w in text.split(" "))))

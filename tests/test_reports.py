@@ -1,0 +1,359 @@
+"""Reports: ISO 9283 metrics, the report model, HTML and PDF renderings, metro report."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import reports
+from cli.main import metro
+from reports import (
+    ErrorStatistics,
+    ReportError,
+    build_report_from_inputs,
+    example_inputs,
+    example_run,
+    format_value,
+    path_performance,
+)
+
+needs_poppler = pytest.mark.skipif(shutil.which("pdftotext") is None or shutil.which("pdftoppm") is None,
+                                   reason="poppler-utils (pdftotext, pdftoppm) not installed")
+CREATED = "2026-12-14 00:00 UTC"
+
+
+# ---------------------------------------------------------------------------- helpers
+class _Collector(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.links: list[tuple[str, str, str]] = []     # (tag, attribute, value)
+        self.ids: set[str] = set()
+        self.svg_in_figure: dict[str, int] = {}
+        self.text: list[str] = []
+        self._figure: str | None = None
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        for name in ("src", "href", "xlink:href", "action", "poster"):
+            if name in attrs:
+                self.links.append((tag, name, attrs[name]))
+        if "id" in attrs:
+            self.ids.add(attrs["id"])
+        if tag == "figure":
+            self._figure = attrs.get("id")
+            self.svg_in_figure[self._figure] = 0
+        if tag == "svg" and self._figure is not None:
+            self.svg_in_figure[self._figure] += 1
+        if tag in ("link", "script") or (tag == "style" and attrs.get("src")):
+            self.links.append((tag, "tag", str(attrs)))
+
+    def handle_endtag(self, tag):
+        if tag == "figure":
+            self._figure = None
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+def _pdf_text(path: Path) -> str:
+    return subprocess.run(["pdftotext", "-layout", str(path), "-"], capture_output=True, text=True,
+                          check=True).stdout
+
+
+def _pdf_pages_rendered(path: Path, folder: Path) -> int:
+    folder.mkdir(exist_ok=True)
+    subprocess.run(["pdftoppm", "-r", "20", "-png", str(path), str(folder / "page")], check=True,
+                   capture_output=True)
+    return len(list(folder.glob("page-*.png")))
+
+
+def _check_html(html: str, report: reports.Report) -> str:
+    parser = _Collector()
+    parser.feed(html)
+    external = [link for link in parser.links
+                if link[1] == "tag" or not (link[2].startswith("#") or link[2].startswith("data:"))]
+    assert external == [], external
+    assert not re.search(r"url\((?!#)", html), "a url() that is not a local reference"
+    for figure in report.figures:
+        key = f"figure-{figure.key}"
+        assert key in parser.ids, f"figure {figure.key} missing from the HTML"
+        assert parser.svg_in_figure[key] == 1, f"figure {figure.key} has no inline SVG"
+    for table in report.tables:
+        assert f"table-{table.key}" in parser.ids
+    return " ".join(parser.text)
+
+
+def _tokens(text: str) -> set[str]:
+    return set(re.findall(r"-?\d+(?:\.\d+)?|n/a", text))
+
+
+# ---------------------------------------------------------------------------- ISO 9283
+def test_path_accuracy_and_repeatability_match_their_definition(rng):
+    period, cycles, rate = 2.0, 6, 50.0
+    t = np.arange(int(period * cycles * rate)) / rate
+    commanded = np.zeros((t.size, 6))
+    commanded[:, 0] = 20 * np.cos(2 * np.pi * t / period)
+    commanded[:, 1] = 20 * np.sin(2 * np.pi * t / period)
+    offset = np.array([0.3, -0.4, 0.0])                    # |offset| = 0.5 mm
+    per_cycle = rng.normal(0.0, 0.02, size=(cycles, 3))    # a rigid shift per cycle
+    cycle_of = (t // period).astype(int)
+    measured = commanded.copy()
+    measured[:, :3] += offset + per_cycle[cycle_of]
+    measured[:, 3] += 0.01 * (cycle_of - cycle_of.mean())  # alpha differs per cycle
+    perf = path_performance(t, measured, commanded, attrs={"period_s": period})
+    assert perf.cycles == cycles
+    shift = per_cycle - per_cycle.mean(axis=0)
+    assert perf.at_p_mm == pytest.approx(np.linalg.norm(offset + per_cycle.mean(axis=0)), abs=1e-9)
+    distance = np.linalg.norm(shift, axis=1)
+    assert perf.rt_p_mm == pytest.approx(distance.mean() + 3 * distance.std(ddof=1), abs=1e-9)
+    alpha = 0.01 * (np.arange(cycles) - (cycle_of.mean()))
+    assert perf.rt_orientation_deg[0] == pytest.approx(3 * np.std(alpha, ddof=1), abs=1e-9)
+    assert perf.at_orientation_deg[1] == pytest.approx(0.0, abs=1e-12)
+    # the period estimated from the commands gives the same figures
+    estimated = path_performance(t, measured, commanded)
+    assert estimated.period_s == pytest.approx(period, rel=2e-3)
+    assert estimated.at_p_mm == pytest.approx(perf.at_p_mm, rel=0.05)
+    # without commands only RT is defined
+    no_cmd = path_performance(t, measured, None, attrs={"period_s": period})
+    assert np.isnan(no_cmd.at_p_mm)
+    assert no_cmd.rt_p_mm == pytest.approx(perf.rt_p_mm)
+
+
+def test_path_accuracy_skips_unusable_frames_and_needs_two_cycles():
+    t = np.arange(0, 4.0, 0.02)
+    commanded = np.zeros((t.size, 6))
+    commanded[:, 0] = 10 * np.sin(np.pi * t)
+    measured = commanded + np.array([0.1, 0, 0, 0, 0, 0])
+    usable = np.ones(t.size, bool)
+    measured[7] += 50.0                                     # an outlier on a flagged frame
+    usable[7] = False
+    perf = path_performance(t, measured, commanded, usable, {"period_s": 2.0})
+    assert perf.at_p_mm == pytest.approx(0.1, abs=1e-9)
+    with pytest.raises(ReportError, match="at least 2 complete cycles"):
+        path_performance(t[:120], measured[:120], commanded[:120], attrs={"period_s": 2.0})
+
+
+def test_error_statistics_exclude_unusable_frames(rng):
+    error = rng.normal(size=(50, 6))
+    usable = rng.random(50) > 0.2
+    stats = ErrorStatistics.from_errors(error, usable)
+    kept = error[usable]
+    np.testing.assert_allclose(stats.rmse, np.sqrt((kept**2).mean(axis=0)))
+    np.testing.assert_allclose(stats.max_ae, np.abs(kept).max(axis=0))
+    assert stats.n_frames == usable.sum()
+    assert stats.position_mae_mm == pytest.approx(np.linalg.norm(kept[:, :3], axis=1).mean())
+
+
+def test_format_value_is_the_one_formatter():
+    assert format_value(0.000004, "mm") == "0.00000"        # no "-0.00000"
+    assert format_value(-0.000004, "mm") == "0.00000"
+    assert format_value(1.234567, "deg") == "1.23457"
+    assert format_value(None, "mm") == "n/a"
+    assert format_value(12.0, "count") == "12"
+
+
+# ---------------------------------------------------------------------------- report model
+def test_report_sections_say_what_is_missing():
+    rng = np.random.default_rng(3)
+    inputs = reports.ReportInputs(
+        campaign_path="partial.h5", metadata={},
+        runs=(example_run("sine_20", "sine", 20.0, rng),
+              example_run("nocmd", "circle", 20.0, rng, with_commands=False)))
+    report = build_report_from_inputs(inputs, created_utc=CREATED)
+    keys = [s.key for s in report.sections]
+    assert keys == ["header", "summary", "trajectories", "errors", "iso9283", "uncertainty", "models",
+                    "compensation", "calibration"]
+    assert any("operator" in m for m in report.section("header").missing)
+    assert any("nocmd" in m and "no commanded trajectory" in m for m in report.section("errors").missing)
+    assert not report.section("models").available
+    assert "no model predictions" in report.section("models").missing[0]
+    assert "no compensation results" in report.section("compensation").missing[0]
+    assert "no kinematic calibration" in report.section("calibration").missing[0]
+    assert "AT is not defined" in " ".join(report.section("iso9283").missing)
+    # the run without commands still gets RT and a trajectory figure of its measured poses
+    assert "iso9283/nocmd/rt_p_mm" in report.numbers
+    assert report.numbers["iso9283/nocmd/at_p_mm"] == "n/a"
+    assert "trajectory-nocmd" in {f.key for f in report.figures}
+    assert report.verdict.startswith("Verdict: uncompensated")
+
+
+def test_flagged_frames_are_excluded_from_every_statistic():
+    rng = np.random.default_rng(5)
+    run = example_run("sine_20", "sine", 20.0, rng, flagged_fraction=0.05)
+    assert run.flags is not None
+    assert (run.flags != 0).sum() == 50
+    report = build_report_from_inputs(reports.ReportInputs("f.h5", runs=(run,)), created_utc=CREATED)
+    kept = run.error[run.flags == 0]
+    assert report.numbers["errors/sine_20/x_mm/max_ae"] == format_value(np.abs(kept[:, 0]).max(), "mm")
+    assert report.numbers["errors/sine_20/x_mm/rmse"] == format_value(np.sqrt((kept[:, 0]**2).mean()), "mm")
+    text = " ".join(b.text for b in report.section("errors").blocks if isinstance(b, reports.Paragraph))
+    assert "950 of 1000 frames used" in text
+    assert "target occluded: 25" in text
+
+
+def test_compensation_table_uses_the_paper_layout():
+    report = build_report_from_inputs(example_inputs(n_runs=1, seed=2, with_model=False),
+                                      created_utc=CREATED)
+    table = next(t for t in report.tables if t.key == "compensation")
+    assert [c.text for c in table.header[0]] == ["amplitude / radius", "after from",
+                                                 "before compensation (mm)", "after compensation (mm)"]
+    assert [c.text for c in table.header[1]][2:] == ["max AE", "MAE", "max AE", "MAE"]
+    row = table.rows[0]
+    assert row[0] == "Ax = 20"
+    assert row[1].startswith("measured")
+    assert float(row[5]) < 0.2 * float(row[3])              # the compensated rerun is far better
+    assert "compensation lowered the mean position MAE" in report.verdict
+
+
+# ---------------------------------------------------------------------------- renderings
+@needs_poppler
+def test_html_and_pdf_hold_the_same_numbers(tmp_path):
+    report = build_report_from_inputs(example_inputs(n_runs=1, seed=1), created_utc=CREATED)
+    html_path, pdf_path = reports.write_report(report, tmp_path / "out", parallel=False)
+    assert (html_path.name, pdf_path.name) == ("out.html", "out.pdf")
+    html_text = _check_html(html_path.read_text(encoding="utf-8"), report)
+    pdf_text = _pdf_text(pdf_path)
+    html_tokens, pdf_tokens = _tokens(html_text), _tokens(pdf_text)
+    for key, value in report.numbers.items():
+        assert value in html_tokens, f"{key} = {value} not in the HTML"
+        assert value in pdf_tokens, f"{key} = {value} not in the PDF text layer"
+    for table in report.tables:
+        for row in table.rows:
+            for cell in row:
+                if re.fullmatch(r"-?\d+\.\d+", cell):
+                    assert cell in pdf_tokens
+                    assert cell in html_tokens
+    from reports._pdf import _Layout
+
+    expected_pages = len(_Layout(report).run())
+    assert _pdf_pages_rendered(pdf_path, tmp_path / "png") == expected_pages
+    assert f"page {expected_pages} of {expected_pages}" in pdf_text
+    for section in report.sections:
+        assert section.title in pdf_text
+        assert section.title in html_text
+
+
+def test_failed_render_leaves_nothing(tmp_path, monkeypatch):
+    report = build_report_from_inputs(example_inputs(n_runs=1, seed=1, with_model=False),
+                                      created_utc=CREATED)
+    from reports import _pdf
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(_pdf, "_draw_page", boom)
+    with pytest.raises(RuntimeError, match="disk full"):
+        reports.render_pdf(report, tmp_path / "r.pdf")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_report_rejects_unknown_format(tmp_path):
+    report = build_report_from_inputs(example_inputs(n_runs=1, with_model=False), created_utc=CREATED)
+    with pytest.raises(ReportError, match="unknown format 'docx'"):
+        reports.write_report(report, tmp_path / "x", formats=("docx",))
+
+
+# ---------------------------------------------------------------------------- real campaign
+def _invoke(args: list[str]) -> str:
+    result = CliRunner().invoke(metro, args, catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return result.output
+
+
+@pytest.fixture(scope="module")
+def simulated_campaign(tmp_path_factory):
+    """A campaign made by metro simulate → ingest → pose, a trained GRU and its stored predictions."""
+    root = tmp_path_factory.mktemp("campaign")
+    campaign = root / "campaign.h5"
+    repo = Path(__file__).resolve().parent.parent
+    errors = repo / "sample_data" / "errors" / "paper_table1.toml"
+    robot = repo / "sample_data" / "robots" / "lab_hexapod.toml"
+    runs = {"sine20": ["--trajectory", "sine", "--amplitude-mm", "20"],
+            "circle20": ["--trajectory", "circle", "--radius-mm", "20"]}
+    for seed, (name, trajectory) in enumerate(runs.items()):
+        out = root / name
+        _invoke(["simulate", "--errors", str(errors), *trajectory, "--frequency-hz", "0.5",
+                 "--cycles", "3", "--samples-per-cycle", "24", "--effects", "typical", "--seed", str(seed),
+                 "--formats", "points", "-o", str(out)])
+        _invoke(["ingest", str(out / "targets_points.csv"), "-o", str(campaign), "--run", name,
+                 "--commands", str(out / "commands.csv"), "--truth", str(out / "truth.csv"),
+                 "--layout", str(out / "layout.toml"), "--robot", str(robot)])
+        _invoke(["pose", str(campaign), "--run", name])
+    # a run ingested without its commands: no errors can be computed
+    _invoke(["ingest", str(root / "sine20" / "targets_points.csv"), "-o", str(campaign), "--run", "nocmd",
+             "--layout", str(root / "sine20" / "layout.toml"), "--robot", str(robot)])
+    _invoke(["pose", str(campaign), "--run", "nocmd"])
+    model = root / "gru.pt"
+    _invoke(["train", str(campaign), "--runs", "sine20", "--model", "gru", "--epochs", "3", "-o", str(model)])
+    evaluation = _invoke(["evaluate", str(model), str(campaign), "--runs", "circle20"])
+    return campaign, model, evaluation
+
+
+@needs_poppler
+def test_report_of_a_simulated_campaign_matches_metro_evaluate(simulated_campaign, tmp_path):
+    campaign, model, evaluation = simulated_campaign
+    out = tmp_path / "campaign_report"
+    printed = _invoke(["report", str(campaign), "--model", str(model), "--title", "Acceptance campaign",
+                       "-o", str(out)])
+    assert f"wrote {out}.html" in printed
+    assert f"wrote {out}.pdf" in printed
+    report = reports.build_report(campaign, model=model, title="Acceptance campaign")
+    pdf_text = _pdf_text(out.with_suffix(".pdf"))
+    html_text = _check_html(out.with_suffix(".html").read_text(encoding="utf-8"), report)
+    # metro evaluate prints rmse / mae / max_ae rows per run and DOF: the report's model table equals them
+    rows = {}
+    current = None
+    for line in evaluation.splitlines():           # f"{run:<16} {score:<14}" + six values
+        name, label, values = line[:16].strip(), line[17:31].strip(), line[31:].split()
+        current = name or current
+        if current == "circle20" and label in ("rmse", "mae") and len(values) == 6:
+            rows[(current, label)] = values
+    assert set(rows) == {("circle20", "rmse"), ("circle20", "mae")}
+    dofs = ("x_mm", "y_mm", "z_mm", "alpha_deg", "beta_deg", "gamma_deg")
+    pdf_tokens, html_tokens = _tokens(pdf_text), _tokens(html_text)
+    for (run, score), values in rows.items():
+        for dof, value in zip(dofs, values, strict=True):
+            assert report.numbers[f"models/{run}/gru/{dof}/{score}"] == value, (run, score, dof)
+            assert value in pdf_tokens
+            assert value in html_tokens
+    # sections with data, and the missing pieces named
+    assert report.section("models").available
+    assert report.section("iso9283").available
+    assert "sine20 (training run)" in pdf_text
+    errors_missing = " ".join(report.section("errors").missing)
+    assert "nocmd" in errors_missing
+    assert "no compensation results" in " ".join(report.section("compensation").missing)
+    assert report.numbers["iso9283/circle20/cycles"] == "3"
+    # the header names every input file with its SHA-256
+    header = next(t for t in report.tables if t.key == "input-files")
+    files = dict(header.rows)
+    assert str(campaign) in files
+    assert str(model) in files
+    assert all(re.fullmatch(r"[0-9a-f]{64}", h) for h in files.values())
+    for digest in files.values():
+        assert digest in pdf_text.replace("\n", " ")
+        assert digest in html_text
+
+
+def test_single_run_report_and_cli_errors(simulated_campaign, tmp_path):
+    campaign, _, _ = simulated_campaign
+    out = tmp_path / "single.html"
+    printed = _invoke(["report", str(campaign), "--runs", "circle20", "--format", "html", "-o", str(out)])
+    assert printed.startswith(f"wrote {out}\n")
+    assert not out.with_suffix(".pdf").exists()
+    text = out.read_text(encoding="utf-8")
+    assert "single-run report" in text
+    assert "figure-xy-circle20" in text
+    assert "sine20" not in text
+    result = CliRunner().invoke(metro, ["report", str(campaign), "--runs", "nope", "-o", str(tmp_path / "x")])
+    assert result.exit_code != 0
+    assert result.output.strip().splitlines() == [
+        f"Error: {campaign}: no run 'nope' (runs: circle20, nocmd, sine20)"]
+    assert list(tmp_path.glob("x*")) == []
