@@ -261,3 +261,16 @@ def test_files_workflow_and_bad_inputs(sample_robot, sample_robot_path, real_rob
         compensate_files(model_path, desired_path, "calibrated", tmp_path / "never.csv",
                          robot_path=sample_robot_path)
     assert not (tmp_path / "never.csv").exists()
+
+
+@pytest.mark.slow
+def test_geometric_scenario_paper_cnn_gru_dual_loop(sample_robot, real_robot, rng):
+    """The paper's own pipeline: CNN-GRU (Table 2 settings, 500 epochs) + dual-loop, >= 90 %."""
+    model = train(geometric_runs(sample_robot, real_robot, rng), ModelConfig.for_kind("cnn-gru"), seed=0)
+    for amplitude in (20.0, 40.0, 60.0):
+        time_s, desired = trajectory(sample_robot, "sine", amplitude)
+        before = predict_reached_poses(sample_robot, real_robot, desired) - desired
+        result = compensate("dual-loop", time_s, desired, model=model, robot=sample_robot,
+                            config=CompensationConfig(dual_loop_form="amplitude-offset"))
+        after = predict_reached_poses(sample_robot, real_robot, result.commanded) - desired
+        assert mae(after)[0] <= 0.10 * mae(before)[0], amplitude
