@@ -20,6 +20,24 @@ def _parse_formats(text: str, known: tuple[str, ...]) -> tuple[str, ...]:
     return chosen
 
 
+def _parse_occlusions(specs: tuple[str, ...]) -> dict[str, list[int]]:
+    hidden: dict[str, list[int]] = {}
+    for spec in specs:
+        target, _, frames = spec.partition(":")
+        first, _, last = frames.partition("-")
+        try:
+            lo = int(first)
+            hi = int(last) if last else lo
+        except ValueError:
+            raise click.BadParameter(f"expected ID:FRAME or ID:FIRST-LAST, got {spec!r}",
+                                     param_hint="--occlude") from None
+        if not target or lo < 0 or hi < lo:
+            raise click.BadParameter(f"expected ID:FIRST-LAST with 0 <= FIRST <= LAST, got {spec!r}",
+                                     param_hint="--occlude")
+        hidden.setdefault(target, []).extend(range(lo, hi + 1))
+    return hidden
+
+
 @click.command()
 @click.option("--robot", "robot_path", type=click.Path(dir_okay=False),
               help="Nominal robot TOML.  [default: sample_data/robots/lab_hexapod.toml]")
@@ -64,6 +82,8 @@ def _parse_formats(text: str, known: tuple[str, ...]) -> tuple[str, ...]:
 @click.option("--layout", "layout_path", type=click.Path(dir_okay=False),
               help="Target layout TOML.  [default: sample_data/layouts/default.toml]")
 @click.option("--camera-distance-mm", type=float, default=2500.0, show_default=True)
+@click.option("--occlude", multiple=True, metavar="ID:FIRST-LAST",
+              help="Hide a target in frames FIRST..LAST (0-based, inclusive); repeatable.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
 @click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Output directory.")
@@ -76,7 +96,8 @@ def simulate(robot_path: str | None, errors_path: str | None, trajectory: str, a
              backlash_mm: float | None, stiffness_n_per_mm: float | None, payload_kg: float | None,
              random_error_mm: float | None, no_servo: bool, no_random_error: bool, no_noise: bool,
              noise_floor_mm: float, noise_per_m_mm: float, layout_path: str | None,
-             camera_distance_mm: float, seed: int, out_dir: str, formats: str) -> None:
+             camera_distance_mm: float, occlude: tuple[str, ...], seed: int, out_dir: str,
+             formats: str) -> None:
     """Simulate a lab run: commands, real robot, camera, and the files a lab run produces.
 
     Commanded poses -> nominal IK -> actuator effects -> real-geometry FK -> targets
@@ -93,6 +114,7 @@ def simulate(robot_path: str | None, errors_path: str | None, trajectory: str, a
     except ImportError:
         ALL_FORMATS, write_simulated_run = (), None  # noqa: N806 - ingestion layer not installed
     chosen = _parse_formats(formats, ALL_FORMATS)
+    occlusions = _parse_occlusions(occlude)
     samples = kinematics.sample_data_dir()
     robot = kinematics.StewartPlatform.from_toml(robot_path or samples / "robots" / "lab_hexapod.toml")
     errors = kinematics.GeometricErrors.from_toml(errors_path) if errors_path else None
@@ -118,7 +140,8 @@ def simulate(robot_path: str | None, errors_path: str | None, trajectory: str, a
     effects = dataclasses.replace(base, **changes)
     camera = kinematics.CameraSetup(distance_mm=camera_distance_mm)
     result = kinematics.simulate(robot, commanded, errors=errors, effects=effects, layout=layout,
-                                 camera=camera, seed=seed, trajectory_info=info)
+                                 camera=camera, seed=seed, occlusions=occlusions,
+                                 trajectory_info=info)
     with kinematics.atomic_directory(out_dir) as staging:
         if write_simulated_run is None:
             written = kinematics.write_ground_truth(result, staging)

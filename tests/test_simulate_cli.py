@@ -101,3 +101,23 @@ def test_bad_input_fails_cleanly_and_writes_nothing(tmp_path, case, message):
     assert len(result.output.strip().splitlines()) == 1
     assert listing(out) == before
 
+
+
+def test_occluded_targets_are_absent_from_the_export(tmp_path):
+    metrology = pytest.importorskip("metrology")
+    out = tmp_path / "occ"
+    result = run("simulate", "-o", str(out), "--cycles", "1", "--formats", "points",
+                 "--occlude", "P2:3-5", "--occlude", "B4:0")
+    assert result.exit_code == 0, result.output
+    table = metrology.read_targets(out / "targets_points.csv").data
+    hidden = set(zip(table["frame"], table["target_id"], strict=True))
+    assert len(table) == 40 * 8 - 4
+    assert not {(3, "P2"), (4, "P2"), (5, "P2"), (0, "B4")} & hidden
+    assert (6, "P2") in hidden
+    bad = run("simulate", "-o", str(tmp_path / "x"), "--occlude", "P2:9-3")
+    assert bad.exit_code != 0
+    assert "--occlude" in bad.output
+    unknown = run("simulate", "-o", str(tmp_path / "y"), "--cycles", "1", "--occlude", "Q9:1")
+    assert unknown.exit_code != 0
+    assert "unknown target id 'Q9'" in unknown.output
+    assert not (tmp_path / "y").exists()
