@@ -96,6 +96,22 @@ def test_compensate_with_calibrated_robot(campaign_file, sample_robot, sample_ro
         assert len(table) == 80
         assert "l6_mm" in table.columns
         assert np.max(np.abs(table["x_mm"].to_numpy() - desired[:, 0])) > 0.05  # it did correct
+    from models import ModelConfig, RunSeries, save_predictor, train
+
+    residual = train([RunSeries(name="r", time_s=time_s, commanded=desired,
+                                error=np.tile([0.05, -0.02, 0.0, 0.0, 0.0, 0.0], (80, 1)))],
+                     ModelConfig.for_kind("offset"))
+    residual_path = save_predictor(residual, tmp_path / "residual.pt")
+    calibrated_only = pd.read_csv(out)
+    result = CliRunner().invoke(metro, ["compensate", str(cal), "--trajectory", str(desired_csv),
+                                        "--method", "calibrated+residual", "--residual-model",
+                                        str(residual_path), "--robot", str(sample_robot_path), "-o", str(out),
+                                        "--json", str(tmp_path / "s.json")])
+    assert result.exit_code == 0, result.output
+    both = pd.read_csv(out)
+    shift = (both[["x_mm", "y_mm"]] - calibrated_only[["x_mm", "y_mm"]]).to_numpy()
+    np.testing.assert_allclose(shift, np.tile([-0.05, 0.02], (80, 1)), atol=2e-3)
+    assert json.loads((tmp_path / "s.json").read_text())["converged"] is True
 
 
 @pytest.mark.parametrize(("case", "message"), [
