@@ -206,3 +206,31 @@ def test_frame_with_two_platform_targets_is_flagged(tmp_path):
     series = metrology.Campaign(campaign).read_run("r").poses
     assert series.valid.tolist() == [True, False, True]
     assert np.isnan(series.poses[1]).all()
+
+
+def test_instrument_bound_assumption_without_export_sigmas(tmp_path):
+    """C3D carries no sigmas: the recorded assumption (figure read as a bound, /sqrt 3) is used."""
+    robot = kinematics.StewartPlatform.from_toml(REPO / "sample_data" / "robots" / "lab_hexapod.toml")
+    trajectory = kinematics.sine_trajectory("z", 10.0, 1.0, cycles=4, samples_per_cycle=100, center=robot)
+    effects = kinematics.NonGeometricEffects(noise_is_bound=True)
+    result = kinematics.simulate(robot, trajectory, effects=effects, seed=5)
+    paths = metrology.write_simulated_run(result, tmp_path / "sim", formats=["c3d"])
+    campaign = tmp_path / "campaign.h5"
+    run = invoke("ingest", paths["c3d"], "-o", campaign, "--run", "r", "--truth", paths["truth"],
+                 "--layout", paths["layout"], "--instrument", "bound")
+    assert run.exit_code == 0, run.output
+    robot_path = tmp_path / "robot.toml"
+    robot_path.write_text(robot.to_toml(), encoding="utf-8")
+    assert invoke("pose", campaign, "--run", "r", "--robot", robot_path).exit_code == 0
+    store = metrology.Campaign(campaign)
+    assert store.metadata()["uncertainty_assumption"]["kind"] == "bound"
+    data = store.read_run("r")
+    series = data.poses
+    assert series.parameters["sigma_coordinates_from_export"] == 0
+    error = series.poses[series.valid] - data.truth.poses[series.valid]
+    coverage = (np.abs(error) <= series.expanded_uncertainty[series.valid]).mean(axis=0)
+    assert np.all((coverage >= 0.90) & (coverage <= 0.99)), coverage
+    mc = metrology.pose_run(campaign, "r", uncertainty="mc", mc_samples=400, seed=1).poses
+    ratio = np.sqrt(np.diagonal(mc.covariance[series.valid], axis1=1, axis2=2)
+                    / np.diagonal(series.covariance[series.valid], axis1=1, axis2=2))
+    assert np.all(np.abs(np.median(ratio, axis=0) - 1) < 0.10), np.median(ratio, axis=0)
