@@ -3,8 +3,8 @@
 Every effect acts on per-leg time series ``(N, 6)`` (servo lag, gain, backlash,
 elastic deflection) or on the platform poses (bounded random error) and target
 coordinates (photogrammetric noise).  All are vectorised over samples: the servo
-lag is a linear recurrence run by ``scipy.signal.lfilter``, the play operator a
-parallel prefix scan of clamp functions.
+lag is a blocked linear recurrence, the play operator a parallel prefix scan of clamp
+functions.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._errors import KinematicsError
+
+_MAX_FINE_POINTS = 2_000_000  # internal servo-lag grid per channel, at most
 
 
 def _per_leg_or_none(value: object, name: str, positive: bool = False) -> tuple[float, ...] | None:
@@ -182,8 +184,7 @@ def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike
     -------
     numpy.ndarray, same shape as ``command``
     """
-    from scipy.interpolate import CubicSpline  # scipy.signal/interpolate: ~1 s to import
-    from scipy.signal import lfilter
+    from scipy.interpolate import CubicSpline  # ~1.5 s to import: only when lag is simulated
 
     t = np.asarray(time_s, dtype=float)
     u = np.asarray(command, dtype=float)
@@ -195,23 +196,59 @@ def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise KinematicsError("servo lag: time_s must increase")
-    step = float(t[-1] - t[0]) / (t.size - 1) / int(substeps)
+    # Enough substeps to follow the spline between samples, but a bounded grid for
+    # long, densely sampled series (where the samples alone resolve the motion).
+    substeps = max(1, min(int(substeps), _MAX_FINE_POINTS // t.size))
+    step = float(t[-1] - t[0]) / (t.size - 1) / substeps
     count = int(math.ceil((t[-1] - t[0]) / step - 1e-9)) + 1
     fine_t = t[0] + step * np.arange(count)
     delayed = np.clip(fine_t - dead_time_s, t[0], t[-1])
     fine_u = CubicSpline(t, u2, axis=0)(delayed) if t.size >= 4 else \
         np.column_stack([np.interp(delayed, t, u2[:, c]) for c in range(u2.shape[1])])
     slope = np.diff(fine_u, axis=0) / step  # -> (M-1, C)
-    out = np.empty_like(fine_u)
-    for c, gain in enumerate(gains):  # one linear recurrence per channel (C = 6)
-        decay = math.exp(-gain * step)
-        # y_{k+1} - u_{k+1} + s_k/K = decay (y_k - u_k + s_k/K): filter the forcing term
-        forcing = (1.0 - decay) * slope[:, c] / gain
-        # e_k = y_k - u_k obeys e_{k+1} = decay e_k - forcing_k, e_0 = 0
-        error = np.concatenate([[0.0], lfilter([1.0], [1.0, -decay], -forcing)])
-        out[:, c] = fine_u[:, c] + error
+    decay = np.exp(-gains * step)  # -> (C,)
+    # e = y - u obeys e_{k+1} = decay e_k - (1 - decay) s_k / K, e_0 = 0 (exact for linear u)
+    error = _linear_recurrence(-(1.0 - decay) * slope / gains, decay)  # -> (M, C)
+    out = fine_u + error
     result = np.column_stack([np.interp(t, fine_t, out[:, c]) for c in range(out.shape[1])])
     return result[:, 0] if single else result
+
+
+def _linear_recurrence(forcing: np.ndarray, decay: np.ndarray, block: int = 16) -> np.ndarray:
+    """Solve ``e_0 = 0, e_{k+1} = decay * e_k + forcing_k`` for every channel at once.
+
+    Blocked: inside a block of ``block`` steps the response from rest is a product
+    with the lower-triangular matrix of powers ``decay^(j - i)`` (all <= 1, so stable);
+    the block start values obey the same recurrence with ``decay^block``, solved
+    recursively.  No Python loop over samples.
+
+    Parameters
+    ----------
+    forcing : numpy.ndarray, shape (M, C)
+    decay : numpy.ndarray, shape (C,), values in [0, 1]
+
+    Returns
+    -------
+    numpy.ndarray, shape (M + 1, C)
+    """
+    steps, channels = forcing.shape
+    blocks = -(-steps // block)
+    padded = np.zeros((blocks * block, channels))
+    padded[:steps] = forcing
+    grouped = padded.reshape(blocks, block, channels).transpose(2, 0, 1)  # -> (C, nb, B)
+    lag = np.arange(block)[:, None] - np.arange(block)[None, :]  # j - i
+    powers = decay[:, None, None] ** np.maximum(lag, 0)[None]  # -> (C, B, B)
+    lower = np.where(lag[None] >= 0, powers, 0.0)
+    local = np.matmul(grouped, lower.transpose(0, 2, 1))  # -> (C, nb, B): response from rest
+    if blocks > 1:
+        starts = _linear_recurrence(local[:, :-1, -1].T, decay**block, block)  # -> (nb, C)
+    else:
+        starts = np.zeros((1, channels))
+    carry = decay[:, None] ** np.arange(1, block + 1)[None]  # -> (C, B)
+    states = local + carry[:, None, :] * starts.T[:, :, None]  # -> (C, nb, B)
+    out = np.zeros((steps + 1, channels))
+    out[1:] = states.transpose(1, 2, 0).reshape(blocks * block, channels)[:steps]
+    return out
 
 
 # ------------------------------------------------------------ play operator

@@ -209,3 +209,15 @@ def test_near_singular_commands_warn(sample_robot):
     traj = k.Trajectory(time_s=np.arange(4.0), poses=poses)
     with pytest.warns(k.SingularityWarning, match="row 3"):
         k.simulate(unlimited, traj, effects=k.NonGeometricEffects.none())
+
+
+@pytest.mark.parametrize("steps", [1, 16, 17, 700])
+def test_blocked_linear_recurrence_matches_the_sequential_one(rng, steps):
+    from kinematics._effects import _linear_recurrence
+
+    forcing = rng.normal(size=(steps, 3))
+    decay = np.array([0.0, 0.6, 0.9995])
+    expected = np.zeros((steps + 1, 3))
+    for step in range(steps):
+        expected[step + 1] = decay * expected[step] + forcing[step]
+    np.testing.assert_allclose(_linear_recurrence(forcing, decay), expected, atol=1e-12)
