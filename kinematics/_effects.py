@@ -179,6 +179,8 @@ def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike
         ``K_v`` per channel, 1/s.
     dead_time_s : float
     substeps : int
+        Grid steps per mean sample interval (reduced, down to 1, so that the grid
+        holds at most 2,000,000 points).
 
     Returns
     -------
