@@ -80,9 +80,11 @@ def main(quick: bool = False) -> None:
     loop_error = np.abs(loop_poses - poses[subset]).max()
     print(f"baseline: scipy least_squares (lm, analytic Jacobian) per pose: {loop_rate:,.0f} poses/s "
           f"(timed on a random subset of {n_loop} of the poses; max error {loop_error:.2e})")
-    print(f"ratio batched / loop: {batched_rate / loop_rate:,.0f}x "
-          f"(goal >= 500x; batched goal >= 1,000,000 poses/s: "
-          f"{'met' if batched_rate >= 1e6 else 'not met'})")
+    best = max(batched_rate, single_rate)
+    print(f"ratio batched / loop: {batched_rate / loop_rate:,.0f}x with the default threads, "
+          f"{single_rate / loop_rate:,.0f}x with 1 thread (goal >= 500x); "
+          f"batched goal >= 1,000,000 poses/s: {'met' if best >= 1e6 else 'not met'} "
+          f"(best {best:,.0f} poses/s)")
 
 
 if __name__ == "__main__":
