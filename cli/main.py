@@ -7,12 +7,13 @@ so ``metro --help`` and ``metro <command> --help`` stay fast.
 
 from __future__ import annotations
 
-import importlib
 import sys
 
 import click
 
 from kinematics import MetroError, software_version
+
+from ._lazy import LazyGroup
 
 # command name -> "module:attribute"; a command whose module is absent is not listed.
 COMMANDS: dict[str, str] = {
@@ -33,27 +34,10 @@ COMMANDS: dict[str, str] = {
 }
 
 
-def _load(name: str) -> click.Command | None:
-    module_name, attr = COMMANDS[name].split(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name == module_name:
-            return None
-        raise
-    return getattr(module, attr)
-
-
-class _MetroGroup(click.Group):
+class _MetroGroup(LazyGroup):
     """Lazy command loading and one-line errors (tracebacks only with --debug)."""
 
-    def list_commands(self, ctx: click.Context) -> list[str]:  # noqa: ARG002
-        return [name for name in sorted(COMMANDS) if _load(name) is not None]
-
-    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:  # noqa: ARG002
-        if cmd_name not in COMMANDS:
-            return None
-        return _load(cmd_name)
+    lazy_commands = COMMANDS
 
     def invoke(self, ctx: click.Context) -> object:
         debug = bool(ctx.params.get("debug"))
