@@ -33,7 +33,7 @@ _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
 @click.option("--kernel-size", type=int, help="Conv1d kernel width [3].")
 @click.option("--gru-units", type=int, help="GRU hidden units [6].")
 @click.option("--base-features", type=click.Choice(["pose", "pose+velocity", "pose+velocity+quadratic"]),
-              help="Regression features of linear / the recommended base [pose+velocity].")
+              help="Regression features [linear: pose+velocity; recommended base: pose+velocity+quadratic].")
 @click.option("--validation-fraction", type=float,
               help="Chronological tail of each training run used for validation [0.4 = 3:2].")
 @click.option("--early-stopping", "early_stopping_patience", type=int,

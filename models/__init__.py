@@ -37,13 +37,29 @@ from ._dataset import (
 from ._errors import ModelError
 from ._evaluate import EvaluationResult, RunEvaluation, Scores, evaluate
 from ._io import predict_trajectory_csv, training_summary, write_metrics_json
-from ._nets import SequenceNet, numpy_forward, numpy_weights
+from ._nets import NumpyNet, SequenceNet, numpy_forward, numpy_weights
+from ._paper import (
+    MODEL_VARIANTS,
+    PAPER_TABLE3,
+    ReproductionResult,
+    ReproductionRow,
+    reproduce,
+    simulate_run,
+    write_reproduction,
+)
 from ._predictor import Predictor, TrainingHistory
 from ._reproduce_compensation import CompensationStudy, StudyRow
 from ._reproduce_compensation import reproduce as reproduce_compensation
 from ._train import fit_network, library_versions, resolve_device, train
 
 __all__ = [
+    "write_reproduction",
+    "simulate_run",
+    "reproduce",
+    "ReproductionRow",
+    "ReproductionResult",
+    "PAPER_TABLE3",
+    "MODEL_VARIANTS",
     "write_metrics_json",
     "training_summary",
     "predict_trajectory_csv",
@@ -56,6 +72,7 @@ __all__ = [
     "LinearBase",
     "ModelConfig",
     "ModelError",
+    "NumpyNet",
     "Normalisation",
     "Predictor",
     "RunEvaluation",

@@ -78,7 +78,7 @@ class ModelConfig:
     conv_filters: tuple[int, ...] = ()
     kernel_size: int = 3
     gru_units: int = 6
-    base_features: str = "pose+velocity"
+    base_features: str = "pose+velocity+quadratic"
     learning_rate: float = 0.01
     lr_decay_epoch: int = 400
     lr_decay_rate: float = 0.1
@@ -120,8 +120,9 @@ class ModelConfig:
         """Defaults of one model kind, with optional field overrides.
 
         ``cnn-gru`` and ``gru`` take the paper's Table 2 with pose-only windows;
-        ``recommended`` is a ``pose+velocity`` regression base plus a GRU on the
-        residual with the same training protocol.
+        ``linear`` regresses on pose and velocity; ``recommended`` is a regression
+        base on pose, velocity and pose products (quadratic) plus a GRU on the
+        residual (pose + velocity windows) with the same training protocol.
 
         Parameters
         ----------
@@ -148,6 +149,8 @@ class ModelConfig:
             defaults.update(inputs="pose", conv_filters=(6, 3))
         elif kind == "gru":
             defaults.update(inputs="pose", conv_filters=())
+        elif kind == "linear":
+            defaults.update(base_features="pose+velocity")
         defaults.update(overrides)
         return cls(**defaults)
 

@@ -119,7 +119,11 @@ class RunSeries:
 
 
 def velocities(time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
-    """Commanded pose rates (mm/s, deg/s) by central differences.
+    """Commanded pose rates (mm/s, deg/s) by backward differences, zero at the first sample.
+
+    Backward differences are causal (a real-time predictor knows only the past) and
+    treat the platform as at rest before the run starts, which is what a servo
+    sees when a trajectory begins from standstill.
 
     Parameters
     ----------
@@ -129,10 +133,17 @@ def velocities(time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
     Returns
     -------
     numpy.ndarray, shape (N, 6)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> velocities(np.array([0.0, 0.5, 1.0]), np.outer([0.0, 1.0, 3.0], np.ones(6)))[:, 0]
+    array([0., 2., 4.])
     """
-    if commanded.shape[0] < 2:
-        return np.zeros_like(commanded)
-    return np.gradient(commanded, time_s, axis=0)
+    rates = np.zeros_like(commanded, dtype=float)
+    if commanded.shape[0] > 1:
+        rates[1:] = np.diff(commanded, axis=0) / np.diff(time_s)[:, None]
+    return rates
 
 
 def input_features(time_s: np.ndarray, commanded: np.ndarray, inputs: str) -> np.ndarray:

@@ -16,7 +16,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
-from scipy.special import expit
 from torch import nn
 
 OUTPUTS = 6
@@ -79,21 +78,106 @@ def numpy_weights(net: SequenceNet) -> dict[str, np.ndarray]:
     return {k: v.detach().cpu().double().numpy().copy() for k, v in net.state_dict().items()}
 
 
-def _conv_layers(weights: dict[str, np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
-    layers = []
-    index = 0
-    while f"conv.{index}.weight" in weights:
-        kernel = weights[f"conv.{index}.weight"]                     # (F, C, K)
-        filters, channels, width = kernel.shape
-        # rows ordered (k, c) to match the unfolded input below
-        layers.append((kernel.transpose(2, 1, 0).reshape(width * channels, filters),
-                       weights[f"conv.{index}.bias"]))
-        index += 2                                                   # conv, relu, conv, relu
-    return layers
+class NumpyNet:
+    """A :class:`SequenceNet` evaluated with NumPy: exact, no autograd, low overhead.
+
+    The weights are prepared once (one matrix per kernel tap, the GRU's r/z hidden
+    biases folded into the input projection, sigmoids rewritten as tanh);
+    evaluation runs time-major on cache-sized chunks with in-place ufuncs, so a
+    single window costs a few dozen small NumPy calls and large batches stream
+    through L2.
+
+    Parameters
+    ----------
+    weights : dict of str to numpy.ndarray
+        From :func:`numpy_weights` (or any state dict converted to arrays).
+    dtype : numpy dtype
+        Arithmetic precision (float64 by default; float32 halves memory traffic).
+    """
+
+    def __init__(self, weights: dict[str, np.ndarray], dtype: type = np.float64) -> None:
+        self.dtype = np.dtype(dtype)
+        cast = {k: np.asarray(v, dtype=self.dtype) for k, v in weights.items()}
+        self.conv: list[tuple[np.ndarray, np.ndarray]] = []
+        index = 0
+        while f"conv.{index}.weight" in cast:
+            # (F, C, K) -> (K, C, F): one (C, F) matrix per kernel tap
+            self.conv.append((np.ascontiguousarray(cast[f"conv.{index}.weight"].transpose(2, 1, 0)),
+                              cast[f"conv.{index}.bias"]))
+            index += 2                                                    # conv, relu, conv, relu
+        hidden = cast["gru.weight_hh_l0"].shape[1]
+        self.hidden = hidden
+        # sigmoid(a) = (1 + tanh(a / 2)) / 2: the r and z columns are pre-halved so the
+        # gates need one tanh (several times faster than scipy's expit).
+        half = np.ones(3 * hidden, dtype=self.dtype)
+        half[:2 * hidden] = 0.5
+        self.w_ih = np.ascontiguousarray(cast["gru.weight_ih_l0"].T) * half        # (I, 3H)
+        self.w_hh = np.ascontiguousarray(cast["gru.weight_hh_l0"].T) * half        # (H, 3H)
+        b_in = cast["gru.bias_ih_l0"].copy()
+        b_in[:2 * hidden] += cast["gru.bias_hh_l0"][:2 * hidden]         # r, z biases add up
+        self.b_in = b_in * half
+        self.b_hn = cast["gru.bias_hh_l0"][2 * hidden:].copy()           # n bias is gated by r
+        self.w_out = np.ascontiguousarray(cast["head.weight"].T)          # (H, 6)
+        self.b_out = cast["head.bias"]
+
+    def __call__(self, windows: np.ndarray, chunk: int = 2048) -> np.ndarray:
+        """Evaluate windows (B, T, C) -> (B, 6).
+
+        Parameters
+        ----------
+        windows : numpy.ndarray, shape (B, T, C)
+            Normalised input windows.
+        chunk : int
+            Windows evaluated together.
+
+        Returns
+        -------
+        numpy.ndarray, shape (B, 6)
+        """
+        windows = np.asarray(windows)
+        out = np.empty((windows.shape[0], OUTPUTS), dtype=self.dtype)
+        for start in range(0, windows.shape[0], chunk):
+            out[start:start + chunk] = self._chunk(windows[start:start + chunk])
+        return out
+
+    def _chunk(self, windows: np.ndarray) -> np.ndarray:
+        steps, batch = windows.shape[1], windows.shape[0]
+        x = np.ascontiguousarray(windows.transpose(1, 0, 2), dtype=self.dtype)   # -> (T, b, C)
+        for taps, bias in self.conv:
+            centre = taps.shape[0] // 2
+            y = x @ taps[centre]                                          # -> (T, b, F)
+            for k in range(taps.shape[0]):
+                shift = k - centre                                        # zero ("same") padding
+                if shift < 0:
+                    y[-shift:] += x[:steps + shift] @ taps[k]
+                elif shift > 0:
+                    y[:steps - shift] += x[shift:] @ taps[k]
+            y += bias
+            x = np.maximum(y, 0.0, out=y)
+        hidden = self.hidden
+        gates_in = x @ self.w_ih                                          # -> (T, b, 3H)
+        gates_in += self.b_in
+        h = np.zeros((batch, hidden), dtype=self.dtype)
+        for t in range(steps):
+            gates_h = h @ self.w_hh                                       # -> (b, 3H)
+            rz = gates_in[t, :, :2 * hidden] + gates_h[:, :2 * hidden]
+            np.tanh(rz, out=rz)
+            rz *= 0.5
+            rz += 0.5                                                     # sigmoid of r, z
+            n = gates_h[:, 2 * hidden:] + self.b_hn
+            n *= rz[:, :hidden]
+            n += gates_in[t, :, 2 * hidden:]
+            np.tanh(n, out=n)
+            h -= n
+            h *= rz[:, hidden:]
+            h += n                                                        # (1 - z) n + z h
+        out = h @ self.w_out
+        out += self.b_out
+        return out
 
 
 def numpy_forward(weights: dict[str, np.ndarray], windows: np.ndarray,
-                  chunk: int = 4096) -> np.ndarray:
+                  chunk: int = 2048) -> np.ndarray:
     """Evaluate a :class:`SequenceNet` from its weights with NumPy (float64).
 
     Parameters
@@ -109,28 +193,4 @@ def numpy_forward(weights: dict[str, np.ndarray], windows: np.ndarray,
     -------
     numpy.ndarray, shape (B, 6)
     """
-    windows = np.asarray(windows, dtype=float)
-    conv = _conv_layers(weights)
-    w_ih, w_hh = weights["gru.weight_ih_l0"].T, weights["gru.weight_hh_l0"].T  # (I, 3H), (H, 3H)
-    b_ih, b_hh = weights["gru.bias_ih_l0"], weights["gru.bias_hh_l0"]
-    w_out, b_out = weights["head.weight"].T, weights["head.bias"]
-    hidden = w_hh.shape[0]
-    out = np.empty((windows.shape[0], OUTPUTS))
-    for start in range(0, windows.shape[0], chunk):
-        x = windows[start:start + chunk]                                # (b, T, C)
-        b, steps, _ = x.shape
-        for kernel, bias in conv:
-            width = kernel.shape[0] // x.shape[2]
-            pad = width // 2
-            padded = np.pad(x, ((0, 0), (pad, pad), (0, 0)))            # (b, T + 2p, C)
-            unfolded = np.concatenate([padded[:, k:k + steps] for k in range(width)], axis=2)
-            x = np.maximum(unfolded @ kernel + bias, 0.0)               # (b, T, F)
-        gates_in = x @ w_ih + b_ih                                      # (b, T, 3H)
-        h = np.zeros((b, hidden))
-        for t in range(steps):
-            gates_h = h @ w_hh + b_hh                                   # (b, 3H)
-            rz = expit(gates_in[:, t, :2 * hidden] + gates_h[:, :2 * hidden])
-            n = np.tanh(gates_in[:, t, 2 * hidden:] + rz[:, :hidden] * gates_h[:, 2 * hidden:])
-            h = n + rz[:, hidden:] * (h - n)                            # (b, H)
-        out[start:start + b] = h @ w_out + b_out
-    return out
+    return NumpyNet(weights)(windows, chunk=chunk)

@@ -25,7 +25,7 @@ from ._baselines import LinearBase
 from ._config import ModelConfig
 from ._dataset import Normalisation, causal_windows, input_features
 from ._errors import ModelError
-from ._nets import numpy_forward
+from ._nets import NumpyNet
 
 
 @dataclass(frozen=True)
@@ -121,10 +121,10 @@ class Predictor:
     config_differences: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        weights = None
+        net = None
         if self.net_state is not None:
-            weights = {k: v.detach().cpu().double().numpy() for k, v in self.net_state.items()}
-        object.__setattr__(self, "_weights", weights)
+            net = NumpyNet({k: v.detach().cpu().double().numpy() for k, v in self.net_state.items()})
+        object.__setattr__(self, "_net", net)
 
     @property
     def kind(self) -> str:
@@ -134,7 +134,7 @@ class Predictor:
     @property
     def uses_network(self) -> bool:
         """Whether predictions include a sequence network."""
-        return self._weights is not None
+        return self._net is not None
 
     def network_windows(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
         """Normalised causal input windows of the network.
@@ -178,7 +178,7 @@ class Predictor:
         prediction = np.zeros_like(commanded)
         if self.base is not None:
             prediction += self.base.predict(time_s, commanded)
-        if self._weights is not None:
-            raw = numpy_forward(self._weights, self.network_windows(time_s, commanded))
+        if self._net is not None:
+            raw = self._net(self.network_windows(time_s, commanded))
             prediction += self.target_normalisation.invert(raw)
         return prediction

@@ -115,14 +115,15 @@ def test_input_features_add_velocity():
     commanded[:, 0] = 2.0 * time_s
     features = input_features(time_s, commanded, "pose+velocity")
     assert features.shape == (5, 12)
-    np.testing.assert_allclose(features[:, 6], 2.0)
+    np.testing.assert_allclose(features[1:, 6], 2.0)     # backward differences
+    assert features[0, 6] == 0.0                           # at rest before the first sample
 
 
 def test_overfits_one_batch(rng):
     """The loop drives the loss on a single, learnable batch down by more than 100x."""
     windows = rng.normal(size=(32, 10, 6))
     for kind in ("cnn-gru", "gru"):
-        config = ModelConfig.for_kind(kind, epochs=800, lr_decay_epoch=600, loss="mse")
+        config = ModelConfig.for_kind(kind, epochs=400, lr_decay_epoch=300, loss="mse")
         torch.manual_seed(123)
         teacher = SequenceNet(6, config.conv_filters, 3, 6)
         with torch.no_grad():
@@ -130,7 +131,7 @@ def test_overfits_one_batch(rng):
         targets = (targets - targets.mean(0)) / targets.std(0)
         _, history = fit_network(config, windows, targets, windows[:0], targets[:0], seed=0)
         assert history.train_loss[0] / history.train_loss[-1] >= 100.0, kind
-        assert history.epochs_run == 800
+        assert history.epochs_run == 400
 
 
 # ----------------------------------------------------------------------------- split

@@ -1,0 +1,356 @@
+"""The paper's prediction experiment (Zhou et al. 2025, section 3, Table 3), reproduced.
+
+Data are generated directly through the kinematic model, as the paper did: commanded
+poses → nominal inverse kinematics → leg commands → (dynamic scenario: leg gain error,
+first-order servo lag, backlash) → forward kinematics of the robot with the Table 1
+geometric errors → true pose; the measured pose adds the paper's uniform ±0.04 mm
+non-geometric error to x, y and z.  No photogrammetry is involved, so the noise
+floor is exactly that of the paper (0.04/√3 = 0.023 mm RMS per axis) and the
+noise-free error is known.
+
+Every model is trained on the 10/30/50 mm runs of one trajectory type (sine in x or
+circle in xy) and tested on the 20/40/60 mm runs; scores pool the three position
+DOF (mm), as the paper reports a single RMSE/MAE per amplitude.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._config import ModelConfig
+from ._dataset import RunSeries
+from ._errors import ModelError
+
+PAPER_TABLE3 = {  # amplitude mm -> (RMSE, MAE) in mm
+    "cnn-gru": {20: (0.0025, 0.0030), 40: (0.0027, 0.0032), 60: (0.0028, 0.0032)},
+    "gru": {20: (0.0030, 0.0037), 40: (0.0040, 0.0049), 60: (0.0049, 0.0060)},
+}
+NOISE_HALF_WIDTH_MM = 0.04
+NOISE_STD_MM = NOISE_HALF_WIDTH_MM / np.sqrt(3.0)
+
+# Dynamic scenario (the paper gives no values; plausible laboratory figures):
+DYNAMIC_EFFECTS = {"servo_gain_per_s": 30.0, "leg_gain_error": 2e-4, "backlash_mm": 0.05}
+
+# label -> (kind, config overrides); "linear (pose)" is the static regression the
+# issue asks for, "linear (pose+vel)" adds the commanded velocities.
+MODEL_VARIANTS: dict[str, tuple[str, dict]] = {
+    "zero": ("zero", {}),
+    "offset": ("offset", {}),
+    "linear (pose)": ("linear", {"base_features": "pose"}),
+    "linear (pose+vel)": ("linear", {"base_features": "pose+velocity"}),
+    "cnn-gru (paper)": ("cnn-gru", {}),
+    "gru (paper)": ("gru", {}),
+    "recommended": ("recommended", {}),
+}
+STATIC_BASELINES = ("zero", "offset", "linear (pose)")
+
+
+def _sample_paths() -> tuple[Path, Path]:
+    root = Path(__file__).resolve().parent.parent / "sample_data"
+    return root / "robots" / "lab_hexapod.toml", root / "errors" / "paper_table1.toml"
+
+
+def commanded_trajectory(trajectory: str, amplitude_mm: float, home_pose: np.ndarray,
+                         frequency_hz: float = 0.1, sample_rate_hz: float = 4.0,
+                         cycles: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Build the paper's sine in x or circle in xy about the home pose.
+
+    Parameters
+    ----------
+    trajectory : str
+        ``"sine"`` or ``"circle"``.
+    amplitude_mm : float
+        Sine amplitude or circle radius.
+    home_pose : numpy.ndarray, shape (6,)
+    frequency_hz, sample_rate_hz : float
+    cycles : int
+
+    Returns
+    -------
+    time_s : numpy.ndarray, shape (N,)
+    commanded : numpy.ndarray, shape (N, 6)
+    """
+    count = int(round(cycles * sample_rate_hz / frequency_hz))
+    time_s = np.arange(count) / sample_rate_hz
+    phase = 2.0 * np.pi * frequency_hz * time_s
+    commanded = np.repeat(np.asarray(home_pose, dtype=float)[None, :], count, axis=0)
+    if trajectory == "sine":
+        commanded[:, 0] += amplitude_mm * np.sin(phase)
+    elif trajectory == "circle":
+        commanded[:, 0] += amplitude_mm * np.cos(phase)
+        commanded[:, 1] += amplitude_mm * np.sin(phase)
+    else:
+        raise ModelError(f"trajectory {trajectory!r}: expected 'sine' or 'circle'")
+    return time_s, commanded
+
+
+def simulate_run(name: str, trajectory: str, amplitude_mm: float, dynamic: bool,
+                 rng: np.random.Generator, cycles: int = 10,
+                 noise_mm: float = NOISE_HALF_WIDTH_MM) -> RunSeries:
+    """One simulated run of the sample robot with the paper's Table 1 errors.
+
+    Parameters
+    ----------
+    name : str
+    trajectory : str
+        ``"sine"`` or ``"circle"``.
+    amplitude_mm : float
+    dynamic : bool
+        Add :data:`DYNAMIC_EFFECTS` (leg gain error, servo lag, backlash) on the legs.
+    rng : numpy.random.Generator
+        Draws the ±``noise_mm`` uniform error.
+    cycles : int
+    noise_mm : float
+
+    Returns
+    -------
+    RunSeries
+        ``error`` = noisy measured − commanded, ``truth_error`` = true − commanded.
+    """
+    from kinematics import GeometricErrors, StewartPlatform
+    from kinematics._effects import first_order_lag, play_operator
+
+    robot_path, errors_path = _sample_paths()
+    nominal = StewartPlatform.from_toml(robot_path)
+    real = GeometricErrors.from_toml(errors_path).apply(nominal)
+    time_s, commanded = commanded_trajectory(trajectory, amplitude_mm, nominal.home_pose, cycles=cycles)
+    legs_mm = nominal.inverse(commanded)                                   # (N, 6) leg commands
+    if dynamic:
+        home_mm = nominal.inverse(nominal.home_pose)[0]
+        legs_mm = home_mm + (1.0 + DYNAMIC_EFFECTS["leg_gain_error"]) * (legs_mm - home_mm)
+        legs_mm = first_order_lag(time_s, legs_mm, DYNAMIC_EFFECTS["servo_gain_per_s"])
+        legs_mm = play_operator(legs_mm, DYNAMIC_EFFECTS["backlash_mm"])
+    reached = real.forward_trajectory(legs_mm + real.length_offset_mm, initial=commanded[0])
+    if not np.all(reached.converged):
+        raise ModelError(f"simulate {name}: forward kinematics did not converge at "
+                         f"{int(np.sum(~reached.converged))} sample(s)")
+    truth_error = reached.poses - commanded
+    noise = np.zeros_like(truth_error)
+    noise[:, :3] = rng.uniform(-noise_mm, noise_mm, (len(time_s), 3))
+    return RunSeries(name, time_s, commanded, truth_error + noise, truth_error=truth_error)
+
+
+@dataclass(frozen=True)
+class ReproductionRow:
+    """One model on one test run: pooled position RMSE/MAE (mm).
+
+    Attributes
+    ----------
+    scenario, trajectory, model : str
+    amplitude_mm : float
+    rmse_mm, mae_mm : float
+        Against the noisy measured error.
+    rmse_truth_mm, mae_truth_mm : float
+        Against the noise-free error.
+    train_s : float
+        Training wall time of the model.
+    """
+
+    scenario: str
+    trajectory: str
+    model: str
+    amplitude_mm: float
+    rmse_mm: float
+    mae_mm: float
+    rmse_truth_mm: float
+    mae_truth_mm: float
+    train_s: float
+
+
+@dataclass(frozen=True)
+class ReproductionResult:
+    """All rows of a reproduction run plus its settings.
+
+    Attributes
+    ----------
+    rows : tuple of ReproductionRow
+    settings : dict
+    uncorrected : dict
+        ``(scenario, trajectory, amplitude) -> (rms, mae)`` of the error itself, mm.
+    """
+
+    rows: tuple[ReproductionRow, ...]
+    settings: dict
+    uncorrected: dict = field(default_factory=dict)
+
+    def score(self, scenario: str, trajectory: str, model: str, amplitude_mm: float) -> ReproductionRow:
+        """Look one row up.
+
+        Returns
+        -------
+        ReproductionRow
+        """
+        for row in self.rows:
+            if (row.scenario, row.trajectory, row.model, row.amplitude_mm) == (
+                    scenario, trajectory, model, amplitude_mm):
+                return row
+        raise KeyError((scenario, trajectory, model, amplitude_mm))
+
+    def to_dict(self) -> dict:
+        """JSON-friendly form.
+
+        Returns
+        -------
+        dict
+        """
+        return {"settings": self.settings,
+                "rows": [row.__dict__ for row in self.rows],
+                "uncorrected": [{"scenario": s, "trajectory": t, "amplitude_mm": a, "rms_mm": v[0],
+                                 "mae_mm": v[1]} for (s, t, a), v in self.uncorrected.items()]}
+
+    def markdown(self) -> str:
+        """Tables laid out like the paper's Table 3, one per scenario and trajectory.
+
+        Returns
+        -------
+        str
+        """
+        out = []
+        keys = sorted({(r.scenario, r.trajectory) for r in self.rows}, key=lambda k: (k[0] != "geometric",
+                                                                                      k[1] != "sine"))
+        for scenario, trajectory in keys:
+            rows = [r for r in self.rows if (r.scenario, r.trajectory) == (scenario, trajectory)]
+            amplitudes = sorted({r.amplitude_mm for r in rows})
+            models = list(dict.fromkeys(r.model for r in rows))
+            out.append(f"#### {scenario} scenario, {trajectory} (test amplitudes "
+                       f"{', '.join(f'{a:g}' for a in amplitudes)} mm)")
+            out.append("")
+            out.append("RMSE / MAE in mm, position DOF pooled. *measured*: against the noisy "
+                       "measured error (floor 0.023 / 0.020 mm); *truth*: against the noise-free "
+                       "error.")
+            out.append("")
+            header = "| model | train s |" + "".join(
+                f" {a:g} mm RMSE meas. | MAE meas. | RMSE truth | MAE truth |" for a in amplitudes)
+            out.append(header)
+            out.append("|" + "---|" * (2 + 4 * len(amplitudes)))
+            if scenario == "geometric":
+                for paper_model, values in PAPER_TABLE3.items():
+                    cells = "".join(f" {values[int(a)][0]:.4f} | {values[int(a)][1]:.4f} | – | – |"
+                                    if int(a) in values else " – | – | – | – |" for a in amplitudes)
+                    out.append(f"| paper {paper_model} (Table 3) | – |{cells}")
+            uncorrected = "".join(
+                f" {self.uncorrected[(scenario, trajectory, a)][0]:.4f} | "
+                f"{self.uncorrected[(scenario, trajectory, a)][1]:.4f} | – | – |" for a in amplitudes)
+            out.append(f"| (error itself, uncorrected) | – |{uncorrected}")
+            for model in models:
+                cells = ""
+                train_s = 0.0
+                for a in amplitudes:
+                    row = self.score(scenario, trajectory, model, a)
+                    train_s = row.train_s
+                    cells += (f" {row.rmse_mm:.4f} | {row.mae_mm:.4f} | {row.rmse_truth_mm:.5f} | "
+                              f"{row.mae_truth_mm:.5f} |")
+                out.append(f"| {model} | {train_s:.1f} |{cells}")
+            out.append("")
+        return "\n".join(out)
+
+
+def write_reproduction(result: ReproductionResult, out_dir: str | Path) -> list[Path]:
+    """Write ``prediction.md`` (the tables) and ``prediction.json`` (every row) atomically.
+
+    Parameters
+    ----------
+    result : ReproductionResult
+    out_dir : str or Path
+
+    Returns
+    -------
+    list of Path
+    """
+    import json
+
+    from kinematics import atomic_path
+
+    out_dir = Path(out_dir)
+    paths = [out_dir / "prediction.md", out_dir / "prediction.json"]
+    with atomic_path(paths[0]) as tmp:
+        tmp.write_text(result.markdown() + "\n", encoding="utf-8")
+    with atomic_path(paths[1]) as tmp:
+        tmp.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
+    return paths
+
+
+def _pooled(residual: np.ndarray) -> tuple[float, float]:
+    position = residual[:, :3]
+    return float(np.sqrt(np.mean(position ** 2))), float(np.mean(np.abs(position)))
+
+
+def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
+              trajectories: Sequence[str] = ("sine", "circle"),
+              models: Sequence[str] = tuple(MODEL_VARIANTS),
+              train_amplitudes_mm: Sequence[float] = (10.0, 30.0, 50.0),
+              test_amplitudes_mm: Sequence[float] = (20.0, 40.0, 60.0),
+              epochs: int = 500, cycles: int = 10, seed: int = 0,
+              progress: bool = False) -> ReproductionResult:
+    """Simulate, train every model, and score it on the test amplitudes.
+
+    Parameters
+    ----------
+    scenarios : sequence of str
+        ``"geometric"`` (Table 1 errors + ±0.04 mm, the paper) and/or ``"dynamic"``
+        (plus gain error, servo lag and backlash on the legs).
+    trajectories : sequence of str
+        ``"sine"`` (x) and/or ``"circle"`` (xy).
+    models : sequence of str
+        Labels of :data:`MODEL_VARIANTS`.
+    train_amplitudes_mm, test_amplitudes_mm : sequence of float
+    epochs : int
+        Epochs of the networks (the paper: 500; the learning-rate decay stays at 4/5).
+    cycles : int
+        Cycles per run (the paper: 10).
+    seed : int
+        Seeds the simulation noise and the networks.
+    progress : bool
+
+    Returns
+    -------
+    ReproductionResult
+    """
+    from ._evaluate import evaluate
+    from ._train import train
+
+    unknown = [m for m in models if m not in MODEL_VARIANTS]
+    if unknown:
+        raise ModelError(f"reproduce: unknown model(s) {', '.join(unknown)}; expected "
+                         f"{', '.join(MODEL_VARIANTS)}")
+    rows, uncorrected = [], {}
+    for s_index, scenario in enumerate(scenarios):
+        if scenario not in ("geometric", "dynamic"):
+            raise ModelError(f"scenario {scenario!r}: expected 'geometric' or 'dynamic'")
+        for t_index, trajectory in enumerate(trajectories):
+            rng = np.random.default_rng([seed, s_index, t_index])
+            runs = {a: simulate_run(f"{trajectory}_{a:g}", trajectory, a, scenario == "dynamic", rng,
+                                    cycles=cycles)
+                    for a in (*train_amplitudes_mm, *test_amplitudes_mm)}
+            train_runs = [runs[a] for a in train_amplitudes_mm]
+            test_runs = [runs[a] for a in test_amplitudes_mm]
+            for a, run in zip(test_amplitudes_mm, test_runs, strict=True):
+                uncorrected[(scenario, trajectory, a)] = _pooled(run.error)
+            for label in models:
+                kind, overrides = MODEL_VARIANTS[label]
+                config = ModelConfig.for_kind(kind, epochs=epochs,
+                                              lr_decay_epoch=max(1, int(round(0.8 * epochs))),
+                                              **overrides)
+                start = time.perf_counter()
+                predictor = train(train_runs, config, seed=seed, progress=progress)
+                train_s = time.perf_counter() - start
+                result = evaluate(predictor, test_runs)
+                for a, run in zip(test_amplitudes_mm, test_runs, strict=True):
+                    predicted = result.predictions[run.name]
+                    rmse, mae = _pooled(predicted - run.error)
+                    rmse_truth, mae_truth = _pooled(predicted - run.truth_error)
+                    rows.append(ReproductionRow(scenario, trajectory, label, float(a), rmse, mae,
+                                                rmse_truth, mae_truth, train_s))
+    settings = {"scenarios": list(scenarios), "trajectories": list(trajectories),
+                "train_amplitudes_mm": list(train_amplitudes_mm),
+                "test_amplitudes_mm": list(test_amplitudes_mm), "epochs": epochs, "cycles": cycles,
+                "seed": seed, "noise_half_width_mm": NOISE_HALF_WIDTH_MM,
+                "dynamic_effects": DYNAMIC_EFFECTS, "frequency_hz": 0.1, "sample_rate_hz": 4.0,
+                "path": "direct kinematic simulation (nominal IK -> leg effects -> FK with Table 1 "
+                        "errors -> + uniform noise on x, y, z)"}
+    return ReproductionResult(rows=tuple(rows), settings=settings, uncorrected=uncorrected)
