@@ -144,10 +144,24 @@ def _encode_strings(values: np.ndarray) -> np.ndarray:
 
 
 def _decode_strings(values: np.ndarray) -> np.ndarray:
-    """Object array of str from fixed-length bytes (one decode per distinct value)."""
-    uniques, codes = np.unique(values, return_inverse=True)
+    """Object array of str from fixed-length bytes (one decode per distinct value).
+
+    Short ids (<= 8 bytes, the usual case) are hashed as 64-bit integers instead of
+    sorted as strings.
+    """
+    import pandas as pd
+
+    flat = np.asarray(values).reshape(-1)
+    if not len(flat):
+        return np.empty(0, dtype=object)
+    if flat.dtype.itemsize <= 8:
+        keys = np.ascontiguousarray(flat.astype("S8")).view(np.uint64)
+        codes, unique_keys = pd.factorize(keys)
+        uniques = np.ascontiguousarray(np.asarray(unique_keys, dtype=np.uint64)).view("S8")
+    else:
+        uniques, codes = np.unique(flat, return_inverse=True)
     table = np.array([u.decode("utf-8") for u in uniques], dtype=object)
-    return table[codes.reshape(-1)] if len(values) else np.empty(0, dtype=object)
+    return table[np.asarray(codes).reshape(-1)]
 
 
 def _get(group: h5py.Group, part: str, name: str, file: Path) -> np.ndarray:

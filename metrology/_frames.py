@@ -110,8 +110,7 @@ def frame_sensitivity(frame: RingFrame, d_centre: np.ndarray, d_normal: np.ndarr
         spin = (y_first - y_dc - frame.height * y_dz) / frame.reach  # -> (3, n, C)
     spin = np.where(frame.ok, spin, 0.0)
     phi = phi_tilt + zc * spin[None]
-    out = np.concatenate([d_centre, phi], axis=0)
-    return np.where(frame.ok, out, 0.0)
+    return np.concatenate([d_centre, phi], axis=0)  # frames without a frame: the caller drops them
 
 
 def _matmul0(a: np.ndarray, b: np.ndarray) -> np.ndarray:

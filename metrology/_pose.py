@@ -172,7 +172,7 @@ def derive_poses(
     gate_k: float = 3.0,
     mc_samples: int = 1000,
     rng: np.random.Generator | int | None = None,
-    chunk_frames: int = 8192,
+    chunk_frames: int = 2048,
 ) -> PoseSeries:
     """Derive the platform pose series from a target table (pure: no I/O).
 
