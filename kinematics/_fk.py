@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 from ._errors import KinematicsError
 from ._poses import check_poses, euler_deg_from_matrices
 
-_CHUNK = 4096  # poses per block: the block's working set stays in the L2 cache
+_CHUNK = 8192  # poses per block (measured best on 2 cores; 4096 and 16384 are slower)
 # Matrix products are issued in sub-blocks small enough for OpenBLAS to run them on one
 # thread: its threaded small GEMM is many times slower when the other cores are busy.
 _GEMM_BLOCK = 1024
@@ -170,16 +170,7 @@ class _Problem:
         _fill_rotation(quat, state)
         state[9:12] = pos
         state[12] = 1.0
-        legs = np.empty((18, n))
-        whole = n - n % _GEMM_BLOCK
-        if whole:
-            blocks = whole // _GEMM_BLOCK
-            np.matmul(self.leg_matrix,
-                      state[:, :whole].reshape(13, blocks, _GEMM_BLOCK).transpose(1, 0, 2),
-                      out=legs[:, :whole].reshape(18, blocks, _GEMM_BLOCK).transpose(1, 0, 2))
-        if whole < n:
-            np.matmul(self.leg_matrix, state[:, whole:], out=legs[:, whole:])
-        return legs.reshape(3, 6, n)
+        return _matmul_blocked(self.leg_matrix, state).reshape(3, 6, n)
 
     def twist_jacobian(self, unit: np.ndarray) -> np.ndarray:
         """Base-origin twist Jacobian rows ``[u_i, b_i x u_i]`` as (6 legs, 6, n)."""
@@ -235,6 +226,24 @@ class _Problem:
 def _skew(v: np.ndarray) -> np.ndarray:
     """Return the cross-product matrix ``[v]_x`` (3, 3)."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _matmul_blocked(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``left @ right`` for a small (k, j) ``left`` and a wide (j, n) ``right``.
+
+    Issued as a batch of products of at most ``_GEMM_BLOCK`` columns, which OpenBLAS
+    runs single-threaded (its threaded path is slow for such shapes on busy cores).
+    """
+    n = right.shape[1]
+    out = np.empty((left.shape[0], n))
+    whole = n - n % _GEMM_BLOCK
+    if whole:
+        blocks = whole // _GEMM_BLOCK
+        np.matmul(left, right[:, :whole].reshape(right.shape[0], blocks, _GEMM_BLOCK).transpose(1, 0, 2),
+                  out=out[:, :whole].reshape(left.shape[0], blocks, _GEMM_BLOCK).transpose(1, 0, 2))
+    if whole < n:
+        np.matmul(left, right[:, whole:], out=out[:, whole:])
+    return out
 
 
 # ------------------------------------------------------- unrolled LU (SoA)
@@ -325,10 +334,11 @@ def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: 
         if it == 0 and shared_start:
             # All poses start at the same pose: invert its second-order expansion
             # l0 + J0 x + q(x)/2 = l by fixed-point sweeps; no factorisation needed.
-            twist = jac0_inv @ rhs
+            twist = _matmul_blocked(jac0_inv, rhs)
             first, second = _PAIRS
             for _ in range(_PREDICTOR_SWEEPS):
-                twist = jac0_inv @ (rhs - 0.5 * (quadratic @ (twist[first] * twist[second])))
+                products = twist[first] * twist[second]  # -> (21, m)
+                twist = _matmul_blocked(jac0_inv, rhs - 0.5 * _matmul_blocked(quadratic, products))
         else:
             if factors is None or worst.max() > _CHORD_BELOW_MM:
                 if kept is not None:
@@ -347,7 +357,7 @@ def _newton_chord(problem: _Problem, target: np.ndarray, quat: np.ndarray, pos: 
                 factors = (mat, inv)
             elif kept is not None:
                 factors = (factors[0][:, :, kept], factors[1][:, kept])
-            twist = jac0_inv @ _lu_solve(factors[0], factors[1], rhs)
+            twist = _matmul_blocked(jac0_inv, _lu_solve(factors[0], factors[1], rhs))
         pos = _move_origin(pos, twist)
         quat = _rotate_quat(quat, twist[3:])
     return out_quat, out_pos, residual, iterations, status
@@ -436,7 +446,7 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
     max_iterations : int
         Iteration limit of the robust fallback (the fast path uses at most 12).
     workers : int, optional
-        Threads solving blocks of 4096 poses concurrently; default: the CPU count.
+        Threads solving blocks of 8192 poses concurrently; default: the CPU count.
         Results do not depend on it.
 
     Returns
