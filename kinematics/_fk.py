@@ -45,6 +45,13 @@ _CHORD_BELOW_MM = 1e-3  # reuse the factorisation once every residual is below t
 _MIN_PIVOT = 1e-6  # pivots of the preconditioned (near-identity) matrix below this: fall back
 _PAIRS = np.triu_indices(6)  # the 21 products x_a x_b, a <= b, of the second-order expansion
 _PREDICTOR_SWEEPS = 2
+# R[c, j] = sum_k _ROTATION_FROM_PRODUCTS[c, j, k] * products[k] for a unit quaternion,
+# products = ww, xx, yy, zz, xy, xz, yz, wx, wy, wz.
+_ROTATION_FROM_PRODUCTS = np.array([
+    [[1, 1, -1, -1, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 2, 0, 0, 0, 0, -2], [0, 0, 0, 0, 0, 2, 0, 0, 2, 0]],
+    [[0, 0, 0, 0, 2, 0, 0, 0, 0, 2], [1, -1, 1, -1, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 2, -2, 0, 0]],
+    [[0, 0, 0, 0, 0, 2, 0, 0, -2, 0], [0, 0, 0, 0, 0, 0, 2, 2, 0, 0], [1, -1, -1, 1, 0, 0, 0, 0, 0, 0]],
+], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -153,23 +160,28 @@ class _Problem:
     def __init__(self, base_mm: np.ndarray, platform_mm: np.ndarray) -> None:
         self.base = base_mm
         self.platform = platform_mm
-        # legs[c * 6 + i] = sum_j R[c, j] a_i[j] + p_c - b_i[c]  with X = [R rows; p; 1]
-        leg_matrix = np.zeros((18, 13))
+        # R is linear in the 10 quaternion products (unit quaternion), so with
+        # X = [ww, xx, yy, zz, xy, xz, yz, wx, wy, wz, p, 1] the leg vectors
+        # legs[c * 6 + i] = sum_j R[c, j] a_i[j] + p_c - b_i[c] are one product M X.
+        leg_matrix = np.zeros((18, 14))
         for c in range(3):
             rows = slice(6 * c, 6 * c + 6)
-            leg_matrix[rows, 3 * c:3 * c + 3] = platform_mm
-            leg_matrix[rows, 9 + c] = 1.0
-            leg_matrix[rows, 12] = -base_mm[:, c]
+            leg_matrix[rows, :10] = platform_mm @ _ROTATION_FROM_PRODUCTS[c]
+            leg_matrix[rows, 10 + c] = 1.0
+            leg_matrix[rows, 13] = -base_mm[:, c]
         self.leg_matrix = leg_matrix
         self.length_scale = max(float(np.mean(np.linalg.norm(platform_mm, axis=1))), 1.0)
 
     def legs(self, quat: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """Leg vectors (3, 6, n) for the state."""
         n = quat.shape[1]
-        state = np.empty((13, n))
-        _fill_rotation(quat, state)
-        state[9:12] = pos
-        state[12] = 1.0
+        state = np.empty((14, n))
+        w, x, y, z = quat
+        for row, (first, second) in enumerate(((w, w), (x, x), (y, y), (z, z), (x, y), (x, z),
+                                                (y, z), (w, x), (w, y), (w, z))):
+            np.multiply(first, second, out=state[row])
+        state[10:13] = pos
+        state[13] = 1.0
         return _matmul_blocked(self.leg_matrix, state).reshape(3, 6, n)
 
     def twist_jacobian(self, unit: np.ndarray) -> np.ndarray:
