@@ -61,8 +61,10 @@ def main(quick: bool = False) -> None:
               f"iterations mean {result.iterations.mean():.2f}, max {result.iterations.max()}")
         if label == "from home":
             batched_rate = rate
-    single_rate, _ = _best_rate(lambda: robot.forward(lengths, workers=1), n, repeats=2 if quick else 3)
-    print(f"batched forward, from home, 1 thread: {single_rate:,.0f} poses/s")
+    threads = os.cpu_count() or 1
+    threaded_rate, _ = _best_rate(lambda: robot.forward(lengths, workers=threads), n,
+                                  repeats=2 if quick else 3)
+    print(f"batched forward, from home, {threads} threads: {threaded_rate:,.0f} poses/s")
 
     subset = rng.choice(n, n_loop, replace=False)
 
@@ -80,9 +82,9 @@ def main(quick: bool = False) -> None:
     loop_error = np.abs(loop_poses - poses[subset]).max()
     print(f"baseline: scipy least_squares (lm, analytic Jacobian) per pose: {loop_rate:,.0f} poses/s "
           f"(timed on a random subset of {n_loop} of the poses; max error {loop_error:.2e})")
-    best = max(batched_rate, single_rate)
-    print(f"ratio batched / loop: {batched_rate / loop_rate:,.0f}x with the default threads, "
-          f"{single_rate / loop_rate:,.0f}x with 1 thread (goal >= 500x); "
+    best = max(batched_rate, threaded_rate)
+    print(f"ratio batched / loop: {batched_rate / loop_rate:,.0f}x (1 thread, the default), "
+          f"{threaded_rate / loop_rate:,.0f}x with {threads} threads (goal >= 500x); "
           f"batched goal >= 1,000,000 poses/s: {'met' if best >= 1e6 else 'not met'} "
           f"(best {best:,.0f} poses/s)")
 

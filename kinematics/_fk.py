@@ -27,7 +27,6 @@ the returned pose (to rounding), is at most ``tol_mm``.
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -458,8 +457,9 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
     max_iterations : int
         Iteration limit of the robust fallback (the fast path uses at most 12).
     workers : int, optional
-        Threads solving blocks of 8192 poses concurrently; default: the CPU count.
-        Results do not depend on it.
+        Threads solving blocks of 8192 poses concurrently (results do not depend on
+        it).  Default 1: the threads pay off only on otherwise idle cores; on the
+        shared 2-core machine two threads measured slower than one.
 
     Returns
     -------
@@ -510,7 +510,7 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
         quat_all[:, sl], pos_all[:, sl], residual[sl], iterations[sl], status[sl] = result
 
     starts = range(0, n, _CHUNK)
-    threads = min(workers if workers is not None else (os.cpu_count() or 1), len(starts))
+    threads = min(workers if workers is not None else 1, len(starts))
     if threads > 1:
         # numpy releases the GIL inside its loops; blocks write disjoint slices.
         with ThreadPoolExecutor(max_workers=threads) as pool:

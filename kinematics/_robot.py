@@ -377,7 +377,8 @@ class StewartPlatform:
         max_iterations : int
             Iteration limit of the robust fallback.
         workers : int, optional
-            Threads for large batches (blocks of 8192 poses); default: the CPU count.
+            Threads for large batches (blocks of 8192 poses); default 1 (threads pay
+            off only on idle cores).
 
         Returns
         -------

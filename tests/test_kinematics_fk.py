@@ -150,3 +150,12 @@ def test_twist_jacobian_matches_central_differences(rng):
             lengths.append(robot.inverse(moved)[0])
         numeric = (lengths[0] - lengths[1]) / (2 * step)
         np.testing.assert_allclose(jac[:, j], numeric, rtol=1e-6, atol=1e-7)
+
+
+def test_threads_do_not_change_results(sample_robot, rng):
+    poses = reachable_poses(sample_robot, rng, 20000)
+    lengths = sample_robot.inverse(poses)
+    one = sample_robot.forward(lengths, workers=1)
+    two = sample_robot.forward(lengths, workers=2)
+    np.testing.assert_array_equal(one.poses, two.poses)
+    np.testing.assert_array_equal(one.iterations, two.iterations)
