@@ -17,10 +17,12 @@ completed by rerunning it.  Outputs under ``OUT``::
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import json
 import os
 import sys
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,6 +89,8 @@ class StepOutcome:
     detail : str
     computed, skipped, failed : int
         Counts of items (runs, models, reports).
+    wall_s : float
+        Seconds the step took in this invocation (ingest and pose share one figure).
     """
 
     step: str
@@ -95,6 +99,7 @@ class StepOutcome:
     computed: int = 0
     skipped: int = 0
     failed: int = 0
+    wall_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -185,7 +190,8 @@ def format_summary(result: CampaignResult) -> str:
         counts = f" ({step.computed} computed, {step.skipped} up to date, {step.failed} failed)" \
             if step.computed + step.skipped + step.failed else ""
         detail = f": {step.detail}" if step.detail else ""
-        lines.append(f"  {step.step:<{width}}  {step.status}{counts}{detail}")
+        wall = f" [{step.wall_s:.1f} s]" if step.wall_s >= 0.05 else ""
+        lines.append(f"  {step.step:<{width}}  {step.status}{counts}{wall}{detail}")
     header = ("run", "role", "frames", "flagged", "error before mm", "error after mm", "status")
     rows = [(r.run, ",".join(r.roles) or "-", _fmt(r.frames), _fmt(r.flagged),
              _fmt(r.error_before_mm, ".4f"), _fmt(r.error_after_mm, ".4f"),
@@ -329,11 +335,16 @@ def run_campaign(manifest: Manifest | str | os.PathLike[str], out_dir: str | os.
         ctx = _Context(manifest=manifest, out_dir=out, state=StepState(out), force=force,
                        available=step_availability(), progress=_Progress(progress))
         campaign_path = _step_metadata(ctx)
-        _step_measure(ctx, executor)
-        model_path = _step_train(ctx)
-        predictions = _step_evaluate(ctx, model_path)
-        compensated = _step_compensate(ctx, model_path)
-        reports = _step_report(ctx, model_path)
+        with _timed(ctx):
+            _step_measure(ctx, executor)
+        with _timed(ctx):
+            model_path = _step_train(ctx)
+        with _timed(ctx):
+            predictions = _step_evaluate(ctx, model_path)
+        with _timed(ctx):
+            compensated = _step_compensate(ctx, model_path)
+        with _timed(ctx):
+            reports = _step_report(ctx, model_path)
         result = CampaignResult(
             manifest=manifest.path, out_dir=out, campaign_path=campaign_path,
             model_path=model_path, compensated=tuple(compensated), reports=tuple(reports),
@@ -342,6 +353,17 @@ def run_campaign(manifest: Manifest | str | os.PathLike[str], out_dir: str | os.
         with atomic_path(out / SUMMARY_FILE) as tmp:
             tmp.write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
     return result
+
+
+@contextlib.contextmanager
+def _timed(ctx: _Context) -> Iterator[None]:
+    """Set ``wall_s`` on the first outcome the enclosed step appends."""
+    first = len(ctx.outcomes)
+    start = time.perf_counter()
+    yield
+    if len(ctx.outcomes) > first:
+        ctx.outcomes[first] = dataclasses.replace(ctx.outcomes[first],
+                                                  wall_s=round(time.perf_counter() - start, 3))
 
 
 # --------------------------------------------------------------------- steps

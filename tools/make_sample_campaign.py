@@ -45,18 +45,28 @@ def _occlusions() -> dict[str, np.ndarray]:
     return {"P3": np.arange(120, 160), "P1": np.arange(250, 256)}
 
 
-def _write_targets(result, run_dir: Path, fmt: str) -> tuple[str, str, dict]:
-    """Write the run's target export; return (file name, reader format, format options)."""
+def _write_targets(result, run_dir: Path, fmt: str) -> tuple[str, str]:
+    """Write the run's target export with the metrology writers; return (file name, reader)."""
     import metrology
 
-    if fmt == "points;":
-        table = metrology.table_from_simulation(result)
-        path = run_dir / "targets_points.txt"
-        metrology.write_points_csv(table, path, delimiter=";", decimal=",")
-        return path.name, "points", {}
-    paths = metrology.write_simulated_run(result, run_dir, formats=(fmt,))
-    path = Path(paths[fmt])
-    return path.name, fmt, {}
+    table = metrology.table_from_simulation(result)
+    ids = list(result.target_ids)
+    # 5 decimals = 0.01 um: far below the 5-30 um measurement noise, and small files.
+    if fmt == "points":
+        path = metrology.write_points_csv(table, run_dir / "targets_points.csv", delimiter=",",
+                                          digits=5)
+    elif fmt == "points;":
+        path = metrology.write_points_csv(table, run_dir / "targets_points.txt", delimiter=";",
+                                          decimal=",", digits=5, header_style="vendor")
+        fmt = "points"
+    elif fmt == "qualisys-tsv":
+        path = metrology.write_qualisys_tsv(table, run_dir / "targets_qualisys.tsv", ids=ids,
+                                            digits=5)
+    elif fmt == "vicon-csv":
+        path = metrology.write_vicon_csv(table, run_dir / "targets_vicon.csv", ids=ids, digits=5)
+    else:
+        path = metrology.write_c3d(table, run_dir / "targets.c3d", ids=ids)
+    return Path(path).name, fmt
 
 
 def _toml(value) -> str:
@@ -100,12 +110,10 @@ def make(out: Path) -> Path:
         run_dir = out / "runs" / name
         truth = kinematics.write_ground_truth(result, run_dir)
         Path(truth["layout"]).unlink()  # the campaign's layout is sample_data/layouts/default.toml
-        file_name, reader, options = _write_targets(result, run_dir, fmt)
+        file_name, reader = _write_targets(result, run_dir, fmt)
         role = "train" if amplitude in TRAIN_MM else ["test", "compensate"]
         lines = ["[[runs]]", f'name = "{name}"', f'files = ["runs/{name}/{file_name}"]',
                  f'format = "{reader}"']
-        if options:
-            lines.append(f"format_options = {_toml(options)}")
         lines += [f'commands = "runs/{name}/commands.csv"', f'truth = "runs/{name}/truth.csv"',
                   f"role = {_toml(role)}", f"trajectory = {_toml(info)}"]
         if occlusions:
@@ -141,8 +149,11 @@ interpretation = "standard"
 uncertainty = "linear"
 
 [plan.model]
+# The model metro recommends (regression base + GRU on the residual, models/).  Early
+# stopping (best validation epoch kept) keeps `metro demo` within minutes on 2 cores.
 kind = "recommended"
 seed = 0
+options = {{ early_stopping_patience = 40 }}
 
 [plan.compensation]
 methods = ["dual-loop", "iterative"]
