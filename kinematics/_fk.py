@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._errors import KinematicsError
-from ._poses import check_poses, euler_deg_from_matrices
+from ._poses import check_poses
 
 _CHUNK = 8192  # poses per block (measured best on 2 cores; 4096 and 16384 are slower)
 # Matrix products are issued in sub-blocks small enough for OpenBLAS to run them on one
@@ -99,23 +99,6 @@ def _quat_from_poses(poses: np.ndarray) -> np.ndarray:
     ])
 
 
-def _fill_rotation(quat: np.ndarray, out: np.ndarray) -> None:
-    """Write the 9 rotation-matrix rows (row-major R) of quaternions (4, n) into out[:9]."""
-    w, x, y, z = quat
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    out[0] = 1.0 - 2.0 * (yy + zz)
-    out[1] = 2.0 * (xy - wz)
-    out[2] = 2.0 * (xz + wy)
-    out[3] = 2.0 * (xy + wz)
-    out[4] = 1.0 - 2.0 * (xx + zz)
-    out[5] = 2.0 * (yz - wx)
-    out[6] = 2.0 * (xz - wy)
-    out[7] = 2.0 * (yz + wx)
-    out[8] = 1.0 - 2.0 * (xx + yy)
-
-
 def _rotate_quat(quat: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Apply the base-frame rotation vector ``omega`` (3, n) [rad] to quaternions (4, n).
 
@@ -145,11 +128,24 @@ def _move_origin(pos: np.ndarray, twist: np.ndarray) -> np.ndarray:
 
 
 def _poses_from_state(quat: np.ndarray, pos: np.ndarray) -> np.ndarray:
-    """Poses (n, 6) from quaternions (4, n) and positions (3, n)."""
-    rows = np.empty((9, quat.shape[1]))
-    _fill_rotation(quat, rows)
-    rot = rows.T.reshape(-1, 3, 3)
-    return np.concatenate([pos.T, euler_deg_from_matrices(rot)], axis=1)
+    """Poses (n, 6) from quaternions (4, n) and positions (3, n).
+
+    Only the five rotation entries the Euler angles need are formed (the same
+    formulas as :func:`kinematics.euler_deg_from_matrices`).
+    """
+    w, x, y, z = quat
+    r21 = 2.0 * (y * z + w * x)
+    r22 = w * w - x * x - y * y + z * z
+    r20 = 2.0 * (x * z - w * y)
+    r10 = 2.0 * (x * y + w * z)
+    r00 = w * w + x * x - y * y - z * z
+    out = np.empty((6, quat.shape[1]))
+    out[:3] = pos
+    np.arctan2(r21, r22, out=out[3])
+    np.arctan2(-r20, np.hypot(r21, r22), out=out[4])
+    np.arctan2(r10, r00, out=out[5])
+    np.rad2deg(out[3:], out=out[3:])
+    return np.ascontiguousarray(out.T)
 
 
 # --------------------------------------------------------------- the problem
