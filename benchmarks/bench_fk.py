@@ -5,7 +5,8 @@ angles +-6 deg, kept where every leg is within the stroke).  The batched solver 
 on all N from the home pose (and, second, from warm guesses 1 mm / 0.1 deg off); the
 baseline, ``scipy.optimize.least_squares`` with the analytic Jacobian called once per
 pose from home, is timed on a random subset of those poses and its rate stated as such.
-Goal (issue #2): >= 1,000,000 poses/s and >= 500x the loop.
+Goal (issue #2): >= 1,000,000 poses/s and >= 500x the loop.  Rates are the best of
+several repeats (the machine is shared: a single run can be much slower).
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def main(quick: bool = False) -> None:
                            ("warm (1 mm / 0.1 deg off)",
                             poses + rng.normal(0, [1, 1, 1, 0.1, 0.1, 0.1], poses.shape))):
         rate, result = _best_rate(lambda initial=initial: robot.forward(lengths, initial=initial),
-                                  n, repeats=2 if quick else 3)
+                                  n, repeats=2 if quick else 5)
         error = np.abs(result.poses - poses)
         print(f"batched forward, {label}: {rate:,.0f} poses/s; converged {result.converged.mean():.2%}; "
               f"max error {error[:, :3].max():.2e} mm, {error[:, 3:].max():.2e} deg; "
@@ -63,7 +64,7 @@ def main(quick: bool = False) -> None:
             batched_rate = rate
     threads = os.cpu_count() or 1
     threaded_rate, _ = _best_rate(lambda: robot.forward(lengths, workers=threads), n,
-                                  repeats=2 if quick else 3)
+                                  repeats=2 if quick else 5)
     print(f"batched forward, from home, {threads} threads: {threaded_rate:,.0f} poses/s")
 
     subset = rng.choice(n, n_loop, replace=False)
