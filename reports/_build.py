@@ -133,6 +133,11 @@ def _usable_text(run: RunInput) -> str:
     return text + "."
 
 
+def _masked_error(run: RunInput) -> np.ndarray:
+    """Return the pose error with unusable frames set to NaN (for plots)."""
+    return np.where(run.usable[:, None], run.error, np.nan)
+
+
 def _expanded_uncertainty(run: RunInput) -> np.ndarray | None:
     """U (k = 2) per frame and DOF: stored, else 2 sqrt(diag(covariance))."""
     if run.expanded_uncertainty is not None:
@@ -243,7 +248,7 @@ class _Builder:
                 label=_run_label(self.inputs.run(pair.before)), run=pair.before, method=pair.method,
                 basis=f"measured (run {pair.after})", before=before, after_max_mm=after.position_max_mm,
                 after_mae_mm=after.position_mae_mm, after_time_s=self.inputs.run(pair.after).time_s,
-                after_error=self.inputs.run(pair.after).error, measured=True))
+                after_error=_masked_error(self.inputs.run(pair.after)), measured=True))
         for item in self.inputs.predicted_compensation:
             before = self.stats.get(item.run)
             if before is None:

@@ -304,7 +304,7 @@ def draw_scatter(canvas: Canvas, data: Mapping[str, Any]) -> None:
     """
     measured = np.asarray(data["measured"])
     predicted = np.asarray(data["predicted"])
-    step = max(1, measured.shape[0] // 1500)
+    step = max(1, measured.shape[0] // 800)
     axes = canvas.subplots(1, 2)[0]
     for group, ax in enumerate(axes):
         lo, hi = np.inf, -np.inf

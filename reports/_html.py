@@ -37,14 +37,12 @@ def _environment():
     )
 
 
+_SVG_ID_REF = re.compile(r'(id="|url\(#|href="#)([^")]+)')
+
+
 def _svg_ids_unique(svg: str, prefix: str) -> str:
     """Make the ids inside one SVG unique in the page (matplotlib reuses clip-path ids)."""
-    ids = set(re.findall(r'id="([^"]+)"', svg))
-    for ident in sorted(ids, key=len, reverse=True):
-        svg = svg.replace(f'id="{ident}"', f'id="{prefix}-{ident}"')
-        svg = svg.replace(f"url(#{ident})", f"url(#{prefix}-{ident})")
-        svg = svg.replace(f'href="#{ident}"', f'href="#{prefix}-{ident}"')
-    return svg
+    return _SVG_ID_REF.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", svg)
 
 
 def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = None) -> str:

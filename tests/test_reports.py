@@ -357,3 +357,62 @@ def test_single_run_report_and_cli_errors(simulated_campaign, tmp_path):
     assert result.output.strip().splitlines() == [
         f"Error: {campaign}: no run 'nope' (runs: circle20, nocmd, sine20)"]
     assert list(tmp_path.glob("x*")) == []
+
+
+def _calibration_summary() -> dict:
+    """A summary in the shape of kinematics.CalibrationResult.summary()."""
+    import kinematics
+
+    names = kinematics.PARAMETER_NAMES
+    identifiable = [not name.startswith("l") for name in names]       # say the Δl are not
+    parameters = {name: {"value_mm": 0.01 * (i + 1), "standard_uncertainty_mm": 0.001 if ok else None,
+                         "identifiable": ok}
+                  for i, (name, ok) in enumerate(zip(names, identifiable, strict=True))}
+    return {"n_poses": 60, "weighted": True, "converged": True, "iterations": 7, "reason": "gradient small",
+            "rms_residual_before_mm": 1.23456, "rms_residual_after_mm": 0.00789, "chi2_reduced": 1.02,
+            "parameters": parameters,
+            "identifiability": {"rank": 36, "condition_number": 57.5, "condition_number_full": None,
+                                "noise_amplification": 0.0123, "singular_values": [1.0] * 42,
+                                "null_combinations": ["leg 1: l1_mm - 0.98*a1_z_mm"],
+                                "gauge": "minimum norm"}}
+
+
+def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tmp_path):
+    import metrology
+
+    campaign, _, _ = simulated_campaign
+    copy = tmp_path / "with_results.h5"
+    shutil.copy(campaign, copy)
+    store = metrology.Campaign(copy)
+    errors = store.read_run("circle20", parts=("errors",)).errors
+    residual = 0.05 * errors.error                                   # what the model says remains
+    pose_unit = "mm,mm,mm,deg,deg,deg"
+    store.write_group("/compensation/circle20/dual-loop",
+                      {"time_s": (errors.time_s, "s"), "commanded": (errors.commanded, pose_unit),
+                       "predicted_error": (errors.error, pose_unit), "residual": (residual, pose_unit)},
+                      attrs={"summary": {"method": "dual-loop"}})
+    summary = _calibration_summary()
+    store.write_group("/calibration/main", {"parameters_mm": (np.zeros(42), "mm")},
+                      attrs={"summary": summary})
+    report = reports.build_report(copy, runs=["circle20"])
+    table = next(t for t in report.tables if t.key == "compensation")
+    label, basis, *_ = table.rows[0]
+    assert label == "rxy = 20"
+    assert basis == "predicted by the model (dual-loop)"
+    usable = errors.valid
+    before = np.linalg.norm(errors.error[usable, :3], axis=1)
+    key = "compensation/circle20/dual-loop"
+    assert report.numbers[f"{key}/before_mae_mm"] == format_value(before.mean(), "mm")
+    after = np.linalg.norm(residual[:, :3], axis=1)
+    assert report.numbers[f"{key}/after_max_ae_mm"] == format_value(after.max(), "mm")
+    assert any("model predictions" in m for m in report.section("compensation").missing)
+    assert "predicted by the model (not yet measured)" in report.verdict
+    cal = report.section("calibration")
+    assert cal.available
+    assert report.numbers["calibration/condition_number"] == "57.5000"
+    assert report.numbers["calibration/a1_x_mm/U_mm"] == "0.00200"
+    assert report.numbers["calibration/l1_mm/U_mm"] == "n/a"
+    out = reports.write_report(report, tmp_path / "r", formats=("pdf",))[0]
+    text = _pdf_text(out)
+    assert "Kinematic calibration" in text
+    assert "leg 1: l1_mm - 0.98*a1_z_mm" in text

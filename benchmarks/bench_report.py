@@ -1,0 +1,112 @@
+"""Report time for a 10-run campaign (goal: under 20 s for HTML + PDF).
+
+The campaign is made the way a lab makes one: ``metro simulate`` (paper's Table 1
+geometric errors, typical non-geometric effects) → ``metro ingest`` → ``metro
+pose`` for sines and circles of 10–60 mm (0.1 Hz, 10 cycles at 4 Hz = 400 frames
+per run, the demo protocol), a linear error model trained on two runs and
+evaluated on the rest (stored predictions).  Measured in the same run:
+
+- baseline: reading the campaign into the report inputs (``inputs_from_campaign``);
+- building the report model, HTML only, PDF only (serial, sharing the figure layouts);
+- ``metro report``'s path: both formats, the PDF in a second process.
+
+CPU seconds are printed beside wall seconds: on a shared machine the wall time
+depends on what else runs.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from click.testing import CliRunner
+
+REPO = Path(__file__).resolve().parent.parent
+GOAL_S = 20.0
+
+
+def _invoke(args: list[str]) -> str:
+    from cli.main import metro
+
+    result = CliRunner().invoke(metro, args, catch_exceptions=False)
+    if result.exit_code != 0:
+        raise RuntimeError(f"metro {args[0]} failed: {result.output}")
+    return result.output
+
+
+def make_campaign(folder: Path, n_runs: int, cycles: int, samples_per_cycle: int) -> tuple[Path, list[str]]:
+    campaign = folder / "campaign.h5"
+    errors = REPO / "sample_data" / "errors" / "paper_table1.toml"
+    robot = REPO / "sample_data" / "robots" / "lab_hexapod.toml"
+    names = []
+    for i in range(n_runs):
+        amplitude = 10 * (1 + (i // 2) % 6)
+        if i % 2 == 0:
+            name = f"sine_{amplitude}_{i}"
+            trajectory = ["--trajectory", "sine", "--amplitude-mm", str(amplitude)]
+        else:
+            name = f"circle_{amplitude}_{i}"
+            trajectory = ["--trajectory", "circle", "--radius-mm", str(amplitude)]
+        out = folder / name
+        _invoke(["simulate", "--errors", str(errors), *trajectory, "--frequency-hz", "0.1",
+                 "--cycles", str(cycles), "--samples-per-cycle", str(samples_per_cycle), "--effects",
+                 "typical", "--seed", str(i), "--formats", "points", "-o", str(out)])
+        _invoke(["ingest", str(out / "targets_points.csv"), "-o", str(campaign), "--run", name,
+                 "--commands", str(out / "commands.csv"), "--truth", str(out / "truth.csv"),
+                 "--layout", str(out / "layout.toml"), "--robot", str(robot)])
+        _invoke(["pose", str(campaign), "--run", name])
+        names.append(name)
+    model = folder / "linear.pt"
+    _invoke(["train", str(campaign), "--runs", ",".join(names[:2]), "--model", "linear", "-o", str(model)])
+    _invoke(["evaluate", str(model), str(campaign), "--runs", ",".join(names[2:])])
+    return campaign, names
+
+
+def _timed(func):
+    wall, cpu = time.perf_counter(), time.process_time()
+    value = func()
+    return value, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def main(quick: bool = False) -> None:
+    import reports
+    from reports._build import build_report_from_inputs
+
+    n_runs, cycles, samples = (4, 3, 40) if quick else (10, 10, 40)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        start = time.perf_counter()
+        campaign, _ = make_campaign(folder, n_runs, cycles, samples)
+        print(f"campaign: {n_runs} runs x {cycles * samples} frames, made in "
+              f"{time.perf_counter() - start:.1f} s (not part of the measurement)")
+        inputs, read_s, read_cpu = _timed(lambda: reports.inputs_from_campaign(campaign))
+        report, build_s, build_cpu = _timed(lambda: build_report_from_inputs(inputs))
+        layouts: dict = {}
+        _, html_s, html_cpu = _timed(lambda: reports.write_html(report, folder / "serial.html", layouts))
+        _, pdf_s, pdf_cpu = _timed(lambda: reports.render_pdf(report, folder / "serial.pdf", layouts))
+
+        def full() -> list[Path]:
+            built = reports.build_report(campaign)
+            return reports.write_report(built, folder / "report")
+
+        written, total_s, total_cpu = _timed(full)
+        pages = (folder / "report.pdf").read_bytes().count(b"/Type /Page\n") or "?"
+        print(f"report: {len(report.figures)} figures, {len(report.tables)} tables, {pages} PDF pages, "
+              f"HTML {written[0].stat().st_size / 1e6:.1f} MB, PDF {written[1].stat().st_size / 1e6:.1f} MB")
+        print(f"baseline  read the campaign (inputs)          {read_s:6.2f} s wall {read_cpu:6.2f} s cpu")
+        print(f"          build the report model              {build_s:6.2f} s wall {build_cpu:6.2f} s cpu")
+        print(f"          HTML only (serial)                  {html_s:6.2f} s wall {html_cpu:6.2f} s cpu")
+        print(f"          PDF only (serial, layouts shared)   {pdf_s:6.2f} s wall {pdf_cpu:6.2f} s cpu")
+        print(f"measured  build + HTML + PDF (metro report)   {total_s:6.2f} s wall "
+              f"(parent {total_cpu:.2f} s cpu; PDF in a second process)")
+        print(f"ratio: report / read = {total_s / read_s:.1f}x; serial HTML+PDF / parallel = "
+              f"{(read_s + build_s + html_s + pdf_s) / total_s:.2f}x")
+        verdict = "met" if total_s < GOAL_S else "MISSED"
+        print(f"goal: {n_runs}-run campaign report under {GOAL_S:.0f} s: {verdict} ({total_s:.1f} s)")
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(quick="--quick" in sys.argv)
