@@ -376,12 +376,60 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
                    iterations=iterations)
 
 
+@dataclass(frozen=True, eq=False)
+class RingGains:
+    """Least-squares gains of a ring fit, ``d params = -G (d residual / d points) d points``.
+
+    Attributes
+    ----------
+    plane : numpy.ndarray, shape (3, n, C)
+        ``(J_n^T J_n)^-1 J_n^T`` for the plane block (offset along the normal, tilts
+        toward ``axis_u`` and ``axis_v``), from the out-of-plane residuals.
+    in_plane : numpy.ndarray, shape (3, n, C)
+        ``(J_r^T J_r)^-1 J_r^T`` for the in-plane block (centre along ``axis_u``,
+        ``axis_v``, radius), from the radial residuals.
+    radial : numpy.ndarray, shape (3, n, C)
+        Unit radial direction of each target (zero for unused targets).
+    """
+
+    plane: np.ndarray
+    in_plane: np.ndarray
+    radial: np.ndarray
+
+
+def ring_gains(fit: RingFit, points: np.ndarray) -> RingGains:
+    """Gauss-Newton gains of the two blocks at the solution (implicit-function theorem).
+
+    Parameters
+    ----------
+    fit : RingFit
+        Result of :func:`fit_rings` on ``points``.
+    points : numpy.ndarray, shape (3, n, C)
+
+    Returns
+    -------
+    RingGains
+    """
+    use = fit.use
+    weight = use.astype(float)
+    normal = np.nan_to_num(fit.normal)
+    axis_u, axis_v = fit.axis_u, fit.axis_v
+    offset = np.where(use[None], points - np.nan_to_num(fit.centre)[:, None, :], 0.0)  # -> (3, n, C)
+    height = dot0(offset, normal[:, None, :])
+    radial = np.where(use[None], _normalise0(offset - height * normal[:, None, :]), 0.0)
+    # plane block: residual_i = (p_i - c) . n ; params (c_n, t_u, t_v)
+    jn = np.stack([-weight, dot0(offset, axis_u[:, None, :]) * weight,
+                   dot0(offset, axis_v[:, None, :]) * weight])  # -> (3, n, C)
+    # in-plane block: residual_i = |w_i| - r ; params (c_u, c_v, r)
+    jr = np.stack([-dot0(radial, axis_u[:, None, :]), -dot0(radial, axis_v[:, None, :]), -weight])
+    gn = _solve6(_moments6(jn), jn)
+    gr = _solve6(_moments6(jr), jr)
+    return RingGains(plane=np.where(np.isfinite(gn), gn, 0.0), in_plane=np.where(np.isfinite(gr), gr, 0.0),
+                     radial=radial)
+
+
 def ring_sensitivity(fit: RingFit, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First-order sensitivity of centre and normal to every target coordinate.
-
-    From the implicit-function theorem at the least-squares solution (Gauss-Newton
-    form): the plane block (offset and two tilts, from the out-of-plane residuals)
-    and the in-plane block (centre and radius, from the radial residuals).
 
     Parameters
     ----------
@@ -396,23 +444,10 @@ def ring_sensitivity(fit: RingFit, points: np.ndarray) -> tuple[np.ndarray, np.n
         ``d[a, k, i, c] = d centre_a / d point_i,k`` (and likewise for the normal) in
         frame ``c``; zero for unused targets and frames without a fit.
     """
-    use = fit.use
-    weight = use.astype(float)
+    gains = ring_gains(fit, points)
+    gn, gr, radial = gains.plane, gains.in_plane, gains.radial
     normal = np.nan_to_num(fit.normal)
     axis_u, axis_v = fit.axis_u, fit.axis_v
-    offset = np.where(use[None], points - np.nan_to_num(fit.centre)[:, None, :], 0.0)  # -> (3, n, C)
-    height = dot0(offset, normal[:, None, :])
-    radial = _normalise0(offset - height * normal[:, None, :])
-    radial = np.where(use[None], radial, 0.0)  # -> (3, n, C)
-    # plane block: residual_i = (p_i - c) . n ; params (c_n, t_u, t_v)
-    jn = np.stack([-weight, dot0(offset, axis_u[:, None, :]) * weight,
-                   dot0(offset, axis_v[:, None, :]) * weight])  # -> (3, n, C)
-    # in-plane block: residual_i = |w_i| - r ; params (c_u, c_v, r)
-    jr = np.stack([-dot0(radial, axis_u[:, None, :]), -dot0(radial, axis_v[:, None, :]), -weight])
-    gn = _solve6(_moments6(jn), jn)  # -> (3, n, C): (J^T J)^-1 J^T
-    gr = _solve6(_moments6(jr), jr)
-    gn = np.where(np.isfinite(gn), gn, 0.0)
-    gr = np.where(np.isfinite(gr), gr, 0.0)
     # d params / d p_i = -G[:, i] (x) (d residual_i / d p_i): n (plane), radial (in-plane)
     centre_dir = -(gr[0] * axis_u[:, None, :] + gr[1] * axis_v[:, None, :])  # -> (3, n, C)
     d_centre = (centre_dir[:, None] * radial[None]

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._circle import RingFit, cross0, dot0, fit_rings
+from ._circle import RingFit, cross0, dot0, fit_rings, ring_gains
 
 _RAD2DEG = 180.0 / np.pi
 
@@ -78,39 +78,6 @@ def ring_frame(fit: RingFit, points: np.ndarray) -> RingFrame:
     rotation = np.where(ok, rotation, np.nan)
     return RingFrame(rotation=rotation, origin=np.where(ok, fit.centre, np.nan), ok=ok,
                      first_present=first_present, height=height, reach=reach)
-
-
-def frame_sensitivity(frame: RingFrame, d_centre: np.ndarray, d_normal: np.ndarray) -> np.ndarray:
-    """First-order change of a ring frame per target coordinate.
-
-    A perturbed frame has origin ``c + dc`` and axes ``(I + [phi]x) R``.
-
-    Parameters
-    ----------
-    frame : RingFrame
-        The frames.
-    d_centre, d_normal : numpy.ndarray, shape (3, 3, n, C)
-        Circle sensitivities from :func:`metrology._circle.ring_sensitivity`.
-
-    Returns
-    -------
-    numpy.ndarray, shape (6, 3, n, C)
-        Rows ``dc`` (3) then ``phi`` (3), per coordinate ``k`` of target ``i``.
-    """
-    rot = np.nan_to_num(frame.rotation)
-    y_axis, z_axis = rot[:, 1], rot[:, 2]  # -> (3, C)
-    zc = z_axis[:, None, None, :]
-    phi_tilt = cross0(np.broadcast_to(zc, d_normal.shape), d_normal)  # z x dz -> (3, 3, n, C)
-    # rotation about z: y . d(first target - centre) minus the tilt of the projection, over the reach
-    y_dc = dot0(y_axis[:, None, None, :], d_centre)  # -> (3, n, C)
-    y_dz = dot0(y_axis[:, None, None, :], d_normal)
-    y_first = np.zeros_like(y_dc)
-    y_first[:, 0] = y_axis
-    with np.errstate(invalid="ignore", divide="ignore"):
-        spin = (y_first - y_dc - frame.height * y_dz) / frame.reach  # -> (3, n, C)
-    spin = np.where(frame.ok, spin, 0.0)
-    phi = phi_tilt + zc * spin[None]
-    return np.concatenate([d_centre, phi], axis=0)  # frames without a frame: the caller drops them
 
 
 def _matmul0(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -181,49 +148,106 @@ def compose(base: RingFrame, platform: RingFrame, base_target2kinematic: np.ndar
                          base_to_result=to_base, lever_platform=lever_platform, lever_base=lever_base)
 
 
-def _euler_rates(angles_deg: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """Euler-angle changes (rad) from small rotations ``omega`` in the fixed frame.
+def _skew(vectors: np.ndarray) -> np.ndarray:
+    """Cross-product matrices ``[v]x`` of (C, 3) vectors -> (C, 3, 3)."""
+    out = np.zeros(vectors.shape[:1] + (3, 3))
+    out[:, 0, 1], out[:, 0, 2] = -vectors[:, 2], vectors[:, 1]
+    out[:, 1, 0], out[:, 1, 2] = vectors[:, 2], -vectors[:, 0]
+    out[:, 2, 0], out[:, 2, 1] = -vectors[:, 1], vectors[:, 0]
+    return out
 
-    Inverse of ``omega = E(alpha, beta, gamma) d(alpha, beta, gamma)`` for
-    ``R = Rz Ry Rx``; angles (3, C), omega (3, ..., C).
+
+def _euler_rate_inverse(angles_deg: np.ndarray) -> np.ndarray:
+    """``E^-1`` (C, 3, 3): Euler-angle changes (rad) from small rotations in the fixed frame.
+
+    ``R = Rz Ry Rx`` and ``omega = E d(alpha, beta, gamma)``; angles (3, C) in degrees.
     """
     beta, gamma = np.deg2rad(angles_deg[1]), np.deg2rad(angles_deg[2])
     cb, sb, cg, sg = np.cos(beta), np.sin(beta), np.cos(gamma), np.sin(gamma)
-    d_alpha = (cg * omega[0] + sg * omega[1]) / cb
-    d_beta = -sg * omega[0] + cg * omega[1]
-    d_gamma = omega[2] + sb * d_alpha
-    return np.stack([d_alpha, d_beta, d_gamma])
+    out = np.zeros(beta.shape + (3, 3))
+    out[:, 0, 0], out[:, 0, 1] = cg / cb, sg / cb
+    out[:, 1, 0], out[:, 1, 1] = -sg, cg
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = cg * sb / cb, sg * sb / cb, 1.0
+    return out
 
 
-def pose_sensitivity(chain: ChainGeometry, base_sens: np.ndarray, platform_sens: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def ring_frame_jacobian(fit: RingFit, frame: RingFrame, points: np.ndarray) -> np.ndarray:
+    """First-order change of a ring frame with respect to its target coordinates.
+
+    A perturbed frame has origin ``c + dc`` and axes ``(I + [phi]x) R``. The circle
+    parameters move by ``-G (d residual / d p) dp`` (:func:`metrology._circle.ring_gains`);
+    the frame's spin about z also follows the first target directly.
+
+    Parameters
+    ----------
+    fit : RingFit
+    frame : RingFrame
+        From :func:`ring_frame`.
+    points : numpy.ndarray, shape (3, n, C)
+
+    Returns
+    -------
+    numpy.ndarray, shape (C, 6, 3 n)
+        Rows ``dc`` (3) then ``phi`` (3); column ``3 i + k`` is coordinate ``k`` of target ``i``.
+    """
+    gains = ring_gains(fit, points)
+    n_targets, n_frames = points.shape[1], points.shape[2]
+    normal = np.nan_to_num(fit.normal).T  # -> (C, 3)
+    axis_u, axis_v = fit.axis_u.T, fit.axis_v.T
+    y_axis = np.nan_to_num(frame.rotation[:, 1]).T
+    radial = np.moveaxis(gains.radial, 0, -1).transpose(1, 0, 2)  # -> (C, n, 3)
+    # d theta / d p, theta = (c_n, t_u, t_v, c_u, c_v, r): -G_i (x) (n | radial_i)
+    d_theta = np.empty((n_frames, 6, n_targets, 3))
+    d_theta[:, :3] = -gains.plane.transpose(2, 0, 1)[..., None] * normal[:, None, None, :]
+    d_theta[:, 3:] = -gains.in_plane.transpose(2, 0, 1)[..., None] * radial[:, None, :, :]
+    # theta -> (dc, phi): dc = c_n n + c_u u + c_v v; tilt z x dz = t_u v - t_v u;
+    # spin about z: -(y . dc + h y . dz) / reach (+ y . dp_first / reach, added below)
+    y_u, y_v = (y_axis * axis_u).sum(1), (y_axis * axis_v).sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv_reach = np.where(frame.ok, 1.0 / frame.reach, 0.0)
+    height = np.nan_to_num(frame.height)
+    spin = np.zeros((n_frames, 6))
+    spin[:, 1], spin[:, 2] = -height * y_u * inv_reach, -height * y_v * inv_reach
+    spin[:, 3], spin[:, 4] = -y_u * inv_reach, -y_v * inv_reach
+    to_frame = np.zeros((n_frames, 6, 6))
+    to_frame[:, :3, 0], to_frame[:, :3, 3], to_frame[:, :3, 4] = normal, axis_u, axis_v
+    to_frame[:, 3:, 1], to_frame[:, 3:, 2] = axis_v, -axis_u
+    to_frame[:, 3:] += normal[:, :, None] * spin[:, None, :]
+    jac = np.matmul(to_frame, d_theta.reshape(n_frames, 6, 3 * n_targets))
+    jac[:, 3:, 0:3] += normal[:, :, None] * (y_axis * inv_reach[:, None])[:, None, :]
+    return jac
+
+
+def pose_jacobians(chain: ChainGeometry, base_jac: np.ndarray, platform_jac: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian of the pose (mm, deg) with respect to the base and platform targets.
 
     Parameters
     ----------
     chain : ChainGeometry
         From :func:`compose`.
-    base_sens, platform_sens : numpy.ndarray, shape (6, 3, n, C)
-        Frame sensitivities from :func:`frame_sensitivity`.
+    base_jac, platform_jac : numpy.ndarray, shape (C, 6, 3 n)
+        Ring frame Jacobians from :func:`ring_frame_jacobian`.
 
     Returns
     -------
-    base_jac, platform_jac : numpy.ndarray, shape (6, 3, n, C)
-        ``d pose_d / d point_i,k`` for each ring.
+    base, platform : numpy.ndarray, shape (C, 6, 3 n)
+        ``d pose / d point`` for each ring.
     """
-    to_base = np.nan_to_num(chain.base_to_result)
-    lever_p = np.nan_to_num(chain.lever_platform)[:, None, None, :]
-    lever_b = np.nan_to_num(chain.lever_base)[:, None, None, :]
-    angles = np.nan_to_num(chain.angles_deg)
-    d_c, phi = platform_sens[:3], platform_sens[3:]
-    move_p = _apply_each(to_base, d_c - cross0(np.broadcast_to(lever_p, phi.shape), phi))
-    turn_p = _apply_each(to_base, phi)
-    d_c, phi = base_sens[:3], base_sens[3:]
-    move_b = _apply_each(to_base, cross0(np.broadcast_to(lever_b, phi.shape), phi) - d_c)
-    turn_b = -_apply_each(to_base, phi)
-    base_jac = np.concatenate([move_b, _euler_rates(angles, turn_b) * _RAD2DEG])
-    platform_jac = np.concatenate([move_p, _euler_rates(angles, turn_p) * _RAD2DEG])
-    return base_jac, platform_jac
+    to_base = np.nan_to_num(chain.base_to_result).transpose(2, 0, 1)  # M = R_Kb R_b^T -> (C, 3, 3)
+    turn = np.matmul(_euler_rate_inverse(np.nan_to_num(chain.angles_deg)), to_base) * _RAD2DEG
+    n_frames = to_base.shape[0]
+    # platform: dp = M (dc - [l_p]x phi), dangles = E^-1 M phi ; base: dp = M (-dc + [l_b]x phi),
+    # dangles = -E^-1 M phi
+    platform_map = np.zeros((n_frames, 6, 6))
+    platform_map[:, :3, :3] = to_base
+    platform_map[:, :3, 3:] = -np.matmul(to_base, _skew(np.nan_to_num(chain.lever_platform).T))
+    platform_map[:, 3:, 3:] = turn
+    base_map = np.zeros((n_frames, 6, 6))
+    base_map[:, :3, :3] = -to_base
+    base_map[:, :3, 3:] = np.matmul(to_base, _skew(np.nan_to_num(chain.lever_base).T))
+    base_map[:, 3:, 3:] = -turn
+    return np.matmul(base_map, base_jac), np.matmul(platform_map, platform_jac)
 
 
 def poses_from_targets(base_points_mm: ArrayLike, platform_points_mm: ArrayLike,

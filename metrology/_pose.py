@@ -215,8 +215,8 @@ def derive_poses(
     PoseSeries
         ``covariance`` and ``expanded_uncertainty`` (k = 2) unless ``uncertainty="none"``.
     """
-    from ._circle import fit_rings, residual_gate, ring_sensitivity
-    from ._frames import compose, frame_sensitivity, pose_sensitivity, ring_frame
+    from ._circle import fit_rings, residual_gate
+    from ._frames import compose, pose_jacobians, ring_frame, ring_frame_jacobian
     from ._uncertainty import (
         InstrumentModel,
         covariance_from_jacobian,
@@ -285,9 +285,8 @@ def derive_poses(
         good = frame_b.ok & frame_p.ok
         poses[sl] = np.where(good, block, np.nan).T
         if uncertainty == "linear":
-            sens_b = frame_sensitivity(frame_b, *ring_sensitivity(fit_b, pb))
-            sens_p = frame_sensitivity(frame_p, *ring_sensitivity(fit_p, pp))
-            jac_b, jac_p = pose_sensitivity(chain, sens_b, sens_p)
+            jac_b, jac_p = pose_jacobians(chain, ring_frame_jacobian(fit_b, frame_b, pb),
+                                          ring_frame_jacobian(fit_p, frame_p, pp))
             covariance[sl] = covariance_from_jacobian([jac_b, jac_p], [sb, sp])
         elif uncertainty == "mc":
             rect = instrument.kind == "bound"

@@ -99,28 +99,25 @@ def target_sigma(xyz: np.ndarray, exported_sigma: np.ndarray, instrument: Instru
 
 
 def covariance_from_jacobian(jacobians: list[np.ndarray], sigmas: list[np.ndarray]) -> np.ndarray:
-    """``C = sum_g J_g diag(sigma_g^2) J_g^T`` in component layout.
+    """``C = sum_g J_g diag(sigma_g^2) J_g^T``.
 
     Parameters
     ----------
-    jacobians : list of numpy.ndarray, each shape (6, 3, n_g, C)
-        Pose Jacobians per ring.
+    jacobians : list of numpy.ndarray, each shape (C, 6, 3 n_g)
+        Pose Jacobians per ring (column ``3 i + k``: coordinate ``k`` of target ``i``).
     sigmas : list of numpy.ndarray, each shape (3, n_g, C)
-        Per-coordinate standard uncertainties (zero contribution where NaN).
+        Per-coordinate standard uncertainties (component layout; NaN contributes 0).
 
     Returns
     -------
     numpy.ndarray, shape (C, 6, 6)
     """
-    scaled = np.concatenate([(jac * np.nan_to_num(sig)[None]).reshape(6, -1, jac.shape[-1])
-                             for jac, sig in zip(jacobians, sigmas, strict=True)], axis=1)  # -> (6, m, C)
-    n_frames = scaled.shape[-1]
-    cov = np.empty((n_frames, 6, 6))
-    for a in range(6):  # loop over the 21 covariance entries, not frames
-        for b in range(a, 6):
-            value = (scaled[a] * scaled[b]).sum(axis=0)
-            cov[:, a, b] = value
-            cov[:, b, a] = value
+    cov = None
+    for jac, sig in zip(jacobians, sigmas, strict=True):
+        scale = np.nan_to_num(sig).transpose(2, 1, 0).reshape(sig.shape[2], -1)  # -> (C, 3 n)
+        scaled = jac * scale[:, None, :]
+        term = np.matmul(scaled, scaled.transpose(0, 2, 1))
+        cov = term if cov is None else cov + term
     return cov
 
 
