@@ -13,6 +13,7 @@ within 2x the bare parse, peak memory within 3x the table's in-memory size.
 from __future__ import annotations
 
 import gc
+import os
 import tempfile
 import time
 import tracemalloc
@@ -110,7 +111,8 @@ def main(quick: bool = False) -> None:
         csv = Path(folder) / "targets_points.csv"
         campaign = Path(folder) / "campaign.h5"
         rows = _write_campaign_file(csv, n_frames)
-        print(f"{n_frames} frames x 8 targets = {rows} rows, points CSV {csv.stat().st_size / 1e6:.0f} MB")
+        print(f"{n_frames} frames x 8 targets = {rows} rows, points CSV {csv.stat().st_size / 1e6:.0f} MB; "
+              f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
         bare_s, frame = _timed(_bare_parse, csv)
         del frame

@@ -649,6 +649,12 @@ class Campaign:
 
         self.write(apply, drop=drop)
 
+    def delete_run(self, name: str) -> None:
+        """Remove a run (all its parts), atomically; the file is rewritten without it."""
+        if not self.has_run(name):
+            raise CampaignError(f"{self.path}: no run {name!r} to delete")
+        self.write(lambda _handle: None, drop=[f"/runs/{name}"])
+
     def write_predictions(self, run: str, model: str, error: np.ndarray,
                           attrs: Mapping[str, Any] | None = None) -> None:
         """Store a model's predicted pose errors for a run (replacing an older one).

@@ -96,6 +96,10 @@ def test_partial_writes_keep_other_parts_and_replace(campaign, rng):
     assert len(campaign.read_run("r").targets) == 7 * 5 - 1  # one target hidden in frame 3
     with pytest.raises(CampaignError, match="no run 'nope'"):
         campaign.read_run("nope")
+    campaign.delete_run("r")
+    assert campaign.run_names() == []
+    with pytest.raises(CampaignError, match="no run 'r' to delete"):
+        campaign.delete_run("r")
 
 
 def test_rewrites_do_not_grow_the_file(campaign, rng):
