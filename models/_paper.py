@@ -37,12 +37,14 @@ NOISE_STD_MM = NOISE_HALF_WIDTH_MM / np.sqrt(3.0)
 DYNAMIC_EFFECTS = {"servo_gain_per_s": 30.0, "leg_gain_error": 2e-4, "backlash_mm": 0.05}
 
 # label -> (kind, config overrides); "linear (pose)" is the static regression the
-# issue asks for, "linear (pose+vel)" adds the commanded velocities.
+# issue asks for, "linear (pose+vel)" adds the commanded velocities, "quadratic" is
+# the recommended model's regression base alone.
 MODEL_VARIANTS: dict[str, tuple[str, dict]] = {
     "zero": ("zero", {}),
     "offset": ("offset", {}),
     "linear (pose)": ("linear", {"base_features": "pose"}),
     "linear (pose+vel)": ("linear", {"base_features": "pose+velocity"}),
+    "quadratic (pose+vel+pose²)": ("linear", {"base_features": "pose+velocity+quadratic"}),
     "cnn-gru (paper)": ("cnn-gru", {}),
     "gru (paper)": ("gru", {}),
     "recommended": ("recommended", {}),
@@ -172,11 +174,15 @@ class ReproductionResult:
     settings : dict
     uncorrected : dict
         ``(scenario, trajectory, amplitude) -> (rms, mae)`` of the error itself, mm.
+    notes : dict
+        ``(scenario, trajectory) -> str``: what the recommended model's validation
+        gate decided.
     """
 
     rows: tuple[ReproductionRow, ...]
     settings: dict
     uncorrected: dict = field(default_factory=dict)
+    notes: dict = field(default_factory=dict)
 
     def score(self, scenario: str, trajectory: str, model: str, amplitude_mm: float) -> ReproductionRow:
         """Look one row up.
@@ -201,7 +207,8 @@ class ReproductionResult:
         return {"settings": self.settings,
                 "rows": [row.__dict__ for row in self.rows],
                 "uncorrected": [{"scenario": s, "trajectory": t, "amplitude_mm": a, "rms_mm": v[0],
-                                 "mae_mm": v[1]} for (s, t, a), v in self.uncorrected.items()]}
+                                 "mae_mm": v[1]} for (s, t, a), v in self.uncorrected.items()],
+                "notes": [{"scenario": s, "trajectory": t, "note": v} for (s, t), v in self.notes.items()]}
 
     def markdown(self) -> str:
         """Tables laid out like the paper's Table 3, one per scenario and trajectory.
@@ -247,6 +254,9 @@ class ReproductionResult:
                               f"{row.mae_truth_mm:.5f} |")
                 out.append(f"| {model} | {train_s:.1f} |{cells}")
             out.append("")
+            if (scenario, trajectory) in self.notes:
+                out.append(self.notes[(scenario, trajectory)])
+                out.append("")
         return "\n".join(out)
 
 
@@ -318,7 +328,7 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
     if unknown:
         raise ModelError(f"reproduce: unknown model(s) {', '.join(unknown)}; expected "
                          f"{', '.join(MODEL_VARIANTS)}")
-    rows, uncorrected = [], {}
+    rows, uncorrected, notes = [], {}, {}
     for s_index, scenario in enumerate(scenarios):
         if scenario not in ("geometric", "dynamic"):
             raise ModelError(f"scenario {scenario!r}: expected 'geometric' or 'dynamic'")
@@ -340,6 +350,13 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
                 predictor = train(train_runs, config, seed=seed, progress=progress)
                 train_s = time.perf_counter() - start
                 result = evaluate(predictor, test_runs)
+                if kind == "recommended":
+                    scores = predictor.history.validation_mae_mm_deg
+                    decision = "kept" if predictor.history.residual_net_kept else "dropped"
+                    notes[(scenario, trajectory)] = (
+                        f"recommended: residual GRU {decision} (validation MAE, mean over DOF: "
+                        f"regression base {scores.get('base', float('nan')):.5f}, "
+                        f"base + GRU {scores.get('base+net', float('nan')):.5f}).")
                 for a, run in zip(test_amplitudes_mm, test_runs, strict=True):
                     predicted = result.predictions[run.name]
                     rmse, mae = _pooled(predicted - run.error)
@@ -353,4 +370,4 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
                 "dynamic_effects": DYNAMIC_EFFECTS, "frequency_hz": 0.1, "sample_rate_hz": 4.0,
                 "path": "direct kinematic simulation (nominal IK -> leg effects -> FK with Table 1 "
                         "errors -> + uniform noise on x, y, z)"}
-    return ReproductionResult(rows=tuple(rows), settings=settings, uncorrected=uncorrected)
+    return ReproductionResult(rows=tuple(rows), settings=settings, uncorrected=uncorrected, notes=notes)

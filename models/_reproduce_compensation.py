@@ -12,6 +12,11 @@ dynamic: servo lag, backlash and actuator gain error; combined: both):
    model saw) with every method, run the new commands on the simulated robot
    and re-measure them the same way.
 
+"calibrated (pose set)" is calibrated instead on a static run of 500 random
+reachable poses (+-50 mm, +-6 deg, each held 4 s; the three settled mid-hold
+samples averaged): the classical calibration experiment, which identifies all 42
+parameters.
+
 Reported per trajectory: max AE and MAE of the tracking error against the desired
 trajectory, measured (photogrammetry) and true (noise-free actual pose), over the
 steady state (the first cycle, which starts from rest at full speed, is not
@@ -44,7 +49,13 @@ from ._compensation import CompensationConfig, CompensationError, KinematicError
 
 SCENARIOS: tuple[str, ...] = ("geometric", "dynamic", "combined")
 STUDY_METHODS: tuple[str, ...] = ("none", "offset only", "dual-loop (paper)", "dual-loop (phase-aware)",
-                                  "iterative", "calibrated", "calibrated+residual")
+                                  "iterative", "calibrated", "calibrated+residual",
+                                  "calibrated (pose set)")
+POSE_SET_SIZE = 500  # static calibration poses (random, reachable, +-50 mm, +-6 deg)
+# Samples per held pose (4 s at 4 Hz). The controller's spline interpolator rings
+# around each step (about 4 mm one sample before the next pose), so the middle
+# samples of the hold, where the ringing has decayed below 2 um, are the ones used.
+POSE_SET_HOLD = 16
 TRAIN_AMPLITUDES_MM = (10.0, 30.0, 50.0)
 TEST_AMPLITUDES_MM = (20.0, 40.0, 60.0)
 FREQUENCY_HZ = 0.1
@@ -256,6 +267,47 @@ class CompensationStudy:
         return {"parameters": self.parameters, "rows": [r.__dict__ for r in self.rows]}
 
 
+def pose_set_trajectory(robot: StewartPlatform, count: int, rng: np.random.Generator,
+                        hold: int = POSE_SET_HOLD, rate_hz: float = 4.0) -> Trajectory:
+    """Build a static calibration run: random reachable poses, each held for ``hold`` samples.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+    count : int
+        Number of distinct poses (within +-50 mm, +-6 deg of home and the stroke).
+    rng : numpy.random.Generator
+    hold : int
+        Samples per pose.
+    rate_hz : float
+        Sample rate.
+
+    Returns
+    -------
+    Trajectory
+    """
+    from kinematics import sample_reachable_poses
+
+    poses = np.repeat(sample_reachable_poses(robot, count, rng, 50.0, 6.0), hold, axis=0)
+    return Trajectory(time_s=np.arange(poses.shape[0]) / rate_hz, poses=poses)
+
+
+def _calibrate_on_pose_set(robot: StewartPlatform, errors: GeometricErrors, effects: NonGeometricEffects,
+                           seed: int, workdir: Path, count: int) -> object:
+    trajectory = pose_set_trajectory(robot, count, np.random.default_rng(seed))
+    m = run_and_measure(robot, trajectory, errors, effects, seed, workdir)
+    # the three samples around mid-hold (ringing < 2 um), averaged: a static pose measured 3 times
+    middle = np.arange(POSE_SET_HOLD // 2 - 1, POSE_SET_HOLD // 2 + 2)
+    index = (np.arange(count)[:, None] * POSE_SET_HOLD + middle[None]).reshape(-1)
+    valid = m.valid[index].reshape(count, 3).all(axis=1)
+    measured = m.measured[index].reshape(count, 3, 6).mean(axis=1)[valid]
+    commanded = m.commanded[index].reshape(count, 3, 6)[:, 0][valid]
+    cov = None
+    if m.covariance is not None:
+        cov = m.covariance[index].reshape(count, 3, 6, 6).mean(axis=1)[valid] / 3.0
+    return calibrate(robot, measured, command_lengths(robot, commanded), cov)
+
+
 def _train_model(runs: list, kind: str) -> object:
     from ._config import ModelConfig
     from ._train import train
@@ -316,6 +368,8 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
             cov = np.concatenate(cal_cov) if len(cal_cov) == len(trajs) else None
             calibration = calibrate(robot, np.concatenate(cal_measured), np.concatenate(cal_lengths), cov)
             kinematic = KinematicErrorModel(robot, calibration.robot)
+            pose_set = _calibrate_on_pose_set(robot, errors, effects, base_seed + 50, workdir,
+                                              POSE_SET_SIZE // 4 if quick else POSE_SET_SIZE)
             residual_runs = [RunSeries(name=r.name, time_s=r.time_s, commanded=r.commanded,
                                        error=r.error - kinematic.predict(r.time_s, r.commanded),
                                        valid=r.valid) for r in train_runs]
@@ -339,6 +393,8 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                 commands["iterative"] = (res.commanded, "" if res.converged else "not converged")
                 res = compensate("calibrated", t, q, robot=robot, calibrated=calibration.robot)
                 commands["calibrated"] = (res.commanded, "")
+                res = compensate("calibrated", t, q, robot=robot, calibrated=pose_set.robot)
+                commands["calibrated (pose set)"] = (res.commanded, "")
                 res = compensate("calibrated+residual", t, q, robot=robot, calibrated=calibration.robot,
                                  model=residual)
                 commands["calibrated+residual"] = (res.commanded, "" if res.converged else "not converged")

@@ -1,12 +1,13 @@
 """Training: run-wise data, least-squares bases, and the network training loop.
 
-The loop is deliberately lean because the paper's protocol is thousands of tiny
-steps (500 epochs of batch 32): the whole training set lives in one tensor on the
-device, an epoch is one permutation and a split into batches (no DataLoader, no
-per-step host synchronisation), the loss is summed on the device and read once per
-epoch, and small problems run on one intra-op thread (thread hand-off costs more
-than it saves on 32-window batches).  Everything is seeded: the same seed gives the
-same weights on CPU.
+The paper's protocol is thousands of tiny steps (500 epochs of batch 32), so the
+loop is lean: the whole training set is one array, an epoch is one permutation
+and a split into batches (no DataLoader), and the loss is read once per epoch.
+On CPU the steps run in the NumPy engine (models._numpy_train: hand-written
+backward pass and Adam, no dispatcher/autograd overhead); on CUDA, or with
+``trainer="torch"``, in PyTorch (loss summed on the device, one intra-op thread
+for small CPU problems).  Both start from torch's seeded initialisation and use
+the same seeded batch order: the same seed gives the same weights.
 """
 
 from __future__ import annotations
@@ -75,6 +76,71 @@ def _mae(prediction: np.ndarray, target: np.ndarray) -> float:
     return float(np.mean(np.abs(prediction - target)))
 
 
+class _TorchEngine:
+    """Autograd + torch.optim.Adam on the device (the CUDA path, or ``trainer="torch"``)."""
+
+    def __init__(self, net: SequenceNet, config: ModelConfig, device: torch.device) -> None:
+        self.net = net.to(device)
+        self.device = device
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.loss_fn = _LOSSES[config.loss]
+
+    def load(self, windows: np.ndarray, targets: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        return (torch.as_tensor(np.ascontiguousarray(windows), dtype=torch.float32, device=self.device),
+                torch.as_tensor(targets, dtype=torch.float32, device=self.device))
+
+    def epoch(self, x: torch.Tensor, y: torch.Tensor, order: torch.Tensor, batch_size: int,
+              rate: float) -> float:
+        for group in self.optimizer.param_groups:
+            group["lr"] = rate
+        order = order.to(self.device)
+        total = torch.zeros((), device=self.device)
+        self.net.train()
+        for x_batch, y_batch in zip(x[order].split(batch_size), y[order].split(batch_size), strict=True):
+            self.optimizer.zero_grad(set_to_none=True)
+            loss = self.loss_fn(self.net(x_batch), y_batch)
+            loss.backward()
+            self.optimizer.step()
+            total += loss.detach() * x_batch.shape[0]
+        return float(total) / x.shape[0]
+
+    def evaluate(self, x: torch.Tensor, y: torch.Tensor) -> float:
+        self.net.eval()
+        with torch.inference_mode():
+            return float(self.loss_fn(self.net(x), y))
+
+    def state_dict(self) -> dict:
+        return {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()}
+
+
+class _NumpyEngine:
+    """The NumPy engine (models._numpy_train): the CPU fast path."""
+
+    def __init__(self, net: SequenceNet, config: ModelConfig) -> None:
+        from ._numpy_train import NumpySequenceTrainer
+
+        self.trainer = NumpySequenceTrainer(net, config.loss)
+
+    def load(self, windows: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(windows, dtype=float), np.asarray(targets, dtype=float)
+
+    def epoch(self, x: np.ndarray, y: np.ndarray, order: torch.Tensor, batch_size: int,
+              rate: float) -> float:
+        index = order.numpy()
+        x, y = x[index], y[index]
+        total = 0.0
+        for start in range(0, x.shape[0], batch_size):
+            x_batch, y_batch = x[start:start + batch_size], y[start:start + batch_size]
+            total += self.trainer.train_step(x_batch, y_batch, rate) * x_batch.shape[0]
+        return total / x.shape[0]
+
+    def evaluate(self, x: np.ndarray, y: np.ndarray) -> float:
+        return self.trainer.evaluate(x, y)
+
+    def state_dict(self) -> dict:
+        return self.trainer.state_dict()
+
+
 def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: np.ndarray,
                 validation_windows: np.ndarray, validation_targets: np.ndarray, seed: int,
                 progress: bool = False) -> tuple[dict, TrainingHistory]:
@@ -83,12 +149,15 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
     Parameters
     ----------
     config : ModelConfig
+        ``trainer`` picks the engine: NumPy on CPU by default, PyTorch on CUDA.
     train_windows : numpy.ndarray, shape (n, T, C)
     train_targets : numpy.ndarray, shape (n, 6)
     validation_windows : numpy.ndarray, shape (m, T, C)
         May be empty (m = 0): then no validation loss and no early stopping.
     validation_targets : numpy.ndarray, shape (m, 6)
     seed : int
+        Seeds the initial weights (torch's initialisation, either engine) and the
+        batch order.
     progress : bool
         Show a tqdm progress bar with the losses.
 
@@ -101,23 +170,20 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
     from tqdm import tqdm
 
     device = resolve_device(config.device)
+    use_numpy = config.trainer == "numpy" or (config.trainer == "auto" and device.type == "cpu")
     previous_threads = torch.get_num_threads()
-    if device.type == "cpu" and train_windows.shape[0] <= 100_000:
+    if device.type == "cpu" and not use_numpy and train_windows.shape[0] <= 100_000:
         torch.set_num_threads(1)
     try:
         torch.manual_seed(seed)
         generator = torch.Generator().manual_seed(seed)
         net = SequenceNet(config.input_channels, config.conv_filters, config.kernel_size,
-                          config.gru_units).to(device)
-        optimizer = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
-        loss_fn = _LOSSES[config.loss]
-        x_train = torch.as_tensor(np.ascontiguousarray(train_windows), dtype=torch.float32, device=device)
-        y_train = torch.as_tensor(train_targets, dtype=torch.float32, device=device)
-        x_val = torch.as_tensor(np.ascontiguousarray(validation_windows), dtype=torch.float32,
-                                device=device)
-        y_val = torch.as_tensor(validation_targets, dtype=torch.float32, device=device)
-        has_validation = x_val.shape[0] > 0
-        n = x_train.shape[0]
+                          config.gru_units)
+        engine = _NumpyEngine(net, config) if use_numpy else _TorchEngine(net, config, device)
+        x_train, y_train = engine.load(train_windows, train_targets)
+        x_val, y_val = engine.load(validation_windows, validation_targets)
+        has_validation = validation_windows.shape[0] > 0
+        n = train_windows.shape[0]
         train_loss, validation_loss, rates = [], [], []
         best_loss, best_epoch, best_state, stale = float("inf"), 0, None, 0
         start = time.perf_counter()
@@ -125,44 +191,29 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
                    leave=False)
         for epoch in bar:
             rate = config.learning_rate * (config.lr_decay_rate if epoch >= config.lr_decay_epoch else 1.0)
-            for group in optimizer.param_groups:
-                group["lr"] = rate
-            order = torch.randperm(n, generator=generator).to(device)
-            total = torch.zeros((), device=device)
-            net.train()
-            for x_batch, y_batch in zip(x_train[order].split(config.batch_size),
-                                        y_train[order].split(config.batch_size), strict=True):
-                optimizer.zero_grad(set_to_none=True)
-                loss = loss_fn(net(x_batch), y_batch)
-                loss.backward()
-                optimizer.step()
-                total += loss.detach() * x_batch.shape[0]
-            train_loss.append(float(total) / n)
+            order = torch.randperm(n, generator=generator)
+            train_loss.append(engine.epoch(x_train, y_train, order, config.batch_size, rate))
             rates.append(rate)
             if has_validation:
-                net.eval()
-                with torch.inference_mode():
-                    validation_loss.append(float(loss_fn(net(x_val), y_val)))
+                validation_loss.append(engine.evaluate(x_val, y_val))
             if progress and (epoch % 10 == 0 or epoch == config.epochs - 1):
                 bar.set_postfix(loss=f"{train_loss[-1]:.4g}",
                                 val=f"{validation_loss[-1]:.4g}" if has_validation else "-")
             if config.early_stopping_patience and has_validation:
                 if validation_loss[-1] < best_loss:
                     best_loss, best_epoch, stale = validation_loss[-1], epoch + 1, 0
-                    best_state = copy.deepcopy(net.state_dict())
+                    best_state = copy.deepcopy(engine.state_dict())
                 else:
                     stale += 1
                     if stale >= config.early_stopping_patience:
                         break
         bar.close()
         wall_s = time.perf_counter() - start
-        if best_state is not None:
-            net.load_state_dict(best_state)
-        else:
-            best_epoch = len(train_loss)
     finally:
         torch.set_num_threads(previous_threads)
-    state = {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}
+    state = best_state if best_state is not None else engine.state_dict()
+    if best_state is None:
+        best_epoch = len(train_loss)
     history = TrainingHistory(train_loss=tuple(train_loss), validation_loss=tuple(validation_loss),
                               learning_rate=tuple(rates), best_epoch=best_epoch,
                               epochs_run=len(train_loss), wall_s=wall_s)

@@ -134,6 +134,45 @@ def test_overfits_one_batch(rng):
         assert history.epochs_run == 400
 
 
+@pytest.mark.parametrize("conv", [(6, 3), ()])
+@pytest.mark.parametrize("loss", ["mae", "mse"])
+def test_numpy_engine_gradients_and_adam_match_torch(conv, loss, rng):
+    from models._numpy_train import NumpySequenceTrainer
+
+    torch.manual_seed(0)
+    net = SequenceNet(6, conv, 3, 6)
+    engine = NumpySequenceTrainer(net, loss)
+    net = net.double()
+    windows, targets = rng.normal(size=(32, 10, 6)), rng.normal(size=(32, 6))
+    loss_fn = torch.nn.functional.l1_loss if loss == "mae" else torch.nn.functional.mse_loss
+    optimizer = torch.optim.Adam(net.parameters(), lr=0.01)
+    for _ in range(3):
+        optimizer.zero_grad()
+        reference = loss_fn(net(torch.as_tensor(windows)), torch.as_tensor(targets))
+        reference.backward()
+        output, cache = engine.forward(windows, keep=True)
+        assert engine.loss_value(output, targets) == pytest.approx(reference.item(), rel=1e-12)
+        engine.backward(output, targets, cache)
+        for name, parameter in net.named_parameters():
+            np.testing.assert_allclose(engine.grads[name], parameter.grad.numpy(), rtol=1e-9, atol=1e-14)
+        optimizer.step()
+        engine.adam_step(0.01)
+        for name, parameter in net.named_parameters():
+            np.testing.assert_allclose(engine.params[name], parameter.detach().numpy(), rtol=1e-9,
+                                       atol=1e-12)
+
+
+def test_numpy_and_torch_trainers_agree(runs):
+    train_runs, test_runs = runs
+    losses = {}
+    for trainer in ("numpy", "torch"):
+        predictor = train(train_runs, ModelConfig.for_kind("cnn-gru", trainer=trainer, device="cpu", **FAST),
+                          seed=2)
+        losses[trainer] = np.array(predictor.history.train_loss)
+    # float64 (NumPy) vs float32 (torch) arithmetic on the same initialisation and batches
+    np.testing.assert_allclose(losses["numpy"], losses["torch"], rtol=1e-3)
+
+
 # ----------------------------------------------------------------------------- split
 def test_split_is_chronological_per_run_and_disjoint(runs):
     train_runs, _ = runs

@@ -71,5 +71,5 @@ def test_reproduce_command_writes_tables(tmp_path):
     for model in ("zero", "offset", "linear (pose)", "cnn-gru (paper)", "gru (paper)", "recommended"):
         assert f"| {model} |" in result.output
     document = json.loads((out / "prediction.json").read_text())
-    assert len(document["rows"]) == 7 * 3
+    assert len(document["rows"]) == 8 * 3
     assert (out / "prediction.md").read_text().startswith("#### geometric scenario, sine")
