@@ -11,7 +11,7 @@ import numpy as np
 from ._errors import MetrologyError
 
 if TYPE_CHECKING:
-    from kinematics import StewartPlatform
+    from kinematics import StewartPlatform, TargetLayout
 
     from ._io import TargetTable
     from ._uncertainty import InstrumentModel
@@ -173,6 +173,7 @@ def derive_poses(
     mc_samples: int = 1000,
     rng: np.random.Generator | int | None = None,
     chunk_frames: int = 2048,
+    layout: TargetLayout | None = None,
 ) -> PoseSeries:
     """Derive the platform pose series from a target table (pure: no I/O).
 
@@ -209,6 +210,10 @@ def derive_poses(
         Seed or generator for the Monte Carlo draws.
     chunk_frames : int
         Frames processed per vectorised block (bounds memory, keeps data in cache).
+    layout : kinematics.TargetLayout, optional
+        Nominal target positions. When given, a frame failing the gate names the
+        target whose distances to the others deviate most from the nominal ones
+        (an outlier among 4 targets spreads over the circle residuals).
 
     Returns
     -------
@@ -292,13 +297,22 @@ def derive_poses(
             rect = instrument.kind == "bound"
             covariance[sl] = monte_carlo_covariance(
                 pb, pp, sb, sp, ib & rect, ip & rect, base_k, platform_k, block, mc_samples, generator)
+    if layout is not None:
+        for g, ids in enumerate((base_ids, platform_ids)):
+            flagged = np.flatnonzero(worst_target[g] >= 0)
+            if flagged.size:
+                group = slice(0, n_base) if g == 0 else slice(n_base, None)
+                worst_target[g, flagged] = _distance_culprit(arrays.xyz_mm[flagged, group],
+                                                             layout.positions_for(ids))
     invalid = (flags & np.uint32(INVALID_FLAGS)) != 0
     poses[invalid] = np.nan
     expanded = None
     if covariance is not None:
         covariance[invalid] = np.nan
         expanded = expanded_uncertainty(covariance)
-    warnings = _summarise(flags, arrays.frame, worst_target, worst_ratio, (base_ids, platform_ids), gate_k)
+    named_by = "distances vs the layout" if layout is not None else "largest circle residual"
+    warnings = _summarise(flags, arrays.frame, worst_target, worst_ratio, (base_ids, platform_ids), gate_k,
+                          named_by)
     parameters = {
         "base_ids": base_ids, "platform_ids": platform_ids, "gate_k": float(gate_k),
         "uncertainty": uncertainty, "instrument": instrument.assumption(),
@@ -318,6 +332,14 @@ def derive_poses(
                       parameters=parameters)
 
 
+def _distance_culprit(points_mm: np.ndarray, nominal_mm: np.ndarray) -> np.ndarray:
+    """Target whose distances to the others deviate most from the nominal layout, (k,)."""
+    measured = np.linalg.norm(points_mm[:, :, None] - points_mm[:, None, :], axis=-1)  # -> (k, n, n)
+    expected = np.linalg.norm(nominal_mm[:, None] - nominal_mm[None, :], axis=-1)
+    deviation = np.nansum(np.abs(measured - expected[None]), axis=2)
+    return np.argmax(deviation, axis=1)
+
+
 _GROUP_BITS = (
     {"too_few": FLAG_BASE_TOO_FEW, "degenerate": FLAG_BASE_DEGENERATE, "no_x": FLAG_BASE_NO_X_TARGET,
      "gate": FLAG_BASE_GATE, "not_converged": FLAG_BASE_NOT_CONVERGED, "unchecked": FLAG_BASE_UNCHECKED},
@@ -328,8 +350,8 @@ _GROUP_BITS = (
 
 
 def _summarise(flags: np.ndarray, frame: np.ndarray, worst_target: np.ndarray, worst_ratio: np.ndarray,
-               ids: tuple[list[str], list[str]], gate_k: float) -> list[str]:
-    """One line per flag bit that occurs, and per target beyond the gate, with counts."""
+               ids: tuple[list[str], list[str]], gate_k: float, named_by: str) -> list[str]:
+    """One line per flag bit that occurs, and per ring beyond the gate with its suspects."""
     lines = []
     total = flags.shape[0]
     for bit, reason in FLAG_REASONS.items():
@@ -342,12 +364,10 @@ def _summarise(flags: np.ndarray, frame: np.ndarray, worst_target: np.ndarray, w
         flagged = worst_target[g] >= 0
         if not flagged.any():
             continue
-        # with few targets an outlier spreads over the ring: name the largest residual
         counts = np.bincount(worst_target[g][flagged], minlength=len(ids[g]))
         first = int(np.argmax(flagged))
-        largest = ", ".join(f"{ids[g][i]} in {int(counts[i])}" for i in np.flatnonzero(counts))
+        suspects = ", ".join(f"{ids[g][i]} in {int(counts[i])}" for i in np.flatnonzero(counts))
         lines.append(f"{group} ring beyond the {gate_k:g} sigma gate in {int(flagged.sum())} frames "
-                     f"(first: frame {int(frame[first])}, target {ids[g][worst_target[g][first]]} "
-                     f"{worst_ratio[g][first]:.1f} sigma off the fitted circle); largest residual at: "
-                     f"{largest}")
+                     f"(first: frame {int(frame[first])}, {worst_ratio[g][first]:.1f} sigma off the fitted "
+                     f"circle); suspect target ({named_by}): {suspects}")
     return lines

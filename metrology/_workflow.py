@@ -343,14 +343,16 @@ def pose_run(
         raise CampaignError(f"{store.path}: run {run!r} has no targets (ingest it first)")
     metadata = store.metadata()
     where = f"{store.path}: run {run!r}"
+    layout_text = data.attrs.get("layout_toml") or metadata.get("layout_toml")
+    layout = _layout_from_text(str(layout_text), where) if layout_text else None
     if base_ids is None or platform_ids is None:
-        text = data.attrs.get("layout_toml") or metadata.get("layout_toml")
-        if not text:
+        if layout is None:
             raise MetrologyError(f"{where}: no --base-targets/--platform-targets given and no layout "
                                  "stored in the campaign (ingest with --layout)")
-        layout = _layout_from_text(str(text), where)
         base_ids = list(layout.base_ids) if base_ids is None else base_ids
         platform_ids = list(layout.platform_ids) if platform_ids is None else platform_ids
+    if layout is not None and not set(base_ids) | set(platform_ids) <= set(layout.target_ids):
+        layout = None  # ids outside the layout: no nominal distances to compare with
     if robot is None:
         text = data.attrs.get("robot_toml") or metadata.get("robot_toml")
         robot_obj = _robot_from_text(str(text), where) if text else None
@@ -360,7 +362,8 @@ def pose_run(
         robot_obj = StewartPlatform.from_toml(robot)
     instrument = instrument or instrument_from_assumption(metadata.get("uncertainty_assumption"))
     series = derive_poses(data.targets, base_ids, platform_ids, robot=robot_obj, uncertainty=uncertainty,
-                          instrument=instrument, gate_k=gate_k, mc_samples=mc_samples, rng=seed)
+                          instrument=instrument, gate_k=gate_k, mc_samples=mc_samples, rng=seed,
+                          layout=layout)
     errors = compute_errors(series, data.commands, align) if data.commands is not None else None
     provenance = {"parameters": {**series.parameters, "align": str(align), "seed": seed},
                   "software_version": software_version(), "created_utc": _utc_now()}

@@ -142,12 +142,17 @@ def test_flags_name_frames_and_targets(sample_robot, rng):
     assert not series.valid[40]
     assert np.isfinite(series.poses[40]).all()
     text = "\n".join(series.warnings)
-    # with 4 targets (2 redundant equations) an outlier spreads over the ring: the named
-    # target is the one with the largest residual, which need not be the culprit
+    # with 4 targets (2 redundant equations) an outlier spreads over the ring: without a
+    # layout the suspect is the largest residual, which need not be the culprit
     assert "platform ring beyond the 3 sigma gate in 1 frames" in text
+    assert "suspect target (largest circle residual)" in text
     assert "first: frame 40" in text
     assert FLAG_REASONS[FLAG_PLATFORM_TOO_FEW] in text
     assert series.valid.sum() >= 60 - 3 - 2  # the three broken frames (+ rare gate hits)
+    # with the nominal layout the pairwise distances name the displaced target
+    named = derive_poses(TargetTable(data), layout.base_ids, layout.platform_ids, robot=sample_robot,
+                         uncertainty="none", layout=layout)
+    assert "suspect target (distances vs the layout): P3 in 1" in "\n".join(named.warnings)
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
