@@ -18,6 +18,10 @@ from numpy.typing import ArrayLike
 from ._errors import KinematicsError
 
 _MAX_FINE_POINTS = 2_000_000  # internal servo-lag grid per channel, at most
+_MAX_SUBSTEPS = 64
+# largest chord error of the linearised set-point spline (input units); the output is
+# read back between grid points by linear interpolation too, which adds as much again
+_CHORD_TOLERANCE = 2.5e-6
 
 
 def _per_leg_or_none(value: object, name: str, positive: bool = False) -> tuple[float, ...] | None:
@@ -48,8 +52,9 @@ class NonGeometricEffects:
         (a cubic spline through the set points).  Typical: 30 1/s.
     dead_time_s : float
         Dead time ``T_d`` of the position loop, s (only with ``servo_gain_per_s``).
-    servo_substeps : int
-        Internal time steps per mean sample interval (see :func:`first_order_lag`).
+    servo_substeps : int, optional
+        Internal time steps per mean sample interval; default: chosen from the
+        set-point curvature (see :func:`first_order_lag`).
     leg_gain_error : float or tuple of 6 floats, optional
         Relative scale error ``g_i`` of each actuator's displacement measured from
         its home length: ``l = l_home + (1 + g_i)(l_cmd - l_home)``.  Typical: 2e-4.
@@ -87,7 +92,7 @@ class NonGeometricEffects:
 
     servo_gain_per_s: float | tuple[float, ...] | None = None
     dead_time_s: float = 0.0
-    servo_substeps: int = 16
+    servo_substeps: int | None = None
     leg_gain_error: float | tuple[float, ...] | None = None
     backlash_mm: float | tuple[float, ...] | None = None
     leg_stiffness_n_per_mm: float | tuple[float, ...] | None = None
@@ -113,7 +118,8 @@ class NonGeometricEffects:
             raise KinematicsError("effects.backlash_mm: must be >= 0")
         checks = {
             "dead_time_s": self.dead_time_s >= 0,
-            "servo_substeps": int(self.servo_substeps) == self.servo_substeps and self.servo_substeps >= 1,
+            "servo_substeps": self.servo_substeps is None
+            or (int(self.servo_substeps) == self.servo_substeps and self.servo_substeps >= 1),
             "payload_kg": self.payload_kg >= 0,
             "random_error_mm": self.random_error_mm is None or self.random_error_mm >= 0,
             "random_error_deg": self.random_error_deg >= 0,
@@ -158,13 +164,13 @@ class NonGeometricEffects:
 
 # ---------------------------------------------------------------- servo lag
 def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike,
-                    dead_time_s: float = 0.0, substeps: int = 16) -> np.ndarray:
+                    dead_time_s: float = 0.0, substeps: int | None = None) -> np.ndarray:
     """Response of ``exp(-s T_d) / (1 + s / K_v)`` to a smooth path through set points.
 
     The controller's interpolator is modelled by a cubic spline through the set
     points (linear with fewer than 4), evaluated on an internal uniform grid of
     ``substeps`` steps per mean sample interval; between grid points the input is
-    taken as linear, for which the recursion
+    taken as linear (chord error at most ``max|u''| h^2 / 8``), for which the recursion
     ``e_{k+1} = e_k e^{-K h} - (1 - e^{-K h}) s_k / K`` of the following error
     ``e = y - u`` (``s_k`` the input slope) is exact.  The output starts at rest at
     the first set point; before ``t0 + T_d`` the delayed input is the first set point.
@@ -178,9 +184,11 @@ def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike
     gain_per_s : float or array_like, shape (C,)
         ``K_v`` per channel, 1/s.
     dead_time_s : float
-    substeps : int
-        Grid steps per mean sample interval (reduced, down to 1, so that the grid
-        holds at most 2,000,000 points).
+    substeps : int, optional
+        Grid steps per mean sample interval.  Default: just enough for a chord error
+        below 2.5e-6 (mm for leg lengths) from the spline's largest curvature, between
+        1 and 64.  Either way reduced, down to 1, so that the grid holds at most
+        2,000,000 points.
 
     Returns
     -------
@@ -198,14 +206,19 @@ def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise KinematicsError("servo lag: time_s must increase")
-    # Enough substeps to follow the spline between samples, but a bounded grid for
-    # long, densely sampled series (where the samples alone resolve the motion).
+    spline = CubicSpline(t, u2, axis=0) if t.size >= 4 else None
+    mean_dt = float(t[-1] - t[0]) / (t.size - 1)
+    if substeps is None:
+        curvature = float(np.abs(spline(t, 2)).max()) if spline is not None else 0.0
+        substeps = int(np.clip(math.ceil(mean_dt * math.sqrt(curvature / (8 * _CHORD_TOLERANCE))),
+                               1, _MAX_SUBSTEPS))
+    # a bounded grid for long, densely sampled series (the samples alone resolve them)
     substeps = max(1, min(int(substeps), _MAX_FINE_POINTS // t.size))
-    step = float(t[-1] - t[0]) / (t.size - 1) / substeps
+    step = mean_dt / substeps
     count = int(math.ceil((t[-1] - t[0]) / step - 1e-9)) + 1
     fine_t = t[0] + step * np.arange(count)
     delayed = np.clip(fine_t - dead_time_s, t[0], t[-1])
-    fine_u = CubicSpline(t, u2, axis=0)(delayed) if t.size >= 4 else \
+    fine_u = spline(delayed) if spline is not None else \
         np.column_stack([np.interp(delayed, t, u2[:, c]) for c in range(u2.shape[1])])
     slope = np.diff(fine_u, axis=0) / step  # -> (M-1, C)
     decay = np.exp(-gains * step)  # -> (C,)
@@ -216,13 +229,8 @@ def first_order_lag(time_s: ArrayLike, command: ArrayLike, gain_per_s: ArrayLike
     return result[:, 0] if single else result
 
 
-def _linear_recurrence(forcing: np.ndarray, decay: np.ndarray, block: int = 16) -> np.ndarray:
+def _linear_recurrence(forcing: np.ndarray, decay: np.ndarray) -> np.ndarray:
     """Solve ``e_0 = 0, e_{k+1} = decay * e_k + forcing_k`` for every channel at once.
-
-    Blocked: inside a block of ``block`` steps the response from rest is a product
-    with the lower-triangular matrix of powers ``decay^(j - i)`` (all <= 1, so stable);
-    the block start values obey the same recurrence with ``decay^block``, solved
-    recursively.  No Python loop over samples.
 
     Parameters
     ----------
@@ -233,24 +241,33 @@ def _linear_recurrence(forcing: np.ndarray, decay: np.ndarray, block: int = 16) 
     -------
     numpy.ndarray, shape (M + 1, C)
     """
-    steps, channels = forcing.shape
-    blocks = -(-steps // block)
-    padded = np.zeros((blocks * block, channels))
-    padded[:steps] = forcing
-    grouped = padded.reshape(blocks, block, channels).transpose(2, 0, 1)  # -> (C, nb, B)
-    lag = np.arange(block)[:, None] - np.arange(block)[None, :]  # j - i
-    powers = decay[:, None, None] ** np.maximum(lag, 0)[None]  # -> (C, B, B)
-    lower = np.where(lag[None] >= 0, powers, 0.0)
-    local = np.matmul(grouped, lower.transpose(0, 2, 1))  # -> (C, nb, B): response from rest
-    if blocks > 1:
-        starts = _linear_recurrence(local[:, :-1, -1].T, decay**block, block)  # -> (nb, C)
-    else:
-        starts = np.zeros((1, channels))
-    carry = decay[:, None] ** np.arange(1, block + 1)[None]  # -> (C, B)
-    states = local + carry[:, None, :] * starts.T[:, :, None]  # -> (C, nb, B)
-    out = np.zeros((steps + 1, channels))
-    out[1:] = states.transpose(1, 2, 0).reshape(blocks * block, channels)[:steps]
+    out = np.zeros((forcing.shape[0] + 1, forcing.shape[1]))
+    out[1:] = _recurrence_rows(np.ascontiguousarray(forcing.T), np.asarray(decay, float)).T
     return out
+
+
+def _recurrence_rows(forcing: np.ndarray, decay: np.ndarray, block: int = 16) -> np.ndarray:
+    """States ``e_1 .. e_M`` (C, M) of ``e_{k+1} = decay e_k + forcing_k``, ``e_0 = 0``.
+
+    Blocked, with no loop over samples: inside each block of ``block`` steps a
+    log-step (Hillis-Steele) scan gives the response from rest, multiplying only by
+    powers of ``decay`` (<= 1, so it is stable); the block start values obey the same
+    recurrence with ``decay**block`` and are solved recursively.
+    """
+    channels, steps = forcing.shape
+    blocks = -(-steps // block)
+    state = np.zeros((channels, blocks * block))
+    state[:, :steps] = forcing
+    state = state.reshape(channels, blocks, block)
+    shift = 1
+    while shift < block:
+        state[:, :, shift:] = state[:, :, shift:] + (decay**shift)[:, None, None] * state[:, :, :-shift]
+        shift *= 2
+    if blocks > 1:
+        starts = np.zeros((channels, blocks))
+        starts[:, 1:] = _recurrence_rows(state[:, :-1, -1], decay**block, block)
+        state += (decay[:, None] ** np.arange(1, block + 1))[:, None, :] * starts[:, :, None]
+    return state.reshape(channels, blocks * block)[:, :steps]
 
 
 # ------------------------------------------------------------ play operator
