@@ -405,14 +405,17 @@ class StewartPlatform:
 
     def forward_trajectory(self, lengths_mm: ArrayLike, initial: ArrayLike | None = None,
                            tol_mm: float = 1e-10, max_iterations: int = 200,
-                           chunk: int = 32) -> ForwardResult:
-        """Forward kinematics along a time series, warm-started sample block by block.
+                           chunk: int = 32, max_chunk: int = 4096) -> ForwardResult:
+        """Forward kinematics along a time series, warm-started block by block.
 
-        The series is cut into blocks of ``chunk`` samples.  Each block starts from a
+        The series is solved in consecutive blocks.  Each block starts from a
         first-order prediction off the last solved pose of the block before
         (``q_last + J(q_last)^-1 (l_n - l_last)``), so the solution follows the
         assembly mode of ``initial`` along a continuous motion; within a block the
-        solve is batched.
+        solve is batched.  Blocks start at ``chunk`` samples and double (up to
+        ``max_chunk``) while every pose converges within 4 iterations; they halve
+        when convergence gets harder, and a block with a failure is solved again
+        in blocks of ``chunk``.
 
         Parameters
         ----------
@@ -422,8 +425,8 @@ class StewartPlatform:
             Pose near the first sample; default: home.
         tol_mm, max_iterations
             As in :meth:`forward`.
-        chunk : int
-            Samples per warm-started block.
+        chunk, max_chunk : int
+            Smallest and largest block, in samples.
 
         Returns
         -------
@@ -435,16 +438,18 @@ class StewartPlatform:
         if lengths.ndim != 2 or lengths.shape[1] != 6:
             raise KinematicsError(
                 f"forward_trajectory: lengths must have shape (N, 6), got {np.shape(lengths_mm)}")
-        if chunk < 1:
-            raise KinematicsError(f"forward_trajectory: chunk must be >= 1, got {chunk}")
+        if not 1 <= chunk <= max_chunk:
+            raise KinematicsError(f"forward_trajectory: need 1 <= chunk <= max_chunk, got "
+                                  f"{chunk} and {max_chunk}")
         last = check_poses(self.home_pose if initial is None else initial,
                            "forward_trajectory: initial")
         if last.shape[0] != 1:
             raise KinematicsError("forward_trajectory: initial must be one pose")
         last_lengths: np.ndarray | None = None
         parts = []
-        for lo in range(0, lengths.shape[0], chunk):
-            block = lengths[lo:lo + chunk]
+        lo, size = 0, chunk
+        while lo < lengths.shape[0]:
+            block = lengths[lo:lo + size]
             if last_lengths is None:
                 guess = last
             else:
@@ -456,7 +461,13 @@ class StewartPlatform:
                 guess = last + delta
             part = self.forward(block, initial=guess, tol_mm=tol_mm,
                                 max_iterations=max_iterations)
+            if not part.all_converged and size > chunk:
+                size = chunk  # solve this stretch again in small steps
+                continue
             parts.append(part)
+            lo += block.shape[0]
+            easy = part.all_converged and int(part.iterations.max()) <= 4
+            size = min(max_chunk, 2 * size) if easy else max(chunk, size // 2)
             ok = np.flatnonzero(part.converged)
             if ok.size:
                 last = part.poses[ok[-1]][None]

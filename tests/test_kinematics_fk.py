@@ -159,3 +159,22 @@ def test_threads_do_not_change_results(sample_robot, rng):
     two = sample_robot.forward(lengths, workers=2)
     np.testing.assert_array_equal(one.poses, two.poses)
     np.testing.assert_array_equal(one.iterations, two.iterations)
+
+
+def test_forward_trajectory_stays_in_the_assembly_mode_of_its_start(rng):
+    robot = general_robot(rng)
+    true_pose = np.array([[15.0, -20.0, 420.0, 4.0, -3.0, 8.0]])
+    lengths = robot.inverse(true_pose)
+    guesses = np.column_stack([rng.uniform(-400, 400, (300, 2)), rng.uniform(-700, 700, 300),
+                               rng.uniform(-80, 80, (300, 3))])
+    found = robot.forward(np.repeat(lengths, 300, axis=0), initial=guesses)
+    modes = np.unique(np.round(found.poses[found.converged], 4), axis=0)
+    other = modes[np.argmax(np.abs(modes - true_pose).max(axis=1))]  # the mode farthest away
+    assert np.abs(other - true_pose).max() > 20.0
+    time_s = np.linspace(0, 10, 2000)
+    path = lengths + 2.0 * np.sin(2 * np.pi * 0.2 * time_s)[:, None] * np.array([1, -1, 0.5, 0, 1, -0.5])
+    result = robot.forward_trajectory(path, initial=other)
+    assert result.all_converged
+    assert np.abs(result.poses - other).max() < 20.0  # stayed near the start's mode
+    steps = np.abs(np.diff(result.poses, axis=0)).max()
+    assert steps < 1.0  # continuous: no jump to another mode
