@@ -221,3 +221,37 @@ def test_blocked_linear_recurrence_matches_the_sequential_one(rng, steps):
     for step in range(steps):
         expected[step + 1] = decay * expected[step] + forcing[step]
     np.testing.assert_allclose(_linear_recurrence(forcing, decay), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"servo_gain_per_s": 0.0}, "effects.servo_gain_per_s"),
+    ({"servo_gain_per_s": [30.0, 30.0]}, "effects.servo_gain_per_s: expected a number or 6 numbers"),
+    ({"backlash_mm": -0.1}, "effects.backlash_mm: must be >= 0"),
+    ({"dead_time_s": -1.0}, "effects.dead_time_s"),
+    ({"random_error_mm": float("nan")}, "effects.random_error_mm"),
+    ({"servo_substeps": 0}, "effects.servo_substeps"),
+    ({"leg_stiffness_n_per_mm": -5.0}, "effects.leg_stiffness_n_per_mm"),
+])
+def test_bad_effects_are_refused(kwargs, message):
+    with pytest.raises(k.KinematicsError, match=message):
+        k.NonGeometricEffects(**kwargs)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"distance_mm": 0.0}, "camera.distance_mm"),
+    ({"elevation_deg": 90.0}, "elevation_deg must lie in"),
+    ({"look_at_mm": (0.0, 1.0)}, "camera.look_at_mm"),
+])
+def test_bad_camera_is_refused(kwargs, message):
+    with pytest.raises(k.KinematicsError, match=message):
+        k.CameraSetup(**kwargs)
+
+
+def test_camera_looks_at_the_robot(sample_robot):
+    cam2base = k.CameraSetup().cam2base(sample_robot)
+    look = sample_robot.home_pose[:3]
+    np.testing.assert_allclose(np.linalg.norm(cam2base[:3, 3] - look), 2500.0)
+    np.testing.assert_allclose(cam2base[:3, 2], (look - cam2base[:3, 3]) / 2500.0, atol=1e-12)
+    np.testing.assert_allclose(cam2base[:3, :3].T @ cam2base[:3, :3], np.eye(3), atol=1e-12)
+    assert np.linalg.det(cam2base[:3, :3]) == pytest.approx(1.0)
+    assert abs(cam2base[2, 0]) < 1e-12  # image x axis horizontal
