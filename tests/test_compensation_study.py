@@ -29,6 +29,8 @@ def test_quick_geometric_study_meets_the_paper_headline(tmp_path):
         assert sine["dual-loop (paper)"].truth_mae <= 0.10 * sine["none"].truth_mae
         assert sine["iterative"].truth_mae <= 0.10 * sine["none"].truth_mae
         assert sine["calibrated"].truth_mae <= 0.10 * sine["none"].truth_mae
+        # calibration on a static pose set (all 42 identifiable): >= 99 % (acceptance)
+        assert sine["calibrated (pose set)"].truth_mae <= 0.01 * sine["none"].truth_mae
         # re-measured errors cannot go below the measurement and +-0.04 mm noise floor
         assert sine["iterative"].measured_mae > 0.01
     text = results.read_text()
@@ -38,7 +40,7 @@ def test_quick_geometric_study_meets_the_paper_headline(tmp_path):
     assert "| Ax = 40 |" in text
     assert "0.7822 / 0.6887 -> 0.0059 / 0.0024" in text
     doc = json.loads((tmp_path / "out" / "compensation_study.json").read_text())
-    assert len(doc["rows"]) == 7 * 7
+    assert len(doc["rows"]) == 7 * 8  # 7 trajectories, 8 methods
 
 
 @pytest.mark.slow
