@@ -327,8 +327,15 @@ class StewartPlatform:
         rot = rotation_matrices(arr[:, 3:6])
         lever = np.einsum("nij,kj->nki", rot, self.platform_joints_mm)  # -> (N, 6, 3)
         legs = arr[:, None, :3] + lever - self.base_joints_mm[None]
-        unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-        return np.concatenate([unit, np.cross(lever, unit)], axis=-1)
+        jac = np.empty(legs.shape[:2] + (6,))
+        unit = jac[..., :3]
+        np.divide(legs, np.sqrt(np.einsum("nki,nki->nk", legs, legs))[..., None], out=unit)
+        rx, ry, rz = lever[..., 0], lever[..., 1], lever[..., 2]
+        ux, uy, uz = unit[..., 0], unit[..., 1], unit[..., 2]
+        jac[..., 3] = ry * uz - rz * uy  # (R a_i) x u_i, written out: np.cross is slow here
+        jac[..., 4] = rz * ux - rx * uz
+        jac[..., 5] = rx * uy - ry * ux
+        return jac
 
     def within_stroke(self, lengths_mm: ArrayLike) -> np.ndarray:
         """Per-sample flag: every leg length within its stroke limits.
