@@ -87,10 +87,11 @@ def _in_memory(path: Path):
 
 
 def _timed(fn, *args):
+    """Wall and CPU (process) seconds of one call, and its value."""
     gc.collect()
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     value = fn(*args)
-    return time.perf_counter() - start, value
+    return (time.perf_counter() - start, time.process_time() - cpu_start), value
 
 
 def _peak(fn, *args) -> int:
@@ -126,10 +127,14 @@ def main(quick: bool = False) -> None:
         del series
         results = {name: _timed(_metro, csv, campaign, name)[0] for name in ("gzip", "lzf", "none")}
         size_mb = campaign.stat().st_size / 1e6
+        print("wall time (s) and CPU time of this process (s; robust to other load on a shared machine)")
 
-        def line(label: str, seconds: float, goal: bool = False) -> None:
-            verdict = f"; goal <= 2x: {'met' if seconds <= 2 * bare_s else 'MISSED'}" if goal else ""
-            print(f"{label:<44}{seconds:8.2f} s  ({seconds / bare_s:5.2f}x bare{verdict})")
+        def line(label: str, seconds: tuple[float, float], goal: bool = False) -> None:
+            wall, cpu = seconds
+            verdict = (f"; goal <= 2x: wall {'met' if wall <= 2 * bare_s[0] else 'MISSED'}, "
+                       f"cpu {'met' if cpu <= 2 * bare_s[1] else 'MISSED'}") if goal else ""
+            print(f"{label:<44}wall {wall:7.2f} ({wall / bare_s[0]:5.2f}x)  cpu {cpu:7.2f} "
+                  f"({cpu / bare_s[1]:5.2f}x bare{verdict})")
 
         line("bare pandas.read_csv (baseline)", bare_s)
         line("read_targets (sniff, parse, validate)", read_s)
