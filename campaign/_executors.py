@@ -18,6 +18,9 @@ from typing import Any
 from ._errors import CampaignError
 
 EXECUTORS: tuple[str, ...] = ("local", "dask")
+# Imported once by the fork server (what a worker's first task would import anyway).
+_PRELOAD: tuple[str, ...] = ("numpy", "pandas", "scipy.optimize", "kinematics", "metrology",
+                             "campaign._steps")
 
 
 def default_jobs() -> int:
@@ -63,8 +66,11 @@ class LocalExecutor:
         import multiprocessing
 
         # forkserver: workers start clean (no copy of a parent that may hold torch
-        # threads or an open HDF5 handle), yet cheaper than spawn per task.
-        context = multiprocessing.get_context("forkserver")
+        # threads or an open HDF5 handle); the server imports the pipeline once, so each
+        # worker is a cheap fork of it instead of a fresh interpreter.
+        context = multiprocessing.get_context(os.environ.get("METRO_MP_CONTEXT", "forkserver"))
+        if context.get_start_method() == "forkserver":
+            context.set_forkserver_preload(list(_PRELOAD))
         workers = min(self.jobs, len(tasks))
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers,
                                                     mp_context=context) as pool:

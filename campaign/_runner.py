@@ -502,7 +502,7 @@ def _failed_step(exc: BaseException) -> str:
 def _drop_run(campaign: Any, name: str, stored: set[str]) -> None:
     """Remove a run whose inputs now fail, so no stale data stays in the campaign."""
     if name in stored:
-        campaign.write(lambda _handle: None, drop=[f"/runs/{name}"])
+        campaign.delete_run(name)
         stored.discard(name)
 
 

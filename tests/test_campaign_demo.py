@@ -1,0 +1,91 @@
+"""The shipped sample campaign, its generator, `metro demo` and `metro campaign status`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+
+import campaign
+from campaign import SAMPLE_MANIFEST, Manifest
+from cli.main import metro
+
+DATA_FILES = ("commands.csv", "truth.csv", "targets_points.csv", "targets_points.txt",
+              "targets_qualisys.tsv", "targets_vicon.csv", "targets.c3d")
+
+
+def test_sample_manifest_is_valid_and_complete():
+    manifest = Manifest.from_toml(SAMPLE_MANIFEST)
+    assert manifest.missing_files() == []
+    names = [r.name for r in manifest.runs]
+    assert len(names) == 12
+    train = {r.name for r in manifest.runs_with_role("train")}
+    test = {r.name for r in manifest.runs_with_role("test")}
+    assert train == {f"{k}_{a}" for k in ("sine_x", "circle_xy") for a in (10, 30, 50)}
+    assert test == {f"{k}_{a}" for k in ("sine_x", "circle_xy") for a in (20, 40, 60)}
+    formats = {r.format for r in manifest.runs}
+    assert formats == {"points", "qualisys-tsv", "vicon-csv", "c3d"}
+    total = sum(p.stat().st_size for p in SAMPLE_MANIFEST.parent.rglob("*") if p.is_file())
+    assert total < 4e6, f"sample campaign is {total / 1e6:.1f} MB"
+    result = CliRunner().invoke(metro, ["campaign", "validate", str(SAMPLE_MANIFEST)])
+    assert result.exit_code == 0, result.output
+    assert result.output.rstrip().endswith("manifest OK")
+
+
+def test_generator_reproduces_the_shipped_files(tmp_path, repo):
+    out = tmp_path / "campaign"
+    subprocess.run([sys.executable, str(repo / "tools" / "make_sample_campaign.py"), "--out", str(out)],
+                   check=True, capture_output=True, cwd=repo, timeout=300)
+    shipped = SAMPLE_MANIFEST.parent
+    assert (out / "campaign.toml").read_text() == (shipped / "campaign.toml").read_text()
+    compared = 0
+    for path in sorted((shipped / "runs").rglob("*")):
+        if path.name in DATA_FILES:
+            twin = out / path.relative_to(shipped)
+            assert twin.read_bytes() == path.read_bytes(), f"{path.relative_to(shipped)} differs"
+            compared += 1
+    assert compared == 36  # 12 runs x (commands, truth, export)
+
+
+def _check_demo_outputs(out):
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] is True
+    for name in ("campaign.h5", "model.pt", "reports/campaign.html", "reports/campaign.pdf"):
+        assert (out / name).stat().st_size > 0, name
+    assert len(list((out / "compensated").glob("*.csv"))) == 12  # 6 runs x 2 methods
+    rows = {r["run"]: r for r in summary["runs"]}
+    assert rows["circle_xy_40"]["flagged"] == 46  # 40 frames without P3 + 6 without P1
+    for row in rows.values():
+        assert row["frames"] == 400
+        if "test" in row["roles"]:
+            # the Table 1 errors (~1.2 mm) are mostly learned: what remains is near the
+            # noise floor (+-0.04 mm uniform per axis plus photogrammetric noise)
+            assert row["error_after_mm"] < 0.1 * row["error_before_mm"]
+
+
+@pytest.mark.slow
+def test_metro_demo_end_to_end(tmp_path):
+    out = tmp_path / "demo"
+    result = CliRunner().invoke(metro, ["demo", "--out", str(out), "--no-progress"])
+    assert result.exit_code == 0, result.output
+    assert "Where to look:" in result.output
+    assert str(out / "reports" / "campaign.html") in result.output
+    _check_demo_outputs(out)
+    status = CliRunner().invoke(metro, ["campaign", "status", str(out)])
+    assert status.exit_code == 0
+    assert "circle_xy_40" in status.output
+
+
+def test_status_without_summary_is_one_line(tmp_path):
+    result = CliRunner().invoke(metro, ["campaign", "status", str(tmp_path)])
+    assert result.exit_code == 1
+    assert result.output.startswith("Error: ")
+    assert "no summary yet" in result.output
+
+
+def test_demo_refuses_a_missing_sample(tmp_path):
+    with pytest.raises(campaign.CampaignError, match="sample campaign not found"):
+        campaign.run_demo(tmp_path / "out", manifest=tmp_path / "absent.toml")
