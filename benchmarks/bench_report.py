@@ -16,6 +16,7 @@ depends on what else runs.
 
 from __future__ import annotations
 
+import re
 import tempfile
 import time
 from pathlib import Path
@@ -91,7 +92,7 @@ def main(quick: bool = False) -> None:
             return reports.write_report(built, folder / "report")
 
         written, total_s, total_cpu = _timed(full)
-        pages = (folder / "report.pdf").read_bytes().count(b"/Type /Page\n") or "?"
+        pages = len(re.findall(rb"/Type\s*/Page\b(?!s)", (folder / "report.pdf").read_bytes()))
         print(f"report: {len(report.figures)} figures, {len(report.tables)} tables, {pages} PDF pages, "
               f"HTML {written[0].stat().st_size / 1e6:.1f} MB, PDF {written[1].stat().st_size / 1e6:.1f} MB")
         print(f"baseline  read the campaign (inputs)          {read_s:6.2f} s wall {read_cpu:6.2f} s cpu")

@@ -337,7 +337,10 @@ def draw_training(canvas: Canvas, data: Mapping[str, Any]) -> None:
         if validation is not None:
             ax.plot(epochs, validation, color="C1", label="validation")
         if np.all(np.asarray(train) > 0):
+            from matplotlib.ticker import NullFormatter
+
             ax.set_yscale("log")
+            ax.yaxis.set_minor_formatter(NullFormatter())       # decades only: readable at print size
         ax.set_title(model)
         ax.set_xlabel("epoch (count)")
         ax.set_ylabel(loss_name)

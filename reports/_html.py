@@ -63,8 +63,10 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
     figures = report.figures
     svgs = {f.key: _svg_ids_unique(svg_of(f, layouts), f"f{i}") for i, f in enumerate(figures)}
     numbers = {f.key: i + 1 for i, f in enumerate(figures)}
+    table_numbers = {t.key: i + 1 for i, t in enumerate(report.tables)}
     template = _environment().get_template("report.html.j2")
     return template.render(report=report, css=css, svgs=svgs, figure_numbers=numbers,
+                           table_numbers=table_numbers,
                            classify=_classify, version=software_version())
 
 

@@ -76,7 +76,10 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
     html_path, pdf_path = stem.with_suffix(".html"), stem.with_suffix(".pdf")
     both = "html" in formats and "pdf" in formats
     if parallel is None:
-        parallel = both and (os.cpu_count() or 1) >= 2
+        import multiprocessing
+
+        # a daemonic worker (a process pool's) may not start children: render serially there
+        parallel = both and (os.cpu_count() or 1) >= 2 and not multiprocessing.current_process().daemon
     written: list[Path] = []
     if both and parallel:
         import multiprocessing

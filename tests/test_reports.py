@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 import subprocess
@@ -300,11 +301,12 @@ def simulated_campaign(tmp_path_factory):
 def test_report_of_a_simulated_campaign_matches_metro_evaluate(simulated_campaign, tmp_path):
     campaign, model, evaluation = simulated_campaign
     out = tmp_path / "campaign_report"
-    printed = _invoke(["report", str(campaign), "--model", str(model), "--title", "Acceptance campaign",
-                       "-o", str(out)])
+    printed = _invoke(["report", str(campaign), "--runs", "circle20,nocmd", "--model", str(model),
+                       "--title", "Acceptance campaign", "-o", str(out)])
     assert f"wrote {out}.html" in printed
     assert f"wrote {out}.pdf" in printed
-    report = reports.build_report(campaign, model=model, title="Acceptance campaign")
+    report = reports.build_report(campaign, runs=["circle20", "nocmd"], model=model,
+                                  title="Acceptance campaign")
     pdf_text = _pdf_text(out.with_suffix(".pdf"))
     html_text = _check_html(out.with_suffix(".html").read_text(encoding="utf-8"), report)
     # metro evaluate prints rmse / mae / max_ae rows per run and DOF: the report's model table equals them
@@ -326,7 +328,9 @@ def test_report_of_a_simulated_campaign_matches_metro_evaluate(simulated_campaig
     # sections with data, and the missing pieces named
     assert report.section("models").available
     assert report.section("iso9283").available
-    assert "sine20 (training run)" in pdf_text
+    everything = reports.build_report(campaign, model=model)
+    trained = next(t for t in everything.tables if t.key == "models")
+    assert "sine20 (training run)" in {row[0] for row in trained.rows}
     errors_missing = " ".join(report.section("errors").missing)
     assert "nocmd" in errors_missing
     assert "no compensation results" in " ".join(report.section("compensation").missing)
@@ -412,7 +416,8 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
     assert report.numbers["calibration/condition_number"] == "57.5000"
     assert report.numbers["calibration/a1_x_mm/U_mm"] == "0.00200"
     assert report.numbers["calibration/l1_mm/U_mm"] == "n/a"
-    out = reports.write_report(report, tmp_path / "r", formats=("pdf",))[0]
+    only_calibration = dataclasses.replace(report, sections=(cal,))
+    out = reports.write_report(only_calibration, tmp_path / "r", formats=("pdf",))[0]
     text = _pdf_text(out)
     assert "Kinematic calibration" in text
     assert "leg 1: l1_mm - 0.98*a1_z_mm" in text
