@@ -125,12 +125,16 @@ class NonGeometricEffects:
             "random_error_deg": self.random_error_deg >= 0,
             "noise_floor_mm": self.noise_floor_mm >= 0,
             "noise_per_m_mm": self.noise_per_m_mm >= 0,
+            "gravity_m_per_s2": True,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
             if not ok or (value is not None and not math.isfinite(float(value))):
                 raise KinematicsError(f"effects.{name}: invalid value {value!r}")
-        set_(self, "payload_center_mm", tuple(float(v) for v in self.payload_center_mm))
+        center = tuple(float(v) for v in self.payload_center_mm)
+        if len(center) != 3 or not all(math.isfinite(v) for v in center):
+            raise KinematicsError("effects.payload_center_mm: expected 3 finite numbers")
+        set_(self, "payload_center_mm", center)
 
     @classmethod
     def none(cls) -> NonGeometricEffects:

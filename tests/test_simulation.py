@@ -231,6 +231,8 @@ def test_blocked_linear_recurrence_matches_the_sequential_one(rng, steps):
     ({"random_error_mm": float("nan")}, "effects.random_error_mm"),
     ({"servo_substeps": 0}, "effects.servo_substeps"),
     ({"leg_stiffness_n_per_mm": -5.0}, "effects.leg_stiffness_n_per_mm"),
+    ({"gravity_m_per_s2": float("inf")}, "effects.gravity_m_per_s2"),
+    ({"payload_center_mm": (0.0, 0.0)}, "effects.payload_center_mm"),
 ])
 def test_bad_effects_are_refused(kwargs, message):
     with pytest.raises(k.KinematicsError, match=message):
