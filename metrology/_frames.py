@@ -85,11 +85,6 @@ def _matmul0(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[:, 0, None] * b[None, 0] + a[:, 1, None] * b[None, 1] + a[:, 2, None] * b[None, 2]
 
 
-def _apply0(matrix: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """Apply a constant (3, 3) matrix to (3, ...) vectors."""
-    return np.tensordot(matrix, vectors, axes=(1, 0))
-
-
 def _apply_each(rotation: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """Apply per-frame (3, 3, C) rotations to (3, ..., C) vectors."""
     shape = (3,) + (1,) * (vectors.ndim - 2) + (rotation.shape[-1],)
