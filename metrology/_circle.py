@@ -268,7 +268,7 @@ class RingFit:
 
 
 def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
-              tolerance: float = 1e-10) -> RingFit:
+              tolerance: float = 1e-7) -> RingFit:
     """Fit circles in component layout: points (3, n, C), use (n, C) bool.
 
     See the module docstring for the algorithm; :func:`fit_circles` is the
@@ -459,7 +459,7 @@ def ring_sensitivity(fit: RingFit, points: np.ndarray) -> tuple[np.ndarray, np.n
 
 # --------------------------------------------------------------------------- (F, n, 3) front end
 def fit_circles(points_mm: ArrayLike, mask: ArrayLike | None = None, *, max_iterations: int = 20,
-                tolerance: float = 1e-10) -> CircleFits:
+                tolerance: float = 1e-7) -> CircleFits:
     """Fit one circle per frame to (F, n, 3) points, vectorised over frames.
 
     Parameters
@@ -471,7 +471,8 @@ def fit_circles(points_mm: ArrayLike, mask: ArrayLike | None = None, *, max_iter
     max_iterations : int
         Cap on geometric refinement iterations.
     tolerance : float
-        Convergence: largest parameter step below ``tolerance * radius``.
+        Convergence: largest parameter step below ``tolerance * radius`` (Gauss-Newton
+        converges quadratically, so the error left after such a step is ~1e-12 mm).
 
     Returns
     -------
