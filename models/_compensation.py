@@ -532,7 +532,8 @@ def compensate(method: str, time_s: ArrayLike, desired: ArrayLike, *,
         if robot is None:
             raise CompensationError("a calibrated robot needs the nominal robot (--robot) too")
         kinematic = KinematicErrorModel(nominal=robot, calibrated=calibrated)
-    needs = {"dual-loop": model, "iterative": model or kinematic,
+    learned_or_kinematic = model if model is not None else kinematic
+    needs = {"dual-loop": model, "iterative": learned_or_kinematic,
              "calibrated": kinematic, "calibrated+residual": kinematic}
     if needs[method] is None:
         wanted = {"dual-loop": "a learned error model", "iterative": "an error model or a calibrated robot",
@@ -556,7 +557,7 @@ def compensate(method: str, time_s: ArrayLike, desired: ArrayLike, *,
         worst = float(np.max(np.abs(commanded + error - desired)))
         reason = f"exact inverse of the calibrated model, max residual {worst:.2g}"
     else:
-        used = model or kinematic
+        used = learned_or_kinematic
         initial = None
         if method == "calibrated+residual":
             used = SumErrorModel(parts=(kinematic, model))
