@@ -283,6 +283,12 @@ def simulated_campaign(tmp_path_factory):
         _invoke(["simulate", "--errors", str(errors), *trajectory, "--frequency-hz", "0.5",
                  "--cycles", "3", "--samples-per-cycle", "24", "--effects", "typical", "--seed", str(seed),
                  "--formats", "points", "-o", str(out)])
+        if name == "circle20":
+            # occlude the first platform target in epochs 10-13: those frames get flagged
+            export = out / "targets_points.csv"
+            lines = export.read_text(encoding="utf-8").splitlines(keepends=True)
+            export.write_text("".join(line for line in lines if not re.match(r"1[0-3];[^;]*;P1;", line)),
+                              encoding="utf-8")
         _invoke(["ingest", str(out / "targets_points.csv"), "-o", str(campaign), "--run", name,
                  "--commands", str(out / "commands.csv"), "--truth", str(out / "truth.csv"),
                  "--layout", str(out / "layout.toml"), "--robot", str(robot)])
@@ -325,6 +331,11 @@ def test_report_of_a_simulated_campaign_matches_metro_evaluate(simulated_campaig
             assert report.numbers[f"models/{run}/gru/{dof}/{score}"] == value, (run, score, dof)
             assert value in pdf_tokens
             assert value in html_tokens
+    # the occluded frames are flagged, counted and excluded
+    blocks = report.section("errors").blocks
+    errors_text = " ".join(b.text for b in blocks if isinstance(b, reports.Paragraph))
+    assert "68 of 72 frames used; 4 frame(s) flagged (first listed platform target missing" in errors_text
+    assert "68 of 72 frames used" in pdf_text
     # sections with data, and the missing pieces named
     assert report.section("models").available
     assert report.section("iso9283").available
