@@ -273,6 +273,14 @@ def estimate_frequency_hz(time_s: ArrayLike, poses: ArrayLike) -> float:
     -------
     float
         Hz.
+
+    Examples
+    --------
+    >>> t = np.arange(400) / 4.0
+    >>> poses = np.zeros((400, 6))
+    >>> poses[:, 0] = 20.0 * np.sin(2 * np.pi * 0.1 * t)
+    >>> round(estimate_frequency_hz(t, poses), 4)
+    0.1
     """
     time_s = np.asarray(time_s, dtype=float)
     poses = np.asarray(poses, dtype=float)
