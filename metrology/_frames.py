@@ -187,14 +187,18 @@ def ring_frame_jacobian(fit: RingFit, frame: RingFrame, points: np.ndarray) -> n
     """
     gains = ring_gains(fit, points)
     n_targets, n_frames = points.shape[1], points.shape[2]
-    normal = np.nan_to_num(fit.normal).T  # -> (C, 3)
-    axis_u, axis_v = fit.axis_u.T, fit.axis_v.T
-    y_axis = np.nan_to_num(frame.rotation[:, 1]).T
-    radial = np.moveaxis(gains.radial, 0, -1).transpose(1, 0, 2)  # -> (C, n, 3)
+    # frame-first copies (C, ...) so that the products below run on contiguous memory
+    normal = np.ascontiguousarray(np.nan_to_num(fit.normal).T)  # -> (C, 3)
+    axis_u, axis_v = np.ascontiguousarray(fit.axis_u.T), np.ascontiguousarray(fit.axis_v.T)
+    y_axis = np.ascontiguousarray(np.nan_to_num(frame.rotation[:, 1]).T)
+    radial = np.ascontiguousarray(gains.radial.transpose(2, 1, 0))  # -> (C, n, 3)
+    plane = np.ascontiguousarray(gains.plane.transpose(2, 0, 1))  # -> (C, 3, n)
+    in_plane = np.ascontiguousarray(gains.in_plane.transpose(2, 0, 1))
     # d theta / d p, theta = (c_n, t_u, t_v, c_u, c_v, r): -G_i (x) (n | radial_i)
     d_theta = np.empty((n_frames, 6, n_targets, 3))
-    d_theta[:, :3] = -gains.plane.transpose(2, 0, 1)[..., None] * normal[:, None, None, :]
-    d_theta[:, 3:] = -gains.in_plane.transpose(2, 0, 1)[..., None] * radial[:, None, :, :]
+    np.multiply(plane[..., None], normal[:, None, None, :], out=d_theta[:, :3])
+    np.multiply(in_plane[..., None], radial[:, None, :, :], out=d_theta[:, 3:])
+    np.negative(d_theta, out=d_theta)
     # theta -> (dc, phi): dc = c_n n + c_u u + c_v v; tilt z x dz = t_u v - t_v u;
     # spin about z: -(y . dc + h y . dz) / reach (+ y . dp_first / reach, added below)
     y_u, y_v = (y_axis * axis_u).sum(1), (y_axis * axis_v).sum(1)
