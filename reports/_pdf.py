@@ -46,27 +46,38 @@ class _Measure:
             self._cache[key] = w / 72.0
         return self._cache[key]
 
+    def line_width(self, text: str, size: float, weight: str = "normal") -> float:
+        """Width of one line as the wrapper estimates it: words plus spaces (no kerning across)."""
+        words = text.split(" ")
+        return (sum(self.width(w, size, weight) for w in words)
+                + (len(words) - 1) * self.width(" ", size, weight))
+
     def wrap(self, text: str, width_in: float, size: float, weight: str = "normal") -> list[str]:
-        """Greedy word wrap; words longer than a line are broken by characters."""
-        width_in += 1e-6          # widths are sums of measured widths: allow rounding
+        """Greedy word wrap; words longer than a line are broken by characters.
+
+        A line's width is estimated as in :meth:`line_width` (cached per word, so
+        wrapping stays linear in the text length).
+        """
+        width_in += 1e-6
+        space = self.width(" ", size, weight)
         lines: list[str] = []
         for paragraph in text.split("\n"):
-            current = ""
+            current, current_w = "", 0.0
             for word in paragraph.split(" "):
-                candidate = f"{current} {word}" if current else word
-                if self.width(candidate, size, weight) <= width_in:
-                    current = candidate
+                word_w = self.width(word, size, weight)
+                if current and current_w + space + word_w <= width_in:
+                    current, current_w = f"{current} {word}", current_w + space + word_w
                     continue
                 if current:
                     lines.append(current)
-                current = ""
-                while self.width(word, size, weight) > width_in:
+                while word_w > width_in and len(word) > 1:
                     cut = len(word)
                     while cut > 1 and self.width(word[:cut], size, weight) > width_in:
                         cut -= 1
                     lines.append(word[:cut])
                     word = word[cut:]
-                current = word
+                    word_w = self.width(word, size, weight)
+                current, current_w = word, word_w
             lines.append(current)
         return lines
 
@@ -186,7 +197,7 @@ class _Layout:
 
     def keyvalues(self, block: KeyValues) -> None:
         size = BODY_PT - 0.5
-        label_w = min(2.3, max(self.measure.width(k, size) for k, _ in block.items) + 0.15)
+        label_w = min(2.3, max(self.measure.line_width(k, size) for k, _ in block.items) + 0.15)
         value_w = TEXT_W_IN - label_w
         if block.caption:
             self.flow.ensure(_line_h(size) * 3)
@@ -216,12 +227,12 @@ class _Layout:
         natural = [0.0] * ncol
         for row in block.rows:
             for j, cell in enumerate(row):
-                natural[j] = max(natural[j], self.measure.width(cell, size) + 2 * pad)
+                natural[j] = max(natural[j], self.measure.line_width(cell, size) + 2 * pad)
         # single-span header cells set a minimum width; spanned ones widen their last column
         for row in block.header:
             j = 0
             for cell in row:
-                need = self.measure.width(cell.text, size, "bold") + 2 * pad
+                need = self.measure.line_width(cell.text, size, "bold") + 2 * pad
                 if cell.span == 1:
                     natural[j] = max(natural[j], need)
                 else:
@@ -319,7 +330,7 @@ class _Layout:
         for row in block.rows:
             text = row[column]
             if _classify(text) in ("num", "hash"):         # numbers and checksums never wrap
-                need = max(need, self.measure.width(text, size))
+                need = max(need, self.measure.line_width(text, size))
             else:
                 need = max(need, min(1.2, max(self.measure.width(w, size) for w in text.split(" "))))
         return need + 2 * CELL_PAD_IN

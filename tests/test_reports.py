@@ -419,7 +419,7 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
     key = "compensation/circle20/dual-loop"
     assert report.numbers[f"{key}/before_mae_mm"] == format_value(before.mean(), "mm")
     after = np.linalg.norm(residual[:, :3], axis=1)
-    assert report.numbers[f"{key}/after_max_ae_mm"] == format_value(after.max(), "mm")
+    assert report.numbers[f"{key}/after_max_ae_mm"] == format_value(np.nanmax(after), "mm")
     assert any("model predictions" in m for m in report.section("compensation").missing)
     assert "predicted by the model (not yet measured)" in report.verdict
     cal = report.section("calibration")
