@@ -16,7 +16,9 @@ depends on what else runs.
 
 from __future__ import annotations
 
+import os
 import re
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -91,7 +93,11 @@ def main(quick: bool = False) -> None:
             built = reports.build_report(campaign)
             return reports.write_report(built, folder / "report")
 
+        children_before = resource.getrusage(resource.RUSAGE_CHILDREN)
         written, total_s, total_cpu = _timed(full)
+        children_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        child_cpu = ((children_after.ru_utime + children_after.ru_stime)
+                     - (children_before.ru_utime + children_before.ru_stime))
         pages = len(re.findall(rb"/Type\s*/Page\b(?!s)", (folder / "report.pdf").read_bytes()))
         print(f"report: {len(report.figures)} figures, {len(report.tables)} tables, {pages} PDF pages, "
               f"HTML {written[0].stat().st_size / 1e6:.1f} MB, PDF {written[1].stat().st_size / 1e6:.1f} MB")
@@ -100,7 +106,9 @@ def main(quick: bool = False) -> None:
         print(f"          HTML only (serial)                  {html_s:6.2f} s wall {html_cpu:6.2f} s cpu")
         print(f"          PDF only (serial, layouts shared)   {pdf_s:6.2f} s wall {pdf_cpu:6.2f} s cpu")
         print(f"measured  build + HTML + PDF (metro report)   {total_s:6.2f} s wall "
-              f"(parent {total_cpu:.2f} s cpu; PDF in a second process)")
+              f"(cpu: parent {total_cpu:.2f} s, PDF process {child_cpu:.2f} s)")
+        print(f"load average (1 min) at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
+              f"(wall times stretch when other work shares the CPUs)")
         print(f"ratio: report / read = {total_s / read_s:.1f}x; serial HTML+PDF / parallel = "
               f"{(read_s + build_s + html_s + pdf_s) / total_s:.2f}x")
         verdict = "met" if total_s < GOAL_S else "MISSED"

@@ -173,11 +173,12 @@ class _Builder:
             ("Campaign", str(meta.get("campaign", "")) or "not recorded"),
             ("Campaign file", self.inputs.campaign_path),
             ("Runs", ", ".join(r.name for r in runs) or "none"),
-            ("Measured", str(meta.get("created_utc", "")) or "not recorded"),
+            ("Campaign created", str(meta.get("created_utc", "")) or "not recorded"),
             ("Report created", created_utc),
             ("Operator", str(meta.get("operator", "")) or "not recorded"),
             ("Laboratory", str(meta.get("lab", "")) or "not recorded"),
-            ("Instrument", str(meta.get("instrument", "")) or "not recorded"),
+            ("Instrument", str(meta.get("instrument", "")) or _instrument_from_assumption(
+                meta.get("uncertainty_assumption")) or "not recorded"),
             ("Robot", _robot_text(meta.get("robot_toml") or next(
                 (r.attrs["robot_toml"] for r in runs if r.attrs.get("robot_toml")), None))),
             ("Software", f"metro {software_version()}"),
@@ -711,6 +712,13 @@ def _robot_text(robot_toml: Any) -> str:
     if isinstance(home, list) and len(home) == 6:
         parts.append("home pose (" + ", ".join(f"{v:g}" for v in home) + ")")
     return "; ".join(parts) if parts else "recorded (see the campaign's robot_toml)"
+
+
+def _instrument_from_assumption(value: Any) -> str:
+    for key, text in _parse_assumption(value):
+        if key == "instrument":
+            return f"{text} (from the uncertainty assumption)"
+    return ""
 
 
 def _parse_assumption(value: Any) -> list[tuple[str, str]]:
