@@ -183,6 +183,12 @@ class RunSpec:
         stored as run attributes.
     options : dict
         Per-run processing options: ``align`` (``shared-clock`` | ``xcorr`` | ``offset=S``).
+    compensated_from : str or None
+        This run executed a compensated command of the named run: its ``commands`` are
+        that run's desired trajectory, so its error is the accuracy achieved after
+        compensation.
+    compensation_method : str or None
+        The compensator that made the command (with ``compensated_from``).
     """
 
     name: str
@@ -194,6 +200,8 @@ class RunSpec:
     truth: Path | None = None
     trajectory: dict[str, Any] = field(default_factory=dict)
     options: dict[str, Any] = field(default_factory=dict)
+    compensated_from: str | None = None
+    compensation_method: str | None = None
 
     def has_role(self, role: str) -> bool:
         """Return whether the run plays ``role``."""
@@ -441,6 +449,11 @@ class Manifest:
                 raise CampaignError(f"{path}: runs[{i}].name: duplicate run name {run.name!r} "
                                     f"(also runs[{seen[run.name]}])")
             seen[run.name] = i
+        for i, run in enumerate(runs):
+            source = run.compensated_from
+            if source is not None and (source not in seen or source == run.name):
+                raise CampaignError(f"{path}: runs[{i}].compensated_from: {source!r} is not another "
+                                    f"run of this manifest")
         top.finish()
 
         wants_model = plan.model is not None and "train" in plan.steps
@@ -539,6 +552,13 @@ def _run(table: _Table, base: Path, defaults: dict[str, Any]) -> RunSpec:
         table.fail(f"expected shared-clock, xcorr or offset=SECONDS, got {align!r}",
                    "options.align")
     trajectory = table.get("trajectory", dict, {})
+    compensated_from = table.get("compensated_from", str)
+    compensation_method = table.get("compensation_method", str)
+    if compensation_method is not None and compensated_from is None:
+        table.fail("needs compensated_from (the run whose command was compensated)",
+                   "compensation_method")
+    if compensated_from is not None and "train" in roles:
+        table.fail("a run measured with a compensated command cannot train the model", "role")
     spec = RunSpec(
         name=name,
         files=tuple(files),
@@ -549,6 +569,8 @@ def _run(table: _Table, base: Path, defaults: dict[str, Any]) -> RunSpec:
         truth=table.path("truth", base),
         trajectory=_plain(trajectory),
         options=_plain(options),
+        compensated_from=compensated_from,
+        compensation_method=compensation_method,
     )
     table.finish()
     return spec

@@ -62,6 +62,9 @@ class RunSummary:
         ``ok``, ``failed`` or ``pending`` (not processed: its steps are not available).
     reason : str
         Why the run failed (``"ingest: ..."``), or notes.
+    compensated_from : str
+        For a run that executed a compensated command: the run it compensates (its
+        ``error_before_mm`` is then the error achieved after compensation).
     """
 
     run: str
@@ -72,6 +75,7 @@ class RunSummary:
     error_after_mm: float | None
     status: str
     reason: str = ""
+    compensated_from: str = ""
 
 
 @dataclass(frozen=True)
@@ -173,6 +177,12 @@ def _fmt(value: float | int | None, spec: str = "") -> str:
     return "-" if value is None else format(value, spec)
 
 
+def _role_text(row: RunSummary) -> str:
+    if row.compensated_from:
+        return f"compensated {row.compensated_from}"
+    return ",".join(row.roles) or "-"
+
+
 def format_summary(result: CampaignResult) -> str:
     """Render the step list and the per-run summary table as plain text.
 
@@ -193,7 +203,7 @@ def format_summary(result: CampaignResult) -> str:
         wall = f" [{step.wall_s:.1f} s]" if step.wall_s >= 0.05 else ""
         lines.append(f"  {step.step:<{width}}  {step.status}{counts}{wall}{detail}")
     header = ("run", "role", "frames", "flagged", "error before mm", "error after mm", "status")
-    rows = [(r.run, ",".join(r.roles) or "-", _fmt(r.frames), _fmt(r.flagged),
+    rows = [(r.run, _role_text(r), _fmt(r.frames), _fmt(r.flagged),
              _fmt(r.error_before_mm, ".4f"), _fmt(r.error_after_mm, ".4f"),
              {"ok": "ok", "failed": f"FAILED: {r.reason}"}.get(r.status, f"{r.status}: {r.reason}"))
             for r in result.runs]
@@ -213,6 +223,9 @@ def format_summary(result: CampaignResult) -> str:
     lines.append("")
     lines.append("error = mean Euclidean position error |measured - commanded| over valid frames; "
                  "after = residual once the model's predicted error is removed.")
+    if any(r.compensated_from for r in result.runs):
+        lines.append("A 'compensated X' run executed the compensated command of run X: its error is "
+                     "measured against X's desired trajectory (the accuracy achieved).")
     failed = result.failed_runs
     if failed:
         lines.append(f"{len(failed)} of {len(result.runs)} run(s) FAILED: "
@@ -414,7 +427,8 @@ def _ingest_digest(ctx: _Context, run: RunSpec) -> str:
         "recipe": _RECIPE["ingest"], "version": software_version(),
         "files": [ctx.file_hash(f) for f in run.files], "format": run.format,
         "format_options": run.format_options, "commands": ctx.file_hash(run.commands),
-        "truth": ctx.file_hash(run.truth), "roles": run.roles, "trajectory": run.trajectory})
+        "truth": ctx.file_hash(run.truth), "roles": run.roles, "trajectory": run.trajectory,
+        "compensated_from": run.compensated_from, "compensation_method": run.compensation_method})
 
 
 def _pose_digest(ctx: _Context, run: RunSpec, ingest_digest: str) -> str:
@@ -678,7 +692,8 @@ def _run_summaries(ctx: _Context, after: dict[str, float | None]) -> list[RunSum
             status, reason = "pending", "not processed (ingest not available)"
         rows.append(RunSummary(run=run.name, roles=run.roles, frames=info.get("frames"),
                                flagged=info.get("flagged"), error_before_mm=info.get("error_mm"),
-                               error_after_mm=after.get(run.name), status=status, reason=reason))
+                               error_after_mm=after.get(run.name), status=status, reason=reason,
+                               compensated_from=run.compensated_from or ""))
     return rows
 
 

@@ -28,7 +28,7 @@ STEP_REQUIREMENTS: dict[str, tuple[str, ...]] = {
     "train": ("models.train", "models.save_predictor", "models.ModelConfig"),
     "evaluate": ("models.load_predictor", "models.evaluate", "models.file_sha256"),
     "compensate": ("models.load_predictor", "models.compensate", "models.CompensationConfig"),
-    "report": ("reports.build_report", "reports.write_html", "reports.render_pdf"),
+    "report": ("reports.build_report", "reports.write_report"),
 }
 
 
@@ -269,6 +269,9 @@ def measure_run(task: MeasureTask) -> RunMeasurement:
                   "software_version": kinematics.software_version()}
     attrs = {"roles": ",".join(run.roles), **{f"trajectory_{k}" if k == "kind" else k: v
                                               for k, v in run.trajectory.items()}}
+    if run.compensated_from is not None:
+        attrs["compensated_from"] = run.compensated_from
+        attrs["compensation_method"] = run.compensation_method or ""
     poses = errors = None
     if task.do_pose:
         if task.target_ids is None:
@@ -435,9 +438,4 @@ def build_reports(campaign_path: Path, stem: Path, plan: ReportPlan, model_path:
     import reports
 
     report = reports.build_report(campaign_path, runs=run_names, model=model_path, title=plan.title)
-    written = []
-    if "html" in plan.formats:
-        written.append(reports.write_html(report, stem.with_suffix(".html")))
-    if "pdf" in plan.formats:
-        written.append(reports.render_pdf(report, stem.with_suffix(".pdf")))
-    return [Path(p) for p in written]
+    return [Path(p) for p in reports.write_report(report, stem, formats=list(plan.formats))]

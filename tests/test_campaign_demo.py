@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import numpy as np
+import pandas as pd
 import pytest
 from click.testing import CliRunner
 
@@ -13,19 +15,25 @@ import campaign
 from campaign import SAMPLE_MANIFEST, Manifest
 from cli.main import metro
 
-DATA_FILES = ("commands.csv", "truth.csv", "targets_points.csv", "targets_points.txt",
-              "targets_qualisys.tsv", "targets_vicon.csv", "targets.c3d")
+DATA_FILES = ("commands.csv", "sent_commands.csv", "truth.csv", "targets_points.csv",
+              "targets_points.txt", "targets_qualisys.tsv", "targets_vicon.csv", "targets.c3d")
+TEST_RUNS = {f"{k}_{a}" for k in ("sine_x", "circle_xy") for a in (20, 40, 60)}
 
 
 def test_sample_manifest_is_valid_and_complete():
     manifest = Manifest.from_toml(SAMPLE_MANIFEST)
     assert manifest.missing_files() == []
     names = [r.name for r in manifest.runs]
-    assert len(names) == 12
+    assert len(names) == 18
     train = {r.name for r in manifest.runs_with_role("train")}
     test = {r.name for r in manifest.runs_with_role("test")}
     assert train == {f"{k}_{a}" for k in ("sine_x", "circle_xy") for a in (10, 30, 50)}
-    assert test == {f"{k}_{a}" for k in ("sine_x", "circle_xy") for a in (20, 40, 60)}
+    assert test == TEST_RUNS
+    compensated = {r.name: r for r in manifest.runs if r.compensated_from}
+    assert {r.compensated_from for r in compensated.values()} == TEST_RUNS
+    for run in compensated.values():
+        assert run.roles == ()  # never used to train or score the model
+        assert run.commands == manifest.run(run.compensated_from).commands  # the desired path
     formats = {r.format for r in manifest.runs}
     assert formats == {"points", "qualisys-tsv", "vicon-csv", "c3d"}
     total = sum(p.stat().st_size for p in SAMPLE_MANIFEST.parent.rglob("*") if p.is_file())
@@ -35,19 +43,23 @@ def test_sample_manifest_is_valid_and_complete():
     assert result.output.rstrip().endswith("manifest OK")
 
 
+@pytest.mark.slow
 def test_generator_reproduces_the_shipped_files(tmp_path, repo):
     out = tmp_path / "campaign"
     subprocess.run([sys.executable, str(repo / "tools" / "make_sample_campaign.py"), "--out", str(out)],
                    check=True, capture_output=True, cwd=repo, timeout=300)
     shipped = SAMPLE_MANIFEST.parent
-    assert (out / "campaign.toml").read_text() == (shipped / "campaign.toml").read_text()
+    def manifest_lines(path):  # the robot and layout paths are relative to the output folder
+        return [line for line in path.read_text().splitlines() if not line.startswith("file = ")]
+
+    assert manifest_lines(out / "campaign.toml") == manifest_lines(shipped / "campaign.toml")
     compared = 0
     for path in sorted((shipped / "runs").rglob("*")):
         if path.name in DATA_FILES:
             twin = out / path.relative_to(shipped)
             assert twin.read_bytes() == path.read_bytes(), f"{path.relative_to(shipped)} differs"
             compared += 1
-    assert compared == 36  # 12 runs x (commands, truth, export)
+    assert compared == 54  # 12 runs x (commands, truth, export) + 6 x (sent commands, truth, C3D)
 
 
 def _check_demo_outputs(out):
@@ -64,6 +76,14 @@ def _check_demo_outputs(out):
             # the Table 1 errors (~1.2 mm) are mostly learned: what remains is near the
             # noise floor (+-0.04 mm uniform per axis plus photogrammetric noise)
             assert row["error_after_mm"] < 0.1 * row["error_before_mm"]
+        if row["compensated_from"]:
+            # measured again with the dual-loop command: the paper's ~90 % reduction
+            before = rows[row["compensated_from"]]["error_before_mm"]
+            assert row["error_before_mm"] < 0.1 * before
+            # the shipped runs executed exactly the command this campaign computes
+            shipped = pd.read_csv(SAMPLE_MANIFEST.parent / "runs" / row["run"] / "sent_commands.csv")
+            computed = pd.read_csv(out / "compensated" / f"{row['compensated_from']}.dual-loop.csv")
+            np.testing.assert_allclose(computed.to_numpy(), shipped.to_numpy(), rtol=0, atol=2e-6)
 
 
 @pytest.mark.slow

@@ -15,6 +15,7 @@ Usage: .venv/bin/python tools/make_sample_campaign.py [--out sample_data/campaig
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 from pathlib import Path
 
@@ -39,6 +40,9 @@ FORMATS = {
 # The run with occluded targets: P3 hidden for 40 frames (pose from 3 platform targets, no
 # residual check), and P1, which defines the platform x axis, for 6 frames (no pose).
 OCCLUDED_RUN = ("circle", 40.0)
+# Test runs whose dual-loop command (from the campaign's own model) is executed and measured
+# again: the measured before/after of the paper's Tables 4 and 6.
+COMPENSATED = tuple((kind, a) for kind in ("sine", "circle") for a in (20.0, 40.0, 60.0))
 
 
 def _occlusions() -> dict[str, np.ndarray]:
@@ -81,20 +85,29 @@ def _toml(value) -> str:
     return repr(value)
 
 
-def make(out: Path) -> Path:
+def _simulate_to(run_dir: Path, trajectory, fmt: str, seed: int, setup: dict, info: dict,
+                 occlusions=None) -> str:
+    """Simulate a commanded trajectory, write its export and ground truth; return the file name."""
     import kinematics
 
-    robot = kinematics.StewartPlatform.from_toml(ROBOT)
-    errors = kinematics.GeometricErrors.from_toml(ERRORS)
-    layout = kinematics.TargetLayout.from_toml(LAYOUT)
-    effects = kinematics.NonGeometricEffects(random_error_mm=0.04)
-    if out.exists():
-        shutil.rmtree(out)
-    (out / "runs").mkdir(parents=True)
+    result = kinematics.simulate(setup["robot"], trajectory, errors=setup["errors"],
+                                 effects=setup["effects"], layout=setup["layout"], seed=seed,
+                                 occlusions=occlusions, trajectory_info=info)
+    truth = kinematics.write_ground_truth(result, run_dir)
+    Path(truth["layout"]).unlink()  # the campaign's layout is sample_data/layouts/default.toml
+    file_name, reader = _write_targets(result, run_dir, fmt)
+    return file_name, reader
+
+
+def _measured_runs(out: Path, setup: dict) -> list[str]:
+    """Stage 1: the 12 measured runs; return their manifest blocks."""
+    import kinematics
+
+    robot = setup["robot"]
     blocks = []
-    seeds = np.random.SeedSequence(SEED).generate_state(len(FORMATS))
+    seeds = np.random.SeedSequence(SEED).generate_state(len(FORMATS) + len(COMPENSATED))
     for index, ((kind, amplitude), fmt) in enumerate(FORMATS.items()):
-        name = f"{kind}_{'x' if kind == 'sine' else 'xy'}_{int(amplitude)}"
+        name = _run_name(kind, amplitude)
         if kind == "sine":
             trajectory = kinematics.sine_trajectory("x", amplitude, frequency_hz=0.1, cycles=10,
                                                     samples_per_cycle=40, center=robot)
@@ -104,13 +117,8 @@ def make(out: Path) -> Path:
                                                       samples_per_cycle=40, center=robot)
             info = {"kind": "circle", "plane": "xy", "radius_mm": amplitude, "frequency_hz": 0.1}
         occlusions = _occlusions() if (kind, amplitude) == OCCLUDED_RUN else None
-        result = kinematics.simulate(robot, trajectory, errors=errors, effects=effects, layout=layout,
-                                     seed=int(seeds[index]), occlusions=occlusions,
-                                     trajectory_info=info)
-        run_dir = out / "runs" / name
-        truth = kinematics.write_ground_truth(result, run_dir)
-        Path(truth["layout"]).unlink()  # the campaign's layout is sample_data/layouts/default.toml
-        file_name, reader = _write_targets(result, run_dir, fmt)
+        file_name, reader = _simulate_to(out / "runs" / name, trajectory, fmt, int(seeds[index]),
+                                         setup, info, occlusions)
         role = "train" if amplitude in TRAIN_MM else ["test", "compensate"]
         lines = ["[[runs]]", f'name = "{name}"', f'files = ["runs/{name}/{file_name}"]',
                  f'format = "{reader}"']
@@ -119,11 +127,77 @@ def make(out: Path) -> Path:
         if occlusions:
             lines.insert(1, "# occluded targets: P3 in frames 120-159, P1 in frames 250-255")
         blocks.append("\n".join(lines))
+    return blocks
+
+
+def _compensated_runs(out: Path, manifest: Path, setup: dict) -> list[str]:
+    """Stage 2: run the stage-1 campaign, execute its dual-loop commands, measure them again."""
+    import tempfile
+
+    import campaign
+    import kinematics
+
+    seeds = np.random.SeedSequence(SEED).generate_state(len(FORMATS) + len(COMPENSATED))
+    blocks = []
+    with tempfile.TemporaryDirectory() as tmp:
+        result = campaign.run_campaign(manifest, Path(tmp) / "stage1")
+        if not result.ok:
+            raise SystemExit(f"stage-1 campaign failed:\n{campaign.format_summary(result)}")
+        for offset, (kind, amplitude) in enumerate(COMPENSATED):
+            source = _run_name(kind, amplitude)
+            name = f"{source}_dual-loop"
+            sent = kinematics.Trajectory.from_csv(Path(tmp) / "stage1" / "compensated"
+                                                  / f"{source}.dual-loop.csv")
+            info = ({"kind": "sine", "axis": "x", "amplitude_mm": amplitude, "frequency_hz": 0.1}
+                    if kind == "sine" else
+                    {"kind": "circle", "plane": "xy", "radius_mm": amplitude, "frequency_hz": 0.1})
+            run_dir = out / "runs" / name
+            file_name, reader = _simulate_to(run_dir, sent, "c3d", int(seeds[len(FORMATS) + offset]),
+                                             setup, info)
+            # the simulator's commands.csv is the command sent; the run is scored against the
+            # desired trajectory (the source run's commands)
+            (run_dir / "commands.csv").rename(run_dir / "sent_commands.csv")
+            blocks.append("\n".join([
+                "[[runs]]", f'name = "{name}"', f'files = ["runs/{name}/{file_name}"]',
+                f'format = "{reader}"', f'commands = "runs/{source}/commands.csv"',
+                f'truth = "runs/{name}/truth.csv"', f'compensated_from = "{source}"',
+                'compensation_method = "dual-loop"', f"trajectory = {_toml(info)}"]))
+    return blocks
+
+
+def _relative(path: Path, folder: Path) -> str:
+    return Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
+
+
+def _run_name(kind: str, amplitude: float) -> str:
+    return f"{kind}_{'x' if kind == 'sine' else 'xy'}_{int(amplitude)}"
+
+
+def make(out: Path) -> Path:
+    import kinematics
+
+    setup = {"robot": kinematics.StewartPlatform.from_toml(ROBOT),
+             "errors": kinematics.GeometricErrors.from_toml(ERRORS),
+             "layout": kinematics.TargetLayout.from_toml(LAYOUT),
+             "effects": kinematics.NonGeometricEffects(random_error_mm=0.04)}
+    if out.exists():
+        shutil.rmtree(out)
+    (out / "runs").mkdir(parents=True)
+    blocks = _measured_runs(out, setup)
+    manifest = _write_manifest(out, blocks, stage=1)
+    blocks += _compensated_runs(out, manifest, setup)
+    return _write_manifest(out, blocks, stage=2)
+
+
+def _write_manifest(out: Path, blocks: list[str], stage: int) -> Path:
     manifest = out / "campaign.toml"
     header = f'''# The metro demo campaign (generated by tools/make_sample_campaign.py, seed {SEED}).
 # Simulated as in the paper's section 3: Table 1 geometric errors + uniform +-0.04 mm random
 # error, photogrammetric noise 5 um + 10 um/m; sine in x and circle in xy, 10-60 mm, 0.1 Hz,
-# 4 Hz, 10 cycles.  Train on 10/30/50 mm, test and compensate 20/40/60 mm.
+# 4 Hz, 10 cycles.  Train on 10/30/50 mm, test and compensate 20/40/60 mm.  The runs
+# *_dual-loop executed the dual-loop command this campaign computes for the 20/40/60 mm runs
+# (the simulated robot run again with it, then measured): the measured "after" of the
+# paper's Tables 4 and 6.
 # Format: docs/campaigns.md.
 
 [campaign]
@@ -133,10 +207,10 @@ lab = "simulated laboratory (sample_data/robots/lab_hexapod.toml)"
 description = "Paper protocol (Zhou et al. 2025, section 3), sine-x and circle-xy runs, mixed export formats"
 
 [robot]
-file = "../robots/lab_hexapod.toml"
+file = "{_relative(ROBOT, out)}"
 
 [layout]
-file = "../layouts/default.toml"
+file = "{_relative(LAYOUT, out)}"
 
 [instrument]
 name = "simulated MoveInspect XR (5 um + 10 um/m)"
@@ -162,6 +236,9 @@ methods = ["dual-loop", "iterative"]
 title = "metro demo campaign: error report"
 formats = ["html", "pdf"]
 '''
+    if stage == 1:
+        # stage 1 only trains, evaluates and compensates (no report needed to make stage 2)
+        header = header[:header.index("[plan.report]")]
     manifest.write_text(header + "\n" + "\n\n".join(blocks) + "\n", encoding="utf-8")
     return manifest
 
