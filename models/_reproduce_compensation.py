@@ -259,7 +259,14 @@ class CompensationStudy:
         parts += ["Paper, Table 6 (experiment), before -> after (max AE / MAE, mm): " + "; ".join(
             f"{'Ax' if k == 'sine' else 'rxoy'} = {a}: {v[0]:.4f} / {v[1]:.4f} -> {v[2]:.4f} / {v[3]:.4f}"
             for (k, a), v in PAPER_TABLE6.items()), ""]
-        parts += ["Settings: " + json.dumps(self.parameters, sort_keys=True), ""]
+        for scenario, cals in self.parameters.get("calibration", {}).items():
+            parts.append(f"Calibration, {scenario} scenario: " + "; ".join(
+                f"{label}: {c['poses']} poses, rank {c['rank']}/42, condition number "
+                f"{c['condition_number']:.3g}, chi2/dof {c['chi2_reduced']:.3g}, RMS leg residual "
+                f"{c['rms_leg_residual_mm'][0]:.4f} -> {c['rms_leg_residual_mm'][1]:.4f} mm"
+                for label, c in cals.items()))
+        parts += ["", "Settings: " + json.dumps({k: v for k, v in self.parameters.items()
+                                                 if k != "calibration"}, sort_keys=True), ""]
         return "\n".join(parts)
 
     def as_dict(self) -> dict:
@@ -343,6 +350,7 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
 
     cycles = 3 if quick else 10
     rows: list[StudyRow] = []
+    calibrations: dict[str, dict] = {}
     with tempfile.TemporaryDirectory(prefix="metro-comp-") as tmp:
         workdir = Path(tmp)
         for s_index, scenario in enumerate(scenarios):
@@ -370,6 +378,11 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
             kinematic = KinematicErrorModel(robot, calibration.robot)
             pose_set = _calibrate_on_pose_set(robot, errors, effects, base_seed + 50, workdir,
                                               POSE_SET_SIZE // 4 if quick else POSE_SET_SIZE)
+            calibrations[scenario] = {label: {
+                "poses": c.n_poses, "rank": c.identifiability.rank,
+                "condition_number": c.identifiability.condition_number, "chi2_reduced": c.chi2_reduced,
+                "rms_leg_residual_mm": [c.rms_residual_before_mm, c.rms_residual_after_mm]}
+                for label, c in (("trajectory runs", calibration), ("pose set", pose_set))}
             residual_runs = [RunSeries(name=r.name, time_s=r.time_s, commanded=r.commanded,
                                        error=r.error - kinematic.predict(r.time_s, r.commanded),
                                        valid=r.valid) for r in train_runs]
@@ -418,6 +431,7 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                   "test_amplitudes_mm": list(TEST_AMPLITUDES_MM),
                   "dynamic": {"servo_gain_per_s": 30.0, "backlash_mm": 0.02, "leg_gain_error": 2e-4},
                   "random_error_mm": 0.04, "robot": robot.name}
+    parameters["calibration"] = calibrations
     return CompensationStudy(rows=rows, parameters=parameters)
 
 
