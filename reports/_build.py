@@ -109,27 +109,35 @@ def _is_circle(run: RunInput) -> bool:
     return _kind(run).startswith("circ")
 
 
-def _flag_summary(run: RunInput) -> str:
-    if run.flags is None or not np.any(run.flags):
-        return ""
+def _flag_counts(run: RunInput, subset: np.ndarray) -> str:
+    """``reason: count`` for every flag bit set in the ``subset`` of frames."""
+    flags = run.flags[subset]
     parts = []
     for bit in sorted(int(b) for b in run.flag_reasons):
-        count = int(np.count_nonzero(run.flags & np.uint32(bit)))
+        count = int(np.count_nonzero(flags & np.uint32(bit)))
         if count:
             parts.append(f"{run.flag_reasons[bit]}: {count}")
-    flagged = int(np.count_nonzero(run.flags))
-    return f"{flagged} frame(s) flagged" + (f" ({'; '.join(parts)})" if parts else "")
+    return "; ".join(parts)
 
 
 def _usable_text(run: RunInput) -> str:
-    usable = int(run.usable.sum())
-    text = f"{usable} of {run.n_frames} frames used"
-    flags = _flag_summary(run)
-    if flags:
-        text += f"; {flags}, excluded from every statistic"
-    invalid = 0 if run.valid is None else int(np.count_nonzero(~run.valid))
-    if invalid:
-        text += f"; {invalid} frame(s) without a valid command alignment, excluded"
+    """How many frames the statistics use, and why the others are left out."""
+    usable = run.usable
+    text = f"{int(usable.sum())} of {run.n_frames} frames used"
+    flagged = np.zeros(run.n_frames, dtype=bool) if run.flags is None else run.flags != 0
+    excluded = ~usable & flagged
+    if excluded.any():
+        reasons = _flag_counts(run, excluded)
+        text += (f"; {int(excluded.sum())} flagged frame(s) excluded from every statistic"
+                 + (f" (flags: {reasons})" if reasons else ""))
+    kept = usable & flagged
+    if kept.any():
+        reasons = _flag_counts(run, kept)
+        text += f"; {int(kept.sum())} flagged frame(s) kept" + (f" (flags: {reasons})" if reasons else "")
+    other = ~usable & ~flagged
+    if other.any():
+        text += (f"; {int(other.sum())} frame(s) outside the commanded span or without a valid pose, "
+                 "excluded")
     return text + "."
 
 
@@ -339,10 +347,12 @@ class _Builder:
                 radius = _amplitude_mm(run) or float(np.ptp(run.commanded[ok, 0])) / 2.0
                 peak = float(err.max()) if err.size else 0.0
                 factor = _magnification(radius, peak)
+                scale = f"the error magnified {factor:g} times" if factor > 1 else "the error at true scale"
                 blocks.append(Figure(
-                    f"xy-{run.name}", f"Run {run.name}: xy path, commanded and measured with the error "
-                    f"magnified {factor:g} times.", "xy_path",
-                    {"commanded_xy": run.commanded[ok, :2], "measured_xy": run.measured[ok, :2],
+                    f"xy-{run.name}", f"Run {run.name}: xy path, commanded and measured with {scale} "
+                    "(excluded frames leave gaps).", "xy_path",
+                    {"commanded_xy": np.where(ok[:, None], run.commanded[:, :2], np.nan),
+                     "measured_xy": np.where(ok[:, None], run.measured[:, :2], np.nan),
                      "magnification": factor}, (4.6, 4.2)))
         blocks += [Paragraph(f"Missing: {m}.", "missing") for m in missing]
         return Section("trajectories", "Trajectories", tuple(blocks), tuple(missing))
@@ -373,13 +383,13 @@ class _Builder:
                 f"error = measured − commanded over the {stats.n_frames} usable frames; std with n − 1."))
             error = run.error
             series = [("error", error)]
-            caption = (f"Run {run.name}: pose error per DOF against time (flagged frames: red ticks on "
+            caption = (f"Run {run.name}: pose error per DOF against time (excluded frames: red ticks on "
                        "the time axis).")
             if run.predictions:
                 model = sorted(run.predictions)[0]
                 series = [("measured error", error), (f"predicted ({model})", run.predictions[model])]
                 caption = (f"Run {run.name}: measured and predicted ({model}) pose error per DOF against "
-                           "time (flagged frames: red ticks on the time axis).")
+                           "time (excluded frames: red ticks on the time axis).")
             blocks.append(Figure(
                 f"error-series-{run.name}", caption, "dof_series",
                 {"time_s": run.time_s, "series": series, "quantity": "error",

@@ -214,15 +214,15 @@ def draw_dof_series(canvas: Canvas, data: Mapping[str, Any]) -> None:
         for i, (label, values) in enumerate(data["series"]):
             values = np.asarray(values)[:, d]
             if flagged is not None:
-                # flagged frames break the line instead of stretching the axis with outliers
+                # excluded frames break the line instead of stretching the axis with outliers
                 values = np.where(flagged, np.nan, values)
             tt, yy = decimate(time_s, values)
             ax.plot(tt, yy, color=_color(label, i), label=label,
                     linestyle="--" if label.lower().startswith("commanded") else "-")
         if flagged is not None:
-            # a rug along the bottom edge: where the flagged frames are, without their values
+            # a rug along the bottom edge: where the excluded frames are, without their values
             ax.plot(time_s[flagged], np.zeros(int(flagged.sum())), "|", color="#d62728", markersize=5,
-                    transform=ax.get_xaxis_transform(), label="flagged frame (excluded)", clip_on=False)
+                    transform=ax.get_xaxis_transform(), label="excluded frame", clip_on=False)
         prefix = f"{DOF_LABELS[d]} {quantity}".strip()
         ax.set_ylabel(f"{prefix} ({POSE_UNITS[d]})")
         _tidy(ax)
@@ -251,7 +251,7 @@ def draw_xy_path(canvas: Canvas, data: Mapping[str, Any]) -> None:
     ax.plot(commanded[::step, 0], commanded[::step, 1], "--", color=SERIES_COLORS["commanded"],
             label="commanded")
     ax.plot(shown[::step, 0], shown[::step, 1], color=SERIES_COLORS["measured"],
-            label=f"measured, error × {factor:g}")
+            label=f"measured, error × {factor:g}" if factor > 1 else "measured")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")

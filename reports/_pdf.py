@@ -25,6 +25,7 @@ TEXT_W_IN = PAGE_W_IN - 2 * MARGIN_X_IN
 ACCENT, MUTED, WARN, RULE = "#1f4e79", "#555555", "#8a4b00", "#b0b0b0"
 BODY_PT, TABLE_PT, CAPTION_PT = 9.0, 7.5, 8.0
 CELL_PAD_IN = 0.06
+KEEP_WHOLE_TABLE_IN = 4.5
 
 
 class _Measure:
@@ -295,6 +296,10 @@ class _Layout:
 
         notes_lines = self.paragraph_lines(block.notes, CAPTION_PT - 0.5) if block.notes else []
         notes_h = len(notes_lines) * _line_h(CAPTION_PT - 0.5) + 0.06
+        whole = (len(caption_lines) * _line_h(CAPTION_PT + 0.5) + header_h
+                 + sum(h for _, _, h in body_rows) + notes_h + 0.2)
+        if whole <= KEEP_WHOLE_TABLE_IN:
+            self.flow.ensure(whole)        # a short table is never split across pages
         start(False)
         for index, (row, lines, h) in enumerate(body_rows):
             last = index == len(body_rows) - 1

@@ -334,7 +334,8 @@ def test_report_of_a_simulated_campaign_matches_metro_evaluate(simulated_campaig
     # the occluded frames are flagged, counted and excluded
     blocks = report.section("errors").blocks
     errors_text = " ".join(b.text for b in blocks if isinstance(b, reports.Paragraph))
-    assert "68 of 72 frames used; 4 frame(s) flagged (first listed platform target missing" in errors_text
+    assert ("68 of 72 frames used; 4 flagged frame(s) excluded from every statistic (flags: first listed "
+            "platform target missing") in errors_text
     assert "68 of 72 frames used" in pdf_text
     # sections with data, and the missing pieces named
     assert report.section("models").available
