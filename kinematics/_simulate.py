@@ -401,7 +401,11 @@ def trajectory_from_spec(spec: str, robot: StewartPlatform, axis: str = "x",
         trajectory = circle_trajectory(plane, radius_mm, center=robot, **timing)
         info = {"kind": "circle", "plane": plane, "radius_mm": radius_mm, **timing}
     else:
+        import hashlib
+
         trajectory = load_trajectory(spec, robot)
-        return trajectory, {"kind": "file", "path": str(spec), "samples": len(trajectory)}
+        digest = hashlib.sha256(Path(spec).read_bytes()).hexdigest()
+        return trajectory, {"kind": "file", "path": str(spec), "sha256": digest,
+                            "samples": len(trajectory)}
     robot.check_reachable(trajectory.poses, name=f"{spec} trajectory")
     return trajectory, info
