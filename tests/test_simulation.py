@@ -257,3 +257,14 @@ def test_camera_looks_at_the_robot(sample_robot):
     np.testing.assert_allclose(cam2base[:3, :3].T @ cam2base[:3, :3], np.eye(3), atol=1e-12)
     assert np.linalg.det(cam2base[:3, :3]) == pytest.approx(1.0)
     assert abs(cam2base[2, 0]) < 1e-12  # image x axis horizontal
+
+
+def test_servo_lag_through_the_whole_simulator(sample_robot):
+    amplitude, omega, gain = 20.0, 2 * np.pi * 0.1, 30.0
+    traj = k.sine_trajectory("x", amplitude, center=sample_robot)
+    result = k.simulate(sample_robot, traj, effects=k.NonGeometricEffects(
+        servo_gain_per_s=gain, measurement_noise=False))
+    steady = traj.time_s > 10.0
+    following, phase_deg, _ = fit_sine(traj.time_s[steady], -result.pose_error()[steady, 0], omega)
+    assert following == pytest.approx(amplitude * omega / gain, rel=0.02)
+    assert phase_deg == pytest.approx(90.0, abs=3.0)
