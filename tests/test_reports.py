@@ -216,7 +216,9 @@ def test_compensation_table_uses_the_paper_layout():
 # ---------------------------------------------------------------------------- renderings
 @needs_poppler
 def test_html_and_pdf_hold_the_same_numbers(tmp_path):
-    report = build_report_from_inputs(example_inputs(n_runs=1, seed=1), created_utc=CREATED)
+    # the model section's rendering is covered on a real campaign below
+    report = build_report_from_inputs(example_inputs(n_runs=1, seed=1, with_model=False),
+                                      created_utc=CREATED)
     html_path, pdf_path = reports.write_report(report, tmp_path / "out", parallel=False)
     assert (html_path.name, pdf_path.name) == ("out.html", "out.pdf")
     html_text = _check_html(html_path.read_text(encoding="utf-8"), report)
