@@ -166,7 +166,11 @@ class _Builder:
             error = run.error
             if error is not None:
                 self.stats[run.name] = ErrorStatistics.from_errors(error, run.usable)
-            if run.measured is not None and run.usable.sum() > 3:
+            if run.measured is None:
+                self.path_problems[run.name] = "no poses"
+            elif run.usable.sum() <= 3:
+                self.path_problems[run.name] = f"only {int(run.usable.sum())} usable frame(s)"
+            else:
                 try:
                     self.paths[run.name] = path_performance(run.time_s, run.measured, run.commanded,
                                                             run.usable, run.attrs)
@@ -365,7 +369,8 @@ class _Builder:
         for run in self.inputs.runs:
             stats = self.stats.get(run.name)
             if stats is None:
-                missing.append(f"run {run.name}: no commanded trajectory, so no pose error")
+                missing.append(f"run {run.name}: " + ("no poses" if run.measured is None else
+                                                     "no commanded trajectory, so no pose error"))
                 continue
             blocks.append(Paragraph(f"Run {run.name} ({_trajectory_text(run)}): {_usable_text(run)}"))
             rows = []

@@ -435,3 +435,23 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
     text = _pdf_text(out)
     assert "Kinematic calibration" in text
     assert "leg 1: l1_mm - 0.98*a1_z_mm" in text
+
+
+def test_degenerate_runs_give_a_report(tmp_path):
+    rng = np.random.default_rng(0)
+    base = example_run("allbad", "sine", 20.0, rng)
+    all_bad = dataclasses.replace(base, valid=np.zeros(base.n_frames, bool))
+    t = np.arange(3) * 0.1
+    poses = np.zeros((3, 6))
+    tiny = reports.RunInput(name="tiny", time_s=t, measured=poses + 0.1, commanded=poses)
+    inputs = reports.ReportInputs("edge.h5", runs=(all_bad, reports.RunInput(name="empty"), tiny))
+    report = build_report_from_inputs(inputs, created_utc=CREATED)
+    missing = " | ".join(report.section("iso9283").missing)
+    assert "run allbad: only 0 usable frame(s)" in missing
+    assert "run empty: no poses" in missing
+    assert "run tiny: only 3 usable frame(s)" in missing
+    assert report.numbers["errors/allbad/x_mm/rmse"] == "n/a"
+    assert report.numbers["errors/tiny/x_mm/mae"] == "0.10000"
+    html_path, pdf_path = reports.write_report(report, tmp_path / "edge", parallel=False)
+    assert html_path.stat().st_size > 0
+    assert pdf_path.stat().st_size > 0
