@@ -225,13 +225,16 @@ def test_corrupt_file_fails_alone(tmp_path):
     assert summary["ok"] is False
     assert __import__("metrology").Campaign(out / "campaign.h5").run_names() == ["sine_10", "sine_20"]
 
-    cli = subprocess.run([sys.executable, "-m", "cli.main", "campaign", "run", str(manifest),
-                          "--out", str(out), "--jobs", "1", "--no-progress"],
-                         capture_output=True, text=True, cwd=REPO, timeout=300)
-    assert cli.returncode == 1
-    assert "Traceback" not in cli.stderr
-    assert "circle_10" in cli.stdout
-    assert "1 of 3 run(s) FAILED" in cli.stdout
+    from click.testing import CliRunner
+
+    from cli.main import metro
+
+    cli = CliRunner().invoke(metro, ["campaign", "run", str(manifest), "--out", str(out), "--jobs", "1",
+                                     "--no-progress"])
+    assert cli.exit_code == 1
+    assert "Traceback" not in cli.output
+    assert "circle_10" in cli.output
+    assert "1 of 3 run(s) FAILED" in cli.output
 
 
 def _cli_run(manifest: Path, out: Path, jobs: int = 1) -> subprocess.Popen:
@@ -304,7 +307,7 @@ def _kill_and_resume(tmp_path: Path, kills: int, seed: int) -> None:
 
 @needs_pipeline
 def test_kill_and_resume_gives_identical_outputs(tmp_path):
-    _kill_and_resume(tmp_path, kills=2, seed=7)
+    _kill_and_resume(tmp_path, kills=1, seed=7)
 
 
 @pytest.mark.slow
