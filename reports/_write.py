@@ -42,6 +42,26 @@ def build_report(campaign_path: str | Path, runs: Sequence[str] | None = None,
     return build_report_from_inputs(inputs, title=title)
 
 
+def _a_cpu_is_free() -> bool:
+    """Whether a second rendering process would get a CPU of its own.
+
+    Measured on a 2-CPU machine loaded by other work, the second process was
+    slower than rendering both files in turn (it repeats the figure layout pass);
+    it pays only when a CPU is idle.  A daemonic worker (a process pool's) may not
+    start children at all.
+    """
+    import multiprocessing
+
+    cpus = os.cpu_count() or 1
+    if cpus < 2 or multiprocessing.current_process().daemon:
+        return False
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        return True
+    return load <= cpus - 1
+
+
 def _render_pdf_child(report: Report, path: str) -> str:
     return str(render_pdf(report, path))
 
@@ -58,8 +78,8 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
     formats : sequence of {"html", "pdf"}
     parallel : bool, optional
         Render the PDF in a second process while this one renders the HTML
-        (default: when both formats are asked for and the machine has two or
-        more CPUs).  Both files are identical either way.
+        (default: when both formats are asked for and a CPU is idle, judged by
+        the load average).  The content is the same either way.
 
     Returns
     -------
@@ -76,10 +96,7 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
     html_path, pdf_path = stem.with_suffix(".html"), stem.with_suffix(".pdf")
     both = "html" in formats and "pdf" in formats
     if parallel is None:
-        import multiprocessing
-
-        # a daemonic worker (a process pool's) may not start children: render serially there
-        parallel = both and (os.cpu_count() or 1) >= 2 and not multiprocessing.current_process().daemon
+        parallel = both and _a_cpu_is_free()
     written: list[Path] = []
     if both and parallel:
         import multiprocessing

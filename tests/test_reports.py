@@ -437,6 +437,7 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
     assert "leg 1: l1_mm - 0.98*a1_z_mm" in text
 
 
+@needs_poppler
 def test_degenerate_runs_give_a_report(tmp_path):
     rng = np.random.default_rng(0)
     base = example_run("allbad", "sine", 20.0, rng)
@@ -452,6 +453,17 @@ def test_degenerate_runs_give_a_report(tmp_path):
     assert "run tiny: only 3 usable frame(s)" in missing
     assert report.numbers["errors/allbad/x_mm/rmse"] == "n/a"
     assert report.numbers["errors/tiny/x_mm/mae"] == "0.10000"
-    html_path, pdf_path = reports.write_report(report, tmp_path / "edge", parallel=False)
-    assert html_path.stat().st_size > 0
-    assert pdf_path.stat().st_size > 0
+    (pdf_path,) = reports.write_report(report, tmp_path / "edge", formats=("pdf",))
+    assert "run tiny: only 3 usable frame(s)" in _pdf_text(pdf_path)
+
+
+@needs_poppler
+def test_parallel_rendering_writes_the_same_numbers(tmp_path):
+    run = example_run("sine_20", "sine", 20.0, np.random.default_rng(4), cycles=2)
+    report = build_report_from_inputs(reports.ReportInputs("p.h5", runs=(run,)), created_utc=CREATED)
+    html_path, pdf_path = reports.write_report(report, tmp_path / "p", parallel=True)
+    pdf_tokens = _tokens(_pdf_text(pdf_path))
+    html_tokens = _tokens(_check_html(html_path.read_text(encoding="utf-8"), report))
+    for value in report.numbers.values():
+        assert value in pdf_tokens
+        assert value in html_tokens
