@@ -4,8 +4,9 @@ Measured in one run: a bare ``pandas.read_csv`` of the same file (the baseline) 
 metro's whole path: ``metrology.ingest_run`` (sniff, parse, validate, store targets in
 the campaign HDF5) followed by ``metrology.pose_run`` (read the targets back, circle
 fits, frames, platform2base, first-order 6x6 covariance and U, flags, store the
-poses).  Wall time (a pass without tracemalloc) and peak traced memory (a second pass
-with tracemalloc), each beside the baseline's, with ratios.  Goal: ingest + pose
+poses), with each HDF5 filter (gzip, lzf, none, auto).  Wall and CPU time (a pass
+without tracemalloc) and peak traced memory (a second pass with tracemalloc), each
+beside the baseline's, with ratios.  Goal: ingest + pose
 within 2x the bare parse, peak memory within 3x the table's in-memory size.
 ``--quick`` uses 36,000 frames (6 minutes).
 """
@@ -76,14 +77,19 @@ def _metro(path: Path, campaign: Path, compression: str = "gzip"):
     return metrology.pose_run(campaign, "bench", uncertainty="linear", compression=compression)
 
 
-def _in_memory(path: Path):
+def _derive(table):
     import metrology
     from kinematics import StewartPlatform, TargetLayout
 
     layout = TargetLayout.from_toml(LAYOUT)
-    table = metrology.read_targets(path)
     return metrology.derive_poses(table, layout.base_ids, layout.platform_ids,
                                   robot=StewartPlatform.from_toml(ROBOT), uncertainty="linear")
+
+
+def _in_memory(path: Path):
+    import metrology
+
+    return _derive(metrology.read_targets(path))
 
 
 def _timed(fn, *args):
@@ -119,14 +125,17 @@ def main(quick: bool = False) -> None:
         del frame
         read_s, table = _timed(metrology.read_targets, csv)
         table_bytes = int(table.data.memory_usage(deep=True).sum())
+        derive_s, _ = _timed(_derive, table)
         del table
         memory_s, series = _timed(_in_memory, csv)
         print(f"poses: {int(series.valid.sum())} of {len(series)} valid, median U (k=2) "
               f"x {np.nanmedian(series.expanded_uncertainty[:, 0]) * 1000:.1f} um, "
               f"gamma {np.nanmedian(series.expanded_uncertainty[:, 5]):.2e} deg")
         del series
-        results = {name: _timed(_metro, csv, campaign, name)[0] for name in ("gzip", "lzf", "none")}
-        size_mb = campaign.stat().st_size / 1e6
+        results, size_mb = {}, {}
+        for name in ("gzip", "lzf", "none", "auto"):
+            results[name] = _timed(_metro, csv, campaign, name)[0]
+            size_mb[name] = campaign.stat().st_size / 1e6
         print("wall time (s) and CPU time of this process (s; robust to other load on a shared machine)")
 
         def line(label: str, seconds: tuple[float, float], goal: bool = False) -> None:
@@ -138,10 +147,14 @@ def main(quick: bool = False) -> None:
 
         line("bare pandas.read_csv (baseline)", bare_s)
         line("read_targets (sniff, parse, validate)", read_s)
+        line("derive_poses (first-order U, in memory)", derive_s)
         line("read_targets + derive_poses (in memory)", memory_s, goal=True)
         for name, seconds in results.items():
             line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
-        print(f"campaign file (compression none): {size_mb:.0f} MB")
+        for name, seconds in results.items():
+            line(f"  of which HDF5 store + read-back ({name})",
+                 (seconds[0] - memory_s[0], seconds[1] - memory_s[1]))
+        print("campaign file: " + ", ".join(f"{name} {mb:.1f} MB" for name, mb in size_mb.items()))
 
         bare_peak = _peak(_bare_parse, csv)
         metro_peak = _peak(_metro, csv, campaign, "gzip")

@@ -100,7 +100,22 @@ def _attrs(obj: h5py.HLObject) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- datasets
-COMPRESSIONS: tuple[str, ...] = ("gzip", "lzf", "none")
+COMPRESSIONS: tuple[str, ...] = ("gzip", "lzf", "none", "auto")
+# "auto": gzip + shuffle only for a series whose first chunk (sampled) shrinks below this
+# fraction with it; noisy float series (coordinates, poses, covariances) stay unfiltered.
+_AUTO_MAX_RATIO = 0.5
+_AUTO_SAMPLE_BYTES = 1 << 16
+
+
+def _gzip_pays(values: np.ndarray, rows: int) -> bool:
+    """Whether gzip level 1 + shuffle halves a sample of the series' first chunk."""
+    import zlib
+
+    row_bytes = max(1, values.itemsize * math.prod(values.shape[1:]))
+    sample = np.ascontiguousarray(values[:max(1, min(rows, _AUTO_SAMPLE_BYTES // row_bytes))])
+    raw = sample.view(np.uint8).reshape(-1, values.itemsize)
+    shuffled = np.ascontiguousarray(raw.T).tobytes()  # the HDF5 shuffle filter: byte planes
+    return len(zlib.compress(shuffled, 1)) < _AUTO_MAX_RATIO * len(shuffled)
 
 
 def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str, compression: str = "gzip"
@@ -108,7 +123,9 @@ def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str, compressio
     """Write a chunked, compressed, resizable series with its ``unit`` attribute.
 
     ``compression``: ``gzip`` (level 1 + shuffle, readable by every HDF5 tool), ``lzf``
-    (+ shuffle, about 3x faster, ships with h5py) or ``none`` (chunked only).
+    (+ shuffle, about 3x faster, ships with h5py), ``none`` (chunked only) or ``auto``
+    (gzip level 1 + shuffle where a sample of the first chunk shrinks to under half,
+    else chunked only: every file stays readable by any HDF5 tool).
     """
     values = np.asarray(values)
     if values.dtype.kind == "U":
@@ -121,6 +138,8 @@ def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str, compressio
         row_bytes = max(1, values.itemsize * math.prod(values.shape[1:]))
         rows = max(1, min(max(values.shape[0], 1), _CHUNK_BYTES // row_bytes))
         filters: dict[str, Any] = {}
+        if compression == "auto" and values.size:
+            compression = "gzip" if _gzip_pays(values, rows) else "none"
         if compression == "gzip":
             filters = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
         elif compression == "lzf":
@@ -267,10 +286,12 @@ class Campaign:
     ----------
     path : str or Path
         The campaign file.
-    compression : {"gzip", "lzf", "none"}
+    compression : {"gzip", "lzf", "none", "auto"}
         Filter for the series this object writes (existing datasets keep theirs):
         ``gzip`` level 1 with shuffle (default; readable by any HDF5 tool), ``lzf``
-        (faster, readable by h5py), ``none`` (chunked only, fastest).
+        (faster, readable by h5py), ``none`` (chunked only, fastest), ``auto`` (gzip
+        where it at least halves a series, e.g. frames, times, ids, sigmas; none for
+        noisy float series, which shrink only 15-30 %).
 
     Examples
     --------

@@ -175,7 +175,7 @@ def ingest_run(
         Extra run attributes.
     replace : bool
         Replace an existing run of that name.
-    compression : {"gzip", "lzf", "none"}
+    compression : {"gzip", "lzf", "none", "auto"}
         HDF5 filter of the stored series (:class:`Campaign`).
 
     Returns
@@ -324,7 +324,7 @@ def pose_run(
         Seed of the Monte Carlo draws.
     align : str or float
         Clock alignment for the errors (:func:`metrology.compute_errors`).
-    compression : {"gzip", "lzf", "none"}
+    compression : {"gzip", "lzf", "none", "auto"}
         HDF5 filter of the stored series (:class:`Campaign`).
 
     Returns
