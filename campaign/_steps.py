@@ -220,6 +220,16 @@ def _without_sigmas(targets: Any) -> Any:
     return dataclasses.replace(targets, data=data)
 
 
+def _main_flag_reason(poses: Any) -> str:
+    """Return the flag reason set on the most frames (why nothing could be posed)."""
+    flags = np.asarray(poses.flags, dtype=np.uint64)
+    counts = {bit: int(np.count_nonzero(flags & np.uint64(bit))) for bit in poses.flag_reasons}
+    if not counts or max(counts.values()) == 0:
+        return "no flag recorded"
+    bit = max(counts, key=counts.get)
+    return f"{poses.flag_reasons[bit]}, {counts[bit]} frames"
+
+
 def _first_line(exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
     return lines[0] if lines else type(exc).__name__
@@ -287,6 +297,9 @@ def measure_run(task: MeasureTask) -> RunMeasurement:
                 errors = metrology.compute_errors(poses, commands, align=run.align)
         except (kinematics.MetroError, OSError) as exc:
             raise RunStepError("pose", _first_line(exc)) from None
+        if not np.any(poses.valid):
+            raise RunStepError("pose", f"no frame of {len(poses)} has a usable pose "
+                                       f"({_main_flag_reason(poses)})")
     return RunMeasurement(name=run.name, targets=targets, poses=poses, commands=commands,
                           errors=errors, truth=truth, provenance=provenance, attrs=attrs,
                           warnings=list(targets.warnings))

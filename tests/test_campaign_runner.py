@@ -207,16 +207,26 @@ def test_mini_campaign_runs_and_resumes(tmp_path):
 
 
 @needs_pipeline
-def test_corrupt_file_fails_alone(tmp_path):
-    manifest = make_campaign(tmp_path / "c")
+def test_corrupt_file_and_missing_targets_fail_alone(tmp_path):
+    runs = (*RUNS, ("circle_20", "circle", 20.0, "test"))
+    manifest = make_campaign(tmp_path / "c", runs=runs)
     (tmp_path / "c" / "circle_10.csv").write_text("frame,time_s,target_id,x_mm\n0,0.0,B1,abc\n1,\n",
                                                   encoding="utf-8")
+    table = pd.read_csv(tmp_path / "c" / "circle_20.csv")
+    # every platform target occurs, but only two in any frame: no frame can be posed
+    even = table["frame"] % 2 == 0
+    hidden = (even & table["target_id"].isin(["P3", "P4"])) | (~even & table["target_id"].isin(["P1", "P2"]))
+    table[~hidden].to_csv(tmp_path / "c" / "circle_20.csv", index=False)
     out = tmp_path / "out"
     result = run_campaign(manifest, out, executor=LocalExecutor(jobs=2))
     assert not result.ok
     rows = {r.run: r for r in result.runs}
     assert rows["circle_10"].status == "failed"
+    assert rows["circle_10"].reason.startswith("ingest: ")
     assert "circle_10.csv" in rows["circle_10"].reason
+    assert rows["circle_20"].status == "failed"
+    assert rows["circle_20"].reason.startswith("pose: no frame of 60 has a usable pose")
+    assert "fewer than 3 platform targets" in rows["circle_20"].reason
     assert rows["sine_10"].status == "ok"
     assert rows["sine_20"].status == "ok"
     assert rows["sine_20"].error_after_mm is not None  # trained on the remaining training run
@@ -234,7 +244,7 @@ def test_corrupt_file_fails_alone(tmp_path):
     assert cli.exit_code == 1
     assert "Traceback" not in cli.output
     assert "circle_10" in cli.output
-    assert "1 of 3 run(s) FAILED" in cli.output
+    assert "2 of 4 run(s) FAILED" in cli.output
 
 
 def _cli_run(manifest: Path, out: Path, jobs: int = 1) -> subprocess.Popen:
@@ -286,7 +296,7 @@ def _same_model(a: Path, b: Path) -> None:
                                   models.load_predictor(b).predict(time_s, commanded))
 
 
-def _kill_and_resume(tmp_path: Path, kills: int, seed: int) -> None:
+def _kill_and_resume(tmp_path: Path, kills: int, seed: int, jobs: int = 1) -> None:
     manifest = make_campaign(tmp_path / "c")
     clean = tmp_path / "clean"
     assert run_campaign(manifest, clean).ok
@@ -295,9 +305,9 @@ def _kill_and_resume(tmp_path: Path, kills: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     done = 0
     for _ in range(kills):
-        done += _kill_during_work(manifest, resumed, rng)
+        done += _kill_during_work(manifest, resumed, rng, jobs)
     assert done >= 1, "the run finished before it could be killed"
-    proc = _cli_run(manifest, resumed)
+    proc = _cli_run(manifest, resumed, jobs)
     assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
     assert not list(resumed.glob(".*.tmp")), "a temporary file was left behind"
     assert campaign_differences(clean / "campaign.h5", resumed / "campaign.h5") == []
@@ -313,8 +323,8 @@ def test_kill_and_resume_gives_identical_outputs(tmp_path):
 @pytest.mark.slow
 @needs_pipeline
 def test_kill_and_resume_many_times(tmp_path):
-    # Killed again and again, each time a little further on, until every step has been hit.
-    _kill_and_resume(tmp_path, kills=8, seed=11)
+    # Killed again and again, each time a little further on, with a pool of 2 workers.
+    _kill_and_resume(tmp_path, kills=8, seed=11, jobs=2)
 
 
 @needs_pipeline
