@@ -38,6 +38,23 @@ from ._version import software_version
 
 N_PARAMETERS = 42
 
+# The matrices here are tall and thin (6N x 42) or tiny.  Multithreaded BLAS is up to
+# 100x slower on them when the cores are shared (svd of 900 x 42: 0.3 s instead of
+# 4 ms on the 2-core build machine), so products go through einsum (no BLAS) and
+# singular values through the eigen-decomposition of the 42 x 42 Gram matrix.
+
+
+def _gram(matrix: np.ndarray) -> np.ndarray:
+    """Return ``A^T A`` of an (M, K) matrix without BLAS."""
+    return np.einsum("ij,ik->jk", matrix, matrix)
+
+
+def _right_singular(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return singular values (descending) and right singular vectors (rows) of (M, K)."""
+    eig, vec = np.linalg.eigh(_gram(matrix))
+    order = np.argsort(eig)[::-1]
+    return np.sqrt(np.clip(eig[order], 0.0, None)), vec[:, order].T
+
 
 class CalibrationError(KinematicsError):
     """Calibration input is inconsistent or the identification failed."""
@@ -168,7 +185,7 @@ def _whitening(robot: StewartPlatform, poses: np.ndarray, covariance: np.ndarray
     leg_cov = np.broadcast_to(np.eye(6) * leg_sigma_mm**2, poses.shape[:1] + (6, 6)).copy()
     if covariance is not None:
         jac = robot.jacobian(poses)  # -> (N, 6, 6) d length / d pose
-        leg_cov += jac @ covariance @ np.swapaxes(jac, 1, 2)
+        leg_cov += np.einsum("nij,njk,nlk->nil", jac, covariance, jac)
     scale = np.trace(leg_cov, axis1=1, axis2=2)[:, None, None] / 6.0
     leg_cov += 1e-12 * scale * np.eye(6)
     try:
@@ -263,7 +280,7 @@ def _identifiability(design_w: np.ndarray, design_raw: np.ndarray, rcond: float
     """
     norms = np.linalg.norm(design_w, axis=0)
     norms = np.where(norms > 0, norms, 1.0)
-    _, singular, vt = np.linalg.svd(design_w / norms, full_matrices=False)
+    singular, vt = _right_singular(design_w / norms)
     rank = int(np.sum(singular > rcond * singular[0]))
     basis = vt[:rank].T
     null_scaled = vt[rank:].T  # -> (42, 42 - rank)
@@ -274,7 +291,7 @@ def _identifiability(design_w: np.ndarray, design_raw: np.ndarray, rcond: float
         block = design_raw[:, leg, cols]  # -> (N, 7); the legs decouple, so does the null space
         bnorm = np.linalg.norm(block, axis=0)
         bnorm = np.where(bnorm > 0, bnorm, 1.0)
-        _, s_leg, vt_leg = np.linalg.svd(block / bnorm, full_matrices=False)
+        s_leg, vt_leg = _right_singular(block / bnorm)
         for vec in vt_leg[s_leg <= rcond * s_leg[0]]:
             combos.append(f"leg {leg + 1}: " + _describe_null_vector(vec / bnorm, cols))
     s_min_id = singular[rank - 1] if rank else 0.0
@@ -482,7 +499,7 @@ def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengt
     def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         res, jac = _residuals_and_jacobian(robot, poses, lengths, to_params @ theta)
         res_w, jac_w = whiten(res, jac)
-        return res, res_w, jac_w @ to_params
+        return res, res_w, np.einsum("ij,jk->ik", jac_w, to_params)
 
     theta = np.zeros(ident.rank)
     raw_res, res_w, jac_w = evaluate(theta)
@@ -491,8 +508,8 @@ def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengt
     damping = 1e-3
     converged, reason, iteration = False, "maximum iterations reached", 0
     for iteration in range(1, config.max_iterations + 1):  # noqa: B007 - reported below
-        info = jac_w.T @ jac_w
-        grad = jac_w.T @ res_w
+        info = _gram(jac_w)
+        grad = np.einsum("ij,i->j", jac_w, res_w)
         scale = float(np.max(np.diag(info)))
         improved = False
         while damping < 1e12:
@@ -514,8 +531,10 @@ def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengt
             converged, reason = True, "relative cost decrease below tolerance"
             break
     params = to_params @ theta
-    cov_theta = np.linalg.pinv(jac_w.T @ jac_w)
-    covariance = to_params @ cov_theta @ to_params.T
+    eig, vec = np.linalg.eigh(_gram(jac_w))
+    keep = eig > 1e-12 * max(float(eig.max(initial=0.0)), 1e-300)
+    cov_theta = np.einsum("ik,k,jk->ij", vec[:, keep], 1.0 / eig[keep], vec[:, keep])
+    covariance = np.einsum("ik,kl,jl->ij", to_params, cov_theta, to_params)
     dof = max(res_w.size - ident.rank, 1)
     chi2_reduced = cost / dof
     weighted = white is not None
@@ -738,12 +757,12 @@ def suggest_poses(robot: StewartPlatform, poses: ArrayLike, candidates: ArrayLik
         cov = None if pose_sigma is None else np.broadcast_to(
             np.diag(np.asarray(pose_sigma, dtype=float) ** 2), p.shape[:1] + (6, 6))
         white = _whitening(robot, p, cov, 0.0)
-        return jac if white is None else white @ jac  # -> (N, 6, 42)
+        return jac if white is None else np.einsum("nij,njk->nik", white, jac)  # -> (N, 6, 42)
 
     data = blocks(poses).reshape(-1, N_PARAMETERS)
     norms = np.linalg.norm(data, axis=0)
     norms = np.where(norms > 0, norms, 1.0)
-    info = (data / norms).T @ (data / norms)
+    info = _gram(data / norms)
     cand = blocks(candidates) / norms  # -> (C, 6, 42)
 
     def spectrum(matrix: np.ndarray) -> tuple[float, float]:
@@ -758,15 +777,15 @@ def suggest_poses(robot: StewartPlatform, poses: ArrayLike, candidates: ArrayLik
     for _ in range(count):
         if criterion == "d-optimal":
             inv = np.linalg.inv(info + ridge * np.eye(N_PARAMETERS))
-            gain = np.linalg.slogdet(np.eye(6) + cand @ inv @ np.swapaxes(cand, 1, 2))[1]
+            gain = np.linalg.slogdet(np.eye(6) + np.einsum("cij,jk,clk->cil", cand, inv, cand))[1]
         else:
-            updated = info[None] + np.swapaxes(cand, 1, 2) @ cand  # -> (C, 42, 42)
+            updated = info[None] + np.einsum("cji,cjk->cik", cand, cand)  # -> (C, 42, 42)
             gain = np.linalg.eigvalsh(updated)[:, 0]
         gain = np.where(available, gain, -np.inf)
         best = int(np.argmax(gain))
         chosen.append(best)
         available[best] = False
-        info = info + cand[best].T @ cand[best]
+        info = info + _gram(cand[best])
     s_min1, cond1 = spectrum(info)
     return PoseSuggestion(poses=candidates[chosen], criterion=criterion,
                           min_singular_before=s_min0, min_singular_after=s_min1,
