@@ -1,4 +1,10 @@
-"""PDF and HTML error reports built from one report model.
+"""PDF and HTML error reports built from one report model (docs/reports.md).
+
+``build_report(campaign.h5, runs=None, model=None, title=None)`` reads a campaign
+and returns a :class:`Report` (sections of paragraphs, key-value lists, tables and
+figures, with every number formatted by :func:`format_value`);
+``write_report(report, out)`` renders it to ``out.html`` and ``out.pdf``.
+``path_performance`` gives ISO 9283-style path accuracy AT and repeatability RT.
 
 >>> from reports import build_report_from_inputs, example_inputs
 >>> report = build_report_from_inputs(example_inputs(n_runs=1, with_model=False))
