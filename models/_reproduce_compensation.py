@@ -5,7 +5,7 @@ dynamic: servo lag, backlash and actuator gain error; combined: both):
 
 1. simulate the paper's training runs (sine x and circle xy, 10/30/50 mm, 0.1 Hz,
    10 cycles, 40 samples per cycle) and re-measure them through the normal path
-   (``metrology.write_simulated_run`` -> ``read_targets`` -> ``derive_poses``);
+   (``metrology.write_simulated_run`` in C3D -> ``read_targets`` -> ``derive_poses``);
 2. train the error predictor, calibrate the 42 parameters from the same runs
    and train a residual predictor on what calibration leaves;
 3. compensate the test trajectories (20/40/60 mm, plus a figure-eight that no
@@ -138,7 +138,7 @@ class Measured:
 
 def run_and_measure(robot: StewartPlatform, trajectory: Trajectory, errors: GeometricErrors,
                     effects: NonGeometricEffects, seed: int, workdir: Path,
-                    export_format: str = "points") -> Measured:
+                    export_format: str = "c3d") -> Measured:
     """Simulate a commanded trajectory and re-measure it through the normal ingest path.
 
     Parameters
@@ -300,9 +300,9 @@ def pose_set_trajectory(robot: StewartPlatform, count: int, rng: np.random.Gener
 
 
 def _calibrate_on_pose_set(robot: StewartPlatform, errors: GeometricErrors, effects: NonGeometricEffects,
-                           seed: int, workdir: Path, count: int) -> object:
+                           seed: int, workdir: Path, count: int, export_format: str = "c3d") -> object:
     trajectory = pose_set_trajectory(robot, count, np.random.default_rng(seed))
-    m = run_and_measure(robot, trajectory, errors, effects, seed, workdir)
+    m = run_and_measure(robot, trajectory, errors, effects, seed, workdir, export_format)
     # the three samples around mid-hold (ringing < 2 um), averaged: a static pose measured 3 times
     middle = np.arange(POSE_SET_HOLD // 2 - 1, POSE_SET_HOLD // 2 + 2)
     index = (np.arange(count)[:, None] * POSE_SET_HOLD + middle[None]).reshape(-1)
@@ -325,7 +325,8 @@ def _train_model(runs: list, kind: str) -> object:
 
 
 def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[str, ...] = SCENARIOS,
-              model_kind: str = "linear", seed: int = 0, quick: bool = False) -> CompensationStudy:
+              model_kind: str = "linear", seed: int = 0, quick: bool = False,
+              export_format: str = "c3d") -> CompensationStudy:
     """Run the closed-loop compensation study.
 
     Parameters
@@ -341,6 +342,9 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
     seed : int
     quick : bool
         Fewer cycles per run (3 instead of 10) for a fast check.
+    export_format : str
+        Target export every simulated run is written in and read back from
+        (``metrology.ALL_FORMATS``; C3D, the fastest to write and read, by default).
 
     Returns
     -------
@@ -363,7 +367,7 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                       for a in TRAIN_AMPLITUDES_MM]
             measured_runs = []
             for k, (name, traj) in enumerate(trajs):
-                m = run_and_measure(robot, traj, errors, effects, base_seed + k, workdir)
+                m = run_and_measure(robot, traj, errors, effects, base_seed + k, workdir, export_format)
                 measured_runs.append((name, m))
                 train_runs.append(RunSeries(name=name, time_s=m.time_s, commanded=m.commanded,
                                             error=np.where(m.valid[:, None], m.measured - m.commanded, 0.0),
@@ -377,7 +381,8 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
             calibration = calibrate(robot, np.concatenate(cal_measured), np.concatenate(cal_lengths), cov)
             kinematic = KinematicErrorModel(robot, calibration.robot)
             pose_set = _calibrate_on_pose_set(robot, errors, effects, base_seed + 50, workdir,
-                                              POSE_SET_SIZE // 4 if quick else POSE_SET_SIZE)
+                                              POSE_SET_SIZE // 4 if quick else POSE_SET_SIZE,
+                                              export_format)
             calibrations[scenario] = {label: {
                 "poses": c.n_poses, "rank": c.identifiability.rank,
                 "condition_number": c.identifiability.condition_number, "chi2_reduced": c.chi2_reduced,
@@ -414,7 +419,7 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                 for m_index, (method, (command, note)) in enumerate(commands.items()):
                     run_seed = base_seed + 100 + 10 * t_index + m_index
                     m = run_and_measure(robot, Trajectory(time_s=t, poses=command), errors, effects,
-                                        run_seed, workdir)
+                                        run_seed, workdir, export_format)
                     # steady state: the first cycle (start from rest at full speed) is not scored
                     scored = t >= t[0] + SETTLE_CYCLES / FREQUENCY_HZ
                     measured_err = _tracking_error(kind, (m.measured - q)[m.valid & scored])
@@ -425,6 +430,7 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                                          truth_max_ae=float(truth_err.max()),
                                          truth_mae=float(truth_err.mean()), note=note))
     parameters = {"scenarios": list(scenarios), "model_kind": model_kind, "seed": seed, "cycles": cycles,
+                  "export_format": export_format,
                   "samples_per_cycle": 40, "frequency_hz": FREQUENCY_HZ,
                   "scored": f"cycles {SETTLE_CYCLES + 1}..{cycles} (steady state)",
                   "train_amplitudes_mm": list(TRAIN_AMPLITUDES_MM),
@@ -490,7 +496,8 @@ def write_study(study: CompensationStudy, out_dir: str | Path,
 def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compensation",
               robot_path: str | Path | None = None, errors_path: str | Path | None = None,
               model_kind: str = "linear", seed: int = 0, quick: bool = False,
-              results_md: str | Path | None = None) -> tuple[CompensationStudy, list[Path]]:
+              results_md: str | Path | None = None,
+              export_format: str = "c3d") -> tuple[CompensationStudy, list[Path]]:
     """Run the study for ``metro reproduce compensation`` and write its outputs.
 
     Parameters
@@ -499,7 +506,7 @@ def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compen
     out_dir : str or Path
     robot_path, errors_path : str or Path, optional
         Default: the sample robot and the paper's Table 1 in ``sample_data``.
-    model_kind, seed, quick
+    model_kind, seed, quick, export_format
         See :func:`run_study`.
     results_md : str or Path, optional
         Markdown file whose compensation block is replaced.
@@ -517,5 +524,6 @@ def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compen
         scenario_setup(name, table1)  # validates the name before any work
     if results_md is not None:
         _read_results_block(Path(results_md))
-    study = run_study(robot, table1, scenarios=scenarios, model_kind=model_kind, seed=seed, quick=quick)
+    study = run_study(robot, table1, scenarios=scenarios, model_kind=model_kind, seed=seed, quick=quick,
+                      export_format=export_format)
     return study, write_study(study, out_dir, results_md)
