@@ -467,3 +467,14 @@ def test_parallel_rendering_writes_the_same_numbers(tmp_path):
     for value in report.numbers.values():
         assert value in pdf_tokens
         assert value in html_tokens
+
+
+def test_cli_bad_campaign_file_is_one_line(tmp_path):
+    bad = tmp_path / "bad.h5"
+    bad.write_text("not hdf5", encoding="utf-8")
+    result = CliRunner().invoke(metro, ["report", str(bad), "-o", str(tmp_path / "out")])
+    assert result.exit_code != 0
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"Error: {bad}: not an HDF5 campaign file")
+    assert not list(tmp_path.glob("out*"))
