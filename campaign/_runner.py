@@ -304,6 +304,18 @@ class _Context:
         self.run_failure.setdefault(run, f"{step}: {reason}")
 
 
+def _stored_groups(campaign_path: Path) -> set[str]:
+    """Every group path in the campaign file (to check that recorded outputs still exist)."""
+    import h5py
+
+    if not campaign_path.exists():
+        return set()
+    names: set[str] = set()
+    with h5py.File(campaign_path, "r") as handle:
+        handle.visititems(lambda name, obj: names.add(name) if isinstance(obj, h5py.Group) else None)
+    return names
+
+
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     message = text[0] if text else ""
@@ -579,12 +591,14 @@ def _step_evaluate(ctx: _Context, model_path: Path | None) -> dict[str, float | 
                                       if not r.has_role("test")]
     todo, skipped = [], 0
     digests = {}
+    groups = _stored_groups(ctx.campaign_path)
+    kind = ctx.manifest.plan.model.kind
     for run in runs:
         digests[run.name] = sha256_json({"recipe": _RECIPE["evaluate"],
                                          "train": ctx.run_hash[("train", "")],
                                          "pose": ctx.run_hash[("pose", run.name)]})
         record = ctx.current("evaluate", run.name, digests[run.name])
-        if record is not None:
+        if record is not None and f"runs/{run.name}/predictions/{kind}" in groups:
             after[run.name] = record.get("error_after_mm")
             skipped += 1
         else:
@@ -619,6 +633,7 @@ def _step_compensate(ctx: _Context, model_path: Path | None) -> list[Path]:
     runs = [r for r in _good_runs(ctx, "compensate") if r.commands is not None]
     jobs = [(run, method) for run in runs for method in plan.methods]
     reasons = []
+    groups = _stored_groups(ctx.campaign_path)
     with ctx.progress.bar("compensate", len(jobs)) as bar:
         for run, method in jobs:
             target = ctx.out_dir / "compensated" / f"{run.name}.{method}.csv"
@@ -626,7 +641,8 @@ def _step_compensate(ctx: _Context, model_path: Path | None) -> list[Path]:
                                   "commands": ctx.file_hash(run.commands),
                                   "robot": ctx.file_hash(ctx.manifest.robot), "method": method,
                                   "options": plan.options})
-            if ctx.current("compensate", f"{run.name}.{method}", digest) and target.exists():
+            if (ctx.current("compensate", f"{run.name}.{method}", digest) and target.exists()
+                    and f"compensation/{run.name}/{method}" in groups):
                 skipped += 1
             else:
                 try:

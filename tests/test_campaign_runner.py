@@ -194,6 +194,13 @@ def test_mini_campaign_runs_and_resumes(tmp_path):
     assert [vars(r) for r in again.runs] == [vars(r) for r in result.runs]
     assert campaign_digest(out / "campaign.h5") == digest
 
+    # A recorded output that disappeared is made again, even though its record is current.
+    camp.write(lambda _h: None, drop=["/runs/sine_20/predictions/linear", "/compensation"])
+    repaired = run_campaign(manifest, out)
+    assert next(s for s in repaired.steps if s.step == "evaluate").computed == 1
+    assert next(s for s in repaired.steps if s.step == "compensate").computed == 1
+    assert campaign_digest(out / "campaign.h5") == digest
+
     # Change one run's file: only that run is redone, then everything downstream.
     make_run(tmp_path / "c", "sine_20", "sine", 20.0, seed=99)
     third = run_campaign(manifest, out)
