@@ -121,21 +121,32 @@ def main(quick: bool = False) -> None:
         print(f"{n_frames} frames x 8 targets = {rows} rows, points CSV {csv.stat().st_size / 1e6:.0f} MB; "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
-        bare_s, frame = _timed(_bare_parse, csv)
-        del frame
-        read_s, table = _timed(metrology.read_targets, csv)
+        table = metrology.read_targets(csv)
         table_bytes = int(table.data.memory_usage(deep=True).sum())
-        derive_s, _ = _timed(_derive, table)
-        del table
-        memory_s, series = _timed(_in_memory, csv)
+        series = _derive(table)
         print(f"poses: {int(series.valid.sum())} of {len(series)} valid, median U (k=2) "
               f"x {np.nanmedian(series.expanded_uncertainty[:, 0]) * 1000:.1f} um, "
               f"gamma {np.nanmedian(series.expanded_uncertainty[:, 5]):.2e} deg")
         del series
-        results, size_mb = {}, {}
-        for name in ("gzip", "lzf", "none", "auto"):
-            results[name] = _timed(_metro, csv, campaign, name)[0]
-            size_mb[name] = campaign.stat().st_size / 1e6
+        compressions = ("gzip", "lzf", "none", "auto")
+        cases = {"bare": (_bare_parse, csv), "read": (metrology.read_targets, csv),
+                 "derive": (_derive, table), "memory": (_in_memory, csv)}
+        cases.update({name: (_metro, csv, campaign, name) for name in compressions})
+        best: dict[str, tuple[float, float]] = {}
+        size_mb = {}
+        rounds = 2 if not quick else 3
+        for _ in range(rounds):  # interleaved rounds, best wall and best CPU of each (shared machine)
+            for name, (fn, *args) in cases.items():
+                seconds, value = _timed(fn, *args)
+                del value
+                old = best.get(name, (np.inf, np.inf))
+                best[name] = (min(old[0], seconds[0]), min(old[1], seconds[1]))
+                if name in compressions:
+                    size_mb[name] = campaign.stat().st_size / 1e6
+        del table, cases
+        bare_s, read_s, derive_s, memory_s = best["bare"], best["read"], best["derive"], best["memory"]
+        results = {name: best[name] for name in compressions}
+        print(f"best of {rounds} interleaved rounds; load average now {os.getloadavg()[0]:.1f}")
         print("wall time (s) and CPU time of this process (s; robust to other load on a shared machine)")
 
         def line(label: str, seconds: tuple[float, float], goal: bool = False) -> None:
@@ -152,7 +163,7 @@ def main(quick: bool = False) -> None:
         for name, seconds in results.items():
             line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
         for name, seconds in results.items():
-            line(f"  of which HDF5 store + read-back ({name})",
+            line(f"  HDF5 {name}: total - (read + derive)",
                  (seconds[0] - memory_s[0], seconds[1] - memory_s[1]))
         print("campaign file: " + ", ".join(f"{name} {mb:.1f} MB" for name, mb in size_mb.items()))
 

@@ -287,3 +287,111 @@ def poses_from_targets(base_points_mm: ArrayLike, platform_points_mm: ArrayLike,
     chain = compose(frames[0], frames[1], eye if base_target2kinematic is None else base_target2kinematic,
                     eye if platform_target2kinematic is None else platform_target2kinematic)
     return np.concatenate([chain.position_mm, chain.angles_deg]).T + 0.0
+
+
+# --------------------------------------------------------------------------- fused first-order covariance
+def _ring_local_covariance(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """Covariance of a ring frame's perturbation in its own axes, without any Jacobian.
+
+    The frame moves by ``dc = Q (c_n, c_u, c_v)`` and ``phi = Q (psi, -t_v, t_u)``
+    with ``Q = [n u v]`` and ``psi = spin . theta + y . dp_first / reach``
+    (:func:`ring_frame_jacobian`). ``theta`` depends on each target through one
+    direction per block (``n`` or the radial unit vector), so its covariance is a
+    sum over targets of gain products weighted by ``sigma^2`` along those directions.
+
+    Parameters
+    ----------
+    fit, frame
+        Ring fit and frame of ``points``.
+    points, sigma : numpy.ndarray, shape (3, n, C)
+        Targets and per-coordinate standard uncertainties (NaN contributes 0).
+
+    Returns
+    -------
+    axes : numpy.ndarray, shape (3, 3, C)
+        ``Q``: columns ``n``, ``u``, ``v``.
+    local : numpy.ndarray, shape (6, 6, C)
+        Covariance of ``(Q^T dc, Q^T phi)``.
+    """
+    gains = ring_gains(fit, points)
+    gp, gr, radial = gains.plane, gains.in_plane, gains.radial  # -> (3, n, C) each
+    normal = np.nan_to_num(fit.normal)
+    axis_u, axis_v = fit.axis_u, fit.axis_v
+    var = np.nan_to_num(sigma) ** 2  # -> (3, n, C)
+    nn = normal * normal
+    w_nn = dot0(var, nn[:, None])  # sum_k n_k^2 s_ik^2 -> (n, C)
+    w_rr = dot0(var, radial * radial)
+    w_nr = dot0(var, normal[:, None] * radial)
+    theta = np.empty((7, 7) + normal.shape[1:])  # (c_n, t_u, t_v, c_u, c_v, r, first-target spin)
+    theta[:3, :3] = (gp[:, None] * gp[None] * w_nn).sum(axis=2)
+    theta[3:6, 3:6] = (gr[:, None] * gr[None] * w_rr).sum(axis=2)
+    theta[:3, 3:6] = (gp[:, None] * gr[None] * w_nr).sum(axis=2)
+    theta[3:6, :3] = np.swapaxes(theta[:3, 3:6], 0, 1)
+    y_axis = np.nan_to_num(frame.rotation[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv_reach = np.where(frame.ok, 1.0 / frame.reach, 0.0)
+    lead = y_axis * inv_reach * var[:, 0]  # e_k s_0k^2, e = y / reach -> (3, C)
+    theta[:3, 6] = -gp[:, 0] * dot0(lead, normal)
+    theta[3:6, 6] = -gr[:, 0] * dot0(lead, radial[:, 0])
+    theta[6, :6] = theta[:6, 6]
+    theta[6, 6] = dot0(lead, y_axis * inv_reach)
+    # xi = P theta: (c_n, c_u, c_v, psi, -t_v, t_u); psi = spin . theta + theta_6
+    height = np.nan_to_num(frame.height)
+    y_u, y_v = dot0(y_axis, axis_u) * inv_reach, dot0(y_axis, axis_v) * inv_reach
+    spin = ((1, -height * y_u), (2, -height * y_v), (3, -y_u), (4, -y_v))
+
+    def combine(m: np.ndarray, axis: int) -> np.ndarray:
+        rows = [m.take(0, axis), m.take(3, axis), m.take(4, axis)]
+        psi = m.take(6, axis)
+        for index, weight in spin:
+            psi = psi + weight * m.take(index, axis)
+        return np.stack([*rows, psi, -m.take(2, axis), m.take(1, axis)], axis=axis)
+
+    local = combine(combine(theta, 0), 1)
+    axes = np.stack([normal, axis_u, axis_v], axis=1)  # columns n, u, v -> (3, 3, C)
+    return axes, local
+
+
+def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, np.ndarray, np.ndarray]]
+                    ) -> np.ndarray:
+    """First-order pose covariance ``sum_g J_g diag(sigma_g^2) J_g^T``, fused.
+
+    Equal to :func:`pose_jacobians` of :func:`ring_frame_jacobian` fed to
+    :func:`metrology._uncertainty.covariance_from_jacobian`, without forming the
+    (C, 6, 3 n) Jacobians: each ring's frame covariance in its own axes
+    (:func:`_ring_local_covariance`) is mapped by ``N = map . blockdiag(Q, Q)``.
+
+    Parameters
+    ----------
+    chain : ChainGeometry
+        From :func:`compose`.
+    rings : list of (RingFit, RingFrame, points, sigma)
+        Base ring then platform ring; points and sigma (3, n, C).
+
+    Returns
+    -------
+    numpy.ndarray, shape (C, 6, 6)
+        Covariance of (x, y, z mm, alpha, beta, gamma deg).
+    """
+    to_base = np.nan_to_num(chain.base_to_result)  # M -> (3, 3, C)
+    turn = np.matmul(_euler_rate_inverse(np.nan_to_num(chain.angles_deg)),
+                     to_base.transpose(2, 0, 1)) * _RAD2DEG  # -> (C, 3, 3)
+    turn = np.ascontiguousarray(turn.transpose(1, 2, 0))
+    levers = (np.nan_to_num(chain.lever_base), np.nan_to_num(chain.lever_platform))
+    cov = None
+    for (fit, frame, points, sigma), lever in zip(rings, levers, strict=True):
+        axes, local = _ring_local_covariance(fit, frame, points, sigma)
+        n_frames = axes.shape[-1]
+        # both maps are +-[[M, -M [l]x], [0, E^-1 M]] (base: l_b, sign -; platform: l_p)
+        lever_cross = np.stack([cross0(lever, axes[:, j]) for j in range(3)], axis=1)  # [l]x Q
+        mapped = np.empty((6, 6, n_frames))
+        mapped[:3, :3] = _matmul0(to_base, axes)
+        mapped[:3, 3:] = -_matmul0(to_base, lever_cross)
+        mapped[3:, :3] = 0.0
+        mapped[3:, 3:] = _matmul0(turn, axes)
+        mapped_f = np.ascontiguousarray(mapped.transpose(2, 0, 1))  # -> (C, 6, 6)
+        local_f = np.ascontiguousarray(local.transpose(2, 0, 1))
+        term = np.matmul(np.matmul(mapped_f, local_f), mapped_f.transpose(0, 2, 1))
+        cov = term if cov is None else cov + term
+    return cov

@@ -221,10 +221,9 @@ def derive_poses(
         ``covariance`` and ``expanded_uncertainty`` (k = 2) unless ``uncertainty="none"``.
     """
     from ._circle import fit_rings, residual_gate
-    from ._frames import compose, pose_jacobians, ring_frame, ring_frame_jacobian
+    from ._frames import compose, pose_covariance, ring_frame
     from ._uncertainty import (
         InstrumentModel,
-        covariance_from_jacobian,
         expanded_uncertainty,
         monte_carlo_covariance,
         target_sigma,
@@ -290,9 +289,7 @@ def derive_poses(
         good = frame_b.ok & frame_p.ok
         poses[sl] = np.where(good, block, np.nan).T
         if uncertainty == "linear":
-            jac_b, jac_p = pose_jacobians(chain, ring_frame_jacobian(fit_b, frame_b, pb),
-                                          ring_frame_jacobian(fit_p, frame_p, pp))
-            covariance[sl] = covariance_from_jacobian([jac_b, jac_p], [sb, sp])
+            covariance[sl] = pose_covariance(chain, [(fit_b, frame_b, pb, sb), (fit_p, frame_p, pp, sp)])
         elif uncertainty == "mc":
             rect = instrument.kind == "bound"
             covariance[sl] = monte_carlo_covariance(
