@@ -53,7 +53,7 @@ _ROTATION_FROM_PRODUCTS = np.array([
 ], dtype=float)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ForwardResult:
     """Outcome of a forward-kinematics solve, per pose.
 

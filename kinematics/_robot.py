@@ -581,7 +581,7 @@ class StewartPlatform:
         return lengths
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WorkspaceCheck:
     """Per-pose stroke and conditioning check (:meth:`StewartPlatform.check_workspace`).
 

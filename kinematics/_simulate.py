@@ -86,7 +86,7 @@ class CameraSetup:
         return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SimulationResult:
     """Everything a simulated run produces (docs/architecture.md, "Simulator output").
 
