@@ -9,6 +9,7 @@ never stops the others.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -29,6 +30,27 @@ def default_jobs() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+# Thread counts of the BLAS/OpenMP libraries in pool workers: N single-threaded workers
+# instead of N workers each starting as many threads as there are cores.
+_WORKER_THREAD_ENV: dict[str, str] = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                                      "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _worker_environment() -> Iterator[None]:
+    """Set the worker thread limits while the pool (and its fork server) starts."""
+    saved = {key: os.environ.get(key) for key in _WORKER_THREAD_ENV}
+    os.environ.update(_WORKER_THREAD_ENV)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def _guarded(fn: Callable[[Any], Any], task: Any) -> Any:
@@ -74,7 +96,8 @@ class LocalExecutor:
         workers = min(self.jobs, len(tasks))
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers,
                                                     mp_context=context) as pool:
-            futures = {pool.submit(_guarded, fn, task): i for i, task in enumerate(tasks)}
+            with _worker_environment():
+                futures = {pool.submit(_guarded, fn, task): i for i, task in enumerate(tasks)}
             for future in concurrent.futures.as_completed(futures):
                 try:
                     result = future.result()
