@@ -301,12 +301,20 @@ class _Layout:
         if whole <= KEEP_WHOLE_TABLE_IN:
             self.flow.ensure(whole)        # a short table is never split across pages
         start(False)
+        group = ""          # first-column value of the group a row belongs to (blank = as above)
         for index, (row, lines, h) in enumerate(body_rows):
             last = index == len(body_rows) - 1
             if h + (notes_h if last else 0.0) > self.flow.room() and index > 0:
                 self.flow.line(x0, x0 + total_w, self.flow.y, 0.9, "#222222")
                 self.flow.new_page()
                 start(True)
+                if row[0] == "" and group:
+                    # a group continued on a new page gets its label again
+                    row = (group, *row[1:])
+                    lines = [cell_lines(group, widths[0]), *lines[1:]]
+                    h = max(h, len(lines[0]) * line_h + 2 * 0.025)
+            if row[0]:
+                group = row[0]
             y = self.flow.y + 0.025
             for j, cell_text in enumerate(row):
                 numeric = _classify(cell_text) == "num"
