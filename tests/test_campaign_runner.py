@@ -344,10 +344,21 @@ def test_dask_executor_gives_the_same_campaign(tmp_path):
                                   dashboard_address=None) as cluster:
         executor = campaign.DaskExecutor(scheduler=cluster.scheduler_address)
         remote = run_campaign(manifest, tmp_path / "dask", executor=executor)
+        from click.testing import CliRunner
+
+        from cli.main import metro
+
+        cli = CliRunner().invoke(metro, ["campaign", "run", str(manifest), "--out", str(tmp_path / "cli"),
+                                         "--executor", "dask", "--scheduler", cluster.scheduler_address,
+                                         "--no-progress"])
+        assert cli.exit_code == 0, cli.output
+        assert "on dask cluster at" in cli.output
     assert remote.ok, format_summary(remote)
     assert "dask cluster" in next(s for s in remote.steps if s.step == "ingest").detail
     assert campaign_differences(tmp_path / "local" / "campaign.h5",
                                 tmp_path / "dask" / "campaign.h5") == []
+    assert campaign_differences(tmp_path / "local" / "campaign.h5",
+                                tmp_path / "cli" / "campaign.h5") == []
 
 
 def test_dask_executor_unreachable_scheduler_is_one_line(tmp_path):
