@@ -290,15 +290,17 @@ def poses_from_targets(base_points_mm: ArrayLike, platform_points_mm: ArrayLike,
 
 
 # --------------------------------------------------------------------------- fused first-order covariance
-def _ring_local_covariance(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.ndarray
-                           ) -> tuple[np.ndarray, np.ndarray]:
-    """Covariance of a ring frame's perturbation in its own axes, without any Jacobian.
+def _ring_parameter_covariance(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.ndarray
+                               ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """Covariance of a ring's fit parameters, without any Jacobian.
 
-    The frame moves by ``dc = Q (c_n, c_u, c_v)`` and ``phi = Q (psi, -t_v, t_u)``
-    with ``Q = [n u v]`` and ``psi = spin . theta + y . dp_first / reach``
-    (:func:`ring_frame_jacobian`). ``theta`` depends on each target through one
-    direction per block (``n`` or the radial unit vector), so its covariance is a
-    sum over targets of gain products weighted by ``sigma^2`` along those directions.
+    ``theta = (c_n, t_u, t_v, c_u, c_v, r, s)``: the plane and in-plane blocks of
+    :func:`metrology._circle.ring_gains` plus ``s = y . dp_first / reach``. Each block
+    depends on a target through one direction (``n`` or the radial unit vector), so
+    the covariance is a sum over targets of gain products weighted by ``sigma^2``
+    along those directions. The frame moves by ``dc = Q (c_n, c_u, c_v)`` and
+    ``phi = Q (psi, -t_v, t_u)``, ``Q = [n u v]``, ``psi = s + spin . theta``
+    (:func:`ring_frame_jacobian`).
 
     Parameters
     ----------
@@ -309,21 +311,19 @@ def _ring_local_covariance(fit: RingFit, frame: RingFrame, points: np.ndarray, s
 
     Returns
     -------
-    axes : numpy.ndarray, shape (3, 3, C)
-        ``Q``: columns ``n``, ``u``, ``v``.
-    local : numpy.ndarray, shape (6, 6, C)
-        Covariance of ``(Q^T dc, Q^T phi)``.
+    theta : numpy.ndarray, shape (7, 7, C)
+        Covariance of ``theta``.
+    spin : tuple of 4 numpy.ndarray, shape (C,)
+        Coefficients of ``t_u, t_v, c_u, c_v`` in ``psi``.
     """
     gains = ring_gains(fit, points)
     gp, gr, radial = gains.plane, gains.in_plane, gains.radial  # -> (3, n, C) each
     normal = np.nan_to_num(fit.normal)
-    axis_u, axis_v = fit.axis_u, fit.axis_v
     var = np.nan_to_num(sigma) ** 2  # -> (3, n, C)
-    nn = normal * normal
-    w_nn = dot0(var, nn[:, None])  # sum_k n_k^2 s_ik^2 -> (n, C)
+    w_nn = dot0(var, (normal * normal)[:, None])  # sum_k n_k^2 s_ik^2 -> (n, C)
     w_rr = dot0(var, radial * radial)
     w_nr = dot0(var, normal[:, None] * radial)
-    theta = np.empty((7, 7) + normal.shape[1:])  # (c_n, t_u, t_v, c_u, c_v, r, first-target spin)
+    theta = np.empty((7, 7) + normal.shape[1:])
     theta[:3, :3] = (gp[:, None] * gp[None] * w_nn).sum(axis=2)
     theta[3:6, 3:6] = (gr[:, None] * gr[None] * w_rr).sum(axis=2)
     theta[:3, 3:6] = (gp[:, None] * gr[None] * w_nr).sum(axis=2)
@@ -336,21 +336,9 @@ def _ring_local_covariance(fit: RingFit, frame: RingFrame, points: np.ndarray, s
     theta[3:6, 6] = -gr[:, 0] * dot0(lead, radial[:, 0])
     theta[6, :6] = theta[:6, 6]
     theta[6, 6] = dot0(lead, y_axis * inv_reach)
-    # xi = P theta: (c_n, c_u, c_v, psi, -t_v, t_u); psi = spin . theta + theta_6
     height = np.nan_to_num(frame.height)
-    y_u, y_v = dot0(y_axis, axis_u) * inv_reach, dot0(y_axis, axis_v) * inv_reach
-    spin = ((1, -height * y_u), (2, -height * y_v), (3, -y_u), (4, -y_v))
-
-    def combine(m: np.ndarray, axis: int) -> np.ndarray:
-        rows = [m.take(0, axis), m.take(3, axis), m.take(4, axis)]
-        psi = m.take(6, axis)
-        for index, weight in spin:
-            psi = psi + weight * m.take(index, axis)
-        return np.stack([*rows, psi, -m.take(2, axis), m.take(1, axis)], axis=axis)
-
-    local = combine(combine(theta, 0), 1)
-    axes = np.stack([normal, axis_u, axis_v], axis=1)  # columns n, u, v -> (3, 3, C)
-    return axes, local
+    y_u, y_v = dot0(y_axis, fit.axis_u) * inv_reach, dot0(y_axis, fit.axis_v) * inv_reach
+    return theta, (-height * y_u, -height * y_v, -y_u, -y_v)
 
 
 def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, np.ndarray, np.ndarray]]
@@ -359,8 +347,9 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
 
     Equal to :func:`pose_jacobians` of :func:`ring_frame_jacobian` fed to
     :func:`metrology._uncertainty.covariance_from_jacobian`, without forming the
-    (C, 6, 3 n) Jacobians: each ring's frame covariance in its own axes
-    (:func:`_ring_local_covariance`) is mapped by ``N = map . blockdiag(Q, Q)``.
+    (C, 6, 3 n) Jacobians: per ring, ``A theta A^T`` with the (7, 7) parameter
+    covariance of :func:`_ring_parameter_covariance` and ``A = map . blockdiag(Q, Q) . P``
+    (6, 7), ``P`` the parameters -> (``Q^T dc``, ``Q^T phi``) map.
 
     Parameters
     ----------
@@ -376,22 +365,36 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
     """
     to_base = np.nan_to_num(chain.base_to_result)  # M -> (3, 3, C)
     turn = np.matmul(_euler_rate_inverse(np.nan_to_num(chain.angles_deg)),
-                     to_base.transpose(2, 0, 1)) * _RAD2DEG  # -> (C, 3, 3)
+                     to_base.transpose(2, 0, 1)) * _RAD2DEG  # E^-1 M -> (C, 3, 3)
     turn = np.ascontiguousarray(turn.transpose(1, 2, 0))
     levers = (np.nan_to_num(chain.lever_base), np.nan_to_num(chain.lever_platform))
     cov = None
     for (fit, frame, points, sigma), lever in zip(rings, levers, strict=True):
-        axes, local = _ring_local_covariance(fit, frame, points, sigma)
-        n_frames = axes.shape[-1]
-        # both maps are +-[[M, -M [l]x], [0, E^-1 M]] (base: l_b, sign -; platform: l_p)
-        lever_cross = np.stack([cross0(lever, axes[:, j]) for j in range(3)], axis=1)  # [l]x Q
-        mapped = np.empty((6, 6, n_frames))
-        mapped[:3, :3] = _matmul0(to_base, axes)
-        mapped[:3, 3:] = -_matmul0(to_base, lever_cross)
-        mapped[3:, :3] = 0.0
-        mapped[3:, 3:] = _matmul0(turn, axes)
-        mapped_f = np.ascontiguousarray(mapped.transpose(2, 0, 1))  # -> (C, 6, 6)
-        local_f = np.ascontiguousarray(local.transpose(2, 0, 1))
-        term = np.matmul(np.matmul(mapped_f, local_f), mapped_f.transpose(0, 2, 1))
+        theta, (spin_tu, spin_tv, spin_cu, spin_cv) = _ring_parameter_covariance(fit, frame, points, sigma)
+        normal = np.nan_to_num(fit.normal)
+        n_frames = normal.shape[-1]
+        # both maps are +-[[M, -M [l]x], [0, E^-1 M]] (base: l_b, sign -; platform: l_p); the
+        # columns of map . blockdiag(Q, Q) are the images of n, u, v as dc and as phi
+        position = (_apply_each(to_base, normal), _apply_each(to_base, fit.axis_u),
+                    _apply_each(to_base, fit.axis_v))
+        moment = [-_apply_each(to_base, cross0(lever, q)) for q in (normal, fit.axis_u, fit.axis_v)]
+        rotation = (_apply_each(turn, normal), _apply_each(turn, fit.axis_u), _apply_each(turn, fit.axis_v))
+        # P: theta -> (c_n, c_u, c_v, psi, -t_v, t_u), psi = s + spin . theta
+        a = np.empty((7, 6, n_frames))  # columns of A (one per theta), rows: pose
+        phi_n = np.concatenate([moment[0], rotation[0]])  # image of psi
+        phi_u = np.concatenate([moment[1], rotation[1]])
+        phi_v = np.concatenate([moment[2], rotation[2]])
+        a[0, :3], a[0, 3:] = position[0], 0.0
+        a[1] = phi_v + spin_tu * phi_n
+        a[2] = -phi_u + spin_tv * phi_n
+        a[3, :3], a[3, 3:] = position[1], 0.0
+        a[3] += spin_cu * phi_n
+        a[4, :3], a[4, 3:] = position[2], 0.0
+        a[4] += spin_cv * phi_n
+        a[5] = 0.0
+        a[6] = phi_n
+        a_f = np.ascontiguousarray(a.transpose(2, 1, 0))  # -> (C, 6, 7)
+        theta_f = np.ascontiguousarray(theta.transpose(2, 0, 1))  # -> (C, 7, 7)
+        term = np.matmul(np.matmul(a_f, theta_f), a_f.transpose(0, 2, 1))
         cov = term if cov is None else cov + term
     return cov
