@@ -274,17 +274,23 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
     See the module docstring for the algorithm; :func:`fit_circles` is the
     (F, n, 3) front end.
     """
+    full = bool(use.all())  # every target present: masks and weights are identities (fast path)
     weight = use.astype(float)
     count = use.sum(axis=0)
     n_safe = np.maximum(count, 1)
-    pts = np.where(use[None], points, 0.0)
+    pts = points if full else np.where(use[None], points, 0.0)
     centroid = pts.sum(axis=1) / n_safe  # -> (3, C)
-    centred = (pts - centroid[:, None, :]) * weight  # -> (3, n, C)
+    centred = pts - centroid[:, None, :]  # -> (3, n, C)
+    if not full:
+        centred *= weight
 
     # 1. plane: smallest eigenvector of the scatter, sign from Newell's area vector
     scatter = _moments6(centred)
-    following = _next_present(use)
-    area = cross0(centred, np.take_along_axis(centred, following[None], axis=1)).sum(axis=1)  # (3, C)
+    if full:
+        area = cross0(centred, np.roll(centred, -1, axis=1)).sum(axis=1)  # -> (3, C)
+    else:
+        following = _next_present(use)
+        area = cross0(centred, np.take_along_axis(centred, following[None], axis=1)).sum(axis=1)
     normal = _smallest_eigenvector6(scatter)
     side = dot0(normal, area)
     normal = np.where(side < 0, -normal, normal)
@@ -329,15 +335,18 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
         du = u - p[0]
         dv = v - p[1]
         rho = np.hypot(du, dv)
-        res = (rho - p[2]) * weight
+        res = rho - p[2]
+        if not full:
+            res *= weight
         return (res * res).sum(axis=0), res, du, dv, rho
 
     cost, res, du, dv, rho = evaluate(params)
     iterations = 0
     for iterations in range(1, max_iterations + 1):  # noqa: B007 - loop over iterations, not frames
         with np.errstate(invalid="ignore", divide="ignore"):
-            ju = np.where(use, -du / rho, 0.0)
-            jv = np.where(use, -dv / rho, 0.0)
+            ju, jv = -du / rho, -dv / rho
+        if not full:
+            ju, jv = np.where(use, ju, 0.0), np.where(use, jv, 0.0)
         jr = -weight
         jtj = ((ju * ju).sum(0), (jv * jv).sum(0), count.astype(float), (ju * jv).sum(0),
                (ju * jr).sum(0), (jv * jr).sum(0))
@@ -348,12 +357,15 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
         trial = params + step
         trial_cost, trial_res, trial_du, trial_dv, trial_rho = evaluate(trial)
         better = active & np.isfinite(trial_cost) & (trial_cost <= cost)
-        params = np.where(better, trial, params)
-        cost = np.where(better, trial_cost, cost)
-        res = np.where(better, trial_res, res)
-        du = np.where(better, trial_du, du)
-        dv = np.where(better, trial_dv, dv)
-        rho = np.where(better, trial_rho, rho)
+        if better.all():  # every frame accepted the step: take the trial as is
+            params, cost, res, du, dv, rho = trial, trial_cost, trial_res, trial_du, trial_dv, trial_rho
+        else:
+            params = np.where(better, trial, params)
+            cost = np.where(better, trial_cost, cost)
+            res = np.where(better, trial_res, res)
+            du = np.where(better, trial_du, du)
+            dv = np.where(better, trial_dv, dv)
+            rho = np.where(better, trial_rho, rho)
         damping = np.where(better, np.maximum(damping * 0.1, 1e-12), damping * 10.0)
         small = np.abs(step).max(axis=0) <= tolerance * np.maximum(np.abs(params[2]), 1.0)
         converged |= active & small
@@ -362,7 +374,9 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
             break
 
     centre = centroid + params[0] * axis_u + params[1] * axis_v
-    offset = (pts - centre[:, None, :]) * weight  # -> (3, n, C)
+    offset = pts - centre[:, None, :]  # -> (3, n, C)
+    if not full:
+        offset *= weight
     normal_res = dot0(offset, normal[:, None, :])
     in_plane = offset - normal_res * normal[:, None, :]
     radial_res = np.sqrt(dot0(in_plane, in_plane)) - params[2]
