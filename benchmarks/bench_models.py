@@ -4,11 +4,14 @@
    lr 0.01 x0.1 at epoch 400, MAE) on the 10/30/50 mm sine runs (720 training and
    480 validation windows): ``models.fit_network`` vs a straightforward PyTorch loop
    (TensorDataset + DataLoader, shuffle, StepLR, per-batch ``loss.item()``, a
-   validation pass per epoch) on the same windows.  Goal: <= 20 s.
+   validation pass per epoch) on the same windows, with torch's default threads and
+   with one thread; the plain loop is timed over 20 epochs and scaled (its cost per
+   epoch is constant), so the benchmark finishes on a loaded machine.  Goal: <= 20 s.
 2. Single-window inference latency: ``models.NumpyNet`` vs eager PyTorch
    (``torch.no_grad``).  Goal: <= 0.1 ms.
-3. Batched inference throughput on 200,000 windows: ``NumpyNet`` vs eager PyTorch on
-   the whole batch (``torch.inference_mode``).  Goal: >= 1,000,000 windows/s.
+3. Batched inference throughput on 200,000 windows: ``NumpyNet`` (float64, float32,
+   float32 on 2 threads) vs eager PyTorch on the whole batch (``torch.inference_mode``,
+   torch's default threads).  Goal: >= 1,000,000 windows/s.
 
 Outputs of both sides are checked to agree (float32 torch vs float64 NumPy).
 """
@@ -95,11 +98,25 @@ def main(quick: bool = False) -> None:
     config = ModelConfig.for_kind("cnn-gru", epochs=epochs, lr_decay_epoch=int(0.8 * epochs), device="cpu")
     _, history = fit_network(config, x_train, y_train, x_val, y_val, seed=0)
     ours = history.wall_s
-    baseline = _plain_pytorch_loop(x_train, y_train, x_val, y_val, epochs, seed=0)
+    # The plain loop is timed over fewer epochs (its per-epoch cost is constant) so the
+    # benchmark stays usable on a loaded 2-core machine; the total is scaled and labelled.
+    baseline_epochs = min(epochs, 20)
+    baseline = _plain_pytorch_loop(x_train, y_train, x_val, y_val, baseline_epochs, seed=0)
+    baseline *= epochs / baseline_epochs
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        baseline_1 = _plain_pytorch_loop(x_train, y_train, x_val, y_val, baseline_epochs, seed=0)
+        baseline_1 *= epochs / baseline_epochs
+    finally:
+        torch.set_num_threads(threads)
     goal = 20.0 * epochs / 500
-    print(f"train  metro fit_network   {ours:8.2f} s   (goal <= {goal:.0f} s: "
+    print(f"train  metro fit_network (NumPy engine) {ours:8.2f} s   (goal <= {goal:.0f} s: "
           f"{'met' if ours <= goal else 'MISSED'})")
-    print(f"train  plain PyTorch loop  {baseline:8.2f} s   ratio {baseline / ours:5.2f}x")
+    print(f"train  plain PyTorch loop               {baseline:8.2f} s   (timed over {baseline_epochs} "
+          f"epochs, scaled to {epochs})   ratio {baseline / ours:5.2f}x")
+    print(f"train  plain PyTorch loop, 1 thread     {baseline_1:8.2f} s   (timed over {baseline_epochs} "
+          f"epochs, scaled to {epochs})   ratio {baseline_1 / ours:5.2f}x")
 
     torch.manual_seed(0)
     net = SequenceNet(6, (6, 3), 3, 6).eval()
@@ -126,10 +143,13 @@ def main(quick: bool = False) -> None:
     batch32 = batch.astype(np.float32)
     ours_b = _best_time(lambda: fast(batch), 1, rounds=3)
     ours_b32 = _best_time(lambda: fast32(batch32), 1, rounds=3)
-    best = max(count / ours_b, count / ours_b32)
+    ours_b32_2 = _best_time(lambda: fast32(batch32, chunk=4096, workers=2), 1, rounds=3)
+    np.testing.assert_allclose(fast32(batch32[:5000], chunk=1024, workers=2), expected, atol=1e-5)
+    best = max(count / ours_b, count / ours_b32, count / ours_b32_2)
     print(f"batch {count} NumpyNet f64 {count / ours_b:12,.0f} windows/s")
-    print(f"batch {count} NumpyNet f32 {count / ours_b32:12,.0f} windows/s  (goal >= 1,000,000: "
-          f"{'met' if best >= 1e6 else 'MISSED'})")
+    print(f"batch {count} NumpyNet f32 {count / ours_b32:12,.0f} windows/s")
+    print(f"batch {count} NumpyNet f32, 2 threads {count / ours_b32_2:12,.0f} windows/s  "
+          f"(goal >= 1,000,000: {'met' if best >= 1e6 else 'MISSED'})")
     print(f"batch {count} eager torch  {count / eager_b:12,.0f} windows/s  ratio "
           f"{best / (count / eager_b):5.2f}x")
 

@@ -120,7 +120,7 @@ class NumpyNet:
         self.w_out = np.ascontiguousarray(cast["head.weight"].T)          # (H, 6)
         self.b_out = cast["head.bias"]
 
-    def __call__(self, windows: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    def __call__(self, windows: np.ndarray, chunk: int = 2048, workers: int = 1) -> np.ndarray:
         """Evaluate windows (B, T, C) -> (B, 6).
 
         Parameters
@@ -129,6 +129,9 @@ class NumpyNet:
             Normalised input windows.
         chunk : int
             Windows evaluated together.
+        workers : int
+            Threads sharing the chunks (NumPy releases the GIL inside its kernels);
+            results do not depend on it.
 
         Returns
         -------
@@ -136,8 +139,19 @@ class NumpyNet:
         """
         windows = np.asarray(windows)
         out = np.empty((windows.shape[0], OUTPUTS), dtype=self.dtype)
-        for start in range(0, windows.shape[0], chunk):
+        starts = range(0, windows.shape[0], chunk)
+
+        def run(start: int) -> None:
             out[start:start + chunk] = self._chunk(windows[start:start + chunk])
+
+        if workers > 1 and len(starts) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                list(pool.map(run, starts))
+        else:
+            for start in starts:
+                run(start)
         return out
 
     def _chunk(self, windows: np.ndarray) -> np.ndarray:

@@ -114,8 +114,7 @@ def simulate_run(name: str, trajectory: str, amplitude_mm: float, dynamic: bool,
     RunSeries
         ``error`` = noisy measured − commanded, ``truth_error`` = true − commanded.
     """
-    from kinematics import GeometricErrors, StewartPlatform
-    from kinematics._effects import first_order_lag, play_operator
+    from kinematics import GeometricErrors, StewartPlatform, first_order_lag, play_operator
 
     robot_path, errors_path = _sample_paths()
     nominal = StewartPlatform.from_toml(robot_path)

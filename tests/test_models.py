@@ -100,6 +100,19 @@ def test_net_output_shape_and_numpy_forward_matches_torch(conv, rng):
     np.testing.assert_allclose(got, expected, rtol=0, atol=2e-6)
 
 
+def test_numpy_net_threads_and_precision(rng):
+    from models import NumpyNet
+
+    torch.manual_seed(1)
+    net = SequenceNet(6, (6, 3), 3, 6)
+    windows = rng.normal(size=(5000, 10, 6))
+    one = NumpyNet(numpy_weights(net))(windows, chunk=512)
+    assert np.array_equal(NumpyNet(numpy_weights(net))(windows, chunk=512, workers=2), one)
+    single = NumpyNet(numpy_weights(net), dtype=np.float32)(windows.astype(np.float32))
+    assert single.dtype == np.float32
+    np.testing.assert_allclose(single, one, atol=1e-5)
+
+
 def test_causal_windows_use_only_the_past(rng):
     features = rng.normal(size=(20, 3))
     windows = causal_windows(features, 5)
