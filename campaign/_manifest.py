@@ -559,13 +559,18 @@ def _run(table: _Table, base: Path, defaults: dict[str, Any]) -> RunSpec:
                    "compensation_method")
     if compensated_from is not None and "train" in roles:
         table.fail("a run measured with a compensated command cannot train the model", "role")
+    commands = table.path("commands", base)
+    if commands is None and (roles or compensated_from is not None):
+        why = f"role {roles[0]!r}" if roles else "compensated_from"
+        table.fail(f"missing: {why} needs the commanded trajectory (pose errors are measured - "
+                   f"commanded)", "commands")
     spec = RunSpec(
         name=name,
         files=tuple(files),
         roles=tuple(dict.fromkeys(roles)),
         format=fmt,
         format_options=_plain(format_options),
-        commands=table.path("commands", base),
+        commands=commands,
         truth=table.path("truth", base),
         trajectory=_plain(trajectory),
         options=_plain(options),

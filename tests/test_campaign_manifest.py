@@ -56,6 +56,7 @@ trajectory = { kind = "sine", amplitude_mm = 10.0 }
 name = "sine_20"
 files = ["b.tsv"]
 format = "qualisys-tsv"
+commands = "b_cmd.csv"
 role = ["test", "compensate"]
 options = { align = "offset=0.25" }
 """
@@ -126,6 +127,7 @@ def test_missing_files_are_listed(tmp_path):
     ('formats = ["html"]', 'formats = ["docx"]', r"plan\.report\.formats: unknown format 'docx'"),
     ('name = "mini"', 'title = "mini"', r"campaign\.name: missing \(required\)"),
     ('role = "train"', 'role = ["train", "test"]', r"runs\[0\]\.role: a run cannot be both"),
+    ('commands = "a_cmd.csv"', "", r"runs\[0\]\.commands: missing: role 'train' needs the commanded"),
 ])
 def test_errors_name_the_key(tmp_path, old, new, match):
     assert old in BASE
@@ -155,8 +157,8 @@ def test_cli_validate_reports_missing_files(tmp_path):
     path = write(tmp_path, BASE)
     result = CliRunner().invoke(metro, ["campaign", "validate", str(path)])
     assert result.exit_code == 1
-    assert "Error: 5 referenced file(s) missing" in result.output
-    for name in ("robot.toml", "layout.toml", "a.csv", "a_cmd.csv", "b.tsv"):
+    assert "Error: 6 referenced file(s) missing" in result.output
+    for name in ("robot.toml", "layout.toml", "a.csv", "a_cmd.csv", "b.tsv", "b_cmd.csv"):
         (tmp_path / name).write_text("", encoding="utf-8")
     result = CliRunner().invoke(metro, ["campaign", "validate", str(path)])
     assert result.exit_code == 0, result.output
