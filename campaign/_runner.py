@@ -262,10 +262,10 @@ class _Progress:
     def __init__(self, enabled: bool) -> None:
         self.enabled = enabled
 
-    def bar(self, desc: str, total: int) -> Any:
+    def bar(self, desc: str, total: int, unit: str = "run") -> Any:
         from tqdm import tqdm
 
-        return tqdm(total=total, desc=f"{desc:<12}", unit="run", disable=not self.enabled,
+        return tqdm(total=total, desc=f"{desc:<12}", unit=unit, disable=not self.enabled,
                     file=sys.stderr, leave=True, dynamic_ncols=True)
 
 
@@ -566,7 +566,7 @@ def _step_train(ctx: _Context) -> Path | None:
         ctx.run_hash[("train", "")] = digest
         ctx.outcomes.append(StepOutcome("train", "up to date", skipped=1))
         return model_path
-    with ctx.progress.bar("train", 1) as bar:
+    with ctx.progress.bar("train", 1, unit="model") as bar:
         try:
             detail = train_model(ctx.campaign_path, [r.name for r in train_runs],
                                  ctx.manifest.plan.model, model_path)
@@ -634,7 +634,7 @@ def _step_compensate(ctx: _Context, model_path: Path | None) -> list[Path]:
     jobs = [(run, method) for run in runs for method in plan.methods]
     reasons = []
     groups = _stored_groups(ctx.campaign_path)
-    with ctx.progress.bar("compensate", len(jobs)) as bar:
+    with ctx.progress.bar("compensate", len(jobs), unit="command") as bar:
         for run, method in jobs:
             target = ctx.out_dir / "compensated" / f"{run.name}.{method}.csv"
             digest = sha256_json({"recipe": _RECIPE["compensate"], "train": ctx.run_hash[("train", "")],
@@ -684,7 +684,7 @@ def _step_report(ctx: _Context, model_path: Path | None) -> list[Path]:
     if ctx.current("report", None, digest) and all(t.exists() for t in targets):
         ctx.outcomes.append(StepOutcome("report", "up to date", skipped=1))
         return targets
-    with ctx.progress.bar("report", 1) as bar:
+    with ctx.progress.bar("report", 1, unit="report") as bar:
         try:
             written = build_reports(ctx.campaign_path, stem, plan, model_path,
                                     [r.name for r in ctx.manifest.runs if r.name not in ctx.run_failure])
