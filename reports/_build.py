@@ -430,7 +430,10 @@ class _Builder:
                 run.name, num(f"{key}/cycles", path.cycles, "count"),
                 num(f"{key}/points", path.points, "count"), num(f"{key}/period_s", path.period_s, "s"),
                 path.period_source, num(f"{key}/at_p_mm", path.at_p_mm, "mm"),
-                num(f"{key}/rt_p_mm", path.rt_p_mm, "mm")))
+                num(f"{key}/rt_p_mm", path.rt_p_mm, "mm"),
+                num(f"{key}/at_p_normal_mm", path.at_p_normal_mm, "mm"),
+                num(f"{key}/rt_p_normal_mm", path.rt_p_normal_mm, "mm"),
+                num(f"{key}/normal_points", path.normal_points, "count")))
             orientation_rows.append((run.name, *(
                 num(f"{key}/at_{n}_deg", v, "deg") for n, v in zip("abc", path.at_orientation_deg,
                                                                    strict=True)), *(
@@ -445,12 +448,22 @@ class _Builder:
             "points; RT_p = max over the points of mean(l) + 3·S_l, with l the distances of the attained "
             "points from their barycentre; AT_a = max |mean(a) − a_c|, RT_a = max 3·S_a (likewise b, c). "
             "Path points are paired by phase in the cycle (time since the cycle start), so lag along "
-            "the path counts in AT. Every recorded complete cycle is used, the first included.")]
+            "the path counts in AT; the normal-plane columns pair them as ISO 9283 does, where lag "
+            "along the path does not count. Every recorded complete cycle is used, the first "
+            "included.")]
         if position_rows:
-            blocks.append(Table.simple(
+            blocks.append(Table(
                 "iso9283-position", "Path accuracy and repeatability, position",
-                ("run", "cycles n", "points m", "period T (s)", "period from", "AT_p (mm)",
-                 "RT_p (mm)"), position_rows))
+                ((HeaderCell("run"), HeaderCell("cycles n"), HeaderCell("points m"),
+                  HeaderCell("period T (s)"), HeaderCell("period from"), HeaderCell("paired by phase", 2),
+                  HeaderCell("paired in the normal plane", 3)),
+                 (*(HeaderCell("") for _ in range(5)), HeaderCell("AT_p (mm)"), HeaderCell("RT_p (mm)"),
+                  HeaderCell("AT_p (mm)"), HeaderCell("RT_p (mm)"), HeaderCell("points"))),
+                tuple(position_rows),
+                "normal plane: the attained point of a cycle is where it crosses the plane through the "
+                "commanded point normal to the path (ISO 9283), so lag along the path does not count; "
+                "points: path points with a crossing in every cycle (turning points of a back-and-forth "
+                "path have none)."))
             blocks.append(Table(
                 "iso9283-orientation", "Path accuracy and repeatability, orientation",
                 ((HeaderCell("run"), HeaderCell("AT (deg)", 3), HeaderCell("RT (deg)", 3)),

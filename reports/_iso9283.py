@@ -60,6 +60,15 @@ class PathPerformance:
         |c_i - b_i| per path point (NaN where no cycle was usable).
     rt_point_mm : numpy.ndarray, shape (m,)
         l_i + 3 S_li per path point (NaN where fewer than 2 cycles were usable).
+    at_p_normal_mm, rt_p_normal_mm : float
+        AT_p and RT_p with ISO 9283's pairing: the attained point of a cycle is
+        where its path crosses the plane through ``c_i`` normal to the commanded
+        path (the crossing nearest in phase); lag along the path does not count.
+        NaN without commands.
+    normal_points : int
+        Path points with a defined tangent and a crossing in every usable cycle
+        (the maxima run over these; the turning points of a back-and-forth path
+        may have none).
     """
 
     cycles: int
@@ -73,6 +82,9 @@ class PathPerformance:
     phase: np.ndarray
     at_point_mm: np.ndarray
     rt_point_mm: np.ndarray
+    at_p_normal_mm: float = float("nan")
+    rt_p_normal_mm: float = float("nan")
+    normal_points: int = 0
 
 
 def _period_from_attrs(attrs: Mapping[str, Any]) -> float | None:
@@ -242,9 +254,63 @@ def path_performance(
         at_p, at_o = float("nan"), np.full(3, np.nan)
     rt_p = float(np.nanmax(rt_point)) if np.isfinite(rt_point).any() else float("nan")
     rt_o = np.nanmax(rt_orient, axis=0) if np.isfinite(rt_orient).any() else np.full(3, np.nan)
+    at_n = rt_n = float("nan")
+    n_points = 0
+    if commanded is not None:
+        at_n, rt_n, n_points = _normal_plane(reference[:, :3], attained[..., :3])
     return PathPerformance(
         cycles=cycles, points=points, period_s=float(period), period_source=source,
         at_p_mm=at_p, rt_p_mm=rt_p, at_orientation_deg=np.asarray(at_o, dtype=float),
         rt_orientation_deg=np.asarray(rt_o, dtype=float), phase=phase,
-        at_point_mm=at_point, rt_point_mm=rt_point,
+        at_point_mm=at_point, rt_point_mm=rt_point, at_p_normal_mm=at_n, rt_p_normal_mm=rt_n,
+        normal_points=n_points,
     )
+
+
+def _normal_plane(commanded_mm: np.ndarray, attained_mm: np.ndarray) -> tuple[float, float, int]:
+    """AT_p and RT_p with attained points where each cycle crosses the normal plane of ``c_i``.
+
+    Parameters
+    ----------
+    commanded_mm : numpy.ndarray, shape (m, 3)
+        Commanded path points over one cycle (periodic).
+    attained_mm : numpy.ndarray, shape (n, m, 3)
+        Attained positions of each cycle at the same phases (NaN where unusable).
+
+    Returns
+    -------
+    tuple
+        AT_p, RT_p (NaN when no point qualifies) and the number of path points used.
+    """
+    m = commanded_mm.shape[0]
+    tangent = np.roll(commanded_mm, -1, axis=0) - np.roll(commanded_mm, 1, axis=0)     # (m, 3)
+    length = np.linalg.norm(tangent, axis=1)
+    scale = max(float(np.ptp(commanded_mm, axis=0).max()), 1e-12)
+    defined = length > 1e-6 * scale
+    unit = np.where(defined[:, None], tangent / np.where(length > 0, length, 1.0)[:, None], np.nan)
+    half = max(2, m // 8)
+    offsets = np.arange(-half, half + 1)                                                 # (W,)
+    index = (np.arange(m)[:, None] + offsets[None, :]) % m                               # (m, W)
+    window = attained_mm[:, index, :]                                                    # -> (n, m, W, 3)
+    signed = np.einsum("jiwk,ik->jiw", window - commanded_mm[None, :, None, :], unit)    # (n, m, W)
+    d0, d1 = signed[..., :-1], signed[..., 1:]
+    crossing = np.isfinite(d0) & np.isfinite(d1) & (d0 * d1 <= 0) & (d0 != d1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fraction = np.where(crossing, d0 / (d0 - d1), np.nan)                            # (n, m, W-1)
+    where = np.where(crossing, np.abs(offsets[None, None, :-1] + fraction), np.inf)
+    best = np.argmin(where, axis=-1)                                                     # (n, m)
+    found = np.take_along_axis(crossing, best[..., None], axis=-1)[..., 0]
+    s = np.take_along_axis(fraction, best[..., None], axis=-1)                          # (n, m, 1)
+    p0 = np.take_along_axis(window, best[..., None, None], axis=2)[:, :, 0, :]
+    p1 = np.take_along_axis(window, (best + 1)[..., None, None], axis=2)[:, :, 0, :]
+    point = np.where(found[..., None], p0 + s * (p1 - p0), np.nan)                       # (n, m, 3)
+    usable_cycles = np.any(np.isfinite(attained_mm[..., 0]), axis=1)                    # (n,)
+    complete = defined & np.all(found | ~usable_cycles[:, None], axis=0)
+    if usable_cycles.sum() < 2 or not complete.any():
+        return float("nan"), float("nan"), 0
+    point = point[usable_cycles][:, complete]                                            # (n', m', 3)
+    barycentre = point.mean(axis=0)
+    at = np.linalg.norm(barycentre - commanded_mm[complete], axis=1)
+    distance = np.linalg.norm(point - barycentre[None], axis=-1)
+    rt = distance.mean(axis=0) + 3.0 * distance.std(axis=0, ddof=1)
+    return float(at.max()), float(rt.max()), int(complete.sum())

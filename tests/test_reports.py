@@ -127,6 +127,35 @@ def test_path_accuracy_and_repeatability_match_their_definition(rng):
     assert no_cmd.rt_p_mm == pytest.approx(perf.rt_p_mm)
 
 
+def test_normal_plane_pairing_discounts_lag_along_the_path():
+    period, rate, lag_s = 2.0, 100.0, 0.05
+    t = np.arange(int(5 * period * rate)) / rate
+    omega = 2 * np.pi / period
+
+    def circle(time_s):
+        poses = np.zeros((time_s.size, 6))
+        poses[:, 0], poses[:, 1] = 20 * np.cos(omega * time_s), 20 * np.sin(omega * time_s)
+        return poses
+
+    commanded, lagging = circle(t), circle(t - lag_s)
+    perf = path_performance(t, lagging, commanded, attrs={"period_s": period})
+    assert perf.at_p_mm == pytest.approx(2 * 20 * np.sin(omega * lag_s / 2), rel=1e-9)   # chord of the lag
+    assert perf.at_p_normal_mm == pytest.approx(0.0, abs=1e-9)                         # still on the circle
+    assert perf.normal_points == perf.points
+    ellipse = lagging.copy()
+    ellipse[:, 0] *= 1.01                                                              # 0.2 mm along x
+    assert path_performance(t, ellipse, commanded, attrs={"period_s": period}).at_p_normal_mm == (
+        pytest.approx(0.2, rel=1e-3))
+    sine = np.zeros((t.size, 6))
+    sine[:, 0] = 20 * np.sin(omega * t)
+    off_path = sine.copy()
+    off_path[:, 0] = 20 * np.sin(omega * (t - lag_s))
+    off_path[:, 1] += 0.1
+    perf = path_performance(t, off_path, sine, attrs={"period_s": period})
+    assert perf.at_p_normal_mm == pytest.approx(0.1, abs=1e-9)
+    assert perf.points - 4 <= perf.normal_points < perf.points                         # turning points
+
+
 def test_path_accuracy_skips_unusable_frames_and_needs_two_cycles():
     t = np.arange(0, 4.0, 0.02)
     commanded = np.zeros((t.size, 6))
