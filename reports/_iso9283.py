@@ -10,12 +10,12 @@ against a licensed copy of ISO 9283):
 - orientation: AT_a = max_i |a_i_mean - a_ci| (likewise b, c) and
   RT_a = max_i 3 S_ai, with S_ai the sample standard deviation of a over cycles.
 
-Point correspondence is by phase: path point i of cycle j is the pose at
-``t0 + j T + i T / m`` (T the trajectory period).  ISO 9283 proper pairs the
-attained path with the commanded point in the plane normal to the path, which
-discounts lag along the path; the phase pairing keeps that lag in AT (the
-trajectory error this toolkit studies), so AT here is never smaller than the
-normal-plane value.
+Two point correspondences are computed.  By phase: path point i of cycle j is
+the pose at ``t0 + j T + i T / m`` (T the trajectory period), so lag along the
+path is part of AT (the trajectory error this toolkit studies).  In the normal
+plane (ISO 9283): the attained point is where cycle j's path crosses the plane
+through ``c_i`` normal to the commanded path, so lag along the path does not
+count (``at_p_normal_mm``, ``rt_p_normal_mm``).
 """
 
 from __future__ import annotations
