@@ -82,6 +82,8 @@ def _check_html(html: str, report: reports.Report) -> str:
                 if link[1] == "tag" or not (link[2].startswith("#") or link[2].startswith("data:"))]
     assert external == [], external
     assert not re.search(r"url\((?!#)", html), "a url() that is not a local reference"
+    style = html[html.index("<style>"):html.index("</style>")]
+    assert '"DejaVu Sans"' in style, "the inline style sheet was HTML-escaped"
     for figure in report.figures:
         key = f"figure-{figure.key}"
         assert key in parser.ids, f"figure {figure.key} missing from the HTML"
