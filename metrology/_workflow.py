@@ -247,7 +247,7 @@ def ingest_run(
     optional = (("commands", commands_traj), ("truth", truth_traj))
     parts = ["targets"] + [p for p, v in optional if v is not None]
     return IngestResult(campaign=store.path, run=run, format=table.format, n_rows=len(table),
-                        n_frames=int(table.data["frame"].nunique()), n_targets=len(table.target_ids),
+                        n_frames=len(table.frames), n_targets=len(table.target_ids),
                         warnings=list(table.warnings), parts=parts)
 
 

@@ -183,12 +183,21 @@ class TargetTable:
     @property
     def target_ids(self) -> list[str]:
         """Distinct target IDs in order of first appearance."""
+        if self._index_valid():  # the cached per-row codes: distinct integers, not strings
+            codes, uniques = self._index[1], self._index[2]
+            return [str(uniques[c]) for c in pd.unique(codes) if c >= 0]
         return [str(t) for t in pd.unique(self.data["target_id"])]
 
     @property
     def frames(self) -> np.ndarray:
         """Distinct frame numbers, shape (F,), increasing."""
+        if self._index_valid():
+            return self._index[4].copy()
         return np.unique(self.data["frame"].to_numpy(dtype=np.int64))
+
+    def _index_valid(self) -> bool:
+        """Whether the cached row index still describes ``data`` (same column buffers)."""
+        return self._index is not None and _same_key(self._index[0], index_key(self.data))
 
     @property
     def has_sigma(self) -> bool:
@@ -249,7 +258,7 @@ class TargetTable:
     def _row_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per-row ID codes, ID uniques, per-row frame index, frames, first row of each frame."""
         column = self.data["target_id"]
-        if self._index is not None and _same_key(self._index[0], index_key(self.data)):
+        if self._index_valid():
             return self._index[1:]
         row_codes, uniques = pd.factorize(column, use_na_sentinel=True)
         frames, first_row, frame_index = frame_runs(self.data["frame"].to_numpy(dtype=np.int64))

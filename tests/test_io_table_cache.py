@@ -1,0 +1,39 @@
+"""TargetTable.target_ids / frames from the cached row index equal the direct pandas/numpy answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from metrology import TargetTable, read_targets
+
+
+def _direct(table):
+    return [str(t) for t in pd.unique(table.data["target_id"])], np.unique(table.data["frame"].to_numpy())
+
+
+def test_first_appearance_order_with_a_target_missing_in_the_first_frame(rng):
+    ids = ["B1", "B2", "B3", "P1"]
+    visible = np.ones((6, 4), bool)
+    visible[0, 0] = False  # B1 first appears after B2
+    visible[:, 3] = False  # P1 never seen
+    table = TargetTable.from_arrays(np.arange(6) * 2, np.arange(6) * 0.1, ids, rng.normal(size=(6, 4, 3)),
+                                    visible=visible)
+    assert table._index_valid()
+    ids_direct, frames_direct = _direct(table)
+    assert table.target_ids == ids_direct == ["B2", "B3", "B1"]
+    np.testing.assert_array_equal(table.frames, frames_direct)
+
+
+def test_unsorted_file_rows(tmp_path):
+    path = tmp_path / "points.csv"
+    path.write_text("Frame,Time [s],Point ID,X [mm],Y [mm],Z [mm]\n"
+                    "1,0.01,B2,1,2,3\n1,0.01,B1,4,5,6\n0,0.00,B1,1,2,3\n0,0.00,B3,2,3,4\n", encoding="utf-8")
+    table = read_targets(path)
+    assert table._index_valid()
+    ids_direct, frames_direct = _direct(table)
+    assert table.target_ids == ids_direct
+    np.testing.assert_array_equal(table.frames, frames_direct)
+    frames = table.frames
+    frames[0] = 99  # a copy: the cache is not modified
+    np.testing.assert_array_equal(table.frames, frames_direct)
