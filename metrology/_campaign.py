@@ -163,16 +163,22 @@ def _encode_strings(values: np.ndarray) -> np.ndarray:
 
 
 def _decode_strings(values: np.ndarray) -> np.ndarray:
-    """Object array of str from fixed-length bytes (one decode per distinct value).
+    """Object array of str from fixed-length bytes (one decode per distinct value)."""
+    codes, uniques = _decode_codes(values)
+    return uniques[codes] if len(codes) else np.empty(0, dtype=object)
+
+
+def _decode_codes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-value codes (n,) and the distinct decoded strings (object array) of fixed-length bytes.
 
     Short ids (<= 8 bytes, the usual case) are hashed as 64-bit integers instead of
-    sorted as strings.
+    sorted as strings; codes follow first appearance in that case.
     """
     import pandas as pd
 
     flat = np.asarray(values).reshape(-1)
     if not len(flat):
-        return np.empty(0, dtype=object)
+        return np.empty(0, dtype=np.intp), np.empty(0, dtype=object)
     if flat.dtype.itemsize <= 8:
         keys = np.ascontiguousarray(flat.astype("S8")).view(np.uint64)
         codes, unique_keys = pd.factorize(keys)
@@ -180,7 +186,7 @@ def _decode_strings(values: np.ndarray) -> np.ndarray:
     else:
         uniques, codes = np.unique(flat, return_inverse=True)
     table = np.array([u.decode("utf-8") for u in uniques], dtype=object)
-    return table[np.asarray(codes).reshape(-1)]
+    return np.asarray(codes).reshape(-1), table
 
 
 def _get(group: h5py.Group, part: str, name: str, file: Path) -> np.ndarray:
@@ -478,21 +484,26 @@ class Campaign:
         import pandas as pd
 
         from ._io import TargetTable
+        from ._io._table import frame_runs, index_key
 
         def get(name: str) -> np.ndarray:
             return _get(group, "targets", name, self.path)
 
         xyz, sigma = get("xyz_mm"), get("sigma_mm")
-        ids = _decode_strings(get("target_id"))
+        codes, uniques = _decode_codes(get("target_id"))
+        # Categorical -> str is far cheaper than one validated Python string per row
+        ids = pd.Series(pd.Categorical.from_codes(codes, categories=pd.Index(uniques, dtype=object)))
         data = pd.DataFrame({
             "frame": get("frame").astype(np.int64), "time_s": get("time_s").astype(float),
-            "target_id": pd.array(ids, dtype="str"),
+            "target_id": ids.astype("str"),
             "x_mm": xyz[:, 0], "y_mm": xyz[:, 1], "z_mm": xyz[:, 2],
             "sigma_x_mm": sigma[:, 0], "sigma_y_mm": sigma[:, 1], "sigma_z_mm": sigma[:, 2],
         })
+        frames, first_row, frame_index = frame_runs(data["frame"].to_numpy())
         attrs = _attrs(group)
         return TargetTable(data=data, source=list(attrs.get("source") or []),
-                           format=str(attrs.get("format", "")), warnings=list(attrs.get("warnings") or []))
+                           format=str(attrs.get("format", "")), warnings=list(attrs.get("warnings") or []),
+                           _index=(index_key(data), codes, uniques, frame_index, frames, first_row))
 
     def _read_poses(self, group: h5py.Group) -> PoseSeries:
         def get(name: str) -> np.ndarray | None:
@@ -744,13 +755,24 @@ def _write_targets(group: h5py.Group, table: TargetTable, compression: str) -> N
     data = table.data
     _put(group, "frame", data["frame"].to_numpy(dtype=np.int64), "1", compression)
     _put(group, "time_s", data["time_s"].to_numpy(dtype=float), "s", compression)
-    _put(group, "target_id", _encode_strings(data["target_id"].to_numpy()), "1", compression)
+    _put(group, "target_id", _target_id_bytes(table), "1", compression)
     _put(group, "xyz_mm", data[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float), "mm", compression)
     sigma = data[["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]].to_numpy(dtype=float)
     _put(group, "sigma_mm", sigma, "mm", compression)
     group.attrs["source"] = _encode_attr([str(s) for s in table.source])
     group.attrs["format"] = str(table.format)
     group.attrs["warnings"] = _encode_attr(list(table.warnings))
+
+
+def _target_id_bytes(table: TargetTable) -> np.ndarray:
+    """Fixed-length UTF-8 ids per row, from the table's cached codes when it has them."""
+    if not table._index_valid():
+        return _encode_strings(table.data["target_id"].to_numpy())
+    codes, uniques = table._index[1], table._index[2]
+    encoded = [str(u).encode("utf-8") for u in uniques]
+    used = np.bincount(codes, minlength=len(encoded)) > 0  # width from the ids that occur
+    width = max((len(e) for e, u in zip(encoded, used, strict=True) if u), default=1) or 1
+    return np.array(encoded or [b""], dtype=f"S{width}")[codes]
 
 
 def _write_poses(group: h5py.Group, series: PoseSeries, compression: str) -> None:
