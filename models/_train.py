@@ -13,6 +13,7 @@ the same seeded batch order: the same seed gives the same weights.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from collections.abc import Sequence
 
@@ -300,7 +301,5 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
 
 def _with_history(predictor: Predictor, history: TrainingHistory, scores: dict[str, float],
                   kept: bool) -> Predictor:
-    import dataclasses
-
     history = dataclasses.replace(history, validation_mae_mm_deg=scores, residual_net_kept=kept)
     return dataclasses.replace(predictor, history=history)
