@@ -44,6 +44,11 @@ class _CompensationRow:
     after_error: np.ndarray
     measured: bool
 
+    @property
+    def key(self) -> str:
+        """``run/method/measured`` or ``run/method/predicted``: unique per row."""
+        return f"{self.run}/{self.method or 'unnamed'}/{'measured' if self.measured else 'predicted'}"
+
 
 class _Numbers:
     """Formats numbers and records them under stable keys."""
@@ -285,7 +290,7 @@ class _Builder:
         for row in rows:
             before = row.before.position_mae_mm
             reduction = 100.0 * (1.0 - row.after_mae_mm / before) if before > 0 else float("nan")
-            key = f"summary/compensation/{row.run}/{row.method or 'measured'}"
+            key = f"summary/compensation/{row.key}"
             body.append((row.label, row.basis, num(f"{key}/before_mae_mm", before, "mm"),
                          num(f"{key}/after_mae_mm", row.after_mae_mm, "mm"),
                          num(f"{key}/reduction_pct", reduction, "%")))
@@ -624,7 +629,7 @@ class _Builder:
         else:
             body = []
             for row in rows:
-                key = f"compensation/{row.run}/{row.method or 'measured'}"
+                key = f"compensation/{row.key}"
                 body.append((row.label, row.basis,
                              num(f"{key}/before_max_ae_mm", row.before.position_max_mm, "mm"),
                              num(f"{key}/before_mae_mm", row.before.position_mae_mm, "mm"),
@@ -649,7 +654,7 @@ class _Builder:
                                         for d in range(6)], axis=1)
                 label = "after (measured)" if row.measured else "after (predicted)"
                 blocks.append(Figure(
-                    f"compensation-{row.run}-{row.method or 'measured'}",
+                    f"compensation-{row.key.replace('/', '-')}",
                     f"Run {row.run}: pose error before compensation (measured) and after, "
                     f"{row.basis}.", "dof_series",
                     {"time_s": before.time_s, "series": [("before (measured)", before.error),

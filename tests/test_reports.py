@@ -230,6 +230,22 @@ def test_flagged_frames_are_excluded_from_every_statistic():
     assert "target occluded: 25" in text
 
 
+def test_measured_and_predicted_compensation_of_one_run_are_two_rows():
+    inputs = example_inputs(n_runs=1, seed=2, with_model=False)
+    before = inputs.run("sine_20")
+    predicted = reports.PredictedCompensation("sine_20", "dual-loop", before.time_s, 0.1 * before.error)
+    inputs = dataclasses.replace(inputs, predicted_compensation=(predicted,))
+    report = build_report_from_inputs(inputs, created_utc=CREATED)
+    table = next(t for t in report.tables if t.key == "compensation")
+    assert [row[1] for row in table.rows] == ["measured (run sine_20_compensated)",
+                                              "predicted by the model (dual-loop)"]
+    keys = [f.key for f in report.figures]
+    assert len(keys) == len(set(keys))
+    assert "compensation/sine_20/dual-loop/measured/after_mae_mm" in report.numbers
+    assert "compensation/sine_20/dual-loop/predicted/after_mae_mm" in report.numbers
+    assert "% less, measured)" in report.verdict          # the verdict prefers measured rows
+
+
 def test_compensation_table_uses_the_paper_layout():
     report = build_report_from_inputs(example_inputs(n_runs=1, seed=2, with_model=False),
                                       created_utc=CREATED)
@@ -450,7 +466,7 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
     assert basis == "predicted by the model (dual-loop)"
     usable = errors.valid
     before = np.linalg.norm(errors.error[usable, :3], axis=1)
-    key = "compensation/circle20/dual-loop"
+    key = "compensation/circle20/dual-loop/predicted"
     assert report.numbers[f"{key}/before_mae_mm"] == format_value(before.mean(), "mm")
     after = np.linalg.norm(residual[:, :3], axis=1)
     assert report.numbers[f"{key}/after_max_ae_mm"] == format_value(np.nanmax(after), "mm")
