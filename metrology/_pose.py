@@ -248,10 +248,10 @@ def derive_poses(
     eye = np.eye(4)
     base_k, platform_k = robot.target_frames() if robot is not None else (eye, eye)
 
-    arrays = table.as_arrays([*base_ids, *platform_ids])
-    n_frames, n_base = arrays.frame.shape[0], len(base_ids)
-    points_all = np.ascontiguousarray(arrays.xyz_mm.transpose(2, 1, 0))  # -> (3, n, F)
-    sigma_all = np.ascontiguousarray(arrays.sigma_mm.transpose(2, 1, 0))
+    # dense arrays directly in the component layout -> (3, n, F)
+    frame_numbers, time_s, points_all, sigma_all = table._dense([*base_ids, *platform_ids],
+                                                                components_first=True)
+    n_frames, n_base = frame_numbers.shape[0], len(base_ids)
     poses = np.full((n_frames, 6), np.nan)
     covariance = None if uncertainty == "none" else np.full((n_frames, 6, 6), np.nan)
     flags = np.zeros(n_frames, dtype=np.uint32)
@@ -299,7 +299,7 @@ def derive_poses(
             flagged = np.flatnonzero(worst_target[g] >= 0)
             if flagged.size:
                 group = slice(0, n_base) if g == 0 else slice(n_base, None)
-                worst_target[g, flagged] = _distance_culprit(arrays.xyz_mm[flagged, group],
+                worst_target[g, flagged] = _distance_culprit(points_all[:, group][:, :, flagged].T,
                                                              layout.positions_for(ids))
     invalid = (flags & np.uint32(INVALID_FLAGS)) != 0
     poses[invalid] = np.nan
@@ -308,7 +308,7 @@ def derive_poses(
         covariance[invalid] = np.nan
         expanded = expanded_uncertainty(covariance)
     named_by = "distances vs the layout" if layout is not None else "largest circle residual"
-    warnings = _summarise(flags, arrays.frame, worst_target, worst_ratio, (base_ids, platform_ids), gate_k,
+    warnings = _summarise(flags, frame_numbers, worst_target, worst_ratio, (base_ids, platform_ids), gate_k,
                           named_by)
     parameters = {
         "base_ids": base_ids, "platform_ids": platform_ids, "gate_k": float(gate_k),
@@ -323,7 +323,7 @@ def derive_poses(
         parameters["mc_samples"] = int(mc_samples)
         if isinstance(rng, (int, np.integer)):
             parameters["seed"] = int(rng)
-    return PoseSeries(frame=arrays.frame, time_s=arrays.time_s, poses=poses, covariance=covariance,
+    return PoseSeries(frame=frame_numbers, time_s=time_s, poses=poses, covariance=covariance,
                       expanded_uncertainty=expanded, flags=flags, flag_reasons=dict(FLAG_REASONS),
                       coverage_factor=2.0, uncertainty_method=uncertainty, warnings=warnings,
                       parameters=parameters)

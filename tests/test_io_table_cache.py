@@ -37,3 +37,21 @@ def test_unsorted_file_rows(tmp_path):
     frames = table.frames
     frames[0] = 99  # a copy: the cache is not modified
     np.testing.assert_array_equal(table.frames, frames_direct)
+
+
+def test_component_layout_equals_the_transposed_dense_arrays(rng):
+    ids = ["B1", "B2", "B3", "P1"]
+    xyz = rng.normal(size=(7, 4, 3))
+    visible = np.ones((7, 4), bool)
+    regular = TargetTable.from_arrays(np.arange(7), np.arange(7) * 0.1, ids, xyz,
+                                      sigma_mm=rng.uniform(0.001, 0.01, (7, 4)))
+    visible[2, 1] = False
+    gappy = TargetTable.from_arrays(np.arange(7), np.arange(7) * 0.1, ids, xyz, visible=visible)
+    for table in (regular, gappy):
+        for wanted in (ids, ["P1", "B1", "B2", "B3"], ["B2", "X9"]):
+            dense = table.as_arrays(wanted)
+            frame, time_s, components, sigma = table._dense(wanted, components_first=True)
+            np.testing.assert_array_equal(frame, dense.frame)
+            np.testing.assert_array_equal(time_s, dense.time_s)
+            np.testing.assert_array_equal(components, dense.xyz_mm.transpose(2, 1, 0))
+            np.testing.assert_array_equal(sigma, dense.sigma_mm.transpose(2, 1, 0))

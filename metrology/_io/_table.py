@@ -222,6 +222,16 @@ class TargetTable:
             ``frame (F,)``, ``time_s (F,)``, ``xyz_mm (F, n, 3)`` with NaN where
             missing, ``sigma_mm (F, n, 3)``; unpacks as a 4-tuple.
         """
+        frame, time_s, xyz, sigma = self._dense(ids, components_first=False)
+        return TargetArrays(frame=frame, time_s=time_s, xyz_mm=xyz, sigma_mm=sigma)
+
+    def _dense(self, ids: Sequence[str] | None, components_first: bool
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``frame, time_s, xyz, sigma``; xyz/sigma (F, n, 3), or (3, n, F) when ``components_first``.
+
+        The component layout is the one the pose code computes in (frame axis last);
+        building it directly saves a transposing pass over the dense arrays.
+        """
         ids = self.target_ids if ids is None else [str(t) for t in ids]
         data = self.data
         row_codes, uniques, frame_index, frames, first_row = self._row_index()
@@ -238,22 +248,31 @@ class TargetTable:
             codes, frame_index = codes[keep], frame_index[keep]
             xyz_columns = [column[keep] for column in xyz_columns]
             sigma_columns = [column[keep] for column in sigma_columns]
+        shape = (3, n_ids, n_frames) if components_first else (n_frames, n_ids, 3)
         layout = _regular_layout(codes, n_frames, n_ids)
         if layout is not None:
             # Every frame lists the requested targets in one fixed order: a reshape, no scatter.
             slot = slice(None) if np.array_equal(layout, np.arange(n_ids)) else layout
-            xyz = np.empty((n_frames, n_ids, 3))  # -> (F, n, 3)
-            sigma = np.empty((n_frames, n_ids, 3))  # -> (F, n, 3)
+            xyz = np.empty(shape)
+            sigma = np.empty(shape)
             for axis in range(3):
-                xyz[:, slot, axis] = xyz_columns[axis].reshape(n_frames, n_ids)
-                sigma[:, slot, axis] = sigma_columns[axis].reshape(n_frames, n_ids)
-            return TargetArrays(frame=frames, time_s=time_s, xyz_mm=xyz, sigma_mm=sigma)
-        xyz = np.full((n_frames, n_ids, 3), np.nan)
-        sigma = np.full_like(xyz, np.nan)
+                if components_first:
+                    xyz[axis, slot] = xyz_columns[axis].reshape(n_frames, n_ids).T
+                    sigma[axis, slot] = sigma_columns[axis].reshape(n_frames, n_ids).T
+                else:
+                    xyz[:, slot, axis] = xyz_columns[axis].reshape(n_frames, n_ids)
+                    sigma[:, slot, axis] = sigma_columns[axis].reshape(n_frames, n_ids)
+            return frames, time_s, xyz, sigma
+        xyz = np.full(shape, np.nan)
+        sigma = np.full(shape, np.nan)
         for axis in range(3):
-            xyz[frame_index, codes, axis] = xyz_columns[axis]
-            sigma[frame_index, codes, axis] = sigma_columns[axis]
-        return TargetArrays(frame=frames, time_s=time_s, xyz_mm=xyz, sigma_mm=sigma)
+            if components_first:
+                xyz[axis, codes, frame_index] = xyz_columns[axis]
+                sigma[axis, codes, frame_index] = sigma_columns[axis]
+            else:
+                xyz[frame_index, codes, axis] = xyz_columns[axis]
+                sigma[frame_index, codes, axis] = sigma_columns[axis]
+        return frames, time_s, xyz, sigma
 
     def _row_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per-row ID codes, ID uniques, per-row frame index, frames, first row of each frame."""
