@@ -147,3 +147,35 @@ def test_evaluate_and_predict_bad_input(campaign, tmp_path):
     assert result.exit_code != 0
     assert "missing column(s)" in result.output
     assert not out.exists()
+
+
+def test_through_simulated_files_ingest_and_pose(tmp_path, sample_robot_path, repo):
+    """simulate -> ingest --commands -> pose -> train -> evaluate, all through the CLI."""
+    runner = CliRunner()
+    campaign = tmp_path / "camp.h5"
+    errors = repo / "sample_data" / "errors" / "paper_table1.toml"
+    for amplitude in (10, 30, 20):
+        out = tmp_path / f"sim_{amplitude}"
+        steps = [
+            ["simulate", "--robot", str(sample_robot_path), "--errors", str(errors), "--trajectory", "sine",
+             "--amplitude-mm", str(amplitude), "--cycles", "3", "--formats", "points", "--seed",
+             str(amplitude), "-o", str(out)],
+            ["ingest", str(out / "targets_points.csv"), "-o", str(campaign), "--run", f"sine_{amplitude}",
+             "--commands", str(out / "commands.csv"), "--truth", str(out / "truth.csv"),
+             "--layout", str(out / "layout.toml"), "--robot", str(sample_robot_path)],
+            ["pose", str(campaign), "--run", f"sine_{amplitude}", "--uncertainty", "none"],
+        ]
+        for args in steps:
+            result = runner.invoke(metro, args)
+            assert result.exit_code == 0, (args[0], result.output)
+    model = tmp_path / "m.pt"
+    result = runner.invoke(metro, ["train", str(campaign), "--runs", "sine_10,sine_30", "-o", str(model),
+                                   *FAST])
+    assert result.exit_code == 0, result.output
+    metrics = tmp_path / "m.json"
+    result = runner.invoke(metro, ["evaluate", str(model), str(campaign), "--runs", "sine_20",
+                                   "--json", str(metrics)])
+    assert result.exit_code == 0, result.output
+    run = json.loads(metrics.read_text())["runs"]["sine_20"]
+    # the Table 1 errors are ~0.5-1 mm; the recommended model leaves a fraction of that
+    assert run["truth"]["rmse"]["x_mm"] < 0.1 * run["uncorrected"]["rmse"]["x_mm"]
