@@ -22,7 +22,7 @@ MANIFEST_SCHEMA = "metro-campaign-manifest"
 MANIFEST_VERSION = 1
 
 ROLES: tuple[str, ...] = ("train", "test", "compensate")
-STEPS: tuple[str, ...] = ("ingest", "pose", "train", "evaluate", "compensate", "report")
+STEPS: tuple[str, ...] = ("ingest", "pose", "calibrate", "train", "evaluate", "compensate", "report")
 UNCERTAINTY_METHODS: tuple[str, ...] = ("linear", "mc", "none")
 INTERPRETATIONS: tuple[str, ...] = ("standard", "bound")
 REPORT_FORMATS: tuple[str, ...] = ("html", "pdf")
@@ -255,6 +255,22 @@ class ModelPlan:
 
 
 @dataclass(frozen=True)
+class CalibrationPlan:
+    """Kinematic calibration of the 42 geometric parameters from the ``train`` runs.
+
+    Attributes
+    ----------
+    options : dict
+        ``kinematics.CalibrationConfig`` fields (``rcond``, ``leg_sigma_mm`` ...).
+    validate : bool
+        Validate the calibrated robot on the ``test`` runs.
+    """
+
+    options: dict[str, Any] = field(default_factory=dict)
+    validate: bool = True
+
+
+@dataclass(frozen=True)
 class CompensationPlan:
     """Which compensators to apply to the ``compensate`` runs' commanded trajectories.
 
@@ -295,6 +311,8 @@ class ProcessingPlan:
     steps : tuple of str
         The steps to run, in pipeline order (default: all).
     pose : PosePlan
+    calibration : CalibrationPlan or None
+        ``None``: no kinematic calibration (and no ``calibrated`` compensation).
     model : ModelPlan or None
         ``None``: no model is trained (and nothing is evaluated or compensated).
     compensation : CompensationPlan or None
@@ -303,6 +321,7 @@ class ProcessingPlan:
 
     steps: tuple[str, ...] = STEPS
     pose: PosePlan = field(default_factory=PosePlan)
+    calibration: CalibrationPlan | None = None
     model: ModelPlan | None = None
     compensation: CompensationPlan | None = None
     report: ReportPlan | None = None
@@ -456,6 +475,13 @@ class Manifest:
                                     f"run of this manifest")
         top.finish()
 
+        if plan.calibration is not None:
+            if robot is None:
+                raise CampaignError(f"{path}: plan.calibration: needs robot.file (the nominal robot "
+                                    f"to calibrate)")
+            if not any(r.has_role("train") for r in runs):
+                raise CampaignError(f"{path}: plan.calibration: no run has role 'train' (the runs "
+                                    f"the calibration identifies from)")
         wants_model = plan.model is not None and "train" in plan.steps
         if wants_model and not any(r.has_role("train") for r in runs):
             raise CampaignError(f"{path}: runs: plan.model is set but no run has role 'train' "
@@ -611,6 +637,15 @@ def _plan(table: _Table) -> ProcessingPlan:
     else:
         table.seen.add("model")
 
+    calibration: CalibrationPlan | None = None
+    if "calibration" in table.values:
+        cal_t = table.table("calibration")
+        calibration = CalibrationPlan(options=_plain(cal_t.get("options", dict, {})),
+                                      validate=cal_t.get("validate", bool, True))
+        cal_t.finish()
+    else:
+        table.seen.add("calibration")
+
     compensation: CompensationPlan | None = None
     if "compensation" in table.values:
         comp_t = table.table("compensation")
@@ -618,6 +653,9 @@ def _plan(table: _Table) -> ProcessingPlan:
         methods = [methods] if isinstance(methods, str) else methods
         if not methods or not all(isinstance(m, str) and m for m in methods):
             comp_t.fail("expected a non-empty list of method names", "methods")
+        if "calibrated+residual" in methods:
+            comp_t.fail("calibrated+residual is not run by campaigns: its residual model must be "
+                        "trained on the calibrated robot's residual (use metro compensate)", "methods")
         compensation = CompensationPlan(methods=tuple(methods),
                                         options=_plain(comp_t.get("options", dict, {})))
         comp_t.finish()
@@ -639,11 +677,13 @@ def _plan(table: _Table) -> ProcessingPlan:
     else:
         table.seen.add("report")
     table.finish()
+    if calibration is None:
+        ordered = tuple(s for s in ordered if s != "calibrate")
     if model is None:
         ordered = tuple(s for s in ordered if s not in ("train", "evaluate", "compensate"))
     if compensation is None:
         ordered = tuple(s for s in ordered if s != "compensate")
     if report is None:
         ordered = tuple(s for s in ordered if s != "report")
-    return ProcessingPlan(steps=ordered, pose=pose, model=model, compensation=compensation,
-                          report=report)
+    return ProcessingPlan(steps=ordered, pose=pose, calibration=calibration, model=model,
+                          compensation=compensation, report=report)

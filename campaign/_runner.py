@@ -7,6 +7,7 @@ its outputs are written, so a rerun skips what is up to date and a killed run is
 completed by rerunning it.  Outputs under ``OUT``::
 
     campaign.h5                 the campaign HDF5 (metrology.Campaign)
+    calibrated_robot.toml       the calibrated robot (plan.calibration)
     model.pt                    the trained error model (plan.model)
     compensated/<run>.<method>.csv  compensated commanded trajectories
     reports/campaign.html|.pdf  the campaign report
@@ -38,10 +39,11 @@ from ._steps import MeasureTask, RunMeasurement, TargetIds, measure_run, step_av
 
 CAMPAIGN_FILE = "campaign.h5"
 MODEL_FILE = "model.pt"
+CALIBRATED_FILE = "calibrated_robot.toml"
 SUMMARY_FILE = "summary.json"
 # Bump when a step's recipe changes in a way its inputs do not show.
-_RECIPE = {"metadata": 1, "ingest": 1, "pose": 1, "train": 1, "evaluate": 1, "compensate": 1,
-           "report": 1}
+_RECIPE = {"metadata": 1, "ingest": 1, "pose": 1, "calibrate": 1, "train": 1, "evaluate": 1,
+           "compensate": 1, "report": 1}
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,8 @@ class CampaignResult:
     campaign_path : Path or None
         The campaign HDF5 (``None`` when the ingest step is not available).
     model_path : Path or None
+    calibrated_path : Path or None
+        The calibrated robot TOML.
     compensated : tuple of Path
     reports : tuple of Path
     runs : tuple of RunSummary
@@ -133,6 +137,7 @@ class CampaignResult:
     runs: tuple[RunSummary, ...]
     steps: tuple[StepOutcome, ...]
     executor: str = ""
+    calibrated_path: Path | None = None
 
     @property
     def ok(self) -> bool:
@@ -157,7 +162,7 @@ class CampaignResult:
                    reports=tuple(Path(p) for p in doc.get("reports", [])),
                    runs=tuple(RunSummary(**dict(r, roles=tuple(r["roles"]))) for r in doc["runs"]),
                    steps=tuple(StepOutcome(**s) for s in doc["steps"]),
-                   executor=doc.get("executor", ""))
+                   executor=doc.get("executor", ""), calibrated_path=path(doc.get("calibrated")))
 
     def to_dict(self) -> dict[str, Any]:
         """Return the result as JSON-serialisable data (``summary.json``)."""
@@ -165,6 +170,7 @@ class CampaignResult:
             "manifest": str(self.manifest), "out_dir": str(self.out_dir),
             "campaign": str(self.campaign_path) if self.campaign_path else None,
             "model": str(self.model_path) if self.model_path else None,
+            "calibrated": str(self.calibrated_path) if self.calibrated_path else None,
             "compensated": [str(p) for p in self.compensated],
             "reports": [str(p) for p in self.reports],
             "ok": self.ok, "executor": self.executor,
@@ -363,16 +369,19 @@ def run_campaign(manifest: Manifest | str | os.PathLike[str], out_dir: str | os.
         with _timed(ctx):
             _step_measure(ctx, executor)
         with _timed(ctx):
+            calibrated_path = _step_calibrate(ctx)
+        with _timed(ctx):
             model_path = _step_train(ctx)
         with _timed(ctx):
             predictions = _step_evaluate(ctx, model_path)
         with _timed(ctx):
-            compensated = _step_compensate(ctx, model_path)
+            compensated = _step_compensate(ctx, model_path, calibrated_path)
         with _timed(ctx):
             reports = _step_report(ctx, model_path)
         result = CampaignResult(
             manifest=manifest.path, out_dir=out, campaign_path=campaign_path,
-            model_path=model_path, compensated=tuple(compensated), reports=tuple(reports),
+            model_path=model_path, calibrated_path=calibrated_path, compensated=tuple(compensated),
+            reports=tuple(reports),
             runs=tuple(_run_summaries(ctx, predictions)), steps=tuple(ctx.outcomes),
             executor=executor.description)
         with atomic_path(out / SUMMARY_FILE) as tmp:
@@ -543,6 +552,43 @@ def _good_runs(ctx: _Context, role: str) -> list[RunSpec]:
             if r.name not in ctx.run_failure and ("pose", r.name) in ctx.run_hash]
 
 
+def _step_calibrate(ctx: _Context) -> Path | None:
+    if _blocked(ctx, "calibrate", ("ingest", "pose")):
+        return None
+    from ._steps import calibrate_robot
+
+    plan = ctx.manifest.plan.calibration
+    runs = _good_runs(ctx, "train")
+    held = _good_runs(ctx, "test") if plan.validate else []
+    if not runs:
+        ctx.outcomes.append(StepOutcome("calibrate", "failed", "no training run was ingested and posed",
+                                        failed=1))
+        return None
+    digest = sha256_json({"recipe": _RECIPE["calibrate"], "version": software_version(),
+                          "runs": {r.name: ctx.run_hash[("pose", r.name)] for r in runs},
+                          "validate": {r.name: ctx.run_hash[("pose", r.name)] for r in held},
+                          "robot": ctx.file_hash(ctx.manifest.robot), "plan": vars(plan)})
+    target = ctx.out_dir / CALIBRATED_FILE
+    record = ctx.current("calibrate", None, digest)
+    if record and target.exists() and "calibration/campaign" in _stored_groups(ctx.campaign_path):
+        ctx.run_hash[("calibrate", "")] = digest
+        ctx.outcomes.append(StepOutcome("calibrate", "up to date", record.get("detail", ""), skipped=1))
+        return target
+    with ctx.progress.bar("calibrate", 1, unit="robot") as bar:
+        try:
+            detail = calibrate_robot(ctx.campaign_path, [r.name for r in runs], [r.name for r in held],
+                                     ctx.manifest.robot, plan, target)
+        except Exception as exc:  # noqa: BLE001 - reported in the summary
+            ctx.state.forget("calibrate")
+            ctx.outcomes.append(StepOutcome("calibrate", "failed", _one_line(exc), failed=1))
+            return None
+        bar.update(1)
+    ctx.state.record("calibrate", None, digest, detail=detail)
+    ctx.run_hash[("calibrate", "")] = digest
+    ctx.outcomes.append(StepOutcome("calibrate", "done", detail, computed=1))
+    return target
+
+
 def _train_digest(ctx: _Context, train_runs: list[RunSpec]) -> str:
     plan = ctx.manifest.plan.model
     return sha256_json({"recipe": _RECIPE["train"], "version": software_version(),
@@ -622,7 +668,7 @@ def _step_evaluate(ctx: _Context, model_path: Path | None) -> dict[str, float | 
     return after
 
 
-def _step_compensate(ctx: _Context, model_path: Path | None) -> list[Path]:
+def _step_compensate(ctx: _Context, model_path: Path | None, calibrated: Path | None) -> list[Path]:
     paths: list[Path] = []
     if _blocked(ctx, "compensate", ("train",)) or model_path is None:
         return paths
@@ -637,7 +683,8 @@ def _step_compensate(ctx: _Context, model_path: Path | None) -> list[Path]:
     with ctx.progress.bar("compensate", len(jobs), unit="command") as bar:
         for run, method in jobs:
             target = ctx.out_dir / "compensated" / f"{run.name}.{method}.csv"
-            digest = sha256_json({"recipe": _RECIPE["compensate"], "train": ctx.run_hash[("train", "")],
+            source = ("calibrate", "") if method == "calibrated" else ("train", "")
+            digest = sha256_json({"recipe": _RECIPE["compensate"], "model": ctx.run_hash.get(source),
                                   "commands": ctx.file_hash(run.commands),
                                   "robot": ctx.file_hash(ctx.manifest.robot), "method": method,
                                   "options": plan.options})
@@ -647,7 +694,7 @@ def _step_compensate(ctx: _Context, model_path: Path | None) -> list[Path]:
             else:
                 try:
                     compensate_run(ctx.campaign_path, model_path, run.name, run.commands, method,
-                                   plan.options, ctx.manifest.robot, target)
+                                   plan.options, ctx.manifest.robot, target, calibrated)
                 except Exception as exc:  # noqa: BLE001 - reported in the summary
                     failed += 1
                     reasons.append(f"{run.name}/{method}: {_one_line(exc)}")

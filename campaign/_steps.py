@@ -18,13 +18,14 @@ import numpy as np
 import tomllib
 
 from ._errors import CampaignError, RunStepError
-from ._manifest import InstrumentSpec, ModelPlan, PosePlan, ReportPlan, RunSpec
+from ._manifest import CalibrationPlan, InstrumentSpec, ModelPlan, PosePlan, ReportPlan, RunSpec
 
 # step -> library attributes it calls ("package.attribute").  A step whose
 # attributes are not all importable is reported as "not available" and skipped.
 STEP_REQUIREMENTS: dict[str, tuple[str, ...]] = {
     "ingest": ("metrology.read_targets", "metrology.Campaign"),
     "pose": ("metrology.derive_poses", "metrology.compute_errors", "metrology.InstrumentModel"),
+    "calibrate": ("models.calibrate_campaign", "kinematics.CalibrationConfig"),
     "train": ("models.train", "models.save_predictor", "models.ModelConfig"),
     "evaluate": ("models.load_predictor", "models.evaluate", "models.file_sha256"),
     "compensate": ("models.load_predictor", "models.compensate", "models.CompensationConfig"),
@@ -306,6 +307,50 @@ def measure_run(task: MeasureTask) -> RunMeasurement:
 
 
 # ------------------------------------------------------------- campaign-level steps
+def calibrate_robot(campaign_path: Path, run_names: list[str], validate_names: list[str],
+                    robot: Path, plan: CalibrationPlan, target: Path) -> str:
+    """Identify the 42 geometric parameters, write the calibrated robot, store the result.
+
+    Parameters
+    ----------
+    campaign_path : Path
+    run_names : list of str
+        Identification runs (the ``train`` runs).
+    validate_names : list of str
+        Held-out runs for the validation (empty: none).
+    robot : Path
+        Nominal robot TOML.
+    plan : CalibrationPlan
+    target : Path
+        Calibrated robot TOML (atomic); the summary goes to ``/calibration/campaign``.
+
+    Returns
+    -------
+    str
+        A one-line description for the step list.
+    """
+    import dataclasses
+
+    import kinematics
+    import models
+
+    known = {f.name for f in dataclasses.fields(kinematics.CalibrationConfig)}
+    unknown = sorted(set(plan.options) - known)
+    if unknown:
+        raise CampaignError(f"plan.calibration.options: unknown key(s) {', '.join(unknown)} "
+                            f"(known: {', '.join(sorted(known))})")
+    outcome = models.calibrate_campaign(campaign_path, run_names, robot, validate_runs=validate_names,
+                                        config=kinematics.CalibrationConfig(**plan.options))
+    outcome.write(target)
+    outcome.store(campaign_path, "campaign")
+    ident = outcome.result.identifiability
+    detail = f"rank {ident.rank}/42 from {len(run_names)} run(s)"
+    if outcome.validation is not None:
+        detail += (f"; held-out position MAE {outcome.validation.before.position_mae_mm:.4g} -> "
+                   f"{outcome.validation.after.position_mae_mm:.4g} mm")
+    return detail
+
+
 def train_model(campaign_path: Path, run_names: list[str], plan: ModelPlan, model_path: Path) -> str:
     """Train ``plan.kind`` on the named runs of the campaign and save the checkpoint.
 
@@ -371,7 +416,8 @@ def evaluate_runs(campaign_path: Path, model_path: Path, run_names: list[str]) -
 
 
 def compensate_run(campaign_path: Path, model_path: Path, run_name: str, commands: Path, method: str,
-                   options: dict[str, Any], robot: Path | None, target: Path) -> dict[str, Any]:
+                   options: dict[str, Any], robot: Path | None, target: Path,
+                   calibrated: Path | None = None) -> dict[str, Any]:
     """Compensate one run's commanded (desired) trajectory with the trained model.
 
     Writes the compensated command CSV to ``target`` (atomically) and stores it with
@@ -392,6 +438,8 @@ def compensate_run(campaign_path: Path, model_path: Path, run_name: str, command
         Nominal robot: stroke check and leg-length columns.
     target : Path
         Output CSV.
+    calibrated : Path or None
+        Calibrated robot TOML (the ``calibrate`` step), for ``method = "calibrated"``.
 
     Returns
     -------
@@ -409,19 +457,27 @@ def compensate_run(campaign_path: Path, model_path: Path, run_name: str, command
     if unknown:
         raise CampaignError(f"plan.compensation.options: unknown key(s) {', '.join(unknown)} "
                             f"(known: {', '.join(sorted(known))})")
-    predictor = models.load_predictor(model_path)
     desired = kinematics.Trajectory.from_csv(commands)
     nominal = kinematics.StewartPlatform.from_toml(robot) if robot else None
-    result = models.compensate(method, desired.time_s, desired.poses, model=predictor, robot=nominal,
-                               config=models.CompensationConfig(**options))
+    config = models.CompensationConfig(**options)
+    if method == "calibrated":
+        if calibrated is None:
+            raise CampaignError("method calibrated: needs the calibrate step ([plan.calibration])")
+        result = models.compensate(method, desired.time_s, desired.poses, robot=nominal,
+                                   calibrated=kinematics.StewartPlatform.from_toml(calibrated),
+                                   config=config)
+    else:
+        result = models.compensate(method, desired.time_s, desired.poses,
+                                   model=models.load_predictor(model_path), robot=nominal, config=config)
     result.write_csv(target)
     summary = result.summary()
     datasets = {"time_s": (result.time_s, "s"), "commanded": (result.commanded, _POSE_UNIT),
                 "predicted_error": (result.predicted_error, _POSE_UNIT),
                 "residual": (result.residual, _POSE_UNIT)}
+    source = calibrated if method == "calibrated" else model_path
     metrology.Campaign(campaign_path).write_group(
         f"/compensation/{run_name}/{method}", datasets,
-        attrs={"summary": summary, "model_sha256": models.file_sha256(model_path)})
+        attrs={"summary": summary, "model_sha256": models.file_sha256(source)})
     return summary
 
 

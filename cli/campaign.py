@@ -53,6 +53,8 @@ def _echo_outputs(result) -> None:
     click.echo(f"Outputs in {result.out_dir}:")
     if result.campaign_path is not None:
         click.echo(f"  campaign HDF5  {result.campaign_path}")
+    if result.calibrated_path is not None:
+        click.echo(f"  calibrated     {result.calibrated_path}")
     if result.model_path is not None:
         click.echo(f"  model          {result.model_path}")
     for path in result.compensated:

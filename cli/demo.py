@@ -39,6 +39,8 @@ def _where(result) -> list[tuple[str, object]]:
         rows.append((f"report ({path.suffix.lstrip('.')})", path))
     if result.campaign_path is not None:
         rows.append(("campaign HDF5", result.campaign_path))
+    if result.calibrated_path is not None:
+        rows.append(("calibrated robot", result.calibrated_path))
     if result.model_path is not None:
         rows.append(("error model", result.model_path))
     if result.compensated:

@@ -65,9 +65,13 @@ def test_generator_reproduces_the_shipped_files(tmp_path, repo):
 def _check_demo_outputs(out):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ok"] is True
-    for name in ("campaign.h5", "model.pt", "reports/campaign.html", "reports/campaign.pdf"):
+    for name in ("campaign.h5", "model.pt", "calibrated_robot.toml", "reports/campaign.html",
+                 "reports/campaign.pdf"):
         assert (out / name).stat().st_size > 0, name
-    assert len(list((out / "compensated").glob("*.csv"))) == 12  # 6 runs x 2 methods
+    assert len(list((out / "compensated").glob("*.csv"))) == 18  # 6 runs x 3 methods
+    calibrate = next(s for s in summary["steps"] if s["step"] == "calibrate")
+    assert calibrate["status"] == "done"
+    assert "held-out position MAE" in calibrate["detail"]
     rows = {r["run"]: r for r in summary["runs"]}
     assert rows["circle_xy_40"]["flagged"] == 46  # 40 frames without P3 + 6 without P1
     for row in rows.values():

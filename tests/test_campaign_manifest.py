@@ -137,6 +137,19 @@ def test_errors_name_the_key(tmp_path, old, new, match):
     assert str(tmp_path / "campaign.toml") in str(info.value)
 
 
+def test_calibration_plan(tmp_path):
+    text = BASE + "\n[plan.calibration]\noptions = { rcond = 1e-8 }\n"
+    manifest = Manifest.from_toml(write(tmp_path, text))
+    assert manifest.plan.calibration.options == {"rcond": 1e-8}
+    assert manifest.plan.steps[:3] == ("ingest", "pose", "calibrate")
+    no_robot = BASE.replace('[robot]\nfile = "robot.toml"\n', "")
+    with pytest.raises(CampaignError, match=r"plan\.calibration: needs robot\.file"):
+        Manifest.from_toml(write(tmp_path, no_robot + "\n[plan.calibration]\n"))
+    with pytest.raises(CampaignError, match=r"plan\.compensation\.methods: calibrated\+residual is not run"):
+        Manifest.from_toml(write(tmp_path, BASE.replace('methods = ["dual-loop"]',
+                                                        'methods = ["calibrated+residual"]')))
+
+
 def test_model_needs_a_training_run(tmp_path):
     with pytest.raises(CampaignError, match="no run has role 'train'"):
         Manifest.from_toml(write(tmp_path, BASE.replace('role = "train"', 'role = "test"')))

@@ -229,8 +229,12 @@ kind = "recommended"
 seed = 0
 options = {{ early_stopping_patience = 40 }}
 
+[plan.calibration]
+# 42-parameter kinematic calibration from the train runs, validated on the test runs
+# (the classical model-based answer, beside the learned model)
+
 [plan.compensation]
-methods = ["dual-loop", "iterative"]
+methods = ["dual-loop", "iterative", "calibrated"]
 
 [plan.report]
 title = "metro demo campaign: error report"
