@@ -246,9 +246,28 @@ class CompensationStudy:
             lines.append(line)
         return "\n".join(lines)
 
+    def summary_markdown(self) -> str:
+        """Return the reduction of the true MAE per scenario and method, as a markdown table."""
+        lines = ["| scenario | trajectories | " + " | ".join(STUDY_METHODS[1:]) + " |",
+                 "|---|---|" + "---|" * (len(STUDY_METHODS) - 1)]
+        for scenario in dict.fromkeys(r.scenario for r in self.rows):
+            for label, kinds in (("sine + circle", ("sine", "circle")), ("figure-eight", ("eight",))):
+                rows = [r for r in self.rows if r.scenario == scenario and r.kind in kinds]
+                before = {(r.kind, r.amplitude_mm): r.truth_mae for r in rows if r.method == "none"}
+                cells = []
+                for method in STUDY_METHODS[1:]:
+                    cut = [1.0 - r.truth_mae / before[(r.kind, r.amplitude_mm)] for r in rows
+                           if r.method == method]
+                    cells.append(f"{100 * min(cut):.1f}–{100 * max(cut):.1f} %" if len(cut) > 1
+                                 else f"{100 * cut[0]:.1f} %" if cut else "—")
+                lines.append(f"| {scenario} | {label} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
     def markdown(self) -> str:
         """Return the whole report (every scenario, truth and measured bases) as markdown."""
-        parts = ["Each cell: max AE / MAE in mm of the tracking error after compensation "
+        parts = ["Reduction of the MAE against the noise-free true pose, relative to \"none\" "
+                 "(range over the trajectories):", "", self.summary_markdown(), "",
+                 "Each cell: max AE / MAE in mm of the tracking error after compensation "
                  "(sine: x error; circle and figure-eight: Euclidean xy error), steady state "
                  f"(first {SETTLE_CYCLES} cycle not scored). "
                  "\"none\" is the uncompensated run (the paper's \"before\").", ""]
@@ -486,7 +505,9 @@ def write_study(study: CompensationStudy, out_dir: str | Path,
         results_md = Path(results_md)
         doc = _read_results_block(results_md)
         start, end = doc.find(BEGIN_MARK), doc.find(END_MARK)
-        new = doc[:start + len(BEGIN_MARK)] + "\n" + text + "\n" + doc[end:]
+        block = ("## Compensation and calibration (output of `metro reproduce compensation`)\n\n"
+                 "Method and discussion: docs/compensation.md and docs/calibration.md.\n\n" + text)
+        new = doc[:start + len(BEGIN_MARK)] + "\n" + block + "\n" + doc[end:]
         with atomic_path(results_md) as tmp:
             tmp.write_text(new, encoding="utf-8")
         written.append(results_md)
