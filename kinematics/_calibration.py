@@ -207,7 +207,9 @@ class CalibrationConfig:
         Stop when the relative decrease of the cost falls below this.
     rcond : float
         Singular values of the column-scaled, whitened identification Jacobian
-        below ``rcond * s_max`` count as zero (the rank threshold).
+        below ``rcond * s_max`` count as zero (the rank threshold).  They come from
+        the Gram matrix, resolved down to about ``1e-8 * s_max``: keep
+        ``rcond >= 1e-7``.
     leg_sigma_mm : float
         Extra actuator (leg-length) noise, standard uncertainty, added to the
         propagated pose covariance.
@@ -299,8 +301,8 @@ def _identifiability(design_w: np.ndarray, design_raw: np.ndarray, rcond: float
         singular_values=singular,
         rank=rank,
         condition_number=float(singular[0] / s_min_id) if rank else math.inf,
-        condition_number_full=(float(singular[0] / singular[-1]) if singular[-1] > rcond * 1e-6
-                               * singular[0] else math.inf),
+        condition_number_full=(float(singular[0] / singular[-1]) if rank == N_PARAMETERS
+                               else math.inf),
         noise_amplification=float(s_min_id**2 / singular[0]) if rank else 0.0,
         identifiable=identifiable,
         null_combinations=tuple(combos),
