@@ -220,6 +220,14 @@ class CalibrationConfig:
     rcond: float = 1e-6
     leg_sigma_mm: float = 0.0
 
+    def __post_init__(self) -> None:
+        if not 1e-7 <= self.rcond < 1.0:
+            raise CalibrationError(f"rcond: expected 1e-7 <= rcond < 1, got {self.rcond}")
+        if not (self.leg_sigma_mm >= 0.0 and math.isfinite(self.leg_sigma_mm)):
+            raise CalibrationError(f"leg_sigma_mm: expected a finite value >= 0, got {self.leg_sigma_mm}")
+        if self.max_iterations < 1 or not self.tolerance > 0.0:
+            raise CalibrationError("max_iterations must be >= 1 and tolerance > 0")
+
 
 @dataclass(frozen=True)
 class Identifiability:

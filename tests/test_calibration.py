@@ -224,3 +224,13 @@ def test_bad_inputs_are_named(sample_robot, rng, change, match):
         poses, lengths, cov = poses[:5], lengths[:5], cov[:5]
     with pytest.raises(KinematicsError, match=match):
         calibrate(sample_robot, poses, lengths, cov)
+
+
+@pytest.mark.parametrize(("field", "value", "match"), [
+    ("rcond", 1e-12, "rcond: expected 1e-7 <= rcond < 1"),
+    ("leg_sigma_mm", -1.0, "leg_sigma_mm: expected a finite value >= 0"),
+    ("max_iterations", 0, "max_iterations must be >= 1"),
+])
+def test_config_is_validated(field, value, match):
+    with pytest.raises(KinematicsError, match=match):
+        CalibrationConfig(**{field: value})
