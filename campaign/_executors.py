@@ -64,6 +64,10 @@ def _guarded(fn: Callable[[Any], Any], task: Any) -> Any:
 class LocalExecutor:
     """Run tasks in this process (``jobs == 1``) or a local process pool.
 
+    The pool starts its workers from a fork server, which imports the calling
+    script's main module: a script that runs a campaign with ``jobs > 1`` needs the
+    usual ``if __name__ == "__main__":`` guard (the ``metro`` command has it).
+
     Parameters
     ----------
     jobs : int
