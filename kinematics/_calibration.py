@@ -40,8 +40,9 @@ N_PARAMETERS = 42
 
 # The matrices here are tall and thin (6N x 42) or tiny.  Multithreaded BLAS is up to
 # 100x slower on them when the cores are shared (svd of 900 x 42: 0.3 s instead of
-# 4 ms on the 2-core build machine), so products go through einsum (no BLAS) and
-# singular values through the eigen-decomposition of the 42 x 42 Gram matrix.
+# 4 ms on the 2-core build machine), so products go through einsum (no BLAS) and the
+# LM normal equations use the 42 x 42 Gram matrix; identifiability (rank, null space,
+# gauge) uses a true SVD, whose accuracy it needs.
 
 
 def _gram(matrix: np.ndarray) -> np.ndarray:
@@ -50,10 +51,13 @@ def _gram(matrix: np.ndarray) -> np.ndarray:
 
 
 def _right_singular(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return singular values (descending) and right singular vectors (rows) of (M, K)."""
-    eig, vec = np.linalg.eigh(_gram(matrix))
-    order = np.argsort(eig)[::-1]
-    return np.sqrt(np.clip(eig[order], 0.0, None)), vec[:, order].T
+    """Return singular values (descending) and right singular vectors (rows) of (M, K).
+
+    A true SVD, not the Gram matrix: identifiability decisions and the gauge need the
+    null space to ``eps * cond`` accuracy, not ``eps * cond**2``.
+    """
+    _, singular, right = np.linalg.svd(matrix, full_matrices=False)
+    return singular, right
 
 
 class CalibrationError(KinematicsError):

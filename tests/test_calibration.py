@@ -154,8 +154,8 @@ def test_translation_only_data_leave_joint_combinations_unidentifiable(sample_ro
     assert np.max(np.abs(z)) < 3.0
     # gauge: the estimated correction has no component along the null directions,
     # so da_i + db_i (the null combination when R = I) stays at its nominal zero (to the
-    # ~eps * cond^2 accuracy of the Gram-matrix eigenvectors: 2e-8 mm here)
-    np.testing.assert_allclose(result.delta_a_mm + result.delta_b_mm, 0.0, atol=1e-7)
+    # accuracy of the SVD null space)
+    np.testing.assert_allclose(result.delta_a_mm + result.delta_b_mm, 0.0, atol=1e-9)
     # and the identified combination da_i - db_i is right
     np.testing.assert_allclose(result.delta_a_mm - result.delta_b_mm,
                                (table1[:18] - table1[18:36]).reshape(6, 3), atol=0.5)
