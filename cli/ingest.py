@@ -29,9 +29,14 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d")
               help="Read the instrument figure (5 um + 10 um/m) as a standard uncertainty or as a "
                    "rectangular bound (/sqrt 3); recorded when the campaign is created.")
 @click.option("--replace", is_flag=True, help="Replace an existing run of that name.")
+@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="gzip",
+              show_default=True,
+              help="HDF5 filter of the stored series: gzip (smallest), lzf (faster), none, or auto "
+                   "(gzip only where it halves the size; fastest for long runs).")
 def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None, units: str | None,
            columns: str | None, rate_hz: float | None, commands: str | None, truth: str | None,
-           layout: str | None, robot: str | None, instrument: str, replace: bool) -> None:
+           layout: str | None, robot: str | None, instrument: str, replace: bool,
+           compression: str) -> None:
     """Read target exports FILE_OR_DIR... into run RUN of a campaign file.
 
     Formats: point lists (any delimiter, decimal comma, vendor headers), a directory
@@ -43,7 +48,8 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
     result = metrology.ingest_run(
         campaign, list(inputs), run, format=format_, units=units, columns=columns, rate_hz=rate_hz,
         commands=commands, truth=truth, layout=layout, robot=robot,
-        instrument=metrology.InstrumentModel(kind=instrument), replace=replace)
+        instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
+        compression=compression)
     click.echo(f"{result.campaign}: run {result.run!r}: {result.n_rows} target rows, {result.n_frames} "
                f"frames, {result.n_targets} targets ({result.format}); stored {', '.join(result.parts)}")
     for warning in result.warnings:

@@ -26,8 +26,13 @@ def _ids(value: str | None) -> list[str] | None:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the Monte Carlo draws.")
 @click.option("--align", default="shared-clock", show_default=True, metavar="shared-clock|xcorr|offset=S",
               help="Clock alignment of measured and commanded poses for the errors.")
+@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="gzip",
+              show_default=True,
+              help="HDF5 filter of the stored series: gzip (smallest), lzf (faster), none, or auto "
+                   "(gzip only where it halves the size; fastest for long runs).")
 def pose(campaign: str, run: str, base_targets: str | None, platform_targets: str | None, uncertainty: str,
-         robot: str | None, gate_k: float, mc_samples: int, seed: int, align: str) -> None:
+         robot: str | None, gate_k: float, mc_samples: int, seed: int, align: str,
+         compression: str) -> None:
     """Derive the platform's pose series of RUN from its targets, and its errors.
 
     Per frame: circle fits of the base and platform targets, their frames, and
@@ -44,7 +49,7 @@ def pose(campaign: str, run: str, base_targets: str | None, platform_targets: st
         result = metrology.pose_run(campaign, run, base_ids=_ids(base_targets),
                                     platform_ids=_ids(platform_targets), uncertainty=uncertainty,
                                     robot=robot, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
-                                    align=align)
+                                    align=align, compression=compression)
     series = result.poses
     summary = series.summary()
     click.echo(f"{campaign}: run {run!r}: {summary['frames']} frames, {summary['valid']} valid; "
