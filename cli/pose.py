@@ -60,7 +60,7 @@ def pose(campaign: str, run: str, base_targets: str | None, platform_targets: st
     if result.errors is not None:
         click.echo(f"errors: {int(result.errors.valid.sum())} frames matched to the commands "
                    f"({result.errors.alignment}, offset {result.errors.offset_s:.6g} s)")
-    for line in series.warnings:
+    for line in (*series.warnings, *result.notes):
         click.echo(f"warning: {line}")
     for item in caught:
         click.echo(f"warning: {item.message}")

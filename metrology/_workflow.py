@@ -282,11 +282,15 @@ class PoseRunResult:
     poses : PoseSeries
     errors : ErrorSeries or None
         When the run has commanded poses.
+    notes : tuple of str
+        Caveats about the result as a whole (for instance poses left in the target
+        frames because no robot description was known).
     """
 
     run: str
     poses: PoseSeries
     errors: ErrorSeries | None
+    notes: tuple[str, ...] = ()
 
 
 def pose_run(
@@ -365,10 +369,17 @@ def pose_run(
                           instrument=instrument, gate_k=gate_k, mc_samples=mc_samples, rng=seed,
                           layout=layout)
     errors = compute_errors(series, data.commands, align) if data.commands is not None else None
+    notes: tuple[str, ...] = ()
+    if robot_obj is None and errors is not None:
+        # Commanded poses live in the kinematic frames; without the robot's fixed
+        # target-to-kinematic transforms the errors carry that frame offset.
+        notes = (f"{where}: no robot description (ingest or pose with --robot): poses are in the "
+                 "target frames, so the errors include any offset between target and kinematic "
+                 "frames",)
     provenance = {"parameters": {**series.parameters, "align": str(align), "seed": seed},
                   "software_version": software_version(), "created_utc": _utc_now()}
     store.write_run(run, poses=series, errors=errors, attrs={"pose_provenance": provenance})
-    return PoseRunResult(run=run, poses=series, errors=errors)
+    return PoseRunResult(run=run, poses=series, errors=errors, notes=notes)
 
 
 def export_run(campaign: str | os.PathLike[str], run: str, what: Literal["poses", "targets", "errors"],

@@ -234,3 +234,25 @@ def test_instrument_bound_assumption_without_export_sigmas(tmp_path):
     ratio = np.sqrt(np.diagonal(mc.covariance[series.valid], axis1=1, axis2=2)
                     / np.diagonal(series.covariance[series.valid], axis1=1, axis2=2))
     assert np.all(np.abs(np.median(ratio, axis=0) - 1) < 0.10), np.median(ratio, axis=0)
+
+
+def test_pose_without_robot_warns_about_the_frame_offset(tmp_path):
+    from click.testing import CliRunner
+
+    from cli.main import metro
+
+    sample = Path(__file__).resolve().parent.parent / "sample_data"
+    exports = sample / "exports"
+    runner = CliRunner()
+    outputs = {}
+    for name, extra in (("bare", []), ("robot", ["--robot", str(sample / "robots" / "lab_hexapod.toml")])):
+        campaign = tmp_path / f"{name}.h5"
+        ingest = runner.invoke(metro, [
+            "ingest", str(exports / "targets_points.csv"), "-o", str(campaign), "--run", "r",
+            "--layout", str(exports / "layout.toml"), "--commands", str(exports / "commands.csv"), *extra])
+        assert ingest.exit_code == 0, ingest.output
+        pose = runner.invoke(metro, ["pose", str(campaign), "--run", "r"])
+        assert pose.exit_code == 0, pose.output
+        outputs[name] = pose.output
+    assert "no robot description" in outputs["bare"]
+    assert "no robot description" not in outputs["robot"]
