@@ -271,7 +271,8 @@ class _Progress:
     def bar(self, desc: str, total: int, unit: str = "run") -> Any:
         from tqdm import tqdm
 
-        return tqdm(total=total, desc=f"{desc:<12}", unit=unit, disable=not self.enabled,
+        # disable=None turns the bars off when stderr is no terminal (batch logs stay clean)
+        return tqdm(total=total, desc=f"{desc:<12}", unit=unit, disable=None if self.enabled else True,
                     file=sys.stderr, leave=True, dynamic_ncols=True)
 
 

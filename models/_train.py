@@ -188,7 +188,8 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
         train_loss, validation_loss, rates = [], [], []
         best_loss, best_epoch, best_state, stale = float("inf"), 0, None, 0
         start = time.perf_counter()
-        bar = tqdm(range(config.epochs), desc=f"train {config.kind}", unit="epoch", disable=not progress,
+        bar = tqdm(range(config.epochs), desc=f"train {config.kind}", unit="epoch",
+                   disable=None if progress else True,  # None: off when stderr is no terminal
                    leave=False)
         for epoch in bar:
             rate = config.learning_rate * (config.lr_decay_rate if epoch >= config.lr_decay_epoch else 1.0)
