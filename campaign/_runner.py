@@ -496,6 +496,25 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
                                 robot=manifest.robot,
                                 instrument=manifest.instrument, pose=manifest.plan.pose,
                                 do_pose=do_pose) for run, _, _ in tasks]
+    # Results are written in batches: one atomic copy of the campaign per batch instead of
+    # one per run (the copy grows with the file), flushed at least every few seconds so an
+    # interrupted campaign keeps its progress. Step records follow the write.
+    pending: list[tuple[RunMeasurement, str, str | None]] = []
+    last_flush = time.monotonic()
+
+    def flush() -> None:
+        if not pending:
+            return
+        campaign.write_runs([_measurement_fields(m) for m, _, _ in pending])
+        for m, ingest_digest, pose_digest in pending:
+            stored.add(m.name)
+            summary = m.summary()
+            ctx.run_info[m.name] = summary
+            ctx.state.record("ingest", m.name, ingest_digest, summary=summary)
+            if pose_digest:
+                ctx.state.record("pose", m.name, pose_digest, summary=summary)
+        pending.clear()
+
     with ctx.progress.bar("ingest+pose", len(tasks)) as bar:
         for index, result in executor.map_unordered(measure_run, task_objects):
             run, ingest_digest, pose_digest = tasks[index]
@@ -509,14 +528,12 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
                 ctx.state.record("ingest", run.name, ingest_digest, status="failed",
                                  reason=f"{step}: {reason}")
             else:
-                _store_measurement(campaign, result)
-                stored.add(run.name)
-                summary = result.summary()
-                ctx.run_info[run.name] = summary
-                ctx.state.record("ingest", run.name, ingest_digest, summary=summary)
-                if pose_digest:
-                    ctx.state.record("pose", run.name, pose_digest, summary=summary)
+                pending.append((result, ingest_digest, pose_digest))
+                if len(pending) >= _WRITE_BATCH or time.monotonic() - last_flush > _WRITE_INTERVAL_S:
+                    flush()
+                    last_flush = time.monotonic()
             bar.update(1)
+        flush()
     computed = len(tasks) - failed
     status = "done" if computed else ("up to date" if not failed else "failed")
     if failed and computed + skipped:
@@ -542,10 +559,15 @@ def _drop_run(campaign: Any, name: str, stored: set[str]) -> None:
         stored.discard(name)
 
 
-def _store_measurement(campaign: Any, m: RunMeasurement) -> None:
-    campaign.write_run(m.name, targets=m.targets, poses=m.poses, commands=m.commands,
-                       errors=m.errors, truth=m.truth, provenance=m.provenance, attrs=m.attrs,
-                       replace=True)
+_WRITE_BATCH = 8
+_WRITE_INTERVAL_S = 3.0
+
+
+def _measurement_fields(m: RunMeasurement) -> dict[str, Any]:
+    """Keyword arguments of ``Campaign.write_run`` for one measured run (replacing it)."""
+    return {"name": m.name, "targets": m.targets, "poses": m.poses, "commands": m.commands,
+            "errors": m.errors, "truth": m.truth, "provenance": m.provenance, "attrs": m.attrs,
+            "replace": True}
 
 
 def _good_runs(ctx: _Context, role: str) -> list[RunSpec]:

@@ -653,6 +653,41 @@ class Campaign:
         replace : bool
             Drop the existing run (all parts) before writing.
         """
+        self.write_runs([{"name": name, "targets": targets, "poses": poses, "commands": commands,
+                          "errors": errors, "truth": truth, "provenance": provenance, "attrs": attrs,
+                          "replace": replace}])
+
+    def write_runs(self, runs: Sequence[Mapping[str, Any]]) -> None:
+        """Write several runs in one atomic step (one copy of the file instead of one per run).
+
+        Parameters
+        ----------
+        runs : sequence of mapping
+            Each mapping holds the keyword arguments of :meth:`write_run`, with the run
+            name under ``"name"``.
+        """
+        updates = [self._run_update(**dict(run)) for run in runs]
+        if not updates:
+            return
+
+        def apply(handle: h5py.File) -> None:
+            for update, _ in updates:
+                update(handle)
+
+        self.write(apply, drop=[path for _, drops in updates for path in drops])
+
+    def _run_update(
+        self,
+        name: str,
+        targets: TargetTable | None = None,
+        poses: PoseSeries | None = None,
+        commands: Trajectory | None = None,
+        errors: ErrorSeries | None = None,
+        truth: Trajectory | None = None,
+        provenance: Mapping[str, Any] | None = None,
+        attrs: Mapping[str, Any] | None = None,
+        replace: bool = False,
+    ) -> tuple[Callable[[h5py.File], None], list[str]]:
         name = _check_run_name(name)
         given = {"targets": targets, "poses": poses, "commands": commands, "errors": errors,
                  "truth": truth}
@@ -679,7 +714,7 @@ class Campaign:
             if errors is not None:
                 _write_errors(group.create_group("errors"), errors, self.compression)
 
-        self.write(apply, drop=drop)
+        return apply, drop
 
     def delete_run(self, name: str) -> None:
         """Remove a run (all its parts), atomically; the file is rewritten without it."""

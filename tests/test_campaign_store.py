@@ -202,3 +202,27 @@ def test_other_compressions_round_trip(tmp_path, rng, compression):
     np.testing.assert_array_equal(camp.read_run("r").targets.data["x_mm"], table.data["x_mm"])
     with pytest.raises(CampaignError, match="compression: expected one of gzip, lzf, none"):
         Campaign(camp.path, compression="zstd")
+
+
+def test_write_runs_in_one_step_equals_separate_writes(tmp_path):
+    import h5py
+
+    from kinematics import Trajectory
+    from metrology import Campaign
+
+    time_s = np.linspace(0.0, 1.0, 11)
+    trajectories = {f"r{i}": Trajectory(time_s=time_s, poses=np.full((11, 6), float(i)))
+                    for i in range(3)}
+    one, separate = tmp_path / "one.h5", tmp_path / "separate.h5"
+    for path in (one, separate):
+        Campaign.create(path, {"campaign": "c"})
+    Campaign(one).write_runs([{"name": n, "commands": t, "attrs": {"k": n}}
+                              for n, t in trajectories.items()])
+    for n, t in trajectories.items():
+        Campaign(separate).write_run(n, commands=t, attrs={"k": n})
+    a, b = Campaign(one), Campaign(separate)
+    assert a.run_names() == b.run_names() == sorted(trajectories)
+    for n in trajectories:
+        np.testing.assert_array_equal(a.read_run(n).commands.poses, b.read_run(n).commands.poses)
+    with h5py.File(one) as h5:
+        assert h5["runs/r2"].attrs["k"] == "r2"
