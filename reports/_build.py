@@ -392,29 +392,25 @@ class _Builder:
                     "DOF", "RMSE", "MAE", "max AE", "mean", "std"), rows,
                 f"error = measured − commanded over the {stats.n_frames} usable frames; std with n − 1."))
             error = run.error
-            series = [("error", error)]
-            caption = (f"Run {run.name}: pose error per DOF against time (excluded frames: red ticks on "
-                       "the time axis).")
+            series = [("measured error", error)]
+            what = "pose error"
             if run.predictions:
                 model = sorted(run.predictions)[0]
-                series = [("measured error", error), (f"predicted ({model})", run.predictions[model])]
-                caption = (f"Run {run.name}: measured and predicted ({model}) pose error per DOF against "
-                           "time (excluded frames: red ticks on the time axis).")
-            blocks.append(Figure(
-                f"error-series-{run.name}", caption, "dof_series",
-                {"time_s": run.time_s, "series": series, "quantity": "error",
-                 "flagged": ~run.usable}, (6.8, 5.0)))
+                series.append((f"predicted ({model})", run.predictions[model]))
+                what = f"measured (solid) and predicted ({model}, dashed) pose error"
+            data = {"time_s": run.time_s, "series": series, "flagged": ~run.usable,
+                    "usable_error": error[run.usable]}
             spectrum = AmplitudeSpectrum.from_errors(run.time_s, error, run.usable)
+            spectrum_text = ""
             if spectrum.frequency_hz.size:
                 top = min(SPECTRUM_MAX_HZ, float(spectrum.frequency_hz[-1]))
-                blocks.append(Figure(
-                    f"spectrum-{run.name}", f"Run {run.name}: amplitude spectrum of the pose error "
-                    f"(mean removed, up to {top:g} Hz).", "spectrum",
-                    {"frequency_hz": spectrum.frequency_hz, "amplitude": spectrum.amplitude,
-                     "max_hz": top}, (6.8, 2.6)))
+                data.update(frequency_hz=spectrum.frequency_hz, amplitude=spectrum.amplitude, max_hz=top)
+                spectrum_text = f"; middle: its amplitude spectrum (mean removed, up to {top:g} Hz)"
             blocks.append(Figure(
-                f"histogram-{run.name}", f"Run {run.name}: distribution of the pose error over the "
-                "usable frames.", "histograms", {"error": error[run.usable]}, (6.8, 2.6)))
+                f"error-{run.name}", f"Run {run.name}: top: {what} against time (excluded frames: red "
+                f"ticks on the time axis){spectrum_text}; bottom: its distribution over the usable frames. "
+                "Left: positions, right: orientations.", "run_errors", data,
+                (6.8, 6.4) if spectrum_text else (6.8, 4.4)))
         blocks += [Paragraph(f"Missing: {m}.", "missing") for m in missing]
         return Section("errors", "Pose errors", tuple(blocks), tuple(missing))
 
@@ -656,10 +652,10 @@ class _Builder:
                 blocks.append(Figure(
                     f"compensation-{row.key.replace('/', '-')}",
                     f"Run {row.run}: pose error before compensation (measured) and after, "
-                    f"{row.basis}.", "dof_series",
+                    f"{row.basis} (before: solid, after: dashed).", "group_series",
                     {"time_s": before.time_s, "series": [("before (measured)", before.error),
                                                          (label, after_error)],
-                     "quantity": "error", "flagged": ~before.usable}, (6.8, 5.0)))
+                     "flagged": ~before.usable}, (6.8, 2.6)))
         blocks += [Paragraph(f"Missing: {m}.", "missing") for m in missing]
         return Section("compensation", "Compensation", tuple(blocks), tuple(missing))
 

@@ -11,6 +11,7 @@ full series elsewhere.
 from __future__ import annotations
 
 import io
+import re
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -22,6 +23,7 @@ from kinematics import POSE_UNITS
 DOF_LABELS: tuple[str, ...] = ("x", "y", "z", "α", "β", "γ")
 DOF_NAMES: tuple[str, ...] = ("x", "y", "z", "alpha", "beta", "gamma")
 MAX_LINE_POINTS = 1000
+RASTER_DPI = 200            # resolution of the few rasterised layers (scatter dots) in SVG and PDF
 
 STYLE: dict[str, Any] = {
     "font.size": 7.5,
@@ -138,10 +140,11 @@ class Canvas:
             if spec is not None and spec.get_topmost_subplotspec().get_gridspec() is self._grid:
                 ax.set_position(spec.get_position(self.fig))
 
-    def legend(self, handles, labels) -> None:
-        """One legend for the whole figure, centred above the axes."""
+    def legend(self, handles, labels, ncol: int | None = None) -> None:
+        """One legend for the whole figure, centred above the axes (one row of ``ncol``)."""
         left, _, right, top = self.rect
-        self.fig.legend(handles, labels, loc="upper center", ncol=min(4, len(labels)), frameon=False,
+        ncol = min(4, len(labels)) if ncol is None else ncol
+        self.fig.legend(handles, labels, loc="upper center", ncol=ncol, frameon=False,
                         bbox_to_anchor=((left + right) / 2.0, top))
         height_in = self.fig.get_size_inches()[1]
         self._legend_room = 0.28 / height_in
@@ -162,12 +165,61 @@ class Canvas:
                               wspace=lay["wspace"], hspace=lay["hspace"])
             self._place_axes()
             return
-        with warnings.catch_warnings():
-            # other report figures on the same PDF page have their own grid specs: ignored here
-            warnings.filterwarnings("ignore", "This figure includes Axes that are not compatible")
-            self._grid.tight_layout(self.fig, rect=(left, bottom, right, top - self._legend_room),
-                                    pad=0.3, h_pad=h_pad, w_pad=w_pad)
+        axes = self._grid_axes()
+        if all(ax.get_xscale() == "linear" and ax.get_yscale() == "linear" for ax in axes):
+            self._fast_layout(axes, h_pad, w_pad)
+        else:
+            with warnings.catch_warnings():
+                # other report figures on the same PDF page have their own grid specs: ignored here
+                warnings.filterwarnings("ignore", "This figure includes Axes that are not compatible")
+                self._grid.tight_layout(self.fig, rect=(left, bottom, right, top - self._legend_room),
+                                        pad=0.3, h_pad=h_pad, w_pad=w_pad)
         self._place_axes()
+
+    def _grid_axes(self) -> list:
+        return [ax for ax in self.fig.axes if ax.get_subplotspec() is not None
+                and ax.get_subplotspec().get_topmost_subplotspec().get_gridspec() is self._grid]
+
+    def _fast_layout(self, axes: list, h_pad: float, w_pad: float) -> None:
+        """Margins from the measured tick-label and axis-label text, without a draw pass.
+
+        The same room as :meth:`matplotlib.gridspec.GridSpec.tight_layout` leaves
+        (``pad`` 0.3, ``h_pad``/``w_pad`` in font sizes), computed from the tick
+        labels the locators and formatters will produce: tight layout measures them
+        by laying the whole figure out, which was most of a report's drawing time.
+        """
+        left, bottom, right, top = self.rect
+        fig_w, fig_h = self.fig.get_size_inches()
+        nrows, ncols = self._grid.get_geometry()
+        font_in = STYLE["font.size"] / 72.0
+        need = {"left": np.zeros((nrows, ncols)), "right": np.zeros((nrows, ncols)),
+                "bottom": np.zeros((nrows, ncols)), "top": np.zeros((nrows, ncols))}
+        for ax in axes:
+            spec = ax.get_subplotspec()
+            rows, cols = spec.rowspan, spec.colspan
+            room = _axes_room(ax)
+            need["left"][rows.start, cols.start] = max(need["left"][rows.start, cols.start], room["left"])
+            need["right"][rows.start, cols.stop - 1] = max(need["right"][rows.start, cols.stop - 1],
+                                                           room["right"])
+            need["bottom"][rows.stop - 1, cols.start] = max(need["bottom"][rows.stop - 1, cols.start],
+                                                            room["bottom"])
+            need["top"][rows.start, cols.start] = max(need["top"][rows.start, cols.start], room["top"])
+        pad_in = 0.3 * font_in
+        left_in = need["left"][:, 0].max() + pad_in
+        right_in = need["right"][:, -1].max() + pad_in
+        bottom_in = need["bottom"][-1, :].max() + pad_in
+        top_in = need["top"][0, :].max() + pad_in + self._legend_room * fig_h
+        gap_w = max((need["right"][:, j].max() + need["left"][:, j + 1].max() for j in range(ncols - 1)),
+                    default=0.0) + w_pad * font_in
+        gap_h = max((need["bottom"][i, :].max() + need["top"][i + 1, :].max() for i in range(nrows - 1)),
+                    default=0.0) + h_pad * font_in
+        width_in = (right - left) * fig_w
+        height_in = (top - bottom) * fig_h
+        axes_w = max(0.1, (width_in - left_in - right_in - (ncols - 1) * gap_w) / ncols)
+        axes_h = max(0.1, (height_in - bottom_in - top_in - (nrows - 1) * gap_h) / nrows)
+        self._grid.update(left=left + left_in / fig_w, right=right - right_in / fig_w,
+                          bottom=bottom + bottom_in / fig_h, top=top - top_in / fig_h,
+                          wspace=gap_w / axes_w, hspace=gap_h / axes_h)
 
     def measured_layout(self) -> dict[str, float]:
         """Return the grid margins in inches from the rectangle edges, and its spacings."""
@@ -177,6 +229,60 @@ class Canvas:
         return {"left_in": (params.left - left) * fig_w, "right_in": (right - params.right) * fig_w,
                 "bottom_in": (params.bottom - bottom) * fig_h, "top_in": (top - params.top) * fig_h,
                 "wspace": params.wspace, "hspace": params.hspace}
+
+
+_TEXT_WIDTHS: dict[tuple[str, float], float] = {}
+
+
+def _text_width_in(text: str, size_pt: float) -> float:
+    """Width of one line of text in inches, in the report font (measured with Agg, cached)."""
+    key = (text, size_pt)
+    if key not in _TEXT_WIDTHS:
+        from matplotlib.backends.backend_agg import RendererAgg
+        from matplotlib.font_manager import FontProperties
+
+        renderer = RendererAgg(10, 10, 72)
+        prop = FontProperties(family=STYLE["font.family"], size=size_pt)
+        width, _, _ = renderer.get_text_width_height_descent(text, prop, ismath=False)
+        _TEXT_WIDTHS[key] = width / 72.0
+    return _TEXT_WIDTHS[key]
+
+
+def _tick_labels(axis) -> list[str]:
+    """Return the major tick labels ``axis`` will draw in its current view (no tick artists made)."""
+    lo, hi = sorted(axis.get_view_interval())
+    locs = np.asarray(axis.get_major_locator()(), dtype=float)
+    span = max(hi - lo, 1e-300)
+    locs = locs[(locs >= lo - 1e-9 * span) & (locs <= hi + 1e-9 * span)]
+    return [t for t in axis.get_major_formatter().format_ticks(list(locs)) if t]
+
+
+def _axes_room(ax) -> dict[str, float]:
+    """Inches an axes' labels need outside its box: left, right, bottom, top."""
+    ax.get_xlim(), ax.get_ylim()                    # settle autoscaling
+    tick_pt, label_pt = STYLE["xtick.labelsize"], STYLE["axes.labelsize"]
+    line_in = 1.2 / 72.0
+    tick_out = (3.5 + 3.5) / 72.0                   # tick length + pad
+    label_gap = 4.0 / 72.0                          # axes.labelpad
+    y_labels = _tick_labels(ax.yaxis) if ax.yaxis.get_tick_params().get("labelleft", True) else []
+    x_labels = _tick_labels(ax.xaxis) if ax.xaxis.get_tick_params().get("labelbottom", True) else []
+    left = tick_out + max((_text_width_in(t, tick_pt) for t in y_labels), default=0.0)
+    if ax.get_ylabel():
+        left += label_gap + label_pt * line_in
+    bottom = (tick_out + tick_pt * line_in) if x_labels else 0.0
+    if ax.get_xlabel():
+        bottom += label_gap + label_pt * line_in
+    top = tick_pt * line_in / 2.0 if y_labels else 0.0          # the top label sticks out by half
+    if ax.get_title():
+        top = max(top, 6.0 / 72.0 + STYLE["axes.titlesize"] * line_in)
+    offsets = [f.get_offset() for f in (ax.yaxis.get_major_formatter(),) if hasattr(f, "get_offset")]
+    if any(offsets):
+        top = max(top, tick_pt * line_in * 1.5)
+    right = _text_width_in(x_labels[-1], tick_pt) / 2.0 if x_labels else 0.0
+    x_offset = getattr(ax.xaxis.get_major_formatter(), "get_offset", lambda: "")()
+    if x_offset:
+        bottom += tick_pt * line_in
+    return {"left": left, "right": right, "bottom": bottom, "top": top}
 
 
 def _tidy(ax, x_bins: int = 6, y_bins: int = 4) -> None:
@@ -267,14 +373,8 @@ def draw_spectrum(canvas: Canvas, data: Mapping[str, Any]) -> None:
     freq = np.asarray(data["frequency_hz"])
     amp = np.asarray(data["amplitude"])
     keep = freq <= float(data.get("max_hz", freq.max() if freq.size else 1.0))
-    axes = canvas.subplots(1, 2)[0]
-    for group, ax in enumerate(axes):
-        for d in range(3 * group, 3 * group + 3):
-            ax.plot(freq[keep], amp[keep, d], label=DOF_LABELS[d], color=f"C{d % 3}")
-        ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel("amplitude (mm)" if group == 0 else "amplitude (deg)")
-        ax.legend(frameon=False, loc="upper right")
-        _tidy(ax, 6, 4)
+    for group, ax in enumerate(canvas.subplots(1, 2)[0]):
+        _spectrum_panel(ax, freq[keep], amp[keep], group)
     canvas.finish(w_pad=2.0)
 
 
@@ -284,16 +384,8 @@ def draw_histograms(canvas: Canvas, data: Mapping[str, Any]) -> None:
     ``data``: ``error`` (F, 6) usable frames only.
     """
     error = np.asarray(data["error"])
-    axes = canvas.subplots(1, 2)[0]
-    for group, ax in enumerate(axes):
-        for d in range(3 * group, 3 * group + 3):
-            values = error[:, d]
-            ax.hist(values[np.isfinite(values)], bins=50, color=f"C{d % 3}", histtype="step",
-                    linewidth=1.0, label=DOF_LABELS[d])
-        ax.set_xlabel("error (mm)" if group == 0 else "error (deg)")
-        ax.set_ylabel("frames (count)")
-        ax.legend(frameon=False, loc="upper right")
-        _tidy(ax, 5, 4)
+    for group, ax in enumerate(canvas.subplots(1, 2)[0]):
+        _histogram_panel(ax, error, group)
     canvas.finish(w_pad=2.0)
 
 
@@ -310,7 +402,8 @@ def draw_scatter(canvas: Canvas, data: Mapping[str, Any]) -> None:
         lo, hi = np.inf, -np.inf
         for d in range(3 * group, 3 * group + 3):
             x, y = measured[::step, d], predicted[::step, d]
-            ax.plot(x, y, ".", markersize=1.5, color=f"C{d % 3}", label=DOF_LABELS[d])
+            # thousands of dots: an image inside the vector figure (RASTER_DPI), axes and text stay vector
+            ax.plot(x, y, ".", markersize=1.5, color=f"C{d % 3}", label=DOF_LABELS[d], rasterized=True)
             finite = np.isfinite(x) & np.isfinite(y)
             if finite.any():
                 lo = min(lo, float(x[finite].min()), float(y[finite].min()))
@@ -365,6 +458,120 @@ def draw_path_points(canvas: Canvas, data: Mapping[str, Any]) -> None:
     canvas.finish()
 
 
+def _group_series_panel(ax, time_s: np.ndarray, series, group: int, flagged: np.ndarray | None) -> None:
+    """Three DOFs of a group (0: x, y, z; 1: α, β, γ) overlaid, one colour per DOF, one style per series."""
+    styles = ("-", "--", ":")
+    for i, (_label, values) in enumerate(series):
+        values = np.asarray(values)
+        for d in range(3 * group, 3 * group + 3):
+            column = values[:, d] if flagged is None else np.where(flagged, np.nan, values[:, d])
+            tt, yy = decimate(time_s, column)
+            ax.plot(tt, yy, color=f"C{d % 3}", linestyle=styles[i % len(styles)],
+                    linewidth=0.8 if i else 0.9)
+    if flagged is not None:
+        ax.plot(time_s[flagged], np.zeros(int(flagged.sum())), "|", color="#d62728", markersize=5,
+                transform=ax.get_xaxis_transform(), clip_on=False)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("error (mm)" if group == 0 else "error (deg)")
+    _tidy(ax, 6, 4)
+
+
+def _spectrum_panel(ax, freq: np.ndarray, amp: np.ndarray, group: int, legend: bool = True) -> None:
+    for d in range(3 * group, 3 * group + 3):
+        ax.plot(freq, amp[:, d], label=DOF_LABELS[d], color=f"C{d % 3}")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("amplitude (mm)" if group == 0 else "amplitude (deg)")
+    if legend:
+        ax.legend(frameon=False, loc="upper right")
+    _tidy(ax, 6, 4)
+
+
+def _histogram_panel(ax, error: np.ndarray, group: int, legend: bool = True) -> None:
+    for d in range(3 * group, 3 * group + 3):
+        values = error[:, d]
+        ax.hist(values[np.isfinite(values)], bins=50, color=f"C{d % 3}", histtype="step",
+                linewidth=1.0, label=DOF_LABELS[d])
+    ax.set_xlabel("error (mm)" if group == 0 else "error (deg)")
+    ax.set_ylabel("frames (count)")
+    if legend:
+        ax.legend(frameon=False, loc="upper right")
+    _tidy(ax, 5, 4)
+
+
+def _series_legend(canvas: Canvas, series, flagged: np.ndarray | None) -> None:
+    """Figure legend of grouped panels: DOF colours, then one line style per series."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=f"C{k}", label=f"{DOF_LABELS[k]} / {DOF_LABELS[k + 3]}")
+               for k in range(3)]
+    styles = ("-", "--", ":")
+    if len(series) > 1:
+        handles += [Line2D([], [], color="#333333", linestyle=styles[i % 3], label=label)
+                    for i, (label, _) in enumerate(series)]
+    if flagged is not None:
+        handles.append(Line2D([], [], color="#d62728", marker="|", linestyle="none", markersize=5,
+                              label="excluded frame"))
+    canvas.legend(handles, [h.get_label() for h in handles], ncol=len(handles))
+
+
+def _flags(data: Mapping[str, Any]) -> np.ndarray | None:
+    flagged = data.get("flagged")
+    return None if flagged is None or not np.any(flagged) else np.asarray(flagged, dtype=bool)
+
+
+def draw_group_series(canvas: Canvas, data: Mapping[str, Any]) -> None:
+    """Error series of all six DOFs in two panels: positions (mm) and orientations (deg).
+
+    One colour per DOF (x/α, y/β, z/γ), one line style per series (solid, dashed,
+    dotted).
+
+    ``data``: ``time_s`` (F,), ``series`` list of ``(label, (F, 6) array)``, optional
+    ``flagged`` (F,) bool.
+    """
+    time_s = np.asarray(data["time_s"])
+    flagged = _flags(data)
+    grid = canvas.subplots(1, 2)
+    for group in (0, 1):
+        _group_series_panel(grid[0, group], time_s, data["series"], group, flagged)
+    _series_legend(canvas, data["series"], flagged)
+    canvas.finish(w_pad=2.0)
+
+
+def draw_run_errors(canvas: Canvas, data: Mapping[str, Any]) -> None:
+    """One run's pose error in one figure: time series, amplitude spectrum, histograms.
+
+    Rows: the error against time (the predicted error overlaid, dashed, when
+    given), its amplitude spectrum (when given) and its distribution over the usable
+    frames; columns: positions (x, y, z in mm) and orientations (α, β, γ in deg),
+    one colour per DOF, named once in the figure legend.
+
+    ``data``: ``time_s`` (F,), ``series`` list of ``(label, (F, 6) array)``, optional
+    ``flagged`` (F,) bool, optional ``frequency_hz`` (K,) and ``amplitude`` (K, 6) with
+    ``max_hz``, ``usable_error`` (U, 6) the usable frames' error.
+    """
+    time_s = np.asarray(data["time_s"])
+    flagged = _flags(data)
+    has_spectrum = data.get("frequency_hz") is not None and len(data["frequency_hz"])
+    grid = canvas.subplots(3 if has_spectrum else 2, 2)
+    for group in (0, 1):
+        _group_series_panel(grid[0, group], time_s, data["series"], group, flagged)
+    row = 1
+    if has_spectrum:
+        freq = np.asarray(data["frequency_hz"])
+        keep = freq <= float(data.get("max_hz", freq.max()))
+        amp = np.asarray(data["amplitude"])[keep]
+        for group in (0, 1):
+            _spectrum_panel(grid[row, group], freq[keep], amp, group, legend=False)
+        row += 1
+    error = np.asarray(data["usable_error"])
+    for group in (0, 1):
+        _histogram_panel(grid[row, group], error, group, legend=False)
+    _series_legend(canvas, data["series"], flagged)
+    canvas.finish(h_pad=0.8, w_pad=2.0)
+    canvas.fig.align_ylabels(grid[:, 0])
+    canvas.fig.align_ylabels(grid[:, 1])
+
+
 DRAWERS: dict[str, Callable[[Canvas, Mapping[str, Any]], None]] = {
     "dof_series": draw_dof_series,
     "xy_path": draw_xy_path,
@@ -373,6 +580,8 @@ DRAWERS: dict[str, Callable[[Canvas, Mapping[str, Any]], None]] = {
     "scatter": draw_scatter,
     "training": draw_training,
     "path_points": draw_path_points,
+    "run_errors": draw_run_errors,
+    "group_series": draw_group_series,
 }
 
 
@@ -435,6 +644,34 @@ def svg_of(spec, layouts: dict[str, dict[str, float]] | None = None) -> str:
         if layouts is not None:
             layouts[spec.key] = canvas.measured_layout()
         buffer = io.StringIO()
-        fig.savefig(buffer, format="svg", metadata={"Date": None})
+        fig.savefig(buffer, format="svg", metadata={"Date": None}, dpi=RASTER_DPI)
     text = buffer.getvalue()
-    return text[text.index("<svg"):]
+    return compact_svg(text[text.index("<svg"):])
+
+
+_SVG_METADATA = re.compile(r"\s*<metadata>.*?</metadata>", re.S)
+_SVG_GEOMETRY = re.compile(r'( (?:d|x|y|x1|x2|y1|y2|transform|points)=")([^"]*)"')
+_LONG_DECIMAL = re.compile(r"(\d\.\d\d)\d+")
+
+
+def compact_svg(svg: str) -> str:
+    """Shrink matplotlib's SVG without changing what it shows.
+
+    Geometry coordinates (in points, 1/72 in) are cut to 0.01 pt (0.004 mm at print
+    size) and the RDF metadata block is dropped; text content is left as it is.
+
+    Parameters
+    ----------
+    svg : str
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> compact_svg('<path d="M 38.254999 170.951234 L 1 2"/><text x="1.23456">0.00015</text>')
+    '<path d="M 38.25 170.95 L 1 2"/><text x="1.23">0.00015</text>'
+    """
+    svg = _SVG_METADATA.sub("", svg, count=1)
+    return _SVG_GEOMETRY.sub(lambda m: m.group(1) + _LONG_DECIMAL.sub(r"\1", m.group(2)) + '"', svg)

@@ -16,7 +16,7 @@ from typing import Any
 
 from kinematics import atomic_path, software_version
 
-from ._figures import STYLE, Canvas, draw
+from ._figures import RASTER_DPI, STYLE, Canvas, draw
 from ._model import Figure, KeyValues, Paragraph, Report, Table
 
 PAGE_W_IN, PAGE_H_IN = 8.27, 11.69          # A4
@@ -456,5 +456,5 @@ def render_pdf(report: Report, path: str | Path,
                 for number, page in enumerate(pages, start=1):
                     fig = MplFigure(figsize=(PAGE_W_IN, PAGE_H_IN))
                     _draw_page(fig, page, number, len(pages), report.title, layouts or {})
-                    pdf.savefig(fig)
+                    pdf.savefig(fig, dpi=RASTER_DPI)
     return Path(path)
