@@ -387,8 +387,74 @@ class _Layout:
         return self.flow.pages
 
 
+_ASCENTS: dict[tuple[str, str, str], float] = {}
+
+
+def _ascent_em(prop) -> float:
+    """Font ascender in em: where matplotlib puts the baseline of one line of top-aligned text."""
+    from matplotlib.font_manager import fontManager, get_font
+
+    key = (prop.get_family()[0], prop.get_weight(), prop.get_style())
+    if key not in _ASCENTS:
+        font = get_font(fontManager._find_fonts_by_props(prop))
+        table = font.get_sfnt_table("OS/2")
+        ascender = table["sTypoAscender"] if table is not None else font.get_sfnt_table("hhea")["ascent"]
+        _ASCENTS[key] = ascender / font.get_sfnt_table("head")["unitsPerEm"]
+    return _ASCENTS[key]
+
+
+class _PageText:
+    """Every line of a page's own text (not the figures'), drawn in one pass.
+
+    A ``matplotlib.text.Text`` per table cell lays each string out again when
+    drawn; here the strings go straight to the renderer, placed as one top-aligned
+    ``Text`` would place them (baseline one font ascender below the top; widths for
+    right and centred alignment from the same Agg measurement the layout used).
+    """
+
+    def __init__(self, measure: _Measure) -> None:
+        self.measure = measure
+        self.items: list[tuple[float, float, str, Any, str]] = []
+
+    def add(self, op: dict[str, Any]) -> None:
+        from matplotlib.font_manager import FontProperties
+
+        weight, size = op.get("weight", "normal"), op["size"]
+        prop = FontProperties(family=op.get("family") or STYLE["font.family"], size=size, weight=weight,
+                              style=op.get("style", "normal"))
+        x_in = op["x"]
+        ha = op.get("ha", "left")
+        if ha != "left":
+            width = self.measure.width(op["s"], size, weight)
+            x_in -= width if ha == "right" else width / 2.0
+        baseline_in = op["y"] + _ascent_em(prop) * size / 72.0
+        self.items.append((x_in, baseline_in, op["s"], prop, op.get("color") or "#1a1a1a"))
+
+    def artist(self):
+        """Return a matplotlib artist drawing the collected text."""
+        from matplotlib.artist import Artist
+
+        items = self.items
+
+        class _Text(Artist):
+            def draw(self, renderer) -> None:
+                if not self.get_visible():
+                    return
+                scale = renderer.points_to_pixels(72.0)          # pixels per inch
+                height = PAGE_H_IN * scale
+                gc = renderer.new_gc()
+                for x_in, baseline_in, text, prop, color in items:
+                    gc.set_foreground(color)
+                    renderer.draw_text(gc, x_in * scale, height - baseline_in * scale, text, prop, 0.0,
+                                       ismath=False)
+                gc.restore()
+                self.stale = False
+
+        return _Text()
+
+
 def _draw_page(fig, page: _Page, number: int, total: int, title: str,
-               layouts: dict[str, dict[str, float]]) -> None:
+               layouts: dict[str, dict[str, float]], measure: _Measure) -> None:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
@@ -398,14 +464,10 @@ def _draw_page(fig, page: _Page, number: int, total: int, title: str,
     def fy(y: float) -> float:
         return 1.0 - y / PAGE_H_IN
 
+    page_text = _PageText(measure)
     for kind, op in page.ops:
         if kind == "text":
-            kw = {"fontsize": op["size"], "va": "top", "ha": op.get("ha", "left"),
-                  "color": op.get("color") or "#1a1a1a", "fontweight": op.get("weight", "normal"),
-                  "fontstyle": op.get("style", "normal"), "parse_math": False}
-            if op.get("family"):
-                kw["family"] = op["family"]
-            fig.text(fx(op["x"]), fy(op["y"]), op["s"], **kw)
+            page_text.add(op)
         elif kind == "line":
             fig.add_artist(Line2D([fx(op["x0"]), fx(op["x1"])], [fy(op["y"])] * 2,
                                   linewidth=op["width"], color=op["color"], transform=fig.transFigure))
@@ -421,10 +483,11 @@ def _draw_page(fig, page: _Page, number: int, total: int, title: str,
     footer_y = PAGE_H_IN - MARGIN_BOTTOM_IN + 0.35
     fig.add_artist(Line2D([fx(MARGIN_X_IN), fx(PAGE_W_IN - MARGIN_X_IN)], [fy(footer_y - 0.08)] * 2,
                           linewidth=0.4, color=RULE, transform=fig.transFigure))
-    fig.text(fx(MARGIN_X_IN), fy(footer_y), f"{title} · metro {software_version()}", fontsize=7,
-             color=MUTED, va="top", parse_math=False)
-    fig.text(fx(PAGE_W_IN - MARGIN_X_IN), fy(footer_y), f"page {number} of {total}", fontsize=7,
-             color=MUTED, va="top", ha="right", parse_math=False)
+    page_text.add({"x": MARGIN_X_IN, "y": footer_y, "s": f"{title} · metro {software_version()}",
+                   "size": 7, "color": MUTED})
+    page_text.add({"x": PAGE_W_IN - MARGIN_X_IN, "y": footer_y, "s": f"page {number} of {total}",
+                   "size": 7, "color": MUTED, "ha": "right"})
+    fig.add_artist(page_text.artist())
 
 
 def render_pdf(report: Report, path: str | Path,
@@ -448,13 +511,14 @@ def render_pdf(report: Report, path: str | Path,
     from matplotlib.figure import Figure as MplFigure
 
     with mpl.rc_context(STYLE):
-        pages = _Layout(report).run()
+        layout = _Layout(report)
+        pages = layout.run()
         with atomic_path(path) as tmp:
             metadata = {"Title": report.title, "Creator": f"metro {software_version()}",
                         "Subject": report.subtitle}
             with PdfPages(tmp, metadata=metadata) as pdf:
                 for number, page in enumerate(pages, start=1):
                     fig = MplFigure(figsize=(PAGE_W_IN, PAGE_H_IN))
-                    _draw_page(fig, page, number, len(pages), report.title, layouts or {})
+                    _draw_page(fig, page, number, len(pages), report.title, layouts or {}, layout.measure)
                     pdf.savefig(fig, dpi=RASTER_DPI)
     return Path(path)
