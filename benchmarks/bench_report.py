@@ -7,9 +7,10 @@ per run, the demo protocol), a linear error model trained on two runs and
 evaluated on the rest (stored predictions).  Measured in the same run:
 
 - baseline: reading the campaign into the report inputs (``inputs_from_campaign``);
-- building the report model, HTML only, PDF only (serial, sharing the figure layouts);
-- both formats serially, and with the PDF in a second process (``metro report``
-  takes the second process only when a CPU is idle).
+- building the report model, HTML only, PDF only;
+- both formats serially (each figure built once: drawn on its PDF page and cut
+  from it as the HTML's SVG), and with the PDF in a second process (``metro
+  report`` takes the second process only when a CPU is idle).
 
 CPU seconds are printed beside wall seconds: on a shared machine the wall time
 depends on what else runs.
@@ -86,9 +87,9 @@ def main(quick: bool = False) -> None:
               f"{time.perf_counter() - start:.1f} s (not part of the measurement)")
         inputs, read_s, read_cpu = _timed(lambda: reports.inputs_from_campaign(campaign))
         report, build_s, build_cpu = _timed(lambda: build_report_from_inputs(inputs))
-        layouts: dict = {}
-        _, html_s, html_cpu = _timed(lambda: reports.write_html(report, folder / "serial.html", layouts))
-        _, pdf_s, pdf_cpu = _timed(lambda: reports.render_pdf(report, folder / "serial.pdf", layouts))
+        _, html_s, html_cpu = _timed(lambda: reports.write_html(report, folder / "html_only.html"))
+        _, pdf_s, pdf_cpu = _timed(lambda: reports.render_pdf(report, folder / "pdf_only.pdf"))
+        _, both_s, both_cpu = _timed(lambda: reports.write_report(report, folder / "serial", parallel=False))
 
         def full() -> list[Path]:
             built = reports.build_report(campaign)
@@ -104,13 +105,15 @@ def main(quick: bool = False) -> None:
               f"HTML {written[0].stat().st_size / 1e6:.1f} MB, PDF {written[1].stat().st_size / 1e6:.1f} MB")
         print(f"baseline  read the campaign (inputs)          {read_s:6.2f} s wall {read_cpu:6.2f} s cpu")
         print(f"          build the report model              {build_s:6.2f} s wall {build_cpu:6.2f} s cpu")
-        print(f"          HTML only (serial)                  {html_s:6.2f} s wall {html_cpu:6.2f} s cpu")
-        print(f"          PDF only (serial, layouts shared)   {pdf_s:6.2f} s wall {pdf_cpu:6.2f} s cpu")
+        print(f"          HTML only                           {html_s:6.2f} s wall {html_cpu:6.2f} s cpu")
+        print(f"          PDF only                            {pdf_s:6.2f} s wall {pdf_cpu:6.2f} s cpu")
+        print(f"          HTML + PDF, figures built once      {both_s:6.2f} s wall {both_cpu:6.2f} s cpu "
+              f"(HTML only + PDF only: {html_s + pdf_s:.2f} s)")
         from reports._write import _a_cpu_is_free
 
-        serial_s = read_s + build_s + html_s + pdf_s
+        serial_s = read_s + build_s + both_s
         print(f"measured  read + build + HTML + PDF, serial     {serial_s:6.2f} s wall "
-              f"{read_cpu + build_cpu + html_cpu + pdf_cpu:6.2f} s cpu")
+              f"{read_cpu + build_cpu + both_cpu:6.2f} s cpu")
         print(f"measured  the same, PDF in a second process   {total_s:6.2f} s wall "
               f"(cpu: parent {total_cpu:.2f} s, PDF process {child_cpu:.2f} s)")
         best = min(serial_s, total_s)

@@ -7,6 +7,7 @@ page references no external resource, so it reads offline and prints on A4.
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
@@ -45,7 +46,8 @@ def _svg_ids_unique(svg: str, prefix: str) -> str:
     return _SVG_ID_REF.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", svg)
 
 
-def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = None) -> str:
+def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = None,
+                svgs: Mapping[str, str] | None = None) -> str:
     """Render the report as a self-contained HTML document.
 
     Parameters
@@ -53,6 +55,9 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
     report : Report
     layouts : dict, optional
         Filled with each figure's layout (for :func:`render_pdf` to reuse).
+    svgs : mapping, optional
+        Figures already drawn (``Figure.key`` -> SVG text, see :func:`render_pdf`);
+        the others are drawn here.
 
     Returns
     -------
@@ -61,7 +66,9 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
     """
     css = resources.files("reports").joinpath("templates/report.css").read_text(encoding="utf-8")
     figures = report.figures
-    svgs = {f.key: _svg_ids_unique(svg_of(f, layouts), f"f{i}") for i, f in enumerate(figures)}
+    drawn = svgs or {}
+    svgs = {f.key: _svg_ids_unique(drawn[f.key] if f.key in drawn else svg_of(f, layouts), f"f{i}")
+            for i, f in enumerate(figures)}
     numbers = {f.key: i + 1 for i, f in enumerate(figures)}
     table_numbers = {t.key: i + 1 for i, t in enumerate(report.tables)}
     template = _environment().get_template("report.html.j2")
@@ -71,7 +78,8 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
 
 
 def write_html(report: Report, path: str | Path,
-               layouts: dict[str, dict[str, float]] | None = None) -> Path:
+               layouts: dict[str, dict[str, float]] | None = None,
+               svgs: Mapping[str, str] | None = None) -> Path:
     """Write the report's HTML atomically to ``path``.
 
     Parameters
@@ -80,12 +88,14 @@ def write_html(report: Report, path: str | Path,
     path : str or Path
     layouts : dict, optional
         Filled with each figure's layout (see :func:`render_html`).
+    svgs : mapping, optional
+        Figures already drawn (see :func:`render_html`).
 
     Returns
     -------
     Path
     """
-    text = render_html(report, layouts)
+    text = render_html(report, layouts, svgs)
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)

@@ -16,7 +16,7 @@ from typing import Any
 
 from kinematics import atomic_path, software_version
 
-from ._figures import RASTER_DPI, STYLE, Canvas, draw
+from ._figures import RASTER_DPI, STYLE, Canvas, compact_svg, draw, svg_of
 from ._model import Figure, KeyValues, Paragraph, Report, Table
 
 PAGE_W_IN, PAGE_H_IN = 8.27, 11.69          # A4
@@ -454,7 +454,7 @@ class _PageText:
 
 
 def _draw_page(fig, page: _Page, number: int, total: int, title: str,
-               layouts: dict[str, dict[str, float]], measure: _Measure) -> None:
+               layouts: dict[str, dict[str, float]], measure: _Measure) -> list:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
@@ -465,6 +465,7 @@ def _draw_page(fig, page: _Page, number: int, total: int, title: str,
         return 1.0 - y / PAGE_H_IN
 
     page_text = _PageText(measure)
+    drawn: list[tuple[Figure, dict[str, Any], list, bool]] = []
     for kind, op in page.ops:
         if kind == "text":
             page_text.add(op)
@@ -479,7 +480,10 @@ def _draw_page(fig, page: _Page, number: int, total: int, title: str,
             rect = (fx(op["x"]), fy(op["y"] + op["h"]), fx(op["x"] + op["w"]), fy(op["y"]))
             spec = op["spec"]
             same_size = abs(op["w"] - spec.size_in[0]) < 1e-6
+            before = {id(a) for a in fig.get_children()}
             draw(spec, Canvas(fig, rect, layouts.get(spec.key) if same_size else None))
+            artists = [a for a in fig.get_children() if id(a) not in before]
+            drawn.append((spec, op, artists, same_size))
     footer_y = PAGE_H_IN - MARGIN_BOTTOM_IN + 0.35
     fig.add_artist(Line2D([fx(MARGIN_X_IN), fx(PAGE_W_IN - MARGIN_X_IN)], [fy(footer_y - 0.08)] * 2,
                           linewidth=0.4, color=RULE, transform=fig.transFigure))
@@ -488,10 +492,34 @@ def _draw_page(fig, page: _Page, number: int, total: int, title: str,
     page_text.add({"x": PAGE_W_IN - MARGIN_X_IN, "y": footer_y, "s": f"page {number} of {total}",
                    "size": 7, "color": MUTED, "ha": "right"})
     fig.add_artist(page_text.artist())
+    return drawn
+
+
+def _svg_of_slot(fig, op: dict[str, Any], artists: list) -> str:
+    """SVG of one report figure drawn on a page: its slot, with the rest of the page hidden."""
+    import io
+
+    from matplotlib.transforms import Bbox
+
+    mine = {id(a) for a in artists} | {id(fig.patch)}
+    hidden = [a for a in fig.get_children() if id(a) not in mine and a.get_visible()]
+    for artist in hidden:
+        artist.set_visible(False)
+    try:
+        x0, y_top = op["x"], PAGE_H_IN - op["y"]
+        slot = Bbox.from_extents(x0, y_top - op["h"], x0 + op["w"], y_top)       # inches from bottom left
+        buffer = io.StringIO()
+        fig.savefig(buffer, format="svg", metadata={"Date": None}, dpi=RASTER_DPI, bbox_inches=slot)
+    finally:
+        for artist in hidden:
+            artist.set_visible(True)
+    text = buffer.getvalue()
+    return compact_svg(text[text.index("<svg"):])
 
 
 def render_pdf(report: Report, path: str | Path,
-               layouts: dict[str, dict[str, float]] | None = None) -> Path:
+               layouts: dict[str, dict[str, float]] | None = None,
+               svgs: dict[str, str] | None = None) -> Path:
     """Write the report as an A4 PDF, atomically.
 
     Parameters
@@ -501,6 +529,10 @@ def render_pdf(report: Report, path: str | Path,
     layouts : dict, optional
         Figure layouts measured by :func:`render_html` (same figure sizes), which
         spare the PDF its own layout pass.
+    svgs : dict, optional
+        Filled with every figure's SVG (``Figure.key`` -> ``<svg>`` text) cut from
+        the page it is drawn on, for :func:`render_html`: each figure is built
+        once for both files.
 
     Returns
     -------
@@ -519,6 +551,11 @@ def render_pdf(report: Report, path: str | Path,
             with PdfPages(tmp, metadata=metadata) as pdf:
                 for number, page in enumerate(pages, start=1):
                     fig = MplFigure(figsize=(PAGE_W_IN, PAGE_H_IN))
-                    _draw_page(fig, page, number, len(pages), report.title, layouts or {}, layout.measure)
+                    drawn = _draw_page(fig, page, number, len(pages), report.title, layouts or {},
+                                       layout.measure)
+                    if svgs is not None:
+                        for spec, op, artists, same_size in drawn:
+                            # a figure scaled down to the text width is drawn again at its own size
+                            svgs[spec.key] = _svg_of_slot(fig, op, artists) if same_size else svg_of(spec)
                     pdf.savefig(fig, dpi=RASTER_DPI)
     return Path(path)

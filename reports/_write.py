@@ -108,9 +108,13 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
             written.append(write_html(report, html_path))
             written.append(Path(pending.result()))
         return written
-    layouts: dict[str, dict[str, float]] = {}
+    if both:
+        # each figure is built once, drawn on its PDF page and cut from it as the HTML's SVG
+        svgs: dict[str, str] = {}
+        pdf_written = render_pdf(report, pdf_path, svgs=svgs)
+        return [write_html(report, html_path, svgs=svgs), pdf_written]
     if "html" in formats:
-        written.append(write_html(report, html_path, layouts))
+        written.append(write_html(report, html_path))
     if "pdf" in formats:
-        written.append(render_pdf(report, pdf_path, layouts))
+        written.append(render_pdf(report, pdf_path))
     return written
