@@ -525,3 +525,92 @@ def test_cli_bad_campaign_file_is_one_line(tmp_path):
     assert len(lines) == 1
     assert lines[0].startswith(f"Error: {bad}: not an HDF5 campaign file")
     assert not list(tmp_path.glob("out*"))
+
+
+# ---------------------------------------------------------------------------- speed and size
+def test_both_formats_draw_each_figure_once(tmp_path, monkeypatch):
+    from reports import _figures
+
+    report = build_report_from_inputs(example_inputs(n_runs=2, seed=3), created_utc=CREATED)
+    calls: dict[str, int] = {}
+    for kind, drawer in list(_figures.DRAWERS.items()):
+        def counted(canvas, data, _drawer=drawer, _kind=kind):
+            calls[_kind] = calls.get(_kind, 0) + 1
+            return _drawer(canvas, data)
+        monkeypatch.setitem(_figures.DRAWERS, kind, counted)
+    html_path, _ = reports.write_report(report, tmp_path / "once", parallel=False)
+    kinds: dict[str, int] = {}
+    for figure in report.figures:
+        kinds[figure.kind] = kinds.get(figure.kind, 0) + 1
+    assert calls == kinds
+    _check_html(html_path.read_text(encoding="utf-8"), report)
+
+
+def test_one_error_figure_per_run_with_every_panel():
+    report = build_report_from_inputs(example_inputs(n_runs=2, seed=3), created_utc=CREATED)
+    errors = next(s for s in report.sections if s.key == "errors")
+    figures = [b for b in errors.blocks if isinstance(b, reports.Figure)]
+    runs = [r for r in report.figures if r.key.startswith("error-")]
+    assert figures == runs
+    assert len(runs) == len({f.key for f in runs}) >= 2
+    for figure in figures:
+        assert figure.kind == "run_errors"
+        assert {"time_s", "series", "usable_error", "frequency_hz", "amplitude"} <= set(figure.data)
+
+
+def _text_boxes(fig):
+    """Window extents of every visible tick label, axis label and legend of ``fig`` (Agg)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    boxes = []
+    for ax in fig.axes:
+        # labels of ticks outside the view exist but are not drawn
+        (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
+        texts = [ax.xaxis.label, ax.yaxis.label,
+                 *(t for t in ax.get_xticklabels() if x0 <= t.get_position()[0] <= x1),
+                 *(t for t in ax.get_yticklabels() if y0 <= t.get_position()[1] <= y1)]
+        boxes += [(ax, t.get_text(), t.get_window_extent(renderer)) for t in texts
+                  if t.get_visible() and t.get_text()]
+    return boxes, renderer
+
+
+@pytest.mark.parametrize("kind", ["run_errors", "group_series", "dof_series", "scatter", "xy_path"])
+def test_measured_layout_keeps_every_label_inside_and_off_the_other_axes(kind):
+    from matplotlib.figure import Figure as MplFigure
+
+    from reports import _figures
+
+    report = build_report_from_inputs(example_inputs(n_runs=2, seed=5), created_utc=CREATED)
+    spec = next(f for f in report.figures if f.kind == kind)
+    fig = _figures.make_figure(spec)
+    assert isinstance(fig, MplFigure)
+    boxes, renderer = _text_boxes(fig)
+    width, height = fig.bbox.width, fig.bbox.height
+    assert boxes
+    for ax, text, box in boxes:
+        assert min(box.x0, box.y0) >= -0.5, f"{kind}: {text!r} cut at the left or bottom"
+        assert box.x1 <= width + 0.5, f"{kind}: {text!r} cut at the right"
+        assert box.y1 <= height + 0.5, f"{kind}: {text!r} cut at the top"
+        for other in fig.axes:
+            if other is not ax:
+                assert not box.overlaps(other.get_window_extent(renderer)), (
+                    f"{kind}: {text!r} overlaps another panel")
+    legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes if ax.get_legend())]
+    for legend in fig.legends:
+        box = legend.get_window_extent(renderer)
+        for ax in fig.axes:
+            assert not box.overlaps(ax.get_window_extent(renderer)), f"{kind}: the legend covers a panel"
+    assert legends or kind == "dof_series"
+
+
+def test_compact_svg_rounds_geometry_and_keeps_text():
+    from reports._figures import compact_svg
+
+    svg = ('<svg><metadata><rdf:RDF>x</rdf:RDF></metadata><path d="M 38.254999 170.951234 L 1 2"/>'
+           '<use x="44.909822" y="170.95"/><text x="1.23456" transform="rotate(-0 44.909822 1.5)">'
+           '0.000153</text></svg>')
+    assert compact_svg(svg) == ('<svg><path d="M 38.25 170.95 L 1 2"/><use x="44.90" y="170.95"/>'
+                                '<text x="1.23" transform="rotate(-0 44.90 1.5)">0.000153</text></svg>')
