@@ -433,7 +433,12 @@ def draw_training(canvas: Canvas, data: Mapping[str, Any]) -> None:
             from matplotlib.ticker import NullFormatter
 
             ax.set_yscale("log")
-            ax.yaxis.set_minor_formatter(NullFormatter())       # decades only: readable at print size
+            values = np.concatenate([np.asarray(train, dtype=float),
+                                     np.asarray(validation if validation is not None else [], dtype=float)])
+            values = values[np.isfinite(values) & (values > 0)]
+            if values.size and np.log10(values.max() / values.min()) >= 1.0:
+                ax.yaxis.set_minor_formatter(NullFormatter())   # decades only: readable at print size
+            # less than a decade: the default minor labels (2×10⁻¹, 3×10⁻¹, ...) keep the axis readable
         ax.set_title(model)
         ax.set_xlabel("epoch (count)")
         ax.set_ylabel(loss_name)
