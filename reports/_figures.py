@@ -141,13 +141,27 @@ class Canvas:
                 ax.set_position(spec.get_position(self.fig))
 
     def legend(self, handles, labels, ncol: int | None = None) -> None:
-        """One legend for the whole figure, centred above the axes (one row of ``ncol``)."""
+        """One legend for the whole figure, centred above the axes (rows of ``ncol`` entries).
+
+        Without ``ncol``: as many entries per row as fit the rectangle's width.
+        """
         left, _, right, top = self.rect
-        ncol = min(4, len(labels)) if ncol is None else ncol
+        fig_w, height_in = self.fig.get_size_inches()
+        if ncol is None:
+            # an entry: handle (2 em) + gap (0.8 em) + label + column spacing (2 em), at 7 pt
+            size_pt = STYLE["legend.fontsize"]
+            entry_in = [4.8 * size_pt / 72.0 + _text_width_in(label, size_pt) for label in labels]
+            room_in = 0.95 * (right - left) * fig_w
+            for rows in range(1, len(labels) + 1):
+                # matplotlib fills the legend column by column: ``rows`` consecutive entries each
+                columns = [entry_in[i:i + rows] for i in range(0, len(labels), rows)]
+                if sum(max(c) for c in columns) <= room_in or rows == len(labels):
+                    ncol = len(columns)
+                    break
+        rows = -(-len(labels) // ncol)
         self.fig.legend(handles, labels, loc="upper center", ncol=ncol, frameon=False,
                         bbox_to_anchor=((left + right) / 2.0, top))
-        height_in = self.fig.get_size_inches()[1]
-        self._legend_room = 0.28 / height_in
+        self._legend_room = (0.28 + 0.14 * (rows - 1)) / height_in
 
     def finish(self, h_pad: float = 0.4, w_pad: float = 1.0) -> None:
         """Lay the axes out inside the rectangle (below the legend, if any).
@@ -516,7 +530,7 @@ def _series_legend(canvas: Canvas, series, flagged: np.ndarray | None) -> None:
     if flagged is not None:
         handles.append(Line2D([], [], color="#d62728", marker="|", linestyle="none", markersize=5,
                               label="excluded frame"))
-    canvas.legend(handles, [h.get_label() for h in handles], ncol=len(handles))
+    canvas.legend(handles, [h.get_label() for h in handles])
 
 
 def _flags(data: Mapping[str, Any]) -> np.ndarray | None:

@@ -599,11 +599,36 @@ def test_measured_layout_keeps_every_label_inside_and_off_the_other_axes(kind):
                 assert not box.overlaps(other.get_window_extent(renderer)), (
                     f"{kind}: {text!r} overlaps another panel")
     legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes if ax.get_legend())]
+    _check_figure_legends(fig, renderer, kind)
+    assert legends or kind == "dof_series"
+
+
+def _check_figure_legends(fig, renderer, kind: str) -> None:
     for legend in fig.legends:
         box = legend.get_window_extent(renderer)
+        assert box.x0 >= -0.5, f"{kind}: the legend is cut at the left"
+        assert box.x1 <= fig.bbox.width + 0.5, f"{kind}: the legend is cut at the right"
+        assert box.y1 <= fig.bbox.height + 0.5, f"{kind}: the legend is cut at the top"
         for ax in fig.axes:
             assert not box.overlaps(ax.get_window_extent(renderer)), f"{kind}: the legend covers a panel"
-    assert legends or kind == "dof_series"
+
+
+def test_a_long_figure_legend_wraps_onto_rows_inside_the_figure():
+    from reports import _figures
+
+    time_s = np.linspace(0.0, 100.0, 400)
+    error = np.random.default_rng(0).normal(size=(400, 6))
+    flagged = np.zeros(400, dtype=bool)
+    flagged[100:120] = True
+    spec = reports.Figure("g", "c", "group_series", {
+        "time_s": time_s, "flagged": flagged,
+        "series": [("before (measured)", error), ("after (predicted by the model, a long method name)",
+                                                  error / 5)]}, (6.8, 2.6))
+    fig = _figures.make_figure(spec)
+    _, renderer = _text_boxes(fig)
+    (legend,) = fig.legends
+    assert legend._ncols < 6          # six entries do not fit on one row of 6.8 in
+    _check_figure_legends(fig, renderer, "group_series")
 
 
 def test_compact_svg_rounds_geometry_and_keeps_text():
