@@ -375,7 +375,8 @@ def draw_xy_path(canvas: Canvas, data: Mapping[str, Any]) -> None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
-    ax.legend(loc="upper right", frameon=False)
+    # above the axes, as in the other figures: inside them it sat on the path
+    canvas.legend(*ax.get_legend_handles_labels())
     canvas.finish()
 
 
