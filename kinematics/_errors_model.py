@@ -7,12 +7,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import tomllib
 from numpy.typing import ArrayLike
 
 from ._atomic import atomic_path
 from ._errors import KinematicsError
 from ._robot import StewartPlatform
+from ._toml import build_from_toml
 
 N_GEOMETRIC_PARAMETERS = 42
 
@@ -115,17 +115,7 @@ class GeometricErrors:
         -------
         GeometricErrors
         """
-        path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise KinematicsError(f"{path}: no such file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise KinematicsError(f"{path}: not valid TOML ({exc})") from None
-        try:
-            return cls.from_dict(doc)
-        except KinematicsError as exc:
-            raise KinematicsError(f"{path}: {exc}") from None
+        return build_from_toml(path, cls.from_dict, KinematicsError)
 
     @classmethod
     def from_dict(cls, doc: dict) -> GeometricErrors:

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import tomllib
 from numpy.typing import ArrayLike
 
 from ._atomic import atomic_path
 from ._errors import KinematicsError
+from ._toml import build_from_toml
 
 
 def _group(ids: object, positions: object, name: str) -> tuple[tuple[str, ...], np.ndarray]:
@@ -119,17 +119,7 @@ class TargetLayout:
         -------
         TargetLayout
         """
-        path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise KinematicsError(f"{path}: no such file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise KinematicsError(f"{path}: not valid TOML ({exc})") from None
-        try:
-            return cls.from_dict(doc)
-        except KinematicsError as exc:
-            raise KinematicsError(f"{path}: {exc}") from None
+        return build_from_toml(path, cls.from_dict, KinematicsError)
 
     @classmethod
     def from_dict(cls, doc: dict) -> TargetLayout:

@@ -9,11 +9,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import tomllib
 from numpy.typing import ArrayLike
 
 from ._errors import KinematicsError, RobotDescriptionError, SingularityWarning, TrajectoryError
 from ._poses import check_poses, euler_rate_matrices, matrices_from_poses, rotation_matrices
+from ._toml import build_from_toml
 
 if TYPE_CHECKING:
     from ._fk import ForwardResult
@@ -145,17 +145,7 @@ class StewartPlatform:
         -------
         StewartPlatform
         """
-        path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise RobotDescriptionError(f"{path}: no such file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise RobotDescriptionError(f"{path}: not valid TOML ({exc})") from None
-        try:
-            return cls.from_dict(doc)
-        except RobotDescriptionError as exc:
-            raise RobotDescriptionError(f"{path}: {exc}") from None
+        return build_from_toml(path, cls.from_dict, RobotDescriptionError)
 
     @classmethod
     def from_dict(cls, doc: dict) -> StewartPlatform:

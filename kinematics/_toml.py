@@ -1,0 +1,59 @@
+"""Reading the project's TOML description files with errors that name the file."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+import tomllib
+
+from ._errors import KinematicsError
+
+T = TypeVar("T")
+
+
+def read_toml(path: str | Path, error: type[KinematicsError] = KinematicsError) -> dict:
+    """Parse a TOML file; a missing or malformed file raises ``error`` naming it.
+
+    Parameters
+    ----------
+    path : str or Path
+    error : type
+        The domain error to raise.
+
+    Returns
+    -------
+    dict
+    """
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: not valid TOML ({exc})") from None
+
+
+def build_from_toml(path: str | Path, from_dict: Callable[[dict], T],
+                    error: type[KinematicsError] = KinematicsError) -> T:
+    """Read ``path`` and build an object with ``from_dict``; field errors get the file name.
+
+    Parameters
+    ----------
+    path : str or Path
+    from_dict : callable
+        Builds the object from the parsed mapping, raising ``error`` on bad fields.
+    error : type
+        The domain error to raise (and to prefix with the file name).
+
+    Returns
+    -------
+    object
+        What ``from_dict`` returns.
+    """
+    doc = read_toml(path, error)
+    try:
+        return from_dict(doc)
+    except error as exc:
+        raise error(f"{path}: {exc}") from None
