@@ -298,7 +298,9 @@ class _Builder:
                              ("trajectory", "after from", "MAE |e_p| before (mm)",
                               "MAE |e_p| after (mm)", "reduction (%)"), body,
                              "before: measured; after: measured again where the compensated command was "
-                             "run and measured, otherwise what the model predicts will remain.")]
+                             "run and measured, otherwise what the model predicts will remain. A predicted "
+                             "'after' is the model's own view (for iterative it is near zero by "
+                             "construction): only measured rows show the accuracy achieved.")]
 
     def _verdict(self) -> str:
         rows = self._compensation_rows()
