@@ -287,15 +287,9 @@ class StewartPlatform:
             ``J[n, i, j] = d length_i / d pose_j``.
         """
         arr = check_poses(poses)
-        rot = rotation_matrices(arr[:, 3:6])
-        platform_in_base = np.einsum("nij,kj->nki", rot, self.platform_joints_mm)  # (N, 6, 3)
-        legs = arr[:, None, :3] + platform_in_base - self.base_joints_mm[None]
-        unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-        moment = np.cross(platform_in_base, unit)  # (N, 6, 3)
+        jac = self.twist_jacobian(arr)  # [u_i, (R a_i) x u_i] -> (N, 6, 6)
         rate_map = euler_rate_matrices(arr[:, 3:6])  # (N, 3, 3)
-        jac = np.empty(arr.shape[:1] + (6, 6))
-        jac[..., :3] = unit
-        jac[..., 3:] = np.einsum("nki,nij->nkj", moment, rate_map) * _DEG
+        jac[..., 3:] = np.einsum("nki,nij->nkj", jac[..., 3:], rate_map) * _DEG
         return jac
 
     def twist_jacobian(self, poses: ArrayLike) -> np.ndarray:
