@@ -2,14 +2,19 @@
 
 Reading sniffs the preamble, header, delimiter, decimal mark and units from the
 first KB, then parses the whole file with ONE ``pandas.read_csv`` call (C engine,
-explicit dtypes, only the needed columns) and validates it vectorised.
+explicit dtypes, only the needed columns) and validates it vectorised.  That call
+passes ``comment``, ``skipinitialspace`` and ``usecols`` only when the file needs
+them (a byte scan decides): each of them takes pandas off its parallel block parser
+and about doubles the parse time.
 """
 
 from __future__ import annotations
 
+import mmap
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -17,6 +22,7 @@ import pandas as pd
 from .._errors import IngestError
 from ._sniff import (
     ALIAS_TO_KEY,
+    HEAD_BYTES,
     SAMPLE_LINES,
     WHITESPACE,
     ColumnSpec,
@@ -267,17 +273,101 @@ def read_points(path: str | os.PathLike[str], *, units: str | None = None,
 
 
 def _parse(path: Path, layout: PointsLayout) -> pd.DataFrame:
-    """Parse with one ``pandas.read_csv`` call; on failure, find the offending line for the message."""
-    dtypes = {spec.position: ("int64" if key == "frame" else "str" if key == "id" else "float64")
+    """Parse with one ``pandas.read_csv`` call; on failure, find the offending line for the message.
+
+    The ID column is read as a categorical (codes straight from the parser, no Python
+    string per row); :func:`build_table` turns it into the ``str`` column of the table.
+    """
+    dtypes = {spec.position: ("int64" if key == "frame" else "category" if key == "id" else "float64")
               for key, spec in layout.columns.items()}
-    kwargs = {"skipinitialspace": True} if layout.dialect.delimiter != " " else {}
+    every_option = _every_option(layout, sorted(dtypes))
+    chosen = _parser_options(path, layout, every_option)
+    failure: Exception | None = None
+    for options in (chosen, every_option) if chosen != every_option else (chosen,):
+        try:
+            return pd.read_csv(
+                path, sep=layout.dialect.sep, decimal=layout.dialect.decimal, header=None,
+                skiprows=layout.header_index + 1, dtype=dtypes, skip_blank_lines=True, engine="c",
+                encoding=layout.encoding, **options)
+        except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+            # every_option decides a failure: with usecols, pandas drops the extra fields of an
+            # overlong row after the sniffed ones, and the reader always did
+            failure = exc
+    raise IngestError(_diagnose(path, layout, failure)) from None
+
+
+#: encodings in which the bytes of ``#``, space, delimiters and line ends are those characters
+_ASCII_COMPATIBLE = ("utf-8", "utf-8-sig", "latin-1")
+_SCAN_BLOCK_BYTES = 1 << 24
+
+
+def _every_option(layout: PointsLayout, used: list[int]) -> dict[str, Any]:
+    """Return the ``read_csv`` options any file of this layout may need (the reader's original call)."""
+    options: dict[str, Any] = {"comment": "#", "usecols": used}
+    if layout.dialect.delimiter != WHITESPACE:
+        options["skipinitialspace"] = True
+    return options
+
+
+def _parser_options(path: Path, layout: PointsLayout, every_option: dict[str, Any]) -> dict[str, Any]:
+    """Choose the ``read_csv`` options this file needs, each only where it changes the result.
+
+    ``comment="#"`` when a ``#`` occurs after the header, ``skipinitialspace`` when some
+    field after the header starts with a space, ``usecols`` when the header has columns
+    that are not read.  Each of them takes pandas off its parallel block parser (about
+    twice the time).  Decided by byte scans at memchr speed; a file in another encoding,
+    or one that cannot be mapped, gets them all.
+    """
+    options = dict(every_option)
+    if options["usecols"] == list(range(len(layout.header))):
+        del options["usecols"]
+    if layout.encoding not in _ASCII_COMPATIBLE:
+        return dict(every_option)
     try:
-        return pd.read_csv(
-            path, sep=layout.dialect.sep, decimal=layout.dialect.decimal, header=None,
-            skiprows=layout.header_index + 1, usecols=sorted(dtypes), dtype=dtypes, comment="#",
-            skip_blank_lines=True, engine="c", encoding=layout.encoding, **kwargs)
-    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise IngestError(_diagnose(path, layout, exc)) from None
+        with open(path, "rb") as handle, mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            start = _data_start(data, layout.header_index + 1)
+            if data.find(b"#", start) < 0:
+                del options["comment"]
+            if "skipinitialspace" in options and not _field_starts_with_space(
+                    data, start, layout.dialect.delimiter.encode("latin-1")):
+                del options["skipinitialspace"]
+    except (OSError, ValueError):  # empty or unmappable
+        return dict(every_option)
+    return options
+
+
+def _data_start(data: mmap.mmap, skipped_lines: int) -> int:
+    r"""Byte offset after the first ``skipped_lines`` lines, or 0 when they are not all in the head.
+
+    Every ``\r``, ``\n`` and ``\r\n`` ends a line here, which is at least as many line
+    ends as the parser counts: the offset is never past the parser's first data row.
+    """
+    head = data[:HEAD_BYTES]
+    position = 0
+    for _ in range(skipped_lines):
+        newline, carriage = head.find(b"\n", position), head.find(b"\r", position)
+        ends = [e for e in (newline, carriage) if e >= 0]
+        if not ends:
+            return 0
+        end = min(ends)
+        position = end + (2 if head[end:end + 2] == b"\r\n" else 1)
+    return position
+
+
+def _field_starts_with_space(data: mmap.mmap, start: int, delimiter: bytes) -> bool:
+    """Whether a space follows the delimiter or a line end (or opens the data) at or after ``start``."""
+    if data.find(b" ", start) < 0:
+        return False
+    if data[start:start + 1] == b" ":
+        return True
+    before_field = np.frombuffer(delimiter + b"\n\r", dtype=np.uint8)
+    view = np.frombuffer(data, dtype=np.uint8)  # released on return, before the caller closes the map
+    for begin in range(start, view.shape[0], _SCAN_BLOCK_BYTES):
+        block = view[begin:begin + _SCAN_BLOCK_BYTES + 1]  # one byte of overlap with the next block
+        spaces = np.flatnonzero(block[1:] == ord(" "))  # -> positions of spaces, minus one
+        if np.isin(block[spaces], before_field).any():
+            return True
+    return False
 
 
 def _diagnose(path: Path, layout: PointsLayout, exc: Exception) -> str:

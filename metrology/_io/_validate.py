@@ -55,6 +55,8 @@ def build_table(
     time_s : numpy.ndarray, shape (n,)
         Time of each row in seconds.
     target_id : array_like of str, shape (n,)
+        A categorical Series is accepted too (its codes are reused; the table's
+        column is ``str`` either way).
     xyz_mm : numpy.ndarray, shape (n, 3), or three arrays of shape (n,)
         Coordinates already converted to mm.
     sigma_mm : numpy.ndarray, shape (n, 3), or three arrays (n,), or None
@@ -90,7 +92,11 @@ def build_table(
     ids = ids.reset_index(drop=True)
     xyz_columns = _columns(xyz_mm, n_rows)
     sigma_columns = _columns(sigma_mm, n_rows) if sigma_mm is not None else None
-    id_codes, id_uniques = pd.factorize(ids, use_na_sentinel=True)
+    if isinstance(ids.dtype, pd.CategoricalDtype):
+        id_codes, id_uniques = first_appearance_codes(ids.array)
+        ids = ids.astype("str")
+    else:
+        id_codes, id_uniques = pd.factorize(ids, use_na_sentinel=True)
     _check_ids(id_codes, id_uniques, locate, path)
     _check_values(time_s, xyz_columns, sigma_columns, locate, path, unit_note)
 
@@ -119,6 +125,34 @@ def build_table(
         all_warnings += group_warnings(frame_index, id_codes, id_names, frames, layout_groups, path)
     return TargetTable(data=data, source=[str(s) for s in source], format=format, warnings=all_warnings,
                        _index=(index_key(data), id_codes, id_uniques, frame_index, frames, first_row))
+
+
+def first_appearance_codes(values: pd.Categorical) -> tuple[np.ndarray, pd.Index]:
+    """Return what ``pandas.factorize`` gives for a categorical, computed from its codes.
+
+    Parameters
+    ----------
+    values : pandas.Categorical, length n
+
+    Returns
+    -------
+    codes : numpy.ndarray of intp, shape (n,)
+        Index of each value in ``uniques``, -1 for NA.
+    uniques : pandas.Index
+        The distinct values in order of first appearance.
+
+    Examples
+    --------
+    >>> codes, uniques = first_appearance_codes(pd.Categorical(["b", "a", None, "b"]))
+    >>> codes.tolist(), uniques.tolist()
+    ([0, 1, -1, 0], ['b', 'a'])
+    """
+    category_codes = np.asarray(values.codes)
+    seen = pd.unique(category_codes)  # -> category codes in order of first appearance (-1: NA)
+    seen = seen[seen >= 0]
+    rank = np.full(len(values.categories) + 1, -1, dtype=np.intp)  # the last entry maps NA (-1) to -1
+    rank[seen] = np.arange(seen.shape[0])
+    return rank[category_codes], values.categories[seen]
 
 
 def _columns(values, n_rows: int) -> list[np.ndarray]:
@@ -317,7 +351,7 @@ def build_table_from_dense(
     if frame_pos.shape[0] == 0:
         raise IngestError(f"{path}: no visible target in any frame")
     ids = np.asarray([str(t) for t in target_ids], dtype=object)
-    id_column = pd.Series(pd.Categorical.from_codes(target_pos, categories=list(ids))).astype("str") \
+    id_column = pd.Series(pd.Categorical.from_codes(target_pos, categories=pd.Index(ids, dtype="str"))) \
         if len(set(ids)) == len(ids) else pd.Series(ids[target_pos], dtype="str")
     points = xyz_mm[frame_pos, target_pos]  # -> (rows, 3)
 

@@ -1,0 +1,129 @@
+"""Points parse options: ``comment``, ``skipinitialspace`` and ``usecols`` only where the file needs them.
+
+Each option takes pandas off its fast parser, so the reader passes it only when a byte
+scan finds what it acts on.  Every case here is read twice, once as chosen and once
+with all options forced (the reader's behaviour before the scan), and both tables must
+be identical, including the ids, their cached codes and the warnings.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from metrology import IngestError, read_targets
+from metrology._io import _points
+
+HEADER = "Frame,Time [s],Point ID,X [mm],Y [mm],Z [mm]\n"
+IDS = ["B1", "B2", "B3", "P1"]
+ROWS = [f"{f},{f * 0.01:.2f},{t},{100 + i * 50 + f * 0.1:.3f},{200 - i * 30:.3f},{300 + i * 7:.3f}\n"
+        for f in range(10) for i, t in enumerate(IDS)]  # 40 rows: more than the sniffer samples
+BODY = "".join(ROWS)
+
+
+def _with_row(index: int, text: str) -> str:
+    return "".join(text if i == index else row for i, row in enumerate(ROWS))
+
+
+# name -> (file text, options the scan must choose)
+CASES = {
+    "clean": (HEADER + BODY, set()),
+    "crlf": ((HEADER + BODY).replace("\n", "\r\n"), set()),
+    "cr_only": ((HEADER + BODY).replace("\n", "\r"), set()),
+    "hash_only_in_preamble": ("# Units: mm\n# operator: me\n" + HEADER + BODY, set()),
+    "hash_in_preamble_cr_only": (("# Units: mm\n" + HEADER + BODY).replace("\n", "\r"), set()),
+    "space_inside_id": (HEADER + BODY.replace(",B1,", ",B 1,"), set()),
+    "tab_after_delimiter": (HEADER + BODY.replace(",P1,", ",\tP1,"), set()),
+    "comment_line_in_data": (HEADER + "".join(ROWS[:5]) + "# pause\n" + "".join(ROWS[5:]), {"comment"}),
+    "trailing_comment": (HEADER + _with_row(6, ROWS[6].rstrip("\n") + " # note\n"), {"comment"}),
+    "space_after_delimiter": (HEADER + BODY.replace(",", ", "), {"skipinitialspace"}),
+    "space_before_one_id": (HEADER + BODY.replace(",B3,", ", B3,"), {"skipinitialspace"}),
+    "space_opens_a_line": (HEADER + _with_row(3, " " + ROWS[3]), {"skipinitialspace"}),
+    "space_opens_the_data": (HEADER + " " + BODY, {"skipinitialspace"}),
+    "blank_spaces_line": (HEADER + "".join(ROWS[:5]) + "   \n" + "".join(ROWS[5:]), {"skipinitialspace"}),
+    "extra_column": (HEADER.replace("\n", ",Quality\n") + BODY.replace("\n", ",good\n"), {"usecols"}),
+}
+
+
+def _options(path: Path) -> dict:
+    layout = _points.sniff_points(path)
+    used = sorted(spec.position for spec in layout.columns.values())
+    return _points._parser_options(path, layout, _points._every_option(layout, used))
+
+
+def _read_both(path: Path, monkeypatch) -> tuple:
+    """Read as chosen, then with every option forced; returns the two outcomes."""
+    def outcome():
+        try:
+            table = read_targets(path)
+        except IngestError as exc:
+            return str(exc)
+        return table
+
+    chosen = outcome()
+
+    monkeypatch.setattr(_points, "_parser_options", lambda _path, _layout, every_option: every_option)
+    return chosen, outcome()
+
+
+def _assert_same(chosen, forced) -> None:
+    if isinstance(forced, str):
+        assert chosen == forced
+        return
+    pd.testing.assert_frame_equal(chosen.data, forced.data, check_exact=True)
+    assert chosen.warnings == forced.warnings
+    assert chosen.target_ids == forced.target_ids
+    for mine, reference in zip(chosen._row_index(), forced._row_index(), strict=True):
+        np.testing.assert_array_equal(np.asarray(mine), np.asarray(reference))
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_options_chosen_by_the_scan_give_the_same_table(tmp_path, monkeypatch, name):
+    text, expected = CASES[name]
+    path = tmp_path / f"{name}.csv"
+    path.write_bytes(text.encode("utf-8"))
+    assert set(_options(path)) == expected
+    chosen, forced = _read_both(path, monkeypatch)
+    assert not isinstance(chosen, str), chosen
+    assert chosen.data["target_id"].dtype == "str"
+    _assert_same(chosen, forced)
+
+
+@pytest.mark.parametrize(("name", "text", "message", "expected"), [
+    ("too_few_fields", HEADER + _with_row(30, ROWS[30].rsplit(",", 1)[0] + "\n"),
+     "line 32, column 'Z [mm]' (the line has 5 of 6 fields", set()),
+    ("empty_id", HEADER + _with_row(25, ROWS[25].replace(",B2,", ",,")), "line 27, column 'Point ID': empty",
+     set()),
+    ("not_a_number", HEADER + _with_row(29, "7,0.07,B2,abc,1,2\n"), "line 31, column 'X [mm]': 'abc'", set()),
+    # a '#' inside an id starts a comment, as it always did: the row is cut short
+    ("hash_inside_id", HEADER + BODY.replace(",B2,", ",B#2,"), "line 3, column 'X [mm]' (the line has 3 of 6",
+     {"comment"}),
+])
+def test_bad_rows_give_the_same_message_as_before(tmp_path, monkeypatch, name, text, message, expected):
+    path = tmp_path / f"{name}.csv"
+    path.write_text(text, encoding="utf-8")
+    assert set(_options(path)) == expected
+    chosen, forced = _read_both(path, monkeypatch)
+    assert isinstance(chosen, str)
+    assert message in chosen
+    assert chosen == forced
+
+
+def test_latin1_file_with_hash_in_preamble_takes_the_fast_path(tmp_path, monkeypatch):
+    path = tmp_path / "latin1.csv"
+    path.write_bytes(("# Operator: J\u00fcrgen\n" + HEADER + BODY).encode("latin-1"))
+    assert _points.sniff_points(path).encoding == "latin-1"
+    assert _options(path) == {}
+    _assert_same(*_read_both(path, monkeypatch))
+
+
+def test_overlong_row_after_the_sniffed_rows_is_read_as_before(tmp_path, monkeypatch):
+    """The fast call refuses a row with an extra field; the call with every option drops the field."""
+    path = tmp_path / "overlong.csv"
+    path.write_text(HEADER + _with_row(30, ROWS[30].rstrip("\n") + ",9\n"), encoding="utf-8")
+    assert _options(path) == {}
+    chosen, forced = _read_both(path, monkeypatch)
+    assert not isinstance(chosen, str), chosen
+    assert chosen.data.shape == (40, 9)
+    _assert_same(chosen, forced)
