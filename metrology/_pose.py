@@ -174,6 +174,7 @@ def derive_poses(
     rng: np.random.Generator | int | None = None,
     chunk_frames: int = 2048,
     layout: TargetLayout | None = None,
+    engine: Literal["auto", "numpy", "jit"] = "auto",
 ) -> PoseSeries:
     """Derive the platform pose series from a target table (pure: no I/O).
 
@@ -214,23 +215,25 @@ def derive_poses(
         Nominal target positions. When given, a frame failing the gate names the
         target whose distances to the others deviate most from the nominal ones
         (an outlier among 4 targets spreads over the circle residuals).
+    engine : {"auto", "numpy", "jit"}
+        ``numpy``: the vectorised NumPy path, in blocks of ``chunk_frames``. ``jit``:
+        the same algorithm compiled per frame (:mod:`metrology._kernel`, needs numba;
+        results equal to rounding, several times faster, parallel over frames).
+        ``auto``: ``jit`` for first-order or no uncertainty on at least
+        :data:`JIT_MIN_FRAMES` frames when numba is available (and ``METRO_JIT`` is not
+        ``0``), else ``numpy``. Monte Carlo always runs on the NumPy path.
 
     Returns
     -------
     PoseSeries
         ``covariance`` and ``expanded_uncertainty`` (k = 2) unless ``uncertainty="none"``.
     """
-    from ._circle import fit_rings, residual_gate
-    from ._frames import compose, pose_covariance, ring_frame
-    from ._uncertainty import (
-        InstrumentModel,
-        expanded_uncertainty,
-        monte_carlo_covariance,
-        target_sigma,
-    )
+    from ._uncertainty import InstrumentModel, expanded_uncertainty
 
     if uncertainty not in ("linear", "mc", "none"):
         raise MetrologyError(f"uncertainty: expected linear, mc or none, got {uncertainty!r}")
+    if engine not in ("auto", "numpy", "jit"):
+        raise MetrologyError(f"engine: expected auto, numpy or jit, got {engine!r}")
     if not gate_k > 0:
         raise MetrologyError(f"gate_k: must be > 0, got {gate_k}")
     base_ids = _check_ids(base_ids, "base")
@@ -244,63 +247,29 @@ def derive_poses(
         known = ", ".join(sorted(present)[:20]) or "none"
         raise MetrologyError(f"target {absent[0]!r} does not occur in the table (targets: {known})")
     instrument = instrument or InstrumentModel()
-    generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     eye = np.eye(4)
     base_k, platform_k = robot.target_frames() if robot is not None else (eye, eye)
-
-    # dense arrays directly in the component layout -> (3, n, F)
+    jit = _use_jit(engine, uncertainty, len(table.frames))
+    # dense arrays: frame-first (F, n, 3) for the compiled kernel, component layout (3, n, F)
+    # for the NumPy path
     frame_numbers, time_s, points_all, sigma_all = table._dense([*base_ids, *platform_ids],
-                                                                components_first=True)
-    n_frames, n_base = frame_numbers.shape[0], len(base_ids)
-    poses = np.full((n_frames, 6), np.nan)
-    covariance = None if uncertainty == "none" else np.full((n_frames, 6, 6), np.nan)
-    flags = np.zeros(n_frames, dtype=np.uint32)
-    worst_target = np.full((2, n_frames), -1)
-    worst_ratio = np.full((2, n_frames), np.nan)
-    sigma_sources = np.zeros(2, dtype=np.int64)  # [from export, from instrument] coordinate counts
-
-    for start in range(0, n_frames, max(1, chunk_frames)):  # blocks of frames, vectorised inside
-        sl = slice(start, min(start + chunk_frames, n_frames))
-        rings = []
-        for g, group in enumerate((slice(0, n_base), slice(n_base, None))):
-            points = np.ascontiguousarray(points_all[:, group, sl])
-            sigma, from_instrument = target_sigma(points, sigma_all[:, group, sl], instrument)
-            measured = np.isfinite(points).all(axis=0)
-            sigma_sources += [int((~from_instrument & measured).sum()),
-                              int((from_instrument & measured).sum())]
-            fit = fit_rings(points, measured)
-            frame = ring_frame(fit, points)
-            bits = _GROUP_BITS[g]
-            flags[sl] |= np.where(fit.count < 3, bits["too_few"], 0).astype(np.uint32)
-            flags[sl] |= np.where(fit.degenerate, bits["degenerate"], 0).astype(np.uint32)
-            flags[sl] |= np.where(fit.ok & ~frame.first_present, bits["no_x"], 0).astype(np.uint32)
-            flags[sl] |= np.where(fit.ok & ~fit.converged, bits["not_converged"], 0).astype(np.uint32)
-            flags[sl] |= np.where(fit.ok & (fit.count == 3), bits["unchecked"], 0).astype(np.uint32)
-            residual = np.hypot(fit.normal_res, fit.radial_res)  # -> (n, C)
-            gate_sigma = np.sqrt((sigma**2).mean(axis=0))
-            flagged, worst, ratio = residual_gate(residual.T, gate_sigma.T, gate_k)
-            flags[sl] |= np.where(flagged, bits["gate"], 0).astype(np.uint32)
-            worst_target[g, sl] = np.where(flagged, worst, -1)
-            worst_ratio[g, sl] = ratio
-            rings.append((points, sigma, from_instrument, fit, frame))
-        (pb, sb, ib, fit_b, frame_b), (pp, sp, ip, fit_p, frame_p) = rings
-        chain = compose(frame_b, frame_p, base_k, platform_k)
-        block = np.concatenate([chain.position_mm, chain.angles_deg])  # -> (6, C)
-        good = frame_b.ok & frame_p.ok
-        poses[sl] = np.where(good, block, np.nan).T
-        if uncertainty == "linear":
-            covariance[sl] = pose_covariance(chain, [(fit_b, frame_b, pb, sb), (fit_p, frame_p, pp, sp)])
-        elif uncertainty == "mc":
-            rect = instrument.kind == "bound"
-            covariance[sl] = monte_carlo_covariance(
-                pb, pp, sb, sp, ib & rect, ip & rect, base_k, platform_k, block, mc_samples, generator)
+                                                                components_first=not jit)
+    n_base = len(base_ids)
+    if jit:
+        block = _derive_jit(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument,
+                            gate_k)
+    else:
+        generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        block = _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument,
+                              gate_k, mc_samples, generator, chunk_frames)
+    poses, covariance, flags, worst_target, worst_ratio, sigma_sources = block
     if layout is not None:
         for g, ids in enumerate((base_ids, platform_ids)):
             flagged = np.flatnonzero(worst_target[g] >= 0)
             if flagged.size:
                 group = slice(0, n_base) if g == 0 else slice(n_base, None)
-                worst_target[g, flagged] = _distance_culprit(points_all[:, group][:, :, flagged].T,
-                                                             layout.positions_for(ids))
+                ring = points_all[flagged][:, group] if jit else points_all[:, group][:, :, flagged].T
+                worst_target[g, flagged] = _distance_culprit(ring, layout.positions_for(ids))
     invalid = (flags & np.uint32(INVALID_FLAGS)) != 0
     poses[invalid] = np.nan
     expanded = None
@@ -313,6 +282,7 @@ def derive_poses(
     parameters = {
         "base_ids": base_ids, "platform_ids": platform_ids, "gate_k": float(gate_k),
         "uncertainty": uncertainty, "instrument": instrument.assumption(),
+        "engine": "jit" if jit else "numpy",
         "sigma_coordinates_from_export": int(sigma_sources[0]),
         "sigma_coordinates_from_instrument": int(sigma_sources[1]),
         "base_target2kinematic": [float(v) for v in (robot.base_target2kinematic if robot else np.zeros(6))],
@@ -327,6 +297,101 @@ def derive_poses(
                       expanded_uncertainty=expanded, flags=flags, flag_reasons=dict(FLAG_REASONS),
                       coverage_factor=2.0, uncertainty_method=uncertainty, warnings=warnings,
                       parameters=parameters)
+
+
+#: ``engine="auto"`` compiles (numba) from this many frames on: below it the NumPy path
+#: finishes before the kernel would have been loaded (numba import ~0.3 s).
+JIT_MIN_FRAMES = 20_000
+
+
+def _use_jit(engine: str, uncertainty: str, n_frames: int) -> bool:
+    from . import _kernel
+
+    if engine == "numpy":
+        return False
+    if engine == "jit":
+        if uncertainty == "mc":
+            raise MetrologyError("engine 'jit': Monte Carlo uncertainty runs on the NumPy path only "
+                                 "(use engine='auto' or 'numpy')")
+        if not _kernel.available():
+            raise MetrologyError("engine 'jit': numba is not importable (or METRO_JIT=0); "
+                                 "install numba or use engine='numpy'")
+        return True
+    return uncertainty != "mc" and n_frames >= JIT_MIN_FRAMES and _kernel.available()
+
+
+def _flag_bits(g: int, count, ok, degenerate, converged, first_present) -> np.ndarray:
+    """Flag bits of ring ``g`` from its per-frame fit outcome, (F,) uint32."""
+    bits = _GROUP_BITS[g]
+    flags = np.where(count < 3, bits["too_few"], 0).astype(np.uint32)
+    flags |= np.where(degenerate, bits["degenerate"], 0).astype(np.uint32)
+    flags |= np.where(ok & ~first_present, bits["no_x"], 0).astype(np.uint32)
+    flags |= np.where(ok & ~converged, bits["not_converged"], 0).astype(np.uint32)
+    flags |= np.where(ok & (count == 3), bits["unchecked"], 0).astype(np.uint32)
+    return flags
+
+
+def _derive_jit(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument, gate_k):
+    """Compiled path: frame-first (F, n, 3) arrays, one kernel call for every frame."""
+    from . import _kernel
+
+    result = _kernel.derive_block(points_all, sigma_all, n_base, base_k, platform_k,
+                                  (instrument.constant_mm, instrument.per_metre_mm, instrument.divisor),
+                                  covariance=uncertainty == "linear")
+    flags = np.zeros(points_all.shape[0], dtype=np.uint32)
+    for g in range(2):
+        flags |= _flag_bits(g, result.count[g], result.ok[g], result.degenerate[g], result.converged[g],
+                            result.first_present[g])
+        flags |= np.where(result.ratio[g] > gate_k, _GROUP_BITS[g]["gate"], 0).astype(np.uint32)
+    worst_target = np.where(result.ratio > gate_k, result.worst, -1)
+    return result.poses, result.covariance, flags, worst_target, result.ratio, result.sigma_sources
+
+
+def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument, gate_k,
+                  mc_samples, generator, chunk_frames):
+    """Vectorised NumPy path: component-layout (3, n, F) arrays in blocks of frames."""
+    from ._circle import fit_rings, residual_gate
+    from ._frames import compose, pose_covariance, ring_frame
+    from ._uncertainty import monte_carlo_covariance, target_sigma
+
+    n_frames = points_all.shape[2]
+    poses = np.full((n_frames, 6), np.nan)
+    covariance = None if uncertainty == "none" else np.full((n_frames, 6, 6), np.nan)
+    flags = np.zeros(n_frames, dtype=np.uint32)
+    worst_target = np.full((2, n_frames), -1)
+    worst_ratio = np.full((2, n_frames), np.nan)
+    sigma_sources = np.zeros(2, dtype=np.int64)  # [from export, from instrument] coordinate counts
+    for start in range(0, n_frames, max(1, chunk_frames)):  # blocks of frames, vectorised inside
+        sl = slice(start, min(start + chunk_frames, n_frames))
+        rings = []
+        for g, group in enumerate((slice(0, n_base), slice(n_base, None))):
+            points = np.ascontiguousarray(points_all[:, group, sl])
+            sigma, from_instrument = target_sigma(points, sigma_all[:, group, sl], instrument)
+            measured = np.isfinite(points).all(axis=0)
+            sigma_sources += [int((~from_instrument & measured).sum()),
+                              int((from_instrument & measured).sum())]
+            fit = fit_rings(points, measured)
+            frame = ring_frame(fit, points)
+            flags[sl] |= _flag_bits(g, fit.count, fit.ok, fit.degenerate, fit.converged, frame.first_present)
+            residual = np.hypot(fit.normal_res, fit.radial_res)  # -> (n, C)
+            gate_sigma = np.sqrt((sigma**2).mean(axis=0))
+            flagged, worst, ratio = residual_gate(residual.T, gate_sigma.T, gate_k)
+            flags[sl] |= np.where(flagged, _GROUP_BITS[g]["gate"], 0).astype(np.uint32)
+            worst_target[g, sl] = np.where(flagged, worst, -1)
+            worst_ratio[g, sl] = ratio
+            rings.append((points, sigma, from_instrument, fit, frame))
+        (pb, sb, ib, fit_b, frame_b), (pp, sp, ip, fit_p, frame_p) = rings
+        chain = compose(frame_b, frame_p, base_k, platform_k)
+        block = np.concatenate([chain.position_mm, chain.angles_deg])  # -> (6, C)
+        good = frame_b.ok & frame_p.ok
+        poses[sl] = np.where(good, block, np.nan).T
+        if uncertainty == "linear":
+            covariance[sl] = pose_covariance(chain, [(fit_b, frame_b, pb, sb), (fit_p, frame_p, pp, sp)])
+        elif uncertainty == "mc":
+            rect = instrument.kind == "bound"
+            covariance[sl] = monte_carlo_covariance(
+                pb, pp, sb, sp, ib & rect, ip & rect, base_k, platform_k, block, mc_samples, generator)
+    return poses, covariance, flags, worst_target, worst_ratio, sigma_sources
 
 
 def _distance_culprit(points_mm: np.ndarray, nominal_mm: np.ndarray) -> np.ndarray:
