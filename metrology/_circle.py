@@ -334,7 +334,7 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
     def evaluate(p: np.ndarray) -> tuple[np.ndarray, ...]:
         du = u - p[0]
         dv = v - p[1]
-        rho = np.hypot(du, dv)
+        rho = np.sqrt(du * du + dv * dv)  # no overflow risk at mm scale; cheaper than hypot
         res = rho - p[2]
         if not full:
             res *= weight

@@ -163,18 +163,21 @@ try:  # optional at run time: derive_poses falls back to the NumPy path without 
     import numba as _numba
 
     _jit = _numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
+    _jit_inline = _numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, inline="always")
 except ImportError:  # pragma: no cover - exercised only without numba
     _numba = None
 
     def _jit(function):
         return function
 
+    _jit_inline = _jit
 
-@_jit
+
+@_jit_inline
 def _nz(value):
     return 0.0 if np.isnan(value) else value
 
-@_jit
+@_jit_inline
 def _smallest_eigenvector(a, d, f, b, c, e, out):
     """Eigenvector of the smallest eigenvalue of [[a b c] [b d e] [c e f]] (adjugate column)."""
     a00, a11, a22 = d * f - e * e, a * f - c * c, a * d - b * b
@@ -188,7 +191,7 @@ def _smallest_eigenvector(a, d, f, b, c, e, out):
     norm = np.sqrt(x * x + y * y + z * z)
     out[0], out[1], out[2] = x / norm, y / norm, z / norm
 
-@_jit
+@_jit_inline
 def _solve_into(s, rhs, out, n):
     """out[:, i] = S^-1 rhs[:, i] for symmetric S given as s = (xx, yy, zz, xy, xz, yz)."""
     a, d, f, b, c, e = s[0], s[1], s[2], s[3], s[4], s[5]
@@ -204,7 +207,7 @@ def _solve_into(s, rhs, out, n):
         out[1, i] = g1 if np.isfinite(g1) else 0.0
         out[2, i] = g2 if np.isfinite(g2) else 0.0
 
-@_jit
+@_jit_inline
 def _moments(rows, n, out):
     """(xx, yy, zz, xy, xz, yz) of sum_i r_i r_i^T for rows (3, n)."""
     for k in range(6):
@@ -319,7 +322,7 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
         cost = 0.0
         for i in range(n):
             du, dv = work[3, i] - p0, work[4, i] - p1
-            rho = np.hypot(du, dv)
+            rho = np.sqrt(du * du + dv * dv)
             res = (rho - p2) * work[9, i]
             work[5, i], work[6, i], work[7, i], work[8, i] = du, dv, rho, res
             cost += res * res
@@ -353,7 +356,7 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
             trial_cost = 0.0
             for i in range(n):
                 du, dv = work[3, i] - t0, work[4, i] - t1
-                rho = np.hypot(du, dv)
+                rho = np.sqrt(du * du + dv * dv)
                 res = (rho - t2) * work[9, i]
                 work[10, i], work[11, i], work[12, i], work[13, i] = du, dv, rho, res
                 trial_cost += res * res
@@ -379,7 +382,7 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
             height_i = ox * nx + oy * ny + oz * nz_
             ix, iy, iz = ox - height_i * nx, oy - height_i * ny, oz - height_i * nz_
             radial_res = np.sqrt(ix * ix + iy * iy + iz * iz) - p2
-            residual[i] = np.hypot(height_i, radial_res)
+            residual[i] = np.sqrt(height_i * height_i + radial_res * radial_res)
         else:
             residual[i] = np.nan
     nan = 0.0 if ok else np.nan
@@ -434,7 +437,8 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
     _solve_into(w6, work[14:17], work[20:23], n)
     _moments(work[17:20], n, w6)
     _solve_into(w6, work[17:20], work[23:26], n)
-    # parameter covariance theta = (c_n, t_u, t_v, c_u, c_v, r, s)
+    # parameter covariance theta = (c_n, t_u, t_v, c_u, c_v, r, s); the radius (5) does not
+    # move the frame, so its row and column stay zero; symmetric entries filled once
     for a in range(7):
         for b in range(7):
             theta[a, b] = 0.0
@@ -444,15 +448,22 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
         w_nn = v0 * n0x * n0x + v1 * n0y * n0y + v2 * n0z * n0z
         w_rr = v0 * rx * rx + v1 * ry * ry + v2 * rz * rz
         w_nr = v0 * n0x * rx + v1 * n0y * ry + v2 * n0z * rz
-        for a in range(3):
-            gpa, gra = work[20 + a, i], work[23 + a, i]
-            for b in range(3):
-                theta[a, b] += gpa * work[20 + b, i] * w_nn
-                theta[3 + a, 3 + b] += gra * work[23 + b, i] * w_rr
-                theta[a, 3 + b] += gpa * work[23 + b, i] * w_nr
-    for a in range(3):
-        for b in range(3):
-            theta[3 + b, a] = theta[a, 3 + b]
+        g0, g1, g2, h0, h1 = work[20, i], work[21, i], work[22, i], work[23, i], work[24, i]
+        theta[0, 0] += g0 * g0 * w_nn
+        theta[0, 1] += g0 * g1 * w_nn
+        theta[0, 2] += g0 * g2 * w_nn
+        theta[1, 1] += g1 * g1 * w_nn
+        theta[1, 2] += g1 * g2 * w_nn
+        theta[2, 2] += g2 * g2 * w_nn
+        theta[3, 3] += h0 * h0 * w_rr
+        theta[3, 4] += h0 * h1 * w_rr
+        theta[4, 4] += h1 * h1 * w_rr
+        theta[0, 3] += g0 * h0 * w_nr
+        theta[0, 4] += g0 * h1 * w_nr
+        theta[1, 3] += g1 * h0 * w_nr
+        theta[1, 4] += g1 * h1 * w_nr
+        theta[2, 3] += g2 * h0 * w_nr
+        theta[2, 4] += g2 * h1 * w_nr
     inv_reach = 1.0 / reach if frame_ok else 0.0
     y0x, y0y, y0z = _nz(geo[16]), _nz(geo[17]), _nz(geo[18])
     v0, v1, v2 = _nz(sigma[0, 0]) ** 2, _nz(sigma[0, 1]) ** 2, _nz(sigma[0, 2]) ** 2
@@ -461,55 +472,66 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
     lead_r = lx * work[26, 0] + ly * work[27, 0] + lz * work[28, 0]
     for a in range(3):
         theta[a, 6] = -work[20 + a, 0] * lead_n
-        theta[3 + a, 6] = -work[23 + a, 0] * lead_r
-    for a in range(6):
-        theta[6, a] = theta[a, 6]
+    theta[3, 6] = -work[23, 0] * lead_r
+    theta[4, 6] = -work[24, 0] * lead_r
     theta[6, 6] = lx * y0x * inv_reach + ly * y0y * inv_reach + lz * y0z * inv_reach
+    for a in range(7):
+        for b in range(a + 1, 7):
+            theta[b, a] = theta[a, b]
     height0 = _nz(height)
     y_u = (y0x * ux + y0y * uy + y0z * uz) * inv_reach
     y_v = (y0x * vx + y0y * vy + y0z * vz) * inv_reach
     geo[21], geo[22], geo[23], geo[24] = -height0 * y_u, -height0 * y_v, -y_u, -y_v
 
 @_jit
-def _ring_covariance(geo, theta, lever, to_base, turn, cov, a_cols):
-    """Add A theta A^T of one ring to cov (A: 6 x 7, columns in a_cols[j])."""
-    # images of n, u, v: position (to_base q), moment -(to_base (lever x q)), rotation (turn q)
-    for q in range(3):
-        off = 3 + 3 * q if q > 0 else 3
-        qx, qy, qz = (_nz(geo[3]), _nz(geo[4]), _nz(geo[5])) if q == 0 else (geo[off], geo[off + 1],
-                                                                             geo[off + 2])
+def _ring_covariance(geo, theta, lever, to_base, turn, cov, mats):
+    """Add one ring's share to the pose covariance, ``B (P theta P^T) B^T``.
+
+    ``P`` maps theta to the frame's local perturbation ``(c_n, c_u, c_v, psi, -t_v, t_u)``
+    (``dc = Q (c_n, c_u, c_v)``, ``phi = Q (psi, -t_v, t_u)``, ``psi = s + spin . theta``),
+    ``B = [[X, Y], [0, Z]]`` with ``X = M Q``, ``Y = -M [l]x Q``, ``Z = E^-1 M Q``
+    (:func:`metrology._frames.pose_covariance` forms the same product as ``A theta A^T``).
+    mats: scratch (6, 7, 7).
+    """
+    xm, ym, zm, tm, lm, um = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5]
+    for q in range(3):  # columns: images of n, u, v
+        if q == 0:
+            qx, qy, qz = _nz(geo[3]), _nz(geo[4]), _nz(geo[5])
+        else:
+            qx, qy, qz = geo[3 + 3 * q], geo[4 + 3 * q], geo[5 + 3 * q]
         mx = lever[1] * qz - lever[2] * qy
         my = lever[2] * qx - lever[0] * qz
         mz = lever[0] * qy - lever[1] * qx
         for r in range(3):
-            a_cols[7 + q, r] = to_base[r, 0] * qx + to_base[r, 1] * qy + to_base[r, 2] * qz
-            a_cols[7 + q, 3 + r] = 0.0
-            a_cols[10 + q, r] = -(to_base[r, 0] * mx + to_base[r, 1] * my + to_base[r, 2] * mz)
-            a_cols[10 + q, 3 + r] = turn[r, 0] * qx + turn[r, 1] * qy + turn[r, 2] * qz
+            xm[r, q] = to_base[r, 0] * qx + to_base[r, 1] * qy + to_base[r, 2] * qz
+            ym[r, q] = -(to_base[r, 0] * mx + to_base[r, 1] * my + to_base[r, 2] * mz)
+            zm[r, q] = turn[r, 0] * qx + turn[r, 1] * qy + turn[r, 2] * qz
     spin_tu, spin_tv, spin_cu, spin_cv = geo[21], geo[22], geo[23], geo[24]
-    for r in range(6):
-        phi_n, phi_u, phi_v = a_cols[10, r], a_cols[11, r], a_cols[12, r]
-        a_cols[0, r] = a_cols[7, r]
-        a_cols[1, r] = phi_v + spin_tu * phi_n
-        a_cols[2, r] = -phi_u + spin_tv * phi_n
-        a_cols[3, r] = a_cols[8, r] + spin_cu * phi_n
-        a_cols[4, r] = a_cols[9, r] + spin_cv * phi_n
-        a_cols[5, r] = 0.0
-        a_cols[6, r] = phi_n
-    # (A theta) then (A theta) A^T, innermost loops over the 6 contiguous pose rows
-    # (independent accumulators: vectorisable without reassociation)
-    for j in range(7):
-        for r in range(6):
-            a_cols[13 + j, r] = 0.0
-        for k in range(7):
-            weight = theta[k, j]
-            for r in range(6):
-                a_cols[13 + j, r] += a_cols[k, r] * weight
-    for s in range(6):
-        for j in range(7):
-            weight = a_cols[j, s]
-            for r in range(6):
-                cov[s, r] += a_cols[13 + j, r] * weight
+    for k in range(7):  # T = theta P^T (7 x 6)
+        tm[k, 0], tm[k, 1], tm[k, 2] = theta[k, 0], theta[k, 3], theta[k, 4]
+        tm[k, 3] = (theta[k, 6] + spin_tu * theta[k, 1] + spin_tv * theta[k, 2] + spin_cu * theta[k, 3]
+                    + spin_cv * theta[k, 4])
+        tm[k, 4], tm[k, 5] = -theta[k, 2], theta[k, 1]
+    for b in range(6):  # L = P T (6 x 6)
+        lm[0, b], lm[1, b], lm[2, b] = tm[0, b], tm[3, b], tm[4, b]
+        lm[3, b] = (tm[6, b] + spin_tu * tm[1, b] + spin_tv * tm[2, b] + spin_cu * tm[3, b]
+                    + spin_cv * tm[4, b])
+        lm[4, b], lm[5, b] = -tm[2, b], tm[1, b]
+    for r in range(3):  # U = B L
+        for b in range(6):
+            um[r, b] = (xm[r, 0] * lm[0, b] + xm[r, 1] * lm[1, b] + xm[r, 2] * lm[2, b]
+                        + ym[r, 0] * lm[3, b] + ym[r, 1] * lm[4, b] + ym[r, 2] * lm[5, b])
+            um[3 + r, b] = zm[r, 0] * lm[3, b] + zm[r, 1] * lm[4, b] + zm[r, 2] * lm[5, b]
+    for r in range(6):  # cov += U B^T, upper triangle mirrored
+        for c in range(r, 6):
+            if c < 3:
+                value = (um[r, 0] * xm[c, 0] + um[r, 1] * xm[c, 1] + um[r, 2] * xm[c, 2]
+                         + um[r, 3] * ym[c, 0] + um[r, 4] * ym[c, 1] + um[r, 5] * ym[c, 2])
+            else:
+                value = um[r, 3] * zm[c - 3, 0] + um[r, 4] * zm[c - 3, 1] + um[r, 5] * zm[c - 3, 2]
+            cov[r, c] += value
+            if c != r:
+                cov[c, r] += value
 
 
 @_jit
@@ -541,7 +563,7 @@ def _run(points, exported, n_base, constant_mm, per_metre_mm, divisor, base_k, p
     w6 = np.empty(6)
     to_base, turn, rot = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     lever_b, lever_p = np.empty(3), np.empty(3)
-    a_cols = np.empty((20, 6))
+    mats = np.empty((6, 7, 7))
     use = np.empty(n_all, dtype=np.bool_)
     sigma = np.empty((n_all, 3))
     residual = np.empty(n_all)
@@ -551,13 +573,16 @@ def _run(points, exported, n_base, constant_mm, per_metre_mm, divisor, base_k, p
             x, y, z = points[f, i, 0], points[f, i, 1], points[f, i, 2]
             measured = np.isfinite(x) and np.isfinite(y) and np.isfinite(z)
             use[i] = measured
-            fallback = (constant_mm + per_metre_mm * (np.sqrt(x * x + y * y + z * z) / 1000.0)) / divisor
+            fallback = np.nan  # the instrument's figure, computed only when a coordinate needs it
             for k in range(3):
                 value = exported[f, i, k]
                 if np.isfinite(value) and value > 0:
                     sigma[i, k] = value
                     from_export += 1 if measured else 0
                 else:
+                    if np.isnan(fallback):
+                        fallback = (constant_mm + per_metre_mm * (np.sqrt(x * x + y * y + z * z) / 1000.0)
+                                    ) / divisor
                     sigma[i, k] = fallback
                     from_instrument += 1 if measured else 0
         ints[2, 0, f], ints[2, 1, f] = from_export, from_instrument
@@ -628,8 +653,8 @@ def _run(points, exported, n_base, constant_mm, per_metre_mm, divisor, base_k, p
         for r in range(6):
             for c in range(6):
                 out[r, c] = 0.0
-        _ring_covariance(geo_b, theta_b, lever_b, to_base, turn, out, a_cols)
-        _ring_covariance(geo_p, theta_p, lever_p, to_base, turn, out, a_cols)
+        _ring_covariance(geo_b, theta_b, lever_b, to_base, turn, out, mats)
+        _ring_covariance(geo_p, theta_p, lever_p, to_base, turn, out, mats)
         if not good:
             for r in range(6):
                 for c in range(6):

@@ -373,7 +373,7 @@ def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty
             fit = fit_rings(points, measured)
             frame = ring_frame(fit, points)
             flags[sl] |= _flag_bits(g, fit.count, fit.ok, fit.degenerate, fit.converged, frame.first_present)
-            residual = np.hypot(fit.normal_res, fit.radial_res)  # -> (n, C)
+            residual = np.sqrt(fit.normal_res**2 + fit.radial_res**2)  # -> (n, C)
             gate_sigma = np.sqrt((sigma**2).mean(axis=0))
             flagged, worst, ratio = residual_gate(residual.T, gate_sigma.T, gate_k)
             flags[sl] |= np.where(flagged, _GROUP_BITS[g]["gate"], 0).astype(np.uint32)
