@@ -46,8 +46,11 @@ def _sha256(path: Path) -> str:
 def _source_files(paths: Sequence[str | os.PathLike[str]], table_sources: Sequence[str]) -> list[Path]:
     """Files actually read (the reader's list, else the given files / directory contents)."""
     found = [Path(s) for s in table_sources if Path(s).is_file()]
-    if found:
-        return found
+    return found or _given_files(paths)
+
+
+def _given_files(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
+    """List the given files and the files of the given directories."""
     files: list[Path] = []
     for item in paths:
         path = Path(item)
@@ -56,6 +59,28 @@ def _source_files(paths: Sequence[str | os.PathLike[str]], table_sources: Sequen
         elif path.is_file():
             files.append(path)
     return files
+
+
+class _BackgroundHashes:
+    """SHA-256 of files computed in one worker thread while the caller parses them.
+
+    hashlib releases the GIL on large updates, so hashing overlaps the parse instead
+    of reading the input a second time after it.  :meth:`get` falls back to hashing in
+    the calling thread for a file that was not submitted.
+    """
+
+    def __init__(self, files: Sequence[Path]) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-sha256")
+        self._futures = {Path(f): self._pool.submit(_sha256, Path(f)) for f in files}
+
+    def get(self, path: Path) -> str:
+        future = self._futures.get(Path(path))
+        return future.result() if future is not None else _sha256(Path(path))
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _layout_from_text(text: str, where: str) -> TargetLayout:
@@ -200,12 +225,16 @@ def ingest_run(
     robot_text = _read_text(robot, "robot description") if robot is not None else None
     if robot is not None:
         StewartPlatform.from_toml(robot)  # validate before anything is written
-    table = read_targets(items, format=format, units=units, columns=columns, rate_hz=rate_hz,
-                         layout=layout_obj)
-    commands_traj = Trajectory.from_csv(commands) if commands is not None else None
-    truth_traj = Trajectory.from_csv(truth) if truth is not None else None
+    hashes = _BackgroundHashes(_given_files(items))
+    try:
+        table = read_targets(items, format=format, units=units, columns=columns, rate_hz=rate_hz,
+                             layout=layout_obj)
+        commands_traj = Trajectory.from_csv(commands) if commands is not None else None
+        truth_traj = Trajectory.from_csv(truth) if truth is not None else None
 
-    sources = [{"path": str(p), "sha256": _sha256(p)} for p in _source_files(items, table.source)]
+        sources = [{"path": str(p), "sha256": hashes.get(p)} for p in _source_files(items, table.source)]
+    finally:
+        hashes.close()
     for label, path in (("commands", commands), ("truth", truth), ("layout", layout), ("robot", robot)):
         if path is not None:
             sources.append({"path": str(path), "sha256": _sha256(Path(path)), "role": label})

@@ -1,0 +1,55 @@
+"""ingest_run provenance: the SHA-256 of every file read (hashed while the reader parses)."""
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import metrology
+from metrology import TargetTable, write_points_csv, write_points_per_epoch
+
+REPO = Path(__file__).resolve().parent.parent
+LAYOUT = REPO / "sample_data" / "layouts" / "default.toml"
+IDS = ["B1", "B2", "B3", "P1"]
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _table(rng, n_frames=6) -> TargetTable:
+    xyz = rng.normal(size=(n_frames, len(IDS), 3)) * 300.0 + np.array([0.0, 0.0, 2500.0])
+    return TargetTable.from_arrays(np.arange(n_frames), np.arange(n_frames) * 0.01, IDS, xyz)
+
+
+def _sources(campaign: Path) -> list[dict]:
+    return metrology.Campaign(campaign).read_run("r").attrs["provenance"]["sources"]
+
+
+def test_points_file_and_layout_are_recorded_with_their_sha256(tmp_path, rng):
+    csv = write_points_csv(_table(rng), tmp_path / "run.csv")
+    campaign = tmp_path / "c.h5"
+    metrology.ingest_run(campaign, [csv], "r", layout=LAYOUT)
+    assert _sources(campaign) == [{"path": str(csv), "sha256": _sha(Path(csv))},
+                                  {"path": str(LAYOUT), "sha256": _sha(LAYOUT), "role": "layout"}]
+
+
+def test_directory_of_epoch_files_records_each_file(tmp_path, rng):
+    folder = tmp_path / "epochs"
+    write_points_per_epoch(_table(rng), folder)
+    campaign = tmp_path / "c.h5"
+    metrology.ingest_run(campaign, folder, "r")
+    sources = _sources(campaign)
+    files = sorted(p for p in folder.iterdir() if p.is_file())
+    assert len(sources) == len(files) > 1
+    assert {s["path"]: s["sha256"] for s in sources} == {str(p): _sha(p) for p in files}
+
+
+def test_failed_read_raises_its_error_and_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("Frame,Time [s],Point ID,X [mm],Y [mm],Z [mm]\n0,0,B1,1,2\n", encoding="utf-8")
+    campaign = tmp_path / "c.h5"
+    with pytest.raises(metrology.IngestError, match="bad.csv: line 2"):
+        metrology.ingest_run(campaign, [bad], "r")
+    assert not campaign.exists()
