@@ -8,6 +8,11 @@ poses), with each HDF5 filter (gzip, lzf, none, auto).  Wall and CPU time (a pas
 without tracemalloc) and peak traced memory (a second pass with tracemalloc), each
 beside the baseline's, with ratios.  Goal: ingest + pose
 within 2x the bare parse, peak memory within 3x the table's in-memory size.
+
+The pose maths runs on the compiled kernel (numba) where available; the NumPy path is
+timed beside it, and the kernel's one-off cost per process (numba's import and the
+on-disk cache load) is printed separately, as is the technician's view: ``metro ingest``
++ ``metro pose`` as fresh processes against a fresh process running the bare parse.
 ``--quick`` uses 36,000 frames (6 minutes).
 """
 
@@ -15,6 +20,8 @@ from __future__ import annotations
 
 import gc
 import os
+import subprocess
+import sys
 import tempfile
 import time
 import tracemalloc
@@ -77,13 +84,31 @@ def _metro(path: Path, campaign: Path, compression: str = "gzip"):
     return metrology.pose_run(campaign, "bench", uncertainty="linear", compression=compression)
 
 
-def _derive(table):
+def _derive(table, engine: str = "auto"):
     import metrology
     from kinematics import StewartPlatform, TargetLayout
 
     layout = TargetLayout.from_toml(LAYOUT)
     return metrology.derive_poses(table, layout.base_ids, layout.platform_ids,
-                                  robot=StewartPlatform.from_toml(ROBOT), uncertainty="linear")
+                                  robot=StewartPlatform.from_toml(ROBOT), uncertainty="linear",
+                                  engine=engine)
+
+
+def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float]:
+    """Wall seconds of ``metro ingest`` + ``metro pose`` as new processes, and of a new
+    process doing only the bare parse (interpreter and pandas import included in both)."""
+    metro = Path(sys.executable).with_name("metro")
+    if campaign.exists():
+        campaign.unlink()
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"], check=True)
+    bare = time.perf_counter() - start
+    start = time.perf_counter()
+    subprocess.run([str(metro), "ingest", str(csv), "-o", str(campaign), "--run", "bench", "--layout",
+                    str(LAYOUT), "--robot", str(ROBOT)], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([str(metro), "pose", str(campaign), "--run", "bench", "--uncertainty", "linear"],
+                   check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - start, bare
 
 
 def _in_memory(path: Path):
@@ -112,7 +137,11 @@ def _peak(fn, *args) -> int:
 
 def main(quick: bool = False) -> None:
     import metrology
+    from metrology import _kernel
 
+    start = time.perf_counter()
+    compiled = _kernel.warm_up()
+    load_s = time.perf_counter() - start
     n_frames = 36_000 if quick else 360_000
     with tempfile.TemporaryDirectory() as folder:
         csv = Path(folder) / "targets_points.csv"
@@ -127,10 +156,12 @@ def main(quick: bool = False) -> None:
         print(f"poses: {int(series.valid.sum())} of {len(series)} valid, median U (k=2) "
               f"x {np.nanmedian(series.expanded_uncertainty[:, 0]) * 1000:.1f} um, "
               f"gamma {np.nanmedian(series.expanded_uncertainty[:, 5]):.2e} deg")
+        engine = series.parameters["engine"]
         del series
         compressions = ("gzip", "lzf", "none", "auto")
         cases = {"bare": (_bare_parse, csv), "read": (metrology.read_targets, csv),
-                 "derive": (_derive, table), "memory": (_in_memory, csv)}
+                 "derive": (_derive, table), "derive_numpy": (_derive, table, "numpy"),
+                 "memory": (_in_memory, csv)}
         cases.update({name: (_metro, csv, campaign, name) for name in compressions})
         best: dict[str, tuple[float, float]] = {}
         size_mb = {}
@@ -158,7 +189,8 @@ def main(quick: bool = False) -> None:
 
         line("bare pandas.read_csv (baseline)", bare_s)
         line("read_targets (sniff, parse, validate)", read_s)
-        line("derive_poses (first-order U, in memory)", derive_s)
+        line(f"derive_poses (first-order U, {engine} engine)", derive_s)
+        line("derive_poses (first-order U, NumPy path)", best["derive_numpy"])
         line("read_targets + derive_poses (in memory)", memory_s, goal=True)
         for name, seconds in results.items():
             line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
@@ -166,6 +198,15 @@ def main(quick: bool = False) -> None:
             line(f"  HDF5 {name}: total - (read + derive)",
                  (seconds[0] - memory_s[0], seconds[1] - memory_s[1]))
         print("campaign file: " + ", ".join(f"{name} {mb:.1f} MB" for name, mb in size_mb.items()))
+        state = "loaded" if compiled else "not available (numba missing)"
+        print(f"compiled kernel: {state}; its one-off cost per process (numba import + cache load, or "
+              f"compilation on a new install): {load_s:.2f} s")
+        fresh = [_fresh_processes(csv, campaign) for _ in range(2)]
+        metro_s, bare_fresh_s = min(f[0] for f in fresh), min(f[1] for f in fresh)
+        print(f"{'fresh processes: python -c read_csv':<44}wall {bare_fresh_s:7.2f} ( 1.00x)")
+        print(f"{'fresh processes: metro ingest + metro pose':<44}wall {metro_s:7.2f} "
+              f"({metro_s / bare_fresh_s:5.2f}x; default options; interpreter, imports and kernel load "
+              "included)")
 
         bare_peak = _peak(_bare_parse, csv)
         metro_peak = _peak(_metro, csv, campaign, "gzip")

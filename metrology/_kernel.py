@@ -41,6 +41,14 @@ def available() -> bool:
     return True
 
 
+_LOADED = False  # set once derive_block has run in this process
+
+
+def loaded() -> bool:
+    """Return True once the compiled kernel has run in this process (no loading cost left)."""
+    return _LOADED
+
+
 def warm_up() -> bool:
     """Compile the kernel (or load it from the on-disk cache) on a two-frame problem.
 
@@ -153,6 +161,8 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
             shares = zip(bounds[:-1], bounds[1:], strict=True)
             for done in [pool.submit(_run, *args, int(lo), int(hi)) for lo, hi in shares]:
                 done.result()
+    global _LOADED
+    _LOADED = True
     return KernelResult(poses=poses, covariance=cov if covariance else None, frame_ok=frame_ok,
                         count=ints[0], ok=bools[0], degenerate=bools[1], converged=bools[2],
                         first_present=bools[3], worst=ints[1], ratio=ratio,

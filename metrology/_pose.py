@@ -219,9 +219,10 @@ def derive_poses(
         ``numpy``: the vectorised NumPy path, in blocks of ``chunk_frames``. ``jit``:
         the same algorithm compiled per frame (:mod:`metrology._kernel`, needs numba;
         results equal to rounding, several times faster, parallel over frames).
-        ``auto``: ``jit`` for first-order or no uncertainty on at least
-        :data:`JIT_MIN_FRAMES` frames when numba is available (and ``METRO_JIT`` is not
-        ``0``), else ``numpy``. Monte Carlo always runs on the NumPy path.
+        ``auto``: ``jit`` for first-order or no uncertainty when numba is available (and
+        ``METRO_JIT`` is not ``0``) and the series is long enough to repay loading the
+        kernel (:data:`JIT_MIN_FRAMES`, or :data:`JIT_MIN_FRAMES_LOADED` once this
+        process has used it), else ``numpy``. Monte Carlo always runs on the NumPy path.
 
     Returns
     -------
@@ -299,9 +300,12 @@ def derive_poses(
                       parameters=parameters)
 
 
-#: ``engine="auto"`` compiles (numba) from this many frames on: below it the NumPy path
-#: finishes before the kernel would have been loaded (numba import ~0.3 s).
-JIT_MIN_FRAMES = 20_000
+#: ``engine="auto"`` runs the compiled kernel from this many frames on when it is not yet
+#: loaded in this process: loading it (numba's import and the on-disk cache) costs ~0.7 s,
+#: the NumPy path ~5 us per frame more than the kernel.
+JIT_MIN_FRAMES = 150_000
+#: ... and from this many once it is loaded (a campaign worker, a notebook, a benchmark).
+JIT_MIN_FRAMES_LOADED = 5_000
 
 
 def _use_jit(engine: str, uncertainty: str, n_frames: int) -> bool:
@@ -317,7 +321,8 @@ def _use_jit(engine: str, uncertainty: str, n_frames: int) -> bool:
             raise MetrologyError("engine 'jit': numba is not importable (or METRO_JIT=0); "
                                  "install numba or use engine='numpy'")
         return True
-    return uncertainty != "mc" and n_frames >= JIT_MIN_FRAMES and _kernel.available()
+    threshold = JIT_MIN_FRAMES_LOADED if _kernel.loaded() else JIT_MIN_FRAMES
+    return uncertainty != "mc" and n_frames >= threshold and _kernel.available()
 
 
 def _flag_bits(g: int, count, ok, degenerate, converged, first_present) -> np.ndarray:
