@@ -11,6 +11,8 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
+import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -217,6 +219,30 @@ def _copy_tree(src: h5py.Group, dst: h5py.Group, drop: set[str]) -> None:
             src.copy(obj, dst, name=key)
 
 
+@contextlib.contextmanager
+def _released_in_background(path: Path) -> Iterator[None]:
+    """Hold the file about to be replaced open across the rename; close it in a worker thread.
+
+    Dropping the last link of a large file frees its blocks inside the rename, which is
+    slow on some file systems (0.15-0.2 s for a 200-340 MB campaign on the ext4 ``discard``
+    mount of the development machine).  With the old inode still open, the rename only
+    swaps directory entries and the blocks are freed by the worker's ``close``, after
+    the caller has its result.  POSIX only (Windows refuses to replace an open file).
+    """
+    if os.name != "posix":
+        yield
+        return
+    try:
+        handle = open(path, "rb")  # noqa: SIM115 -- closed by the worker thread below
+    except OSError:
+        yield
+        return
+    try:
+        yield
+    finally:
+        threading.Thread(target=handle.close, name="metro-release-replaced", daemon=True).start()
+
+
 def _check_run_name(name: str) -> str:
     name = str(name)
     if not name or "/" in name or name in (".", ".."):
@@ -360,7 +386,8 @@ class Campaign:
 
         with self._open():
             pass  # schema checked before any write
-        with atomic_path(self.path) as tmp, h5py.File(self.path, "r") as src, h5py.File(tmp, "w") as dst:
+        with _released_in_background(self.path), atomic_path(self.path) as tmp, \
+                h5py.File(self.path, "r") as src, h5py.File(tmp, "w") as dst:
             _copy_tree(src, dst, set(drop))
             update(dst)
 
@@ -493,12 +520,14 @@ class Campaign:
         codes, uniques = _decode_codes(get("target_id"))
         # Categorical -> str is far cheaper than one validated Python string per row
         ids = pd.Series(pd.Categorical.from_codes(codes, categories=pd.Index(uniques, dtype=object)))
+        # copy=False: columns stay views of the datasets read (no consolidating copy of 160 MB)
         data = pd.DataFrame({
-            "frame": get("frame").astype(np.int64), "time_s": get("time_s").astype(float),
+            "frame": get("frame").astype(np.int64, copy=False),
+            "time_s": get("time_s").astype(float, copy=False),
             "target_id": ids.astype("str"),
             "x_mm": xyz[:, 0], "y_mm": xyz[:, 1], "z_mm": xyz[:, 2],
             "sigma_x_mm": sigma[:, 0], "sigma_y_mm": sigma[:, 1], "sigma_z_mm": sigma[:, 2],
-        })
+        }, copy=False)
         frames, first_row, frame_index = frame_runs(data["frame"].to_numpy())
         attrs = _attrs(group)
         return TargetTable(data=data, source=list(attrs.get("source") or []),
