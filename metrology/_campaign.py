@@ -318,12 +318,13 @@ class Campaign:
     ----------
     path : str or Path
         The campaign file.
-    compression : {"gzip", "lzf", "none", "auto"}
+    compression : {"auto", "gzip", "lzf", "none"}
         Filter for the series this object writes (existing datasets keep theirs):
-        ``gzip`` level 1 with shuffle (default; readable by any HDF5 tool), ``lzf``
-        (faster, readable by h5py), ``none`` (chunked only, fastest), ``auto`` (gzip
-        where it at least halves a series, e.g. frames, times, ids, sigmas; none for
-        noisy float series, which shrink only 15-30 %).
+        ``auto`` (default: gzip level 1 + shuffle where it at least halves a series,
+        e.g. frames, times, ids, sigmas, flags; chunked but unfiltered for noisy float
+        series, which shrink only 15-30 % for most of the gzip time), ``gzip`` (every
+        series; smallest), ``lzf`` (faster, readable by h5py), ``none`` (chunked only).
+        All but ``lzf`` are readable by any HDF5 tool.
 
     Examples
     --------
@@ -335,7 +336,7 @@ class Campaign:
     ('demo', [])
     """
 
-    def __init__(self, path: str | Path, compression: str = "gzip") -> None:
+    def __init__(self, path: str | Path, compression: str = "auto") -> None:
         if compression not in COMPRESSIONS:
             raise CampaignError(f"compression: expected one of {', '.join(COMPRESSIONS)}, "
                                 f"got {compression!r}")

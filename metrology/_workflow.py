@@ -168,7 +168,7 @@ def ingest_run(
     metadata: Mapping[str, Any] | None = None,
     attrs: Mapping[str, Any] | None = None,
     replace: bool = False,
-    compression: str = "gzip",
+    compression: str = "auto",
 ) -> IngestResult:
     """Read target exports (and optional commands, truth, layout, robot) into a campaign run.
 
@@ -200,8 +200,9 @@ def ingest_run(
         Extra run attributes.
     replace : bool
         Replace an existing run of that name.
-    compression : {"gzip", "lzf", "none", "auto"}
-        HDF5 filter of the stored series (:class:`Campaign`).
+    compression : {"auto", "gzip", "lzf", "none"}
+        HDF5 filter of the stored series (:class:`Campaign`; ``auto``: gzip only where it
+        halves a series).
 
     Returns
     -------
@@ -335,7 +336,7 @@ def pose_run(
     mc_samples: int = 1000,
     seed: int | None = None,
     align: str | float = "shared-clock",
-    compression: str = "gzip",
+    compression: str = "auto",
 ) -> PoseRunResult:
     """Derive a run's poses (and errors against its commands) and store them.
 
@@ -357,8 +358,9 @@ def pose_run(
         Seed of the Monte Carlo draws.
     align : str or float
         Clock alignment for the errors (:func:`metrology.compute_errors`).
-    compression : {"gzip", "lzf", "none", "auto"}
-        HDF5 filter of the stored series (:class:`Campaign`).
+    compression : {"auto", "gzip", "lzf", "none"}
+        HDF5 filter of the stored series (:class:`Campaign`; ``auto``: gzip only where it
+        halves a series).
 
     Returns
     -------

@@ -26,9 +26,9 @@ def _poses(rng, n=4000):
 def test_auto_compresses_regular_series_and_leaves_noise_unfiltered(tmp_path, rng):
     table, poses = _table(rng), _poses(rng)
     auto = Campaign.create(tmp_path / "auto.h5")
-    Campaign(auto.path, compression="auto").write_run("r", targets=table, poses=poses)
+    auto.write_run("r", targets=table, poses=poses)  # the default
     gzip = Campaign.create(tmp_path / "gzip.h5")
-    gzip.write_run("r", targets=table, poses=poses)
+    Campaign(gzip.path, compression="gzip").write_run("r", targets=table, poses=poses)
     with h5py.File(auto.path, "r") as handle:
         targets, stored = handle["runs/r/targets"], handle["runs/r/poses"]
         for dset in (targets["frame"], targets["time_s"], targets["target_id"], targets["sigma_mm"],
@@ -38,6 +38,9 @@ def test_auto_compresses_regular_series_and_leaves_noise_unfiltered(tmp_path, rn
         for dset in (targets["xyz_mm"], stored["pose"], stored["covariance"]):
             assert dset.compression is None, dset.name
             assert dset.chunks is not None, dset.name
+    with h5py.File(gzip.path, "r") as handle:
+        for dset in (handle["runs/r/targets/xyz_mm"], handle["runs/r/poses/covariance"]):
+            assert dset.compression == "gzip", dset.name
     a, g = auto.read_run("r"), gzip.read_run("r")
     for column in table.data.columns:
         np.testing.assert_array_equal(a.targets.data[column], g.targets.data[column])

@@ -136,13 +136,23 @@ def test_predictions_and_generic_groups(campaign, rng):
 def test_every_dataset_has_a_unit_and_series_are_chunked(campaign, rng):
     campaign.write_run("r", targets=_table(rng), poses=_poses(rng))
     seen = []
+    # default "auto": gzip + shuffle where it halves a series (the regular target series here;
+    # the 20-row pose series are too short to halve), the noisy random floats unfiltered
+    noisy = {"runs/r/targets/xyz_mm", "runs/r/poses/pose", "runs/r/poses/covariance",
+             "runs/r/poses/expanded_uncertainty"}
+    regular = {f"runs/r/targets/{name}" for name in ("frame", "time_s", "target_id", "sigma_mm")}
     with h5py.File(campaign.path, "r") as handle:
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):
                 seen.append(name)
                 assert "unit" in obj.attrs, name
                 assert obj.chunks is not None, name
-                assert obj.compression == "gzip", name
+                assert obj.compression in (None, "gzip"), name
+                assert obj.shuffle == (obj.compression == "gzip"), name
+                if name in noisy:
+                    assert obj.compression is None, name
+                if name in regular:
+                    assert obj.compression == "gzip", name
         handle.visititems(visit)
         # plain h5py access: coordinates and ids readable without metro
         assert handle["runs/r/targets/xyz_mm"].shape[1] == 3
@@ -189,7 +199,7 @@ def test_failed_write_leaves_file_byte_identical(campaign, rng):
     assert sorted(p.name for p in campaign.path.parent.iterdir()) == ["c.h5"]
 
 
-@pytest.mark.parametrize("compression", ["lzf", "none"])
+@pytest.mark.parametrize("compression", ["gzip", "lzf", "none"])
 def test_other_compressions_round_trip(tmp_path, rng, compression):
     camp = Campaign.create(tmp_path / "c.h5")
     writer = Campaign(camp.path, compression=compression)
