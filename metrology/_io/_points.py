@@ -246,7 +246,7 @@ def read_points(path: str | os.PathLike[str], *, units: str | None = None,
     if "time" in specs:
         time_factor = time_unit_factor(specs["time"].unit, f"{path}: line {header_line}")
     if "time" in specs:
-        time_s = frame_data[specs["time"].position].to_numpy(dtype=float) * time_factor
+        time_s = _scaled(frame_data[specs["time"].position], time_factor)
     if "frame" in specs:
         frame = frame_data[specs["frame"].position].to_numpy(dtype=np.int64)
     else:
@@ -266,10 +266,16 @@ def read_points(path: str | os.PathLike[str], *, units: str | None = None,
             sigma_unit = specs[key].unit
             sigma_factor = factor if sigma_unit is None else length_unit_factor(
                 sigma_unit, f"{path}: line {header_line}, column {specs[key].name!r}")
-            sigma.append(frame_data[specs[key].position].to_numpy(dtype=float) * sigma_factor)
+            sigma.append(_scaled(frame_data[specs[key].position], sigma_factor))
     return build_table(frame, time_s, frame_data[specs["id"].position], xyz, sigma, path=path,
                        source=[path], format="points", locate=locate, unit_note=unit_note,
                        warnings=warnings, layout_groups=layout_groups)
+
+
+def _scaled(column: pd.Series, factor: float) -> np.ndarray:
+    """Return the column as float64 times ``factor`` (the parsed column itself when the factor is 1)."""
+    values = column.to_numpy(dtype=float)
+    return values if factor == 1.0 else values * factor
 
 
 def _parse(path: Path, layout: PointsLayout) -> pd.DataFrame:
