@@ -29,10 +29,12 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d")
               help="Read the instrument figure (5 um + 10 um/m) as a standard uncertainty or as a "
                    "rectangular bound (/sqrt 3); recorded when the campaign is created.")
 @click.option("--replace", is_flag=True, help="Replace an existing run of that name.")
-@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="gzip",
+@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="auto",
               show_default=True,
-              help="HDF5 filter of the stored series: gzip (smallest), lzf (faster), none, or auto "
-                   "(gzip only where it halves the size; fastest for long runs).")
+              help="HDF5 filter of the stored series: auto (gzip only on series it halves: frames, "
+                   "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
+                   "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
+                   "none.")
 def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None, units: str | None,
            columns: str | None, rate_hz: float | None, commands: str | None, truth: str | None,
            layout: str | None, robot: str | None, instrument: str, replace: bool,

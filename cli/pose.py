@@ -26,10 +26,12 @@ def _ids(value: str | None) -> list[str] | None:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the Monte Carlo draws.")
 @click.option("--align", default="shared-clock", show_default=True, metavar="shared-clock|xcorr|offset=S",
               help="Clock alignment of measured and commanded poses for the errors.")
-@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="gzip",
+@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="auto",
               show_default=True,
-              help="HDF5 filter of the stored series: gzip (smallest), lzf (faster), none, or auto "
-                   "(gzip only where it halves the size; fastest for long runs).")
+              help="HDF5 filter of the stored series: auto (gzip only on series it halves: frames, "
+                   "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
+                   "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
+                   "none.")
 def pose(campaign: str, run: str, base_targets: str | None, platform_targets: str | None, uncertainty: str,
          robot: str | None, gate_k: float, mc_samples: int, seed: int, align: str,
          compression: str) -> None:
