@@ -288,16 +288,17 @@ def _parse(path: Path, layout: PointsLayout) -> pd.DataFrame:
               for key, spec in layout.columns.items()}
     every_option = _every_option(layout, sorted(dtypes))
     chosen = _parser_options(path, layout, every_option)
+    # When the lean call fails, the call with every option decides: with usecols, pandas drops
+    # the extra fields of an overlong row beyond the sniffed ones, as the reader always did.
+    attempts = [chosen] if chosen == every_option else [chosen, every_option]
     failure: Exception | None = None
-    for options in (chosen, every_option) if chosen != every_option else (chosen,):
+    for options in attempts:
         try:
             return pd.read_csv(
                 path, sep=layout.dialect.sep, decimal=layout.dialect.decimal, header=None,
                 skiprows=layout.header_index + 1, dtype=dtypes, skip_blank_lines=True, engine="c",
                 encoding=layout.encoding, **options)
         except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-            # every_option decides a failure: with usecols, pandas drops the extra fields of an
-            # overlong row after the sniffed ones, and the reader always did
             failure = exc
     raise IngestError(_diagnose(path, layout, failure)) from None
 
