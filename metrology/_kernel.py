@@ -134,8 +134,10 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
     -------
     KernelResult
     """
-    points = np.ascontiguousarray(points_mm, dtype=np.float64)
-    exported = np.ascontiguousarray(exported_sigma_mm, dtype=np.float64)
+    # read-only views always: one compiled signature whether the caller passes copies or
+    # views of a table's buffers (TargetTable._dense(view=True))
+    points = _read_only(np.ascontiguousarray(points_mm, dtype=np.float64))
+    exported = _read_only(np.ascontiguousarray(exported_sigma_mm, dtype=np.float64))
     n_frames = points.shape[0]
     poses = np.empty((n_frames, 6))
     cov = np.empty((n_frames if covariance else 0, 6, 6))
@@ -167,6 +169,12 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
                         count=ints[0], ok=bools[0], degenerate=bools[1], converged=bools[2],
                         first_present=bools[3], worst=ints[1], ratio=ratio,
                         sigma_sources=ints[2].sum(axis=1))
+
+
+def _read_only(values: np.ndarray) -> np.ndarray:
+    view = values.view()
+    view.flags.writeable = False
+    return view
 
 
 try:  # optional at run time: derive_poses falls back to the NumPy path without it

@@ -254,7 +254,7 @@ def derive_poses(
     # dense arrays: frame-first (F, n, 3) for the compiled kernel, component layout (3, n, F)
     # for the NumPy path
     frame_numbers, time_s, points_all, sigma_all = table._dense([*base_ids, *platform_ids],
-                                                                components_first=not jit)
+                                                                components_first=not jit, view=jit)
     n_base = len(base_ids)
     if jit:
         block = _derive_jit(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument,

@@ -116,3 +116,41 @@ def test_unknown_engine_is_refused(sample_robot, rng):
     table, _, layout = synthetic_run(sample_robot, 5, 0.01, rng)
     with pytest.raises(MetrologyError, match="engine: expected auto, numpy or jit"):
         derive_poses(table, layout.base_ids, layout.platform_ids, engine="fortran")
+
+
+def test_table_read_back_from_a_campaign_is_posed_from_views(sample_robot, rng, tmp_path):
+    """The (rows, 3) buffers read from HDF5 reach the kernel as read-only views, not copies."""
+    from metrology import Campaign
+
+    table, _, layout = synthetic_run(sample_robot, 300, 0.01, rng)
+    store = Campaign.create(tmp_path / "c.h5")
+    store.write_run("r", targets=table)
+    stored = Campaign(tmp_path / "c.h5").read_run("r", parts=["targets"]).targets
+    ids = [*layout.base_ids, *layout.platform_ids]
+    _, _, xyz_view, sigma_view = stored._dense(ids, components_first=False, view=True)
+    _, _, xyz_copy, sigma_copy = stored._dense(ids, components_first=False)
+    assert not xyz_view.flags.writeable
+    assert not sigma_view.flags.writeable
+    assert np.shares_memory(xyz_view, stored.data["x_mm"].to_numpy())
+    assert not np.shares_memory(xyz_copy, stored.data["x_mm"].to_numpy())
+    np.testing.assert_array_equal(xyz_view, xyz_copy)
+    np.testing.assert_array_equal(sigma_view, sigma_copy)
+    _assert_same(*_both(stored, layout, robot=sample_robot))
+    np.testing.assert_array_equal(
+        derive_poses(stored, layout.base_ids, layout.platform_ids, robot=sample_robot, engine="jit").poses,
+        derive_poses(table, layout.base_ids, layout.platform_ids, robot=sample_robot, engine="jit").poses)
+
+
+def test_no_view_when_the_requested_order_differs(sample_robot, rng, tmp_path):
+    from metrology import Campaign
+
+    table, _, layout = synthetic_run(sample_robot, 50, 0.01, rng)
+    store = Campaign.create(tmp_path / "c.h5")
+    store.write_run("r", targets=table)
+    stored = Campaign(tmp_path / "c.h5").read_run("r", parts=["targets"]).targets
+    ids = [*layout.platform_ids, *layout.base_ids]  # not the stored order: a gather, a copy
+    _, _, xyz, _ = stored._dense(ids, components_first=False, view=True)
+    assert xyz.flags.writeable
+    assert not np.shares_memory(xyz, stored.data["x_mm"].to_numpy())
+    _, _, reference, _ = stored._dense(ids, components_first=False)
+    np.testing.assert_array_equal(xyz, reference)

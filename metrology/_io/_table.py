@@ -225,12 +225,16 @@ class TargetTable:
         frame, time_s, xyz, sigma = self._dense(ids, components_first=False)
         return TargetArrays(frame=frame, time_s=time_s, xyz_mm=xyz, sigma_mm=sigma)
 
-    def _dense(self, ids: Sequence[str] | None, components_first: bool
+    def _dense(self, ids: Sequence[str] | None, components_first: bool, view: bool = False
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``frame, time_s, xyz, sigma``; xyz/sigma (F, n, 3), or (3, n, F) when ``components_first``.
 
         The component layout is the one the pose code computes in (frame axis last);
-        building it directly saves a transposing pass over the dense arrays.
+        building it directly saves a transposing pass over the dense arrays. With
+        ``view`` (frame-first only), a table whose rows are every frame's requested
+        targets in the requested order and whose x/y/z (sigma) columns are interleaved
+        views of one (rows, 3) buffer (a campaign read back from HDF5) gives read-only
+        (F, n, 3) views of that buffer instead of copies.
         """
         ids = self.target_ids if ids is None else [str(t) for t in ids]
         data = self.data
@@ -253,6 +257,10 @@ class TargetTable:
         if layout is not None:
             # Every frame lists the requested targets in one fixed order: a reshape, no scatter.
             slot = slice(None) if np.array_equal(layout, np.arange(n_ids)) else layout
+            rows = (_interleaved_rows(xyz_columns), _interleaved_rows(sigma_columns)) \
+                if view and not components_first and all_rows and isinstance(slot, slice) else (None, None)
+            if rows[0] is not None and rows[1] is not None:
+                return frames, time_s, rows[0].reshape(shape), rows[1].reshape(shape)
             xyz = np.empty(shape)
             sigma = np.empty(shape)
             for axis in range(3):
@@ -298,6 +306,21 @@ def index_key(data: pd.DataFrame) -> tuple:
 
 def _same_key(stored: tuple, current: tuple) -> bool:
     return stored[0] is current[0] and stored[1:] == current[1:]
+
+
+def _interleaved_rows(columns: Sequence[np.ndarray]) -> np.ndarray | None:
+    """Return a read-only (rows, 3) view when three float64 columns interleave in one row-major buffer."""
+    first = columns[0]
+    if first.ndim != 1 or first.dtype != np.float64 or first.strides != (24,):
+        return None
+    start = first.__array_interface__["data"][0]
+    for offset, column in enumerate(columns):
+        if (column.dtype != np.float64 or column.shape != first.shape or column.strides != (24,)
+                or column.__array_interface__["data"][0] != start + 8 * offset
+                or not np.may_share_memory(first, column)):
+            return None
+    rows = np.lib.stride_tricks.as_strided(first, shape=(first.shape[0], 3), strides=(24, 8), writeable=False)
+    return rows
 
 
 def _regular_layout(codes: np.ndarray, n_frames: int, n_ids: int) -> np.ndarray | None:
