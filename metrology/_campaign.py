@@ -821,8 +821,12 @@ def _write_targets(group: h5py.Group, table: TargetTable, compression: str) -> N
     _put(group, "frame", data["frame"].to_numpy(dtype=np.int64), "1", compression)
     _put(group, "time_s", data["time_s"].to_numpy(dtype=float), "s", compression)
     _put(group, "target_id", _target_id_bytes(table), "1", compression)
-    _put(group, "xyz_mm", data[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float), "mm", compression)
-    sigma = data[["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]].to_numpy(dtype=float)
+    from ._io._table import interleave
+
+    # the readers keep x/y/z and the sigmas interleaved in (rows, 3) buffers: written as they are
+    xyz = interleave([data[c].to_numpy(dtype=float) for c in ("x_mm", "y_mm", "z_mm")])
+    _put(group, "xyz_mm", xyz, "mm", compression)
+    sigma = interleave([data[c].to_numpy(dtype=float) for c in ("sigma_x_mm", "sigma_y_mm", "sigma_z_mm")])
     _put(group, "sigma_mm", sigma, "mm", compression)
     group.attrs["source"] = _encode_attr([str(s) for s in table.source])
     group.attrs["format"] = str(table.format)

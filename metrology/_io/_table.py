@@ -308,6 +308,26 @@ def _same_key(stored: tuple, current: tuple) -> bool:
     return stored[0] is current[0] and stored[1:] == current[1:]
 
 
+def interleave(columns: Sequence[np.ndarray]) -> np.ndarray:
+    """Three columns as one C-ordered (rows, 3) float64 buffer (the columns' own when they already are).
+
+    Parameters
+    ----------
+    columns : sequence of 3 numpy.ndarray, shape (rows,)
+
+    Returns
+    -------
+    numpy.ndarray, shape (rows, 3)
+    """
+    rows = _interleaved_rows(columns)
+    if rows is not None:
+        return rows
+    out = np.empty((columns[0].shape[0], 3))
+    for axis, column in enumerate(columns):
+        out[:, axis] = column
+    return out
+
+
 def _interleaved_rows(columns: Sequence[np.ndarray]) -> np.ndarray | None:
     """Return a read-only (rows, 3) view when three float64 columns interleave in one row-major buffer."""
     first = columns[0]

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .._errors import IngestError
-from ._table import TargetTable, frame_runs, index_key
+from ._table import TargetTable, frame_runs, index_key, interleave
 
 #: |coordinate| above this (in mm) is not a photogrammetric measurement in a lab (100 m)
 MAX_ABS_COORDINATE_MM = 1e5
@@ -111,12 +111,16 @@ def build_table(
     _check_duplicates(frame_index, id_codes, len(id_uniques), original_row, locate, path, frames, id_uniques)
     _check_time(time_s, frames, first_row, frame_index, original_row, locate, path)
 
-    nan_column = np.full(n_rows, np.nan) if sigma_columns is None else None
-    sigma_columns = sigma_columns or [nan_column, nan_column.copy(), nan_column.copy()]
+    # coordinates and sigmas live interleaved in (rows, 3) buffers, the columns are views: the
+    # campaign store and the pose kernel then take the buffers as they are (no copies)
+    xyz_rows = interleave(xyz_columns)
+    sigma_rows = np.full((n_rows, 3), np.nan) if sigma_columns is None else interleave(sigma_columns)
+    if time_s.base is not None:
+        time_s = time_s.copy()  # not a view that keeps the parser's whole float block alive
     data = pd.DataFrame({
         "frame": frame, "time_s": time_s, "target_id": ids,
-        "x_mm": xyz_columns[0], "y_mm": xyz_columns[1], "z_mm": xyz_columns[2],
-        "sigma_x_mm": sigma_columns[0], "sigma_y_mm": sigma_columns[1], "sigma_z_mm": sigma_columns[2],
+        "x_mm": xyz_rows[:, 0], "y_mm": xyz_rows[:, 1], "z_mm": xyz_rows[:, 2],
+        "sigma_x_mm": sigma_rows[:, 0], "sigma_y_mm": sigma_rows[:, 1], "sigma_z_mm": sigma_rows[:, 2],
     }, copy=False)
     id_names = [str(u) for u in id_uniques]
     all_warnings = list(warnings)
