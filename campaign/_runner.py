@@ -368,6 +368,8 @@ def run_campaign(manifest: Manifest | str | os.PathLike[str], out_dir: str | os.
                        available=step_availability(), progress=_Progress(progress))
         campaign_path = _step_metadata(ctx)
         with _timed(ctx):
+            _step_prune(ctx)
+        with _timed(ctx):
             _step_measure(ctx, executor)
         with _timed(ctx):
             calibrated_path = _step_calibrate(ctx)
@@ -552,6 +554,57 @@ def _failed_step(exc: BaseException) -> str:
     return getattr(exc, "step", "ingest")
 
 
+def _step_prune(ctx: _Context) -> None:
+    """Remove what this folder's runner made for an earlier plan that the current plan no longer makes.
+
+    Only outputs with a step record of this output folder are candidates (never a group a
+    user added by hand): compensated commands of methods no longer planned or of runs no
+    longer compensated, predictions of another model kind or of runs no longer evaluated,
+    the calibration when the plan has none. Left in the campaign they would be reported
+    as results of this plan. Their groups go in one atomic rewrite, their files and
+    records with them; an outcome line ``prune`` lists them (no line when nothing went).
+    """
+    if ctx.campaign_path is None or not ctx.campaign_path.exists() or not ctx.state.records:
+        return
+    plan, manifest = ctx.manifest.plan, ctx.manifest
+    methods = set(plan.compensation.methods) if plan.compensation is not None else set()
+    compensated = {r.name for r in manifest.runs_with_role("compensate") if r.commands is not None}
+    kind = plan.model.kind if plan.model is not None else None
+    evaluated = {r.name for r in (*manifest.runs_with_role("test"), *manifest.runs_with_role("compensate"))}
+    groups, files, records = [], [], []
+    for key, record in sorted(ctx.state.records.items()):
+        step, _, name = key.partition("/")
+        if step == "compensate":
+            run, _, method = name.rpartition(".")
+            if method not in methods or run not in compensated:
+                groups.append(f"compensation/{run}/{method}")
+                files.append(ctx.out_dir / "compensated" / f"{name}.csv")
+                records.append((step, name))
+        elif step == "evaluate" and record.get("model_kind") is not None:  # older records: kind unknown
+            if record["model_kind"] != kind or name not in evaluated:
+                groups.append(f"runs/{name}/predictions/{record['model_kind']}")
+                records.append((step, name))
+        elif step == "calibrate" and plan.calibration is None:
+            groups.append("calibration/campaign")
+            files.append(ctx.out_dir / CALIBRATED_FILE)
+            records.append((step, None))
+    if not records:
+        return
+    import metrology
+
+    stored = _stored_groups(ctx.campaign_path)
+    present = [g for g in groups if g in stored]
+    if present:
+        metrology.Campaign(ctx.campaign_path).write(lambda _handle: None, drop=[f"/{g}" for g in present])
+    for path in files:
+        path.unlink(missing_ok=True)
+    for step, name in records:
+        ctx.state.forget(step, name)
+    listed = ", ".join(present) if present else "records only"
+    ctx.outcomes.append(StepOutcome("prune", "done", f"removed outputs of an earlier plan: {listed}",
+                                    computed=len(records)))
+
+
 def _drop_run(campaign: Any, name: str, stored: set[str]) -> None:
     """Remove a run whose inputs now fail, so no stale data stays in the campaign."""
     if name in stored:
@@ -684,7 +737,8 @@ def _step_evaluate(ctx: _Context, model_path: Path | None) -> dict[str, float | 
             for run in todo:
                 value = results.get(run.name)
                 after[run.name] = value
-                ctx.state.record("evaluate", run.name, digests[run.name], error_after_mm=value)
+                ctx.state.record("evaluate", run.name, digests[run.name], error_after_mm=value,
+                                 model_kind=kind)
                 bar.update(1)
     status = "done" if todo else "up to date"
     ctx.outcomes.append(StepOutcome("evaluate", status, "", len(todo), skipped, failed))

@@ -378,3 +378,42 @@ def test_output_folder_is_locked(tmp_path):
         fcntl.flock(handle, fcntl.LOCK_EX)
         with pytest.raises(CampaignError, match="another `metro campaign run` is writing"):
             run_campaign(manifest, out)
+
+
+@needs_pipeline
+def test_outputs_of_an_earlier_plan_are_pruned(tmp_path):
+    """A plan that drops a method or changes the model kind leaves no stale results behind."""
+    import metrology
+
+    manifest = make_campaign(tmp_path / "c")
+    text = manifest.read_text(encoding="utf-8")
+    manifest.write_text(text.replace('methods = ["dual-loop"]', 'methods = ["dual-loop", "iterative"]'),
+                        encoding="utf-8")
+    out = tmp_path / "out"
+    first = run_campaign(manifest, out)
+    assert first.ok, format_summary(first)
+    assert "prune" not in {s.step for s in first.steps}
+    stale_csv = out / "compensated" / "sine_20.iterative.csv"
+    assert stale_csv.exists()
+    camp = metrology.Campaign(out / "campaign.h5")
+    assert "linear" in camp.read_run("sine_20").predictions
+    camp.write_predictions("sine_20", "by-hand", np.zeros((60, 6)))  # not the runner's: must survive
+
+    manifest.write_text(text.replace('kind = "linear"', 'kind = "offset"'), encoding="utf-8")
+    second = run_campaign(manifest, out)
+    assert second.ok, format_summary(second)
+    prune = next(s for s in second.steps if s.step == "prune")
+    assert "compensation/sine_20/iterative" in prune.detail
+    assert "runs/sine_20/predictions/linear" in prune.detail
+    assert not stale_csv.exists()
+    assert (out / "compensated" / "sine_20.dual-loop.csv").exists()
+    assert sorted(camp.read_run("sine_20").predictions) == ["by-hand", "offset"]
+    compensation = camp.read_group("/compensation").datasets
+    assert any(k.startswith("sine_20/dual-loop/") for k in compensation)
+    assert not any(k.startswith("sine_20/iterative/") for k in compensation)
+    assert "prune" in format_summary(second)
+
+    third = run_campaign(manifest, out)
+    assert "prune" not in {s.step for s in third.steps}
+    assert {s.step: s.status for s in third.steps if s.step in ("evaluate", "compensate")} == {
+        "evaluate": "up to date", "compensate": "up to date"}
