@@ -239,6 +239,22 @@ def _moments(rows, n, out):
         out[4] += x * z
         out[5] += y * z
 
+@_jit_inline
+def _lm_evaluate(work, n, centre_u, centre_v, radius, row):
+    """In-plane residuals at (centre_u, centre_v, radius) into work rows row..row+3 (du, dv, rho, res).
+
+    Returns the sum of squared residuals (unused targets: weight 0 in work row 9).
+    """
+    cost = 0.0
+    for i in range(n):
+        du, dv = work[3, i] - centre_u, work[4, i] - centre_v
+        rho = np.sqrt(du * du + dv * dv)
+        res = (rho - radius) * work[9, i]
+        work[row, i], work[row + 1, i], work[row + 2, i], work[row + 3, i] = du, dv, rho, res
+        cost += res * res
+    return cost
+
+
 @_jit
 def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta, residual, work, w6):
     """Fit one ring of one frame; fill geo, theta (7, 7) and residual (n,).
@@ -337,13 +353,7 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
     converged = False
     if ok:
         damping = 1e-6
-        cost = 0.0
-        for i in range(n):
-            du, dv = work[3, i] - p0, work[4, i] - p1
-            rho = np.sqrt(du * du + dv * dv)
-            res = (rho - p2) * work[9, i]
-            work[5, i], work[6, i], work[7, i], work[8, i] = du, dv, rho, res
-            cost += res * res
+        cost = _lm_evaluate(work, n, p0, p1, p2, 5)
         for _ in range(max_iterations):
             j00 = j11 = j01 = j02 = j12 = 0.0
             g0 = g1 = g2 = 0.0
@@ -371,13 +381,7 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
             s1 = -((a01 * g0 + a11 * g1 + a12 * g2) * inv_det)
             s2 = -((a02 * g0 + a12 * g1 + a22 * g2) * inv_det)
             t0, t1, t2 = p0 + s0, p1 + s1, p2 + s2
-            trial_cost = 0.0
-            for i in range(n):
-                du, dv = work[3, i] - t0, work[4, i] - t1
-                rho = np.sqrt(du * du + dv * dv)
-                res = (rho - t2) * work[9, i]
-                work[10, i], work[11, i], work[12, i], work[13, i] = du, dv, rho, res
-                trial_cost += res * res
+            trial_cost = _lm_evaluate(work, n, t0, t1, t2, 10)
             better = np.isfinite(trial_cost) and trial_cost <= cost
             if better:
                 p0, p1, p2, cost = t0, t1, t2, trial_cost
