@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
+
+from . import _engine
+from ._jit import jit, jit_inline
 
 _COLLINEAR_RATIO = 1e-10  # as metrology._circle
 _RAD2DEG = 180.0 / np.pi
@@ -29,24 +31,14 @@ _RAD2DEG = 180.0 / np.pi
 _MIN_FRAMES_PER_THREAD = 20_000
 
 
-@cache
 def available() -> bool:
-    """Return True when numba imports and ``METRO_JIT`` is not ``0``."""
-    if os.environ.get("METRO_JIT", "1").strip() == "0":
-        return False
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-_LOADED = False  # set once derive_block has run in this process
+    """Return True when numba is installed and ``METRO_JIT`` is not ``0``."""
+    return _engine.available()
 
 
 def loaded() -> bool:
-    """Return True once the compiled kernel has run in this process (no loading cost left)."""
-    return _LOADED
+    """Return True once the compiled pose kernel has run in this process (no loading cost left)."""
+    return _engine.loaded("pose")
 
 
 def warm_up() -> bool:
@@ -163,8 +155,7 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
             shares = zip(bounds[:-1], bounds[1:], strict=True)
             for done in [pool.submit(_run, *args, int(lo), int(hi)) for lo, hi in shares]:
                 done.result()
-    global _LOADED
-    _LOADED = True
+    _engine.mark_loaded("pose")
     return KernelResult(poses=poses, covariance=cov if covariance else None, frame_ok=frame_ok,
                         count=ints[0], ok=bools[0], degenerate=bools[1], converged=bools[2],
                         first_present=bools[3], worst=ints[1], ratio=ratio,
@@ -177,18 +168,7 @@ def _read_only(values: np.ndarray) -> np.ndarray:
     return view
 
 
-try:  # optional at run time: derive_poses falls back to the NumPy path without it
-    import numba as _numba
-
-    _jit = _numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
-    _jit_inline = _numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, inline="always")
-except ImportError:  # pragma: no cover - exercised only without numba
-    _numba = None
-
-    def _jit(function):
-        return function
-
-    _jit_inline = _jit
+_jit, _jit_inline = jit, jit_inline
 
 
 @_jit_inline

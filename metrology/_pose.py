@@ -309,7 +309,7 @@ JIT_MIN_FRAMES_LOADED = 5_000
 
 
 def _use_jit(engine: str, uncertainty: str, n_frames: int) -> bool:
-    from . import _kernel
+    from . import _engine
 
     if engine == "numpy":
         return False
@@ -317,12 +317,12 @@ def _use_jit(engine: str, uncertainty: str, n_frames: int) -> bool:
         if uncertainty == "mc":
             raise MetrologyError("engine 'jit': Monte Carlo uncertainty runs on the NumPy path only "
                                  "(use engine='auto' or 'numpy')")
-        if not _kernel.available():
+        if not _engine.available():
             raise MetrologyError("engine 'jit': numba is not importable (or METRO_JIT=0); "
                                  "install numba or use engine='numpy'")
         return True
-    threshold = JIT_MIN_FRAMES_LOADED if _kernel.loaded() else JIT_MIN_FRAMES
-    return uncertainty != "mc" and n_frames >= threshold and _kernel.available()
+    threshold = JIT_MIN_FRAMES_LOADED if _engine.loaded("pose") else JIT_MIN_FRAMES
+    return uncertainty != "mc" and n_frames >= threshold and _engine.available()
 
 
 def _flag_bits(g: int, count, ok, degenerate, converged, first_present) -> np.ndarray:

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from test_pose import synthetic_run
 
-from metrology import InstrumentModel, MetrologyError, TargetTable, _kernel, derive_poses
+from metrology import InstrumentModel, MetrologyError, TargetTable, _engine, derive_poses
 from metrology._pose import JIT_MIN_FRAMES, JIT_MIN_FRAMES_LOADED, _use_jit
 
-pytestmark = pytest.mark.skipif(not _kernel.available(), reason="numba not importable (or METRO_JIT=0)")
+pytestmark = pytest.mark.skipif(not _engine.available(), reason="numba not importable (or METRO_JIT=0)")
 
 
 def _both(table, rings, **kwargs):
@@ -97,16 +97,16 @@ def test_kernel_handles_rings_of_different_sizes(sample_robot, rng):
 def test_engine_choice(monkeypatch):
     assert not _use_jit("numpy", "linear", 10**6)
     assert _use_jit("jit", "linear", 10)
-    monkeypatch.setattr(_kernel, "_LOADED", False)
+    monkeypatch.setattr(_engine, "_LOADED", set())
     assert _use_jit("auto", "linear", JIT_MIN_FRAMES)
     assert not _use_jit("auto", "linear", JIT_MIN_FRAMES - 1)
-    monkeypatch.setattr(_kernel, "_LOADED", True)  # loaded in this process: shorter series pay off
+    monkeypatch.setattr(_engine, "_LOADED", {"pose"})  # loaded in this process: shorter series pay off
     assert _use_jit("auto", "linear", JIT_MIN_FRAMES_LOADED)
     assert not _use_jit("auto", "linear", JIT_MIN_FRAMES_LOADED - 1)
     assert not _use_jit("auto", "mc", 10**6)
     with pytest.raises(MetrologyError, match="Monte Carlo uncertainty runs on the NumPy path"):
         _use_jit("jit", "mc", 10)
-    monkeypatch.setattr(_kernel, "available", lambda: False)
+    monkeypatch.setattr(_engine, "available", lambda: False)
     assert not _use_jit("auto", "linear", 10**6)
     with pytest.raises(MetrologyError, match="numba is not importable"):
         _use_jit("jit", "linear", 10)
