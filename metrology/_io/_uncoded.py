@@ -18,23 +18,30 @@ platform positions, each in its own target frame):
    points within the gate of one target, or one point claimed by two targets, is
    an ambiguity error naming the epoch.
 
-The epoch loop is sequential by nature (each epoch starts from the previous pose);
-the maths inside is vectorised.
+The epoch loop is sequential by nature (each epoch starts from the previous pose). With
+numba, :mod:`metrology._io._track` runs it compiled on every epoch the prediction
+explains, and hands the others (registration, errors) to :func:`_track_epoch` here.
 """
 
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
+from .. import _engine
 from .._errors import IngestError
 from ._table import TargetTable
 from ._validate import build_table
 
 #: at most this many ordered point choices are tried per group during initialisation
 MAX_CANDIDATES = 200_000
+#: epochs from which the compiled tracker (:mod:`metrology._io._track`) runs when numba is
+#: available and not yet loaded in this process (loading it costs ~0.3 s, the Python loop
+#: ~0.6 ms per epoch)
+TRACK_JIT_MIN_EPOCHS = 2_000
 
 
 def _kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -85,7 +92,7 @@ def _group_candidates(nominal: np.ndarray, points: np.ndarray,
 
 
 def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
-                      max_step_mm: float | None = None) -> TargetTable:
+                      max_step_mm: float | None = None, engine: str = "auto") -> TargetTable:
     """Replace arbitrary per-epoch point numbers by the layout's target IDs.
 
     Parameters
@@ -101,6 +108,12 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
         Largest motion of a target between consecutive epochs (ICP correspondence
         distance); default: a third of the smallest distance between two targets
         of a group.
+    engine : {"auto", "numpy", "jit"}
+        ``numpy``: the Python epoch loop (open3d KD-tree per epoch). ``jit``: the
+        compiled tracker (:mod:`metrology._io._track`, numba) on every epoch it can
+        decide alone, the Python loop on the others (registration, errors) - the same
+        assignments. ``auto``: ``jit`` from :data:`TRACK_JIT_MIN_EPOCHS` epochs when numba
+        is available (or once the tracker is loaded in this process).
 
     Returns
     -------
@@ -109,6 +122,11 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
         counting unmatched points and the usual missing-target warnings.
     """
     import open3d as o3d  # only this code path needs open3d
+
+    if engine not in ("auto", "numpy", "jit"):
+        raise IngestError(f"uncoded targets: engine: expected auto, numpy or jit, got {engine!r}")
+    if engine == "jit" and not _engine.available():
+        raise IngestError("uncoded targets: engine 'jit': numba is not importable (or METRO_JIT=0)")
 
     groups = {"base": (list(layout.base_ids), np.asarray(layout.base_positions_mm, dtype=float)),
               "platform": (list(layout.platform_ids), np.asarray(layout.platform_positions_mm, dtype=float))}
@@ -123,7 +141,7 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     codes, _, frame_index, frames, first_row = table._row_index()
     del codes
     ends = np.r_[first_row[1:], len(data)]
-    xyz = data[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float)
+    xyz = np.ascontiguousarray(data[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float))
     where = table.source[0] if table.source else "targets"
     n_layout = sum(len(ids) for ids, _ in groups.values())
 
@@ -135,47 +153,36 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
 
     assigned = np.full(len(data), -1, dtype=np.int64)  # row -> index into all layout ids
     all_ids = [i for ids, _ in groups.values() for i in ids]
-    offsets = {"base": 0, "platform": len(groups["base"][0])}
-    estimation = o3d.pipelines.registration.TransformationEstimationPointToPoint()
-    sources = {name: o3d.geometry.PointCloud(o3d.utility.Vector3dVector(nominal))
-               for name, (_, nominal) in groups.items()}
-    order = list(range(start, len(frames))) + list(range(start - 1, -1, -1))
-    start_poses = dict(poses)
-    previous: dict[str, np.ndarray] = {}
-    for k in order:  # sequential: each epoch starts from its neighbours' poses
-        if k == start - 1:
-            poses, previous = dict(start_poses), {}  # track backwards from the initial epoch
-        rows = slice(int(first_row[k]), int(ends[k]))
-        points = xyz[rows]
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-        tree = o3d.geometry.KDTreeFlann(cloud)
-        claimed: dict[int, str] = {}
-        for name, (ids, nominal) in groups.items():
-            # constant-velocity prior from the two previous epochs
-            prior = poses[name] if name not in previous else poses[name] @ np.linalg.inv(previous[name]) @ \
-                poses[name]
-            label = f"{where}: uncoded targets: frame {int(frames[k])}"
-            matches = _nearest(tree, _apply(prior, nominal), tolerance_mm, ids, label)
-            if len(matches) < len(ids):  # the prior does not explain every target: register first (ICP)
-                result = o3d.pipelines.registration.registration_icp(sources[name], cloud, step, prior,
-                                                                      estimation)
-                registered = result.fitness >= 3 / len(ids) - 1e-9
-                # a registered group matches within the tolerance; a prior alone within the motion bound
-                guess, gate = (result.transformation, tolerance_mm) if registered else (prior, step)
-                matches = _nearest(tree, _apply(guess, nominal), gate, ids, label)
-            for j, point in matches:
-                if point in claimed:
-                    raise IngestError(f"{label}: one point matches both {claimed[point]} and {ids[j]}; the "
-                                      "match is ambiguous")
-                claimed[point] = ids[j]
-                assigned[rows.start + point] = offsets[name] + j
-            if len(matches) >= 3:
-                chosen = np.asarray(matches)
-                rotation, _ = _kabsch(nominal[chosen[:, 0]], points[chosen[:, 1]][None])
-                previous[name] = poses[name]
-                poses[name] = _transform(rotation[0], nominal[chosen[:, 0]], points[chosen[:, 1]])
-            else:
-                previous[name], poses[name] = poses[name], prior
+    names = list(groups)
+    sizes = np.array([len(groups[name][0]) for name in names])
+    group_start = np.r_[0, np.cumsum(sizes)[:-1]]
+    nominal_padded = np.zeros((len(names), int(sizes.max()), 3))
+    for g, name in enumerate(names):
+        nominal_padded[g, :sizes[g]] = groups[name][1]
+    start_poses = np.stack([poses[name] for name in names])  # -> (G, 4, 4) group2cam
+    state = _TrackState(start_poses.copy(), np.zeros_like(start_poses), np.zeros(len(names), dtype=bool))
+    context = _EpochContext(xyz, first_row, ends, frames, groups, names, group_start, tolerance_mm, step,
+                            where, assigned, o3d)
+    order = np.r_[np.arange(start, len(frames)), np.arange(start - 1, -1, -1)].astype(np.int64)
+    n_forward = len(frames) - start
+    compiled = engine == "jit" or (engine == "auto" and _engine.available() and (
+        len(order) >= TRACK_JIT_MIN_EPOCHS or _engine.loaded("track")))
+    claimed = np.full(int((ends - first_row).max()), -1, dtype=np.int64)
+    position = 0
+    while position < len(order):  # sequential: each epoch starts from its neighbours' poses
+        if position == n_forward:  # track backwards from the initial epoch
+            state = _TrackState(start_poses.copy(), np.zeros_like(start_poses),
+                                np.zeros(len(names), dtype=bool))
+        end = n_forward if position < n_forward else len(order)
+        if compiled:
+            from ._track import track
+
+            position = track(xyz, first_row, ends, order, position, end, nominal_padded, group_start, sizes,
+                             state.poses, state.previous, state.has_previous, tolerance_mm, assigned, claimed)
+            if position == end:
+                continue
+        _track_epoch(int(order[position]), state, context)
+        position += 1
 
     keep = assigned >= 0
     unmatched = int((~keep).sum())
@@ -196,6 +203,73 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
                        kept[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float), sigma, path=where,
                        source=table.source, format=table.format, locate=locate,
                        unit_note="as read", warnings=warnings, layout_groups=layout_groups)
+
+
+@dataclass
+class _TrackState:
+    """Per group (layout order): current and previous group2cam (G, 4, 4), whether a previous exists."""
+
+    poses: np.ndarray
+    previous: np.ndarray
+    has_previous: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _EpochContext:
+    """What one epoch's registration needs besides the tracking state."""
+
+    xyz: np.ndarray
+    first_row: np.ndarray
+    ends: np.ndarray
+    frames: np.ndarray
+    groups: dict
+    names: list
+    group_start: np.ndarray
+    tolerance_mm: float
+    step_mm: float
+    where: str
+    assigned: np.ndarray
+    o3d: object
+
+
+def _track_epoch(k: int, state: _TrackState, ctx: _EpochContext) -> None:
+    """Identify the points of epoch ``k`` (open3d KD-tree, ICP when the prior does not explain them)."""
+    o3d = ctx.o3d
+    rows = slice(int(ctx.first_row[k]), int(ctx.ends[k]))
+    points = ctx.xyz[rows]
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    tree = o3d.geometry.KDTreeFlann(cloud)
+    estimation = o3d.pipelines.registration.TransformationEstimationPointToPoint()
+    claimed: dict[int, str] = {}
+    for g, name in enumerate(ctx.names):
+        ids, nominal = ctx.groups[name]
+        # constant-velocity prior from the two previous epochs
+        pose = state.poses[g]
+        prior = pose @ np.linalg.inv(state.previous[g]) @ pose if state.has_previous[g] else pose.copy()
+        label = f"{ctx.where}: uncoded targets: frame {int(ctx.frames[k])}"
+        matches = _nearest(tree, _apply(prior, nominal), ctx.tolerance_mm, ids, label)
+        if len(matches) < len(ids):  # the prior does not explain every target: register first (ICP)
+            source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(nominal))
+            result = o3d.pipelines.registration.registration_icp(source, cloud, ctx.step_mm, prior,
+                                                                  estimation)
+            registered = result.fitness >= 3 / len(ids) - 1e-9
+            # a registered group matches within the tolerance; a prior alone within the motion bound
+            guess, gate = (result.transformation, ctx.tolerance_mm) if registered else (prior, ctx.step_mm)
+            matches = _nearest(tree, _apply(guess, nominal), gate, ids, label)
+        for j, point in matches:
+            if point in claimed:
+                raise IngestError(f"{label}: one point matches both {claimed[point]} and {ids[j]}; the "
+                                  "match is ambiguous")
+            claimed[point] = ids[j]
+            ctx.assigned[rows.start + point] = int(ctx.group_start[g]) + j
+        state.previous[g] = pose
+        state.has_previous[g] = True
+        if len(matches) >= 3:
+            chosen = np.asarray(matches)
+            rotation, _ = _kabsch(nominal[chosen[:, 0]], points[chosen[:, 1]][None])
+            state.poses[g] = _transform(rotation[0], nominal[chosen[:, 0]], points[chosen[:, 1]])
+        else:
+            state.poses[g] = prior
 
 
 def _apply(group2cam: np.ndarray, nominal: np.ndarray) -> np.ndarray:
@@ -240,34 +314,8 @@ def _initialise(points: np.ndarray, groups: dict, tolerance_mm: float, where: st
     if len(joint) > 1:
         listed = ", ".join(f"{b[1]:.3g}/{p[1]:.3g}" for b, p in joint[:4])
         raise IngestError(f"{where}: uncoded targets: frame {frame}: {len(joint)} assignments fit the layout "
-                          "within "
-                          f"{tolerance_mm} mm (base/platform RMS {listed} mm); the layout is symmetric or "
-                          "the "
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          "tolerance too loose: use coded targets or an asymmetric layout")
+                          f"within {tolerance_mm} mm (base/platform RMS {listed} mm); the layout is "
+                          "symmetric or the tolerance too loose: use coded targets or an asymmetric layout")
     poses = {}
     for name, (choice, _) in zip(("base", "platform"), joint[0], strict=True):
         nominal = groups[name][1]

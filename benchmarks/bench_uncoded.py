@@ -1,0 +1,76 @@
+"""Uncoded-target identification: the compiled tracker against the Python epoch loop.
+
+A 100 Hz export of uncoded targets (8 anonymous points per epoch, shuffled and renumbered
+every epoch; platform on a sine/cosine with a slow rotation, 10 um camera noise) is
+identified against the nominal layout by ``metrology.assign_target_ids`` with
+``engine="numpy"`` (the Python loop: open3d KD-tree per epoch, ICP when the prior misses)
+and ``engine="jit"`` (the numba tracker; epochs it cannot decide alone - an occluded
+target, an ambiguity - go to the same Python loop). Both in the same run, on the same
+table; the tables must be equal. ``--quick``: 6,000 epochs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def _export(n_epochs: int, visible_fraction: float, seed: int = 2026):
+    from scipy.spatial.transform import Rotation
+
+    from kinematics import TargetLayout
+    from metrology import TargetTable
+
+    rng = np.random.default_rng(seed)
+    layout = TargetLayout.circle()
+    base2cam = Rotation.from_euler("xyz", [10, 5, 30], degrees=True).as_matrix()
+    time_s = np.arange(n_epochs) * 0.01
+    turn = Rotation.from_euler("xyz", np.column_stack([2 * np.sin(time_s), np.ones(n_epochs),
+                                                       5 * np.sin(0.6 * time_s)]), degrees=True).as_matrix()
+    shift = np.column_stack([60 * np.sin(2 * np.pi * 0.1 * time_s), 20 * np.cos(2 * np.pi * 0.1 * time_s),
+                             np.full(n_epochs, 400.0)])
+    platform = np.einsum("fij,nj->fni", turn, layout.platform_positions_mm) + shift[:, None]
+    base = np.broadcast_to(layout.base_positions_mm, (n_epochs, 4, 3))
+    xyz = np.concatenate([base, platform], axis=1) @ base2cam.T + [100.0, 200.0, 2000.0]
+    xyz = xyz + rng.normal(size=xyz.shape) * 0.01
+    visible = rng.random(xyz.shape[:2]) < visible_fraction
+    visible[0] = True
+    order = np.argsort(rng.random(xyz.shape[:2]), axis=1)  # every epoch numbered anew
+    shuffled = np.take_along_axis(xyz, order[:, :, None], axis=1)
+    table = TargetTable.from_arrays(np.arange(n_epochs), time_s, [str(k + 1) for k in range(8)], shuffled,
+                                    None, np.take_along_axis(visible, order, axis=1))
+    return table, layout
+
+
+def main(quick: bool = False) -> None:
+    from metrology import _engine, assign_target_ids
+    from metrology._io._track import warm_up
+
+    n_epochs = 6_000 if quick else 30_000
+    if not _engine.available():
+        print("numba not available: only the Python loop exists")
+        return
+    start = time.perf_counter()
+    warm_up()
+    print(f"{n_epochs} epochs at 100 Hz, 8 uncoded targets; tracker load (numba import + cache): "
+          f"{time.perf_counter() - start:.2f} s")
+    for visible_fraction in (1.0, 0.99, 0.95):
+        table, layout = _export(n_epochs, visible_fraction)
+        seconds = {}
+        results = {}
+        for engine in ("numpy", "jit"):
+            begin = time.perf_counter()
+            results[engine] = assign_target_ids(table, layout, engine=engine)
+            seconds[engine] = time.perf_counter() - begin
+        same = results["numpy"].data.equals(results["jit"].data)
+        python_rate = n_epochs / seconds["numpy"]
+        print(f"targets visible {visible_fraction:4.0%}: Python loop {python_rate:9,.0f} epochs/s "
+              f"({seconds['numpy']:.2f} s), compiled {n_epochs / seconds['jit']:9,.0f} epochs/s "
+              f"({seconds['jit']:.2f} s): {seconds['numpy'] / seconds['jit']:.1f}x; same table: {same}")
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(quick="--quick" in sys.argv)
