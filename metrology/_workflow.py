@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import mmap
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -36,11 +37,17 @@ def _utc_now() -> str:
 
 
 def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
+    """SHA-256 of a file, in one ``update`` over a memory map.
+
+    One call releases the GIL for the whole file; a loop of 1 MiB reads took the GIL
+    back 200 times per 200 MB and slowed the parallel parse it overlaps by more than
+    the hash costs (measured: read + hash in a thread 0.88-1.27 s vs 0.67-0.71 s).
+    """
     with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+        if os.fstat(handle.fileno()).st_size == 0:
+            return hashlib.sha256(b"").hexdigest()
+        with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
+            return hashlib.sha256(mapped).hexdigest()
 
 
 def _source_files(paths: Sequence[str | os.PathLike[str]], table_sources: Sequence[str]) -> list[Path]:
