@@ -5,11 +5,11 @@ The same algorithm, step for step, as the vectorised NumPy path
 :func:`metrology._frames.compose`, :func:`metrology._frames.pose_covariance`), written
 as scalar code per frame so that one pass over memory does all of it: the NumPy path
 makes some hundred passes over (3, n, C) arrays per block of frames. Long series are
-split between threads (the compiled loop releases the GIL). Results agree with the NumPy path to rounding
-(tests/test_pose_kernel.py compares every output on clean, noisy, occluded and
-degenerate frames).
+split between threads (the compiled loop releases the GIL). Results agree with the NumPy
+path to rounding (tests/test_pose_kernel.py compares every output on clean, noisy,
+occluded and degenerate frames).
 
-numba is optional at run time: :func:`available` says whether it imports, and
+numba is optional at run time: :func:`available` says whether it is installed, and
 :func:`metrology.derive_poses` falls back to the NumPy path without it (or with
 ``METRO_JIT=0`` in the environment). Compiled code is cached on disk next to this
 module (``__pycache__``), so only the first use on a machine pays the compilation.
@@ -168,14 +168,12 @@ def _read_only(values: np.ndarray) -> np.ndarray:
     return view
 
 
-_jit, _jit_inline = jit, jit_inline
-
-
-@_jit_inline
+@jit_inline
 def _nz(value):
     return 0.0 if np.isnan(value) else value
 
-@_jit_inline
+
+@jit_inline
 def _smallest_eigenvector(a, d, f, b, c, e, out):
     """Eigenvector of the smallest eigenvalue of [[a b c] [b d e] [c e f]] (adjugate column)."""
     a00, a11, a22 = d * f - e * e, a * f - c * c, a * d - b * b
@@ -189,7 +187,8 @@ def _smallest_eigenvector(a, d, f, b, c, e, out):
     norm = np.sqrt(x * x + y * y + z * z)
     out[0], out[1], out[2] = x / norm, y / norm, z / norm
 
-@_jit_inline
+
+@jit_inline
 def _solve_into(s, rhs, out, n):
     """out[:, i] = S^-1 rhs[:, i] for symmetric S given as s = (xx, yy, zz, xy, xz, yz)."""
     a, d, f, b, c, e = s[0], s[1], s[2], s[3], s[4], s[5]
@@ -205,7 +204,8 @@ def _solve_into(s, rhs, out, n):
         out[1, i] = g1 if np.isfinite(g1) else 0.0
         out[2, i] = g2 if np.isfinite(g2) else 0.0
 
-@_jit_inline
+
+@jit_inline
 def _moments(rows, n, out):
     """(xx, yy, zz, xy, xz, yz) of sum_i r_i r_i^T for rows (3, n)."""
     for k in range(6):
@@ -219,7 +219,8 @@ def _moments(rows, n, out):
         out[4] += x * z
         out[5] += y * z
 
-@_jit_inline
+
+@jit_inline
 def _lm_evaluate(work, n, centre_u, centre_v, radius, row):
     """In-plane residuals at (centre_u, centre_v, radius) into work rows row..row+3 (du, dv, rho, res).
 
@@ -235,7 +236,7 @@ def _lm_evaluate(work, n, centre_u, centre_v, radius, row):
     return cost
 
 
-@_jit
+@jit
 def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta, residual, work, w6):
     """Fit one ring of one frame; fill geo, theta (7, 7) and residual (n,).
 
@@ -485,7 +486,8 @@ def _ring(points, use_in, sigma, max_iterations, tolerance, want_cov, geo, theta
     y_v = (y0x * vx + y0y * vy + y0z * vz) * inv_reach
     geo[21], geo[22], geo[23], geo[24] = -height0 * y_u, -height0 * y_v, -y_u, -y_v
 
-@_jit
+
+@jit
 def _ring_covariance(geo, theta, lever, to_base, turn, cov, mats):
     """Add one ring's share to the pose covariance, ``B (P theta P^T) B^T``.
 
@@ -536,7 +538,7 @@ def _ring_covariance(geo, theta, lever, to_base, turn, cov, mats):
                 cov[c, r] += value
 
 
-@_jit
+@jit
 def _gate(residual, sigma, n):
     """Largest residual / sqrt(mean sigma^2) of a ring: (target or -1, ratio or NaN)."""
     worst, best = -1, -np.inf
@@ -548,7 +550,7 @@ def _gate(residual, sigma, n):
     return worst, (best if worst >= 0 else np.nan)
 
 
-@_jit
+@jit
 def _run(points, exported, n_base, constant_mm, per_metre_mm, divisor, base_k, platform_k, want_cov,
          max_iterations, tolerance, poses, cov, frame_ok, ints, bools, ratio, start, stop):
     """Frames ``start`` to ``stop`` (a thread's share; the GIL is released)."""
