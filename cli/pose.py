@@ -32,9 +32,13 @@ def _ids(value: str | None) -> list[str] | None:
                    "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
                    "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
                    "none.")
+@click.option("--engine", type=click.Choice(["auto", "numpy", "jit"]), default="auto", show_default=True,
+              help="Pose maths: the NumPy reference, the compiled numba kernel (same results to "
+                   "rounding), or auto (the kernel for long runs when numba is installed). Recorded "
+                   "with the poses.")
 def pose(campaign: str, run: str, base_targets: str | None, platform_targets: str | None, uncertainty: str,
          robot: str | None, gate_k: float, mc_samples: int, seed: int, align: str,
-         compression: str) -> None:
+         compression: str, engine: str) -> None:
     """Derive the platform's pose series of RUN from its targets, and its errors.
 
     Per frame: circle fits of the base and platform targets, their frames, and
@@ -51,7 +55,7 @@ def pose(campaign: str, run: str, base_targets: str | None, platform_targets: st
         result = metrology.pose_run(campaign, run, base_ids=_ids(base_targets),
                                     platform_ids=_ids(platform_targets), uncertainty=uncertainty,
                                     robot=robot, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
-                                    align=align, compression=compression)
+                                    align=align, compression=compression, engine=engine)
     series = result.poses
     summary = series.summary()
     click.echo(f"{campaign}: run {run!r}: {summary['frames']} frames, {summary['valid']} valid; "

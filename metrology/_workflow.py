@@ -210,6 +210,9 @@ def ingest_run(
     compression : {"auto", "gzip", "lzf", "none"}
         HDF5 filter of the stored series (:class:`Campaign`; ``auto``: gzip only where it
         halves a series).
+    engine : {"auto", "numpy", "jit"}
+        Pose maths engine (:func:`metrology.derive_poses`); recorded in the poses'
+        parameters.
 
     Returns
     -------
@@ -344,6 +347,7 @@ def pose_run(
     seed: int | None = None,
     align: str | float = "shared-clock",
     compression: str = "auto",
+    engine: Literal["auto", "numpy", "jit"] = "auto",
 ) -> PoseRunResult:
     """Derive a run's poses (and errors against its commands) and store them.
 
@@ -405,7 +409,7 @@ def pose_run(
     instrument = instrument or instrument_from_assumption(metadata.get("uncertainty_assumption"))
     series = derive_poses(data.targets, base_ids, platform_ids, robot=robot_obj, uncertainty=uncertainty,
                           instrument=instrument, gate_k=gate_k, mc_samples=mc_samples, rng=seed,
-                          layout=layout)
+                          layout=layout, engine=engine)
     errors = compute_errors(series, data.commands, align) if data.commands is not None else None
     notes: tuple[str, ...] = ()
     if robot_obj is None and errors is not None:
