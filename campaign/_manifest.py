@@ -653,9 +653,11 @@ def _plan(table: _Table) -> ProcessingPlan:
         methods = [methods] if isinstance(methods, str) else methods
         if not methods or not all(isinstance(m, str) and m for m in methods):
             comp_t.fail("expected a non-empty list of method names", "methods")
-        if "calibrated+residual" in methods:
-            comp_t.fail("calibrated+residual is not run by campaigns: its residual model must be "
-                        "trained on the calibrated robot's residual (use metro compensate)", "methods")
+        needs_calibration = sorted({"calibrated", "calibrated+residual"} & set(methods))
+        if needs_calibration and "calibration" not in table.values:
+            comp_t.fail(f"{needs_calibration[0]} needs [plan.calibration] (the calibrated robot)", "methods")
+        if "calibrated+residual" in methods and "model" not in table.values:
+            comp_t.fail("calibrated+residual needs [plan.model] (the kind of its residual model)", "methods")
         compensation = CompensationPlan(methods=tuple(methods),
                                         options=_plain(comp_t.get("options", dict, {})))
         comp_t.finish()

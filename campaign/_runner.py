@@ -39,11 +39,12 @@ from ._steps import MeasureTask, RunMeasurement, TargetIds, measure_run, step_av
 
 CAMPAIGN_FILE = "campaign.h5"
 MODEL_FILE = "model.pt"
+RESIDUAL_MODEL_FILE = "model_residual.pt"
 CALIBRATED_FILE = "calibrated_robot.toml"
 SUMMARY_FILE = "summary.json"
 # Bump when a step's recipe changes in a way its inputs do not show.
 _RECIPE = {"metadata": 1, "ingest": 1, "pose": 1, "calibrate": 1, "train": 1, "evaluate": 1,
-           "compensate": 1, "report": 1}
+           "compensate": 1, "report": 1, "train residual": 1}
 
 
 @dataclass(frozen=True)
@@ -378,7 +379,9 @@ def run_campaign(manifest: Manifest | str | os.PathLike[str], out_dir: str | os.
         with _timed(ctx):
             predictions = _step_evaluate(ctx, model_path)
         with _timed(ctx):
-            compensated = _step_compensate(ctx, model_path, calibrated_path)
+            residual_path = _step_train_residual(ctx, calibrated_path)
+        with _timed(ctx):
+            compensated = _step_compensate(ctx, model_path, calibrated_path, residual_path)
         with _timed(ctx):
             reports = _step_report(ctx, model_path)
         result = CampaignResult(
@@ -745,7 +748,51 @@ def _step_evaluate(ctx: _Context, model_path: Path | None) -> dict[str, float | 
     return after
 
 
-def _step_compensate(ctx: _Context, model_path: Path | None, calibrated: Path | None) -> list[Path]:
+def _step_train_residual(ctx: _Context, calibrated: Path | None) -> Path | None:
+    """Train the residual model of ``calibrated+residual`` (only when that method is planned).
+
+    Trained like the plan's model, on the training runs' errors minus what the calibrated
+    robot predicts for their commands; its own outcome line ``train residual``.
+    """
+    plan = ctx.manifest.plan
+    if plan.compensation is None or "calibrated+residual" not in plan.compensation.methods:
+        return None
+    step = "train residual"
+    if not (ctx.planned("train") and ctx.planned("compensate")):
+        ctx.outcomes.append(StepOutcome(step, "not in plan", "needs steps train and compensate"))
+        return None
+    if calibrated is None or ("calibrate", "") not in ctx.run_hash:
+        ctx.outcomes.append(StepOutcome(step, "blocked", "needs step calibrate"))
+        return None
+    from ._steps import train_residual_model
+
+    train_runs = _good_runs(ctx, "train")
+    digest = sha256_json({"recipe": _RECIPE["train residual"], "version": software_version(),
+                          "calibrate": ctx.run_hash[("calibrate", "")],
+                          "runs": {r.name: ctx.run_hash[("pose", r.name)] for r in train_runs},
+                          "model": vars(plan.model)})
+    target = ctx.out_dir / RESIDUAL_MODEL_FILE
+    if ctx.current("train-residual", None, digest) and target.exists():
+        ctx.run_hash[("train-residual", "")] = digest
+        ctx.outcomes.append(StepOutcome(step, "up to date", skipped=1))
+        return target
+    with ctx.progress.bar(step, 1, unit="model") as bar:
+        try:
+            detail = train_residual_model(ctx.campaign_path, [r.name for r in train_runs], plan.model,
+                                          ctx.manifest.robot, calibrated, target)
+        except Exception as exc:  # noqa: BLE001 - reported in the summary
+            ctx.state.forget("train-residual")
+            ctx.outcomes.append(StepOutcome(step, "failed", _one_line(exc), failed=1))
+            return None
+        bar.update(1)
+    ctx.state.record("train-residual", None, digest, runs=[r.name for r in train_runs])
+    ctx.run_hash[("train-residual", "")] = digest
+    ctx.outcomes.append(StepOutcome(step, "done", detail, computed=1))
+    return target
+
+
+def _step_compensate(ctx: _Context, model_path: Path | None, calibrated: Path | None,
+                     residual: Path | None = None) -> list[Path]:
     paths: list[Path] = []
     if _blocked(ctx, "compensate", ("train",)) or model_path is None:
         return paths
@@ -760,7 +807,8 @@ def _step_compensate(ctx: _Context, model_path: Path | None, calibrated: Path | 
     with ctx.progress.bar("compensate", len(jobs), unit="command") as bar:
         for run, method in jobs:
             target = ctx.out_dir / "compensated" / f"{run.name}.{method}.csv"
-            source = ("calibrate", "") if method == "calibrated" else ("train", "")
+            source = {"calibrated": ("calibrate", ""), "calibrated+residual": ("train-residual", "")}.get(
+                method, ("train", ""))
             digest = sha256_json({"recipe": _RECIPE["compensate"], "model": ctx.run_hash.get(source),
                                   "commands": ctx.file_hash(run.commands),
                                   "robot": ctx.file_hash(ctx.manifest.robot), "method": method,
@@ -770,8 +818,11 @@ def _step_compensate(ctx: _Context, model_path: Path | None, calibrated: Path | 
                 skipped += 1
             else:
                 try:
-                    compensate_run(ctx.campaign_path, model_path, run.name, run.commands, method,
-                                   plan.options, ctx.manifest.robot, target, calibrated)
+                    if method == "calibrated+residual" and residual is None:
+                        raise CampaignError("needs the residual model (step train residual)")
+                    compensate_run(ctx.campaign_path, residual if method == "calibrated+residual"
+                                   else model_path, run.name, run.commands, method, plan.options,
+                                   ctx.manifest.robot, target, calibrated)
                 except Exception as exc:  # noqa: BLE001 - reported in the summary
                     failed += 1
                     reasons.append(f"{run.name}/{method}: {_one_line(exc)}")

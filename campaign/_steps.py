@@ -381,6 +381,53 @@ def train_model(campaign_path: Path, run_names: list[str], plan: ModelPlan, mode
     return f"{plan.kind} on {len(runs)} run(s)"
 
 
+def train_residual_model(campaign_path: Path, run_names: list[str], plan: ModelPlan, robot: Path,
+                         calibrated: Path, model_path: Path) -> str:
+    """Train ``plan.kind`` on what the calibrated robot leaves of the named runs' errors.
+
+    The model of ``calibrated+residual`` compensation: its targets are the measured pose
+    errors minus the error the calibrated kinematic model predicts for the same commands
+    (``models.KinematicErrorModel``), so that the two together explain the error.
+
+    Parameters
+    ----------
+    campaign_path : Path
+    run_names : list of str
+        Training runs.
+    plan : ModelPlan
+    robot, calibrated : Path
+        Nominal and calibrated robot TOML.
+    model_path : Path
+        Checkpoint destination (atomic).
+
+    Returns
+    -------
+    str
+        A one-line description for the step list.
+    """
+    import dataclasses
+
+    import kinematics
+    import metrology
+    import models
+
+    kinematic = models.KinematicErrorModel(kinematics.StewartPlatform.from_toml(robot),
+                                           kinematics.StewartPlatform.from_toml(calibrated))
+    campaign = metrology.Campaign(campaign_path)
+    runs = []
+    for name in run_names:
+        series = models.RunSeries.from_run_data(campaign.read_run(name))
+        explained = kinematic.predict(series.time_s, series.commanded)
+        runs.append(dataclasses.replace(
+            series, error=series.error - explained,
+            truth_error=None if series.truth_error is None else series.truth_error - explained))
+    config = models.ModelConfig.from_dict({"kind": plan.kind, **plan.options},
+                                          source="manifest plan.model")
+    predictor = models.train(runs, config, seed=plan.seed)
+    models.save_predictor(predictor, model_path)
+    return f"{plan.kind} on what the calibrated robot leaves, {len(runs)} run(s)"
+
+
 def evaluate_runs(campaign_path: Path, model_path: Path, run_names: list[str]) -> dict[str, float | None]:
     """Predict the error of the named runs, store the predictions, return the residuals.
 
@@ -427,6 +474,8 @@ def compensate_run(campaign_path: Path, model_path: Path, run_name: str, command
     ----------
     campaign_path : Path
     model_path : Path
+        The trained model (for ``calibrated+residual``: the residual model of
+        :func:`train_residual_model`; unused by ``calibrated``).
     run_name : str
     commands : Path
         The run's commanded trajectory CSV, taken as the desired trajectory.
@@ -460,12 +509,13 @@ def compensate_run(campaign_path: Path, model_path: Path, run_name: str, command
     desired = kinematics.Trajectory.from_csv(commands)
     nominal = kinematics.StewartPlatform.from_toml(robot) if robot else None
     config = models.CompensationConfig(**options)
-    if method == "calibrated":
+    if method in ("calibrated", "calibrated+residual"):
         if calibrated is None:
-            raise CampaignError("method calibrated: needs the calibrate step ([plan.calibration])")
+            raise CampaignError(f"method {method}: needs the calibrate step ([plan.calibration])")
+        model = models.load_predictor(model_path) if method == "calibrated+residual" else None
         result = models.compensate(method, desired.time_s, desired.poses, robot=nominal,
                                    calibrated=kinematics.StewartPlatform.from_toml(calibrated),
-                                   config=config)
+                                   model=model, config=config)
     else:
         result = models.compensate(method, desired.time_s, desired.poses,
                                    model=models.load_predictor(model_path), robot=nominal, config=config)
@@ -474,7 +524,7 @@ def compensate_run(campaign_path: Path, model_path: Path, run_name: str, command
     datasets = {"time_s": (result.time_s, "s"), "commanded": (result.commanded, _POSE_UNIT),
                 "predicted_error": (result.predicted_error, _POSE_UNIT),
                 "residual": (result.residual, _POSE_UNIT)}
-    source = calibrated if method == "calibrated" else model_path
+    source = calibrated if method == "calibrated" else model_path  # calibrated+residual: its residual model
     metrology.Campaign(campaign_path).write_group(
         f"/compensation/{run_name}/{method}", datasets,
         attrs={"summary": summary, "model_sha256": models.file_sha256(source)})

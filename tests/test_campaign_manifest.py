@@ -145,9 +145,15 @@ def test_calibration_plan(tmp_path):
     no_robot = BASE.replace('[robot]\nfile = "robot.toml"\n', "")
     with pytest.raises(CampaignError, match=r"plan\.calibration: needs robot\.file"):
         Manifest.from_toml(write(tmp_path, no_robot + "\n[plan.calibration]\n"))
-    with pytest.raises(CampaignError, match=r"plan\.compensation\.methods: calibrated\+residual is not run"):
-        Manifest.from_toml(write(tmp_path, BASE.replace('methods = ["dual-loop"]',
-                                                        'methods = ["calibrated+residual"]')))
+    residual = BASE.replace('methods = ["dual-loop"]', 'methods = ["calibrated+residual"]')
+    with pytest.raises(CampaignError, match=r"plan\.compensation\.methods: calibrated\+residual needs "
+                                            r"\[plan\.calibration\]"):
+        Manifest.from_toml(write(tmp_path, residual))
+    calibrated = BASE.replace('methods = ["dual-loop"]', 'methods = ["calibrated"]')
+    with pytest.raises(CampaignError, match=r"methods: calibrated needs \[plan\.calibration\]"):
+        Manifest.from_toml(write(tmp_path, calibrated))
+    accepted = Manifest.from_toml(write(tmp_path, residual + "\n[plan.calibration]\n"))
+    assert accepted.plan.compensation.methods == ("calibrated+residual",)
 
 
 def test_model_needs_a_training_run(tmp_path):
