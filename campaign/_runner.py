@@ -563,9 +563,10 @@ def _step_prune(ctx: _Context) -> None:
     Only outputs with a step record of this output folder are candidates (never a group a
     user added by hand): compensated commands of methods no longer planned or of runs no
     longer compensated, predictions of another model kind or of runs no longer evaluated,
-    the calibration when the plan has none. Left in the campaign they would be reported
-    as results of this plan. Their groups go in one atomic rewrite, their files and
-    records with them; an outcome line ``prune`` lists them (no line when nothing went).
+    the calibration when the plan has none, the residual model when no method needs it.
+    Left in the campaign they would be reported as results of this plan. Their groups go
+    in one atomic rewrite, their files and records with them; an outcome line ``prune``
+    lists them (no line when nothing went).
     """
     if ctx.campaign_path is None or not ctx.campaign_path.exists() or not ctx.state.records:
         return
@@ -591,6 +592,9 @@ def _step_prune(ctx: _Context) -> None:
             groups.append("calibration/campaign")
             files.append(ctx.out_dir / CALIBRATED_FILE)
             records.append((step, None))
+        elif step == "train-residual" and "calibrated+residual" not in methods:
+            files.append(ctx.out_dir / RESIDUAL_MODEL_FILE)
+            records.append((step, None))
     if not records:
         return
     import metrology
@@ -603,7 +607,8 @@ def _step_prune(ctx: _Context) -> None:
         path.unlink(missing_ok=True)
     for step, name in records:
         ctx.state.forget(step, name)
-    listed = ", ".join(present) if present else "records only"
+    removed = present + [p.name for p in files if p.name in (RESIDUAL_MODEL_FILE, CALIBRATED_FILE)]
+    listed = ", ".join(removed) if removed else "records only"
     ctx.outcomes.append(StepOutcome("prune", "done", f"removed outputs of an earlier plan: {listed}",
                                     computed=len(records)))
 

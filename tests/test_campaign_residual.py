@@ -65,3 +65,5 @@ def test_calibrated_plus_residual_compensation_runs_resumes_and_prunes(tmp_path)
     assert "compensation/sine_x_20/calibrated+residual" in prune.detail
     assert "train residual" not in {s.step for s in third.steps}
     assert not (out / "compensated" / "sine_x_20.calibrated+residual.csv").exists()
+    assert "model_residual.pt" in prune.detail
+    assert not (out / "model_residual.pt").exists()
