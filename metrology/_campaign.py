@@ -140,17 +140,38 @@ def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str, compressio
         row_bytes = max(1, values.itemsize * math.prod(values.shape[1:]))
         rows = max(1, min(max(values.shape[0], 1), _CHUNK_BYTES // row_bytes))
         filters: dict[str, Any] = {}
+        constant = _constant_value(values)
         if compression == "auto" and values.size:
-            compression = "gzip" if _gzip_pays(values, rows) else "none"
+            compression = "gzip" if constant is not None or _gzip_pays(values, rows) else "none"
         if compression == "gzip":
             filters = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
         elif compression == "lzf":
             filters = {"compression": "lzf", "shuffle": True}
-        dset = group.create_dataset(
-            name, data=values, chunks=(rows, *values.shape[1:]), maxshape=(None, *values.shape[1:]),
-            **filters)
+        layout = {"chunks": (rows, *values.shape[1:]), "maxshape": (None, *values.shape[1:]), **filters}
+        if constant is not None:
+            # every element the same bits (no exported sigmas: NaN; one sigma for all): the
+            # dataset's fill value holds it and no chunk is written - any HDF5 reader returns
+            # the value everywhere, without reading or inflating 69 MB of one number
+            dset = group.create_dataset(name, shape=values.shape, dtype=values.dtype, fillvalue=constant,
+                                        **layout)
+        else:
+            dset = group.create_dataset(name, data=values, **layout)
     dset.attrs["unit"] = unit
     return dset
+
+
+#: series shorter than this are written as they are, even when constant
+_CONSTANT_MIN_VALUES = 4096
+
+
+def _constant_value(values: np.ndarray) -> np.generic | None:
+    """Return the single value of a long series whose elements all have the same bits, else None."""
+    if values.size < _CONSTANT_MIN_VALUES or values.itemsize not in (1, 2, 4, 8) or values.dtype.fields:
+        return None
+    bits = np.ascontiguousarray(values).reshape(-1).view(f"u{values.itemsize}")
+    if bits.min() != bits.max():
+        return None
+    return values.reshape(-1)[0]
 
 
 def _encode_strings(values: np.ndarray) -> np.ndarray:

@@ -236,3 +236,35 @@ def test_write_runs_in_one_step_equals_separate_writes(tmp_path):
         np.testing.assert_array_equal(a.read_run(n).commands.poses, b.read_run(n).commands.poses)
     with h5py.File(one) as h5:
         assert h5["runs/r2"].attrs["k"] == "r2"
+
+
+@pytest.mark.parametrize("compression", ["auto", "gzip", "none"])
+def test_constant_series_are_stored_as_fill_values(tmp_path, rng, compression):
+    """One value everywhere (no exported sigmas, one sigma for all) costs no chunk, reads back exactly."""
+    n_frames, ids = 2000, ["B1", "B2", "B3", "P1", "P2", "P3"]
+    xyz = rng.normal(size=(n_frames, len(ids), 3)) * 100.0
+    frames, time_s = np.arange(n_frames), np.arange(n_frames) * 0.01
+    without = TargetTable.from_arrays(frames, time_s, ids, xyz)  # sigmas: NaN everywhere
+    uniform = TargetTable.from_arrays(frames, time_s, ids, xyz,
+                                      sigma_mm=np.full((n_frames, len(ids)), 0.02))
+    mixed_zeros = np.zeros((n_frames, len(ids)))
+    mixed_zeros[5, 2] = -0.0  # the same value, other bits: stored as is
+    Campaign.create(tmp_path / "c.h5")
+    store = Campaign(tmp_path / "c.h5", compression=compression)
+    store.write_runs([{"name": "without", "targets": without}, {"name": "uniform", "targets": uniform}])
+    store.write_group("/extra", {"zeros": (mixed_zeros, "mm"), "short": (np.full(100, 7.0), "mm")})
+    with h5py.File(tmp_path / "c.h5", "r") as handle:
+        for run, value in (("without", np.nan), ("uniform", 0.02)):
+            dset = handle[f"runs/{run}/targets/sigma_mm"]
+            assert dset.id.get_storage_size() == 0  # no chunk written
+            assert dset.attrs["unit"] == "mm"
+            np.testing.assert_array_equal(dset[...], np.full((n_frames * len(ids), 3), value))
+        assert handle["runs/uniform/targets/xyz_mm"].id.get_storage_size() > 0
+        zeros = handle["extra/zeros"]
+        assert zeros.id.get_storage_size() > 0
+        assert np.signbit(zeros[5, 2])
+        assert not np.signbit(zeros[5, 1])
+        assert handle["extra/short"].id.get_storage_size() > 0
+    back = Campaign(tmp_path / "c.h5").read_run("uniform").targets
+    np.testing.assert_array_equal(back.data["sigma_x_mm"].to_numpy(), 0.02)
+    assert np.isnan(Campaign(tmp_path / "c.h5").read_run("without").targets.data["sigma_y_mm"]).all()
