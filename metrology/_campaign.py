@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ._commands import ErrorSeries
+from ._engine import usable_cpus
 from ._errors import CampaignError
 from ._pose import PoseSeries
 
@@ -154,10 +155,50 @@ def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str, compressio
             # the value everywhere, without reading or inflating 69 MB of one number
             dset = group.create_dataset(name, shape=values.shape, dtype=values.dtype, fillvalue=constant,
                                         **layout)
+        elif compression == "gzip" and values.shape[0] >= _PARALLEL_MIN_CHUNKS * rows:
+            dset = group.create_dataset(name, shape=values.shape, dtype=values.dtype, **layout)
+            _write_gzip_chunks(dset, values, rows)
         else:
             dset = group.create_dataset(name, data=values, **layout)
     dset.attrs["unit"] = unit
     return dset
+
+
+#: series of at least this many chunks are deflated in parallel threads (direct chunk writes)
+_PARALLEL_MIN_CHUNKS = 4
+
+
+def _write_gzip_chunks(dset: h5py.Dataset, values: np.ndarray, rows: int) -> None:
+    """Write a shuffle + gzip-1 dataset chunk by chunk, the chunks deflated in threads.
+
+    HDF5 runs its filters on one thread; zlib releases the GIL, so the chunks are
+    shuffled (numpy byte transpose, the HDF5 shuffle filter's layout) and deflated
+    (``zlib.compress``, the zlib stream of HDF5's deflate filter) in a pool and written
+    with ``write_direct_chunk``. The file is the one HDF5 itself would write: every
+    reader inflates and unshuffles it as usual. The last chunk is padded with zeros, the
+    default fill value, as HDF5 pads an edge chunk.
+    """
+    import zlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    values = np.ascontiguousarray(values)
+    itemsize = values.itemsize
+    chunk_shape = (rows, *values.shape[1:])
+
+    def deflate(start: int) -> bytes:
+        block = values[start:start + rows]
+        if block.shape[0] < rows:
+            padded = np.zeros(chunk_shape, dtype=values.dtype)
+            padded[:block.shape[0]] = block
+            block = padded
+        shuffled = np.ascontiguousarray(block).reshape(-1).view(np.uint8).reshape(-1, itemsize).T
+        return zlib.compress(np.ascontiguousarray(shuffled).tobytes(), 1)
+
+    starts = range(0, values.shape[0], rows)
+    zeros = (0,) * (values.ndim - 1)
+    with ThreadPoolExecutor(max(1, min(len(starts), usable_cpus()))) as pool:
+        for start, data in zip(starts, pool.map(deflate, starts), strict=True):
+            dset.id.write_direct_chunk((start, *zeros), data, 0)
 
 
 #: series shorter than this are written as they are, even when constant
@@ -222,7 +263,48 @@ def _get(group: h5py.Group, part: str, name: str, file: Path) -> np.ndarray:
         raise CampaignError(f"{file}: dataset {dset.name} has no unit attribute")
     if expected is not None and unit != expected:
         raise CampaignError(f"{file}: dataset {dset.name}: unit {unit!r}, expected {expected!r}")
-    return dset[...]
+    return _read_series(dset)
+
+
+def _read_series(dset: h5py.Dataset) -> np.ndarray:
+    """Read a dataset; a long shuffle + gzip series is inflated in threads (else ``dset[...]``).
+
+    The mirror of :func:`_write_gzip_chunks`: raw chunks are read in order, then inflated
+    and unshuffled in a pool (zlib releases the GIL). Any other layout - other filters,
+    chunks along more than the first axis, unallocated (fill-value) chunks, a chunk whose
+    filters were skipped - is read by HDF5 itself.
+    """
+    import zlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    chunks, shape = dset.chunks, dset.shape
+    plain = (dset.compression != "gzip" or not dset.shuffle or dset.fletcher32 or dset.scaleoffset is not None
+             or chunks is None or len(shape) == 0 or tuple(chunks[1:]) != tuple(shape[1:])
+             or dset.dtype.kind not in "iufbS" or shape[0] < _PARALLEL_MIN_CHUNKS * chunks[0])
+    if plain:
+        return dset[...]
+    rows = chunks[0]
+    starts = range(0, shape[0], rows)
+    if dset.id.get_num_chunks() != len(starts):
+        return dset[...]
+    zeros = (0,) * (len(shape) - 1)
+    raw = [dset.id.read_direct_chunk((start, *zeros)) for start in starts]
+    if any(mask != 0 for mask, _ in raw):
+        return dset[...]
+    out = np.empty(shape, dtype=dset.dtype)
+    itemsize = dset.dtype.itemsize
+    per_chunk = math.prod(chunks)
+
+    def inflate(k: int) -> None:
+        planes = np.frombuffer(zlib.decompress(raw[k][1]), dtype=np.uint8).reshape(itemsize, per_chunk)
+        block = np.ascontiguousarray(planes.T).view(dset.dtype).reshape(chunks)
+        start = starts[k]
+        stop = min(start + rows, shape[0])
+        out[start:stop] = block[:stop - start]
+
+    with ThreadPoolExecutor(max(1, min(len(starts), usable_cpus()))) as pool:
+        list(pool.map(inflate, range(len(starts))))
+    return out
 
 
 def _copy_tree(src: h5py.Group, dst: h5py.Group, drop: set[str]) -> None:

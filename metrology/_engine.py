@@ -22,6 +22,14 @@ def available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask: taskset, cgroup cpusets), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def loaded(kernel: str) -> bool:
     """Return True once the named kernel (``"pose"``, ``"track"``) has run in this process."""
     return kernel in _LOADED

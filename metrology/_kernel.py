@@ -17,7 +17,6 @@ module (``__pycache__``), so only the first use on a machine pays the compilatio
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -144,7 +143,7 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
             np.ascontiguousarray(platform_target2kinematic, dtype=np.float64),
             bool(covariance), int(max_iterations), float(tolerance),
             poses, cov, frame_ok, ints, bools, ratio)
-    n_threads = threads if threads is not None else min(_usable_cpus(),
+    n_threads = threads if threads is not None else min(_engine.usable_cpus(),
                                                         max(1, n_frames // _MIN_FRAMES_PER_THREAD))
     bounds = np.linspace(0, n_frames, max(1, int(n_threads)) + 1).astype(int)
     if len(bounds) == 2:
@@ -161,14 +160,6 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
                         count=ints[0], ok=bools[0], degenerate=bools[1], converged=bools[2],
                         first_present=bools[3], worst=ints[1], ratio=ratio,
                         sigma_sources=ints[2].sum(axis=1))
-
-
-def _usable_cpus() -> int:
-    """CPUs this process may run on (its affinity mask: taskset, cgroup cpusets), at least 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _read_only(values: np.ndarray) -> np.ndarray:
