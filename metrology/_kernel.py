@@ -9,8 +9,8 @@ split between threads (the compiled loop releases the GIL). Results agree with t
 path to rounding (tests/test_pose_kernel.py compares every output on clean, noisy,
 occluded and degenerate frames).
 
-numba is optional at run time: :func:`available` says whether it is installed, and
-:func:`metrology.derive_poses` falls back to the NumPy path without it (or with
+numba is optional at run time: :func:`metrology._engine.available` says whether it is
+installed, and :func:`metrology.derive_poses` falls back to the NumPy path without it (or with
 ``METRO_JIT=0`` in the environment). Compiled code is cached on disk next to this
 module (``__pycache__``), so only the first use on a machine pays the compilation.
 """
@@ -30,16 +30,6 @@ _RAD2DEG = 180.0 / np.pi
 _MIN_FRAMES_PER_THREAD = 20_000
 
 
-def available() -> bool:
-    """Return True when numba is installed and ``METRO_JIT`` is not ``0``."""
-    return _engine.available()
-
-
-def loaded() -> bool:
-    """Return True once the compiled pose kernel has run in this process (no loading cost left)."""
-    return _engine.loaded("pose")
-
-
 def warm_up() -> bool:
     """Compile the kernel (or load it from the on-disk cache) on a two-frame problem.
 
@@ -48,7 +38,7 @@ def warm_up() -> bool:
     bool
         False when numba is not available (nothing to compile).
     """
-    if not available():
+    if not _engine.available():
         return False
     angle = np.deg2rad([0.0, 90.0, 180.0, 270.0])
     ring = np.c_[200 * np.cos(angle), 200 * np.sin(angle), np.zeros(4)]
@@ -66,8 +56,6 @@ class KernelResult:
     ----------
     poses : (F, 6) ; covariance : (F, 6, 6) or None
         ``platform2base`` (mm, deg) where both ring frames exist, NaN elsewhere.
-    frame_ok : (F,) bool
-        Both ring frames exist.
     count, ok, degenerate, converged, first_present : (2, F)
         Per ring (base, platform): targets used, fit made, degenerate geometry,
         geometric refinement converged (False without a fit), first listed target
@@ -82,7 +70,6 @@ class KernelResult:
 
     poses: np.ndarray
     covariance: np.ndarray | None
-    frame_ok: np.ndarray
     count: np.ndarray
     ok: np.ndarray
     degenerate: np.ndarray
@@ -133,7 +120,6 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
     n_frames = points.shape[0]
     poses = np.empty((n_frames, 6))
     cov = np.empty((n_frames if covariance else 0, 6, 6))
-    frame_ok = np.empty(n_frames, dtype=np.bool_)
     ints = np.empty((3, 2, n_frames), dtype=np.int64)  # count, worst target, sigma sources
     bools = np.empty((4, 2, n_frames), dtype=np.bool_)
     ratio = np.empty((2, n_frames))
@@ -142,7 +128,7 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
             np.ascontiguousarray(base_target2kinematic, dtype=np.float64),
             np.ascontiguousarray(platform_target2kinematic, dtype=np.float64),
             bool(covariance), int(max_iterations), float(tolerance),
-            poses, cov, frame_ok, ints, bools, ratio)
+            poses, cov, ints, bools, ratio)
     n_threads = threads if threads is not None else min(_engine.usable_cpus(),
                                                         max(1, n_frames // _MIN_FRAMES_PER_THREAD))
     bounds = np.linspace(0, n_frames, max(1, int(n_threads)) + 1).astype(int)
@@ -156,10 +142,9 @@ def derive_block(points_mm: np.ndarray, exported_sigma_mm: np.ndarray, n_base: i
             for done in [pool.submit(_run, *args, int(lo), int(hi)) for lo, hi in shares]:
                 done.result()
     _engine.mark_loaded("pose")
-    return KernelResult(poses=poses, covariance=cov if covariance else None, frame_ok=frame_ok,
-                        count=ints[0], ok=bools[0], degenerate=bools[1], converged=bools[2],
-                        first_present=bools[3], worst=ints[1], ratio=ratio,
-                        sigma_sources=ints[2].sum(axis=1))
+    return KernelResult(poses=poses, covariance=cov if covariance else None, count=ints[0], ok=bools[0],
+                        degenerate=bools[1], converged=bools[2], first_present=bools[3], worst=ints[1],
+                        ratio=ratio, sigma_sources=ints[2].sum(axis=1))
 
 
 def _read_only(values: np.ndarray) -> np.ndarray:
@@ -552,7 +537,7 @@ def _gate(residual, sigma, n):
 
 @jit
 def _run(points, exported, n_base, constant_mm, per_metre_mm, divisor, base_k, platform_k, want_cov,
-         max_iterations, tolerance, poses, cov, frame_ok, ints, bools, ratio, start, stop):
+         max_iterations, tolerance, poses, cov, ints, bools, ratio, start, stop):
     """Frames ``start`` to ``stop`` (a thread's share; the GIL is released)."""
     n_all = points.shape[1]
     n_plat = n_all - n_base
@@ -592,11 +577,10 @@ def _run(points, exported, n_base, constant_mm, per_metre_mm, divisor, base_k, p
         ints[2, 0, f], ints[2, 1, f] = from_export, from_instrument
         _ring(points[f, :n_base], use[:n_base], sigma[:n_base], max_iterations, tolerance, want_cov, geo_b,
               theta_b, residual[:n_base], work, w6)
-        ints[1, 0, f], ratio[0, f] = _gate(residual, sigma, n_base)
+        ints[1, 0, f], ratio[0, f] = _gate(residual[:n_base], sigma[:n_base], n_base)
         _ring(points[f, n_base:], use[n_base:], sigma[n_base:], max_iterations, tolerance, want_cov, geo_p,
               theta_p, residual[n_base:], work, w6)
-        worst_p, ratio[1, f] = _gate(residual[n_base:], sigma[n_base:], n_plat)
-        ints[1, 1, f] = worst_p
+        ints[1, 1, f], ratio[1, f] = _gate(residual[n_base:], sigma[n_base:], n_plat)
         for g, geo in ((0, geo_b), (1, geo_p)):
             ints[0, g, f] = int(geo[26])
             bools[0, g, f] = geo[27] > 0
@@ -604,7 +588,6 @@ def _run(points, exported, n_base, constant_mm, per_metre_mm, divisor, base_k, p
             bools[2, g, f] = geo[29] > 0
             bools[3, g, f] = geo[30] > 0
         good = geo_b[25] > 0 and geo_p[25] > 0
-        frame_ok[f] = good
         # chain: to_base = R_Kb R_b^T, lever_p = R_p o_k, position = to_base (o_cam - c_b) + t_Kb
         for r in range(3):
             for c in range(3):
