@@ -115,10 +115,14 @@ def _gzip_pays(values: np.ndarray, rows: int) -> bool:
     import zlib
 
     row_bytes = max(1, values.itemsize * math.prod(values.shape[1:]))
-    sample = np.ascontiguousarray(values[:max(1, min(rows, _AUTO_SAMPLE_BYTES // row_bytes))])
-    raw = sample.view(np.uint8).reshape(-1, values.itemsize)
-    shuffled = np.ascontiguousarray(raw.T).tobytes()  # the HDF5 shuffle filter: byte planes
+    shuffled = _shuffled(values[:max(1, min(rows, _AUTO_SAMPLE_BYTES // row_bytes))])
     return len(zlib.compress(shuffled, 1)) < _AUTO_MAX_RATIO * len(shuffled)
+
+
+def _shuffled(block: np.ndarray) -> bytes:
+    """Return the bytes of ``block`` as the HDF5 shuffle filter lays them out (byte planes)."""
+    raw = np.ascontiguousarray(block).reshape(-1).view(np.uint8).reshape(-1, block.itemsize)
+    return np.ascontiguousarray(raw.T).tobytes()
 
 
 def _put(group: h5py.Group, name: str, values: np.ndarray, unit: str, compression: str = "gzip"
@@ -182,7 +186,6 @@ def _write_gzip_chunks(dset: h5py.Dataset, values: np.ndarray, rows: int) -> Non
     from concurrent.futures import ThreadPoolExecutor
 
     values = np.ascontiguousarray(values)
-    itemsize = values.itemsize
     chunk_shape = (rows, *values.shape[1:])
 
     def deflate(start: int) -> bytes:
@@ -191,8 +194,7 @@ def _write_gzip_chunks(dset: h5py.Dataset, values: np.ndarray, rows: int) -> Non
             padded = np.zeros(chunk_shape, dtype=values.dtype)
             padded[:block.shape[0]] = block
             block = padded
-        shuffled = np.ascontiguousarray(block).reshape(-1).view(np.uint8).reshape(-1, itemsize).T
-        return zlib.compress(np.ascontiguousarray(shuffled).tobytes(), 1)
+        return zlib.compress(_shuffled(block), 1)
 
     starts = range(0, values.shape[0], rows)
     zeros = (0,) * (values.ndim - 1)
@@ -210,7 +212,8 @@ def _constant_value(values: np.ndarray) -> np.generic | None:
     if values.size < _CONSTANT_MIN_VALUES or values.itemsize not in (1, 2, 4, 8) or values.dtype.fields:
         return None
     bits = np.ascontiguousarray(values).reshape(-1).view(f"u{values.itemsize}")
-    if bits.min() != bits.max():
+    head = bits[:_CONSTANT_MIN_VALUES]  # noisy series leave here, without a pass over all of it
+    if head.min() != head.max() or bits.min() != bits.max():
         return None
     return values.reshape(-1)[0]
 
