@@ -157,20 +157,21 @@ class TargetTable:
             frame_index, id_index = np.divmod(flat_index, n_ids)
             points = flat_xyz[flat_index]  # -> (rows, 3)
             sigmas = None if flat_sigma is None else flat_sigma[flat_index]
+        # (rows, 3) buffers with the columns as views, as the readers' tables (build_table):
+        # copied once where they would still be views of the caller's arrays
+        xyz_rows = points.copy() if flat_index is None else points
         if sigmas is None:
-            nan_column = np.full(points.shape[0], np.nan)
-            sigma_columns = [nan_column, nan_column.copy(), nan_column.copy()]
+            sigma_rows = np.full((points.shape[0], 3), np.nan)
         else:
-            sigma_columns = [np.ascontiguousarray(sigmas[:, axis]) for axis in range(3)]
+            sigma_rows = sigmas.copy() if flat_index is None else sigmas
         # Categorical -> str is far cheaper than building one Python string per row.
         id_column = pd.Series(pd.Categorical.from_codes(id_index, categories=ids)).astype("str")
         data = pd.DataFrame({
             "frame": frame[frame_index],
             "time_s": time_s[frame_index],
             "target_id": id_column,
-            "x_mm": np.ascontiguousarray(points[:, 0]), "y_mm": np.ascontiguousarray(points[:, 1]),
-            "z_mm": np.ascontiguousarray(points[:, 2]),
-            "sigma_x_mm": sigma_columns[0], "sigma_y_mm": sigma_columns[1], "sigma_z_mm": sigma_columns[2],
+            "x_mm": xyz_rows[:, 0], "y_mm": xyz_rows[:, 1], "z_mm": xyz_rows[:, 2],
+            "sigma_x_mm": sigma_rows[:, 0], "sigma_y_mm": sigma_rows[:, 1], "sigma_z_mm": sigma_rows[:, 2],
         }, copy=False)
         index = None
         if frame_index.shape[0] and np.all(frame[1:] > frame[:-1]):

@@ -168,6 +168,8 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     compiled = engine == "jit" or (engine == "auto" and _engine.available() and (
         len(order) >= TRACK_JIT_MIN_EPOCHS or _engine.loaded("track")))
     claimed = np.full(int((ends - first_row).max()), -1, dtype=np.int64)
+    if compiled:
+        from ._track import track
     position = 0
     while position < len(order):  # sequential: each epoch starts from its neighbours' poses
         if position == n_forward:  # track backwards from the initial epoch
@@ -175,8 +177,6 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
                                 np.zeros(len(names), dtype=bool))
         end = n_forward if position < n_forward else len(order)
         if compiled:
-            from ._track import track
-
             position = track(xyz, first_row, ends, order, position, end, nominal_padded, group_start, sizes,
                              state.poses, state.previous, state.has_previous, tolerance_mm, assigned, claimed)
             if position == end:

@@ -160,8 +160,14 @@ def first_appearance_codes(values: pd.Categorical) -> tuple[np.ndarray, pd.Index
 
 
 def _columns(values, n_rows: int) -> list[np.ndarray]:
-    """Three contiguous float64 columns from an (n, 3) array or a sequence of three (n,) arrays."""
+    """Three float64 columns from an (n, 3) array or a sequence of three (n,) arrays.
+
+    A C-ordered float64 (n, 3) array gives views of its columns, which :func:`interleave`
+    then takes back as the table's (rows, 3) buffer without a copy.
+    """
     if isinstance(values, np.ndarray) and values.ndim == 2:
+        if values.dtype == np.float64 and values.flags.c_contiguous and values.shape[1] == 3:
+            return [values[:, axis] for axis in range(3)]
         return [np.ascontiguousarray(values[:, axis], dtype=float) for axis in range(3)]
     columns = [np.asarray(c, dtype=float) for c in values]
     if len(columns) != 3 or any(c.shape != (n_rows,) for c in columns):
