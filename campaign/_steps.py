@@ -370,15 +370,20 @@ def train_model(campaign_path: Path, run_names: list[str], plan: ModelPlan, mode
         A one-line description for the step list.
     """
     import metrology
-    import models
 
     campaign = metrology.Campaign(campaign_path)
     runs = [campaign.read_run(name) for name in run_names]
+    _train_and_save(runs, plan, model_path)
+    return f"{plan.kind} on {len(runs)} run(s)"
+
+
+def _train_and_save(runs: list[Any], plan: ModelPlan, model_path: Path) -> None:
+    """Train the plan's model kind (its options and seed) on ``runs`` and save the checkpoint."""
+    import models
+
     config = models.ModelConfig.from_dict({"kind": plan.kind, **plan.options},
                                           source="manifest plan.model")
-    predictor = models.train(runs, config, seed=plan.seed)
-    models.save_predictor(predictor, model_path)
-    return f"{plan.kind} on {len(runs)} run(s)"
+    models.save_predictor(models.train(runs, config, seed=plan.seed), model_path)
 
 
 def train_residual_model(campaign_path: Path, run_names: list[str], plan: ModelPlan, robot: Path,
@@ -421,10 +426,7 @@ def train_residual_model(campaign_path: Path, run_names: list[str], plan: ModelP
         runs.append(dataclasses.replace(
             series, error=series.error - explained,
             truth_error=None if series.truth_error is None else series.truth_error - explained))
-    config = models.ModelConfig.from_dict({"kind": plan.kind, **plan.options},
-                                          source="manifest plan.model")
-    predictor = models.train(runs, config, seed=plan.seed)
-    models.save_predictor(predictor, model_path)
+    _train_and_save(runs, plan, model_path)
     return f"{plan.kind} on what the calibrated robot leaves, {len(runs)} run(s)"
 
 

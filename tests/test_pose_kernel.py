@@ -118,14 +118,18 @@ def test_unknown_engine_is_refused(sample_robot, rng):
         derive_poses(table, layout.base_ids, layout.platform_ids, engine="fortran")
 
 
-def test_table_read_back_from_a_campaign_is_posed_from_views(sample_robot, rng, tmp_path):
-    """The (rows, 3) buffers read from HDF5 reach the kernel as read-only views, not copies."""
+def _read_back(table, folder):
+    """The table as a campaign stores and reads it."""
     from metrology import Campaign
 
+    Campaign.create(folder / "c.h5").write_run("r", targets=table)
+    return Campaign(folder / "c.h5").read_run("r", parts=["targets"]).targets
+
+
+def test_table_read_back_from_a_campaign_is_posed_from_views(sample_robot, rng, tmp_path):
+    """The (rows, 3) buffers read from HDF5 reach the kernel as read-only views, not copies."""
     table, _, layout = synthetic_run(sample_robot, 300, 0.01, rng)
-    store = Campaign.create(tmp_path / "c.h5")
-    store.write_run("r", targets=table)
-    stored = Campaign(tmp_path / "c.h5").read_run("r", parts=["targets"]).targets
+    stored = _read_back(table, tmp_path)
     ids = [*layout.base_ids, *layout.platform_ids]
     _, _, xyz_view, sigma_view = stored._dense(ids, components_first=False, view=True)
     _, _, xyz_copy, sigma_copy = stored._dense(ids, components_first=False)
@@ -142,12 +146,8 @@ def test_table_read_back_from_a_campaign_is_posed_from_views(sample_robot, rng, 
 
 
 def test_no_view_when_the_requested_order_differs(sample_robot, rng, tmp_path):
-    from metrology import Campaign
-
     table, _, layout = synthetic_run(sample_robot, 50, 0.01, rng)
-    store = Campaign.create(tmp_path / "c.h5")
-    store.write_run("r", targets=table)
-    stored = Campaign(tmp_path / "c.h5").read_run("r", parts=["targets"]).targets
+    stored = _read_back(table, tmp_path)
     ids = [*layout.platform_ids, *layout.base_ids]  # not the stored order: a gather, a copy
     _, _, xyz, _ = stored._dense(ids, components_first=False, view=True)
     assert xyz.flags.writeable
