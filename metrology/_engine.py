@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 from functools import cache
 
 _LOADED: set[str] = set()
@@ -28,6 +29,11 @@ def usable_cpus() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def numba_loaded() -> bool:
+    """Return True when numba is imported in this process (a kernel's remaining cost is its cache load)."""
+    return "numba" in sys.modules
 
 
 def loaded(kernel: str) -> bool:
