@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from .pose import echo_pose_result, pose_options, pose_run_options
+
 _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d")
 
 
@@ -35,24 +37,45 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d")
                    "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
                    "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
                    "none.")
+@click.option("--parser", type=click.Choice(["auto", "pandas", "jit"]), default="auto", show_default=True,
+              help="Parser of point lists: pandas.read_csv, the compiled numba reader (the same table, "
+                   "for clean files; pandas reads the others), or auto (compiled for large files).")
+@click.option("--pose", "with_pose", is_flag=True,
+              help="Also derive the poses (and errors) in the same step, as `metro pose` would, with the "
+                   "options below; the campaign is written once.")
+@pose_options
 def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None, units: str | None,
            columns: str | None, rate_hz: float | None, commands: str | None, truth: str | None,
            layout: str | None, robot: str | None, instrument: str, replace: bool,
-           compression: str) -> None:
+           compression: str, parser: str, with_pose: bool, **options) -> None:
     """Read target exports FILE_OR_DIR... into run RUN of a campaign file.
 
     Formats: point lists (any delimiter, decimal comma, vendor headers), a directory
     of per-epoch point files, Qualisys TSV, Vicon CSV, C3D. Errors name the file,
-    line and column; the campaign is only changed when everything was read.
+    line and column; the campaign is only changed when everything was read. With
+    --pose, the poses are derived and stored in the same write.
     """
+    import warnings
+
     import metrology
 
-    result = metrology.ingest_run(
-        campaign, list(inputs), run, format=format_, units=units, columns=columns, rate_hz=rate_hz,
-        commands=commands, truth=truth, layout=layout, robot=robot,
-        instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
-        compression=compression)
+    context = click.get_current_context()
+    if not with_pose:
+        given = [f"--{name.replace('_', '-')}" for name in options
+                 if context.get_parameter_source(name) != click.core.ParameterSource.DEFAULT]
+        if given:
+            raise click.UsageError(f"{', '.join(given)}: pose option(s) apply with --pose only")
+    chosen = pose_run_options(**options) if with_pose else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", metrology.AlignmentWarning)
+        result = metrology.ingest_run(
+            campaign, list(inputs), run, format=format_, units=units, columns=columns, rate_hz=rate_hz,
+            commands=commands, truth=truth, layout=layout, robot=robot,
+            instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
+            compression=compression, pose=chosen, engine=parser)
     click.echo(f"{result.campaign}: run {result.run!r}: {result.n_rows} target rows, {result.n_frames} "
                f"frames, {result.n_targets} targets ({result.format}); stored {', '.join(result.parts)}")
     for warning in result.warnings:
         click.echo(f"warning: {warning}")
+    if result.pose is not None:
+        echo_pose_result(campaign, run, result.pose, caught)

@@ -9,53 +9,51 @@ def _ids(value: str | None) -> list[str] | None:
     return None if value is None else [part.strip() for part in value.split(",") if part.strip()]
 
 
-@click.command()
-@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
-@click.option("--run", "run", required=True, help="Run to pose.")
-@click.option("--base-targets", metavar="B1,B2,...",
-              help="Base target ids, counter-clockwise, the first on +x (default: the stored layout).")
-@click.option("--platform-targets", metavar="P1,P2,...",
-              help="Platform target ids, counter-clockwise, the first on +x (default: the stored layout).")
-@click.option("--uncertainty", type=click.Choice(["linear", "mc", "none"]), default="linear",
-              show_default=True, help="First-order propagation, Monte Carlo (JCGM 101), or none.")
-@click.option("--robot", type=click.Path(exists=True, dir_okay=False),
-              help="Robot TOML for the target-to-kinematic frames (default: the one stored).")
-@click.option("--gate-k", type=float, default=3.0, show_default=True,
-              help="Flag frames with a target more than k sigma off its fitted circle.")
-@click.option("--mc-samples", type=int, default=1000, show_default=True, help="Monte Carlo draws per frame.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the Monte Carlo draws.")
-@click.option("--align", default="shared-clock", show_default=True, metavar="shared-clock|xcorr|offset=S",
-              help="Clock alignment of measured and commanded poses for the errors.")
-@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="auto",
-              show_default=True,
-              help="HDF5 filter of the stored series: auto (gzip only on series it halves: frames, "
-                   "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
-                   "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
-                   "none.")
-@click.option("--engine", type=click.Choice(["auto", "numpy", "jit"]), default="auto", show_default=True,
-              help="Pose maths: the NumPy reference, the compiled numba kernel (same results to "
-                   "rounding), or auto (the kernel for long runs when numba is installed). Recorded "
-                   "with the poses.")
-def pose(campaign: str, run: str, base_targets: str | None, platform_targets: str | None, uncertainty: str,
-         robot: str | None, gate_k: float, mc_samples: int, seed: int, align: str,
-         compression: str, engine: str) -> None:
-    """Derive the platform's pose series of RUN from its targets, and its errors.
+#: the pose options shared by ``metro pose`` and ``metro ingest --pose``
+POSE_OPTIONS = (
+    click.option("--base-targets", metavar="B1,B2,...",
+                 help="Base target ids, counter-clockwise, the first on +x (default: the stored "
+                      "layout)."),
+    click.option("--platform-targets", metavar="P1,P2,...",
+                 help="Platform target ids, counter-clockwise, the first on +x (default: the stored "
+                      "layout)."),
+    click.option("--uncertainty", type=click.Choice(["linear", "mc", "none"]), default="linear",
+                 show_default=True, help="First-order propagation, Monte Carlo (JCGM 101), or none."),
+    click.option("--gate-k", type=float, default=3.0, show_default=True,
+                 help="Flag frames with a target more than k sigma off its fitted circle."),
+    click.option("--mc-samples", type=int, default=1000, show_default=True,
+                 help="Monte Carlo draws per frame."),
+    click.option("--seed", type=int, default=0, show_default=True, help="Seed of the Monte Carlo draws."),
+    click.option("--align", default="shared-clock", show_default=True, metavar="shared-clock|xcorr|offset=S",
+                 help="Clock alignment of measured and commanded poses for the errors."),
+    click.option("--engine", type=click.Choice(["auto", "numpy", "jit"]), default="auto", show_default=True,
+                 help="Pose maths: the NumPy reference, the compiled numba kernel (same results to "
+                      "rounding), or auto (the kernel for long runs when numba is installed). Recorded "
+                      "with the poses."),
+)
 
-    Per frame: circle fits of the base and platform targets, their frames, and
-    platform2base (mm, deg) with a 6x6 covariance and U (k = 2); frames with too
-    few targets or a target beyond the residual gate are flagged. With commanded
-    poses stored, the errors (measured - commanded) are computed too.
-    """
-    import warnings
 
+def pose_options(command):
+    """Apply :data:`POSE_OPTIONS` to a click command."""
+    for option in reversed(POSE_OPTIONS):
+        command = option(command)
+    return command
+
+
+def pose_run_options(base_targets: str | None, platform_targets: str | None, uncertainty: str, gate_k: float,
+                     mc_samples: int, seed: int, align: str, engine: str):
+    """Return the :class:`metrology.PoseOptions` of the parsed options."""
     import metrology
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", metrology.AlignmentWarning)
-        result = metrology.pose_run(campaign, run, base_ids=_ids(base_targets),
-                                    platform_ids=_ids(platform_targets), uncertainty=uncertainty,
-                                    robot=robot, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
-                                    align=align, compression=compression, engine=engine)
+    base, platform = _ids(base_targets), _ids(platform_targets)
+    return metrology.PoseOptions(base_ids=None if base is None else tuple(base),
+                                 platform_ids=None if platform is None else tuple(platform),
+                                 uncertainty=uncertainty, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
+                                 align=align, engine=engine)
+
+
+def echo_pose_result(campaign: str, run: str, result, caught) -> None:
+    """Print a pose result's summary, errors and warnings (``metro pose``, ``metro ingest --pose``)."""
     series = result.poses
     summary = series.summary()
     click.echo(f"{campaign}: run {run!r}: {summary['frames']} frames, {summary['valid']} valid; "
@@ -70,3 +68,37 @@ def pose(campaign: str, run: str, base_targets: str | None, platform_targets: st
         click.echo(f"warning: {line}")
     for item in caught:
         click.echo(f"warning: {item.message}")
+
+
+@click.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--run", "run", required=True, help="Run to pose.")
+@click.option("--robot", type=click.Path(exists=True, dir_okay=False),
+              help="Robot TOML for the target-to-kinematic frames (default: the one stored).")
+@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="auto",
+              show_default=True,
+              help="HDF5 filter of the stored series: auto (gzip only on series it halves: frames, "
+                   "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
+                   "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
+                   "none.")
+@pose_options
+def pose(campaign: str, run: str, robot: str | None, compression: str, **options) -> None:
+    """Derive the platform's pose series of RUN from its targets, and its errors.
+
+    Per frame: circle fits of the base and platform targets, their frames, and
+    platform2base (mm, deg) with a 6x6 covariance and U (k = 2); frames with too
+    few targets or a target beyond the residual gate are flagged. With commanded
+    poses stored, the errors (measured - commanded) are computed too.
+    """
+    import warnings
+
+    import metrology
+
+    chosen = pose_run_options(**options)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", metrology.AlignmentWarning)
+        result = metrology.pose_run(campaign, run, base_ids=chosen.base_ids, platform_ids=chosen.platform_ids,
+                                    uncertainty=chosen.uncertainty, robot=robot, gate_k=chosen.gate_k,
+                                    mc_samples=chosen.mc_samples, seed=chosen.seed, align=chosen.align,
+                                    compression=compression, engine=chosen.engine)
+    echo_pose_result(campaign, run, result, caught)

@@ -28,6 +28,7 @@ from ._uncertainty import COVERAGE_FACTOR, InstrumentModel, expanded_uncertainty
 from ._workflow import (
     EXPORT_KINDS,
     IngestResult,
+    PoseOptions,
     PoseRunResult,
     campaign_info,
     export_run,
@@ -60,6 +61,7 @@ __all__ = [
     "IngestResult",
     "InstrumentModel",
     "MetrologyError",
+    "PoseOptions",
     "PoseRunResult",
     "PoseSeries",
     "RunData",

@@ -131,6 +131,37 @@ def instrument_from_assumption(assumption: Mapping[str, Any] | None) -> Instrume
 
 
 @dataclass(frozen=True)
+class PoseOptions:
+    """How poses are derived from a run's targets, by :func:`pose_run` or by :func:`ingest_run`.
+
+    Attributes
+    ----------
+    base_ids, platform_ids : tuple of str or None
+        Target ids of each ring, counter-clockwise, the first on +x; None: from the
+        layout stored with the run or the campaign.
+    uncertainty : {"linear", "mc", "none"}
+    gate_k : float
+        Residual gate (k sigma).
+    mc_samples : int
+    seed : int or None
+        Seed of the Monte Carlo draws.
+    align : str or float
+        Clock alignment for the errors (:func:`metrology.compute_errors`).
+    engine : {"auto", "numpy", "jit"}
+        Pose maths engine (:func:`metrology.derive_poses`).
+    """
+
+    base_ids: tuple[str, ...] | None = None
+    platform_ids: tuple[str, ...] | None = None
+    uncertainty: Literal["linear", "mc", "none"] = "linear"
+    gate_k: float = 3.0
+    mc_samples: int = 1000
+    seed: int | None = None
+    align: str | float = "shared-clock"
+    engine: Literal["auto", "numpy", "jit"] = "auto"
+
+
+@dataclass(frozen=True)
 class IngestResult:
     """What :func:`ingest_run` stored.
 
@@ -146,6 +177,8 @@ class IngestResult:
         Reader warnings (per-frame problems with counts).
     parts : list of str
         Run parts written.
+    pose : PoseRunResult or None
+        The poses (and errors) derived in the same step (``ingest_run(pose=...)``).
     """
 
     campaign: Path
@@ -156,6 +189,7 @@ class IngestResult:
     n_targets: int
     warnings: list[str] = field(default_factory=list)
     parts: list[str] = field(default_factory=list)
+    pose: PoseRunResult | None = None
 
 
 def ingest_run(
@@ -176,12 +210,18 @@ def ingest_run(
     attrs: Mapping[str, Any] | None = None,
     replace: bool = False,
     compression: str = "auto",
+    pose: PoseOptions | None = None,
+    engine: str = "auto",
 ) -> IngestResult:
     """Read target exports (and optional commands, truth, layout, robot) into a campaign run.
 
     Creates the campaign when it does not exist. Refuses to overwrite an existing
     run unless ``replace``. When a ``simulation.json`` lies beside the first input
     (simulator output), its trajectory description is stored as run attributes.
+    With ``pose``, the run's poses (and errors against its commands) are derived from
+    the table just read and stored in the same atomic write: the campaign then holds
+    what :func:`pose_run` would have added, without reading the targets back or
+    rewriting the file a second time.
 
     Parameters
     ----------
@@ -210,9 +250,11 @@ def ingest_run(
     compression : {"auto", "gzip", "lzf", "none"}
         HDF5 filter of the stored series (:class:`Campaign`; ``auto``: gzip only where it
         halves a series).
-    engine : {"auto", "numpy", "jit"}
-        Pose maths engine (:func:`metrology.derive_poses`); recorded in the poses'
-        parameters.
+    pose : PoseOptions or None
+        Derive and store the poses in the same step (the layout, robot and instrument
+        model are resolved as :func:`pose_run` does: from the run, else the campaign).
+    engine : {"auto", "pandas", "jit"}
+        Parser of points files (:func:`metrology.read_targets`).
 
     Returns
     -------
@@ -220,9 +262,12 @@ def ingest_run(
     """
     from kinematics import StewartPlatform, TargetLayout, Trajectory, software_version
 
+    from ._commands import parse_alignment
     from ._io import read_targets
 
     run = _check_run_name(run)
+    if pose is not None:
+        parse_alignment(pose.align)  # refuse a bad spec before the work
     store = Campaign(campaign, compression=compression)
     exists = store.exists()
     if exists and not replace and run in store.run_names():
@@ -239,7 +284,7 @@ def ingest_run(
     hashes = _BackgroundHashes(_given_files(items))
     try:
         table = read_targets(items, format=format, units=units, columns=columns, rate_hz=rate_hz,
-                             layout=layout_obj)
+                             layout=layout_obj, engine=engine)
         commands_traj = Trajectory.from_csv(commands) if commands is not None else None
         truth_traj = Trajectory.from_csv(truth) if truth is not None else None
 
@@ -265,6 +310,7 @@ def ingest_run(
                        "robot": None if robot is None else str(robot), "replace": bool(replace)},
         "software_version": software_version(), "created_utc": _utc_now(),
     }
+    defaults: dict[str, Any] = {}
     if not exists:
         meta = {"campaign": store.path.stem, **(metadata or {})}
         meta["uncertainty_assumption"] = (instrument or InstrumentModel()).assumption()
@@ -272,23 +318,32 @@ def ingest_run(
             meta["layout_toml"] = layout_text
         if robot_text is not None:
             meta["robot_toml"] = robot_text
-        Campaign.create(store.path, meta)
+        campaign_meta = meta
     else:
-        current = store.metadata()
-        defaults = {}
-        if layout_text is not None and not current.get("layout_toml"):
+        campaign_meta = store.metadata()
+        if layout_text is not None and not campaign_meta.get("layout_toml"):
             defaults["layout_toml"] = layout_text
-        if robot_text is not None and not current.get("robot_toml"):
+        if robot_text is not None and not campaign_meta.get("robot_toml"):
             defaults["robot_toml"] = robot_text
-        if defaults:
-            store.update_metadata(defaults)
-    store.write_run(run, targets=table, commands=commands_traj, truth=truth_traj, provenance=provenance,
-                    attrs=run_attrs, replace=True)
-    optional = (("commands", commands_traj), ("truth", truth_traj))
+    posed = None
+    poses = errors = None
+    if pose is not None:
+        where = f"{store.path}: run {run!r}"
+        posed, pose_provenance = _pose_table(table, commands_traj, run, run_attrs,
+                                             {**campaign_meta, **defaults}, where, pose)
+        poses, errors = posed.poses, posed.errors
+        run_attrs["pose_provenance"] = pose_provenance
+    if not exists:
+        Campaign.create(store.path, meta)
+    elif defaults:
+        store.update_metadata(defaults)
+    store.write_run(run, targets=table, commands=commands_traj, truth=truth_traj, poses=poses, errors=errors,
+                    provenance=provenance, attrs=run_attrs, replace=True)
+    optional = (("commands", commands_traj), ("truth", truth_traj), ("poses", poses), ("errors", errors))
     parts = ["targets"] + [p for p, v in optional if v is not None]
     return IngestResult(campaign=store.path, run=run, format=table.format, n_rows=len(table),
                         n_frames=len(table.frames), n_targets=len(table.target_ids),
-                        warnings=list(table.warnings), parts=parts)
+                        warnings=list(table.warnings), parts=parts, pose=posed)
 
 
 def _simulation_attrs(first_input: Path) -> dict[str, Any]:
@@ -377,40 +432,62 @@ def pose_run(
     -------
     PoseRunResult
     """
-    from kinematics import StewartPlatform, software_version
-
-    from ._commands import compute_errors, parse_alignment
-    from ._pose import derive_poses
+    from ._commands import parse_alignment
 
     parse_alignment(align)  # refuse a bad spec before the work
     store = Campaign(campaign, compression=compression)
     data = store.read_run(run, parts=("targets", "commands"))
     if data.targets is None:
         raise CampaignError(f"{store.path}: run {run!r} has no targets (ingest it first)")
-    metadata = store.metadata()
-    where = f"{store.path}: run {run!r}"
-    layout_text = data.attrs.get("layout_toml") or metadata.get("layout_toml")
+    options = PoseOptions(base_ids=None if base_ids is None else tuple(base_ids),
+                          platform_ids=None if platform_ids is None else tuple(platform_ids),
+                          uncertainty=uncertainty, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
+                          align=align, engine=engine)
+    result, provenance = _pose_table(data.targets, data.commands, run, data.attrs, store.metadata(),
+                                     f"{store.path}: run {run!r}", options, robot=robot,
+                                     instrument=instrument)
+    store.write_run(run, poses=result.poses, errors=result.errors, attrs={"pose_provenance": provenance})
+    return result
+
+
+def _pose_table(targets, commands, run: str, run_attrs: Mapping[str, Any], metadata: Mapping[str, Any],
+                where: str, options: PoseOptions,
+                robot: str | os.PathLike[str] | StewartPlatform | None = None,
+                instrument: InstrumentModel | None = None) -> tuple[PoseRunResult, dict[str, Any]]:
+    """Derive the poses and errors of one run's target table; return them and their provenance.
+
+    The ids, robot and instrument come from the arguments, else the run's attributes,
+    else the campaign metadata.
+    """
+    from kinematics import StewartPlatform, software_version
+
+    from ._commands import compute_errors
+    from ._pose import derive_poses
+
+    base_ids, platform_ids = options.base_ids, options.platform_ids
+    layout_text = run_attrs.get("layout_toml") or metadata.get("layout_toml")
     layout = _layout_from_text(str(layout_text), where) if layout_text else None
     if base_ids is None or platform_ids is None:
         if layout is None:
             raise MetrologyError(f"{where}: no --base-targets/--platform-targets given and no layout "
                                  "stored in the campaign (ingest with --layout)")
-        base_ids = list(layout.base_ids) if base_ids is None else base_ids
-        platform_ids = list(layout.platform_ids) if platform_ids is None else platform_ids
+        base_ids = tuple(layout.base_ids) if base_ids is None else base_ids
+        platform_ids = tuple(layout.platform_ids) if platform_ids is None else platform_ids
     if layout is not None and not set(base_ids) | set(platform_ids) <= set(layout.target_ids):
         layout = None  # ids outside the layout: no nominal distances to compare with
     if robot is None:
-        text = data.attrs.get("robot_toml") or metadata.get("robot_toml")
+        text = run_attrs.get("robot_toml") or metadata.get("robot_toml")
         robot_obj = _robot_from_text(str(text), where) if text else None
     elif isinstance(robot, StewartPlatform):
         robot_obj = robot
     else:
         robot_obj = StewartPlatform.from_toml(robot)
     instrument = instrument or instrument_from_assumption(metadata.get("uncertainty_assumption"))
-    series = derive_poses(data.targets, base_ids, platform_ids, robot=robot_obj, uncertainty=uncertainty,
-                          instrument=instrument, gate_k=gate_k, mc_samples=mc_samples, rng=seed,
-                          layout=layout, engine=engine)
-    errors = compute_errors(series, data.commands, align) if data.commands is not None else None
+    series = derive_poses(targets, list(base_ids), list(platform_ids), robot=robot_obj,
+                          uncertainty=options.uncertainty, instrument=instrument, gate_k=options.gate_k,
+                          mc_samples=options.mc_samples, rng=options.seed, layout=layout,
+                          engine=options.engine)
+    errors = compute_errors(series, commands, options.align) if commands is not None else None
     notes: tuple[str, ...] = ()
     if robot_obj is None and errors is not None:
         # Commanded poses live in the kinematic frames; without the robot's fixed
@@ -418,10 +495,9 @@ def pose_run(
         notes = (f"{where}: no robot description (ingest or pose with --robot): poses are in the "
                  "target frames, so the errors include any offset between target and kinematic "
                  "frames",)
-    provenance = {"parameters": {**series.parameters, "align": str(align), "seed": seed},
+    provenance = {"parameters": {**series.parameters, "align": str(options.align), "seed": options.seed},
                   "software_version": software_version(), "created_utc": _utc_now()}
-    store.write_run(run, poses=series, errors=errors, attrs={"pose_provenance": provenance})
-    return PoseRunResult(run=run, poses=series, errors=errors, notes=notes)
+    return PoseRunResult(run=run, poses=series, errors=errors, notes=notes), provenance
 
 
 def export_run(campaign: str | os.PathLike[str], run: str, what: Literal["poses", "targets", "errors"],
