@@ -83,6 +83,14 @@ def _metro(path: Path, campaign: Path, compression: str = "auto"):
     return metrology.pose_run(campaign, "bench", uncertainty="linear", compression=compression)
 
 
+def _metro_one_step(path: Path, campaign: Path, compression: str = "auto"):
+    """ingest_run with the poses derived in the same write (``metro ingest --pose``)."""
+    import metrology
+
+    return metrology.ingest_run(campaign, [path], "bench", layout=LAYOUT, robot=ROBOT,
+                                compression=compression, pose=metrology.PoseOptions(uncertainty="linear"))
+
+
 def _derive(table, engine: str = "auto"):
     import metrology
     from kinematics import StewartPlatform, TargetLayout
@@ -93,21 +101,26 @@ def _derive(table, engine: str = "auto"):
                                   engine=engine)
 
 
-def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float]:
-    """Wall seconds of ``metro ingest`` + ``metro pose`` as new processes, and of a new
-    process doing only the bare parse (interpreter and pandas import included in both)."""
+def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float, float]:
+    """Wall seconds of ``metro ingest`` + ``metro pose`` as new processes, of one
+    ``metro ingest --pose``, and of a new process doing only the bare parse (interpreter
+    and pandas import included in all)."""
     metro = Path(sys.executable).with_name("metro")
-    if campaign.exists():
-        campaign.unlink()
+    ingest = [str(metro), "ingest", str(csv), "-o", str(campaign), "--run", "bench", "--layout", str(LAYOUT),
+              "--robot", str(ROBOT)]
     start = time.perf_counter()
     subprocess.run([sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"], check=True)
     bare = time.perf_counter() - start
+    campaign.unlink(missing_ok=True)
     start = time.perf_counter()
-    subprocess.run([str(metro), "ingest", str(csv), "-o", str(campaign), "--run", "bench", "--layout",
-                    str(LAYOUT), "--robot", str(ROBOT)], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(ingest, check=True, stdout=subprocess.DEVNULL)
     subprocess.run([str(metro), "pose", str(campaign), "--run", "bench", "--uncertainty", "linear"],
                    check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - start, bare
+    two = time.perf_counter() - start
+    campaign.unlink()
+    start = time.perf_counter()
+    subprocess.run([*ingest, "--pose", "--uncertainty", "linear"], check=True, stdout=subprocess.DEVNULL)
+    return two, time.perf_counter() - start, bare
 
 
 def _in_memory(path: Path):
@@ -162,18 +175,21 @@ def main(quick: bool = False) -> None:
                  "derive": (_derive, table), "derive_numpy": (_derive, table, "numpy"),
                  "memory": (_in_memory, csv)}
         cases.update({name: (_metro, csv, campaign, name) for name in compressions})
+        one_step = {f"one step {name}": (_metro_one_step, csv, campaign, name) for name in ("auto", "none")}
+        cases.update(one_step)
+        writes = (*compressions, *one_step)
         best: dict[str, tuple[float, float]] = {}
         size_mb = {}
         rounds = 2 if not quick else 3
         for _ in range(rounds):  # interleaved rounds, best wall and best CPU of each (shared machine)
             for name, (fn, *args) in cases.items():
-                if name in compressions and campaign.exists():
+                if name in writes and campaign.exists():
                     campaign.unlink()  # the previous round's file: freeing 200-340 MB is not ingest work
                 seconds, value = _timed(fn, *args)
                 del value
                 old = best.get(name, (np.inf, np.inf))
                 best[name] = (min(old[0], seconds[0]), min(old[1], seconds[1]))
-                if name in compressions:
+                if name in writes:
                     size_mb[name] = campaign.stat().st_size / 1e6
         del table, cases
         bare_s, read_s, derive_s, memory_s = best["bare"], best["read"], best["derive"], best["memory"]
@@ -195,6 +211,8 @@ def main(quick: bool = False) -> None:
         line("read_targets + derive_poses (in memory)", memory_s, goal=True)
         for name, seconds in results.items():
             line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
+        for name in one_step:
+            line(f"ingest_run(pose=...), {name.removeprefix('one step ')} (one write)", best[name], goal=True)
         for name, seconds in results.items():
             line(f"  HDF5 {name}: total - (read + derive)",
                  (seconds[0] - memory_s[0], seconds[1] - memory_s[1]))
@@ -203,21 +221,27 @@ def main(quick: bool = False) -> None:
         print(f"compiled kernel: {state}; its one-off cost per process (numba import + cache load, or "
               f"compilation on a new install): {load_s:.2f} s")
         fresh = [_fresh_processes(csv, campaign) for _ in range(2)]
-        metro_s, bare_fresh_s = min(f[0] for f in fresh), min(f[1] for f in fresh)
+        metro_s, one_s, bare_fresh_s = (min(f[k] for f in fresh) for k in range(3))
         print(f"{'fresh processes: python -c read_csv':<44}wall {bare_fresh_s:7.2f} ( 1.00x)")
         print(f"{'fresh processes: metro ingest + metro pose':<44}wall {metro_s:7.2f} "
               f"({metro_s / bare_fresh_s:5.2f}x; default options; interpreter, imports and kernel load "
               "included)")
+        print(f"{'fresh process: metro ingest --pose':<44}wall {one_s:7.2f} ({one_s / bare_fresh_s:5.2f}x)")
 
         bare_peak = _peak(_bare_parse, csv)
         campaign.unlink()
         metro_peak = _peak(_metro, csv, campaign, "auto")
+        campaign.unlink()
+        one_peak = _peak(_metro_one_step, csv, campaign, "auto")
         print(f"{'table in memory':<44}{table_bytes / 1e6:8.1f} MB")
         print(f"{'peak traced, bare read_csv':<44}{bare_peak / 1e6:8.1f} MB  "
               f"({bare_peak / table_bytes:.2f}x table)")
         print(f"{'peak traced, ingest_run + pose_run (auto)':<44}{metro_peak / 1e6:8.1f} MB  "
               f"({metro_peak / table_bytes:.2f}x table; goal <= 3x: "
               f"{'met' if metro_peak <= 3 * table_bytes else 'MISSED'})")
+        print(f"{'peak traced, ingest_run(pose=...) (auto)':<44}{one_peak / 1e6:8.1f} MB  "
+              f"({one_peak / table_bytes:.2f}x table; goal <= 3x: "
+              f"{'met' if one_peak <= 3 * table_bytes else 'MISSED'})")
 
 
 if __name__ == "__main__":

@@ -90,31 +90,31 @@ def build_table(
     ids = target_id if isinstance(target_id, pd.Series) else pd.Series(np.asarray(target_id, dtype=object),
                                                                          dtype="str")
     ids = ids.reset_index(drop=True)
-    xyz_columns = _columns(xyz_mm, n_rows)
-    sigma_columns = _columns(sigma_mm, n_rows) if sigma_mm is not None else None
+    # coordinates and sigmas live interleaved in (rows, 3) buffers, the table's columns are views:
+    # the campaign store and the pose kernel then take the buffers as they are (no copies)
+    xyz_rows = interleave(_columns(xyz_mm, n_rows))
+    sigma_rows = interleave(_columns(sigma_mm, n_rows)) if sigma_mm is not None else None
     if isinstance(ids.dtype, pd.CategoricalDtype):
         id_codes, id_uniques = first_appearance_codes(ids.array)
         ids = ids.astype("str")
     else:
         id_codes, id_uniques = pd.factorize(ids, use_na_sentinel=True)
     _check_ids(id_codes, id_uniques, locate, path)
-    _check_values(time_s, xyz_columns, sigma_columns, locate, path, unit_note)
+    _check_values(time_s, xyz_rows, sigma_rows, locate, path, unit_note)
 
     order = np.argsort(frame, kind="stable") if np.any(frame[1:] < frame[:-1]) else None
     if order is not None:
         frame, time_s, id_codes = frame[order], time_s[order], id_codes[order]
         ids = ids.take(order).reset_index(drop=True)
-        xyz_columns = [c[order] for c in xyz_columns]
-        sigma_columns = None if sigma_columns is None else [c[order] for c in sigma_columns]
+        xyz_rows = xyz_rows[order]
+        sigma_rows = None if sigma_rows is None else sigma_rows[order]
     original_row = np.arange(n_rows) if order is None else order
     frames, first_row, frame_index = frame_runs(frame)
     _check_duplicates(frame_index, id_codes, len(id_uniques), original_row, locate, path, frames, id_uniques)
     _check_time(time_s, frames, first_row, frame_index, original_row, locate, path)
 
-    # coordinates and sigmas live interleaved in (rows, 3) buffers, the columns are views: the
-    # campaign store and the pose kernel then take the buffers as they are (no copies)
-    xyz_rows = interleave(xyz_columns)
-    sigma_rows = np.full((n_rows, 3), np.nan) if sigma_columns is None else interleave(sigma_columns)
+    if sigma_rows is None:
+        sigma_rows = np.full((n_rows, 3), np.nan)
     if time_s.base is not None:
         time_s = time_s.copy()  # not a view that keeps the parser's whole float block alive
     data = pd.DataFrame({
@@ -184,13 +184,21 @@ def _check_ids(codes: np.ndarray, uniques, locate: Locator, path: Path | str) ->
                           "truncated line?)")
 
 
-def _check_values(time_s: np.ndarray, xyz_columns: list[np.ndarray], sigma_columns: list[np.ndarray] | None,
+def _check_values(time_s: np.ndarray, xyz_rows: np.ndarray, sigma_rows: np.ndarray | None,
                   locate: Locator, path: Path | str, unit_note: str) -> None:
-    """Finite times and coordinates, plausible magnitudes and sigmas; reductions first, search on failure."""
+    """Finite times and coordinates, plausible magnitudes and sigmas; reductions first, search on failure.
+
+    ``xyz_rows`` and ``sigma_rows`` are (rows, 3): a min and a max pass over each axis
+    find NaN, inf and its range (per-column passes over the strided views are about 4x
+    faster than ``min(axis=0)`` over the buffer).
+    """
     _check_finite(time_s, "time", locate, path)
     lows, highs = [], []
-    for key, column in zip("xyz", xyz_columns, strict=True):
+    for axis, key in enumerate("xyz"):
+        column = xyz_rows[:, axis]
         low, high = column.min(), column.max()  # NaN propagates: one pass finds NaN, inf and range
+        lows.append(low)
+        highs.append(high)
         if not (np.isfinite(low) and np.isfinite(high)):
             _check_finite(column, key, locate, path)
         if max(-low, high) > MAX_ABS_COORDINATE_MM:
@@ -198,13 +206,16 @@ def _check_values(time_s: np.ndarray, xyz_columns: list[np.ndarray], sigma_colum
             raise IngestError(
                 f"{path}: {locate(row, key)}: coordinate {column[row]:.6g} mm is implausible "
                 f"(beyond {MAX_ABS_COORDINATE_MM:.0f} mm; {unit_note}); check the unit")
-        lows.append(low)
-        highs.append(high)
     span = max(h - lo for h, lo in zip(highs, lows, strict=True))
-    if xyz_columns[0].shape[0] >= 3 and span < MIN_SPAN_MM:
+    if xyz_rows.shape[0] >= 3 and span < MIN_SPAN_MM:
         raise IngestError(f"{path}: all targets lie within {span:.3g} mm of each other: implausible "
                           f"({unit_note}); are the coordinates in metres? declare the unit")
-    for key, column in zip(("sx", "sy", "sz"), sigma_columns or [], strict=False):
+    if sigma_rows is None:
+        return
+    for axis, key in enumerate(("sx", "sy", "sz")):
+        column = sigma_rows[:, axis]
+        if column.min() >= 0 and column.max() <= MAX_SIGMA_MM:
+            continue  # finite and in range (a NaN fails both comparisons and is searched for below)
         bad = np.isinf(column) | (column < 0) | (column > MAX_SIGMA_MM)  # NaN (not exported) passes
         if bad.any():
             row = int(np.flatnonzero(bad)[0])
