@@ -500,8 +500,9 @@ class Campaign:
 
     @classmethod
     def create(cls, path: str | Path, metadata: Mapping[str, Any] | None = None, *,
-               overwrite: bool = False) -> Campaign:
-        """Create a new, empty campaign file (atomically).
+               overwrite: bool = False, runs: Sequence[Mapping[str, Any]] = (),
+               compression: str = "auto") -> Campaign:
+        """Create a new campaign file (atomically), empty or with its first runs.
 
         Parameters
         ----------
@@ -512,6 +513,11 @@ class Campaign:
             ``uncertainty_assumption`` (dict), ``robot_toml``, ``layout_toml``, or others.
         overwrite : bool
             Replace an existing file.
+        runs : sequence of mapping
+            Runs written into the new file, as in :meth:`write_runs` (one write: no
+            copy of an empty campaign, no rename over an existing file).
+        compression : {"auto", "gzip", "lzf", "none"}
+            HDF5 filter of those runs' series (and of the returned :class:`Campaign`).
 
         Returns
         -------
@@ -524,6 +530,8 @@ class Campaign:
         path = Path(path)
         if path.exists() and not overwrite:
             raise CampaignError(f"{path}: campaign already exists")
+        store = cls(path, compression=compression)
+        updates = [store._run_update(**dict(run)) for run in runs]
         with atomic_path(path) as tmp, h5py.File(tmp, "w") as handle:
             handle.attrs["schema"] = SCHEMA
             handle.attrs["schema_version"] = SCHEMA_VERSION
@@ -533,7 +541,9 @@ class Campaign:
             for key, value in (metadata or {}).items():
                 meta.attrs[str(key)] = _encode_attr(value)
             handle.create_group("runs")
-        return cls(path)
+            for update, _ in updates:
+                update(handle)
+        return store
 
     # ------------------------------------------------------------------ reading
     def exists(self) -> bool:

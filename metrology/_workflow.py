@@ -333,12 +333,15 @@ def ingest_run(
                                              {**campaign_meta, **defaults}, where, pose)
         poses, errors = posed.poses, posed.errors
         run_attrs["pose_provenance"] = pose_provenance
-    if not exists:
-        Campaign.create(store.path, meta)
-    elif defaults:
-        store.update_metadata(defaults)
-    store.write_run(run, targets=table, commands=commands_traj, truth=truth_traj, poses=poses, errors=errors,
-                    provenance=provenance, attrs=run_attrs, replace=True)
+    parts_written = {"name": run, "targets": table, "commands": commands_traj, "truth": truth_traj,
+                     "poses": poses, "errors": errors, "provenance": provenance, "attrs": run_attrs,
+                     "replace": True}
+    if not exists:  # the new campaign and its run in one write
+        Campaign.create(store.path, meta, runs=[parts_written], compression=compression)
+    else:
+        if defaults:
+            store.update_metadata(defaults)
+        store.write_runs([parts_written])
     optional = (("commands", commands_traj), ("truth", truth_traj), ("poses", poses), ("errors", errors))
     parts = ["targets"] + [p for p, v in optional if v is not None]
     return IngestResult(campaign=store.path, run=run, format=table.format, n_rows=len(table),

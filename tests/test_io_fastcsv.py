@@ -77,6 +77,12 @@ CASES = {
     "time_backwards": (HEADER + "".join(ROWS[:16] + [r.replace("2,0.02,", "2,0.005,", 1) for r in ROWS[16:24]]
                                         + ROWS[24:]), True),
     "implausible_magnitude": (_swap(20, "2,0.02,B5,1e9,0,0,0.02,0.02,0.02\n"), False),
+    "coordinate_beyond_100_m": (_swap(20, "2,0.02,P5,-200000.5,0,0,0.02,0.02,0.02\n"), True),
+    "metres_read_as_mm": (HEADER + "".join(f"{f},{f * 0.01:.2f},{t},0.{i}1,0.2,0.3,0.0,0.0,0.0\n"
+                                           for f in range(5) for i, t in enumerate(IDS)), True),
+    "negative_sigma": (_swap(20, "2,0.02,P5,1,2,3,0.02,-0.01,0.02\n"), True),
+    "absurd_sigma": (_swap(20, "2,0.02,P5,1,2,3,0.02,0.02,150\n"), True),
+    "sigma_in_micrometres": (HEADER.replace("SX [mm]", "SX [um]") + BODY, True),
     # declined: pandas decides (and its message stands)
     "exponent": (_swap(4, "0,0.00,P1,1.5e2,-200,300,0.02,0.02,0.02\n"), False),
     "plus_sign": (_swap(4, "0,0.00,P1,+150,-200,300,0.02,0.02,0.02\n"), False),
@@ -218,6 +224,8 @@ def test_threads_split_the_body_and_merge_ids_in_order_of_appearance(tmp_path, t
     np.testing.assert_array_equal(np.asarray(one.id_names, dtype=object)[one.id_codes],
                                   reference["Point ID"].to_numpy(dtype=object))
     np.testing.assert_array_equal(one.xyz, reference[["X [mm]", "Y [mm]", "Z [mm]"]].to_numpy())
+    np.testing.assert_array_equal(many.xyz_range, np.stack([one.xyz.min(axis=0), one.xyz.max(axis=0)]))
+    np.testing.assert_array_equal(many.sigma_range, np.stack([one.sigma.min(axis=0), one.sigma.max(axis=0)]))
 
 
 def test_auto_engine_uses_pandas_for_small_files_in_a_fresh_process(tmp_path, monkeypatch, spy):

@@ -67,6 +67,10 @@ class ParsedRows:
         As written in the file (no unit factor applied).
     sigma : numpy.ndarray of float64, shape (rows, 3), or None
         NaN in the axes without a column; None when no sigma column exists.
+    xyz_range : numpy.ndarray, shape (2, 3)
+        Per-axis minimum and maximum of ``xyz``, tracked while parsing.
+    sigma_range : numpy.ndarray, shape (2, 3), or None
+        The same for ``sigma`` (NaN for the axes without a column).
     """
 
     frame: np.ndarray | None
@@ -75,6 +79,8 @@ class ParsedRows:
     id_names: list[str]
     xyz: np.ndarray
     sigma: np.ndarray | None
+    xyz_range: np.ndarray
+    sigma_range: np.ndarray | None
 
 
 def warm_up() -> bool:
@@ -176,11 +182,13 @@ def _parse_pieces(pieces, roles: np.ndarray, delimiter: int, decimal: int,
         sigma = np.empty((total, 3) if any_sigma else (0, 3))
         keys = [np.zeros((_MAX_KEYS, _MAX_KEY_BYTES), dtype=np.uint8) for _ in pieces]
         key_lengths = [np.zeros(_MAX_KEYS, dtype=np.int64) for _ in pieces]
+        ranges = np.empty((len(pieces), 4, 3))  # per piece: xyz min, xyz max, sigma min, sigma max
+        ranges[:, 0::2], ranges[:, 1::2] = np.inf, -np.inf
 
         def parse(k: int):
             buffer, a, b = pieces[k]
             return _parse_lines(buffer, a, b, delimiter, decimal, roles, _POW10, frame, time_s, codes, xyz,
-                                sigma, offsets[k], keys[k], key_lengths[k])
+                                sigma, offsets[k], keys[k], key_lengths[k], ranges[k])
 
         results = list(pool.map(parse, range(len(pieces))))
     _engine.mark_loaded("csv")
@@ -207,12 +215,15 @@ def _parse_pieces(pieces, roles: np.ndarray, delimiter: int, decimal: int,
         row += n_rows
     if row == 0 or _na_spelling(names):
         return None
+    low, high = ranges[:, 0::2].min(axis=0), ranges[:, 1::2].max(axis=0)  # -> (2, 3) each: xyz, sigma
     for axis, role in enumerate((SX, SY, SZ)):
         if any_sigma and not has[role]:
             sigma[:row, axis] = np.nan
+            low[1, axis] = high[1, axis] = np.nan
     return ParsedRows(frame=frame[:row] if has[FRAME] else None, time=time_s[:row] if has[TIME] else None,
                       id_codes=codes[:row], id_names=names, xyz=xyz[:row],
-                      sigma=sigma[:row] if any_sigma else None)
+                      sigma=sigma[:row] if any_sigma else None, xyz_range=np.stack([low[0], high[0]]),
+                      sigma_range=np.stack([low[1], high[1]]) if any_sigma else None)
 
 
 def _move_rows(row: int, first: int, n_rows: int, remap: np.ndarray, *columns: np.ndarray) -> None:
@@ -243,11 +254,13 @@ def _count_lines(buffer, start, stop):  # pragma: no cover - compiled
 
 @jit
 def _parse_lines(buffer, start, stop, delimiter, decimal, roles, pow10, frame, time_s, codes, xyz, sigma,
-                 row0, keys, key_lengths):  # pragma: no cover - compiled
+                 row0, keys, key_lengths, ranges):  # pragma: no cover - compiled
     r"""Parse the lines of ``buffer[start:stop]`` (each ends with ``\n``) into row ``row0`` on.
 
     Returns ``(next row, status, distinct IDs)``; status 0 when every line was clean,
     else the line is one the kernel does not read (the caller falls back to pandas).
+    ``ranges`` (4, 3) gets the per-axis minima and maxima of xyz (rows 0, 1) and
+    sigma (rows 2, 3).
     """
     n_fields = roles.shape[0]
     i = start
@@ -338,10 +351,17 @@ def _parse_lines(buffer, start, stop, delimiter, decimal, roles, pow10, frame, t
                         value = -value
                     if role == TIME:
                         time_s[row] = value
-                    elif role <= Z:
-                        xyz[row, role - X] = value
                     else:
-                        sigma[row, role - SX] = value
+                        axis = role - X if role <= Z else role - SX
+                        base = 0 if role <= Z else 2
+                        if role <= Z:
+                            xyz[row, axis] = value
+                        else:
+                            sigma[row, axis] = value
+                        if value < ranges[base, axis]:
+                            ranges[base, axis] = value
+                        if value > ranges[base + 1, axis]:
+                            ranges[base + 1, axis] = value
             if f < n_fields - 1:
                 if buffer[i] != delimiter:
                     return row, 5, n_keys

@@ -251,7 +251,7 @@ def read_points(path: str | os.PathLike[str], *, units: str | None = None,
     if "time" in specs:
         time_factor = time_unit_factor(specs["time"].unit, f"{path}: line {header_line}")
     columns_of = _pandas_columns if isinstance(parsed, pd.DataFrame) else _compiled_columns
-    frame, time_s, ids, xyz, sigma = columns_of(parsed, specs, factor, time_factor, path, header_line)
+    frame, time_s, ids, xyz, sigma, ranges = columns_of(parsed, specs, factor, time_factor, path, header_line)
     if frame is None:
         frame = np.unique(time_s, return_inverse=True)[1].astype(np.int64)
     if time_s is None:
@@ -261,7 +261,8 @@ def read_points(path: str | os.PathLike[str], *, units: str | None = None,
         return _locate(path, layout, row, key)
 
     return build_table(frame, time_s, ids, xyz, sigma, path=path, source=[path], format="points",
-                       locate=locate, unit_note=unit_note, warnings=warnings, layout_groups=layout_groups)
+                       locate=locate, unit_note=unit_note, warnings=warnings, layout_groups=layout_groups,
+                       ranges=ranges)
 
 
 #: ``engine="auto"`` parses with the compiled reader from this file size on (numba's import
@@ -308,27 +309,33 @@ def _parse_compiled(path: Path, layout: PointsLayout):
 
 def _compiled_columns(parsed, specs: dict[str, ColumnSpec], factor: float, time_factor: float, path: Path,
                       header_line: int) -> tuple:
-    """frame, time, ids, (rows, 3) xyz and sigma in mm and s from the compiled parse (scaled in place)."""
+    """frame, time, ids, (rows, 3) xyz and sigma in mm and s from the compiled parse, and their ranges.
+
+    Scaled in place; a positive factor maps the extremes to the extremes (rounding is monotone).
+    """
     time_s = parsed.time
     if time_s is not None and time_factor != 1.0:
         time_s *= time_factor
-    xyz = parsed.xyz
+    xyz, xyz_range = parsed.xyz, parsed.xyz_range
     if factor != 1.0:
         xyz *= factor
-    sigma = parsed.sigma
+        xyz_range = xyz_range * factor
+    sigma, sigma_range = parsed.sigma, parsed.sigma_range
     if sigma is not None:
+        sigma_range = sigma_range.copy()
         for axis, key in enumerate(("sx", "sy", "sz")):
             sigma_factor = _sigma_factor(specs, key, factor, path, header_line)
             if sigma_factor is not None and sigma_factor != 1.0:
                 sigma[:, axis] *= sigma_factor
+                sigma_range[:, axis] *= sigma_factor
     categories = pd.Index(parsed.id_names, dtype="str")
     ids = pd.Series(pd.Categorical.from_codes(parsed.id_codes, categories=categories))
-    return parsed.frame, time_s, ids, xyz, sigma
+    return parsed.frame, time_s, ids, xyz, sigma, (xyz_range, sigma_range)
 
 
 def _pandas_columns(frame_data: pd.DataFrame, specs: dict[str, ColumnSpec], factor: float, time_factor: float,
                     path: Path, header_line: int) -> tuple:
-    """frame, time, ids, xyz and sigma columns in mm and s from the ``read_csv`` frame."""
+    """frame, time, ids, xyz and sigma columns in mm and s from the ``read_csv`` frame (no ranges)."""
     time_s = _scaled(frame_data[specs["time"].position], time_factor) if "time" in specs else None
     frame = frame_data[specs["frame"].position].to_numpy(dtype=np.int64) if "frame" in specs else None
     xyz = [frame_data[specs[k].position].to_numpy(dtype=float) for k in "xyz"]
@@ -341,7 +348,7 @@ def _pandas_columns(frame_data: pd.DataFrame, specs: dict[str, ColumnSpec], fact
             sigma_factor = _sigma_factor(specs, key, factor, path, header_line)
             sigma.append(np.full(len(frame_data), np.nan) if sigma_factor is None
                          else _scaled(frame_data[specs[key].position], sigma_factor))
-    return frame, time_s, frame_data[specs["id"].position], xyz, sigma
+    return frame, time_s, frame_data[specs["id"].position], xyz, sigma, None
 
 
 def _sigma_factor(specs: dict[str, ColumnSpec], key: str, factor: float, path: Path,

@@ -45,6 +45,7 @@ def build_table(
     unit_note: str,
     warnings: Sequence[str] = (),
     layout_groups: dict[str, list[str]] | None = None,
+    ranges: tuple[np.ndarray, np.ndarray | None] | None = None,
 ) -> TargetTable:
     """Validate long-form target rows and assemble a :class:`TargetTable`.
 
@@ -77,6 +78,10 @@ def build_table(
     layout_groups : dict or None
         Group name -> target IDs (``{"base": [...], "platform": [...]}``) for the
         "fewer than 3 targets of a group" warning.
+    ranges : tuple or None
+        ``(xyz_range, sigma_range)``, each (2, 3) per-axis minima and maxima (NaN where
+        NaN occurs; ``sigma_range`` None without sigmas), when the reader already knows
+        them (the compiled parser tracks them as it reads); None: computed here.
 
     Returns
     -------
@@ -100,7 +105,7 @@ def build_table(
     else:
         id_codes, id_uniques = pd.factorize(ids, use_na_sentinel=True)
     _check_ids(id_codes, id_uniques, locate, path)
-    _check_values(time_s, xyz_rows, sigma_rows, locate, path, unit_note)
+    _check_values(time_s, xyz_rows, sigma_rows, locate, path, unit_note, ranges)
 
     order = np.argsort(frame, kind="stable") if np.any(frame[1:] < frame[:-1]) else None
     if order is not None:
@@ -185,18 +190,24 @@ def _check_ids(codes: np.ndarray, uniques, locate: Locator, path: Path | str) ->
 
 
 def _check_values(time_s: np.ndarray, xyz_rows: np.ndarray, sigma_rows: np.ndarray | None,
-                  locate: Locator, path: Path | str, unit_note: str) -> None:
+                  locate: Locator, path: Path | str, unit_note: str,
+                  ranges: tuple[np.ndarray, np.ndarray | None] | None = None) -> None:
     """Finite times and coordinates, plausible magnitudes and sigmas; reductions first, search on failure.
 
     ``xyz_rows`` and ``sigma_rows`` are (rows, 3): a min and a max pass over each axis
     find NaN, inf and its range (per-column passes over the strided views are about 4x
-    faster than ``min(axis=0)`` over the buffer).
+    faster than ``min(axis=0)`` over the buffer), unless ``ranges`` gives them.
     """
     _check_finite(time_s, "time", locate, path)
+    if ranges is None:
+        xyz_range = _axis_ranges(xyz_rows)
+        sigma_range = None if sigma_rows is None else _axis_ranges(sigma_rows)
+    else:
+        xyz_range, sigma_range = ranges
     lows, highs = [], []
     for axis, key in enumerate("xyz"):
         column = xyz_rows[:, axis]
-        low, high = column.min(), column.max()  # NaN propagates: one pass finds NaN, inf and range
+        low, high = xyz_range[0, axis], xyz_range[1, axis]  # NaN propagates: finds NaN, inf and range
         lows.append(low)
         highs.append(high)
         if not (np.isfinite(low) and np.isfinite(high)):
@@ -214,13 +225,18 @@ def _check_values(time_s: np.ndarray, xyz_rows: np.ndarray, sigma_rows: np.ndarr
         return
     for axis, key in enumerate(("sx", "sy", "sz")):
         column = sigma_rows[:, axis]
-        if column.min() >= 0 and column.max() <= MAX_SIGMA_MM:
+        if sigma_range[0, axis] >= 0 and sigma_range[1, axis] <= MAX_SIGMA_MM:
             continue  # finite and in range (a NaN fails both comparisons and is searched for below)
         bad = np.isinf(column) | (column < 0) | (column > MAX_SIGMA_MM)  # NaN (not exported) passes
         if bad.any():
             row = int(np.flatnonzero(bad)[0])
             raise IngestError(f"{path}: {locate(row, key)}: sigma {column[row]:.6g} mm is not a plausible "
                               f"standard uncertainty (expected 0 to {MAX_SIGMA_MM:g} mm; {unit_note})")
+
+
+def _axis_ranges(rows: np.ndarray) -> np.ndarray:
+    """Per-axis minima and maxima of a (rows, 3) buffer, (2, 3); NaN propagates."""
+    return np.array([[rows[:, a].min() for a in range(3)], [rows[:, a].max() for a in range(3)]])
 
 
 def _check_finite(values: np.ndarray, key: str, locate: Locator, path: Path | str) -> None:
