@@ -220,9 +220,12 @@ def _parse_pieces(pieces, roles: np.ndarray, delimiter: int, decimal: int,
         if any_sigma and not has[role]:
             sigma[:row, axis] = np.nan
             low[1, axis] = high[1, axis] = np.nan
-    return ParsedRows(frame=frame[:row] if has[FRAME] else None, time=time_s[:row] if has[TIME] else None,
-                      id_codes=codes[:row], id_names=names, xyz=xyz[:row],
-                      sigma=sigma[:row] if any_sigma else None, xyz_range=np.stack([low[0], high[0]]),
+    def rows(column: np.ndarray) -> np.ndarray:
+        return column if row == column.shape[0] else column[:row]  # a view only after blank lines
+
+    return ParsedRows(frame=rows(frame) if has[FRAME] else None, time=rows(time_s) if has[TIME] else None,
+                      id_codes=rows(codes), id_names=names, xyz=rows(xyz),
+                      sigma=rows(sigma) if any_sigma else None, xyz_range=np.stack([low[0], high[0]]),
                       sigma_range=np.stack([low[1], high[1]]) if any_sigma else None)
 
 

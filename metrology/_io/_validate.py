@@ -107,16 +107,22 @@ def build_table(
     _check_ids(id_codes, id_uniques, locate, path)
     _check_values(time_s, xyz_rows, sigma_rows, locate, path, unit_note, ranges)
 
-    order = np.argsort(frame, kind="stable") if np.any(frame[1:] < frame[:-1]) else None
+    regular = _regular_rows(frame, time_s, id_codes, len(id_uniques))
+    unsorted = regular is None and bool(np.any(frame[1:] < frame[:-1]))
+    order = np.argsort(frame, kind="stable") if unsorted else None
     if order is not None:
         frame, time_s, id_codes = frame[order], time_s[order], id_codes[order]
         ids = ids.take(order).reset_index(drop=True)
         xyz_rows = xyz_rows[order]
         sigma_rows = None if sigma_rows is None else sigma_rows[order]
-    original_row = np.arange(n_rows) if order is None else order
-    frames, first_row, frame_index = frame_runs(frame)
-    _check_duplicates(frame_index, id_codes, len(id_uniques), original_row, locate, path, frames, id_uniques)
-    _check_time(time_s, frames, first_row, frame_index, original_row, locate, path)
+    if regular is not None:  # sorted, no duplicates, one time per frame, increasing: nothing to report
+        frames, first_row, frame_index = regular
+    else:
+        original_row = np.arange(n_rows) if order is None else order
+        frames, first_row, frame_index = frame_runs(frame)
+        _check_duplicates(frame_index, id_codes, len(id_uniques), original_row, locate, path, frames,
+                          id_uniques)
+        _check_time(time_s, frames, first_row, frame_index, original_row, locate, path)
 
     if sigma_rows is None:
         sigma_rows = np.full((n_rows, 3), np.nan)
@@ -134,6 +140,33 @@ def build_table(
         all_warnings += group_warnings(frame_index, id_codes, id_names, frames, layout_groups, path)
     return TargetTable(data=data, source=[str(s) for s in source], format=format, warnings=all_warnings,
                        _index=(index_key(data), id_codes, id_uniques, frame_index, frames, first_row))
+
+
+def _regular_rows(frame: np.ndarray, time_s: np.ndarray, codes: np.ndarray, n_ids: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`frame_runs` of a table whose rows are whole frames of every target in one order.
+
+    The usual export: F blocks of ``n_ids`` rows, each block one frame with one time,
+    frames and times strictly increasing, every block listing all targets in the order
+    of the first. Then the rows are sorted, no ID repeats in a frame and the times are
+    consistent and increasing, so the general checks would pass; a few comparisons of
+    the reshaped columns establish it. Returns None for any other table (the general
+    checks then run and name what is wrong).
+    """
+    n_rows = frame.shape[0]
+    if n_ids == 0 or n_rows % n_ids or n_rows == 0:
+        return None
+    n_frames = n_rows // n_ids
+    first_row = np.arange(0, n_rows, n_ids)
+    frames, times = frame[first_row], time_s[first_row]
+    if n_frames > 1 and (np.any(frames[1:] <= frames[:-1]) or not np.all(times[1:] > times[:-1])):
+        return None
+    if codes[:n_ids].min() < 0 or np.unique(codes[:n_ids]).shape[0] != n_ids:
+        return None
+    for column, head in ((codes, codes[:n_ids][None, :]), (frame, frames[:, None]), (time_s, times[:, None])):
+        if not np.array_equal(column.reshape(n_frames, n_ids), np.broadcast_to(head, (n_frames, n_ids))):
+            return None
+    return frames, first_row, np.repeat(np.arange(n_frames), n_ids)
 
 
 def first_appearance_codes(values: pd.Categorical) -> tuple[np.ndarray, pd.Index]:
