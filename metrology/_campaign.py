@@ -776,7 +776,7 @@ class Campaign:
         commands: Trajectory | None = None,
         errors: ErrorSeries | None = None,
         truth: Trajectory | None = None,
-        provenance: Mapping[str, Any] | None = None,
+        provenance: Mapping[str, Any] | Callable[[], Mapping[str, Any]] | None = None,
         attrs: Mapping[str, Any] | None = None,
         replace: bool = False,
     ) -> None:
@@ -791,9 +791,10 @@ class Campaign:
             Run name (no '/').
         targets, poses, commands, errors, truth
             The parts to write.
-        provenance : mapping, optional
+        provenance : mapping or callable, optional
             Stored as the run's ``provenance`` attribute (JSON): sources with
-            SHA-256, format, parameters, software version, time.
+            SHA-256, format, parameters, software version, time. A callable returning
+            the mapping is called after the datasets are written.
         attrs : mapping, optional
             Further run attributes (``trajectory_kind``, ``amplitude_mm``, ...).
         replace : bool
@@ -830,7 +831,7 @@ class Campaign:
         commands: Trajectory | None = None,
         errors: ErrorSeries | None = None,
         truth: Trajectory | None = None,
-        provenance: Mapping[str, Any] | None = None,
+        provenance: Mapping[str, Any] | Callable[[], Mapping[str, Any]] | None = None,
         attrs: Mapping[str, Any] | None = None,
         replace: bool = False,
     ) -> tuple[Callable[[h5py.File], None], list[str]]:
@@ -844,8 +845,6 @@ class Campaign:
 
         def apply(handle: h5py.File) -> None:
             group = handle.require_group("runs").require_group(name)
-            if provenance is not None:
-                group.attrs["provenance"] = _encode_attr(dict(provenance))
             for key, value in (attrs or {}).items():
                 group.attrs[str(key)] = _encode_attr(value)
             if targets is not None:
@@ -859,6 +858,9 @@ class Campaign:
                     _put(sub, "pose", trajectory.poses, POSE_UNIT, self.compression)
             if errors is not None:
                 _write_errors(group.create_group("errors"), errors, self.compression)
+            if provenance is not None:  # last: a callable may wait for a hash still running
+                values = provenance() if callable(provenance) else provenance
+                group.attrs["provenance"] = _encode_attr(dict(values))
 
         return apply, drop
 

@@ -6,10 +6,12 @@ campaign, then writes in one atomic step; a failure leaves the campaign as it wa
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import mmap
 import os
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -68,6 +70,16 @@ def _given_files(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
     return files
 
 
+def _lower_priority() -> None:
+    """Give the calling thread the lowest CPU priority (Linux: nice is per thread; else no-op).
+
+    The hash then takes the cores the parse and the pose kernel leave idle instead of
+    slowing them down, and still gets a whole core where the caller waits for it.
+    """
+    with contextlib.suppress(AttributeError, OSError):
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+
+
 class _BackgroundHashes:
     """SHA-256 of files computed in one worker thread while the caller parses them.
 
@@ -79,7 +91,8 @@ class _BackgroundHashes:
     def __init__(self, files: Sequence[Path]) -> None:
         from concurrent.futures import ThreadPoolExecutor
 
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-sha256")
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-sha256",
+                                        initializer=_lower_priority)
         self._futures = {Path(f): self._pool.submit(_sha256, Path(f)) for f in files}
 
     def get(self, path: Path) -> str:
@@ -88,6 +101,12 @@ class _BackgroundHashes:
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def __enter__(self) -> _BackgroundHashes:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
 
 
 def _layout_from_text(text: str, where: str) -> TargetLayout:
@@ -281,72 +300,73 @@ def ingest_run(
     robot_text = _read_text(robot, "robot description") if robot is not None else None
     if robot is not None:
         StewartPlatform.from_toml(robot)  # validate before anything is written
-    hashes = _BackgroundHashes(_given_files(items))
-    try:
+    # the inputs' SHA-256 runs in a low-priority thread on the cores the parse and the pose
+    # kernel leave idle (validation and the HDF5 write are single-threaded); the provenance
+    # asks for it only when it is written, after the datasets
+    with _BackgroundHashes(_given_files(items)) as hashes:
         table = read_targets(items, format=format, units=units, columns=columns, rate_hz=rate_hz,
                              layout=layout_obj, engine=engine)
         commands_traj = Trajectory.from_csv(commands) if commands is not None else None
         truth_traj = Trajectory.from_csv(truth) if truth is not None else None
-
-        sources = [{"path": str(p), "sha256": hashes.get(p)} for p in _source_files(items, table.source)]
-    finally:
-        hashes.close()
-    for label, path in (("commands", commands), ("truth", truth), ("layout", layout), ("robot", robot)):
-        if path is not None:
-            sources.append({"path": str(path), "sha256": _sha256(Path(path)), "role": label})
-    run_attrs: dict[str, Any] = dict(_simulation_attrs(Path(items[0])))
-    run_attrs.update(attrs or {})
-    if layout_text is not None:
-        run_attrs["layout_toml"] = layout_text
-    if robot_text is not None:
-        run_attrs["robot_toml"] = robot_text
-    provenance = {
-        "sources": sources, "format": table.format,
-        "parameters": {"inputs": [str(i) for i in items], "format": format, "units": units,
-                       "columns": columns if not isinstance(columns, Mapping) else dict(columns),
-                       "rate_hz": rate_hz, "commands": None if commands is None else str(commands),
-                       "truth": None if truth is None else str(truth),
-                       "layout": None if layout is None else str(layout),
-                       "robot": None if robot is None else str(robot), "replace": bool(replace)},
-        "software_version": software_version(), "created_utc": _utc_now(),
-    }
-    defaults: dict[str, Any] = {}
-    if not exists:
-        meta = {"campaign": store.path.stem, **(metadata or {})}
-        meta["uncertainty_assumption"] = (instrument or InstrumentModel()).assumption()
+        inputs_read = _source_files(items, table.source)
+        roles = (("commands", commands), ("truth", truth), ("layout", layout), ("robot", robot))
+        others = [{"path": str(path), "sha256": _sha256(Path(path)), "role": label}
+                  for label, path in roles if path is not None]
+        run_attrs: dict[str, Any] = dict(_simulation_attrs(Path(items[0])))
+        run_attrs.update(attrs or {})
         if layout_text is not None:
-            meta["layout_toml"] = layout_text
+            run_attrs["layout_toml"] = layout_text
         if robot_text is not None:
-            meta["robot_toml"] = robot_text
-        campaign_meta = meta
-    else:
-        campaign_meta = store.metadata()
-        if layout_text is not None and not campaign_meta.get("layout_toml"):
-            defaults["layout_toml"] = layout_text
-        if robot_text is not None and not campaign_meta.get("robot_toml"):
-            defaults["robot_toml"] = robot_text
-    posed = None
-    poses = errors = None
-    if pose is not None:
-        where = f"{store.path}: run {run!r}"
-        posed, pose_provenance = _pose_table(table, commands_traj, run, run_attrs,
-                                             {**campaign_meta, **defaults}, where, pose)
-        poses, errors = posed.poses, posed.errors
-        run_attrs["pose_provenance"] = pose_provenance
-    parts_written = {"name": run, "targets": table, "commands": commands_traj, "truth": truth_traj,
-                     "poses": poses, "errors": errors, "provenance": provenance, "attrs": run_attrs,
-                     "replace": True}
-    if not exists:  # the new campaign and its run in one write
-        Campaign.create(store.path, meta, runs=[parts_written], compression=compression)
-    else:
-        if defaults:
-            store.update_metadata(defaults)
-        store.write_runs([parts_written])
-    optional = (("commands", commands_traj), ("truth", truth_traj), ("poses", poses), ("errors", errors))
-    parts = ["targets"] + [p for p, v in optional if v is not None]
-    return IngestResult(campaign=store.path, run=run, format=table.format, n_rows=len(table),
-                        n_frames=len(table.frames), n_targets=len(table.target_ids),
-                        warnings=list(table.warnings), parts=parts, pose=posed)
+            run_attrs["robot_toml"] = robot_text
+        parameters = {"inputs": [str(i) for i in items], "format": format, "units": units,
+                      "columns": columns if not isinstance(columns, Mapping) else dict(columns),
+                      "rate_hz": rate_hz, "commands": None if commands is None else str(commands),
+                      "truth": None if truth is None else str(truth),
+                      "layout": None if layout is None else str(layout),
+                      "robot": None if robot is None else str(robot), "replace": bool(replace)}
+
+        def provenance() -> dict[str, Any]:  # called by the write, after the datasets
+            sources = [{"path": str(p), "sha256": hashes.get(p)} for p in inputs_read] + others
+            return {"sources": sources, "format": table.format, "parameters": parameters,
+                    "software_version": software_version(), "created_utc": _utc_now()}
+
+        defaults: dict[str, Any] = {}
+        if not exists:
+            meta = {"campaign": store.path.stem, **(metadata or {})}
+            meta["uncertainty_assumption"] = (instrument or InstrumentModel()).assumption()
+            if layout_text is not None:
+                meta["layout_toml"] = layout_text
+            if robot_text is not None:
+                meta["robot_toml"] = robot_text
+            campaign_meta = meta
+        else:
+            campaign_meta = store.metadata()
+            if layout_text is not None and not campaign_meta.get("layout_toml"):
+                defaults["layout_toml"] = layout_text
+            if robot_text is not None and not campaign_meta.get("robot_toml"):
+                defaults["robot_toml"] = robot_text
+        posed = None
+        poses = errors = None
+        if pose is not None:
+            where = f"{store.path}: run {run!r}"
+            posed, pose_provenance = _pose_table(table, commands_traj, run, run_attrs,
+                                                 {**campaign_meta, **defaults}, where, pose)
+            poses, errors = posed.poses, posed.errors
+            run_attrs["pose_provenance"] = pose_provenance
+        parts_written = {"name": run, "targets": table, "commands": commands_traj, "truth": truth_traj,
+                         "poses": poses, "errors": errors, "provenance": provenance, "attrs": run_attrs,
+                         "replace": True}
+        if not exists:  # the new campaign and its run in one write
+            Campaign.create(store.path, meta, runs=[parts_written], compression=compression)
+        else:
+            if defaults:
+                store.update_metadata(defaults)
+            store.write_runs([parts_written])
+        optional = (("commands", commands_traj), ("truth", truth_traj), ("poses", poses), ("errors", errors))
+        parts = ["targets"] + [p for p, v in optional if v is not None]
+        return IngestResult(campaign=store.path, run=run, format=table.format, n_rows=len(table),
+                            n_frames=len(table.frames), n_targets=len(table.target_ids),
+                            warnings=list(table.warnings), parts=parts, pose=posed)
 
 
 def _simulation_attrs(first_input: Path) -> dict[str, Any]:
