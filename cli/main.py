@@ -7,6 +7,8 @@ so ``metro --help`` and ``metro <command> --help`` stay fast.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 
 import click
@@ -49,6 +51,12 @@ class _MetroGroup(LazyGroup):
             if debug:
                 raise
             raise click.ClickException(str(exc)) from exc
+        except BrokenPipeError:
+            # the reader went away (``metro info C.h5 | head``): stop quietly, as `cat` does;
+            # anything written to files is complete, only our own output was cut
+            with contextlib.suppress(OSError, ValueError):  # a stdout without a descriptor: nothing to do
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            raise click.exceptions.Exit(141) from None
         except OSError as exc:
             if debug:
                 raise

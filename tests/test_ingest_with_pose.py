@@ -105,3 +105,27 @@ def test_cli_pose_options_without_pose_are_a_usage_error(tmp_path):
     assert result.exit_code == 2
     assert "--uncertainty, --seed: pose option(s) apply with --pose only" in result.output
     assert not (tmp_path / "c.h5").exists()
+
+
+def test_cli_output_cut_by_a_closed_pipe_ends_quietly(tmp_path):
+    """``metro info C.h5 | head -1``: no 'Broken pipe' error, no traceback (status 141, like cat).
+
+    The closed pipe is simulated: the command's output call raises BrokenPipeError, as
+    a write to a pipe whose reader has gone does.
+    """
+    import subprocess
+    import sys
+
+    campaign = tmp_path / "c.h5"
+    metrology.ingest_run(campaign, POINTS, "r1", **INPUTS)
+    script = ("import sys, click, cli.main\n"
+              "def gone(*args, **kwargs):\n"
+              "    raise BrokenPipeError(32, 'Broken pipe')\n"
+              "click.echo = gone\n"
+              f"sys.argv = ['metro', 'info', {str(campaign)!r}]\n"
+              "cli.main.main()\n")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=REPO,
+                            timeout=120)
+    assert result.returncode == 141, result.stderr
+    assert "Broken pipe" not in result.stderr
+    assert "Traceback" not in result.stderr
