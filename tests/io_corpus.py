@@ -37,3 +37,23 @@ def load_cases() -> list[BadInput]:
 
 
 CASES = load_cases()
+
+
+def assert_same_outcome(mine, reference) -> None:
+    """Two reads of one file gave the same table (columns, warnings, IDs, cached codes) or message.
+
+    ``mine`` and ``reference`` are each a :class:`metrology.TargetTable` or the text of the
+    :class:`metrology.IngestError` the read raised.
+    """
+    import numpy as np
+    import pandas as pd
+
+    if isinstance(reference, str) or isinstance(mine, str):
+        assert mine == reference
+        return
+    pd.testing.assert_frame_equal(mine.data, reference.data, check_exact=True)
+    assert mine.warnings == reference.warnings
+    assert mine.target_ids == reference.target_ids
+    for ours, theirs in zip(mine._row_index(), reference._row_index(), strict=True):
+        np.testing.assert_array_equal(np.asarray(ours), np.asarray(theirs))
+

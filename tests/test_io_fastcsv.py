@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from io_corpus import CASES as BAD_INPUTS
+from io_corpus import assert_same_outcome
 
 from metrology import IngestError, read_targets
 from metrology._engine import available
@@ -114,17 +115,6 @@ def _outcome(path: Path, engine: str, **options):
         return str(exc)
 
 
-def _assert_same(compiled, reference) -> None:
-    if isinstance(reference, str) or isinstance(compiled, str):
-        assert compiled == reference
-        return
-    pd.testing.assert_frame_equal(compiled.data, reference.data, check_exact=True)
-    assert compiled.warnings == reference.warnings
-    assert compiled.target_ids == reference.target_ids
-    for mine, theirs in zip(compiled._row_index(), reference._row_index(), strict=True):
-        np.testing.assert_array_equal(np.asarray(mine), np.asarray(theirs))
-
-
 @pytest.fixture
 def spy(monkeypatch):
     """Record what each compiled parse returned (None: declined)."""
@@ -147,7 +137,7 @@ def test_compiled_parse_gives_the_pandas_table_or_message(tmp_path, spy, name):
     compiled = _outcome(path, "jit")
     assert len(spy) == 1
     assert (spy[0] is not None) == taken
-    _assert_same(compiled, _outcome(path, "pandas"))
+    assert_same_outcome(compiled, _outcome(path, "pandas"))
 
 
 def test_clean_cases_read_as_tables():
@@ -167,7 +157,7 @@ def _is_points(path: Path) -> bool:
 def test_bad_input_corpus_gives_the_same_message(case):
     options = {"layout": case.layout} if case.layout else {}
     compiled, reference = _outcome(case.path, "jit", **options), _outcome(case.path, "pandas", **options)
-    _assert_same(compiled, reference)
+    assert_same_outcome(compiled, reference)
 
 
 EXPORTS = REPO / "sample_data" / "exports"
@@ -180,7 +170,7 @@ def test_sample_exports_read_the_same(path, spy):
     compiled = _outcome(path, "jit", layout=layout)
     assert spy
     assert spy[0] is not None
-    _assert_same(compiled, _outcome(path, "pandas", layout=layout))
+    assert_same_outcome(compiled, _outcome(path, "pandas", layout=layout))
 
 
 def test_numbers_are_correctly_rounded(tmp_path):

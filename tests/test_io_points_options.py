@@ -8,9 +8,8 @@ be identical, including the ids, their cached codes and the warnings.
 
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
 import pytest
+from io_corpus import assert_same_outcome
 
 from metrology import IngestError, read_targets
 from metrology._io import _points
@@ -67,17 +66,6 @@ def _read_both(path: Path, monkeypatch) -> tuple:
     return chosen, outcome()
 
 
-def _assert_same(chosen, forced) -> None:
-    if isinstance(forced, str):
-        assert chosen == forced
-        return
-    pd.testing.assert_frame_equal(chosen.data, forced.data, check_exact=True)
-    assert chosen.warnings == forced.warnings
-    assert chosen.target_ids == forced.target_ids
-    for mine, reference in zip(chosen._row_index(), forced._row_index(), strict=True):
-        np.testing.assert_array_equal(np.asarray(mine), np.asarray(reference))
-
-
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_options_chosen_by_the_scan_give_the_same_table(tmp_path, monkeypatch, name):
     text, expected = CASES[name]
@@ -87,7 +75,7 @@ def test_options_chosen_by_the_scan_give_the_same_table(tmp_path, monkeypatch, n
     chosen, forced = _read_both(path, monkeypatch)
     assert not isinstance(chosen, str), chosen
     assert chosen.data["target_id"].dtype == "str"
-    _assert_same(chosen, forced)
+    assert_same_outcome(chosen, forced)
 
 
 @pytest.mark.parametrize(("name", "text", "message", "expected"), [
@@ -115,7 +103,7 @@ def test_latin1_file_with_hash_in_preamble_takes_the_fast_path(tmp_path, monkeyp
     path.write_bytes(("# Operator: J\u00fcrgen\n" + HEADER + BODY).encode("latin-1"))
     assert _points.sniff_points(path).encoding == "latin-1"
     assert _options(path) == {}
-    _assert_same(*_read_both(path, monkeypatch))
+    assert_same_outcome(*_read_both(path, monkeypatch))
 
 
 def test_overlong_row_after_the_sniffed_rows_is_read_as_before(tmp_path, monkeypatch):
@@ -126,4 +114,4 @@ def test_overlong_row_after_the_sniffed_rows_is_read_as_before(tmp_path, monkeyp
     chosen, forced = _read_both(path, monkeypatch)
     assert not isinstance(chosen, str), chosen
     assert chosen.data.shape == (40, 9)
-    _assert_same(chosen, forced)
+    assert_same_outcome(chosen, forced)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _engine
-from .._jit import jit
+from .._jit import jit, jit_inline
 
 #: role of a field in a line (the kernel's ``roles`` array)
 SKIP, FRAME, TIME, ID, X, Y, Z, SX, SY, SZ = range(10)
@@ -255,6 +255,19 @@ def _count_lines(buffer, start, stop):  # pragma: no cover - compiled
     return count
 
 
+@jit_inline
+def _digit_run(buffer, i, mantissa):  # pragma: no cover - compiled
+    """Append the decimal digits from ``buffer[i]`` on to ``mantissa``; return (end, mantissa, count)."""
+    count = 0
+    d = np.int64(buffer[i]) - 48
+    while np.uint64(d) < 10:
+        mantissa = mantissa * 10 + d
+        count += 1
+        i += 1
+        d = np.int64(buffer[i]) - 48
+    return i, mantissa, count
+
+
 @jit
 def _parse_lines(buffer, start, stop, delimiter, decimal, roles, pow10, frame, time_s, codes, xyz, sigma,
                  row0, keys, key_lengths, ranges):  # pragma: no cover - compiled
@@ -322,25 +335,12 @@ def _parse_lines(buffer, start, stop, delimiter, decimal, roles, pow10, frame, t
                 negative = buffer[i] == _MINUS
                 if negative:
                     i += 1
-                mantissa = np.int64(0)
-                digits = 0
-                d = np.int64(buffer[i]) - 48
-                while np.uint64(d) < 10:
-                    mantissa = mantissa * 10 + d
-                    digits += 1
-                    i += 1
-                    d = np.int64(buffer[i]) - 48
+                i, mantissa, digits = _digit_run(buffer, i, np.int64(0))
                 fraction = 0
                 if buffer[i] == decimal:
                     if role == FRAME:
                         return row, 4, n_keys
-                    i += 1
-                    d = np.int64(buffer[i]) - 48
-                    while np.uint64(d) < 10:
-                        mantissa = mantissa * 10 + d
-                        fraction += 1
-                        i += 1
-                        d = np.int64(buffer[i]) - 48
+                    i, mantissa, fraction = _digit_run(buffer, i + 1, mantissa)
                     if digits + fraction == 0:
                         return row, 4, n_keys
                 if digits + fraction == 0 or digits + fraction > (_MAX_FRAME_DIGITS if role == FRAME
