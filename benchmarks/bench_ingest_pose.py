@@ -180,7 +180,7 @@ def main(quick: bool = False) -> None:
         writes = (*compressions, *one_step)
         best: dict[str, tuple[float, float]] = {}
         size_mb = {}
-        rounds = 2 if not quick else 3
+        rounds = 3  # the machine is shared and first-touch memory erratic: the best of three
         for _ in range(rounds):  # interleaved rounds, best wall and best CPU of each (shared machine)
             for name, (fn, *args) in cases.items():
                 if name in writes and campaign.exists():
