@@ -305,7 +305,7 @@ def ingest_run(
     # asks for it only when it is written, after the datasets
     with _BackgroundHashes(_given_files(items)) as hashes:
         table = read_targets(items, format=format, units=units, columns=columns, rate_hz=rate_hz,
-                             layout=layout_obj, engine=engine)
+                             layout=layout_obj, engine=_parser_engine(engine, pose, items))
         commands_traj = Trajectory.from_csv(commands) if commands is not None else None
         truth_traj = Trajectory.from_csv(truth) if truth is not None else None
         inputs_read = _source_files(items, table.source)
@@ -367,6 +367,23 @@ def ingest_run(
         return IngestResult(campaign=store.path, run=run, format=table.format, n_rows=len(table),
                             n_frames=len(table.frames), n_targets=len(table.target_ids),
                             warnings=list(table.warnings), parts=parts, pose=posed)
+
+
+#: inputs from this size on hold enough frames (~150,000 x 8 rows of >= 53 bytes) for the
+#: pose kernel, which loads numba anyway: the compiled parser then costs nothing extra
+POSE_KERNEL_INPUT_BYTES = 64 << 20
+
+
+def _parser_engine(engine: str, pose: PoseOptions | None, items: Sequence[str | os.PathLike[str]]) -> str:
+    """``auto``: the compiled parser also for inputs whose poses the numba kernel will derive."""
+    from . import _engine
+
+    if engine != "auto" or pose is None or pose.engine == "numpy" or pose.uncertainty == "mc":
+        return engine
+    if not _engine.available():
+        return engine
+    size = sum(path.stat().st_size for path in _given_files(items))
+    return "jit" if size >= POSE_KERNEL_INPUT_BYTES else engine
 
 
 def _simulation_attrs(first_input: Path) -> dict[str, Any]:
