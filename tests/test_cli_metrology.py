@@ -83,7 +83,10 @@ def test_end_to_end_every_format(sim_dir, tmp_path, fmt):
 
 def test_pose_engines_give_the_same_stored_poses(sim_dir, tmp_path):
     """``--engine numpy`` and ``--engine jit`` store the same poses; each is recorded."""
-    pytest.importorskip("numba")
+    from metrology._engine import available
+
+    if not available():
+        pytest.skip("numba not installed (or METRO_JIT=0)")
     campaign = tmp_path / "campaign.h5"
     assert invoke(*ingest_args(sim_dir, "points", campaign, "r")).exit_code == 0
     stored = {}
