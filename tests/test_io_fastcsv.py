@@ -26,6 +26,7 @@ pytestmark = pytest.mark.skipif(not available(), reason="numba not installed (or
 
 REPO = Path(__file__).resolve().parent.parent
 HEADER = "Frame,Time [s],Point ID,X [mm],Y [mm],Z [mm],SX [mm],SY [mm],SZ [mm]\n"
+WS_HEADER = "Frame Time[s] PointID X[mm] Y[mm] Z[mm] SX[mm] SY[mm] SZ[mm]\n"
 IDS = ["B1", "B2", "B3", "B4", "P1", "P2", "P3", "P4"]
 
 
@@ -43,6 +44,10 @@ def _rows(n_frames: int = 12, ids=IDS, delimiter: str = ",", decimal: str = ".")
 
 ROWS = _rows()
 BODY = "".join(ROWS)
+
+
+def _spaced(row: str) -> str:
+    return row.replace(",", " ")
 
 
 def _first_fields(n: int) -> str:
@@ -84,7 +89,16 @@ CASES = {
     "negative_sigma": (_swap(20, "2,0.02,P5,1,2,3,0.02,-0.01,0.02\n"), True),
     "absurd_sigma": (_swap(20, "2,0.02,P5,1,2,3,0.02,0.02,150\n"), True),
     "sigma_in_micrometres": (HEADER.replace("SX [mm]", "SX [um]") + BODY, True),
+    "whitespace": (WS_HEADER + "".join(_spaced(r) for r in ROWS), True),
+    "whitespace_runs_tabs_and_blank_lines": (
+        WS_HEADER + "".join(("  " if k % 3 == 0 else "") + r.replace(",", " \t " if k % 2 else "   ")
+                            .replace("\n", "\t \n" if k % 5 == 0 else "\n") + ("   \n" if k % 7 == 0 else "")
+                            for k, r in enumerate(ROWS)), True),
+    "whitespace_crlf": ((WS_HEADER + "".join(_spaced(r) for r in ROWS)).replace("\n", "\r\n"), True),
+    "whitespace_decimal_comma": (WS_HEADER + "".join(_spaced(r).replace(".", ",") for r in ROWS), True),
     # declined: pandas decides (and its message stands)
+    "whitespace_extra_field": (WS_HEADER + "".join(_spaced(r).replace("\n", " 7\n") if k == 60 else _spaced(r)
+                                                   for k, r in enumerate(ROWS)), False),
     "exponent": (_swap(4, "0,0.00,P1,1.5e2,-200,300,0.02,0.02,0.02\n"), False),
     "plus_sign": (_swap(4, "0,0.00,P1,+150,-200,300,0.02,0.02,0.02\n"), False),
     "sixteen_digits": (_swap(4, "0,0.00,P1,150.1234567890123,-200,300,0.02,0.02,0.02\n"), False),

@@ -11,8 +11,9 @@ It takes only what it can read exactly as pandas does, and declines the whole fi
 anything else (the caller then runs ``pandas.read_csv``, whose results and messages are
 the reference):
 
-- one-byte delimiter (``,`` ``;`` tab), ``.`` or ``,`` as the decimal mark, ``\n`` or
-  ``\r\n`` line ends, empty lines;
+- one-byte delimiter (``,`` ``;`` tab) or runs of spaces and tabs (``" "``, pandas'
+  ``sep=r"\s+"``: none counted at the start or end of a line), ``.`` or ``,`` as the
+  decimal mark, ``\n`` or ``\r\n`` line ends, empty lines;
 - numbers as ``[-]digits[.digits]`` with at most 15 significant digits: the integer
   mantissa is exact in a double and so is the power of ten, and one IEEE division gives
   the correctly rounded value, which is what pandas' own converter computes for them;
@@ -48,7 +49,7 @@ _POW10 = np.array([10.0 ** k for k in range(_MAX_DIGITS + 1)])
 #: bytes per thread below which a second thread does not pay for itself
 _MIN_BYTES_PER_THREAD = 4 << 20
 
-_NEWLINE, _RETURN, _SPACE, _QUOTE, _HASH, _MINUS = 10, 13, 32, 34, 35, 45
+_TAB, _NEWLINE, _RETURN, _SPACE, _QUOTE, _HASH, _MINUS = 9, 10, 13, 32, 34, 35, 45
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,7 +111,7 @@ def parse_clean(path, start: int, roles: list[int], delimiter: str, decimal: str
     roles : list of int
         Role of each field of a line (:data:`SKIP`, :data:`FRAME`, ...), one per header column.
     delimiter, decimal : str
-        One character each.
+        One character each; a space delimiter means runs of spaces and tabs.
     encoding : str
         Of the IDs; an ASCII-compatible one (the caller checks).
     threads : int or None
@@ -121,7 +122,7 @@ def parse_clean(path, start: int, roles: list[int], delimiter: str, decimal: str
     ParsedRows or None
         None when some line is not of the clean form the kernel reads exactly as pandas does.
     """
-    if len(delimiter) != 1 or delimiter in " \r\n\"" or decimal not in (".", ",") or decimal == delimiter:
+    if len(delimiter) != 1 or delimiter in "\r\n\"" or decimal not in (".", ",") or decimal == delimiter:
         return None
     roles_array = np.asarray(roles, dtype=np.int64)
     if np.count_nonzero(roles_array == ID) != 1:
@@ -283,8 +284,14 @@ def _parse_lines(buffer, start, stop, delimiter, decimal, roles, pow10, frame, t
     row = row0
     n_keys = 0
     previous = -1
+    runs = delimiter == _SPACE  # whitespace-delimited: runs of spaces and tabs, none at the ends
+    tab_ends = runs or delimiter == _TAB
     while i < stop:
         c = buffer[i]
+        if runs:
+            while c == _SPACE or c == _TAB:  # noqa: SIM109 - compiled code
+                i += 1
+                c = buffer[i]
         if c == _NEWLINE:
             i += 1
             continue
@@ -296,7 +303,7 @@ def _parse_lines(buffer, start, stop, delimiter, decimal, roles, pow10, frame, t
             if role == ID or role == SKIP:  # noqa: SIM109 - compiled code
                 begin = i
                 c = buffer[i]
-                while c != delimiter and c != _NEWLINE and c != _RETURN:
+                while c != delimiter and c != _NEWLINE and c != _RETURN and not (tab_ends and c == _TAB):
                     if c == _QUOTE or c == _HASH or c < _SPACE or (c == _SPACE and i == begin):  # noqa: SIM109
                         return row, 1, n_keys  # quoting, a comment, a leading space, a control byte
                     i += 1
@@ -366,8 +373,17 @@ def _parse_lines(buffer, start, stop, delimiter, decimal, roles, pow10, frame, t
                         if value > ranges[base + 1, axis]:
                             ranges[base + 1, axis] = value
             if f < n_fields - 1:
-                if buffer[i] != delimiter:
-                    return row, 5, n_keys
+                if runs:
+                    if buffer[i] != _SPACE and buffer[i] != _TAB:
+                        return row, 5, n_keys
+                    while buffer[i] == _SPACE or buffer[i] == _TAB:
+                        i += 1
+                else:
+                    if buffer[i] != delimiter:
+                        return row, 5, n_keys
+                    i += 1
+        if runs:
+            while buffer[i] == _SPACE or buffer[i] == _TAB:
                 i += 1
         if buffer[i] == _RETURN:
             i += 1

@@ -291,7 +291,7 @@ def _use_compiled(path: Path, engine: str) -> bool:
 
 def _parse_compiled(path: Path, layout: PointsLayout):
     """Parse a clean file with :mod:`._fastcsv`; None where pandas must read it."""
-    if layout.encoding not in _ASCII_COMPATIBLE or layout.dialect.delimiter == WHITESPACE:
+    if layout.encoding not in _ASCII_COMPATIBLE:
         return None
     roles = [_fastcsv.SKIP] * len(layout.header)
     for key, spec in layout.columns.items():
