@@ -221,6 +221,7 @@ def _parse_pieces(pieces, roles: np.ndarray, delimiter: int, decimal: int,
         if any_sigma and not has[role]:
             sigma[:row, axis] = np.nan
             low[1, axis] = high[1, axis] = np.nan
+
     def rows(column: np.ndarray) -> np.ndarray:
         return column if row == column.shape[0] else column[:row]  # a view only after blank lines
 
