@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .pose import echo_pose_result, pose_options, pose_run_options
+from .pose import compression_option, echo_pose_result, pose_options, pose_run_options
 
 _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d")
 
@@ -31,12 +31,7 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d")
               help="Read the instrument figure (5 um + 10 um/m) as a standard uncertainty or as a "
                    "rectangular bound (/sqrt 3); recorded when the campaign is created.")
 @click.option("--replace", is_flag=True, help="Replace an existing run of that name.")
-@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="auto",
-              show_default=True,
-              help="HDF5 filter of the stored series: auto (gzip only on series it halves: frames, "
-                   "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
-                   "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
-                   "none.")
+@compression_option
 @click.option("--parser", type=click.Choice(["auto", "pandas", "jit"]), default="auto", show_default=True,
               help="Parser of point lists: pandas.read_csv, the compiled numba reader (the same table, "
                    "for clean files; pandas reads the others), or auto (compiled for large files).")

@@ -9,6 +9,13 @@ def _ids(value: str | None) -> list[str] | None:
     return None if value is None else [part.strip() for part in value.split(",") if part.strip()]
 
 
+#: the HDF5 filter option of the commands that write series (``metro ingest``, ``metro pose``)
+compression_option = click.option(
+    "--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="auto", show_default=True,
+    help="HDF5 filter of the stored series: auto (gzip only on series it halves: frames, times, ids, "
+         "sigmas, flags; noisy coordinates, poses and covariances unfiltered), gzip (all; smallest file, "
+         "~2.5x slower), lzf (not readable by every HDF5 tool), none.")
+
 #: the pose options shared by ``metro pose`` and ``metro ingest --pose``
 POSE_OPTIONS = (
     click.option("--base-targets", metavar="B1,B2,...",
@@ -75,12 +82,7 @@ def echo_pose_result(campaign: str, run: str, result, caught) -> None:
 @click.option("--run", "run", required=True, help="Run to pose.")
 @click.option("--robot", type=click.Path(exists=True, dir_okay=False),
               help="Robot TOML for the target-to-kinematic frames (default: the one stored).")
-@click.option("--compression", type=click.Choice(["gzip", "lzf", "none", "auto"]), default="auto",
-              show_default=True,
-              help="HDF5 filter of the stored series: auto (gzip only on series it halves: frames, "
-                   "times, ids, sigmas, flags; noisy coordinates, poses and covariances unfiltered), "
-                   "gzip (all; smallest file, ~2.5x slower), lzf (not readable by every HDF5 tool), "
-                   "none.")
+@compression_option
 @pose_options
 def pose(campaign: str, run: str, robot: str | None, compression: str, **options) -> None:
     """Derive the platform's pose series of RUN from its targets, and its errors.

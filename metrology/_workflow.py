@@ -303,9 +303,10 @@ def ingest_run(
     # the inputs' SHA-256 runs in a low-priority thread on the cores the parse and the pose
     # kernel leave idle (validation and the HDF5 write are single-threaded); the provenance
     # asks for it only when it is written, after the datasets
-    with _BackgroundHashes(_given_files(items)) as hashes:
+    given = _given_files(items)
+    with _BackgroundHashes(given) as hashes:
         table = read_targets(items, format=format, units=units, columns=columns, rate_hz=rate_hz,
-                             layout=layout_obj, engine=_parser_engine(engine, pose, items))
+                             layout=layout_obj, engine=_parser_engine(engine, pose, given))
         commands_traj = Trajectory.from_csv(commands) if commands is not None else None
         truth_traj = Trajectory.from_csv(truth) if truth is not None else None
         inputs_read = _source_files(items, table.source)
@@ -374,15 +375,15 @@ def ingest_run(
 POSE_KERNEL_INPUT_BYTES = 64 << 20
 
 
-def _parser_engine(engine: str, pose: PoseOptions | None, items: Sequence[str | os.PathLike[str]]) -> str:
-    """``auto``: the compiled parser also for inputs whose poses the numba kernel will derive."""
+def _parser_engine(engine: str, pose: PoseOptions | None, files: Sequence[Path]) -> str:
+    """``auto``: the compiled parser also for input ``files`` whose poses the numba kernel will derive."""
     from . import _engine
 
     if engine != "auto" or pose is None or pose.engine == "numpy" or pose.uncertainty == "mc":
         return engine
     if not _engine.available():
         return engine
-    size = sum(path.stat().st_size for path in _given_files(items))
+    size = sum(path.stat().st_size for path in files)
     return "jit" if size >= POSE_KERNEL_INPUT_BYTES else engine
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .._errors import IngestError
-from ._table import TargetTable, frame_runs, index_key, interleave
+from ._table import TargetTable, _regular_layout, frame_runs, index_key, interleave
 
 #: |coordinate| above this (in mm) is not a photogrammetric measurement in a lab (100 m)
 MAX_ABS_COORDINATE_MM = 1e5
@@ -161,10 +161,11 @@ def _regular_rows(frame: np.ndarray, time_s: np.ndarray, codes: np.ndarray, n_id
     frames, times = frame[first_row], time_s[first_row]
     if n_frames > 1 and (np.any(frames[1:] <= frames[:-1]) or not np.all(times[1:] > times[:-1])):
         return None
-    if codes[:n_ids].min() < 0 or np.unique(codes[:n_ids]).shape[0] != n_ids:
+    if _regular_layout(codes, n_frames, n_ids) is None:  # every block: all n_ids targets, one order
         return None
-    for column, head in ((codes, codes[:n_ids][None, :]), (frame, frames[:, None]), (time_s, times[:, None])):
-        if not np.array_equal(column.reshape(n_frames, n_ids), np.broadcast_to(head, (n_frames, n_ids))):
+    blocks = (n_frames, n_ids)
+    for column, head in ((frame, frames), (time_s, times)):  # one frame number and one time per block
+        if not np.array_equal(column.reshape(blocks), np.broadcast_to(head[:, None], blocks)):
             return None
     return frames, first_row, np.repeat(np.arange(n_frames), n_ids)
 
