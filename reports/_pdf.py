@@ -1,11 +1,20 @@
-"""Render a :class:`reports.Report` as a multi-page A4 PDF with matplotlib.
+"""Render a :class:`reports.Report` as a multi-page A4 PDF.
 
-Text and tables are real PDF text (TrueType fonts embedded, ``pdf.fonttype =
-42``), so ``pdftotext`` and a reader's search find every number; figures are
-vector graphics drawn straight onto the page.  A small flow layout places the
-blocks top to bottom, measures text with the Agg renderer, wraps paragraphs and
-wide table cells, splits long tables across pages (repeating the header) and
-keeps headings with what follows.
+Each page is written in two layers joined into one: matplotlib draws the
+figures (vector graphics, straight onto the page at their place) with the rules
+and shading, and reportlab writes the page's own text (headings, paragraphs,
+every table cell) as real PDF text in embedded TrueType subsets of the same
+DejaVu fonts, so ``pdftotext`` and a reader's search find every number.  The
+text layer is a form XObject drawn over the figure layer (pypdf joins them
+without re-encoding either).  Text goes through reportlab because matplotlib's
+PDF text path costs ~120 µs per character (shaping, glyph loading and
+tracking per call: 6.5 s of the 13 s demo report), reportlab's ~1 µs.
+
+A small flow layout places the blocks top to bottom, measures text with the
+same font metrics the text layer draws with (reportlab's, no kerning, so right
+and centred alignment are exact), wraps paragraphs and wide table cells, splits
+long tables across pages (repeating the header) and keeps headings with what
+follows.
 
 Page 1 is the certificate, page 2 the table of contents (filled in once the
 layout knows where each section starts); every page carries the certificate
@@ -15,7 +24,6 @@ written with pypdf).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -37,39 +45,22 @@ KEEP_WHOLE_TABLE_IN = 4.5
 
 
 class _Measure:
-    """Text widths in inches, measured with the Agg renderer (the fonts the PDF embeds)."""
+    """Text widths in inches, from the font metrics the text layer draws with."""
 
     def __init__(self) -> None:
-        from matplotlib.backends.backend_agg import RendererAgg
-        from matplotlib.font_manager import FontProperties
+        from reportlab.pdfbase.pdfmetrics import stringWidth
 
-        self._renderer = RendererAgg(10, 10, 72)
-        self._props = FontProperties
+        self._string_width = stringWidth
         self._cache: dict[tuple, float] = {}
 
     def width(self, text: str, size: float, weight: str = "normal") -> float:
-        """Width of ``text``: the sum of its characters' advances (each measured once per font).
-
-        Kerning is left out (a few hundredths of a millimetre on a table cell), which
-        keeps measuring linear in the text and cheap for the thousands of cells of a
-        campaign report.
-        """
+        """Width of ``text`` set in the body font (advances summed; the text layer does not kern)."""
         key = (text, size, weight)
         cached = self._cache.get(key)
         if cached is None:
-            cached = sum(self._char(c, size, weight) for c in text)
+            cached = self._string_width(text, _font_name(None, weight, "normal"), size) / 72.0
             self._cache[key] = cached
         return cached
-
-    def _char(self, char: str, size: float, weight: str) -> float:
-        key = (char, size, weight, "")
-        if key not in self._cache:
-            prop = self._props(family=STYLE["font.family"], size=size, weight=weight)
-            # the advance of a character: "xcx" minus "xx" counts the spacing around it
-            w3, _, _ = self._renderer.get_text_width_height_descent(f"x{char}x", prop, ismath=False)
-            w2, _, _ = self._renderer.get_text_width_height_descent("xx", prop, ismath=False)
-            self._cache[key] = (w3 - w2) / 72.0
-        return self._cache[key]
 
     def line_width(self, text: str, size: float, weight: str = "normal") -> float:
         """Width of one line as the wrapper estimates it: words plus spaces (no kerning across)."""
@@ -240,7 +231,9 @@ class _Layout:
             w = min(block.size_in[0], TEXT_W_IN)
             return block.size_in[1] * w / block.size_in[0] + 0.4
         if isinstance(block, Paragraph):
-            return min(3, len(self.paragraph_lines(block.text, BODY_PT))) * _line_h(BODY_PT)
+            # a paragraph up to 3 in high is kept whole (see paragraph), a longer one may break
+            height = len(self.paragraph_lines(block.text, BODY_PT)) * _line_h(BODY_PT)
+            return height if height <= 3.0 else 3 * _line_h(BODY_PT)
         if isinstance(block, Table | KeyValues):
             return 0.9
         return 0.3
@@ -453,74 +446,145 @@ class _Layout:
         return self.flow.pages
 
 
-_ASCENTS: dict[tuple[str, str, str], float] = {}
+_FONT_FILES: dict[tuple[str, bool, bool], str] = {
+    ("DejaVu Sans", False, False): "DejaVuSans.ttf",
+    ("DejaVu Sans", True, False): "DejaVuSans-Bold.ttf",
+    ("DejaVu Sans", False, True): "DejaVuSans-Oblique.ttf",
+    ("DejaVu Sans", True, True): "DejaVuSans-BoldOblique.ttf",
+    ("DejaVu Sans Mono", False, False): "DejaVuSansMono.ttf",
+    ("DejaVu Sans Mono", True, False): "DejaVuSansMono-Bold.ttf",
+    ("DejaVu Sans Mono", False, True): "DejaVuSansMono-Oblique.ttf",
+    ("DejaVu Sans Mono", True, True): "DejaVuSansMono-BoldOblique.ttf",
+}
+_REGISTERED: set[str] = set()
 
 
-def _ascent_em(prop) -> float:
-    """Font ascender in em: where matplotlib puts the baseline of one line of top-aligned text."""
-    from matplotlib.font_manager import fontManager, get_font
+def _font_name(family: str | None, weight: str, style: str) -> str:
+    """Return the reportlab name of a page-text font (registered on first use).
 
-    key = (prop.get_family()[0], prop.get_weight(), prop.get_style())
-    if key not in _ASCENTS:
-        font = get_font(fontManager._find_fonts_by_props(prop))
-        table = font.get_sfnt_table("OS/2")
-        ascender = table["sTypoAscender"] if table is not None else font.get_sfnt_table("hhea")["ascent"]
-        _ASCENTS[key] = ascender / font.get_sfnt_table("head")["unitsPerEm"]
-    return _ASCENTS[key]
+    The faces are the DejaVu TrueType files shipped with matplotlib: the figures'
+    font, so page text and figure labels match.
+    """
+    key = (family or STYLE["font.family"], weight == "bold", style in ("italic", "oblique"))
+    file_name = _FONT_FILES[key]
+    name = file_name.removesuffix(".ttf")
+    if name not in _REGISTERED:
+        import matplotlib
+        from reportlab.pdfbase import pdfmetrics
+        from reportlab.pdfbase.ttfonts import TTFont
+
+        path = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / file_name
+        pdfmetrics.registerFont(TTFont(name, str(path)))
+        _REGISTERED.add(name)
+    return name
+
+
+def _ascent_em(font_name: str) -> float:
+    """Font ascender in em: the baseline of one line of top-aligned text lies this far below its top."""
+    from reportlab.pdfbase import pdfmetrics
+
+    return pdfmetrics.getFont(font_name).face.ascent / 1000.0
 
 
 class _PageText:
-    """Every line of a page's own text (not the figures'), drawn in one pass.
+    """Every line of a page's own text (not the figures'), for the text layer.
 
-    A ``matplotlib.text.Text`` per table cell lays each string out again when
-    drawn; here the strings go straight to the renderer, placed as one top-aligned
-    ``Text`` would place them (baseline one font ascender below the top; widths for
-    right and centred alignment from the same Agg measurement the layout used).
+    Each string is placed as top-aligned text: its baseline one font ascender
+    below the top, right and centred alignment from the same widths the layout
+    measured.
     """
 
     def __init__(self, measure: _Measure) -> None:
         self.measure = measure
-        self.items: list[tuple[float, float, str, Any, str]] = []
+        self.items: list[tuple[float, float, str, str, float, str]] = []
 
     def add(self, op: dict[str, Any]) -> None:
-        from matplotlib.font_manager import FontProperties
-
         weight, size = op.get("weight", "normal"), op["size"]
-        prop = FontProperties(family=op.get("family") or STYLE["font.family"], size=size, weight=weight,
-                              style=op.get("style", "normal"))
+        font = _font_name(op.get("family"), weight, op.get("style", "normal"))
         x_in = op["x"]
         ha = op.get("ha", "left")
         if ha != "left":
             width = self.measure.width(op["s"], size, weight)
             x_in -= width if ha == "right" else width / 2.0
-        baseline_in = op["y"] + _ascent_em(prop) * size / 72.0
-        self.items.append((x_in, baseline_in, op["s"], prop, op.get("color") or "#1a1a1a"))
+        baseline_in = op["y"] + _ascent_em(font) * size / 72.0
+        self.items.append((x_in, baseline_in, op["s"], font, size, op.get("color") or "#1a1a1a"))
 
-    def artist(self):
-        """Return a matplotlib artist drawing the collected text."""
-        from matplotlib.artist import Artist
 
-        items = self.items
+def _write_text_layer(pages: list[list[tuple[float, float, str, str, float, str]]], path: str) -> None:
+    """Write the text of ``pages`` (one list of placed strings per page) as a PDF of A4 pages."""
+    from reportlab.pdfgen.canvas import Canvas as TextCanvas
 
-        class _Text(Artist):
-            def draw(self, renderer) -> None:
-                if not self.get_visible():
-                    return
-                scale = renderer.points_to_pixels(72.0)          # pixels per inch
-                height = PAGE_H_IN * scale
-                gc = renderer.new_gc()
-                for x_in, baseline_in, text, prop, color in items:
-                    gc.set_foreground(color)
-                    renderer.draw_text(gc, x_in * scale, height - baseline_in * scale, text, prop, 0.0,
-                                       ismath=False)
-                gc.restore()
-                self.stale = False
+    body = _font_name(None, "normal", "normal")          # not reportlab's default, Helvetica (not embedded)
+    canvas = TextCanvas(path, pagesize=(PAGE_W_IN * 72.0, PAGE_H_IN * 72.0), pageCompression=1,
+                        invariant=1, initialFontName=body, initialFontSize=BODY_PT)
+    for items in pages:
+        current: tuple[str, float] | None = None
+        color = None
+        for x_in, baseline_in, text, font, size, fill in items:
+            if (font, size) != current:
+                canvas.setFont(font, size)
+                current = (font, size)
+            if fill != color:
+                canvas.setFillColor(fill)
+                color = fill
+            canvas.drawString(x_in * 72.0, (PAGE_H_IN - baseline_in) * 72.0, text)
+        canvas.showPage()
+    canvas.save()
 
-        return _Text()
+
+def _text_layer_path(part: str | Path) -> Path:
+    return Path(str(part) + ".text.pdf")
+
+
+def _overlay_text(writer, page, text_page, name: str) -> None:
+    """Draw ``text_page`` over ``page`` (a page of ``writer``) as the form XObject ``name``.
+
+    The figure layer's content is kept as it is (wrapped in q/Q so the text starts
+    from the default graphics state); nothing is parsed or re-encoded.
+    """
+    from pypdf.generic import (
+        ArrayObject,
+        DecodedStreamObject,
+        NameObject,
+        RectangleObject,
+    )
+
+    def stream(data: bytes):
+        obj = DecodedStreamObject()
+        obj.set_data(data)
+        return obj
+
+    contents = text_page["/Contents"].get_object()
+    parts = contents if isinstance(contents, ArrayObject) else [contents]
+    form = stream(b"\n".join(part.get_object().get_data() for part in parts))
+    form.update({
+        NameObject("/Type"): NameObject("/XObject"),
+        NameObject("/Subtype"): NameObject("/Form"),
+        NameObject("/BBox"): RectangleObject(text_page.mediabox),
+        NameObject("/Resources"): text_page["/Resources"].get_object().clone(writer),
+    })
+    form_ref = writer._add_object(form.flate_encode())
+    resources = page["/Resources"].get_object()
+    xobjects = resources.get("/XObject")
+    if xobjects is None:
+        from pypdf.generic import DictionaryObject
+
+        xobjects = DictionaryObject()
+        resources[NameObject("/XObject")] = xobjects
+    xobjects.get_object()[NameObject(name)] = form_ref
+    figure_layer = page["/Contents"].get_object()
+    figure_parts = (list(figure_layer) if isinstance(figure_layer, ArrayObject)
+                    else [page.raw_get("/Contents")])
+    page[NameObject("/Contents")] = ArrayObject([
+        writer._add_object(stream(b"q\n")),
+        *figure_parts,
+        writer._add_object(stream(f"\nQ q {name} Do Q\n".encode("ascii"))),
+    ])
 
 
 def _draw_page(fig, page: _Page, number: int, total: int, report: Report,
-               layouts: dict[str, dict[str, float]], measure: _Measure) -> list:
+               layouts: dict[str, dict[str, float]], measure: _Measure) -> tuple[list, _PageText]:
+    """Draw a page's figures, rules and shading on ``fig``; return them and the page's text."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
@@ -564,8 +628,7 @@ def _draw_page(fig, page: _Page, number: int, total: int, report: Report,
                               linewidth=0.4, color=RULE, transform=fig.transFigure))
     page_text.add({"x": PAGE_W_IN - MARGIN_X_IN, "y": footer_y, "s": f"page {number} of {total}",
                    "size": 7, "color": MUTED, "ha": "right"})
-    fig.add_artist(page_text.artist())
-    return drawn
+    return drawn, page_text
 
 
 def _svg_of_slot(fig, op: dict[str, Any], artists: list) -> str:
@@ -590,33 +653,14 @@ def _svg_of_slot(fig, op: dict[str, Any], artists: list) -> str:
     return compact_svg(text[text.index("<svg"):])
 
 
-def _page_cost(page: _Page) -> float:
-    """Relative drawing time of a page: text ~1, each figure ~1.5 (measured on the demo report)."""
-    return 1.0 + 1.5 * sum(1 for kind, _ in page.ops if kind == "figure")
-
-
-def _split_at(pages: list[_Page]) -> int:
-    """Index of the first page the second process draws.
-
-    This process takes slightly less than half the work: it also sends the pages,
-    receives the SVGs and joins the two parts (measured on the demo report).
-    """
-    costs = [_page_cost(p) for p in pages]
-    target, done = 0.45 * sum(costs), 0.0
-    for index, cost in enumerate(costs):
-        done += cost
-        if done >= target:
-            return min(index + 1, len(pages) - 1)
-    return len(pages) - 1
-
-
-def _render_pages(report: Report, pages: list[_Page], first: int, total: int,
-                  layouts: dict[str, dict[str, float]], path: str, svgs: dict[str, str] | None,
+def _render_pages(report: Report, pages: list[_Page], layouts: dict[str, dict[str, float]], path: str,
+                  svgs: dict[str, str] | None,
                   progress: Callable[[int, int], None] | None = None) -> dict[str, str] | None:
-    """Draw ``pages`` (numbered from ``first`` of ``total``) into the PDF file ``path``.
+    """Draw ``pages`` into the PDF file ``path``.
 
-    The one page renderer, run for all pages in one process or for a contiguous share
-    of them in each of two.  Returns ``svgs`` filled with the SVG of every figure drawn.
+    The figure layer goes to ``path``, the text layer beside it (``path`` +
+    ``.text.pdf``), joined by :func:`_add_outline`.  Returns ``svgs`` filled with
+    the SVG of every figure drawn.
     """
     import matplotlib as mpl
     from matplotlib.backends.backend_pdf import PdfPages
@@ -625,10 +669,13 @@ def _render_pages(report: Report, pages: list[_Page], first: int, total: int,
     measure = _Measure()
     metadata = {"Title": report.title, "Creator": f"metro {software_version()}",
                 "Subject": report.subtitle}
+    texts = []
     with mpl.rc_context(STYLE), PdfPages(path, metadata=metadata) as pdf:
-        for number, page in enumerate(pages, start=first):
+        total = len(pages)
+        for number, page in enumerate(pages, start=1):
             fig = MplFigure(figsize=(PAGE_W_IN, PAGE_H_IN))
-            drawn = _draw_page(fig, page, number, total, report, layouts, measure)
+            drawn, page_text = _draw_page(fig, page, number, total, report, layouts, measure)
+            texts.append(page_text.items)
             if svgs is not None:
                 for spec, op, artists, same_size in drawn:
                     # a figure scaled down to the text width is drawn again at its own size
@@ -636,38 +683,15 @@ def _render_pages(report: Report, pages: list[_Page], first: int, total: int,
             pdf.savefig(fig, dpi=RASTER_DPI)
             if progress is not None:
                 progress(number, total)
+    _write_text_layer(texts, str(_text_layer_path(path)))
     return svgs
-
-
-def _two_processes() -> bool:
-    """Whether a second process would get a CPU of its own to draw the later pages.
-
-    Two CPUs, one of them idle by the 1-minute load average (measured on a 2-CPU
-    machine loaded by other work, the second process then made the report slower:
-    it pays its start-up and the fonts are subset twice), and not inside a daemonic
-    worker (a process pool's), which may not start children.
-    """
-    import multiprocessing
-
-    cpus = os.cpu_count() or 1
-    if cpus < 2 or multiprocessing.current_process().daemon:
-        return False
-    try:
-        return os.getloadavg()[0] <= cpus - 1
-    except OSError:
-        return True
 
 
 def render_pdf(report: Report, path: str | Path,
                layouts: dict[str, dict[str, float]] | None = None,
                svgs: dict[str, str] | None = None,
-               progress: Callable[[int, int], None] | None = None,
-               parallel: bool | None = None) -> Path:
+               progress: Callable[[int, int], None] | None = None) -> Path:
     """Write the report as an A4 PDF, atomically.
-
-    The pages are laid out once; with two CPUs the second process draws the later
-    pages while this one draws the first ones, and the two parts are joined in
-    order (the same page renderer either way).
 
     Parameters
     ----------
@@ -682,78 +706,44 @@ def render_pdf(report: Report, path: str | Path,
         once for both files.
     progress : callable, optional
         Called as ``progress(pages_done, pages)`` as pages are drawn.
-    parallel : bool, optional
-        Draw the later pages in a second process (default: when a second CPU is
-        idle).
 
     Returns
     -------
     Path
     """
-    import contextlib
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     import matplotlib as mpl
 
-    if parallel is None:
-        parallel = _two_processes()
-    with contextlib.ExitStack() as stack:
-        pool = None
-        if parallel:
-            # spawn: a forked child of a process that loaded torch's thread pools can hang;
-            # the child imports matplotlib while this process lays the pages out
-            spawn = multiprocessing.get_context("spawn")
-            pool = stack.enter_context(ProcessPoolExecutor(1, mp_context=spawn))
-            pool.submit(_warm_up)
-        with mpl.rc_context(STYLE):
-            layout = _Layout(report)
-            pages = layout.run()
-        total = len(pages)
-        with atomic_path(path) as tmp:
-            if pool is None or total < 4:
-                _render_pages(report, pages, 1, total, layouts or {}, str(tmp), svgs, progress)
-                _add_outline(tmp, [tmp], layout.starts)
-                return Path(path)
-            split = _split_at(pages)
-            tail = stack.enter_context(_removed_after(Path(str(tmp) + ".tail.pdf")))
-            pending = pool.submit(_render_pages, report, pages[split:], split + 1, total, layouts or {},
-                                  str(tail), {} if svgs is not None else None)
-            _render_pages(report, pages[:split], 1, total, layouts or {}, str(tmp), svgs, progress)
-            tail_svgs = pending.result()
-            if svgs is not None and tail_svgs:
-                svgs.update(tail_svgs)
-            _add_outline(tmp, [tmp, tail], layout.starts)
-            if progress is not None:
-                progress(total, total)
+    with mpl.rc_context(STYLE):
+        layout = _Layout(report)
+        pages = layout.run()
+    with atomic_path(path) as tmp, _removed_after(_text_layer_path(tmp)):
+        _render_pages(report, pages, layouts or {}, str(tmp), svgs, progress)
+        _add_outline(tmp, layout.starts)
     return Path(path)
-
-
-def _warm_up() -> None:
-    """Import what drawing a page needs (run in the second process ahead of its pages)."""
-    import matplotlib.backends.backend_pdf  # noqa: F401
-    import matplotlib.backends.backend_svg  # noqa: F401
 
 
 @contextmanager
 def _removed_after(path: Path):
-    """Yield ``path`` and remove the file there afterwards (a temporary part of the PDF)."""
+    """Yield ``path`` and remove the file there afterwards (the temporary text layer of the PDF)."""
     try:
         yield path
     finally:
         path.unlink(missing_ok=True)
 
 
-def _add_outline(path: Path, parts: list[Path], starts: list[tuple[str, int]]) -> None:
-    """Join ``parts`` (PDF files, in order) into ``path``, with bookmarks.
+def _add_outline(path: Path, starts: list[tuple[str, int]]) -> None:
+    """Join the figure layer ``path`` and its text layer into ``path``, with bookmarks.
 
     One bookmark per section (heading, 0-based page); the file opens with them.
     """
     import pypdf
 
-    writer = pypdf.PdfWriter(clone_from=str(parts[0]))
-    for part in parts[1:]:
-        writer.append(str(part))
+    writer = pypdf.PdfWriter(clone_from=str(path))
+    text_pages = pypdf.PdfReader(_text_layer_path(path)).pages
+    if len(text_pages) != len(writer.pages):
+        raise RuntimeError(f"PDF layers: {len(writer.pages)} figure pages but {len(text_pages)} text pages")
+    for number, (page, text_page) in enumerate(zip(writer.pages, text_pages, strict=True), start=1):
+        _overlay_text(writer, page, text_page, f"/MetroText{number}")
     for text, page in starts:
         writer.add_outline_item(title=text, page_number=page)
     writer.page_mode = "/UseOutlines"

@@ -74,7 +74,7 @@ def test_no_loop_no_section():
 @pytest.mark.skipif(shutil.which("pdftotext") is None, reason="poppler-utils not installed")
 def test_the_section_reaches_pdf_and_html(tmp_path):
     report = _report(CONVERGING)
-    html, pdf = reports.write_report(report, tmp_path / "r", parallel=False)
+    html, pdf = reports.write_report(report, tmp_path / "r")
     text = subprocess.run(["pdftotext", "-layout", str(pdf), "-"], capture_output=True, text=True,
                           check=True).stdout
     page = html.read_text(encoding="utf-8")
