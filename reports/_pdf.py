@@ -69,7 +69,7 @@ class _Measure:
                 + (len(words) - 1) * self.width(" ", size, weight))
 
     def wrap(self, text: str, width_in: float, size: float, weight: str = "normal") -> list[str]:
-        """Greedy word wrap; words longer than a line are broken by characters.
+        """Greedy word wrap; words longer than a line are broken, after a separator where one is near.
 
         A line's width is estimated as in :meth:`line_width` (cached per word, so
         wrapping stays linear in the text length).
@@ -90,6 +90,12 @@ class _Measure:
                     cut = len(word)
                     while cut > 1 and self.width(word[:cut], size, weight) > width_in:
                         cut -= 1
+                    # a path or a name breaks after a separator when one is in the fitting part
+                    for marks in ("/\\", "_-"):
+                        seam = max(word.rfind(mark, 0, cut) for mark in marks)
+                        if seam >= cut // 3:
+                            cut = seam + 1
+                            break
                     lines.append(word[:cut])
                     word = word[cut:]
                     word_w = self.width(word, size, weight)

@@ -186,6 +186,45 @@ _LABELS = {
 }
 
 
+def _input_files(ctx: Context) -> Table | None:
+    """Each input file once (path and SHA-256), with what used it: the campaign or which runs.
+
+    Paths are shown relative to the folder all of them share, named in the caption.
+    """
+    import os
+
+    users: dict[tuple[str, str], list[str]] = {}
+    for source in ctx.inputs.sources:
+        # named when the report is made (campaign, model): relative to this working folder
+        users.setdefault((os.path.abspath(source.path), source.sha256), []).append("campaign")
+    run_names = [r.name for r in ctx.inputs.runs]
+    for run in ctx.inputs.runs:
+        for source in run.sources:
+            names = users.setdefault((source.path, source.sha256), [])
+            if run.name not in names:
+                names.append(run.name)
+    if not users:
+        return None
+    absolute = [path for path, _ in users if os.path.isabs(path)]
+    root = ""
+    if len(absolute) > 1:
+        common = os.path.commonpath(absolute)
+        root = common if common != os.sep and common not in absolute else ""
+    rows = []
+    for (path, sha256), names in users.items():
+        runs_only = [n for n in names if n != "campaign"]
+        if len(run_names) > 1 and runs_only == run_names:
+            used = ["campaign"] * ("campaign" in names) + [f"all {len(run_names)} runs"]
+        else:
+            used = names
+        shown = os.path.relpath(path, root) if root and os.path.isabs(path) else path
+        rows.append((shown, sha256, ", ".join(used)))
+    caption = "each file once, with the campaign or the runs that read it"
+    if root:
+        caption += f"; absolute paths are given relative to {root}"
+    return Table.simple("input-files", "Input files", ("file", "SHA-256", "used by"), rows, caption + ".")
+
+
 def provenance(ctx: Context, created_utc: str) -> Section:
     """Input files with SHA-256, campaign metadata and parameters, software."""
     meta = ctx.inputs.metadata
@@ -206,14 +245,10 @@ def provenance(ctx: Context, created_utc: str) -> Section:
             value = "used" if value else "not used"
         items.append((f"Uncertainty assumption: {label}", str(value)))
     blocks: list[Any] = [KeyValues(tuple(items), "Campaign")]
-    sources = list(ctx.inputs.sources) + [s for r in runs for s in r.sources]
     missing = []
-    if sources:
-        blocks.append(
-            Table.simple(
-                "input-files", "Input files", ("file", "SHA-256"), [(s.path, s.sha256) for s in sources]
-            )
-        )
+    table = _input_files(ctx)
+    if table is not None:
+        blocks.append(table)
     else:
         missing.append("no input files with checksums are recorded")
     blocks += missing_paragraphs(missing)

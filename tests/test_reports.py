@@ -421,7 +421,9 @@ def test_report_of_a_simulated_campaign_matches_metro_evaluate(simulated_campaig
     assert report.sections[-1].key == "provenance"
     assert not re.search(r"[0-9a-f]{64}", pdf_text.split("\f")[0])
     header = next(t for t in report.tables if t.key == "input-files")
-    files = dict(header.rows)
+    root = re.search(r"relative to (.+)\.$", header.notes)
+    files = {str(Path(root.group(1)) / shown) if root and not Path(shown).is_absolute() else shown: digest
+             for shown, digest, _ in header.rows}
     assert str(campaign) in files
     assert str(model) in files
     assert all(re.fullmatch(r"[0-9a-f]{64}", h) for h in files.values())
@@ -547,12 +549,14 @@ def test_pdf_text_layer_is_embedded_text_over_the_figures(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["r.pdf"]          # no layer file left beside it
     fonts = subprocess.run(["pdffonts", str(pdf_path)], capture_output=True, text=True, check=True).stdout
     font_rows = [line.split() for line in fonts.splitlines()[2:] if line.strip()]
-    assert font_rows and all(row[-5] == "yes" for row in font_rows), fonts          # every font embedded
+    assert font_rows
+    assert all(row[-5] == "yes" for row in font_rows), fonts                       # every font embedded
     assert any("DejaVuSans" in row[0] for row in font_rows)
     reader = pypdf.PdfReader(pdf_path)
     first = reader.pages[0]
     xobjects = first["/Resources"]["/XObject"]
-    assert "/MetroText1" in xobjects and xobjects["/MetroText1"]["/Subtype"] == "/Form"
+    assert "/MetroText1" in xobjects
+    assert xobjects["/MetroText1"]["/Subtype"] == "/Form"
     # the figure layer comes first, the text layer is drawn last, from a clean graphics state
     contents = first["/Contents"]
     assert contents[0].get_object().get_data().strip() == b"q"
@@ -684,3 +688,30 @@ def test_compact_svg_rounds_geometry_and_keeps_text():
            '0.000153</text></svg>')
     assert compact_svg(svg) == ('<svg><path d="M 38.25 170.95 L 1 2"/><use x="44.90" y="170.95"/>'
                                 '<text x="1.23" transform="rotate(-0 44.90 1.5)">0.000153</text></svg>')
+
+
+def test_input_files_are_listed_once_with_the_runs_that_read_them(tmp_path, monkeypatch):
+    from metro.reports import SourceFile
+
+    monkeypatch.chdir(tmp_path)                              # the campaign is named relative to here
+    lab = tmp_path / "lab"
+    inputs = example_inputs(n_runs=3, seed=2, with_model=False)
+    shared = SourceFile(str(lab / "robots" / "hexapod.toml"), "a" * 64)
+    runs = tuple(
+        dataclasses.replace(run, sources=(shared,
+                                          SourceFile(str(lab / "runs" / f"{run.name}.tsv"), f"{i}" * 64)))
+        for i, run in enumerate(inputs.runs)
+    )
+    two_of_three = SourceFile(str(lab / "runs" / "commands.csv"), "c" * 64)
+    runs = (dataclasses.replace(runs[0], sources=runs[0].sources + (two_of_three,)),
+            dataclasses.replace(runs[1], sources=runs[1].sources + (two_of_three,)), runs[2])
+    inputs = dataclasses.replace(inputs, runs=runs, sources=(SourceFile("campaign.h5", "f" * 64),))
+    report = build_report_from_inputs(inputs, created_utc=CREATED)
+    table = next(t for t in report.tables if t.key == "input-files")
+    rows = {row[0]: row for row in table.rows}
+    assert len(table.rows) == 1 + 1 + 3 + 1                 # campaign, shared, one per run, commands
+    assert f"relative to {tmp_path}." in table.notes
+    assert rows["campaign.h5"][1:] == ("f" * 64, "campaign")
+    assert rows["lab/robots/hexapod.toml"][1:] == ("a" * 64, "all 3 runs")
+    assert rows["lab/runs/commands.csv"][2] == f"{runs[0].name}, {runs[1].name}"
+    assert rows[f"lab/runs/{runs[2].name}.tsv"][2] == runs[2].name
