@@ -32,12 +32,12 @@ import pandas as pd
 from .._exceptions import IngestError
 from ._sniff import (
     ALIAS_TO_KEY,
-    HEAD_BYTES,
     SAMPLE_LINES,
     WHITESPACE,
     ColumnSpec,
     Dialect,
     TextHead,
+    decimal_mismatch,
     detect_dialect,
     file_encoding,
     is_comment,
@@ -124,8 +124,8 @@ def sniff_points(path: Path, columns: str | dict[str, str] | None = None,
             if not data_lines:
                 if head.complete:
                     raise IngestError(f"{path}: line {index + 1}: header found but no data rows follow")
-                raise IngestError(f"{path}: line {index + 1}: no data rows within the first KB after the "
-                                  "header")
+                raise IngestError(f"{path}: line {index + 1}: no data rows within the first "
+                                  f"{len(head.lines)} line(s) after the header")
             dialect, header = detect_dialect(line, data_lines, path, index + 1)
             specs = map_columns(header, override, path, index + 1)
             numeric = [s.position for k, s in specs.items() if k != "id"]
@@ -469,20 +469,21 @@ def _parser_options(path: Path, layout: PointsLayout, every_option: dict[str, An
 
 
 def _data_start(data: mmap.mmap, skipped_lines: int) -> int:
-    r"""Byte offset after the first ``skipped_lines`` lines, or 0 when they are not all in the head.
+    r"""Byte offset after the first ``skipped_lines`` lines, or 0 when the file has fewer.
 
     Every ``\r``, ``\n`` and ``\r\n`` ends a line here, which is at least as many line
     ends as the parser counts: the offset is never past the parser's first data row.
+    The lines are those of the sniffed head, however long (a 100 kB comment line).
     """
-    head = data[:HEAD_BYTES]
     position = 0
     for _ in range(skipped_lines):
-        newline, carriage = head.find(b"\n", position), head.find(b"\r", position)
+        newline = data.find(b"\n", position)
+        carriage = data.find(b"\r", position, newline if newline >= 0 else len(data))  # not past the LF
         ends = [e for e in (newline, carriage) if e >= 0]
         if not ends:
             return 0
         end = min(ends)
-        position = end + (2 if head[end:end + 2] == b"\r\n" else 1)
+        position = end + (2 if data[end:end + 2] == b"\r\n" else 1)
     return position
 
 
@@ -503,28 +504,59 @@ def _field_starts_with_space(data: mmap.mmap, start: int, delimiter: bytes) -> b
 
 
 def _diagnose(path: Path, layout: PointsLayout, exc: Exception) -> str:
-    n_fields = len(layout.header)
     for number, text in iter_data_lines(path, layout.header_index + 2, layout.encoding):
-        fields = split_line(text, layout.dialect.delimiter)
-        if len(fields) != n_fields:
-            hint = " (truncated line?)" if len(fields) < n_fields else " (an extra field: nothing read)"
-            return (f"{path}: line {number}: {len(fields)} field(s), the header (line "
-                    f"{layout.header_index + 1}) has {n_fields}{hint}")
-        for key, spec in layout.columns.items():
-            if key == "id":
-                continue
-            value = fields[spec.position]
-            if key == "time" and layout.time_is_datetime:
-                continue
-            ok = value.lstrip("+-").isdigit() if key == "frame" else _reads_as_float(value, layout.dialect)
-            if not ok:
-                expected = "an integer" if key == "frame" else "a number"
-                return (f"{path}: line {number}, column {spec.name!r}: {value!r} is not {expected} "
-                        f"(delimiter {layout.dialect.delimiter!r}, decimal {layout.dialect.decimal!r})")
+        problem = row_problem(split_line(text, layout.dialect.delimiter), layout.columns, layout.dialect,
+                              len(layout.header), f"the header (line {layout.header_index + 1}) has",
+                              layout.time_is_datetime)
+        if problem:
+            return f"{path}: line {number}{problem}"
     return f"{path}: cannot parse ({str(exc).splitlines()[0]})"
 
 
+def row_problem(fields: list[str], columns: dict[str, ColumnSpec], dialect: Dialect, n_fields: int,
+                expected: str, time_is_datetime: bool = False) -> str | None:
+    """Describe what is wrong with one split data row of a point list, or None (error path only).
+
+    Parameters
+    ----------
+    fields : list of str
+        The row split by the file's delimiter.
+    columns : dict of str to ColumnSpec
+    dialect : Dialect
+    n_fields : int
+        Fields every row must have.
+    expected : str
+        Who says so, e.g. ``"the header (line 3) has"``.
+    time_is_datetime : bool
+        The time column holds date-times (not checked as numbers).
+
+    Returns
+    -------
+    str or None
+        The message after ``"<file>: line <n>"``: ``": 7 field(s), ..."`` or
+        ``", column 'X': '12,5' has a decimal comma ..."``.
+    """
+    if len(fields) != n_fields:
+        hint = " (truncated line?)" if len(fields) < n_fields else " (an extra field: nothing read)"
+        return f": {len(fields)} field(s), {expected} {n_fields}{hint}"
+    for key, spec in columns.items():
+        if key == "id" or (key == "time" and time_is_datetime):
+            continue
+        value = fields[spec.position]
+        mixed = decimal_mismatch(value, dialect.decimal)
+        if mixed:
+            return f", column {spec.name!r}: {mixed}"
+        ok = value.lstrip("+-").isdigit() if key == "frame" else _reads_as_float(value, dialect)
+        if not ok:
+            kind = "an integer" if key == "frame" else "a number"
+            return (f", column {spec.name!r}: {value!r} is not {kind} "
+                    f"(delimiter {dialect.delimiter!r}, decimal {dialect.decimal!r})")
+    return None
+
+
 def _reads_as_float(value: str, dialect: Dialect) -> bool:
+    if decimal_mismatch(value, dialect.decimal):
+        return False
     text = value.replace(",", ".") if dialect.decimal == "," else value
     try:
         float(text)

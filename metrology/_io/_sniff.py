@@ -7,6 +7,7 @@ an :class:`~metrology.IngestError` naming the file and the line.
 
 from __future__ import annotations
 
+import codecs
 import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -16,6 +17,11 @@ from .._exceptions import IngestError
 
 HEAD_BYTES = 65536
 SAMPLE_LINES = 20
+#: the head is read on (doubling) until it holds this many complete lines, up to MAX_HEAD_BYTES
+HEAD_LINES = 64
+MAX_HEAD_BYTES = 1 << 24
+#: a target ID longer than this (characters) is not an ID (a runaway field): refused
+MAX_ID_CHARS = 256
 
 #: factor that converts a length in the unit to mm
 LENGTH_UNITS_TO_MM: dict[str, float] = {
@@ -61,6 +67,37 @@ _NUMBER = re.compile(r"^[+-]?(?:\d+(?:[.,]\d*)?|[.,]\d+)(?:[eE][+-]?\d+)?$|^[+-]
 def is_number(token: str) -> bool:
     """Whether a text token reads as a number (decimal point or comma, nan, inf)."""
     return bool(_NUMBER.match(token.strip()))
+
+
+def decimal_mismatch(value: str, decimal: str) -> str | None:
+    """Say why a field is not a number of this file when it is one written with the other decimal mark.
+
+    Parameters
+    ----------
+    value : str
+        The field as written.
+    decimal : str
+        The file's decimal mark, ``"."`` or ``","``.
+
+    Returns
+    -------
+    str or None
+        ``"'12,5' has a decimal comma but the file uses decimal points (mixed decimal
+        marks)"``, or None when the field does not use the other mark.
+
+    Examples
+    --------
+    >>> decimal_mismatch("12,5", ".")
+    "'12,5' has a decimal comma but the file uses decimal points (mixed decimal marks)"
+    >>> decimal_mismatch("12.5", ".") is None
+    True
+    """
+    other = "," if decimal == "." else "."
+    text = value.strip()
+    if other not in text or not is_number(text):
+        return None
+    mark, marks = ("comma", "points") if other == "," else ("point", "commas")
+    return f"{value!r} has a decimal {mark} but the file uses decimal {marks} (mixed decimal marks)"
 
 
 @dataclass(frozen=True)
@@ -124,6 +161,12 @@ def read_head(path: Path, n_bytes: int = HEAD_BYTES) -> TextHead:
     try:
         with open(path, "rb") as handle:
             raw = handle.read(n_bytes + 1)
+            # a long line (a 100 kB comment before the header) must not push the header out of
+            # the head: read on, doubling, until it holds enough complete lines or the file ends
+            while len(raw) > n_bytes and n_bytes < MAX_HEAD_BYTES and _complete_lines(raw) < HEAD_LINES:
+                more = handle.read(n_bytes)
+                n_bytes *= 2
+                raw += more
     except FileNotFoundError:
         raise IngestError(f"{path}: no such file") from None
     except IsADirectoryError:
@@ -141,7 +184,7 @@ def read_head(path: Path, n_bytes: int = HEAD_BYTES) -> TextHead:
     if nul >= 0:
         raise IngestError(f"{path}: not a text export (binary data at byte {nul}); for C3D files use "
                           "format 'c3d'")
-    text = decode(raw, path)
+    text = decode(raw, path, final=complete)
     lines = text.splitlines()
     if not complete and lines:
         lines = lines[:-1]  # the last line may be cut by the byte limit
@@ -168,10 +211,19 @@ def strip_line_end_nuls(raw: bytes) -> tuple[bytes, int]:
     return cleaned, count
 
 
-def decode(raw: bytes, path: Path) -> str:
-    """Decode bytes as UTF-8 (BOM allowed), falling back to Latin-1; reject control-character junk."""
+def _complete_lines(raw: bytes) -> int:
+    """Count the line ends in ``raw`` (LF, or CR for old Mac files)."""
+    return max(raw.count(b"\n"), raw.count(b"\r"))
+
+
+def decode(raw: bytes, path: Path, final: bool = True) -> str:
+    """Decode bytes as UTF-8 (BOM allowed), falling back to Latin-1; reject control-character junk.
+
+    With ``final`` False (``raw`` is the head of a longer file) a UTF-8 character cut by
+    the end of ``raw`` is dropped, not a reason for Latin-1.
+    """
     try:
-        text = raw.decode("utf-8-sig")
+        text, _ = codecs.utf_8_decode(raw[3:] if raw.startswith(codecs.BOM_UTF8) else raw, "strict", final)
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
     control = sum(1 for ch in text if ord(ch) < 32 and ch not in "\t\r\n\f")
@@ -182,15 +234,33 @@ def decode(raw: bytes, path: Path) -> str:
 
 
 def file_encoding(path: Path) -> str:
-    """Return the encoding :func:`decode` would choose for the whole file (checked on its first 1 MB)."""
+    """Return the whole file's encoding: UTF-8 (``utf-8-sig`` with a BOM) when every byte is, else Latin-1.
+
+    Every byte is looked at (a Latin-1 ``°`` in a comment or a name after the first MB
+    makes the file Latin-1): ASCII blocks are passed at memory speed
+    (``bytes.isascii``), only blocks with other bytes are decoded.
+    """
+    decoder = codecs.getincrementaldecoder("utf-8")()
     with open(path, "rb") as handle:
-        raw = handle.read(1 << 20)
-    try:
-        raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        if exc.start < len(raw) - 4:  # a genuine non-UTF-8 byte, not a cut multi-byte char
+        first = True
+        while block := handle.read(_ENCODING_BLOCK_BYTES):
+            if first:
+                bom = block.startswith(codecs.BOM_UTF8)
+                first = False
+            if block.isascii() and not decoder.getstate()[0]:
+                continue
+            try:
+                decoder.decode(block)
+            except UnicodeDecodeError:
+                return "latin-1"
+        try:
+            decoder.decode(b"", final=True)
+        except UnicodeDecodeError:  # the file ends inside a multi-byte sequence
             return "latin-1"
-    return "utf-8-sig" if raw.startswith(b"\xef\xbb\xbf") else "utf-8"
+    return "utf-8-sig" if not first and bom else "utf-8"
+
+
+_ENCODING_BLOCK_BYTES = 1 << 22
 
 
 def is_comment(line: str) -> bool:

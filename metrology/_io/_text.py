@@ -8,6 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from .._exceptions import IngestError
+from ._sniff import decimal_mismatch
 
 
 def last_line(path: Path, encoding: str) -> tuple[int, str]:
@@ -84,6 +85,9 @@ def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str
                 value = value.strip()
                 if not value:
                     continue
+                mixed = decimal_mismatch(value, decimal)
+                if mixed:
+                    return f"{path}: line {number}, column {column + 1}: {mixed}"
                 try:
                     float(value.replace(",", ".") if decimal == "," else value)
                 except ValueError:

@@ -39,7 +39,7 @@ import pandas as pd
 
 from .._exceptions import IngestError
 from .._instrument_poses import InstrumentPoses
-from ._sniff import decode, length_unit_factor
+from ._sniff import decimal_mismatch, decode, length_unit_factor
 from ._table import TargetTable
 from ._validate import build_table_from_dense
 
@@ -185,10 +185,14 @@ def _numbers(path: Path, parsed: TrackerFile, key: str) -> np.ndarray:
     text = raw.str.replace(",", ".", regex=False) if parsed.decimal == "," else raw
     values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
     bad = np.isnan(values) & (raw != "").to_numpy() & ~raw.str.lower().isin(["nan", "-nan"]).to_numpy()
+    if parsed.decimal == ",":  # a decimal point in a decimal-comma file reads, but is another mark
+        bad |= raw.str.contains(".", regex=False).to_numpy(dtype=bool)
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
+        value = raw.iloc[row]
+        problem = decimal_mismatch(value, parsed.decimal) or f"{value!r} is not a number"
         raise IngestError(f"{path}: line {int(parsed.cells.index[row])}, column {position + 1} "
-                          f"'{parsed.names[position].strip()}': {raw.iloc[row]!r} is not a number")
+                          f"'{parsed.names[position].strip()}': {problem}")
     return values
 
 

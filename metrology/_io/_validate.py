@@ -13,11 +13,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from .._exceptions import IngestError
+from ._sniff import MAX_ID_CHARS
 from ._table import TargetTable, _regular_layout, frame_runs, index_key, interleave
 
 #: |coordinate| above this (in mm) is not a photogrammetric measurement in a lab (100 m)
@@ -96,10 +98,12 @@ def build_table(
     sigma_rows = interleave(_columns(sigma_mm, n_rows)) if sigma_mm is not None else None
     if isinstance(ids.dtype, pd.CategoricalDtype):
         id_codes, id_uniques = first_appearance_codes(ids.array)
-        ids = ids.astype("str")
     else:
         id_codes, id_uniques = pd.factorize(ids, use_na_sentinel=True)
+    id_codes, id_uniques, ids = clean_target_ids(id_codes, id_uniques, ids, locate, path)
     _check_ids(id_codes, id_uniques, locate, path)
+    if isinstance(ids.dtype, pd.CategoricalDtype):
+        ids = ids.astype("str")
     _check_values(time_s, xyz_rows, sigma_rows, locate, path, unit_note)
 
     regular = _regular_rows(frame, time_s, id_codes, len(id_uniques))
@@ -191,6 +195,59 @@ def first_appearance_codes(values: pd.Categorical) -> tuple[np.ndarray, pd.Index
     rank = np.full(len(values.categories) + 1, -1, dtype=np.intp)  # the last entry maps NA (-1) to -1
     rank[seen] = np.arange(seen.shape[0])
     return rank[category_codes], values.categories[seen]
+
+
+def clean_target_ids(codes: np.ndarray, uniques, ids: pd.Series, locate: Locator, path: Path | str
+                     ) -> tuple[np.ndarray, Any, pd.Series]:
+    """Apply the one rule for the target IDs of every reader: strip both ends, at most MAX_ID_CHARS.
+
+    Works on the distinct IDs only (``uniques``), never per row: IDs that differ only
+    in leading or trailing spaces become one ID (its codes merged, first appearance
+    kept).
+
+    Parameters
+    ----------
+    codes : numpy.ndarray of intp, shape (n,)
+        Index of each row's ID in ``uniques`` (-1: NA).
+    uniques : array_like of str
+        Distinct IDs in order of first appearance.
+    ids : pandas.Series, length n
+        The ID column (returned as it is when no ID changes).
+    locate : callable
+        As in :func:`build_table`.
+    path : Path or str
+
+    Returns
+    -------
+    codes : numpy.ndarray, shape (n,)
+    uniques : array_like of str
+        The distinct IDs after stripping (the given ``uniques`` when none changed).
+    ids : pandas.Series
+        Categorical when any ID was stripped.
+
+    Raises
+    ------
+    IngestError
+        For an ID longer than :data:`MAX_ID_CHARS` characters, naming the line (or
+        frame) of its first row and its length.
+    """
+    names = [str(u) for u in uniques]
+    stripped = [name.strip() for name in names]
+    too_long = next((k for k, name in enumerate(stripped) if len(name) > MAX_ID_CHARS), None)
+    if too_long is not None:
+        name = stripped[too_long]
+        row = int(np.flatnonzero(codes == too_long)[0])
+        short = repr(name[:24] + "...")
+        where = locate(row, "id").replace(repr(names[too_long]), short).replace(repr(name), short)
+        raise IngestError(f"{path}: {where}: target ID {short} has {len(name)} characters; at most "
+                          f"{MAX_ID_CHARS} are accepted (a runaway field or a missing delimiter?)")
+    if stripped == names:
+        return codes, uniques, ids
+    merged, kept = pd.factorize(pd.Index(stripped, dtype=object))  # -> per unique: its stripped ID's code
+    lookup = np.append(merged, -1)  # NA (-1) stays NA
+    codes = lookup[codes]
+    kept = pd.Index(kept, dtype="str")
+    return codes, kept, pd.Series(pd.Categorical.from_codes(codes, categories=kept))
 
 
 def _columns(values, n_rows: int) -> list[np.ndarray]:
