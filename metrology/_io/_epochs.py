@@ -15,16 +15,19 @@ import glob as globbing
 import io
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from .._exceptions import IngestError
-from ._points import _looks_like_data, resolve_length_unit
+from ._points import _looks_like_data, resolve_length_unit, row_problem
 from ._sniff import (
     ALIAS_TO_KEY,
+    WHITESPACE,
     ColumnSpec,
     Dialect,
     decode,
@@ -37,6 +40,7 @@ from ._sniff import (
     parse_columns_override,
     parse_preamble_line,
     split_line,
+    strip_line_end_nuls,
     time_unit_factor,
 )
 from ._table import TargetTable
@@ -109,7 +113,9 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
     """
     files = epoch_files(paths)
     override = parse_columns_override(columns)
-    parsed = [_read_epoch_text(path) for path in files]
+    texts = [_read_epoch_text(path) for path in files]
+    parsed = [text[:3] for text in texts]
+    nul_lines = [text[3] for text in texts]
     first_path, (first_preamble, first_header, first_rows) = files[0], parsed[0]
     dialect, header, specs = _epoch_layout(first_path, first_header, first_rows, override)
     factor, unit_note = resolve_length_unit(specs, first_preamble, units, first_path,
@@ -130,14 +136,19 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
         line_starts.append([number for number, _ in rows])
         row_counts.append(len(rows))
     n_columns = len(header)
+    # the point-list rules (docs/formats.md): only a line that starts with # or // is a comment (those
+    # lines are not in the buffers), a # inside a field is data; every column is parsed (no usecols),
+    # so a row with a field more than the header is refused, never cut
+    dtypes: dict[int, Any] = {position: "str" for position in range(n_columns)}
+    dtypes.update({spec.position: ("category" if key == "id" else float) for key, spec in specs.items()})
     try:
-        block = pd.read_csv(io.StringIO("\n".join(buffers)), sep=dialect.sep, header=None, engine="c",
-                            decimal=dialect.decimal, names=list(range(n_columns)), index_col=False,
-                            dtype={spec.position: (str if key == "id" else float)
-                                   for key, spec in specs.items()},
-                            usecols=sorted(spec.position for spec in specs.values()), comment="#")
-    except (ValueError, pd.errors.ParserError) as exc:
-        raise IngestError(_diagnose(files, parsed, dialect, n_columns, specs, exc)) from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)  # surplus fields of a first row
+            block = pd.read_csv(io.StringIO("\n".join(buffers)), sep=dialect.sep, header=None, engine="c",
+                                decimal=dialect.decimal, names=list(range(n_columns)), index_col=False,
+                                dtype=dtypes, skipinitialspace=dialect.delimiter != WHITESPACE)
+    except (ValueError, pd.errors.ParserError, pd.errors.ParserWarning) as exc:
+        raise IngestError(_diagnose(files, parsed, dialect, header, specs, first_header, exc)) from None
     counts = np.asarray(row_counts)
     file_of_row = np.repeat(np.arange(len(files)), counts)
     row_in_file = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
@@ -159,36 +170,7 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
         if missing:
             if rate_hz is None:
                 raise IngestError(f"{files[0].parent}/{missing[0]}: no time (no time column, no 'Time:' "
-                                  "line, "
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  ""
-                                  "no "
+                                  "line, no "
                                   "t<seconds>s in the file name); pass the frame rate (rate_hz)")
             times = [frames[i] / float(rate_hz) if t is None else t for i, t in enumerate(times)]
         time_s = np.repeat(np.asarray(times, dtype=float), counts)
@@ -199,21 +181,24 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
             factor if specs[k].unit is None
             else length_unit_factor(specs[k].unit, f"{first_path}: {specs[k].name}"))
             if k in specs else np.full(len(block), np.nan) for k in ("sx", "sy", "sz")]
-    warnings = [f"{first_path.parent}: {unit_note}"] if unit_note.startswith("no unit") else []
+    messages = [f"{first_path.parent}: {unit_note}"] if unit_note.startswith("no unit") else []
+    messages += [f"{path}: {count} line(s) end in NUL bytes (removed; a logger's padding)"
+                 for path, count in zip(files, nul_lines, strict=True) if count]
     where = files[0].parent if len({f.parent for f in files}) == 1 else files[0]
     return build_table(frame, time_s, block[specs["id"].position], xyz, sigma, path=where, source=files,
-                       format="points-per-epoch", locate=locate, unit_note=unit_note, warnings=warnings,
+                       format="points-per-epoch", locate=locate, unit_note=unit_note, warnings=messages,
                        layout_groups=layout_groups)
 
 
-def _read_epoch_text(path: Path) -> tuple[dict[str, str], tuple[int, str] | None, list[tuple[int, str]]]:
-    """Return (preamble, (line, header text) or None, [(line, row text)]) of one epoch file."""
+def _read_epoch_text(path: Path) -> tuple[dict[str, str], tuple[int, str] | None, list[tuple[int, str]], int]:
+    """Return (preamble, (line, header text) or None, [(line, row text)], lines that ended in NULs)."""
     try:
         raw = path.read_bytes()
     except OSError as exc:
         raise IngestError(f"{path}: cannot read ({exc.strerror})") from None
     if not raw.strip():
         raise IngestError(f"{path}: file is empty")
+    raw, nul_lines = strip_line_end_nuls(raw)  # a logger's padding, as in the point lists
     nul = raw.find(b"\x00")
     if nul >= 0:
         raise IngestError(f"{path}: not a text point list (binary data at byte {nul})")
@@ -240,7 +225,7 @@ def _read_epoch_text(path: Path) -> tuple[dict[str, str], tuple[int, str] | None
                                   "nor a "
                                   "'Key: value' line")
             preamble.setdefault(*kv)
-    return preamble, header, rows
+    return preamble, header, rows, nul_lines
 
 
 def _is_header(line: str) -> bool:
@@ -314,22 +299,16 @@ def _epoch_time(path: Path, preamble: dict[str, str]) -> float | None:
     return None
 
 
-def _diagnose(files, parsed, dialect, n_columns, specs, exc) -> str:
-    """Find the first malformed row of the epoch files (error path only)."""
+def _diagnose(files, parsed, dialect: Dialect, header: list[str], specs: dict[str, ColumnSpec],
+              first_header: tuple[int, str] | None, exc: Exception) -> str:
+    """Find the first malformed row of the epoch files (error path only), by the point-list rules."""
+    expected = (f"the header ({files[0].name} line {first_header[0]}) has" if first_header is not None
+                else "the first rows have")
     for path, (_, _, rows) in zip(files, parsed, strict=True):
         for number, text in rows:
-            fields = split_line(text.split("#", 1)[0], dialect.delimiter)
-            if len(fields) != n_columns:
-                return f"{path}: line {number}: {len(fields)} field(s), expected {n_columns}"
-            for key, spec in specs.items():
-                if key == "id":
-                    continue
-                raw = fields[spec.position]
-                value = raw.replace(",", ".") if dialect.decimal == "," else raw
-                try:
-                    float(value)
-                except ValueError:
-                    return f"{path}: line {number}, column {spec.name!r}: {raw!r} is not a number"
+            problem = row_problem(split_line(text, dialect.delimiter), specs, dialect, len(header), expected)
+            if problem:
+                return f"{path}: line {number}{problem}"
     return f"{files[0].parent}: cannot parse the epoch files ({str(exc).splitlines()[0]})"
 
 
