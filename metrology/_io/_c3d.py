@@ -16,6 +16,8 @@ message saying so (the C3D library does not read them).
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +79,21 @@ def _disambiguate(labels: list[str], path: Path, strip_prefix: bool) -> tuple[li
                  "read as NAME, NAME#2, ... in file order"]
 
 
+@dataclass(frozen=True)
+class _C3DPoints:
+    """The 3D points of one C3D file, before validation: dense per-frame arrays and what they mean."""
+
+    path: Path
+    frame: np.ndarray  # (F,) int64, from the header's first frame
+    time_s: np.ndarray  # (F,)
+    labels: list[str]  # (n,)
+    xyz: np.ndarray  # (F, n, 3) mm
+    visible: np.ndarray  # (F, n) bool
+    rate_hz: float
+    unit_note: str
+    warnings: list[str]
+
+
 def read_c3d(path: str | os.PathLike[str], *, units: str | None = None, strip_prefix: bool = False,
              layout_groups: dict[str, list[str]] | None = None) -> TargetTable:
     """Read the 3D points of a C3D file.
@@ -96,9 +113,91 @@ def read_c3d(path: str | os.PathLike[str], *, units: str | None = None, strip_pr
     -------
     TargetTable
     """
+    points = _read_points(Path(path), units, strip_prefix)
+    frame, labels = points.frame, points.labels
+
+    def locate(frame_pos: int, target_pos: int, key: str) -> str:
+        return f"frame {int(frame[frame_pos])}, point {labels[target_pos]!r}, {key}"
+
+    return build_table_from_dense(frame, points.time_s, labels, points.xyz, points.visible, path=points.path,
+                                  format="c3d", locate=locate, unit_note=points.unit_note,
+                                  warnings=points.warnings, layout_groups=layout_groups)
+
+
+def read_c3d_files(paths: Sequence[str | os.PathLike[str]], *, units: str | None = None,
+                   strip_prefix: bool = False, layout_groups: dict[str, list[str]] | None = None
+                   ) -> TargetTable:
+    """Read the parts of one capture, several C3D files, as one table in time order.
+
+    A long capture is often exported in parts whose header frame numbers continue
+    (part 2 starts at frame 3001). The parts must have one rate and one set of point
+    labels and must not overlap in frames; they are concatenated in frame order
+    (whatever order they are given in) and every file is a source of the table.
+    Files that overlap (separate takes, each from frame 1) are refused: each is a run.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+    units, strip_prefix, layout_groups
+        As in :func:`read_c3d`.
+
+    Returns
+    -------
+    TargetTable
+        ``source`` lists the files in frame order.
+    """
+    paths = [Path(p) for p in paths]
+    if len(paths) == 1:
+        return read_c3d(paths[0], units=units, strip_prefix=strip_prefix, layout_groups=layout_groups)
+    parts = sorted((_read_points(p, units, strip_prefix) for p in paths), key=lambda part: int(part.frame[0]))
+    first = parts[0]
+    for part in parts[1:]:
+        if part.rate_hz != first.rate_hz:
+            raise IngestError(f"{part.path}: rate {part.rate_hz:g} Hz, but {first.path.name} has "
+                              f"{first.rate_hz:g} Hz: not parts of one capture (ingest each into its own "
+                              "run)")
+        if set(part.labels) != set(first.labels) or len(part.labels) != len(first.labels):
+            extra = sorted(set(part.labels) - set(first.labels))
+            lacking = sorted(set(first.labels) - set(part.labels))
+            detail = "; ".join(text for text in (f"not in {first.path.name}: {', '.join(extra[:6])}" if extra
+                                                 else "", f"missing: {', '.join(lacking[:6])}" if lacking
+                                                 else "") if text) or "labels repeat differently"
+            raise IngestError(f"{part.path}: other point labels than {first.path.name} ({detail}): not parts "
+                              "of one capture (ingest each into its own run)")
+    for before, after in zip(parts, parts[1:], strict=False):
+        if int(after.frame[0]) <= int(before.frame[-1]):
+            raise IngestError(
+                f"{after.path}: frames {int(after.frame[0])} to {int(after.frame[-1])} overlap "
+                f"{before.path.name}'s frames {int(before.frame[0])} to {int(before.frame[-1])}: separate "
+                "takes, not parts of one capture; ingest each into its own run")
+    order = [[part.labels.index(label) for label in first.labels] for part in parts]  # -> first's order
+    frame = np.concatenate([part.frame for part in parts])
+    time_s = np.concatenate([part.time_s for part in parts])
+    xyz = np.concatenate([part.xyz[:, cols] for part, cols in zip(parts, order, strict=True)])
+    visible = np.concatenate([part.visible[:, cols] for part, cols in zip(parts, order, strict=True)])
+    file_of_frame = np.repeat(np.arange(len(parts)), [len(part.frame) for part in parts])
+    labels = first.labels
+    notes = sorted({part.unit_note for part in parts})
+    warnings = [w for part in parts for w in part.warnings]
+    gaps = [(b, a) for b, a in zip(parts, parts[1:], strict=False) if int(a.frame[0]) > int(b.frame[-1]) + 1]
+    warnings += [f"{a.path}: frames {int(b.frame[-1]) + 1} to {int(a.frame[0]) - 1} are in none of the files "
+                 f"(a gap between {b.path.name} and {a.path.name})" for b, a in gaps]
+
+    def locate(frame_pos: int, target_pos: int, key: str) -> str:
+        name = parts[int(file_of_frame[frame_pos])].path.name
+        return f"{name}: frame {int(frame[frame_pos])}, point {labels[target_pos]!r}, {key}"
+
+    where = first.path.parent if len({p.parent for p in paths}) == 1 else first.path
+    table = build_table_from_dense(frame, time_s, labels, xyz, visible, path=where, format="c3d",
+                                   locate=locate, unit_note="; ".join(notes), warnings=warnings,
+                                   layout_groups=layout_groups)
+    return replace(table, source=[str(part.path) for part in parts])
+
+
+def _read_points(path: Path, units: str | None, strip_prefix: bool) -> _C3DPoints:
+    """Read the 3D points of one C3D file with their labels, rate, unit and warnings."""
     import ezc3d
 
-    path = Path(path)
     if not path.is_file():
         raise IngestError(f"{path}: no such file")
     with open(path, "rb") as handle:
@@ -148,12 +247,7 @@ def read_c3d(path: str | os.PathLike[str], *, units: str | None = None, strip_pr
         warnings.append(f"{path}: the header declares frames {declared[0]} to {declared[1]} "
                         f"({declared[1] - declared[0] + 1} frames) but the data block holds {n_frames}; "
                         f"file cut short? {declared[1] - declared[0] + 1 - n_frames} frame(s) missing")
-
-    def locate(frame_pos: int, target_pos: int, key: str) -> str:
-        return f"frame {int(frame[frame_pos])}, point {labels[target_pos]!r}, {key}"
-
-    return build_table_from_dense(frame, time_s, labels, xyz, visible, path=path, format="c3d", locate=locate,
-                                  unit_note=unit_note, warnings=warnings, layout_groups=layout_groups)
+    return _C3DPoints(path, frame, time_s, labels, xyz, visible, rate, unit_note, warnings)
 
 
 def write_c3d(table: TargetTable, path: str | os.PathLike[str], ids: list[str] | None = None) -> Path:

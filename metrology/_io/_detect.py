@@ -132,7 +132,7 @@ def read_targets(
     -------
     TargetTable
     """
-    from ._c3d import read_c3d
+    from ._c3d import read_c3d_files
     from ._epochs import read_points_per_epoch
     from ._optitrack import read_optitrack_csv
     from ._points import read_points
@@ -145,7 +145,12 @@ def read_targets(
         raise IngestError("read_targets: no input file given")
     if format is None:
         formats = {detect_format(item) for item in items}
-        format = "points-per-epoch" if len(items) > 1 or formats == {"points-per-epoch"} else formats.pop()
+        if formats == {"c3d"}:  # several C3D files: the parts of one capture (read_c3d_files)
+            format = "c3d"
+        elif len(items) > 1 or formats == {"points-per-epoch"}:
+            format = "points-per-epoch"
+        else:
+            format = formats.pop()
     if format not in FORMATS:
         raise IngestError(f"format {format!r} is not one of {', '.join(FORMATS)}")
     if format not in TARGET_FORMATS:
@@ -153,9 +158,9 @@ def read_targets(
                           "instrument poses)")
     if target_id is not None and format != "tracker-csv":
         raise IngestError(f"target_id= applies to tracker-csv exports only, not to {format}")
-    if format != "points-per-epoch" and len(items) > 1:
+    if format not in ("points-per-epoch", "c3d") and len(items) > 1:
         raise IngestError(f"format {format} reads one file; got {len(items)} (use points-per-epoch for epoch "
-                          "files)")
+                          "files; several C3D files are read as the parts of one capture)")
     if columns is not None and format not in ("points", "points-per-epoch"):
         raise IngestError(f"columns= applies to the points formats only, not to {format}")
     layout = _load_layout(layout)
@@ -176,7 +181,7 @@ def read_targets(
     elif format == "vicon-csv":
         table = read_vicon_csv(single, units=units, strip_prefix=strip_prefix)
     else:
-        table = read_c3d(single, units=units, strip_prefix=strip_prefix)
+        table = read_c3d_files(items, units=units, strip_prefix=strip_prefix)
     if layout is None:
         return table
     from ._uncoded import assign_target_ids

@@ -274,11 +274,11 @@ def _marker_columns(header: QtmHeader, names: list[str], path: Path) -> tuple[np
     has_time = len(columns) > 1 and columns[1].strip().lower() == "time"
     if not has_time:
         raise IngestError(f"{path}: line {line}: expected 'Frame<TAB>Time' to start the column header")
-    lookup = {name.strip().lower(): i for i, name in enumerate(columns)}
+    lookup = {_column_key(name): i for i, name in enumerate(columns)}
     positions = []
     for name in names:
         for axis in "XYZ":
-            key = f"{name} {axis}".lower()
+            key = _column_key(f"{name} {axis}")
             if key not in lookup:
                 raise IngestError(f"{path}: line {line}: column '{name} {axis}' missing from the header")
             positions.append(lookup[key])
@@ -293,6 +293,11 @@ def _marker_columns(header: QtmHeader, names: list[str], path: Path) -> tuple[np
             "marker")
         raise IngestError(f"{path}: line {line}, column {unused[0] + 1}: {detail}")
     return np.asarray(positions), True
+
+
+def _column_key(label: str) -> str:
+    """Return a column label without case and runs of spaces (name ``'B1 '``: ``'B1  X'`` is ``b1 x``)."""
+    return " ".join(label.split()).lower()
 
 
 def _positive_number(header: QtmHeader, key: str, path: Path) -> float:
