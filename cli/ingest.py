@@ -54,7 +54,9 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
 
     Formats: point lists (any delimiter, decimal comma, vendor headers), a directory
     of per-epoch point files, Qualisys TSV, OptiTrack Motive CSV (markers), laser-tracker
-    CSV (one point per row), Vicon CSV, C3D. Errors name the file,
+    CSV (one point per row), Vicon CSV, C3D. Several C3D files are the parts of one
+    capture (one rate and label set, frames that continue): they are stored as one run
+    in frame order. Errors name the file,
     line and column; the campaign is only changed when everything was read. With
     --pose, the poses are derived and stored in the same write. With --platform-body,
     the instrument's own pose of that body (6-DoF probe, rigid body) is stored as the
@@ -65,6 +67,7 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
       metro ingest take.csv -o lab.h5 --run sine10 --platform-body Platform --base-body Base \\
           --commands sine10_commands.csv
       metro ingest probe_log.csv -o lab.h5 --run cubes --platform-body probe --target-id probe
+      metro ingest take_part1.c3d take_part2.c3d -o lab.h5 --run long_take
     """
     import warnings
     from pathlib import Path

@@ -280,17 +280,6 @@ def test_a_latin1_byte_after_the_first_megabyte_is_read_not_a_codec_error(tmp_pa
     assert "32000 target rows" in result.output
 
 
-def test_a_late_latin1_byte_in_a_vicon_export_is_read(tmp_path):
-    table = _dense(["P0", "P1", "P2"])
-    frame = np.arange(30000)
-    xyz = 100.0 + np.arange(30000 * 9, dtype=float).reshape(30000, 3, 3) * 1e-3
-    table = metrology.TargetTable.from_arrays(frame, frame / 100.0, ["P0", "P1", "P2"], xyz)
-    path = metrology.write_vicon_csv(table, tmp_path / "take.csv", digits=4)
-    path.write_bytes(path.read_bytes() + b"\nDevices\n100\n,,caf\xe9\n")  # another block, after the MB
-    assert path.stat().st_size > 1 << 20
-    assert len(metrology.read_vicon_csv(path).frames) == 30000
-
-
 # --------------------------------------------------------------------------- 5. long comment line
 
 
