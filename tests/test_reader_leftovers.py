@@ -139,6 +139,32 @@ def test_mixed_decimal_marks_are_refused_naming_file_line_and_field(tmp_path, ca
     assert str(path) in message or path.name in message
 
 
+def _first_data_row_with_a_decimal_comma(path: Path, first_row: str) -> int:
+    """Write the first data row (the line starting with ``first_row``) with decimal commas; its number."""
+    lines = path.read_text().splitlines()
+    index = next(i for i, line in enumerate(lines) if line.startswith(first_row))
+    lines[index] = lines[index].replace(".", ",")
+    path.write_text("\n".join(lines) + "\n")
+    return index + 1
+
+
+@pytest.mark.parametrize("fmt", ["vicon", "optitrack"])
+def test_a_decimal_comma_in_the_first_row_of_a_comma_export_is_refused_not_read_shifted(tmp_path, fmt):
+    frame = np.arange(20)
+    xyz = 100.0 + np.arange(20 * 3 * 3, dtype=float).reshape(20, 3, 3) + 0.5
+    table = metrology.TargetTable.from_arrays(frame, frame / 100.0, ["B1", "B2", "B3"], xyz)
+    if fmt == "vicon":
+        path = metrology.write_vicon_csv(table, tmp_path / "take.csv", digits=3)
+        line, read = _first_data_row_with_a_decimal_comma(path, "1,0,"), metrology.read_vicon_csv
+    else:
+        path = metrology.write_optitrack_csv(tmp_path / "take.csv", table=table, length_units="Millimeters",
+                                             digits=3)
+        line, read = _first_data_row_with_a_decimal_comma(path, "0,"), metrology.read_optitrack_csv
+    expected = rf"take\.csv: line {line}: \d+ fields, expected \d+ \(a decimal comma"
+    with pytest.raises(IngestError, match=expected):
+        read(path)
+
+
 def test_mixed_decimal_marks_through_the_cli_change_nothing(tmp_path):
     _, path, line, _ = _points_comma_file_with_a_point_row(tmp_path)
     campaign = tmp_path / "C.h5"

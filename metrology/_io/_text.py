@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -62,12 +63,14 @@ def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding:
         Float columns ``0 .. n_columns - 1``.
     """
     try:
-        block = pd.read_csv(path, sep=sep, header=None, skiprows=skiprows, nrows=nrows, engine="c",
-                            names=list(range(n_columns)), dtype=float, encoding=encoding, decimal=decimal,
-                            skip_blank_lines=True, index_col=False)
-    except ValueError as exc:
-        raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal)) from None
-    except pd.errors.ParserError as exc:
+        with warnings.catch_warnings():
+            # pandas only warns when the FIRST row has surplus fields, and drops them: the row would
+            # be read shifted (a decimal comma in a comma-delimited export); an error names it
+            warnings.simplefilter("error", pd.errors.ParserWarning)
+            block = pd.read_csv(path, sep=sep, header=None, skiprows=skiprows, nrows=nrows, engine="c",
+                                names=list(range(n_columns)), dtype=float, encoding=encoding,
+                                decimal=decimal, skip_blank_lines=True, index_col=False)
+    except (ValueError, pd.errors.ParserError, pd.errors.ParserWarning) as exc:
         raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal)) from None
     return block
 
@@ -80,7 +83,8 @@ def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str
                 continue
             fields = text.rstrip("\r\n").split(sep)
             if len(fields) > n_columns:
-                return f"{path}: line {number}: {len(fields)} fields, expected {n_columns} (wrong delimiter?)"
+                hint = "a decimal comma, or a wrong delimiter?" if sep == "," else "wrong delimiter?"
+                return f"{path}: line {number}: {len(fields)} fields, expected {n_columns} ({hint})"
             for column, value in enumerate(fields):
                 value = value.strip()
                 if not value:
