@@ -360,6 +360,13 @@ def test_c3d_files_that_are_not_parts_of_one_capture_are_refused_in_one_line(tmp
     assert not campaign.exists()
 
 
+def test_a_c3d_file_among_text_exports_is_refused_naming_the_formats(tmp_path):
+    part = _c3d_part(tmp_path / "take1.c3d", 1, 100)
+    points = write_points(tmp_path / "points.csv", point_rows())
+    message = one_error_line(invoke("ingest", part, points, "-o", tmp_path / "C.h5", "--run", "R"))
+    assert "take1.c3d is c3d, points.csv is points" in message
+
+
 # --------------------------------------------------------------------------- 7. points-per-epoch rules
 
 

@@ -144,7 +144,11 @@ def read_targets(
     if not items:
         raise IngestError("read_targets: no input file given")
     if format is None:
-        formats = {detect_format(item) for item in items}
+        detected = {os.fspath(item): detect_format(item) for item in items}
+        formats = set(detected.values())
+        if "c3d" in formats and len(formats) > 1:
+            listed = ", ".join(f"{Path(k).name} is {v}" for k, v in detected.items())
+            raise IngestError(f"one ingest reads one format; {listed}: ingest each format into its own run")
         if formats == {"c3d"}:  # several C3D files: the parts of one capture (read_c3d_files)
             format = "c3d"
         elif len(items) > 1 or formats == {"points-per-epoch"}:
