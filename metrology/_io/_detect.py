@@ -76,7 +76,7 @@ def _head_lines(path: Path) -> list[str]:
         if b"\x00" not in cleaned and cleaned.strip():
             from ._sniff import decode
 
-            lines = decode(cleaned, path).splitlines()
+            lines = decode(cleaned, path, final=len(raw) < 8192).splitlines()
             return [line for line in lines[:-1] if line.strip()]
     head = read_head(path, n_bytes=8192)
     return [line for line in head.lines if line.strip()]
