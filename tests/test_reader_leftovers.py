@@ -251,6 +251,8 @@ def _dense(ids):
 def _vicon_padded(tmp_path):
     path = metrology.write_vicon_csv(_dense(["P0", "P1", "P2", "P3"]), tmp_path / "take.csv")
     text = path.read_text().replace("P1,", "P1   ,").replace(",P2", ",  P2")
+    assert "P1   ," in text
+    assert ",  P2" in text
     path.write_text(text)
     return metrology.read_vicon_csv(path)
 
@@ -259,8 +261,20 @@ def _qualisys_padded(tmp_path):
     path = metrology.write_qualisys_tsv(_dense(["P0", "P1", "P2", "P3"]), tmp_path / "take.tsv")
     lines = path.read_text().splitlines()
     lines = [line.replace("\tP1", "\tP1  ").replace("\tP2", "\t P2") for line in lines]
+    assert any("\tP1  \t" in line for line in lines)
+    assert any("\t P2 X" in line for line in lines)
     path.write_text("\n".join(lines) + "\n")
     return metrology.read_qualisys_tsv(path)
+
+
+def _optitrack_padded(tmp_path):
+    path = metrology.write_optitrack_csv(tmp_path / "take.csv", table=_dense(["P0", "P1", "P2", "P3"]),
+                                         length_units="Millimeters")
+    text = path.read_text().replace(",P1,P1,P1,", ",P1  ,P1  ,P1  ,").replace(",P2,P2,P2,", ", P2, P2, P2,")
+    assert ",P1  ,P1  ,P1  ," in text
+    assert ", P2, P2, P2," in text
+    path.write_text(text)
+    return metrology.read_optitrack_csv(path)
 
 
 def _c3d_padded(tmp_path):
@@ -268,7 +282,8 @@ def _c3d_padded(tmp_path):
 
 
 @pytest.mark.parametrize("read", [_points_padded, _epochs_padded, _tracker_padded, _vicon_padded,
-                                  _qualisys_padded, _c3d_padded], ids=lambda f: f.__name__.strip("_"))
+                                  _qualisys_padded, _optitrack_padded, _c3d_padded],
+                         ids=lambda f: f.__name__.strip("_"))
 def test_ids_are_stripped_at_both_ends_by_every_reader_family(tmp_path, read):
     table = read(tmp_path)
     assert sorted(table.target_ids) == ["P0", "P1", "P2", "P3"]
