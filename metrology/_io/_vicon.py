@@ -149,33 +149,8 @@ def read_vicon_csv(path: str | os.PathLike[str], *, units: str | None = None, st
     if partial.any():
         f, m = (int(v) for v in np.argwhere(partial)[0])
         n_present = int(3 - empty[f, m].sum())
-        raise IngestError(f"{path}: line {skip + 1 + f}: marker {names[m]!r} has {n_present} "
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          ""
-                          "of 3 coordinates (truncated or misaligned row)")
+        raise IngestError(f"{path}: line {skip + 1 + f}: marker {names[m]!r} has {n_present} of 3 "
+                          "coordinates (truncated or misaligned row)")
     visible = ~empty.all(axis=2)
     warnings = [] if unit else [f"{path}: no unit row, mm assumed"]
 
