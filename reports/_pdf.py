@@ -42,6 +42,7 @@ ACCENT, MUTED, WARN, RULE = "#1f4e79", "#555555", "#8a4b00", "#b0b0b0"
 BODY_PT, TABLE_PT, CAPTION_PT = 9.0, 7.5, 8.0
 CELL_PAD_IN = 0.06
 KEEP_WHOLE_TABLE_IN = 4.5
+MONO = "DejaVu Sans Mono"                   # checksums
 
 
 class _Measure:
@@ -53,34 +54,35 @@ class _Measure:
         self._string_width = stringWidth
         self._cache: dict[tuple, float] = {}
 
-    def width(self, text: str, size: float, weight: str = "normal") -> float:
-        """Width of ``text`` set in the body font (advances summed; the text layer does not kern)."""
-        key = (text, size, weight)
+    def width(self, text: str, size: float, weight: str = "normal", family: str | None = None) -> float:
+        """Width of ``text`` (body font unless ``family``; advances summed, the text layer does not kern)."""
+        key = (text, size, weight, family)
         cached = self._cache.get(key)
         if cached is None:
-            cached = self._string_width(text, _font_name(None, weight, "normal"), size) / 72.0
+            cached = self._string_width(text, _font_name(family, weight, "normal"), size) / 72.0
             self._cache[key] = cached
         return cached
 
-    def line_width(self, text: str, size: float, weight: str = "normal") -> float:
+    def line_width(self, text: str, size: float, weight: str = "normal", family: str | None = None) -> float:
         """Width of one line as the wrapper estimates it: words plus spaces (no kerning across)."""
         words = text.split(" ")
-        return (sum(self.width(w, size, weight) for w in words)
-                + (len(words) - 1) * self.width(" ", size, weight))
+        return (sum(self.width(w, size, weight, family) for w in words)
+                + (len(words) - 1) * self.width(" ", size, weight, family))
 
-    def wrap(self, text: str, width_in: float, size: float, weight: str = "normal") -> list[str]:
+    def wrap(self, text: str, width_in: float, size: float, weight: str = "normal",
+             family: str | None = None) -> list[str]:
         """Greedy word wrap; words longer than a line are broken, after a separator where one is near.
 
         A line's width is estimated as in :meth:`line_width` (cached per word, so
         wrapping stays linear in the text length).
         """
         width_in += 1e-6
-        space = self.width(" ", size, weight)
+        space = self.width(" ", size, weight, family)
         lines: list[str] = []
         for paragraph in text.split("\n"):
             current, current_w = "", 0.0
             for word in paragraph.split(" "):
-                word_w = self.width(word, size, weight)
+                word_w = self.width(word, size, weight, family)
                 if current and current_w + space + word_w <= width_in:
                     current, current_w = f"{current} {word}", current_w + space + word_w
                     continue
@@ -88,7 +90,7 @@ class _Measure:
                     lines.append(current)
                 while word_w > width_in and len(word) > 1:
                     cut = len(word)
-                    while cut > 1 and self.width(word[:cut], size, weight) > width_in:
+                    while cut > 1 and self.width(word[:cut], size, weight, family) > width_in:
                         cut -= 1
                     # a path or a name breaks after a separator when one is in the fitting part
                     for marks in ("/\\", "_-"):
@@ -98,7 +100,7 @@ class _Measure:
                             break
                     lines.append(word[:cut])
                     word = word[cut:]
-                    word_w = self.width(word, size, weight)
+                    word_w = self.width(word, size, weight, family)
                 current, current_w = word, word_w
             lines.append(current)
         return lines
@@ -276,7 +278,8 @@ class _Layout:
         natural = [0.0] * ncol
         for row in block.rows:
             for j, cell in enumerate(row):
-                natural[j] = max(natural[j], self.measure.line_width(cell, size) + 2 * pad)
+                family = MONO if _classify(cell) == "hash" else None
+                natural[j] = max(natural[j], self.measure.line_width(cell, size, family=family) + 2 * pad)
         # single-span header cells set a minimum width; spanned ones widen their last column
         for row in block.header:
             j = 0
@@ -302,7 +305,8 @@ class _Layout:
         line_h = _line_h(size)
 
         def cell_lines(text: str, width: float, weight: str = "normal") -> list[str]:
-            return self.measure.wrap(text, width - 2 * pad, size, weight)
+            family = MONO if _classify(text) == "hash" else None
+            return self.measure.wrap(text, width - 2 * pad, size, weight, family)
 
         header_rows = []
         for row in block.header:
@@ -371,7 +375,7 @@ class _Layout:
                         self.flow.text(xs[j + 1] - pad, y + i * line_h, line, size, ha="right")
                     else:
                         self.flow.text(xs[j] + pad, y + i * line_h, line, size,
-                                       family="DejaVu Sans Mono" if _classify(cell_text) == "hash"
+                                       family=MONO if _classify(cell_text) == "hash"
                                        else None)
             self.flow.y += h
             self.flow.line(x0, x0 + total_w, self.flow.y, 0.3)
@@ -391,7 +395,8 @@ class _Layout:
         for row in block.rows:
             text = row[column]
             if _classify(text) in ("num", "hash"):         # numbers and checksums never wrap
-                need = max(need, self.measure.line_width(text, size))
+                family = MONO if _classify(text) == "hash" else None
+                need = max(need, self.measure.line_width(text, size, family=family))
             else:
                 need = max(need, min(1.2, max(self.measure.width(w, size) for w in text.split(" "))))
         return need + 2 * CELL_PAD_IN
