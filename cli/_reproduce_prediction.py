@@ -17,7 +17,8 @@ import click
 @click.option("--epochs", type=int, default=500, show_default=True, help="Network epochs (paper: 500).")
 @click.option("--cycles", type=int, default=10, show_default=True, help="Cycles per run (paper: 10).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of noise and networks.")
-@click.option("--progress/--no-progress", default=False, show_default=True, help="Progress bars.")
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Progress on stderr: a bar on a terminal, else a line every few seconds.")
 def prediction(scenario: str, trajectories: str, out_dir: str | None, epochs: int, cycles: int, seed: int,
                progress: bool) -> None:
     """Simulate the paper's runs, train every model, print Table 3 beside ours.
@@ -29,10 +30,14 @@ def prediction(scenario: str, trajectories: str, out_dir: str | None, epochs: in
     """
     from metro import studies
 
-    result = studies.reproduce_prediction(
-        scenarios=("geometric", "dynamic") if scenario == "both" else (scenario,),
-        trajectories=("sine", "circle") if trajectories == "both" else (trajectories,),
-        epochs=epochs, cycles=cycles, seed=seed, progress=progress)
+    from ._progress import Bar
+
+    scenarios = ("geometric", "dynamic") if scenario == "both" else (scenario,)
+    chosen = ("sine", "circle") if trajectories == "both" else (trajectories,)
+    with Bar("reproduce", len(scenarios) * len(chosen) * len(studies.MODEL_VARIANTS), "model",
+             enabled=progress) as bar:
+        result = studies.reproduce_prediction(scenarios=scenarios, trajectories=chosen, epochs=epochs,
+                                              cycles=cycles, seed=seed, progress=bar.set)
     click.echo(result.markdown())
     if out_dir:
         for path in studies.write_reproduction(result, out_dir):

@@ -18,7 +18,7 @@ DOF (mm), as the paper reports a single RMSE/MAE per amplitude.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -289,7 +289,7 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
               train_amplitudes_mm: Sequence[float] = (10.0, 30.0, 50.0),
               test_amplitudes_mm: Sequence[float] = (20.0, 40.0, 60.0),
               epochs: int = 500, cycles: int = 10, seed: int = 0,
-              progress: bool = False) -> ReproductionResult:
+              progress: Callable[[int, int], None] | None = None) -> ReproductionResult:
     """Simulate, train every model, and score it on the test amplitudes.
 
     Parameters
@@ -308,7 +308,9 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
         Cycles per run (the paper: 10).
     seed : int
         Seeds the simulation noise and the networks.
-    progress : bool
+    progress : callable, optional
+        Called as ``progress(models_done, models)`` after each model is trained and
+        scored (one model per scenario, trajectory and variant).
 
     Returns
     -------
@@ -321,6 +323,7 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
         raise ModelError(f"reproduce: unknown model(s) {', '.join(unknown)}; expected "
                          f"{', '.join(MODEL_VARIANTS)}")
     rows, uncorrected, notes = [], {}, {}
+    total, done = len(scenarios) * len(trajectories) * len(models), 0
     for s_index, scenario in enumerate(scenarios):
         if scenario not in ("geometric", "dynamic"):
             raise ModelError(f"scenario {scenario!r}: expected 'geometric' or 'dynamic'")
@@ -339,7 +342,7 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
                                               lr_decay_epoch=max(1, int(round(0.8 * epochs))),
                                               **overrides)
                 start = time.perf_counter()
-                predictor = train(train_runs, config, seed=seed, progress=progress)
+                predictor = train(train_runs, config, seed=seed)
                 train_s = time.perf_counter() - start
                 result = evaluate(predictor, test_runs)
                 if kind == "recommended":
@@ -355,6 +358,9 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
                     rmse_truth, mae_truth = _pooled(predicted - run.truth_error)
                     rows.append(ReproductionRow(scenario, trajectory, label, float(a), rmse, mae,
                                                 rmse_truth, mae_truth, train_s))
+                done += 1
+                if progress is not None:
+                    progress(done, total)
     settings = {"scenarios": list(scenarios), "trajectories": list(trajectories),
                 "train_amplitudes_mm": list(train_amplitudes_mm),
                 "test_amplitudes_mm": list(test_amplitudes_mm), "epochs": epochs, "cycles": cycles,
