@@ -36,8 +36,12 @@ def compensation(scenario: str, out_dir: str, robot_path: str | None, errors_pat
     """
     from metro import studies
 
-    _, written = studies.reproduce_compensation(scenario, out_dir, robot_path, errors_path,
-                                                model_kind=model_kind, seed=seed, quick=quick,
-                                                results_md=results_md, export_format=export_format)
+    from ._progress import Bar
+
+    with Bar("compensation", 0, "trajectory") as bar:               # the study sets the total
+        _, written = studies.reproduce_compensation(scenario, out_dir, robot_path, errors_path,
+                                                    model_kind=model_kind, seed=seed, quick=quick,
+                                                    results_md=results_md, export_format=export_format,
+                                                    progress=bar.set)
     for path in written:
         click.echo(f"wrote {path}")

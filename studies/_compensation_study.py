@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -343,7 +344,8 @@ def _train_model(runs: list, kind: str) -> object:
 
 def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[str, ...] = SCENARIOS,
               model_kind: str = "linear", seed: int = 0, quick: bool = False,
-              export_format: str = "c3d") -> CompensationStudy:
+              export_format: str = "c3d",
+              progress: Callable[[int, int], None] | None = None) -> CompensationStudy:
     """Run the closed-loop compensation study.
 
     Parameters
@@ -362,6 +364,9 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
     export_format : str
         Target export every simulated run is written in and read back from
         (``metrology.ALL_FORMATS``; C3D, the fastest to write and read, by default).
+    progress : callable, optional
+        Called as ``progress(trajectories_done, trajectories)`` after each test
+        trajectory has been compensated every way and re-measured.
 
     Returns
     -------
@@ -372,6 +377,7 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
     cycles = 3 if quick else 10
     rows: list[StudyRow] = []
     calibrations: dict[str, dict] = {}
+    total, done = len(scenarios) * (2 * len(TEST_AMPLITUDES_MM) + 1), 0
     with tempfile.TemporaryDirectory(prefix="metro-comp-") as tmp:
         workdir = Path(tmp)
         for s_index, scenario in enumerate(scenarios):
@@ -446,6 +452,9 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                                          measured_mae=float(measured_err.mean()),
                                          truth_max_ae=float(truth_err.max()),
                                          truth_mae=float(truth_err.mean()), note=note))
+                done += 1
+                if progress is not None:
+                    progress(done, total)
     parameters = {"scenarios": list(scenarios), "model_kind": model_kind, "seed": seed, "cycles": cycles,
                   "export_format": export_format,
                   "samples_per_cycle": 40, "frequency_hz": FREQUENCY_HZ,
@@ -516,7 +525,8 @@ def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compen
               robot_path: str | Path | None = None, errors_path: str | Path | None = None,
               model_kind: str = "linear", seed: int = 0, quick: bool = False,
               results_md: str | Path | None = None,
-              export_format: str = "c3d") -> tuple[CompensationStudy, list[Path]]:
+              export_format: str = "c3d",
+              progress: Callable[[int, int], None] | None = None) -> tuple[CompensationStudy, list[Path]]:
     """Run the study for ``metro reproduce compensation`` and write its outputs.
 
     Parameters
@@ -525,7 +535,7 @@ def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compen
     out_dir : str or Path
     robot_path, errors_path : str or Path, optional
         Default: the sample robot and the paper's Table 1 in ``sample_data``.
-    model_kind, seed, quick, export_format
+    model_kind, seed, quick, export_format, progress
         See :func:`run_study`.
     results_md : str or Path, optional
         Markdown file whose compensation block is replaced.
@@ -544,5 +554,5 @@ def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compen
     if results_md is not None:
         _read_results_block(Path(results_md))
     study = run_study(robot, table1, scenarios=scenarios, model_kind=model_kind, seed=seed, quick=quick,
-                      export_format=export_format)
+                      export_format=export_format, progress=progress)
     return study, write_study(study, out_dir, results_md)
