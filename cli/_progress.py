@@ -87,3 +87,46 @@ class Reporter:
         """Return a new bar for one step."""
         return Bar(desc, total, unit, self.enabled)
 
+
+
+class Activity:
+    """Progress of one long call that has no steps to count: a line every ``EVERY_S`` seconds.
+
+    ``with Activity("ingest", "reading run.tsv"):`` prints ``ingest: 5 s, reading
+    run.tsv`` every few seconds on stderr (on a terminal too) while the call runs,
+    and ``ingest: 12 s, done`` at the end if it printed anything; a call done
+    within ``EVERY_S`` prints nothing.  The lines come from a daemon thread: the
+    call itself is untouched.
+    """
+
+    def __init__(self, desc: str, what: str = "working", stream: Any = None, enabled: bool = True) -> None:
+        import threading
+
+        self.desc, self.what, self.enabled = desc, what, enabled
+        self.stream = stream or sys.stderr
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+        self._printed = False
+        self._start = time.monotonic()
+
+    def _line(self, what: str) -> None:
+        self._printed = True
+        print(f"{self.desc}: {time.monotonic() - self._start:.0f} s, {what}", file=self.stream, flush=True)
+
+    def _beat(self) -> None:
+        while not self._stop.wait(EVERY_S):
+            self._line(self.what)
+
+    def __enter__(self) -> Activity:
+        self._start = time.monotonic()
+        if self.enabled:
+            self._thread.start()
+        return self
+
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if not self.enabled:
+            return
+        self._stop.set()
+        self._thread.join()
+        if exc_type is None and self._printed:
+            self._line("done")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Activity
+
 
 @click.command()
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
@@ -44,8 +46,9 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
         raise click.ClickException(f"--name: expected a group name without '/', got {name!r}")
     config = kinematics.CalibrationConfig(rcond=rcond, leg_sigma_mm=leg_sigma_mm)
     held = workflows.parse_run_list(validate_runs, "--validate-runs") if validate_runs else []
-    outcome = workflows.calibrate_campaign(campaign, workflows.parse_run_list(runs, "--runs"), robot_path,
-                                           validate_runs=held, config=config, suggest=suggest, seed=seed)
+    with Activity("calibrate", "identifying the geometric parameters"):
+        outcome = workflows.calibrate_campaign(campaign, workflows.parse_run_list(runs, "--runs"), robot_path,
+                                               validate_runs=held, config=config, suggest=suggest, seed=seed)
     result = outcome.result
     ident = result.identifiability
     click.echo(f"{result.n_poses} poses from {len(outcome.runs)} run(s), "

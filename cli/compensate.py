@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Activity
+
 # Mirrors models.COMPENSATION_METHODS (kept here so `metro compensate --help` stays light).
 _METHODS = ("dual-loop", "iterative", "calibrated", "calibrated+residual")
 
@@ -53,9 +55,10 @@ def compensate(model_or_robot: str, trajectory: str, method: str, output: str, r
         raise click.ClickException("--residual-model is only used by --method calibrated+residual")
     config = models.CompensationConfig(frequency_hz=frequency_hz, dual_loop_form=dual_loop_form,
                                        max_iterations=max_iterations, tolerance=tolerance)
-    result = workflows.compensate_files(model_or_robot, trajectory, method, output, robot_path=robot_path,
-                                        residual_model=residual_model, config=config,
-                                        summary_path=summary_path)
+    with Activity("compensate", f"{method} compensation"):
+        result = workflows.compensate_files(model_or_robot, trajectory, method, output, robot_path=robot_path,
+                                            residual_model=residual_model, config=config,
+                                            summary_path=summary_path)
     from metro.core import POSE_COLUMNS
 
     worst = ", ".join(f"{name} {v:.2g}" for name, v in zip(POSE_COLUMNS, result.max_residual, strict=True))

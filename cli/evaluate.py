@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Activity
+
 
 @click.command()
 @click.argument("model", type=click.Path(exists=True, dir_okay=False))
@@ -26,7 +28,8 @@ def evaluate(model: str, campaign: str, runs: str, json_path: str | None, model_
     for difference in predictor.config_differences:
         click.echo(f"note: config differs from the {predictor.kind} defaults: {difference}")
     series = workflows.read_runs(campaign, workflows.parse_run_list(runs, "--runs"))
-    result = models.evaluate(predictor, series)
+    with Activity("evaluate", f"predicting {len(series)} run(s)"):
+        result = models.evaluate(predictor, series)
     click.echo(result.table())
     if not no_store:
         name = model_name or predictor.kind

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Activity
 from .pose import echo_pose_result, pose_options, pose_run_options
 
 _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "optitrack-csv", "tracker-csv",
@@ -97,11 +98,13 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
     bodies = None if platform_body is None else workflows.BodyOptions(platform_body, base_body)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", metrology.AlignmentWarning)
-        result = workflows.ingest_run(
-            campaign, list(inputs), run, format=format_, units=units, columns=columns, rate_hz=rate_hz,
-            commands=commands, truth=truth, layout=layout, robot=robot,
-            instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
-            pose=chosen, target_id=target_id, bodies=bodies)
+        what = f"reading {len(inputs)} file(s)" + (" and deriving the poses" if chosen is not None else "")
+        with Activity("ingest", what):
+            result = workflows.ingest_run(
+                campaign, list(inputs), run, format=format_, units=units, columns=columns, rate_hz=rate_hz,
+                commands=commands, truth=truth, layout=layout, robot=robot,
+                instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
+                pose=chosen, target_id=target_id, bodies=bodies)
     if bodies is not None:
         kind = result.pose.poses.parameters["pose_kind"]
         click.echo(f"{result.campaign}: run {result.run!r}: {result.n_frames} frames of body "

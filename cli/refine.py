@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Activity
+
 
 @click.command()
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
@@ -42,7 +44,8 @@ def refine(campaign: str, run: str, desired: str, output: str, gain: float, robo
 
     from metro import workflows
 
-    out = workflows.refine_run(campaign, run, desired, output, gain=gain, robot=robot_path)
+    with Activity("refine", "learning the next command"):
+        out = workflows.refine_run(campaign, run, desired, output, gain=gain, robot=robot_path)
     res = out.result
     if as_json:
         click.echo(json.dumps(out.lineage, indent=2, default=float))

@@ -91,9 +91,14 @@ def interrupt(args, folder: Path, when: str, campaign: Path | None = None, delay
     return proc.returncode, out, err
 
 
+# periodic progress: "ingest: 5 s, reading ...", "report: 1/2 page(s), 5 s, running"
+PROGRESS = re.compile(r"\w+: (\d+/\d+ \S+, )?\d+ s, ")
+
+
 def check_unchanged_or_stored(rc, err, campaign, before, run):
     assert rc == 130, err
-    lines = err.strip().splitlines()
+    # besides the periodic progress lines of a long step, exactly the one line
+    lines = [line for line in err.strip().splitlines() if not PROGRESS.match(line)]
     assert len(lines) == 1, err
     if lines[0] == f"interrupted; {campaign.name} unchanged":
         assert sha(campaign) == before
