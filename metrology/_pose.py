@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -296,7 +297,7 @@ def derive_poses(
     generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     block = _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument,
                           gate_k, mc_samples, generator, chunk_frames, nominal)
-    poses, covariance, flags, worst_target, worst_ratio, sigma_sources = block
+    poses, covariance, flags, worst_target, worst_ratio, sigma_sources, parts = block
     if layout is not None:
         for g, ids in enumerate((base_ids, platform_ids)):
             flagged = np.flatnonzero(worst_target[g] >= 0)
@@ -322,6 +323,8 @@ def derive_poses(
         "platform_target2kinematic": [float(v) for v in
                                       (robot.platform_target2kinematic if robot else np.zeros(6))],
     }
+    if parts is not None:
+        parameters["covariance_parts"] = parts.summary(instrument)
     if uncertainty == "mc":
         parameters["mc_samples"] = int(mc_samples)
         if isinstance(rng, (int, np.integer)):
@@ -372,9 +375,9 @@ def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty
     (rigid frames).
     """
     from ._circle import fit_rings, residual_gate
-    from ._frames import compose, pose_covariance, pose_jacobians, ring_frame
+    from ._frames import compose, pose_jacobians, ring_frame
     from ._rigid import fit_rigid, gate_ratios, rigid_frame_jacobian
-    from ._uncertainty import covariance_from_jacobian, monte_carlo_covariance, target_sigma
+    from ._uncertainty import CovarianceParts, monte_carlo_covariance, target_sigma
 
     n_frames = points_all.shape[2]
     poses = np.full((n_frames, 6), np.nan)
@@ -383,9 +386,12 @@ def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty
     worst_target = np.full((2, n_frames), -1)
     worst_ratio = np.full((2, n_frames), np.nan)
     sigma_sources = np.zeros(2, dtype=np.int64)  # [from export, from instrument] coordinate counts
+    parts = CovarianceParts.empty() if uncertainty == "linear" else None
     for start in range(0, n_frames, max(1, chunk_frames)):  # blocks of frames, vectorised inside
         sl = slice(start, min(start + chunk_frames, n_frames))
         rings = []
+        chi = np.zeros(sl.stop - sl.start)  # sum of (fit residual / sigma)^2 over both rings
+        dof = np.zeros(sl.stop - sl.start, dtype=np.int64)
         for g, group in enumerate((slice(0, n_base), slice(n_base, None))):
             points = np.ascontiguousarray(points_all[:, group, sl])
             sigma, from_instrument = target_sigma(points, sigma_all[:, group, sl], instrument)
@@ -399,34 +405,81 @@ def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty
                 flags[sl] |= _flag_bits(g, fit.count, fit.ok, fit.degenerate, fit.converged,
                                         frame.first_present)
                 residual = np.sqrt(fit.normal_res**2 + fit.radial_res**2)  # -> (n, C)
+                chi += np.nansum((residual / gate_sigma) ** 2, axis=0)
+                dof += np.where(fit.ok & (fit.count > 3), 2 * fit.count - 6, 0)  # circle: 6 parameters
             else:  # closed form, no x target needed; 3 targets leave 3 residual dof
                 fit = fit_rigid(points, measured, nominal[g])
                 frame = fit.frame
                 flags[sl] |= np.where(fit.count < 3, _GROUP_BITS[g]["too_few"], 0).astype(np.uint32)
                 flags[sl] |= np.where(fit.degenerate, _GROUP_BITS[g]["degenerate"], 0).astype(np.uint32)
+                chi += np.nansum((fit.residual_mm / gate_sigma) ** 2, axis=0)
+                dof += np.where(~fit.degenerate & (fit.count > 2), 3 * fit.count - 6, 0)  # rigid: 6
                 residual = gate_ratios(fit, gate_sigma)  # normal-equivalent: already in sigmas
                 gate_sigma = np.ones_like(gate_sigma)
             flagged, worst, ratio = residual_gate(residual.T, gate_sigma.T, gate_k)
             flags[sl] |= np.where(flagged, _GROUP_BITS[g]["gate"], 0).astype(np.uint32)
             worst_target[g, sl] = np.where(flagged, worst, -1)
             worst_ratio[g, sl] = ratio
+            if parts is not None:
+                parts.add_distances(points, from_instrument & measured[None])
             rings.append((points, sigma, from_instrument, fit, frame))
         (pb, sb, ib, fit_b, frame_b), (pp, sp, ip, fit_p, frame_p) = rings
         chain = compose(frame_b, frame_p, base_k, platform_k)
         block = np.concatenate([chain.position_mm, chain.angles_deg])  # -> (6, C)
         good = frame_b.ok & frame_p.ok
         poses[sl] = np.where(good, block, np.nan).T
-        if uncertainty == "linear" and nominal is None:
-            covariance[sl] = pose_covariance(chain, [(fit_b, frame_b, pb, sb), (fit_p, frame_p, pp, sp)])
-        elif uncertainty == "linear":
-            jacobians = pose_jacobians(chain, rigid_frame_jacobian(fit_b), rigid_frame_jacobian(fit_p))
-            covariance[sl] = covariance_from_jacobian(list(jacobians), [sb, sp])
+        if uncertainty == "linear":
+            if nominal is None:
+                propagate = functools.partial(_propagate_circles, chain, (fit_b, frame_b, pb),
+                                              (fit_p, frame_p, pp))
+            else:
+                jacobians = pose_jacobians(chain, rigid_frame_jacobian(fit_b), rigid_frame_jacobian(fit_p))
+                propagate = functools.partial(_propagate_rigid, list(jacobians))
+            covariance[sl] = propagate(sb, sp)
+            _add_parts(parts, covariance[sl], propagate, (pb, sb, ib), (pp, sp, ip), instrument,
+                       good & ((flags[sl] & np.uint32(SUSPECT_FLAGS)) == 0))
+            parts.add_residuals(chi, dof, good & ((flags[sl] & np.uint32(SUSPECT_FLAGS)) == 0))
         elif uncertainty == "mc":
             rect = instrument.kind == "bound"
             covariance[sl] = monte_carlo_covariance(
                 pb, pp, sb, sp, ib & rect, ip & rect, base_k, platform_k, block, mc_samples, generator,
                 nominal=nominal)
-    return poses, covariance, flags, worst_target, worst_ratio, sigma_sources
+    return poses, covariance, flags, worst_target, worst_ratio, sigma_sources, parts
+
+
+def _propagate_circles(chain, base, platform, sigma_b, sigma_p) -> np.ndarray:
+    """Pose covariance of circle frames from per-coordinate sigmas of both rings, (C, 6, 6)."""
+    from ._frames import pose_covariance
+
+    return pose_covariance(chain, [(*base, sigma_b), (*platform, sigma_p)])
+
+
+def _propagate_rigid(jacobians, sigma_b, sigma_p) -> np.ndarray:
+    """Pose covariance of rigid frames from per-coordinate sigmas of both groups, (C, 6, 6)."""
+    from ._uncertainty import covariance_from_jacobian
+
+    return covariance_from_jacobian(jacobians, [sigma_b, sigma_p])
+
+
+def _add_parts(parts, total, propagate, base, platform, instrument, use) -> None:
+    """Add one block's covariance and the instrument terms' parts of it (:func:`split_target_sigma`)."""
+    from ._uncertainty import split_target_sigma
+
+    (pb, sb, ib), (pp, sp, ip) = base, platform
+    from_instrument = bool(ib.any() or ip.any())
+    exported = bool((~ib & np.isfinite(pb)).any() or (~ip & np.isfinite(pp)).any())
+    if not from_instrument:
+        parts.add(total, 0.0, 0.0, use)
+        return
+    (cb, db), (cp, dp) = (split_target_sigma(p, s, i, instrument) for p, s, i in ((pb, sb, ib), (pp, sp, ip)))
+    constant = propagate(cb, cp)
+    if instrument.per_metre_mm == 0:
+        distance = 0.0
+    elif exported:  # export sigmas too: both instrument terms propagated, the export's is the rest
+        distance = propagate(db, dp)
+    else:  # the instrument's two terms are the whole covariance
+        distance = total - constant
+    parts.add(total, constant, distance, use)
 
 
 def _distance_culprit(points_mm: np.ndarray, nominal_mm: np.ndarray) -> np.ndarray:

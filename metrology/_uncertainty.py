@@ -232,3 +232,100 @@ def expanded_uncertainty(covariance: np.ndarray, k: float = COVERAGE_FACTOR) -> 
     numpy.ndarray, shape (F, 6)
     """
     return k * np.sqrt(np.maximum(np.diagonal(covariance, axis1=1, axis2=2), 0.0))
+
+
+def split_target_sigma(xyz: np.ndarray, sigma: np.ndarray, from_instrument: np.ndarray,
+                       instrument: InstrumentModel) -> tuple[np.ndarray, np.ndarray]:
+    """Split each instrument-model sigma into its constant and distance shares of the variance.
+
+    The accuracy statement gives ``sigma = (a + b L) / d`` per coordinate (its two
+    terms add linearly); the variance is split as ``sigma^2 = sigma a / d + sigma b L / d``,
+    so the pose covariance propagated from the two returned "sigmas" adds up to the
+    covariance propagated from ``sigma`` (it is linear in the target variances).
+    Coordinates whose sigma comes from the export get 0 in both.
+
+    Parameters
+    ----------
+    xyz, sigma : numpy.ndarray, shape (3, n, C)
+        Target coordinates (mm) and their standard uncertainties (mm).
+    from_instrument : numpy.ndarray of bool, shape (3, n, C)
+        Coordinates whose sigma is the instrument model's.
+    instrument : InstrumentModel
+
+    Returns
+    -------
+    constant, distance : numpy.ndarray, shape (3, n, C)
+        ``sqrt(sigma a / d)`` and ``sqrt(sigma b L / d)`` in mm (0 for export sigmas).
+    """
+    distance_m = np.sqrt((np.asarray(xyz) ** 2).sum(axis=0)) / 1000.0   # -> (n, C)
+    constant = instrument.constant_mm / instrument.divisor
+    per_distance = instrument.per_metre_mm * distance_m / instrument.divisor
+    share = np.where(from_instrument, np.nan_to_num(sigma), 0.0)
+    return np.sqrt(share * constant), np.sqrt(share * np.nan_to_num(per_distance)[None])
+
+
+@dataclass
+class CovarianceParts:
+    """Sums over frames of the pose covariance and its parts (the instrument's terms).
+
+    Filled frame block by frame block while poses are derived
+    (:func:`metrology.derive_poses`); :meth:`summary` gives the mean of each part
+    over the frames with a pose, stored with the pose parameters.
+    """
+
+    total: np.ndarray
+    constant: np.ndarray
+    distance: np.ndarray
+    frames: int = 0
+    distance_m_sum: float = 0.0
+    distance_count: int = 0
+    chi_square: float = 0.0
+    dof: int = 0
+
+    @classmethod
+    def empty(cls) -> CovarianceParts:
+        """No frame yet."""
+        return cls(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 6)))
+
+    def add(self, total: np.ndarray, constant: np.ndarray, distance: np.ndarray, use: np.ndarray) -> None:
+        """Add frames ``use`` of (C, 6, 6) covariances (the parts broadcast to it)."""
+        finite = use & np.all(np.isfinite(total.reshape(len(total), -1)), axis=1)
+        if not finite.any():
+            return
+        self.total += total[finite].sum(axis=0)
+        self.constant += np.broadcast_to(constant, total.shape)[finite].sum(axis=0)
+        self.distance += np.broadcast_to(distance, total.shape)[finite].sum(axis=0)
+        self.frames += int(finite.sum())
+
+    def add_distances(self, xyz_mm: np.ndarray, from_instrument: np.ndarray) -> None:
+        """Record the distances (m) of the targets whose sigma is the instrument model's."""
+        distance_m = np.sqrt((np.asarray(xyz_mm) ** 2).sum(axis=0)) / 1000.0   # -> (n, C)
+        use = from_instrument.all(axis=0) & np.isfinite(distance_m)
+        self.distance_m_sum += float(distance_m[use].sum())
+        self.distance_count += int(use.sum())
+
+    def add_residuals(self, normalised_sq: np.ndarray, dof: np.ndarray, use: np.ndarray) -> None:
+        """Add sum over targets of (residual / sigma)^2 per frame (C,) with its degrees of freedom."""
+        keep = use & (dof > 0) & np.isfinite(normalised_sq)
+        self.chi_square += float(normalised_sq[keep].sum())
+        self.dof += int(dof[keep].sum())
+
+    def summary(self, instrument: InstrumentModel) -> dict:
+        """Mean parts over the frames and the instrument figure split (JSON-serialisable, with units)."""
+        n = max(self.frames, 1)
+        total, constant, distance = self.total / n, self.constant / n, self.distance / n
+        return {
+            "unit": "mm² (x, y, z), deg² (alpha, beta, gamma), mm·deg: mean pose covariance over the frames",
+            "frames": int(self.frames),
+            "total": total.tolist(),
+            "instrument_constant": constant.tolist(),
+            "instrument_distance": distance.tolist(),
+            "export": (total - constant - distance).tolist(),
+            "mean_target_distance_m": (self.distance_m_sum / self.distance_count
+                                       if self.distance_count else None),
+            "fit_residual_chi_square": float(self.chi_square),
+            "fit_residual_dof": int(self.dof),
+            "instrument_constant_mm": float(instrument.constant_mm),
+            "instrument_per_metre_mm": float(instrument.per_metre_mm),
+            "instrument_kind": instrument.kind,
+        }

@@ -99,10 +99,14 @@ def _run_input(data: Any) -> RunInput:
                                  for j in range(6)])
     predictions = {m: np.asarray(p, dtype=float) for m, p in data.predictions.items()
                    if np.shape(p) == (time_s.shape[0], 6)}
+    parts = None
+    if poses is not None and cov is not None:
+        stored = (poses.parameters or {}).get("covariance_parts")
+        parts = dict(stored) if isinstance(stored, dict) else None
     return RunInput(name=data.name, attrs=dict(data.attrs), time_s=time_s, measured=measured,
                     commanded=commanded, valid=valid, flags=flags, flag_reasons=dict(reasons or {}),
                     expanded_uncertainty=u, covariance=cov, truth=truth, predictions=predictions,
-                    sources=_sources(data.attrs))
+                    sources=_sources(data.attrs), covariance_parts=parts)
 
 
 def _model_inputs(model: str | Path, runs: list[RunInput]) -> tuple[

@@ -23,7 +23,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._context import AS_FOUND, AS_LEFT, DOF_NAMES, REFINED, Context, group_of, instrument_u
+from ._context import (
+    AS_FOUND,
+    AS_LEFT,
+    DOF_NAMES,
+    REFINED,
+    Context,
+    InstrumentTerm,
+    group_of,
+    instrument_terms,
+)
 from ._spec import CHARACTERISTICS, Decision, decide
 
 
@@ -95,11 +104,13 @@ class Result:
 def _candidates(ctx: Context, name: str) -> list[tuple[str, float, int, int, tuple[Contribution, ...]]]:
     """(key, value, cycles, points, contributions) of every characteristic of one run."""
     run = ctx.run(name)
-    instrument = instrument_u(run)
-    u_pos, u_dof = (instrument if instrument is not None else (float("nan"), np.full(6, np.nan)))
+    terms = instrument_terms(run) or [InstrumentTerm("instrument (pose covariance)", "B", float("nan"),
+                                                     np.full(6, np.nan))]
 
-    def instr(u: float) -> Contribution:
-        return Contribution("instrument (pose covariance)", "B", float(u))
+    def instr(dof: int | None) -> tuple[Contribution, ...]:
+        """Return the instrument lines: the position in its worst direction (None) or one DOF."""
+        return tuple(Contribution(t.name, t.kind, float(t.u_position_mm if dof is None else t.u_dof[dof]))
+                     for t in terms)
 
     def cycles_c(u: float, n: int) -> Contribution:
         return Contribution(f"cycles (n = {n})", "A", float(u))
@@ -109,42 +120,42 @@ def _candidates(ctx: Context, name: str) -> list[tuple[str, float, int, int, tup
     if pose is not None:
         j = int(np.argmax(pose.ap_p_mm))
         out.append(("AP_p_mm", float(pose.ap_p_mm[j]), int(pose.cycles[j]), pose.poses,
-                    (instr(u_pos), cycles_c(pose.ap_p_sampling_mm[j], int(pose.cycles[j])))))
+                    (*instr(None), cycles_c(pose.ap_p_sampling_mm[j], int(pose.cycles[j])))))
         j = int(np.argmax(pose.rp_l_mm))
         out.append(("RP_l_mm", float(pose.rp_l_mm[j]), int(pose.cycles[j]), pose.poses,
-                    (instr(u_pos), cycles_c(pose.rp_l_sampling_mm[j], int(pose.cycles[j])))))
+                    (*instr(None), cycles_c(pose.rp_l_sampling_mm[j], int(pose.cycles[j])))))
         for a, axis in enumerate("abc"):
             ap = np.abs(pose.ap_orientation_deg[:, a])
             j = int(np.argmax(ap))
             out.append((f"AP_{axis}_deg", float(ap[j]), int(pose.cycles[j]), pose.poses,
-                        (instr(u_dof[3 + a]), cycles_c(pose.ap_orientation_sampling_deg[j, a],
+                        (*instr(3 + a), cycles_c(pose.ap_orientation_sampling_deg[j, a],
                                                        int(pose.cycles[j])))))
             j = int(np.argmax(pose.rp_orientation_deg[:, a]))
             out.append((f"RP_{axis}_deg", float(pose.rp_orientation_deg[j, a]), int(pose.cycles[j]),
-                        pose.poses, (instr(u_dof[3 + a]), cycles_c(pose.rp_orientation_sampling_deg[j, a],
+                        pose.poses, (*instr(3 + a), cycles_c(pose.rp_orientation_sampling_deg[j, a],
                                                                    int(pose.cycles[j])))))
     path = ctx.paths.get(name)
     if path is not None:
         n = path.cycles
         if math.isfinite(path.at_p_normal_mm):
             out.append(("AT_p_mm", path.at_p_normal_mm, n, path.normal_points,
-                        (instr(u_pos), cycles_c(path.at_p_normal_sampling_mm, n))))
+                        (*instr(None), cycles_c(path.at_p_normal_sampling_mm, n))))
         if math.isfinite(path.rt_p_normal_mm):
             out.append(("RT_p_mm", path.rt_p_normal_mm, n, path.normal_points,
-                        (instr(u_pos), cycles_c(path.rt_p_normal_sampling_mm, n))))
+                        (*instr(None), cycles_c(path.rt_p_normal_sampling_mm, n))))
         for a, axis in enumerate("abc"):
             if math.isfinite(path.at_orientation_deg[a]):
                 out.append((f"AT_{axis}_deg", float(path.at_orientation_deg[a]), n, path.points,
-                            (instr(u_dof[3 + a]), cycles_c(path.at_orientation_sampling_deg[a], n))))
+                            (*instr(3 + a), cycles_c(path.at_orientation_sampling_deg[a], n))))
             if math.isfinite(path.rt_orientation_deg[a]):
                 out.append((f"RT_{axis}_deg", float(path.rt_orientation_deg[a]), n, path.points,
-                            (instr(u_dof[3 + a]), cycles_c(path.rt_orientation_sampling_deg[a], n))))
+                            (*instr(3 + a), cycles_c(path.rt_orientation_sampling_deg[a], n))))
     stats = ctx.stats.get(name)
     if stats is not None and stats.n_frames:
         for d, dof in enumerate(DOF_NAMES):
             unit = "mm" if d < 3 else "deg"
             out.append((f"max_error_{dof}_{unit}", float(stats.max_ae[d]), 1, stats.n_frames,
-                        (instr(u_dof[d]),)))
+                        instr(d)))
     return out
 
 

@@ -118,13 +118,10 @@ def instrument_u(run: RunInput) -> tuple[float, np.ndarray] | None:
         standard uncertainty per DOF (mm, deg).  ``None`` without uncertainties.
     """
     ok = run.usable
-    if run.covariance is not None and ok.any():
-        cov = run.covariance[ok]
-        finite = np.all(np.isfinite(cov.reshape(len(cov), -1)), axis=1)
-        if finite.any():
-            mean = cov[finite].mean(axis=0)
-            u_pos = float(np.sqrt(max(np.linalg.eigvalsh(mean[:3, :3]).max(), 0.0)))
-            return u_pos, np.sqrt(np.clip(np.diag(mean), 0.0, None))
+    mean = _mean_covariance(run)
+    if mean is not None:
+        u_pos = float(np.sqrt(max(np.linalg.eigvalsh(mean[:3, :3]).max(), 0.0)))
+        return u_pos, np.sqrt(np.clip(np.diag(mean), 0.0, None))
     u = expanded_uncertainty(run)
     if u is not None and ok.any():
         finite = ok & np.all(np.isfinite(u), axis=1)
@@ -132,6 +129,108 @@ def instrument_u(run: RunInput) -> tuple[float, np.ndarray] | None:
             u_dof = np.sqrt(np.mean((u[finite] / 2.0) ** 2, axis=0))
             return float(u_dof[:3].max()), u_dof
     return None
+
+
+@dataclass(frozen=True)
+class InstrumentTerm:
+    """One line of the instrument's part of a budget: the pose's standard uncertainty due to one cause.
+
+    Attributes
+    ----------
+    name : str
+        The cause in plain words.
+    kind : str
+        ``"B"`` (a stated figure) or ``"A"`` (from the data).
+    u_position_mm : float
+        Standard uncertainty of the position in the worst direction, mm.
+    u_dof : numpy.ndarray, shape (6,)
+        Standard uncertainty per DOF (mm, deg).
+    """
+
+    name: str
+    kind: str
+    u_position_mm: float
+    u_dof: np.ndarray
+
+
+# above this chi-square quantile the fit residuals show more scatter than the stated target uncertainty
+RESIDUAL_TEST_LEVEL = 0.95
+
+
+def _share(part: np.ndarray, total: np.ndarray, direction: np.ndarray) -> tuple[float, np.ndarray]:
+    """Share of the variance of ``part`` in ``total``: along ``direction`` (position) and per DOF."""
+    pos = float(direction @ total[:3, :3] @ direction)
+    share_pos = float(direction @ part[:3, :3] @ direction) / pos if pos > 0 else 0.0
+    diag = np.diag(total)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share_dof = np.where(diag > 0, np.diag(part) / np.where(diag > 0, diag, 1.0), 0.0)
+    return min(max(share_pos, 0.0), 1.0), np.clip(share_dof, 0.0, 1.0)
+
+
+def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
+    """Return the instrument's contributions to the uncertainty of the measured pose, split by cause.
+
+    The total is :func:`instrument_u`. Where the pose derivation stored the parts of
+    the pose covariance (``RunInput.covariance_parts``), the total is split into the
+    instrument's constant term, its distance term and the per-target uncertainties of
+    the export, in proportion to their parts of the mean covariance (in the total's
+    worst direction for the position; per DOF); the parts add up to the total variance,
+    so the lines combine in quadrature to the total.  The target-fit residuals add a
+    line: none when their chi-square is consistent with the stated target
+    uncertainty (level ``RESIDUAL_TEST_LEVEL``), else the excess ``(s0² − 1)`` of the
+    variance.
+
+    Returns
+    -------
+    list of InstrumentTerm or None
+        ``None`` without pose uncertainties.
+    """
+    base = instrument_u(run)
+    if base is None:
+        return None
+    u_pos, u_dof = base
+    parts = run.covariance_parts or {}
+    if not parts or not int(parts.get("frames") or 0):
+        return [InstrumentTerm("instrument (pose covariance)", "B", u_pos, u_dof)]
+    total = np.asarray(parts["total"], dtype=float)
+    mean = _mean_covariance(run)
+    direction = np.linalg.eigh(mean[:3, :3] if mean is not None else total[:3, :3])[1][:, -1]
+    a_um = 1000.0 * float(parts.get("instrument_constant_mm") or 0.0)
+    b_um = 1000.0 * float(parts.get("instrument_per_metre_mm") or 0.0)
+    distance_m = parts.get("mean_target_distance_m")
+    at = f", mean L = {float(distance_m):.2f} m" if distance_m is not None else ""
+    named = (("instrument_constant", f"instrument, constant term a = {a_um:g} µm"),
+             ("instrument_distance", f"instrument, distance term b·L, b = {b_um:g} µm/m{at}"),
+             ("export", "per-target uncertainties stated in the export"))
+    out = []
+    for key, name in named:
+        share_pos, share_dof = _share(np.asarray(parts[key], dtype=float), total, direction)
+        if share_pos <= 1e-9 and not (share_dof > 1e-9).any():
+            continue
+        out.append(InstrumentTerm(name, "B", u_pos * float(np.sqrt(share_pos)), u_dof * np.sqrt(share_dof)))
+    dof = int(parts.get("fit_residual_dof") or 0)
+    if dof > 0:
+        from scipy.stats import chi2
+
+        chi_square = float(parts.get("fit_residual_chi_square") or 0.0)
+        s0_sq = chi_square / dof
+        excess = s0_sq - 1.0 if chi_square > chi2.ppf(RESIDUAL_TEST_LEVEL, dof) else 0.0
+        verdict = ("more scatter than stated" if excess > 0 else "consistent with the stated target "
+                   "uncertainty")
+        out.append(InstrumentTerm(f"target fit residuals (s0 = {np.sqrt(s0_sq):.2f}, {dof} degrees of "
+                                  f"freedom: {verdict})", "A", u_pos * float(np.sqrt(excess)),
+                                  u_dof * float(np.sqrt(excess))))
+    return out
+
+
+def _mean_covariance(run: RunInput) -> np.ndarray | None:
+    """Mean 6×6 pose covariance over the usable frames with a finite covariance."""
+    ok = run.usable
+    if run.covariance is None or not ok.any():
+        return None
+    cov = run.covariance[ok]
+    finite = np.all(np.isfinite(cov.reshape(len(cov), -1)), axis=1)
+    return cov[finite].mean(axis=0) if finite.any() else None
 
 
 def missing_paragraphs(missing: list[str]) -> list[Paragraph]:

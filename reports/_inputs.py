@@ -61,6 +61,11 @@ class RunInput:
         Model name -> predicted pose error (F, 6).
     sources : tuple of SourceFile
         Files the run was ingested from.
+    covariance_parts : Mapping or None
+        The pose covariance's parts as stored at pose time (``metrology.derive_poses``:
+        mean over the frames of the total, the instrument's constant and distance
+        terms, the export's per-target part, and the target-fit residual chi-square);
+        ``None`` when not recorded.
     """
 
     name: str
@@ -76,6 +81,7 @@ class RunInput:
     truth: np.ndarray | None = None
     predictions: Mapping[str, np.ndarray] = field(default_factory=dict)
     sources: tuple[SourceFile, ...] = ()
+    covariance_parts: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.time_s is None or self.measured is None:
