@@ -465,21 +465,20 @@ def _add_parts(parts, total, propagate, base, platform, instrument, use) -> None
     """Add one block's covariance and the instrument terms' parts of it (:func:`split_target_sigma`)."""
     from ._uncertainty import split_target_sigma
 
-    (pb, sb, ib), (pp, sp, ip) = base, platform
-    from_instrument = bool(ib.any() or ip.any())
-    exported = bool((~ib & np.isfinite(pb)).any() or (~ip & np.isfinite(pp)).any())
-    if not from_instrument:
-        parts.add(total, 0.0, 0.0, use)
+    (pb, _, ib), (pp, _, ip) = base, platform
+    if not (ib.any() or ip.any()):
+        parts.add(total, 0.0, 0.0, 0.0, use)
         return
-    (cb, db), (cp, dp) = (split_target_sigma(p, s, i, instrument) for p, s, i in ((pb, sb, ib), (pp, sp, ip)))
+    exported = bool((~ib & np.isfinite(pb)).any() or (~ip & np.isfinite(pp)).any())
+    (cb, db, xb), (cp, dp, xp) = (split_target_sigma(p, i, instrument) for p, i in ((pb, ib), (pp, ip)))
     constant = propagate(cb, cp)
     if instrument.per_metre_mm == 0:
-        distance = 0.0
-    elif exported:  # export sigmas too: both instrument terms propagated, the export's is the rest
-        distance = propagate(db, dp)
-    else:  # the instrument's two terms are the whole covariance
-        distance = total - constant
-    parts.add(total, constant, distance, use)
+        parts.add(total, constant, 0.0, 0.0, use)
+        return
+    distance = propagate(db, dp)
+    # the linear sum's cross term: propagated where export sigmas are the rest, else the remainder
+    cross = propagate(xb, xp) if exported else total - constant - distance
+    parts.add(total, constant, distance, cross, use)
 
 
 def _distance_culprit(points_mm: np.ndarray, nominal_mm: np.ndarray) -> np.ndarray:

@@ -234,34 +234,34 @@ def expanded_uncertainty(covariance: np.ndarray, k: float = COVERAGE_FACTOR) -> 
     return k * np.sqrt(np.maximum(np.diagonal(covariance, axis1=1, axis2=2), 0.0))
 
 
-def split_target_sigma(xyz: np.ndarray, sigma: np.ndarray, from_instrument: np.ndarray,
-                       instrument: InstrumentModel) -> tuple[np.ndarray, np.ndarray]:
-    """Split each instrument-model sigma into its constant and distance shares of the variance.
+def split_target_sigma(xyz: np.ndarray, from_instrument: np.ndarray, instrument: InstrumentModel
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split the instrument statement into per-coordinate "sigmas" whose pose covariances add up.
 
-    The accuracy statement gives ``sigma = (a + b L) / d`` per coordinate (its two
-    terms add linearly); the variance is split as ``sigma^2 = sigma a / d + sigma b L / d``,
-    so the pose covariance propagated from the two returned "sigmas" adds up to the
-    covariance propagated from ``sigma`` (it is linear in the target variances).
-    Coordinates whose sigma comes from the export get 0 in both.
+    The statement gives ``sigma = (a + b L) / d`` per coordinate: its two terms add
+    linearly (fully correlated), so ``sigma^2 = (a/d)^2 + (b L/d)^2 + 2 (a/d)(b L/d)``.
+    The pose covariance is linear in the target variances, so the covariances
+    propagated from ``a/d``, ``b L/d`` and ``sqrt(2 a b L)/d`` add up to the one
+    propagated from ``sigma``.  Coordinates whose sigma comes from the export get 0.
 
     Parameters
     ----------
-    xyz, sigma : numpy.ndarray, shape (3, n, C)
-        Target coordinates (mm) and their standard uncertainties (mm).
+    xyz : numpy.ndarray, shape (3, n, C)
+        Target coordinates (mm).
     from_instrument : numpy.ndarray of bool, shape (3, n, C)
         Coordinates whose sigma is the instrument model's.
     instrument : InstrumentModel
 
     Returns
     -------
-    constant, distance : numpy.ndarray, shape (3, n, C)
-        ``sqrt(sigma a / d)`` and ``sqrt(sigma b L / d)`` in mm (0 for export sigmas).
+    constant, distance, cross : numpy.ndarray, shape (3, n, C)
+        ``a/d``, ``b L/d`` and ``sqrt(2 a b L)/d`` in mm (0 for export sigmas and missing targets).
     """
-    distance_m = np.sqrt((np.asarray(xyz) ** 2).sum(axis=0)) / 1000.0   # -> (n, C)
-    constant = instrument.constant_mm / instrument.divisor
-    per_distance = instrument.per_metre_mm * distance_m / instrument.divisor
-    share = np.where(from_instrument, np.nan_to_num(sigma), 0.0)
-    return np.sqrt(share * constant), np.sqrt(share * np.nan_to_num(per_distance)[None])
+    distance_m = np.nan_to_num(np.sqrt((np.asarray(xyz) ** 2).sum(axis=0)) / 1000.0)   # -> (n, C)
+    use = from_instrument & np.isfinite(xyz)
+    constant = np.where(use, instrument.constant_mm / instrument.divisor, 0.0)
+    distance = np.where(use, instrument.per_metre_mm * distance_m[None] / instrument.divisor, 0.0)
+    return constant, distance, np.sqrt(2.0 * constant * distance)
 
 
 @dataclass
@@ -276,6 +276,7 @@ class CovarianceParts:
     total: np.ndarray
     constant: np.ndarray
     distance: np.ndarray
+    cross: np.ndarray
     frames: int = 0
     distance_m_sum: float = 0.0
     distance_count: int = 0
@@ -285,9 +286,10 @@ class CovarianceParts:
     @classmethod
     def empty(cls) -> CovarianceParts:
         """No frame yet."""
-        return cls(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 6)))
+        return cls(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 6)))
 
-    def add(self, total: np.ndarray, constant: np.ndarray, distance: np.ndarray, use: np.ndarray) -> None:
+    def add(self, total: np.ndarray, constant: np.ndarray, distance: np.ndarray, cross: np.ndarray,
+            use: np.ndarray) -> None:
         """Add frames ``use`` of (C, 6, 6) covariances (the parts broadcast to it)."""
         finite = use & np.all(np.isfinite(total.reshape(len(total), -1)), axis=1)
         if not finite.any():
@@ -295,6 +297,7 @@ class CovarianceParts:
         self.total += total[finite].sum(axis=0)
         self.constant += np.broadcast_to(constant, total.shape)[finite].sum(axis=0)
         self.distance += np.broadcast_to(distance, total.shape)[finite].sum(axis=0)
+        self.cross += np.broadcast_to(cross, total.shape)[finite].sum(axis=0)
         self.frames += int(finite.sum())
 
     def add_distances(self, xyz_mm: np.ndarray, from_instrument: np.ndarray) -> None:
@@ -313,14 +316,16 @@ class CovarianceParts:
     def summary(self, instrument: InstrumentModel) -> dict:
         """Mean parts over the frames and the instrument figure split (JSON-serialisable, with units)."""
         n = max(self.frames, 1)
-        total, constant, distance = self.total / n, self.constant / n, self.distance / n
+        total, constant, distance, cross = (v / n for v in (self.total, self.constant, self.distance,
+                                                             self.cross))
         return {
             "unit": "mm² (x, y, z), deg² (alpha, beta, gamma), mm·deg: mean pose covariance over the frames",
             "frames": int(self.frames),
             "total": total.tolist(),
             "instrument_constant": constant.tolist(),
             "instrument_distance": distance.tolist(),
-            "export": (total - constant - distance).tolist(),
+            "instrument_linear_sum": cross.tolist(),
+            "export": (total - constant - distance - cross).tolist(),
             "mean_target_distance_m": (self.distance_m_sum / self.distance_count
                                        if self.distance_count else None),
             "fit_residual_chi_square": float(self.chi_square),

@@ -143,12 +143,13 @@ def _candidates(ctx: Context, name: str) -> list[tuple[str, float, int, int, tup
         if math.isfinite(path.rt_p_normal_mm):
             out.append(("RT_p_mm", path.rt_p_normal_mm, n, path.normal_points,
                         (*instr(None), cycles_c(path.rt_p_normal_sampling_mm, n))))
+        points_o = path.normal_points if path.orientation_pairing == "normal plane" else path.points
         for a, axis in enumerate("abc"):
             if math.isfinite(path.at_orientation_deg[a]):
-                out.append((f"AT_{axis}_deg", float(path.at_orientation_deg[a]), n, path.points,
+                out.append((f"AT_{axis}_deg", float(path.at_orientation_deg[a]), n, points_o,
                             (*instr(3 + a), cycles_c(path.at_orientation_sampling_deg[a], n))))
             if math.isfinite(path.rt_orientation_deg[a]):
-                out.append((f"RT_{axis}_deg", float(path.rt_orientation_deg[a]), n, path.points,
+                out.append((f"RT_{axis}_deg", float(path.rt_orientation_deg[a]), n, points_o,
                             (*instr(3 + a), cycles_c(path.rt_orientation_sampling_deg[a], n))))
     stats = ctx.stats.get(name)
     if stats is not None and stats.n_frames:

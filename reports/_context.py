@@ -172,8 +172,9 @@ def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
 
     The total is :func:`instrument_u`. Where the pose derivation stored the parts of
     the pose covariance (``RunInput.covariance_parts``), the total is split into the
-    instrument's constant term, its distance term and the per-target uncertainties of
-    the export, in proportion to their parts of the mean covariance (in the total's
+    instrument's constant term a, its distance term b·L, their cross term (the statement
+    adds them linearly: 2·u_a·u_b for targets at one distance) and the per-target
+    uncertainties of the export, by their parts of the mean covariance (in the total's
     worst direction for the position; per DOF); the parts add up to the total variance,
     so the lines combine in quadrature to the total.  The target-fit residuals add a
     line: none when their chi-square is consistent with the stated target
@@ -201,9 +202,12 @@ def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
     at = f", mean L = {float(distance_m):.2f} m" if distance_m is not None else ""
     named = (("instrument_constant", f"instrument, constant term a = {a_um:g} µm"),
              ("instrument_distance", f"instrument, distance term b·L, b = {b_um:g} µm/m{at}"),
+             ("instrument_linear_sum", "instrument, a and b·L added linearly (correlation +1)"),
              ("export", "per-target uncertainties stated in the export"))
     out = []
     for key, name in named:
+        if key not in parts:
+            continue
         share_pos, share_dof = _share(np.asarray(parts[key], dtype=float), total, direction)
         if share_pos <= 1e-9 and not (share_dof > 1e-9).any():
             continue

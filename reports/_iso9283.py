@@ -16,7 +16,8 @@ times:
   commanded point and b_i the barycentre of the n attained points x_ij (8.2);
 - path repeatability RT_p = max over i of (l̄_i + 3 S_li), l_ij = |x_ij - b_i|
   (8.3);
-- orientation: AT_a = max_i |ā_i - a_ci| (likewise b, c) and RT_a = max_i 3 S_ai.
+- orientation: AT_a = max_i |ā_i - a_ci| (likewise b, c) and RT_a = max_i 3 S_ai, at
+  the same correspondence points as the position (below).
 
 The worst pose or path point is reported.  Every function below is checked
 against a hand computation in tests/test_reports.py.
@@ -26,7 +27,9 @@ the pose at ``t0 + j T + i T / m`` (T the trajectory period), so lag along the
 path is part of AT (the trajectory error this toolkit studies).  In the normal
 plane (ISO 9283): the attained point is where cycle j's path crosses the plane
 through ``c_i`` normal to the commanded path, so lag along the path does not
-count (``at_p_normal_mm``, ``rt_p_normal_mm``).
+count (``at_p_normal_mm``, ``rt_p_normal_mm``). The orientation characteristics use
+the attained orientation at those same crossings; only where no normal plane exists
+(no commands, or a path whose position does not move) are they paired by time.
 """
 
 from __future__ import annotations
@@ -86,6 +89,11 @@ class PathPerformance:
         sqrt(sum l² / (3 n (n - 1))); for RT sqrt(S_l² / n + 9 S_l² / (2 (n - 1))).
     at_orientation_sampling_deg, rt_orientation_sampling_deg : numpy.ndarray, shape (3,)
         The same for AT_a,b,c (S_a / sqrt(n)) and RT_a,b,c (3 S_a / sqrt(2 (n - 1))).
+    orientation_pairing : str
+        ``"normal plane"``: AT_a,b,c and RT_a,b,c use the attained orientation where each
+        cycle crosses the normal plane of ``c_i`` (the points of ``at_p_normal_mm``);
+        ``"time"``: paired by time in the cycle (no commands, or a path whose position
+        does not move, so no normal plane).
     """
 
     cycles: int
@@ -106,6 +114,15 @@ class PathPerformance:
     rt_p_normal_sampling_mm: float = float("nan")
     at_orientation_sampling_deg: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     rt_orientation_sampling_deg: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    orientation_pairing: str = "time"
+
+
+@dataclass(frozen=True)
+class _NormalPlane:
+    """What :func:`_normal_plane` found: position figures, and orientation at the same points."""
+
+    position: tuple[float, float, int, float, float]
+    orientation: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _period_from_attrs(attrs: Mapping[str, Any]) -> float | None:
@@ -283,8 +300,13 @@ def path_performance(
     rt_o_sampling = 3.0 * s_orient / np.sqrt(2.0 * (n_eff - 1))
     at_n = rt_n = at_n_u = rt_n_u = float("nan")
     n_points = 0
+    pairing = "time"
     if commanded is not None:
-        at_n, rt_n, n_points, at_n_u, rt_n_u = _normal_plane(reference[:, :3], attained[..., :3])
+        normal = _normal_plane(reference, attained)
+        at_n, rt_n, n_points, at_n_u, rt_n_u = normal.position
+        if normal.orientation is not None:  # the orientation at the same correspondence points
+            at_o, rt_o, at_o_sampling, rt_o_sampling = normal.orientation
+            pairing = "normal plane"
     return PathPerformance(
         cycles=cycles, points=points, period_s=float(period), period_source=source,
         at_p_mm=at_p, rt_p_mm=rt_p, at_orientation_deg=np.asarray(at_o, dtype=float),
@@ -292,26 +314,36 @@ def path_performance(
         at_point_mm=at_point, rt_point_mm=rt_point, at_p_normal_mm=at_n, rt_p_normal_mm=rt_n,
         normal_points=n_points, at_p_normal_sampling_mm=at_n_u, rt_p_normal_sampling_mm=rt_n_u,
         at_orientation_sampling_deg=at_o_sampling, rt_orientation_sampling_deg=rt_o_sampling,
+        orientation_pairing=pairing,
     )
 
 
-def _normal_plane(commanded_mm: np.ndarray, attained_mm: np.ndarray) -> tuple[
-        float, float, int, float, float]:
-    """AT_p and RT_p with attained points where each cycle crosses the normal plane of ``c_i``.
+def _normal_plane(commanded: np.ndarray, attained: np.ndarray) -> _NormalPlane:
+    """AT and RT with attained points where each cycle crosses the normal plane of ``c_i``.
+
+    The attained pose of cycle j at path point i is interpolated between the two
+    frames around the crossing (ISO 9283 clauses 8.2 and 8.3: the attained path
+    points lie in the plane through ``c_i`` normal to the commanded path); its
+    position gives AT_p and RT_p, its orientation AT_a,b,c and RT_a,b,c at the
+    same correspondence points.
 
     Parameters
     ----------
-    commanded_mm : numpy.ndarray, shape (m, 3)
-        Commanded path points over one cycle (periodic).
-    attained_mm : numpy.ndarray, shape (n, m, 3)
-        Attained positions of each cycle at the same phases (NaN where unusable).
+    commanded : numpy.ndarray, shape (m, 6)
+        Commanded path poses over one cycle (periodic).
+    attained : numpy.ndarray, shape (n, m, 6)
+        Attained poses of each cycle at the same phases (NaN where unusable).
 
     Returns
     -------
-    tuple
-        AT_p, RT_p (NaN when no point qualifies), the number of path points used,
-        and the sampling standard uncertainties of AT_p and RT_p at their worst points.
+    _NormalPlane
+        ``position``: AT_p, RT_p (NaN when no point qualifies), the number of path
+        points used, and the sampling standard uncertainties of AT_p and RT_p at their
+        worst points; ``orientation`` (None when no point qualifies): AT_a,b,c,
+        RT_a,b,c and their sampling standard uncertainties S_a / sqrt(n) and
+        3 S_a / sqrt(2 (n - 1)) with S_a the largest over the points, shape (3,) each.
     """
+    commanded_mm = commanded[:, :3]
     m = commanded_mm.shape[0]
     tangent = np.roll(commanded_mm, -1, axis=0) - np.roll(commanded_mm, 1, axis=0)     # (m, 3)
     length = np.linalg.norm(tangent, axis=1)
@@ -321,8 +353,8 @@ def _normal_plane(commanded_mm: np.ndarray, attained_mm: np.ndarray) -> tuple[
     half = max(2, m // 8)
     offsets = np.arange(-half, half + 1)                                                 # (W,)
     index = (np.arange(m)[:, None] + offsets[None, :]) % m                               # (m, W)
-    window = attained_mm[:, index, :]                                                    # -> (n, m, W, 3)
-    signed = np.einsum("jiwk,ik->jiw", window - commanded_mm[None, :, None, :], unit)    # (n, m, W)
+    window = attained[:, index, :]                                                       # -> (n, m, W, 6)
+    signed = np.einsum("jiwk,ik->jiw", window[..., :3] - commanded_mm[None, :, None, :], unit)   # (n, m, W)
     d0, d1 = signed[..., :-1], signed[..., 1:]
     crossing = np.isfinite(d0) & np.isfinite(d1) & (d0 * d1 <= 0) & (d0 != d1)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -333,23 +365,27 @@ def _normal_plane(commanded_mm: np.ndarray, attained_mm: np.ndarray) -> tuple[
     s = np.take_along_axis(fraction, best[..., None], axis=-1)                          # (n, m, 1)
     p0 = np.take_along_axis(window, best[..., None, None], axis=2)[:, :, 0, :]
     p1 = np.take_along_axis(window, (best + 1)[..., None, None], axis=2)[:, :, 0, :]
-    point = np.where(found[..., None], p0 + s * (p1 - p0), np.nan)                       # (n, m, 3)
-    usable_cycles = np.any(np.isfinite(attained_mm[..., 0]), axis=1)                    # (n,)
+    point = np.where(found[..., None], p0 + s * (p1 - p0), np.nan)                       # (n, m, 6)
+    usable_cycles = np.any(np.isfinite(attained[..., 0]), axis=1)                       # (n,)
     complete = defined & np.all(found | ~usable_cycles[:, None], axis=0)
     if usable_cycles.sum() < 2 or not complete.any():
         nan = float("nan")
-        return nan, nan, 0, nan, nan
-    point = point[usable_cycles][:, complete]                                            # (n', m', 3)
+        return _NormalPlane((nan, nan, 0, nan, nan))
+    point = point[usable_cycles][:, complete]                                            # (n', m', 6)
     n = point.shape[0]
-    barycentre = point.mean(axis=0)
-    at = np.linalg.norm(barycentre - commanded_mm[complete], axis=1)
-    distance = np.linalg.norm(point - barycentre[None], axis=-1)                         # (n', m')
+    barycentre = point.mean(axis=0)                                                      # (m', 6)
+    at = np.linalg.norm(barycentre[:, :3] - commanded_mm[complete], axis=1)
+    distance = np.linalg.norm(point[..., :3] - barycentre[None, :, :3], axis=-1)        # (n', m')
     s_l = distance.std(axis=0, ddof=1)
     rt = distance.mean(axis=0) + 3.0 * s_l
     i_at, i_rt = int(np.argmax(at)), int(np.argmax(rt))
     at_u = float(np.sqrt(np.sum(distance[:, i_at] ** 2) / (3.0 * n * (n - 1))))
     rt_u = float(s_l[i_rt] * np.sqrt(1.0 / n + 9.0 / (2.0 * (n - 1))))
-    return float(at.max()), float(rt.max()), int(complete.sum()), at_u, rt_u
+    s_orient = point[..., 3:].std(axis=0, ddof=1)                                        # (m', 3)
+    orientation = (np.abs(barycentre[:, 3:] - commanded[complete, 3:]).max(axis=0),
+                   3.0 * s_orient.max(axis=0), s_orient.max(axis=0) / np.sqrt(n),
+                   3.0 * s_orient.max(axis=0) / np.sqrt(2.0 * (n - 1)))
+    return _NormalPlane((float(at.max()), float(rt.max()), int(complete.sum()), at_u, rt_u), orientation)
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,9 @@ METHOD_TEXT = (
     "repeated n times; for each of m points c_i of the commanded path the attained point of a cycle is "
     "where it crosses the plane through c_i normal to the path; path accuracy AT_p = max_i |b_i − c_i| "
     "with b_i the barycentre of the n attained points, path repeatability RT_p = max_i (l̄_i + 3·S_li). "
-    "Orientation AT_a, RT_a (likewise b, c) pair the points by time in the cycle. The worst pose or path "
-    "point is reported; every recorded complete cycle is used, the first included."
+    "Orientation AT_a = max_i |ā_i − a_ci| and RT_a = max_i 3·S_ai (likewise b, c) use the attained "
+    "orientation at the same points (by time in the cycle only where the position does not move). The "
+    "worst pose or path point is reported; every recorded complete cycle is used, the first included."
 )
 
 
@@ -46,10 +47,12 @@ def _path_tables(ctx: Context) -> list[Table]:
                 num(f"{key}/rt_p_mm", path.rt_p_mm, "mm"),
             )
         )
+        by_plane = path.orientation_pairing == "normal plane"
         orientation.append(
             (
                 run.name,
-                num(f"{key}/points", path.points, "count"),
+                "normal plane" if by_plane else "by time",
+                num(f"{key}/orientation_points", path.normal_points if by_plane else path.points, "count"),
                 *(
                     num(f"{key}/at_{n}_deg", v, "deg")
                     for n, v in zip("abc", path.at_orientation_deg, strict=True)
@@ -80,8 +83,10 @@ def _path_tables(ctx: Context) -> list[Table]:
         ),
     )
     orient_header = (
-        (HeaderCell("run"), HeaderCell("points m"), HeaderCell("AT (deg)", 3), HeaderCell("RT (deg)", 3)),
+        (HeaderCell("run"), HeaderCell("pairing"), HeaderCell("points m"), HeaderCell("AT (deg)", 3),
+         HeaderCell("RT (deg)", 3)),
         (
+            HeaderCell(""),
             HeaderCell(""),
             HeaderCell(""),
             HeaderCell("a (α)"),
@@ -108,7 +113,10 @@ def _path_tables(ctx: Context) -> list[Table]:
             "Path accuracy and repeatability per run, orientation",
             orient_header,
             tuple(orientation),
-            "points paired by their time in the cycle.",
+            "normal plane: the attained orientation where each cycle crosses the plane through c_i normal "
+            "to the path, the same points as the position's AT_p and RT_p (ISO 9283 8.2, 8.3); by time: "
+            "a path whose position does not move has no normal plane, its points are paired by their time "
+            "in the cycle.",
         ),
     ]
 
