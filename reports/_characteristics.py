@@ -197,6 +197,7 @@ def characteristics(ctx: Context) -> list[Result]:
 
 
 def headline(results: list[Result], spec_keys: set[str]) -> list[Result]:
-    """Return the results page 1 shows: the position characteristics and every specified one."""
-    main = {"AP_p_mm", "RP_l_mm", "AT_p_mm", "RT_p_mm"}
+    """Return the results page 1 shows: position, a pose test's orientation, and every specified one."""
+    main = {"AP_p_mm", "RP_l_mm", "AT_p_mm", "RT_p_mm",   # and a pose test's orientation counterparts
+            "AP_a_deg", "AP_b_deg", "AP_c_deg", "RP_a_deg", "RP_b_deg", "RP_c_deg"}
     return [r for r in results if r.key in main or r.key in spec_keys]

@@ -429,18 +429,71 @@ class PosePerformance:
     frames: tuple[np.ndarray, ...] = ()
 
 
+# commanded poses closer than this (every position coordinate in mm, every angle in deg) are one
+# pose: the UR10 tracker log's goal poses of repeated cycles differ by up to 0.12 mm and 0.019 deg
+POSE_TOLERANCE_MM = 0.2
+POSE_TOLERANCE_DEG = 0.02
+# a run of discrete static poses jumps between them: the median change of the command between
+# consecutive visits is at least this fraction of the command range (the tracker log: 0.17; a path
+# sampled 30 times a cycle: about 0.07)
+POSE_JUMP_FRACTION = 0.1
+
+
+def _pose_labels(commanded: np.ndarray, usable: np.ndarray, tolerance: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Label each frame with its distinct commanded pose (-1 where unusable).
+
+    Exact (``tolerance=False``): equal commands to 1e-6 mm or deg. With tolerance:
+    commands within ``POSE_TOLERANCE_MM`` / ``POSE_TOLERANCE_DEG`` of each other (chains
+    of them) are one pose, its command the mean over its frames.
+
+    Returns
+    -------
+    label : numpy.ndarray, shape (F,)
+    poses : numpy.ndarray, shape (P, 6)
+    """
+    key = np.round(commanded, 6)
+    distinct, label = np.unique(np.where(usable[:, None], key, np.inf), axis=0, return_inverse=True)
+    label = label.reshape(-1)
+    finite = np.all(np.isfinite(distinct), axis=1)
+    if tolerance and finite.sum() > 1:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+
+        scale = np.array([POSE_TOLERANCE_MM] * 3 + [POSE_TOLERANCE_DEG] * 3)
+        rows = np.flatnonzero(finite)
+        pairs = cKDTree(distinct[rows] / scale).query_pairs(1.0, p=np.inf, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(rows.size, rows.size))
+        _, component = connected_components(graph, directed=False)
+        merged = np.full(distinct.shape[0], -1)
+        merged[rows] = component
+        label = merged[label]
+    else:
+        remap = np.full(distinct.shape[0], -1)
+        remap[finite] = np.arange(int(finite.sum()))
+        label = remap[label]
+    label = np.where(usable, label, -1)
+    n = int(label.max()) + 1 if (label >= 0).any() else 0
+    ok = label >= 0
+    counts = np.maximum(np.bincount(label[ok], minlength=n), 1)
+    poses = np.stack([np.bincount(label[ok], commanded[ok, d], minlength=n) for d in range(6)],
+                     axis=1) / counts[:, None] if n else np.zeros((0, 6))
+    return label, poses
+
+
 def pose_visits(commanded: np.ndarray, usable: np.ndarray | None = None,
-                decimals: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                tolerance: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group frames into visits of repeated commanded poses.
 
-    A visit is a maximal run of consecutive usable frames with the same command
-    (rounded to ``decimals`` mm or deg).
+    A visit is a maximal run of consecutive usable frames at the same commanded pose.
 
     Parameters
     ----------
     commanded : numpy.ndarray, shape (F, 6)
     usable : numpy.ndarray or None, shape (F,) bool
-    decimals : int
+    tolerance : bool
+        False: equal commands (to 1e-6 mm or deg) are one pose; True: commands within
+        ``POSE_TOLERANCE_MM`` and ``POSE_TOLERANCE_DEG`` are one pose.
 
     Returns
     -------
@@ -449,39 +502,62 @@ def pose_visits(commanded: np.ndarray, usable: np.ndarray | None = None,
     visit_of_frame : numpy.ndarray, shape (F,)
         Visit index of each frame, -1 for unusable frames.
     poses : numpy.ndarray, shape (P, 6)
-        The distinct commanded poses.
+        The distinct commanded poses (with tolerance: the mean command of each).
     """
     commanded = np.asarray(commanded, dtype=float)
     n = commanded.shape[0]
     usable = np.ones(n, dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     usable = usable & np.all(np.isfinite(commanded), axis=1)
-    key = np.round(commanded, decimals)
-    poses, pose_of_frame = np.unique(np.where(usable[:, None], key, np.inf), axis=0, return_inverse=True)
-    pose_of_frame = pose_of_frame.reshape(-1)
+    pose_of_frame, poses = _pose_labels(commanded, usable, tolerance)
     start = np.ones(n, dtype=bool)
     start[1:] = (pose_of_frame[1:] != pose_of_frame[:-1]) | ~usable[:-1]
     start &= usable
     visit_of_frame = np.where(usable, np.cumsum(start) - 1, -1)
-    pose_of_visit = pose_of_frame[start]
-    finite = np.all(np.isfinite(poses), axis=1)
-    remap = np.full(poses.shape[0], -1)
-    remap[finite] = np.arange(int(finite.sum()))
-    return remap[pose_of_visit], visit_of_frame, poses[finite]
+    return pose_of_frame[start], visit_of_frame, poses
+
+
+def _repeats(pose_of_visit: np.ndarray, n_poses: int) -> np.ndarray:
+    return np.bincount(pose_of_visit[pose_of_visit >= 0], minlength=n_poses)
+
+
+def _jumps_between_poses(commanded: np.ndarray, usable: np.ndarray) -> bool:
+    """Tell whether the command jumps between discrete poses (no sampled path)."""
+    rows = commanded[usable & np.all(np.isfinite(commanded), axis=1)]
+    if rows.shape[0] < 3:
+        return False
+    scale = np.array([POSE_TOLERANCE_MM] * 3 + [POSE_TOLERANCE_DEG] * 3)
+    step = np.abs(np.diff(rows, axis=0)) / scale                                     # (F-1, 6)
+    moved = step.max(axis=1) > 1.0
+    if not moved.any():
+        return False
+    span = np.ptp(rows, axis=0) / scale
+    relative = (step[moved] / np.where(span > 0, span, np.inf)).max(axis=1)
+    return bool(np.median(relative) >= POSE_JUMP_FRACTION)
 
 
 def is_pose_test(commanded: np.ndarray | None, usable: np.ndarray | None = None) -> bool:
     """Tell whether the commands visit a few poses repeatedly (an ISO 9283 pose test).
 
-    At least one pose is visited twice and there are at most half as many visits
-    as frames or as many distinct poses as half the visits.
+    Either equal commands recur (a pose visited at least twice, and at most half as
+    many distinct poses as visits), or the command jumps between discrete poses
+    (the median change between visits is at least ``POSE_JUMP_FRACTION`` of the
+    command range, as in a static-pose log of a laser tracker) and at least one of
+    them, within ``POSE_TOLERANCE_MM`` / ``POSE_TOLERANCE_DEG``, is visited twice.
     """
     if commanded is None or len(commanded) < 2:
         return False
+    commanded = np.asarray(commanded, dtype=float)
+    usable = np.ones(len(commanded), dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     pose_of_visit, _, poses = pose_visits(commanded, usable)
     if pose_of_visit.size == 0:
         return False
-    visits = np.bincount(pose_of_visit[pose_of_visit >= 0], minlength=len(poses))
-    return bool(visits.max() >= 2 and len(poses) <= 0.5 * pose_of_visit.size)
+    visits = _repeats(pose_of_visit, len(poses))
+    if visits.max() >= 2 and len(poses) <= 0.5 * pose_of_visit.size:
+        return True
+    if not _jumps_between_poses(commanded, usable):
+        return False
+    pose_of_visit, _, poses = pose_visits(commanded, usable, tolerance=True)
+    return bool(_repeats(pose_of_visit, len(poses)).max() >= 2)
 
 
 def pose_performance(measured: np.ndarray, commanded: np.ndarray,
@@ -493,7 +569,12 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
     measured : numpy.ndarray, shape (F, 6)
         Attained poses (mm, deg).
     commanded : numpy.ndarray, shape (F, 6)
-        Commanded poses; equal commands (to 1e-6 mm or deg) are one pose.
+        Commanded poses; equal commands (to 1e-6 mm or deg) are one pose; where none
+        recurs exactly (goal poses that differ slightly from cycle to cycle), commands
+        within ``POSE_TOLERANCE_MM`` / ``POSE_TOLERANCE_DEG`` are one pose, and each
+        visit's attained pose is taken relative to its own command (AP_p = |mean of
+        x_i − c_i|, l_i = |(x_i − c_i) − mean|; with equal commands the ISO 9283
+        formulas unchanged).
     usable : numpy.ndarray or None, shape (F,) bool
 
     Returns
@@ -519,13 +600,25 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
     measured = np.asarray(measured, dtype=float)
     usable = np.ones(measured.shape[0], dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     usable = usable & np.all(np.isfinite(measured), axis=1)
+    commanded = np.asarray(commanded, dtype=float)
     pose_of_visit, visit_of_frame, poses = pose_visits(commanded, usable)
+    exact = pose_of_visit.size and _repeats(pose_of_visit, len(poses)).max() >= 2 and (
+        len(poses) <= 0.5 * pose_of_visit.size)
+    if not exact:  # goal poses that differ slightly from cycle to cycle (is_pose_test)
+        pose_of_visit, visit_of_frame, poses = pose_visits(commanded, usable, tolerance=True)
     n_visits = pose_of_visit.size
     ok = visit_of_frame >= 0
-    counts = np.bincount(visit_of_frame[ok], minlength=n_visits).astype(float)
-    # -> (V, 6): each visit's mean attained pose
-    attained = np.stack([np.bincount(visit_of_frame[ok], measured[ok, d], minlength=n_visits)
-                         for d in range(6)], axis=1) / np.maximum(counts, 1.0)[:, None]
+    counts = np.maximum(np.bincount(visit_of_frame[ok], minlength=n_visits).astype(float), 1.0)
+
+    def per_visit(series: np.ndarray) -> np.ndarray:   # (F, 6) -> (V, 6): each visit's mean
+        return np.stack([np.bincount(visit_of_frame[ok], series[ok, d], minlength=n_visits)
+                         for d in range(6)], axis=1) / counts[:, None]
+
+    # each visit's attained pose relative to its own command (equal commands: attained - c), the
+    # angles' differences wrapped to [-180, 180) deg (a command near ±180 deg is no 360 deg error)
+    deviation = np.where(ok[:, None], measured - commanded, 0.0)
+    deviation[:, 3:] = (deviation[:, 3:] + 180.0) % 360.0 - 180.0
+    attained = per_visit(deviation)
     cycles = np.bincount(pose_of_visit, minlength=len(poses)) if n_visits else np.zeros(0, int)
     keep = np.flatnonzero(cycles >= 2)
     if keep.size == 0:
@@ -538,8 +631,8 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
         dist = np.linalg.norm(x[:, :3] - bary[:3], axis=1)
         s_l = dist.std(ddof=1)
         s_o = x[:, 3:].std(axis=0, ddof=1)
-        out["ap"].append(np.linalg.norm(bary[:3] - poses[j, :3]))
-        out["apo"].append(bary[3:] - poses[j, 3:])
+        out["ap"].append(np.linalg.norm(bary[:3]))
+        out["apo"].append(bary[3:])
         out["rp"].append(dist.mean() + 3.0 * s_l)
         out["rpo"].append(3.0 * s_o)
         out["apu"].append(np.sqrt(np.sum(dist**2) / (3.0 * n * (n - 1))))

@@ -11,6 +11,7 @@ from metro.core import software_version
 
 from ._characteristics import Result, headline
 from ._context import AS_LEFT, Context
+from ._format import iso_datetime, units_text
 from ._inputs import ReportInputs
 from ._model import KeyValues, Paragraph, Section, Table
 from ._spec import CHARACTERISTICS, FAIL, NOT_PROVEN, PASS, RULES
@@ -51,7 +52,7 @@ def accuracy_statement(ctx: Context) -> str:
     """Return the instrument's accuracy statement in words."""
     stated = ctx.meta.get("instrument_accuracy", default="")
     if stated:
-        return stated
+        return units_text(stated)
     a = assumption(ctx)
     if "constant_mm" in a:
         constant_um = 1000.0 * float(a["constant_mm"])
@@ -152,14 +153,16 @@ def results_table(
         info = CHARACTERISTICS[r.key]
         k = f"{key}/{r.group}/{r.key}"
         limit = num(f"{k}/limit", r.limit, r.unit) if r.limit is not None else "—"
-        where = (r.run, str(r.cycles) if not r.key.startswith("max_error") else "—") if with_run else ()
+        cycles = str(r.cycles) if not r.key.startswith("max_error") else "—"
+        where = (r.run, cycles) if with_run else (cycles,)
+        u_text = num(f"{k}/U", r.expanded_u, r.unit)
         rows.append(
             (
                 info.label,
                 r.group,
                 *where,
                 f"{num(f'{k}/value', r.value, r.unit)} {r.unit}",
-                f"{num(f'{k}/U', r.expanded_u, r.unit)} {r.unit}",
+                f"{u_text} {r.unit}" if u_text != "n/a" else "not known",
                 f"{limit} {r.unit}" if r.limit is not None else limit,
                 decision_cell(r),
             )
@@ -167,7 +170,7 @@ def results_table(
     columns = (
         "characteristic",
         "robot state",
-        *(("worst run", "cycles n") if with_run else ()),
+        *(("worst run", "cycles n") if with_run else ("cycles n",)),
         "measured value",
         "U (k = 2)",
         "limit",
@@ -230,7 +233,7 @@ def certificate(ctx: Context, results: list[Result], created_utc: str) -> Sectio
     )
     instrument = KeyValues(
         (
-            ("Instrument", meta.get("instrument")),
+            ("Instrument", units_text(meta.get("instrument"))),
             ("Serial number", meta.get("instrument_serial")),
             (
                 "Calibration certificate",
@@ -283,14 +286,14 @@ def certificate(ctx: Context, results: list[Result], created_utc: str) -> Sectio
             "Sign-off",
             ("role", "name", "signature", "date"),
             [
-                ("Operator", meta.get("operator"), "_" * 22, "_" * 12),
-                ("Reviewer", meta.get("reviewer"), "_" * 22, "_" * 12),
+                ("Operator", meta.get("operator"), "_" * 22, "____-__-__"),
+                ("Reviewer", meta.get("reviewer"), "_" * 22, "____-__-__"),
             ],
         )
     )
     blocks.append(
         Paragraph(
-            f"Issued {created_utc} by metro {software_version()}. This certificate "
+            f"Issued {iso_datetime(created_utc)} by metro {software_version()}. This certificate "
             "shall not be reproduced except in full. Input file checksums: appendix "
             "Provenance."
         )

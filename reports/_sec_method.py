@@ -8,6 +8,7 @@ import numpy as np
 
 from ._characteristics import Result
 from ._context import DOF_TITLES, Context, expanded_uncertainty, missing_paragraphs
+from ._format import units_text
 from ._model import HeaderCell, KeyValues, Paragraph, Section, Table
 from ._sec_certificate import accuracy_statement, assumption
 from ._spec import CHARACTERISTICS
@@ -204,7 +205,7 @@ def budget(ctx: Context, results: list[Result]) -> Section:
     blocks: list[Any] = [
         KeyValues(
             (
-                ("Instrument", f"{ctx.meta.get('instrument')}: {accuracy_statement(ctx)}"),
+                ("Instrument", f"{units_text(ctx.meta.get('instrument'))}: {accuracy_statement(ctx)}"),
                 (
                     "Per-target uncertainties from the export",
                     "used where the export gives them"

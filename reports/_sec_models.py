@@ -173,13 +173,17 @@ def calibration(ctx: Context) -> Section:
         return Section("calibration", "Kinematic calibration",
                        (Paragraph(f"Missing: {missing[0]}.", "missing"),), missing)
     identifiable = sum(p.identifiable for p in cal.parameters)
-    condition = num("calibration/condition_number", cal.condition_number, "1")
+    condition = num("calibration/condition_number", cal.condition_number, "significant")
     well = np.isfinite(cal.condition_number) and cal.condition_number < CONDITION_GUIDANCE
+    n_params = len(cal.parameters)
     statement = (
-        f"{identifiable} of {len(cal.parameters)} parameters are identifiable from the "
-        f"{num('calibration/n_poses', cal.n_poses, 'count')} poses (rank "
-        f"{num('calibration/rank', cal.rank, 'count')}); the others are combinations the measurements cannot "
-        f"separate and stay at their nominal values. Condition number {condition} "
+        f"{identifiable} of {n_params} parameters are identifiable on their own from the "
+        f"{num('calibration/n_poses', cal.n_poses, 'count')} poses: their corrections are listed with "
+        f"U below. The identification Jacobian has rank {num('calibration/rank', cal.rank, 'count')}: the "
+        f"poses determine {num('calibration/rank', cal.rank, 'count')} independent combinations of the "
+        f"{n_params} parameters; the {n_params - identifiable} parameters that are not identifiable on their "
+        f"own enter only in combinations the measurements cannot separate and stay at their nominal values. "
+        f"Condition number {condition} "
         f"({'below' if well else 'above'} the guidance of {CONDITION_GUIDANCE:g}); "
         + ("the identification converged." if cal.converged else f"the identification did NOT converge "
                                                                   f"({cal.reason}).")
@@ -188,8 +192,9 @@ def calibration(ctx: Context) -> Section:
     blocks.append(KeyValues((
         ("RMS leg residual before (mm)", num("calibration/rms_before_mm", cal.rms_residual_before_mm, "mm")),
         ("RMS leg residual after (mm)", num("calibration/rms_after_mm", cal.rms_residual_after_mm, "mm")),
-        ("Reduced χ²", num("calibration/chi2_reduced", cal.chi2_reduced, "1")),
-        ("Noise amplification index", num("calibration/noise_amplification", cal.noise_amplification, "1")),
+        ("Reduced χ²", num("calibration/chi2_reduced", cal.chi2_reduced, "significant")),
+        ("Noise amplification index", num("calibration/noise_amplification", cal.noise_amplification,
+                                           "significant")),
     ), "Fit"))
     rows = []
     for p in cal.parameters:

@@ -19,6 +19,7 @@ from ._context import (
     missing_paragraphs,
     trajectory_text,
 )
+from ._format import iso_datetime, units_text
 from ._inputs import RunInput
 from ._model import Figure, KeyValues, Paragraph, Section, Table
 from ._sec_certificate import assumption, robot_toml_of
@@ -192,8 +193,8 @@ def provenance(ctx: Context, created_utc: str) -> Section:
     runs = ctx.inputs.runs
     items = [
         ("Campaign file", ctx.inputs.campaign_path),
-        ("Campaign created", str(meta.get("created_utc", "")) or "not stated"),
-        ("Report created", created_utc),
+        ("Campaign created", iso_datetime(str(meta.get("created_utc", ""))) or "not stated"),
+        ("Report created", iso_datetime(created_utc)),
         ("Robot description", robot_text(robot_toml_of(ctx.inputs))),
         ("Runs", ", ".join(r.name for r in runs) or "none"),
         ("Software", f"metro {software_version()}"),
@@ -204,7 +205,7 @@ def provenance(ctx: Context, created_utc: str) -> Section:
         label = _LABELS.get(key, key.replace("_", " "))
         if isinstance(value, bool):
             value = "used" if value else "not used"
-        items.append((f"Uncertainty assumption: {label}", str(value)))
+        items.append((f"Uncertainty assumption: {label}", units_text(str(value))))
     blocks: list[Any] = [KeyValues(tuple(items), "Campaign")]
     sources = list(ctx.inputs.sources) + [s for r in runs for s in r.sources]
     missing = []

@@ -497,7 +497,7 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
     assert any("predicted residuals" in m for m in report.section("compensation").missing)
     cal = report.section("calibration")
     assert cal.available
-    assert report.numbers["calibration/condition_number"] == "57.5000"
+    assert report.numbers["calibration/condition_number"] == "57.5"
     assert report.numbers["calibration/a1_x_mm/U_mm"] == "0.00200"
     assert report.numbers["calibration/l1_mm/U_mm"] == "n/a"
     only_calibration = dataclasses.replace(report, sections=(cal,))

@@ -66,6 +66,7 @@ def register_run(campaign: str | os.PathLike[str], run: str, *, align: str | flo
         Campaign,
         commanded_at,
         compute_pose_errors,
+        expanded_uncertainty,
         parse_alignment,
         register_to_robot,
     )
@@ -99,18 +100,63 @@ def register_run(campaign: str | os.PathLike[str], run: str, *, align: str | flo
         raise MetrologyError(f"{where}: {exc}") from None
     registered = registration.registered
     flags = series.flags.copy()
+    covariance = None
+    if series.covariance is not None:
+        covariance = _registered_covariance(series.poses, series.covariance, registration.instrument2base,
+                                            registration.body2platform)
+    note = ("per-frame covariance propagated through the registration with the transforms held fixed; "
+            if covariance is not None else "no per-frame covariance; ")
     parameters = {**previous, "pose_kind": "platform2base", "registration": registration.summary(),
-                  "uncertainty_note": "per-frame covariance not propagated through the registration; the "
-                                      "transforms' own uncertainty is in 'registration'"}
+                  "uncertainty_note": note + "the transforms' own uncertainty is in 'registration'"}
     warnings = list(series.warnings)
     lost = int((series.valid & ~np.isfinite(registered).all(axis=1)).sum())
     if lost:
         warnings.append(f"{lost} frame(s) outside the commanded span: not registered")
-    poses = dataclasses.replace(series, poses=registered, covariance=None, expanded_uncertainty=None,
-                                uncertainty_method="none", flags=flags, warnings=warnings,
-                                parameters=parameters)
+    poses = dataclasses.replace(
+        series, poses=registered, covariance=covariance,
+        expanded_uncertainty=None if covariance is None else expanded_uncertainty(covariance),
+        uncertainty_method=series.uncertainty_method if covariance is not None else "none", flags=flags,
+        warnings=warnings, parameters=parameters)
     errors = compute_pose_errors(poses, data.commands, align)
     provenance = pose_provenance(parameters, align, None)
     store.write_run(run, poses=poses, errors=errors, attrs={"pose_provenance": provenance})
     return RegisterRunResult(pose=PoseRunResult(run=run, poses=poses, errors=errors),
                              registration=registration)
+
+
+def _registered_covariance(poses: np.ndarray, covariance: np.ndarray, instrument2base: np.ndarray,
+                           body2platform: np.ndarray) -> np.ndarray:
+    """Propagate per-frame pose covariances through ``Y . M . X^-1`` (first order, transforms fixed).
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, shape (F, 6)
+        Instrument poses M (mm, deg).
+    covariance : numpy.ndarray, shape (F, 6, 6)
+    instrument2base, body2platform : numpy.ndarray, shape (6,)
+        The registration's Y and X.
+
+    Returns
+    -------
+    numpy.ndarray, shape (F, 6, 6)
+        Covariance of the registered poses (NaN where the pose or its covariance is not finite).
+    """
+    from metro.core import matrices_from_poses, poses_from_matrices
+
+    y = matrices_from_poses(np.asarray(instrument2base)[None])[0]
+    x_inv = np.linalg.inv(matrices_from_poses(np.asarray(body2platform)[None])[0])
+    ok = np.all(np.isfinite(poses), axis=1) & np.all(np.isfinite(covariance.reshape(len(poses), -1)), axis=1)
+    out = np.full(covariance.shape, np.nan)
+    if not ok.any():
+        return out
+    p = poses[ok]
+    jac = np.empty((p.shape[0], 6, 6))
+    for k, h in enumerate((1e-3, 1e-3, 1e-3, 1e-5, 1e-5, 1e-5)):  # 6 perturbations, vectorised over frames
+        step = np.zeros(6)
+        step[k] = h
+        diff = (poses_from_matrices(y @ matrices_from_poses(p + step) @ x_inv)
+                - poses_from_matrices(y @ matrices_from_poses(p - step) @ x_inv))
+        diff[:, 3:] = (diff[:, 3:] + 180.0) % 360.0 - 180.0
+        jac[:, :, k] = diff / (2.0 * h)
+    out[ok] = jac @ covariance[ok] @ jac.transpose(0, 2, 1)
+    return out
