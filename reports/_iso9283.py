@@ -574,7 +574,9 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
         within ``POSE_TOLERANCE_MM`` / ``POSE_TOLERANCE_DEG`` are one pose, and each
         visit's attained pose is taken relative to its own command (AP_p = |mean of
         x_i − c_i|, l_i = |(x_i − c_i) − mean|; with equal commands the ISO 9283
-        formulas unchanged).
+        formulas unchanged). The orientation deviation of a visit is the small rotation
+        from the command to the attained orientation about the base x, y, z axes (equal to
+        the Euler angles' differences for small deviations, and defined at β = ±90 deg).
     usable : numpy.ndarray or None, shape (F,) bool
 
     Returns
@@ -614,10 +616,17 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
         return np.stack([np.bincount(visit_of_frame[ok], series[ok, d], minlength=n_visits)
                          for d in range(6)], axis=1) / counts[:, None]
 
-    # each visit's attained pose relative to its own command (equal commands: attained - c), the
-    # angles' differences wrapped to [-180, 180) deg (a command near ±180 deg is no 360 deg error)
-    deviation = np.where(ok[:, None], measured - commanded, 0.0)
-    deviation[:, 3:] = (deviation[:, 3:] + 180.0) % 360.0 - 180.0
+    # each visit's attained pose relative to its own command (equal commands: attained - c); the
+    # orientation deviation as the small rotation R_attained R_c^T about the base x, y, z axes (deg):
+    # the Euler angles' differences for small angles, and defined near beta = ±90 deg too
+    from scipy.spatial.transform import Rotation
+
+    deviation = np.zeros_like(measured)
+    deviation[ok, :3] = measured[ok, :3] - commanded[ok, :3]
+    if ok.any():
+        turn = (Rotation.from_euler("xyz", measured[ok, 3:], degrees=True)
+                * Rotation.from_euler("xyz", commanded[ok, 3:], degrees=True).inv())
+        deviation[ok, 3:] = turn.as_rotvec(degrees=True)
     attained = per_visit(deviation)
     cycles = np.bincount(pose_of_visit, minlength=len(poses)) if n_visits else np.zeros(0, int)
     keep = np.flatnonzero(cycles >= 2)

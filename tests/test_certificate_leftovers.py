@@ -164,3 +164,88 @@ def test_orientation_path_characteristics_use_the_normal_plane_points(rng):
     alone = path_performance(t, turning, still, attrs={"period_s": period})
     assert alone.orientation_pairing == "time"
     assert alone.at_orientation_deg[0] == pytest.approx(0.01, abs=1e-9)
+
+
+# ---------------------------------------------------------------------------- 2. the tracker cube test
+
+REAL = __import__("pathlib").Path(__file__).resolve().parent.parent.parent / "shared" / "real-data"
+CUBES = REAL / "tracker" / "ipa_Series_D_measurements_iso_cubes.csv"
+
+
+@pytest.mark.skipif(not CUBES.is_file(), reason="real-data not available")
+def test_tracker_cube_test_gives_ap_rp_with_u_and_cycles_on_page_1(tmp_path):
+    import shutil
+    import subprocess
+
+    from click.testing import CliRunner
+
+    from metro import metrology
+    from metro.cli.main import metro
+
+    campaign = tmp_path / "c.h5"
+    for args in (("ingest", CUBES, "-o", campaign, "--run", "cubes", "--platform-body", "probe",
+                  "--target-id", "probe", "--commands", CUBES),
+                 ("pose", campaign, "--run", "cubes", "--register"),
+                 ("report", campaign, "-o", tmp_path / "r", "--format", "pdf")):
+        result = CliRunner().invoke(metro, [str(a) for a in args], catch_exceptions=False)
+        assert result.exit_code == 0, result.output
+    if shutil.which("pdftotext") is None:
+        pytest.skip("pdftotext not installed")
+    page1 = subprocess.run(["pdftotext", "-f", "1", "-l", "1", "-layout", str(tmp_path / "r.pdf"), "-"],
+                           check=True, capture_output=True, text=True).stdout
+    # independent: the goal poses of the CSV (m, rad) grouped by hand, the registered errors per row
+    text = CUBES.read_text(encoding="utf-8").replace("\x00", "")
+    header, *rows = [line.split(";") for line in text.splitlines() if line.strip()]
+    goal = np.array([[float(r[header.index(f"Goal {k}")].replace(",", ".")) for k in
+                      ("x", "y", "z", "roll", "pitch", "yaw")] for r in rows])
+    goal = goal * ([1000.0] * 3 + [180.0 / np.pi] * 3)               # m, rad -> mm, deg
+    tolerance = np.array([0.2] * 3 + [0.02] * 3)
+    data = metrology.Campaign(campaign).read_run("cubes")
+    error = data.errors.error[:, :3]
+    assert len(goal) == len(error) == 632
+    groups: list[list[int]] = []
+    for i, g in enumerate(goal):  # same pose: every coordinate within 0.2 mm, every angle within 0.02 deg
+        for members in groups:
+            if np.all(np.abs(goal[members] - g) <= tolerance, axis=1).any():
+                members.append(i)
+                break
+        else:
+            groups.append([i])
+    repeated = [m for m in groups if len(m) >= 2]
+    ap, rp, n_of = [], [], []
+    for members in repeated:
+        e = error[members]
+        bary = e.mean(axis=0)
+        dist = np.linalg.norm(e - bary, axis=1)
+        ap.append(np.linalg.norm(bary))
+        rp.append(dist.mean() + 3.0 * dist.std(ddof=1))
+        n_of.append(len(members))
+    lines = {line.split("  ")[0].strip(): line for line in page1.splitlines() if "pose " in line}
+    for label, values in (("pose accuracy AP_p (position)", ap), ("pose repeatability RP_l (position)", rp)):
+        row = lines[label].split()
+        worst = int(np.argmax(values))
+        assert f"{values[worst]:.5f}" in row, (label, row)
+        assert str(n_of[worst]) in row                         # cycles n
+        u = float(row[row.index("mm", row.index(f"{values[worst]:.5f}")) + 1])
+        assert 0.0 < u < 0.2                                    # U (k = 2), mm, stated
+    for axis in "abc":
+        assert f"pose accuracy AP_{axis}" in page1
+        assert f"pose repeatability RP_{axis}" in page1
+    assert "Method            pose accuracy AP and repeatability RP (ISO 9283:1998, 7.2)" in page1
+
+
+# ---------------------------------------------------------------------------- 4. number formats
+
+
+def test_condition_number_and_times_read_as_a_reviewer_expects():
+    assert reports.format_value(6451.1843, "significant") == "6.45 × 10³"
+    assert reports.format_value(57.5, "significant") == "57.5"
+    from metro.reports._format import iso_datetime, units_text
+
+    assert iso_datetime("2026-12-16 23:54 UTC") == iso_datetime("2026-12-16T23:54:37Z") == "2026-12-16T23:54Z"
+    assert units_text("MoveInspect XR (5 um + 10 um/m), drum") == "MoveInspect XR (5 µm + 10 µm/m), drum"
+    report = reports.build_report_from_inputs(reports.example_inputs(n_runs=1, with_model=False),
+                                              created_utc="2026-12-16 00:00 UTC")
+    text = " ".join(str(b) for s in report.sections for b in s.blocks)
+    assert "Issued 2026-12-16T00:00Z" in text
+    assert " um" not in text.replace("uum", "")
