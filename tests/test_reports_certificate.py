@@ -123,7 +123,7 @@ def test_a_pose_run_gets_ap_and_rp_on_the_certificate():
     rows = _results(report)
     assert rows[("AP_p_mm", "as found")][-1] == PASS
     assert rows[("RP_l_mm", "as found")][-1] == FAIL
-    assert float(rows[("AP_p_mm", "as found")][2].split()[0]) == pytest.approx(0.05, abs=0.01)
+    assert float(rows[("AP_p_mm", "as found")][3].split()[0]) == pytest.approx(0.05, abs=0.01)
     assert "iso9283/cube/P3/ap_p_mm" in report.numbers
 
 
@@ -270,7 +270,7 @@ def test_metro_annotate_writes_metadata_shown_by_info_and_the_certificate(tmp_pa
     assert items["Instrument"] == "Leica AT960"
     assert items["Calibration certificate"] == "DAkkS-1, dated 2026-03-01"
     assert items["Air temperature"] == "20.5 °C"
-    assert _results(report)[("AT_p_mm", "as found")][4] == "0.30000 mm"  # the stored specification
+    assert _results(report)[("AT_p_mm", "as found")][5] == "0.30000 mm"  # the stored specification
     for args, message in (
         (["--humidity-pct", "140"], "humidity_pct: 140 % is outside 0..100 %"),
         (["--certificate-date", "1.3.2026"], "is not a date YYYY-MM-DD"),
