@@ -213,6 +213,24 @@ def budget(ctx: Context, results: list[Result]) -> Section:
                     else "not used (the accuracy statement applies to every target)",
                 ),
                 (
+                    "Instrument terms",
+                    "the accuracy statement a + b·L is one standard uncertainty per target coordinate "
+                    "(L: the target's distance from the instrument); its two terms add linearly, so the "
+                    "budget shows the part of the pose variance due to a alone, to b·L alone, and their "
+                    "cross term (2·u_a·u_b for targets at one distance, correlation +1); these lines and "
+                    "the export's per-target uncertainties are parts of the same pose covariance and "
+                    "combine in quadrature to it. Where the poses were derived without this split "
+                    "(older campaigns, Monte Carlo propagation, an instrument's own 6-DoF poses) the "
+                    "budget shows one instrument line",
+                ),
+                (
+                    "Target fit residuals",
+                    "the residuals of the circle or layout fits, against the stated target uncertainty: "
+                    "s0² = Σ(r/σ)² / ν over the usable frames (ν degrees of freedom); when s0² exceeds the "
+                    "95 % quantile of χ²/ν the targets scatter more than stated and (s0² − 1)·u² is added "
+                    "(type A); otherwise nothing is added",
+                ),
+                (
                     "Propagation",
                     "first order (JCGM 102) from the target coordinates through the circle fits, the "
                     "base and platform frames and the pose: the 6×6 pose covariance of every frame",
@@ -298,10 +316,12 @@ def budget(ctx: Context, results: list[Result]) -> Section:
                 "Uncertainty budget of each reported characteristic",
                 ("characteristic", "robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
                 budget_rows,
-                "instrument: the pose uncertainty in its worst direction, taken as fully correlated between "
-                "cycles (averaging does not reduce it); cycles: for AP and AT the standard uncertainty of "
-                "the barycentre, sqrt(Σ l² / (3 n (n − 1))); for RP and RT that of l̄ + 3·S_l, "
-                "S_l·sqrt(1/n + 9/(2(n − 1))). Contributions uncorrelated, combined in quadrature.",
+                "instrument: the pose uncertainty in its worst direction (per DOF for orientation), split "
+                "into the accuracy statement's terms where the poses store the split, taken as fully "
+                "correlated between cycles (averaging does not reduce it); cycles: for AP and AT the "
+                "standard uncertainty of the barycentre, sqrt(Σ l² / (3 n (n − 1))); for RP and RT that "
+                "of l̄ + 3·S_l, S_l·sqrt(1/n + 9/(2(n − 1))). Contributions uncorrelated, combined in "
+                "quadrature.",
             )
         )
     blocks += missing_paragraphs(missing)
