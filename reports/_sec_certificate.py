@@ -170,7 +170,7 @@ def results_table(
     columns = (
         "characteristic",
         "robot state",
-        *(("worst run", "cycles n") if with_run else ("cycles n",)),
+        *(("worst run", "cycles n") if with_run else ("n",)),
         "measured value",
         "U (k = 2)",
         "limit",
@@ -181,7 +181,8 @@ def results_table(
         caption,
         columns,
         rows,
-        "value: the worst pose, path point or run of the group; U: expanded uncertainty "
+        ("" if with_run else "n: cycles; ")
+        + "value: the worst pose, path point or run of the group; U: expanded uncertainty "
         "of that value, coverage factor k = 2 (about 95 %); measured values only.",
     )
 
