@@ -182,7 +182,8 @@ def calibration(ctx: Context) -> Section:
         f"U below. The identification Jacobian has rank {num('calibration/rank', cal.rank, 'count')}: the "
         f"poses determine {num('calibration/rank', cal.rank, 'count')} independent combinations of the "
         f"{n_params} parameters; the {n_params - identifiable} parameters that are not identifiable on their "
-        f"own enter only in combinations the measurements cannot separate and stay at their nominal values. "
+        f"own enter only in combinations the measurements cannot separate: their values below are one "
+        f"minimum-norm split of those combinations, without U, and are not to be used one by one. "
         f"Condition number {condition} "
         f"({'below' if well else 'above'} the guidance of {CONDITION_GUIDANCE:g}); "
         + ("the identification converged." if cal.converged else f"the identification did NOT converge "
@@ -205,5 +206,5 @@ def calibration(ctx: Context) -> Section:
         "calibration", "Identified parameter corrections", ("parameter", "value (mm)", "U, k = 2 (mm)",
                                                             "identifiable"),
         rows, "U = 2 × the standard uncertainty from the identification covariance; n/a where the "
-              "parameter is not identifiable (kept at nominal)."))
+              "parameter is not identifiable on its own (its value is part of a combination)."))
     return Section("calibration", "Kinematic calibration", tuple(blocks), ())
