@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -178,8 +179,8 @@ def robot_text(robot_toml: Any) -> str:
 
 
 _LABELS = {
-    "constant_mm": "instrument constant (mm)",
-    "per_metre_mm": "distance term (mm per m)",
+    "constant_mm": "instrument constant a (µm)",
+    "per_metre_mm": "distance term b (µm per m)",
     "interpretation": "the figures are",
     "use_export_sigmas": "per-target uncertainties from the export",
     "instrument": "instrument",
@@ -205,9 +206,13 @@ def provenance(ctx: Context, created_utc: str) -> Section:
         label = _LABELS.get(key, key.replace("_", " "))
         if isinstance(value, bool):
             value = "used" if value else "not used"
+        elif key in ("constant_mm", "per_metre_mm"):
+            with contextlib.suppress(TypeError, ValueError):
+                value = f"{1000.0 * float(value):g}"
         items.append((f"Uncertainty assumption: {label}", units_text(str(value))))
     blocks: list[Any] = [KeyValues(tuple(items), "Campaign")]
-    sources = list(ctx.inputs.sources) + [s for r in runs for s in r.sources]
+    # each file once (runs ingested with the same layout or robot file list it each)
+    sources = list(dict.fromkeys(list(ctx.inputs.sources) + [s for r in runs for s in r.sources]))
     missing = []
     if sources:
         blocks.append(
