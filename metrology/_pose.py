@@ -47,6 +47,8 @@ FLAG_REASONS: dict[int, str] = {
     FLAG_PLATFORM_UNCHECKED: "only 3 platform targets: exact fit, no residual check (pose kept)",
 }
 # Frames with one of these bits have no pose (NaN); the other bits keep the pose but mark it.
+# frames (spread over the run) on which the instrument terms' parts of the pose covariance are computed
+PARTS_SAMPLE_FRAMES = 256
 INVALID_FLAGS = (FLAG_BASE_TOO_FEW | FLAG_PLATFORM_TOO_FEW | FLAG_BASE_DEGENERATE
                  | FLAG_PLATFORM_DEGENERATE | FLAG_BASE_NO_X_TARGET | FLAG_PLATFORM_NO_X_TARGET)
 # Bits that make a frame unfit for use although a pose was computed.
@@ -298,6 +300,15 @@ def derive_poses(
     block = _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument,
                           gate_k, mc_samples, generator, chunk_frames, nominal)
     poses, covariance, flags, worst_target, worst_ratio, sigma_sources, parts = block
+    if parts is not None:
+        # the instrument terms' parts of the covariance (two more propagations per frame) on at most
+        # PARTS_SAMPLE_FRAMES frames spread over the run: their mean shares, not per-frame values
+        sample = np.unique(np.linspace(0, points_all.shape[2] - 1,
+                                       min(PARTS_SAMPLE_FRAMES, points_all.shape[2])).round().astype(int))
+        split = _derive_numpy(points_all[:, :, sample], sigma_all[:, :, sample], n_base, base_k, platform_k,
+                              uncertainty, instrument, gate_k, mc_samples, generator, chunk_frames, nominal,
+                              split=True)[-1]
+        parts.adopt_split(split, int(sample.size))
     if layout is not None:
         for g, ids in enumerate((base_ids, platform_ids)):
             flagged = np.flatnonzero(worst_target[g] >= 0)
@@ -368,8 +379,11 @@ def _flag_bits(g: int, count, ok, degenerate, converged, first_present) -> np.nd
 
 
 def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument, gate_k,
-                  mc_samples, generator, chunk_frames, nominal=None):
+                  mc_samples, generator, chunk_frames, nominal=None, split=False):
     """Run the pose chain vectorised: component-layout (3, n, F) arrays in blocks of frames.
+
+    ``split``: also propagate the instrument statement's terms (:func:`_add_parts`) into the
+    returned :class:`CovarianceParts` (linear propagation); else it holds the fit residuals only.
 
     ``nominal``: None for circle frames, else the (n_g, 3) layout positions of each group
     (rigid frames).
@@ -420,7 +434,7 @@ def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty
             flags[sl] |= np.where(flagged, _GROUP_BITS[g]["gate"], 0).astype(np.uint32)
             worst_target[g, sl] = np.where(flagged, worst, -1)
             worst_ratio[g, sl] = ratio
-            if parts is not None:
+            if split and parts is not None:
                 parts.add_distances(points, from_instrument & measured[None])
             rings.append((points, sigma, from_instrument, fit, frame))
         (pb, sb, ib, fit_b, frame_b), (pp, sp, ip, fit_p, frame_p) = rings
@@ -436,8 +450,9 @@ def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty
                 jacobians = pose_jacobians(chain, rigid_frame_jacobian(fit_b), rigid_frame_jacobian(fit_p))
                 propagate = functools.partial(_propagate_rigid, list(jacobians))
             covariance[sl] = propagate(sb, sp)
-            _add_parts(parts, covariance[sl], propagate, (pb, sb, ib), (pp, sp, ip), instrument,
-                       good & ((flags[sl] & np.uint32(SUSPECT_FLAGS)) == 0))
+            if split:
+                _add_parts(parts, covariance[sl], propagate, (pb, sb, ib), (pp, sp, ip), instrument,
+                           good & ((flags[sl] & np.uint32(SUSPECT_FLAGS)) == 0))
             parts.add_residuals(chi, dof, good & ((flags[sl] & np.uint32(SUSPECT_FLAGS)) == 0))
         elif uncertainty == "mc":
             rect = instrument.kind == "bound"

@@ -269,8 +269,10 @@ class CovarianceParts:
     """Sums over frames of the pose covariance and its parts (the instrument's terms).
 
     Filled frame block by frame block while poses are derived
-    (:func:`metrology.derive_poses`); :meth:`summary` gives the mean of each part
-    over the frames with a pose, stored with the pose parameters.
+    (:func:`metrology.derive_poses`): the fit residuals over every frame, the
+    covariance parts over a sample of frames spread over the run (two more
+    propagations each); :meth:`summary` gives the mean of each part, stored with
+    the pose parameters.
     """
 
     total: np.ndarray
@@ -282,6 +284,7 @@ class CovarianceParts:
     distance_count: int = 0
     chi_square: float = 0.0
     dof: int = 0
+    sampled: int = 0
 
     @classmethod
     def empty(cls) -> CovarianceParts:
@@ -313,6 +316,14 @@ class CovarianceParts:
         self.chi_square += float(normalised_sq[keep].sum())
         self.dof += int(dof[keep].sum())
 
+    def adopt_split(self, other: CovarianceParts, sampled: int) -> None:
+        """Take the covariance parts and target distances of ``other`` (a sample of the frames)."""
+        self.total, self.constant, self.distance, self.cross = (other.total, other.constant, other.distance,
+                                                                other.cross)
+        self.frames = other.frames
+        self.distance_m_sum, self.distance_count = other.distance_m_sum, other.distance_count
+        self.sampled = sampled
+
     def summary(self, instrument: InstrumentModel) -> dict:
         """Mean parts over the frames and the instrument figure split (JSON-serialisable, with units)."""
         n = max(self.frames, 1)
@@ -321,6 +332,8 @@ class CovarianceParts:
         return {
             "unit": "mm² (x, y, z), deg² (alpha, beta, gamma), mm·deg: mean pose covariance over the frames",
             "frames": int(self.frames),
+            "frames_note": "covariance parts: mean over frames spread over the run (at most 256) with a "
+                           "usable pose; fit residuals: every frame with a usable pose",
             "total": total.tolist(),
             "instrument_constant": constant.tolist(),
             "instrument_distance": distance.tolist(),
