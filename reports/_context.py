@@ -199,11 +199,11 @@ def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
     a_um = 1000.0 * float(parts.get("instrument_constant_mm") or 0.0)
     b_um = 1000.0 * float(parts.get("instrument_per_metre_mm") or 0.0)
     distance_m = parts.get("mean_target_distance_m")
-    at = f", mean L = {float(distance_m):.2f} m" if distance_m is not None else ""
-    named = (("instrument_constant", f"instrument, constant term a = {a_um:g} µm"),
-             ("instrument_distance", f"instrument, distance term b·L, b = {b_um:g} µm/m{at}"),
-             ("instrument_linear_sum", "instrument, a and b·L added linearly (correlation +1)"),
-             ("export", "per-target uncertainties stated in the export"))
+    at = f" × {float(distance_m):.2f} m" if distance_m is not None else ""
+    named = (("instrument_constant", f"instrument: constant a = {a_um:g} µm"),
+             ("instrument_distance", f"instrument: distance b·L = {b_um:g} µm/m{at}"),
+             ("instrument_linear_sum", "instrument: cross term 2·a·b·L"),
+             ("export", "export: per-target uncertainties"))
     out = []
     for key, name in named:
         if key not in parts:
@@ -219,11 +219,9 @@ def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
         chi_square = float(parts.get("fit_residual_chi_square") or 0.0)
         s0_sq = chi_square / dof
         excess = s0_sq - 1.0 if chi_square > chi2.ppf(RESIDUAL_TEST_LEVEL, dof) else 0.0
-        verdict = ("more scatter than stated" if excess > 0 else "consistent with the stated target "
-                   "uncertainty")
-        out.append(InstrumentTerm(f"target fit residuals (s0 = {np.sqrt(s0_sq):.2f}, {dof} degrees of "
-                                  f"freedom: {verdict})", "A", u_pos * float(np.sqrt(excess)),
-                                  u_dof * float(np.sqrt(excess))))
+        verdict = "more scatter than stated" if excess > 0 else "consistent"
+        out.append(InstrumentTerm(f"target fit residuals: s0 = {np.sqrt(s0_sq):.2f}, ν = {dof}, {verdict}",
+                                  "A", u_pos * float(np.sqrt(excess)), u_dof * float(np.sqrt(excess))))
     return out
 
 

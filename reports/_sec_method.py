@@ -317,8 +317,10 @@ def budget(ctx: Context, results: list[Result]) -> Section:
                 ("characteristic", "robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
                 budget_rows,
                 "instrument: the pose uncertainty in its worst direction (per DOF for orientation), split "
-                "into the accuracy statement's terms where the poses store the split, taken as fully "
-                "correlated between cycles (averaging does not reduce it); cycles: for AP and AT the "
+                "into the accuracy statement's terms a, b·L (L: mean target distance) and their cross term "
+                "where the poses store the split, taken as fully correlated between cycles (averaging does "
+                "not reduce it); target fit residuals: s0² = Σ(r/σ)²/ν, nothing added when consistent "
+                "with the statement (χ² test, 95 %), else (s0² − 1)·u²; cycles: for AP and AT the "
                 "standard uncertainty of the barycentre, sqrt(Σ l² / (3 n (n − 1))); for RP and RT that "
                 "of l̄ + 3·S_l, S_l·sqrt(1/n + 9/(2(n − 1))). Contributions uncorrelated, combined in "
                 "quadrature.",

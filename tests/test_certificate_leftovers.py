@@ -78,8 +78,8 @@ def test_instrument_parts_combine_to_the_pose_uncertainty_and_the_distance_term_
         results = _results(run)
         at = results["AT_p_mm"]
         instrument = [c for c in at.contributions if c.name.startswith("instrument")]
-        terms = [c.name.split(",")[1].strip().split(" ")[0] for c in instrument]
-        assert terms == ["constant", "distance", "a"]
+        terms = [c.name.split(": ")[1].split()[0] for c in instrument]
+        assert terms == ["constant", "distance", "cross"]
         assert all(c.sensitivity == 1.0 and c.kind == "B" for c in instrument)
         # combined in quadrature to the pose's own u in its worst direction (as the single line was)
         cov = run.covariance[run.usable].mean(axis=0)
@@ -87,12 +87,12 @@ def test_instrument_parts_combine_to_the_pose_uncertainty_and_the_distance_term_
         assert math.sqrt(sum(c.u ** 2 for c in instrument)) == pytest.approx(u_pose, rel=1e-9)
         fit = [c for c in at.contributions if c.name.startswith("target fit residuals")]
         assert len(fit) == 1
-        assert "consistent with the stated target uncertainty" in fit[0].name
+        assert fit[0].name.endswith(", consistent")
         assert fit[0].u == 0.0
         u_c = math.sqrt(u_pose ** 2 + [c.u for c in at.contributions if c.kind == "A"
                                        and c.name.startswith("cycles")][0] ** 2)
         assert at.standard_u == pytest.approx(u_c, rel=1e-9)
-        lines[run.name] = {c.name.split(",")[1].strip().split(" ")[0]: c.u for c in instrument}
+        lines[run.name] = {c.name.split(": ")[1].split()[0]: c.u for c in instrument}
     near_u, far_u = lines[near.name], lines[far.name]
     # the constant term a = 5 µm does not depend on the distance; b L = 10 µm/m · L grows with it
     assert far_u["distance"] > 2.5 * near_u["distance"]
@@ -100,7 +100,7 @@ def test_instrument_parts_combine_to_the_pose_uncertainty_and_the_distance_term_
     assert far_u["distance"] > far_u["constant"]
     # the cross term of the linear sum: 2 u_a u_b for targets at (nearly) one distance
     for u in (near_u, far_u):
-        assert u["a"] == pytest.approx(math.sqrt(2 * u["constant"] * u["distance"]), rel=0.05)
+        assert u["cross"] == pytest.approx(math.sqrt(2 * u["constant"] * u["distance"]), rel=0.05)
 
 
 def test_export_sigmas_are_their_own_line_and_excess_fit_scatter_is_counted(sample_robot):
@@ -109,11 +109,12 @@ def test_export_sigmas_are_their_own_line_and_excess_fit_scatter_is_counted(samp
                        noise_scale=1.5 * 0.015 / 0.021, gate_k=20.0)
     at = _results(run)["AT_p_mm"]
     names = [c.name for c in at.contributions]
-    assert names[0] == "per-target uncertainties stated in the export"
-    assert not any(n.startswith("instrument, ") for n in names)
+    assert names[0] == "export: per-target uncertainties"
+    assert not any(n.startswith("instrument") for n in names)
     fit = next(c for c in at.contributions if c.name.startswith("target fit residuals"))
     assert "more scatter than stated" in fit.name
     s0 = float(fit.name.split("s0 = ")[1].split(",")[0])
+    assert int(fit.name.split("ν = ")[1].split(",")[0]) == 240 * 4  # 240 frames, 2 rings of 4: 2·4 − 6 each
     assert s0 == pytest.approx(1.5, abs=0.1)
     # the excess variance (s0² − 1) u² is added on top of the export's line
     export = at.contributions[0]
