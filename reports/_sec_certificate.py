@@ -48,11 +48,41 @@ def assumption(ctx: Context) -> dict[str, Any]:
     return dict(value) if isinstance(value, dict) else {}
 
 
+def _instrument_pose_notes(ctx: Context) -> tuple[int, list[str]]:
+    """Count the runs whose poses are the instrument's own (6-DoF probe, rigid body); how their U was read."""
+    notes, count = [], 0
+    for run in ctx.inputs.runs:
+        provenance = run.attrs.get("pose_provenance")
+        params = (provenance.get("parameters") or {}) if isinstance(provenance, dict) else {}
+        if params.get("pose_source") == "instrument":
+            count += 1
+            note = str(params.get("uncertainty_assumption") or "no pose uncertainty in the export")
+            if note not in notes:
+                notes.append(note)
+    return count, notes
+
+
 def accuracy_statement(ctx: Context) -> str:
-    """Return the instrument's accuracy statement in words."""
+    """Return the instrument's accuracy statement in words.
+
+    The stated one (``instrument_accuracy``), else the campaign's target uncertainty
+    model; runs whose poses are the instrument's own 6-DoF poses carry the export's
+    uncertainties instead, and say so (all such runs: no target model is claimed).
+    """
     stated = ctx.meta.get("instrument_accuracy", default="")
     if stated:
         return units_text(stated)
+    count, notes = _instrument_pose_notes(ctx)
+    own = "the instrument's own poses, their uncertainties from the export: " + "; ".join(notes)
+    with_poses = sum(r.measured is not None for r in ctx.inputs.runs)
+    if count and count >= with_poses:
+        return f"not stated ({own})"
+    model = _model_statement(ctx)
+    return f"{model}; {own}" if count else model
+
+
+def _model_statement(ctx: Context) -> str:
+    """Return the campaign's target uncertainty model ``a + b L`` in words."""
     a = assumption(ctx)
     if "constant_mm" in a:
         constant_um = 1000.0 * float(a["constant_mm"])

@@ -286,11 +286,14 @@ def budget(ctx: Context, results: list[Result]) -> Section:
             continue
         scale, unit = (1000.0, "µm") if r.unit == "mm" else (1.0, "deg")
         key = f"budget/{r.group}/{r.key}"
+        # the symbol and the robot state on two lines of the first column: the contribution column
+        # keeps the width for its words
+        label, symbol = CHARACTERISTICS[r.key].label, r.key.rsplit("_", 1)[0]
+        first = (label[label.index(symbol):] if symbol in label else label, r.group)
         for i, c in enumerate(r.contributions):
             budget_rows.append(
                 (
-                    CHARACTERISTICS[r.key].label if i == 0 else "",
-                    r.group if i == 0 else "",
+                    first[i] if i < len(first) else "",
                     c.name,
                     c.kind,
                     f"{num(f'{key}/{i}/u', scale * c.u, unit)} {unit}",
@@ -300,7 +303,6 @@ def budget(ctx: Context, results: list[Result]) -> Section:
             )
         budget_rows.append(
             (
-                "",
                 "",
                 "combined u_c; U (k = 2)",
                 "",
@@ -314,7 +316,7 @@ def budget(ctx: Context, results: list[Result]) -> Section:
             Table.simple(
                 "uncertainty-budget",
                 "Uncertainty budget of each reported characteristic",
-                ("characteristic", "robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
+                ("characteristic, robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
                 budget_rows,
                 "instrument: the pose uncertainty in its worst direction (per DOF for orientation), split "
                 "into the accuracy statement's terms a, b·L (L: mean target distance) and their cross term "
