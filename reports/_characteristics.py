@@ -104,13 +104,15 @@ class Result:
 def _candidates(ctx: Context, name: str) -> list[tuple[str, float, int, int, tuple[Contribution, ...]]]:
     """(key, value, cycles, points, contributions) of every characteristic of one run."""
     run = ctx.run(name)
-    terms = instrument_terms(run) or [InstrumentTerm("instrument (pose covariance)", "B", float("nan"),
-                                                     np.full(6, np.nan))]
+    unknown = [InstrumentTerm("instrument (pose covariance)", "B", float("nan"), np.full(6, np.nan))]
+    terms = instrument_terms(run) or unknown
+    # a pose test takes its orientation deviations as small rotations about the base axes
+    turns = (instrument_terms(run, rotation=True) or unknown) if name in ctx.poses else terms
 
-    def instr(dof: int | None) -> tuple[Contribution, ...]:
+    def instr(dof: int | None, rotation: bool = False) -> tuple[Contribution, ...]:
         """Return the instrument lines: the position in its worst direction (None) or one DOF."""
         return tuple(Contribution(t.name, t.kind, float(t.u_position_mm if dof is None else t.u_dof[dof]))
-                     for t in terms)
+                     for t in (turns if rotation else terms))
 
     def cycles_c(u: float, n: int) -> Contribution:
         return Contribution(f"cycles (n = {n})", "A", float(u))
@@ -128,11 +130,11 @@ def _candidates(ctx: Context, name: str) -> list[tuple[str, float, int, int, tup
             ap = np.abs(pose.ap_orientation_deg[:, a])
             j = int(np.argmax(ap))
             out.append((f"AP_{axis}_deg", float(ap[j]), int(pose.cycles[j]), pose.poses,
-                        (*instr(3 + a), cycles_c(pose.ap_orientation_sampling_deg[j, a],
+                        (*instr(3 + a, True), cycles_c(pose.ap_orientation_sampling_deg[j, a],
                                                        int(pose.cycles[j])))))
             j = int(np.argmax(pose.rp_orientation_deg[:, a]))
             out.append((f"RP_{axis}_deg", float(pose.rp_orientation_deg[j, a]), int(pose.cycles[j]),
-                        pose.poses, (*instr(3 + a), cycles_c(pose.rp_orientation_sampling_deg[j, a],
+                        pose.poses, (*instr(3 + a, True), cycles_c(pose.rp_orientation_sampling_deg[j, a],
                                                                    int(pose.cycles[j])))))
     path = ctx.paths.get(name)
     if path is not None:

@@ -107,8 +107,37 @@ def expanded_uncertainty(run: RunInput) -> np.ndarray | None:
     return None
 
 
-def instrument_u(run: RunInput) -> tuple[float, np.ndarray] | None:
+def _as_rotation_covariance(poses: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """Orientation block of pose covariances as that of a small rotation about the base x, y, z axes.
+
+    ``R = Rz(γ) Ry(β) Rx(α)``: ``ω = E (α̇, β̇, γ̇)`` with ``E = [Rz Ry x̂, Rz ŷ, ẑ]``, so the
+    rotation's covariance is ``E C E^T`` (finite at β = ±90 deg, where C of the Euler angles
+    is not).
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, shape (F, 6)
+    covariance : numpy.ndarray, shape (F, 6, 6)
+
+    Returns
+    -------
+    numpy.ndarray, shape (F, 6, 6)
+    """
+    beta, gamma = np.radians(poses[:, 4]), np.radians(poses[:, 5])
+    e = np.zeros((len(poses), 6, 6))
+    e[:, :3, :3] = np.eye(3)
+    e[:, 3, 3], e[:, 4, 3] = np.cos(gamma) * np.cos(beta), np.sin(gamma) * np.cos(beta)
+    e[:, 5, 3] = -np.sin(beta)
+    e[:, 3, 4], e[:, 4, 4] = -np.sin(gamma), np.cos(gamma)
+    e[:, 5, 5] = 1.0
+    return e @ covariance @ e.transpose(0, 2, 1)
+
+
+def instrument_u(run: RunInput, rotation: bool = False) -> tuple[float, np.ndarray] | None:
     """Return the standard uncertainty of the measured pose over the usable frames.
+
+    ``rotation``: the orientation's u about the base x, y, z axes (a small rotation, as the
+    pose characteristics take the orientation deviation) instead of per Euler angle.
 
     Returns
     -------
@@ -118,7 +147,7 @@ def instrument_u(run: RunInput) -> tuple[float, np.ndarray] | None:
         standard uncertainty per DOF (mm, deg).  ``None`` without uncertainties.
     """
     ok = run.usable
-    mean = _mean_covariance(run)
+    mean = _mean_covariance(run, rotation)
     if mean is not None:
         u_pos = float(np.sqrt(max(np.linalg.eigvalsh(mean[:3, :3]).max(), 0.0)))
         return u_pos, np.sqrt(np.clip(np.diag(mean), 0.0, None))
@@ -167,7 +196,7 @@ def _share(part: np.ndarray, total: np.ndarray, direction: np.ndarray) -> tuple[
     return min(max(share_pos, 0.0), 1.0), np.clip(share_dof, 0.0, 1.0)
 
 
-def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
+def instrument_terms(run: RunInput, rotation: bool = False) -> list[InstrumentTerm] | None:
     """Return the instrument's contributions to the uncertainty of the measured pose, split by cause.
 
     The total is :func:`instrument_u`. Where the pose derivation stored the parts of
@@ -186,7 +215,7 @@ def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
     list of InstrumentTerm or None
         ``None`` without pose uncertainties.
     """
-    base = instrument_u(run)
+    base = instrument_u(run, rotation)
     if base is None:
         return None
     u_pos, u_dof = base
@@ -194,7 +223,7 @@ def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
     if not parts or not int(parts.get("frames") or 0):
         return [InstrumentTerm("instrument (pose covariance)", "B", u_pos, u_dof)]
     total = np.asarray(parts["total"], dtype=float)
-    mean = _mean_covariance(run)
+    mean = _mean_covariance(run, rotation)
     direction = np.linalg.eigh(mean[:3, :3] if mean is not None else total[:3, :3])[1][:, -1]
     a_um = 1000.0 * float(parts.get("instrument_constant_mm") or 0.0)
     b_um = 1000.0 * float(parts.get("instrument_per_metre_mm") or 0.0)
@@ -225,14 +254,19 @@ def instrument_terms(run: RunInput) -> list[InstrumentTerm] | None:
     return out
 
 
-def _mean_covariance(run: RunInput) -> np.ndarray | None:
-    """Mean 6×6 pose covariance over the usable frames with a finite covariance."""
+def _mean_covariance(run: RunInput, rotation: bool = False) -> np.ndarray | None:
+    """Mean 6×6 pose covariance over the usable frames with a finite covariance (see ``instrument_u``)."""
     ok = run.usable
     if run.covariance is None or not ok.any():
         return None
     cov = run.covariance[ok]
     finite = np.all(np.isfinite(cov.reshape(len(cov), -1)), axis=1)
-    return cov[finite].mean(axis=0) if finite.any() else None
+    if not finite.any():
+        return None
+    cov = cov[finite]
+    if rotation:
+        cov = _as_rotation_covariance(run.measured[ok][finite], cov)
+    return cov.mean(axis=0)
 
 
 def missing_paragraphs(missing: list[str]) -> list[Paragraph]:

@@ -229,9 +229,17 @@ def test_tracker_cube_test_gives_ap_rp_with_u_and_cycles_on_page_1(tmp_path):
         assert str(n_of[worst]) in row                         # cycles n
         u = float(row[row.index("mm", row.index(f"{values[worst]:.5f}")) + 1])
         assert 0.0 < u < 0.2                                    # U (k = 2), mm, stated
-    for axis in "abc":
-        assert f"pose accuracy AP_{axis}" in page1
-        assert f"pose repeatability RP_{axis}" in page1
+    for axis, dof in zip("abc", "αβγ", strict=True):
+        for kind in ("accuracy AP", "repeatability RP"):
+            row = lines[f"pose {kind}_{axis} (orientation {dof})"].split()
+            value, u = float(row[row.index("deg") - 1]), float(row[row.index("deg") + 1])
+            # the log's goal orientations sit at beta = 90 deg: deviations and U as small rotations,
+            # about 0.1 deg and a few thousandths (the probe's own standard deviations), not Euler artefacts
+            assert value < 0.2
+            assert 0.0 < u < 0.05
+    # the instrument's own poses: no target accuracy model is claimed for them
+    assert "5 µm + 10 µm/m" not in page1
+    assert "uncertainties from the export" in " ".join(page1.split())
     assert "Method            pose accuracy AP and repeatability RP (ISO 9283:1998, 7.2)" in page1
 
 
