@@ -69,6 +69,7 @@ def _score_table(ctx: Context, key: str, caption: str, runs: list[RunInput], col
 def _predicted_compensation(ctx: Context) -> Table | None:
     num = ctx.num
     rows = []
+    exact: list[str] = []  # methods whose predicted residual is zero by construction: no row
     for item in ctx.inputs.predicted_compensation:
         before = ctx.stats.get(item.run)
         if before is None:
@@ -77,19 +78,25 @@ def _predicted_compensation(ctx: Context) -> Table | None:
         finite = np.isfinite(residual_p)
         mean = float(residual_p[finite].mean()) if finite.any() else float("nan")
         peak = float(residual_p[finite].max()) if finite.any() else float("nan")
+        if peak < 5e-6:  # prints as 0.00000 mm: the model inverted exactly, nothing to read
+            if item.method not in exact:
+                exact.append(item.method)
+            continue
         key = f"predictions/compensation/{item.run}/{item.method}"
         rows.append((trajectory_text(ctx.run(item.run)), item.method,
                      num(f"{key}/before_mae_mm", before.position_mae_mm, "mm"),
                      num(f"{key}/predicted_mae_mm", mean, "mm"), num(f"{key}/predicted_max_mm", peak, "mm")))
+    omitted = (f" Not listed: {', '.join(exact)} — a predicted residual below 0.00001 mm on every "
+               "trajectory (zero by construction: the command inverts the model exactly)." if exact else "")
     if not rows:
         return None
     return Table.simple(
         "predicted-compensation", "Predicted by the model: position error left after compensation "
-        "(not measured)", ("trajectory", "method", "measured mean |e_p| before (mm)",
-                           "predicted mean |e_p| after (mm)", "predicted max |e_p| after (mm)"), rows,
+        "(not measured)", ("trajectory", "method", "before, measured: mean |e_p| (mm)",
+                           "after, predicted: mean |e_p| (mm)", "after, predicted: max |e_p| (mm)"), rows,
         "predicted residual = commanded + predicted error − desired: what the model expects to remain. "
-        "It is not an achieved accuracy; for the iterative method it is near zero by construction. "
-        "Achieved accuracy: the measured compensation in the Compensation section.")
+        "It is not an achieved accuracy. Achieved accuracy: the measured compensation in the "
+        "Compensation section." + omitted)
 
 
 def models(ctx: Context) -> Section:

@@ -258,3 +258,22 @@ def test_condition_number_and_times_read_as_a_reviewer_expects():
     text = " ".join(str(b) for s in report.sections for b in s.blocks)
     assert "Issued 2026-12-16T00:00Z" in text
     assert " um" not in text.replace("uum", "")
+
+
+def test_a_predicted_residual_zero_by_construction_is_not_a_row():
+    import dataclasses
+
+    inputs = reports.example_inputs(n_runs=1, with_model=False)
+    run = inputs.runs[0]
+    t = run.time_s
+    residual = np.zeros((t.size, 6))
+    small = residual.copy()
+    small[:, 0] = 0.02
+    inputs = dataclasses.replace(inputs, predicted_compensation=(
+        reports.PredictedCompensation(run.name, "iterative", t, residual),
+        reports.PredictedCompensation(run.name, "dual-loop", t, small)))
+    report = reports.build_report_from_inputs(inputs, created_utc="2026-12-16 00:00 UTC")
+    table = next(t for t in report.tables if t.key == "predicted-compensation")
+    assert [row[1] for row in table.rows] == ["dual-loop"]
+    assert table.rows[0][-1] == "0.02000"
+    assert "Not listed: iterative" in table.notes
