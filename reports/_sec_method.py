@@ -193,6 +193,24 @@ def method(ctx: Context) -> Section:
     return Section("method", "Method: ISO 9283 characteristics per run", tuple(blocks), tuple(missing))
 
 
+def _registration_text(ctx: Context) -> str:
+    """Return how registration and alignment enter, in words (registered instrument poses named)."""
+    registered = []
+    for run in ctx.inputs.runs:
+        provenance = run.attrs.get("pose_provenance")
+        params = (provenance.get("parameters") or {}) if isinstance(provenance, dict) else {}
+        if isinstance(params.get("registration"), dict):
+            registered.append(run.name)
+    text = "base frames fitted to the same targets: included in the pose covariance"
+    if registered:
+        text += (f"; run(s) {', '.join(registered)}: the instrument's poses registered to the robot by a "
+                 "best fit to the commanded poses, the pose covariance carried through with the two "
+                 "transforms held fixed; the transforms' own uncertainty (in the provenance) is not "
+                 "included: it is one rigid transform for all poses (it changes AP, not RP), and the best "
+                 "fit takes up the rigid part of the robot's error")
+    return text
+
+
 def _um(value_mm: float) -> float:
     return 1000.0 * value_mm
 
@@ -205,7 +223,8 @@ def budget(ctx: Context, results: list[Result]) -> Section:
     blocks: list[Any] = [
         KeyValues(
             (
-                ("Instrument", f"{units_text(ctx.meta.get('instrument'))}: {accuracy_statement(ctx)}"),
+                ("Instrument", f"{units_text(ctx.meta.get('instrument'))}: {accuracy_statement(ctx)}"
+                 if ctx.meta.get("instrument", default="") else accuracy_statement(ctx)),
                 (
                     "Per-target uncertainties from the export",
                     "used where the export gives them"
@@ -235,10 +254,7 @@ def budget(ctx: Context, results: list[Result]) -> Section:
                     "first order (JCGM 102) from the target coordinates through the circle fits, the "
                     "base and platform frames and the pose: the 6×6 pose covariance of every frame",
                 ),
-                (
-                    "Registration and alignment",
-                    "included in the pose covariance (the frames are fitted to the same targets)",
-                ),
+                ("Registration and alignment", _registration_text(ctx)),
                 (
                     "Time base",
                     "commands and poses share the clock of the recording; a time offset moves points "
