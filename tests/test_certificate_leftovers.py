@@ -277,3 +277,23 @@ def test_a_predicted_residual_zero_by_construction_is_not_a_row():
     assert [row[1] for row in table.rows] == ["dual-loop"]
     assert table.rows[0][-1] == "0.02000"
     assert "Not listed: iterative" in table.notes
+
+
+def test_registration_carries_the_pose_covariance_through_its_transforms():
+    from metro.workflows._register import _registered_covariance
+
+    rng = np.random.default_rng(5)
+    poses = np.column_stack([rng.uniform(-100, 100, (20, 3)), rng.uniform(-20, 20, (20, 3))])
+    a = rng.normal(size=(20, 6, 6)) * [0.01, 0.02, 0.03, 0.001, 0.002, 0.003]
+    cov = a @ a.transpose(0, 2, 1)
+    same = _registered_covariance(poses, cov, np.zeros(6), np.zeros(6))
+    np.testing.assert_allclose(same, cov, rtol=1e-5, atol=1e-12)
+    shifted = _registered_covariance(poses, cov, np.array([500.0, -20.0, 30.0, 0, 0, 0]), np.zeros(6))
+    np.testing.assert_allclose(shifted, cov, rtol=1e-5, atol=1e-12)
+    # the instrument turned by 90 deg about z: x and y of the position swap (y = x', x = -y')
+    turned = _registered_covariance(poses, cov, np.array([0, 0, 0, 0, 0, 90.0]), np.zeros(6))
+    np.testing.assert_allclose(turned[:, 0, 0], cov[:, 1, 1], rtol=1e-5)
+    np.testing.assert_allclose(turned[:, 1, 1], cov[:, 0, 0], rtol=1e-5)
+    np.testing.assert_allclose(turned[:, 2, 2], cov[:, 2, 2], rtol=1e-5)
+    poses[3] = np.nan
+    assert np.isnan(_registered_covariance(poses, cov, np.zeros(6), np.zeros(6))[3]).all()
