@@ -232,3 +232,118 @@ def expanded_uncertainty(covariance: np.ndarray, k: float = COVERAGE_FACTOR) -> 
     numpy.ndarray, shape (F, 6)
     """
     return k * np.sqrt(np.maximum(np.diagonal(covariance, axis1=1, axis2=2), 0.0))
+
+
+def split_target_sigma(xyz: np.ndarray, from_instrument: np.ndarray, instrument: InstrumentModel
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split the instrument statement into per-coordinate "sigmas" whose pose covariances add up.
+
+    The statement gives ``sigma = (a + b L) / d`` per coordinate: its two terms add
+    linearly (fully correlated), so ``sigma^2 = (a/d)^2 + (b L/d)^2 + 2 (a/d)(b L/d)``.
+    The pose covariance is linear in the target variances, so the covariances
+    propagated from ``a/d``, ``b L/d`` and ``sqrt(2 a b L)/d`` add up to the one
+    propagated from ``sigma``.  Coordinates whose sigma comes from the export get 0.
+
+    Parameters
+    ----------
+    xyz : numpy.ndarray, shape (3, n, C)
+        Target coordinates (mm).
+    from_instrument : numpy.ndarray of bool, shape (3, n, C)
+        Coordinates whose sigma is the instrument model's.
+    instrument : InstrumentModel
+
+    Returns
+    -------
+    constant, distance, cross : numpy.ndarray, shape (3, n, C)
+        ``a/d``, ``b L/d`` and ``sqrt(2 a b L)/d`` in mm (0 for export sigmas and missing targets).
+    """
+    distance_m = np.nan_to_num(np.sqrt((np.asarray(xyz) ** 2).sum(axis=0)) / 1000.0)   # -> (n, C)
+    use = from_instrument & np.isfinite(xyz)
+    constant = np.where(use, instrument.constant_mm / instrument.divisor, 0.0)
+    distance = np.where(use, instrument.per_metre_mm * distance_m[None] / instrument.divisor, 0.0)
+    return constant, distance, np.sqrt(2.0 * constant * distance)
+
+
+@dataclass
+class CovarianceParts:
+    """Sums over frames of the pose covariance and its parts (the instrument's terms).
+
+    Filled frame block by frame block while poses are derived
+    (:func:`metrology.derive_poses`): the fit residuals over every frame, the
+    covariance parts over a sample of frames spread over the run (two more
+    propagations each); :meth:`summary` gives the mean of each part, stored with
+    the pose parameters.
+    """
+
+    total: np.ndarray
+    constant: np.ndarray
+    distance: np.ndarray
+    cross: np.ndarray
+    frames: int = 0
+    distance_m_sum: float = 0.0
+    distance_count: int = 0
+    chi_square: float = 0.0
+    dof: int = 0
+    sampled: int = 0
+
+    @classmethod
+    def empty(cls) -> CovarianceParts:
+        """No frame yet."""
+        return cls(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 6)))
+
+    def add(self, total: np.ndarray, constant: np.ndarray, distance: np.ndarray, cross: np.ndarray,
+            use: np.ndarray) -> None:
+        """Add frames ``use`` of (C, 6, 6) covariances (the parts broadcast to it)."""
+        finite = use & np.all(np.isfinite(total.reshape(len(total), -1)), axis=1)
+        if not finite.any():
+            return
+        self.total += total[finite].sum(axis=0)
+        self.constant += np.broadcast_to(constant, total.shape)[finite].sum(axis=0)
+        self.distance += np.broadcast_to(distance, total.shape)[finite].sum(axis=0)
+        self.cross += np.broadcast_to(cross, total.shape)[finite].sum(axis=0)
+        self.frames += int(finite.sum())
+
+    def add_distances(self, xyz_mm: np.ndarray, from_instrument: np.ndarray) -> None:
+        """Record the distances (m) of the targets whose sigma is the instrument model's."""
+        distance_m = np.sqrt((np.asarray(xyz_mm) ** 2).sum(axis=0)) / 1000.0   # -> (n, C)
+        use = from_instrument.all(axis=0) & np.isfinite(distance_m)
+        self.distance_m_sum += float(distance_m[use].sum())
+        self.distance_count += int(use.sum())
+
+    def add_residuals(self, normalised_sq: np.ndarray, dof: np.ndarray, use: np.ndarray) -> None:
+        """Add sum over targets of (residual / sigma)^2 per frame (C,) with its degrees of freedom."""
+        keep = use & (dof > 0) & np.isfinite(normalised_sq)
+        self.chi_square += float(normalised_sq[keep].sum())
+        self.dof += int(dof[keep].sum())
+
+    def adopt_split(self, other: CovarianceParts, sampled: int) -> None:
+        """Take the covariance parts and target distances of ``other`` (a sample of the frames)."""
+        self.total, self.constant, self.distance, self.cross = (other.total, other.constant, other.distance,
+                                                                other.cross)
+        self.frames = other.frames
+        self.distance_m_sum, self.distance_count = other.distance_m_sum, other.distance_count
+        self.sampled = sampled
+
+    def summary(self, instrument: InstrumentModel) -> dict:
+        """Mean parts over the frames and the instrument figure split (JSON-serialisable, with units)."""
+        n = max(self.frames, 1)
+        total, constant, distance, cross = (v / n for v in (self.total, self.constant, self.distance,
+                                                             self.cross))
+        return {
+            "unit": "mm² (x, y, z), deg² (alpha, beta, gamma), mm·deg: mean pose covariance over the frames",
+            "frames": int(self.frames),
+            "frames_note": "covariance parts: mean over frames spread over the run (at most 256) with a "
+                           "usable pose; fit residuals: every frame with a usable pose",
+            "total": total.tolist(),
+            "instrument_constant": constant.tolist(),
+            "instrument_distance": distance.tolist(),
+            "instrument_linear_sum": cross.tolist(),
+            "export": (total - constant - distance - cross).tolist(),
+            "mean_target_distance_m": (self.distance_m_sum / self.distance_count
+                                       if self.distance_count else None),
+            "fit_residual_chi_square": float(self.chi_square),
+            "fit_residual_dof": int(self.dof),
+            "instrument_constant_mm": float(instrument.constant_mm),
+            "instrument_per_metre_mm": float(instrument.per_metre_mm),
+            "instrument_kind": instrument.kind,
+        }

@@ -16,7 +16,8 @@ times:
   commanded point and b_i the barycentre of the n attained points x_ij (8.2);
 - path repeatability RT_p = max over i of (l̄_i + 3 S_li), l_ij = |x_ij - b_i|
   (8.3);
-- orientation: AT_a = max_i |ā_i - a_ci| (likewise b, c) and RT_a = max_i 3 S_ai.
+- orientation: AT_a = max_i |ā_i - a_ci| (likewise b, c) and RT_a = max_i 3 S_ai, at
+  the same correspondence points as the position (below).
 
 The worst pose or path point is reported.  Every function below is checked
 against a hand computation in tests/test_reports.py.
@@ -26,7 +27,9 @@ the pose at ``t0 + j T + i T / m`` (T the trajectory period), so lag along the
 path is part of AT (the trajectory error this toolkit studies).  In the normal
 plane (ISO 9283): the attained point is where cycle j's path crosses the plane
 through ``c_i`` normal to the commanded path, so lag along the path does not
-count (``at_p_normal_mm``, ``rt_p_normal_mm``).
+count (``at_p_normal_mm``, ``rt_p_normal_mm``). The orientation characteristics use
+the attained orientation at those same crossings; only where no normal plane exists
+(no commands, or a path whose position does not move) are they paired by time.
 """
 
 from __future__ import annotations
@@ -86,6 +89,11 @@ class PathPerformance:
         sqrt(sum l² / (3 n (n - 1))); for RT sqrt(S_l² / n + 9 S_l² / (2 (n - 1))).
     at_orientation_sampling_deg, rt_orientation_sampling_deg : numpy.ndarray, shape (3,)
         The same for AT_a,b,c (S_a / sqrt(n)) and RT_a,b,c (3 S_a / sqrt(2 (n - 1))).
+    orientation_pairing : str
+        ``"normal plane"``: AT_a,b,c and RT_a,b,c use the attained orientation where each
+        cycle crosses the normal plane of ``c_i`` (the points of ``at_p_normal_mm``);
+        ``"time"``: paired by time in the cycle (no commands, or a path whose position
+        does not move, so no normal plane).
     """
 
     cycles: int
@@ -106,6 +114,15 @@ class PathPerformance:
     rt_p_normal_sampling_mm: float = float("nan")
     at_orientation_sampling_deg: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     rt_orientation_sampling_deg: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    orientation_pairing: str = "time"
+
+
+@dataclass(frozen=True)
+class _NormalPlane:
+    """What :func:`_normal_plane` found: position figures, and orientation at the same points."""
+
+    position: tuple[float, float, int, float, float]
+    orientation: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _period_from_attrs(attrs: Mapping[str, Any]) -> float | None:
@@ -283,8 +300,13 @@ def path_performance(
     rt_o_sampling = 3.0 * s_orient / np.sqrt(2.0 * (n_eff - 1))
     at_n = rt_n = at_n_u = rt_n_u = float("nan")
     n_points = 0
+    pairing = "time"
     if commanded is not None:
-        at_n, rt_n, n_points, at_n_u, rt_n_u = _normal_plane(reference[:, :3], attained[..., :3])
+        normal = _normal_plane(reference, attained)
+        at_n, rt_n, n_points, at_n_u, rt_n_u = normal.position
+        if normal.orientation is not None:  # the orientation at the same correspondence points
+            at_o, rt_o, at_o_sampling, rt_o_sampling = normal.orientation
+            pairing = "normal plane"
     return PathPerformance(
         cycles=cycles, points=points, period_s=float(period), period_source=source,
         at_p_mm=at_p, rt_p_mm=rt_p, at_orientation_deg=np.asarray(at_o, dtype=float),
@@ -292,26 +314,36 @@ def path_performance(
         at_point_mm=at_point, rt_point_mm=rt_point, at_p_normal_mm=at_n, rt_p_normal_mm=rt_n,
         normal_points=n_points, at_p_normal_sampling_mm=at_n_u, rt_p_normal_sampling_mm=rt_n_u,
         at_orientation_sampling_deg=at_o_sampling, rt_orientation_sampling_deg=rt_o_sampling,
+        orientation_pairing=pairing,
     )
 
 
-def _normal_plane(commanded_mm: np.ndarray, attained_mm: np.ndarray) -> tuple[
-        float, float, int, float, float]:
-    """AT_p and RT_p with attained points where each cycle crosses the normal plane of ``c_i``.
+def _normal_plane(commanded: np.ndarray, attained: np.ndarray) -> _NormalPlane:
+    """AT and RT with attained points where each cycle crosses the normal plane of ``c_i``.
+
+    The attained pose of cycle j at path point i is interpolated between the two
+    frames around the crossing (ISO 9283 clauses 8.2 and 8.3: the attained path
+    points lie in the plane through ``c_i`` normal to the commanded path); its
+    position gives AT_p and RT_p, its orientation AT_a,b,c and RT_a,b,c at the
+    same correspondence points.
 
     Parameters
     ----------
-    commanded_mm : numpy.ndarray, shape (m, 3)
-        Commanded path points over one cycle (periodic).
-    attained_mm : numpy.ndarray, shape (n, m, 3)
-        Attained positions of each cycle at the same phases (NaN where unusable).
+    commanded : numpy.ndarray, shape (m, 6)
+        Commanded path poses over one cycle (periodic).
+    attained : numpy.ndarray, shape (n, m, 6)
+        Attained poses of each cycle at the same phases (NaN where unusable).
 
     Returns
     -------
-    tuple
-        AT_p, RT_p (NaN when no point qualifies), the number of path points used,
-        and the sampling standard uncertainties of AT_p and RT_p at their worst points.
+    _NormalPlane
+        ``position``: AT_p, RT_p (NaN when no point qualifies), the number of path
+        points used, and the sampling standard uncertainties of AT_p and RT_p at their
+        worst points; ``orientation`` (None when no point qualifies): AT_a,b,c,
+        RT_a,b,c and their sampling standard uncertainties S_a / sqrt(n) and
+        3 S_a / sqrt(2 (n - 1)) with S_a the largest over the points, shape (3,) each.
     """
+    commanded_mm = commanded[:, :3]
     m = commanded_mm.shape[0]
     tangent = np.roll(commanded_mm, -1, axis=0) - np.roll(commanded_mm, 1, axis=0)     # (m, 3)
     length = np.linalg.norm(tangent, axis=1)
@@ -321,8 +353,8 @@ def _normal_plane(commanded_mm: np.ndarray, attained_mm: np.ndarray) -> tuple[
     half = max(2, m // 8)
     offsets = np.arange(-half, half + 1)                                                 # (W,)
     index = (np.arange(m)[:, None] + offsets[None, :]) % m                               # (m, W)
-    window = attained_mm[:, index, :]                                                    # -> (n, m, W, 3)
-    signed = np.einsum("jiwk,ik->jiw", window - commanded_mm[None, :, None, :], unit)    # (n, m, W)
+    window = attained[:, index, :]                                                       # -> (n, m, W, 6)
+    signed = np.einsum("jiwk,ik->jiw", window[..., :3] - commanded_mm[None, :, None, :], unit)   # (n, m, W)
     d0, d1 = signed[..., :-1], signed[..., 1:]
     crossing = np.isfinite(d0) & np.isfinite(d1) & (d0 * d1 <= 0) & (d0 != d1)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -333,23 +365,27 @@ def _normal_plane(commanded_mm: np.ndarray, attained_mm: np.ndarray) -> tuple[
     s = np.take_along_axis(fraction, best[..., None], axis=-1)                          # (n, m, 1)
     p0 = np.take_along_axis(window, best[..., None, None], axis=2)[:, :, 0, :]
     p1 = np.take_along_axis(window, (best + 1)[..., None, None], axis=2)[:, :, 0, :]
-    point = np.where(found[..., None], p0 + s * (p1 - p0), np.nan)                       # (n, m, 3)
-    usable_cycles = np.any(np.isfinite(attained_mm[..., 0]), axis=1)                    # (n,)
+    point = np.where(found[..., None], p0 + s * (p1 - p0), np.nan)                       # (n, m, 6)
+    usable_cycles = np.any(np.isfinite(attained[..., 0]), axis=1)                       # (n,)
     complete = defined & np.all(found | ~usable_cycles[:, None], axis=0)
     if usable_cycles.sum() < 2 or not complete.any():
         nan = float("nan")
-        return nan, nan, 0, nan, nan
-    point = point[usable_cycles][:, complete]                                            # (n', m', 3)
+        return _NormalPlane((nan, nan, 0, nan, nan))
+    point = point[usable_cycles][:, complete]                                            # (n', m', 6)
     n = point.shape[0]
-    barycentre = point.mean(axis=0)
-    at = np.linalg.norm(barycentre - commanded_mm[complete], axis=1)
-    distance = np.linalg.norm(point - barycentre[None], axis=-1)                         # (n', m')
+    barycentre = point.mean(axis=0)                                                      # (m', 6)
+    at = np.linalg.norm(barycentre[:, :3] - commanded_mm[complete], axis=1)
+    distance = np.linalg.norm(point[..., :3] - barycentre[None, :, :3], axis=-1)        # (n', m')
     s_l = distance.std(axis=0, ddof=1)
     rt = distance.mean(axis=0) + 3.0 * s_l
     i_at, i_rt = int(np.argmax(at)), int(np.argmax(rt))
     at_u = float(np.sqrt(np.sum(distance[:, i_at] ** 2) / (3.0 * n * (n - 1))))
     rt_u = float(s_l[i_rt] * np.sqrt(1.0 / n + 9.0 / (2.0 * (n - 1))))
-    return float(at.max()), float(rt.max()), int(complete.sum()), at_u, rt_u
+    s_orient = point[..., 3:].std(axis=0, ddof=1)                                        # (m', 3)
+    orientation = (np.abs(barycentre[:, 3:] - commanded[complete, 3:]).max(axis=0),
+                   3.0 * s_orient.max(axis=0), s_orient.max(axis=0) / np.sqrt(n),
+                   3.0 * s_orient.max(axis=0) / np.sqrt(2.0 * (n - 1)))
+    return _NormalPlane((float(at.max()), float(rt.max()), int(complete.sum()), at_u, rt_u), orientation)
 
 
 @dataclass(frozen=True)
@@ -393,18 +429,71 @@ class PosePerformance:
     frames: tuple[np.ndarray, ...] = ()
 
 
+# commanded poses closer than this (every position coordinate in mm, every angle in deg) are one
+# pose: the UR10 tracker log's goal poses of repeated cycles differ by up to 0.12 mm and 0.019 deg
+POSE_TOLERANCE_MM = 0.2
+POSE_TOLERANCE_DEG = 0.02
+# a run of discrete static poses jumps between them: the median change of the command between
+# consecutive visits is at least this fraction of the command range (the tracker log: 0.17; a path
+# sampled 30 times a cycle: about 0.07)
+POSE_JUMP_FRACTION = 0.1
+
+
+def _pose_labels(commanded: np.ndarray, usable: np.ndarray, tolerance: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Label each frame with its distinct commanded pose (-1 where unusable).
+
+    Exact (``tolerance=False``): equal commands to 1e-6 mm or deg. With tolerance:
+    commands within ``POSE_TOLERANCE_MM`` / ``POSE_TOLERANCE_DEG`` of each other (chains
+    of them) are one pose, its command the mean over its frames.
+
+    Returns
+    -------
+    label : numpy.ndarray, shape (F,)
+    poses : numpy.ndarray, shape (P, 6)
+    """
+    key = np.round(commanded, 6)
+    distinct, label = np.unique(np.where(usable[:, None], key, np.inf), axis=0, return_inverse=True)
+    label = label.reshape(-1)
+    finite = np.all(np.isfinite(distinct), axis=1)
+    if tolerance and finite.sum() > 1:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+
+        scale = np.array([POSE_TOLERANCE_MM] * 3 + [POSE_TOLERANCE_DEG] * 3)
+        rows = np.flatnonzero(finite)
+        pairs = cKDTree(distinct[rows] / scale).query_pairs(1.0, p=np.inf, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(rows.size, rows.size))
+        _, component = connected_components(graph, directed=False)
+        merged = np.full(distinct.shape[0], -1)
+        merged[rows] = component
+        label = merged[label]
+    else:
+        remap = np.full(distinct.shape[0], -1)
+        remap[finite] = np.arange(int(finite.sum()))
+        label = remap[label]
+    label = np.where(usable, label, -1)
+    n = int(label.max()) + 1 if (label >= 0).any() else 0
+    ok = label >= 0
+    counts = np.maximum(np.bincount(label[ok], minlength=n), 1)
+    poses = np.stack([np.bincount(label[ok], commanded[ok, d], minlength=n) for d in range(6)],
+                     axis=1) / counts[:, None] if n else np.zeros((0, 6))
+    return label, poses
+
+
 def pose_visits(commanded: np.ndarray, usable: np.ndarray | None = None,
-                decimals: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                tolerance: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group frames into visits of repeated commanded poses.
 
-    A visit is a maximal run of consecutive usable frames with the same command
-    (rounded to ``decimals`` mm or deg).
+    A visit is a maximal run of consecutive usable frames at the same commanded pose.
 
     Parameters
     ----------
     commanded : numpy.ndarray, shape (F, 6)
     usable : numpy.ndarray or None, shape (F,) bool
-    decimals : int
+    tolerance : bool
+        False: equal commands (to 1e-6 mm or deg) are one pose; True: commands within
+        ``POSE_TOLERANCE_MM`` and ``POSE_TOLERANCE_DEG`` are one pose.
 
     Returns
     -------
@@ -413,39 +502,62 @@ def pose_visits(commanded: np.ndarray, usable: np.ndarray | None = None,
     visit_of_frame : numpy.ndarray, shape (F,)
         Visit index of each frame, -1 for unusable frames.
     poses : numpy.ndarray, shape (P, 6)
-        The distinct commanded poses.
+        The distinct commanded poses (with tolerance: the mean command of each).
     """
     commanded = np.asarray(commanded, dtype=float)
     n = commanded.shape[0]
     usable = np.ones(n, dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     usable = usable & np.all(np.isfinite(commanded), axis=1)
-    key = np.round(commanded, decimals)
-    poses, pose_of_frame = np.unique(np.where(usable[:, None], key, np.inf), axis=0, return_inverse=True)
-    pose_of_frame = pose_of_frame.reshape(-1)
+    pose_of_frame, poses = _pose_labels(commanded, usable, tolerance)
     start = np.ones(n, dtype=bool)
     start[1:] = (pose_of_frame[1:] != pose_of_frame[:-1]) | ~usable[:-1]
     start &= usable
     visit_of_frame = np.where(usable, np.cumsum(start) - 1, -1)
-    pose_of_visit = pose_of_frame[start]
-    finite = np.all(np.isfinite(poses), axis=1)
-    remap = np.full(poses.shape[0], -1)
-    remap[finite] = np.arange(int(finite.sum()))
-    return remap[pose_of_visit], visit_of_frame, poses[finite]
+    return pose_of_frame[start], visit_of_frame, poses
+
+
+def _repeats(pose_of_visit: np.ndarray, n_poses: int) -> np.ndarray:
+    return np.bincount(pose_of_visit[pose_of_visit >= 0], minlength=n_poses)
+
+
+def _jumps_between_poses(commanded: np.ndarray, usable: np.ndarray) -> bool:
+    """Tell whether the command jumps between discrete poses (no sampled path)."""
+    rows = commanded[usable & np.all(np.isfinite(commanded), axis=1)]
+    if rows.shape[0] < 3:
+        return False
+    scale = np.array([POSE_TOLERANCE_MM] * 3 + [POSE_TOLERANCE_DEG] * 3)
+    step = np.abs(np.diff(rows, axis=0)) / scale                                     # (F-1, 6)
+    moved = step.max(axis=1) > 1.0
+    if not moved.any():
+        return False
+    span = np.ptp(rows, axis=0) / scale
+    relative = (step[moved] / np.where(span > 0, span, np.inf)).max(axis=1)
+    return bool(np.median(relative) >= POSE_JUMP_FRACTION)
 
 
 def is_pose_test(commanded: np.ndarray | None, usable: np.ndarray | None = None) -> bool:
     """Tell whether the commands visit a few poses repeatedly (an ISO 9283 pose test).
 
-    At least one pose is visited twice and there are at most half as many visits
-    as frames or as many distinct poses as half the visits.
+    Either equal commands recur (a pose visited at least twice, and at most half as
+    many distinct poses as visits), or the command jumps between discrete poses
+    (the median change between visits is at least ``POSE_JUMP_FRACTION`` of the
+    command range, as in a static-pose log of a laser tracker) and at least one of
+    them, within ``POSE_TOLERANCE_MM`` / ``POSE_TOLERANCE_DEG``, is visited twice.
     """
     if commanded is None or len(commanded) < 2:
         return False
+    commanded = np.asarray(commanded, dtype=float)
+    usable = np.ones(len(commanded), dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     pose_of_visit, _, poses = pose_visits(commanded, usable)
     if pose_of_visit.size == 0:
         return False
-    visits = np.bincount(pose_of_visit[pose_of_visit >= 0], minlength=len(poses))
-    return bool(visits.max() >= 2 and len(poses) <= 0.5 * pose_of_visit.size)
+    visits = _repeats(pose_of_visit, len(poses))
+    if visits.max() >= 2 and len(poses) <= 0.5 * pose_of_visit.size:
+        return True
+    if not _jumps_between_poses(commanded, usable):
+        return False
+    pose_of_visit, _, poses = pose_visits(commanded, usable, tolerance=True)
+    return bool(_repeats(pose_of_visit, len(poses)).max() >= 2)
 
 
 def pose_performance(measured: np.ndarray, commanded: np.ndarray,
@@ -457,7 +569,14 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
     measured : numpy.ndarray, shape (F, 6)
         Attained poses (mm, deg).
     commanded : numpy.ndarray, shape (F, 6)
-        Commanded poses; equal commands (to 1e-6 mm or deg) are one pose.
+        Commanded poses; equal commands (to 1e-6 mm or deg) are one pose; where none
+        recurs exactly (goal poses that differ slightly from cycle to cycle), commands
+        within ``POSE_TOLERANCE_MM`` / ``POSE_TOLERANCE_DEG`` are one pose, and each
+        visit's attained pose is taken relative to its own command (AP_p = |mean of
+        x_i − c_i|, l_i = |(x_i − c_i) − mean|; with equal commands the ISO 9283
+        formulas unchanged). The orientation deviation of a visit is the small rotation
+        from the command to the attained orientation about the base x, y, z axes (equal to
+        the Euler angles' differences for small deviations, and defined at β = ±90 deg).
     usable : numpy.ndarray or None, shape (F,) bool
 
     Returns
@@ -483,13 +602,32 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
     measured = np.asarray(measured, dtype=float)
     usable = np.ones(measured.shape[0], dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     usable = usable & np.all(np.isfinite(measured), axis=1)
+    commanded = np.asarray(commanded, dtype=float)
     pose_of_visit, visit_of_frame, poses = pose_visits(commanded, usable)
+    exact = pose_of_visit.size and _repeats(pose_of_visit, len(poses)).max() >= 2 and (
+        len(poses) <= 0.5 * pose_of_visit.size)
+    if not exact:  # goal poses that differ slightly from cycle to cycle (is_pose_test)
+        pose_of_visit, visit_of_frame, poses = pose_visits(commanded, usable, tolerance=True)
     n_visits = pose_of_visit.size
     ok = visit_of_frame >= 0
-    counts = np.bincount(visit_of_frame[ok], minlength=n_visits).astype(float)
-    # -> (V, 6): each visit's mean attained pose
-    attained = np.stack([np.bincount(visit_of_frame[ok], measured[ok, d], minlength=n_visits)
-                         for d in range(6)], axis=1) / np.maximum(counts, 1.0)[:, None]
+    counts = np.maximum(np.bincount(visit_of_frame[ok], minlength=n_visits).astype(float), 1.0)
+
+    def per_visit(series: np.ndarray) -> np.ndarray:   # (F, 6) -> (V, 6): each visit's mean
+        return np.stack([np.bincount(visit_of_frame[ok], series[ok, d], minlength=n_visits)
+                         for d in range(6)], axis=1) / counts[:, None]
+
+    # each visit's attained pose relative to its own command (equal commands: attained - c); the
+    # orientation deviation as the small rotation R_attained R_c^T about the base x, y, z axes (deg):
+    # the Euler angles' differences for small angles, and defined near beta = ±90 deg too
+    from scipy.spatial.transform import Rotation
+
+    deviation = np.zeros_like(measured)
+    deviation[ok, :3] = measured[ok, :3] - commanded[ok, :3]
+    if ok.any():
+        turn = (Rotation.from_euler("xyz", measured[ok, 3:], degrees=True)
+                * Rotation.from_euler("xyz", commanded[ok, 3:], degrees=True).inv())
+        deviation[ok, 3:] = turn.as_rotvec(degrees=True)
+    attained = per_visit(deviation)
     cycles = np.bincount(pose_of_visit, minlength=len(poses)) if n_visits else np.zeros(0, int)
     keep = np.flatnonzero(cycles >= 2)
     if keep.size == 0:
@@ -502,8 +640,8 @@ def pose_performance(measured: np.ndarray, commanded: np.ndarray,
         dist = np.linalg.norm(x[:, :3] - bary[:3], axis=1)
         s_l = dist.std(ddof=1)
         s_o = x[:, 3:].std(axis=0, ddof=1)
-        out["ap"].append(np.linalg.norm(bary[:3] - poses[j, :3]))
-        out["apo"].append(bary[3:] - poses[j, 3:])
+        out["ap"].append(np.linalg.norm(bary[:3]))
+        out["apo"].append(bary[3:])
         out["rp"].append(dist.mean() + 3.0 * s_l)
         out["rpo"].append(3.0 * s_o)
         out["apu"].append(np.sqrt(np.sum(dist**2) / (3.0 * n * (n - 1))))

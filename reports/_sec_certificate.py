@@ -11,6 +11,7 @@ from metro.core import software_version
 
 from ._characteristics import Result, headline
 from ._context import AS_LEFT, Context
+from ._format import iso_datetime, units_text
 from ._inputs import ReportInputs
 from ._model import KeyValues, Paragraph, Section, Table
 from ._spec import CHARACTERISTICS, FAIL, NOT_PROVEN, PASS, RULES
@@ -47,11 +48,41 @@ def assumption(ctx: Context) -> dict[str, Any]:
     return dict(value) if isinstance(value, dict) else {}
 
 
+def _instrument_pose_notes(ctx: Context) -> tuple[int, list[str]]:
+    """Count the runs whose poses are the instrument's own (6-DoF probe, rigid body); how their U was read."""
+    notes, count = [], 0
+    for run in ctx.inputs.runs:
+        provenance = run.attrs.get("pose_provenance")
+        params = (provenance.get("parameters") or {}) if isinstance(provenance, dict) else {}
+        if params.get("pose_source") == "instrument":
+            count += 1
+            note = str(params.get("uncertainty_assumption") or "no pose uncertainty in the export")
+            if note not in notes:
+                notes.append(note)
+    return count, notes
+
+
 def accuracy_statement(ctx: Context) -> str:
-    """Return the instrument's accuracy statement in words."""
+    """Return the instrument's accuracy statement in words.
+
+    The stated one (``instrument_accuracy``), else the campaign's target uncertainty
+    model; runs whose poses are the instrument's own 6-DoF poses carry the export's
+    uncertainties instead, and say so (all such runs: no target model is claimed).
+    """
     stated = ctx.meta.get("instrument_accuracy", default="")
     if stated:
-        return stated
+        return units_text(stated)
+    count, notes = _instrument_pose_notes(ctx)
+    own = "the instrument's own poses, their uncertainties from the export: " + "; ".join(notes)
+    with_poses = sum(r.measured is not None for r in ctx.inputs.runs)
+    if count and count >= with_poses:
+        return f"not stated ({own})"
+    model = _model_statement(ctx)
+    return f"{model}; {own}" if count else model
+
+
+def _model_statement(ctx: Context) -> str:
+    """Return the campaign's target uncertainty model ``a + b L`` in words."""
     a = assumption(ctx)
     if "constant_mm" in a:
         constant_um = 1000.0 * float(a["constant_mm"])
@@ -152,14 +183,16 @@ def results_table(
         info = CHARACTERISTICS[r.key]
         k = f"{key}/{r.group}/{r.key}"
         limit = num(f"{k}/limit", r.limit, r.unit) if r.limit is not None else "—"
-        where = (r.run, str(r.cycles) if not r.key.startswith("max_error") else "—") if with_run else ()
+        cycles = str(r.cycles) if not r.key.startswith("max_error") else "—"
+        where = (r.run, cycles) if with_run else (cycles,)
+        u_text = num(f"{k}/U", r.expanded_u, r.unit)
         rows.append(
             (
                 info.label,
                 r.group,
                 *where,
                 f"{num(f'{k}/value', r.value, r.unit)} {r.unit}",
-                f"{num(f'{k}/U', r.expanded_u, r.unit)} {r.unit}",
+                f"{u_text} {r.unit}" if u_text != "n/a" else "not known",
                 f"{limit} {r.unit}" if r.limit is not None else limit,
                 decision_cell(r),
             )
@@ -167,7 +200,7 @@ def results_table(
     columns = (
         "characteristic",
         "robot state",
-        *(("worst run", "cycles n") if with_run else ()),
+        *(("worst run", "cycles n") if with_run else ("n",)),
         "measured value",
         "U (k = 2)",
         "limit",
@@ -178,7 +211,8 @@ def results_table(
         caption,
         columns,
         rows,
-        "value: the worst pose, path point or run of the group; U: expanded uncertainty "
+        ("" if with_run else "n: cycles; ")
+        + "value: the worst pose, path point or run of the group; U: expanded uncertainty "
         "of that value, coverage factor k = 2 (about 95 %); measured values only.",
     )
 
@@ -230,7 +264,7 @@ def certificate(ctx: Context, results: list[Result], created_utc: str) -> Sectio
     )
     instrument = KeyValues(
         (
-            ("Instrument", meta.get("instrument")),
+            ("Instrument", units_text(meta.get("instrument"))),
             ("Serial number", meta.get("instrument_serial")),
             (
                 "Calibration certificate",
@@ -283,14 +317,14 @@ def certificate(ctx: Context, results: list[Result], created_utc: str) -> Sectio
             "Sign-off",
             ("role", "name", "signature", "date"),
             [
-                ("Operator", meta.get("operator"), "_" * 22, "_" * 12),
-                ("Reviewer", meta.get("reviewer"), "_" * 22, "_" * 12),
+                ("Operator", meta.get("operator"), "_" * 22, "____-__-__"),
+                ("Reviewer", meta.get("reviewer"), "_" * 22, "____-__-__"),
             ],
         )
     )
     blocks.append(
         Paragraph(
-            f"Issued {created_utc} by metro {software_version()}. This certificate "
+            f"Issued {iso_datetime(created_utc)} by metro {software_version()}. This certificate "
             "shall not be reproduced except in full. Input file checksums: appendix "
             "Provenance."
         )

@@ -8,6 +8,7 @@ import numpy as np
 
 from ._characteristics import Result
 from ._context import DOF_TITLES, Context, expanded_uncertainty, missing_paragraphs
+from ._format import units_text
 from ._model import HeaderCell, KeyValues, Paragraph, Section, Table
 from ._sec_certificate import accuracy_statement, assumption
 from ._spec import CHARACTERISTICS
@@ -21,8 +22,9 @@ METHOD_TEXT = (
     "repeated n times; for each of m points c_i of the commanded path the attained point of a cycle is "
     "where it crosses the plane through c_i normal to the path; path accuracy AT_p = max_i |b_i − c_i| "
     "with b_i the barycentre of the n attained points, path repeatability RT_p = max_i (l̄_i + 3·S_li). "
-    "Orientation AT_a, RT_a (likewise b, c) pair the points by time in the cycle. The worst pose or path "
-    "point is reported; every recorded complete cycle is used, the first included."
+    "Orientation AT_a = max_i |ā_i − a_ci| and RT_a = max_i 3·S_ai (likewise b, c) use the attained "
+    "orientation at the same points (by time in the cycle only where the position does not move). The "
+    "worst pose or path point is reported; every recorded complete cycle is used, the first included."
 )
 
 
@@ -46,10 +48,12 @@ def _path_tables(ctx: Context) -> list[Table]:
                 num(f"{key}/rt_p_mm", path.rt_p_mm, "mm"),
             )
         )
+        by_plane = path.orientation_pairing == "normal plane"
         orientation.append(
             (
                 run.name,
-                num(f"{key}/points", path.points, "count"),
+                "normal plane" if by_plane else "by time",
+                num(f"{key}/orientation_points", path.normal_points if by_plane else path.points, "count"),
                 *(
                     num(f"{key}/at_{n}_deg", v, "deg")
                     for n, v in zip("abc", path.at_orientation_deg, strict=True)
@@ -80,8 +84,10 @@ def _path_tables(ctx: Context) -> list[Table]:
         ),
     )
     orient_header = (
-        (HeaderCell("run"), HeaderCell("points m"), HeaderCell("AT (deg)", 3), HeaderCell("RT (deg)", 3)),
+        (HeaderCell("run"), HeaderCell("pairing"), HeaderCell("points m"), HeaderCell("AT (deg)", 3),
+         HeaderCell("RT (deg)", 3)),
         (
+            HeaderCell(""),
             HeaderCell(""),
             HeaderCell(""),
             HeaderCell("a (α)"),
@@ -108,7 +114,10 @@ def _path_tables(ctx: Context) -> list[Table]:
             "Path accuracy and repeatability per run, orientation",
             orient_header,
             tuple(orientation),
-            "points paired by their time in the cycle.",
+            "normal plane: the attained orientation where each cycle crosses the plane through c_i normal "
+            "to the path, the same points as the position's AT_p and RT_p (ISO 9283 8.2, 8.3); by time: "
+            "a path whose position does not move has no normal plane, its points are paired by their time "
+            "in the cycle.",
         ),
     ]
 
@@ -184,6 +193,24 @@ def method(ctx: Context) -> Section:
     return Section("method", "Method: ISO 9283 characteristics per run", tuple(blocks), tuple(missing))
 
 
+def _registration_text(ctx: Context) -> str:
+    """Return how registration and alignment enter, in words (registered instrument poses named)."""
+    registered = []
+    for run in ctx.inputs.runs:
+        provenance = run.attrs.get("pose_provenance")
+        params = (provenance.get("parameters") or {}) if isinstance(provenance, dict) else {}
+        if isinstance(params.get("registration"), dict):
+            registered.append(run.name)
+    text = "base frames fitted to the same targets: included in the pose covariance"
+    if registered:
+        text += (f"; run(s) {', '.join(registered)}: the instrument's poses registered to the robot by a "
+                 "best fit to the commanded poses, the pose covariance carried through with the two "
+                 "transforms held fixed; the transforms' own uncertainty (in the provenance) is not "
+                 "included: it is one rigid transform for all poses (it changes AP, not RP), and the best "
+                 "fit takes up the rigid part of the robot's error")
+    return text
+
+
 def _um(value_mm: float) -> float:
     return 1000.0 * value_mm
 
@@ -196,7 +223,8 @@ def budget(ctx: Context, results: list[Result]) -> Section:
     blocks: list[Any] = [
         KeyValues(
             (
-                ("Instrument", f"{ctx.meta.get('instrument')}: {accuracy_statement(ctx)}"),
+                ("Instrument", f"{units_text(ctx.meta.get('instrument'))}: {accuracy_statement(ctx)}"
+                 if ctx.meta.get("instrument", default="") else accuracy_statement(ctx)),
                 (
                     "Per-target uncertainties from the export",
                     "used where the export gives them"
@@ -204,14 +232,29 @@ def budget(ctx: Context, results: list[Result]) -> Section:
                     else "not used (the accuracy statement applies to every target)",
                 ),
                 (
+                    "Instrument terms",
+                    "the accuracy statement a + b·L is one standard uncertainty per target coordinate "
+                    "(L: the target's distance from the instrument); its two terms add linearly, so the "
+                    "budget shows the part of the pose variance due to a alone, to b·L alone, and their "
+                    "cross term (2·u_a·u_b for targets at one distance, correlation +1); these lines and "
+                    "the export's per-target uncertainties are parts of the same pose covariance and "
+                    "combine in quadrature to it. Where the poses were derived without this split "
+                    "(older campaigns, Monte Carlo propagation, an instrument's own 6-DoF poses) the "
+                    "budget shows one instrument line",
+                ),
+                (
+                    "Target fit residuals",
+                    "the residuals of the circle or layout fits, against the stated target uncertainty: "
+                    "s0² = Σ(r/σ)² / ν over the usable frames (ν degrees of freedom); when s0² exceeds the "
+                    "95 % quantile of χ²/ν the targets scatter more than stated and (s0² − 1)·u² is added "
+                    "(type A); otherwise nothing is added",
+                ),
+                (
                     "Propagation",
                     "first order (JCGM 102) from the target coordinates through the circle fits, the "
                     "base and platform frames and the pose: the 6×6 pose covariance of every frame",
                 ),
-                (
-                    "Registration and alignment",
-                    "included in the pose covariance (the frames are fitted to the same targets)",
-                ),
+                ("Registration and alignment", _registration_text(ctx)),
                 (
                     "Time base",
                     "commands and poses share the clock of the recording; a time offset moves points "
@@ -259,11 +302,14 @@ def budget(ctx: Context, results: list[Result]) -> Section:
             continue
         scale, unit = (1000.0, "µm") if r.unit == "mm" else (1.0, "deg")
         key = f"budget/{r.group}/{r.key}"
+        # the symbol and the robot state on two lines of the first column: the contribution column
+        # keeps the width for its words
+        label, symbol = CHARACTERISTICS[r.key].label, r.key.rsplit("_", 1)[0]
+        first = (label[label.index(symbol):] if symbol in label else label, r.group)
         for i, c in enumerate(r.contributions):
             budget_rows.append(
                 (
-                    CHARACTERISTICS[r.key].label if i == 0 else "",
-                    r.group if i == 0 else "",
+                    first[i] if i < len(first) else "",
                     c.name,
                     c.kind,
                     f"{num(f'{key}/{i}/u', scale * c.u, unit)} {unit}",
@@ -273,7 +319,6 @@ def budget(ctx: Context, results: list[Result]) -> Section:
             )
         budget_rows.append(
             (
-                "",
                 "",
                 "combined u_c; U (k = 2)",
                 "",
@@ -287,12 +332,16 @@ def budget(ctx: Context, results: list[Result]) -> Section:
             Table.simple(
                 "uncertainty-budget",
                 "Uncertainty budget of each reported characteristic",
-                ("characteristic", "robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
+                ("characteristic, robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
                 budget_rows,
-                "instrument: the pose uncertainty in its worst direction, taken as fully correlated between "
-                "cycles (averaging does not reduce it); cycles: for AP and AT the standard uncertainty of "
-                "the barycentre, sqrt(Σ l² / (3 n (n − 1))); for RP and RT that of l̄ + 3·S_l, "
-                "S_l·sqrt(1/n + 9/(2(n − 1))). Contributions uncorrelated, combined in quadrature.",
+                "instrument: the pose uncertainty in its worst direction (per DOF for orientation), split "
+                "into the accuracy statement's terms a, b·L (L: mean target distance) and their cross term "
+                "where the poses store the split, taken as fully correlated between cycles (averaging does "
+                "not reduce it); target fit residuals: s0² = Σ(r/σ)²/ν, nothing added when consistent "
+                "with the statement (χ² test, 95 %), else (s0² − 1)·u²; cycles: for AP and AT the "
+                "standard uncertainty of the barycentre, sqrt(Σ l² / (3 n (n − 1))); for RP and RT that "
+                "of l̄ + 3·S_l, S_l·sqrt(1/n + 9/(2(n − 1))). Contributions uncorrelated, combined in "
+                "quadrature.",
             )
         )
     blocks += missing_paragraphs(missing)

@@ -69,6 +69,7 @@ def _score_table(ctx: Context, key: str, caption: str, runs: list[RunInput], col
 def _predicted_compensation(ctx: Context) -> Table | None:
     num = ctx.num
     rows = []
+    exact: list[str] = []  # methods whose predicted residual is zero by construction: no row
     for item in ctx.inputs.predicted_compensation:
         before = ctx.stats.get(item.run)
         if before is None:
@@ -77,19 +78,25 @@ def _predicted_compensation(ctx: Context) -> Table | None:
         finite = np.isfinite(residual_p)
         mean = float(residual_p[finite].mean()) if finite.any() else float("nan")
         peak = float(residual_p[finite].max()) if finite.any() else float("nan")
+        if peak < 5e-6:  # prints as 0.00000 mm: the model inverted exactly, nothing to read
+            if item.method not in exact:
+                exact.append(item.method)
+            continue
         key = f"predictions/compensation/{item.run}/{item.method}"
         rows.append((trajectory_text(ctx.run(item.run)), item.method,
                      num(f"{key}/before_mae_mm", before.position_mae_mm, "mm"),
                      num(f"{key}/predicted_mae_mm", mean, "mm"), num(f"{key}/predicted_max_mm", peak, "mm")))
+    omitted = (f" Not listed: {', '.join(exact)} — a predicted residual below 0.00001 mm on every "
+               "trajectory (zero by construction: the command inverts the model exactly)." if exact else "")
     if not rows:
         return None
     return Table.simple(
         "predicted-compensation", "Predicted by the model: position error left after compensation "
-        "(not measured)", ("trajectory", "method", "measured mean |e_p| before (mm)",
-                           "predicted mean |e_p| after (mm)", "predicted max |e_p| after (mm)"), rows,
+        "(not measured)", ("trajectory", "method", "before, measured: mean |e_p| (mm)",
+                           "after, predicted: mean |e_p| (mm)", "after, predicted: max |e_p| (mm)"), rows,
         "predicted residual = commanded + predicted error − desired: what the model expects to remain. "
-        "It is not an achieved accuracy; for the iterative method it is near zero by construction. "
-        "Achieved accuracy: the measured compensation in the Compensation section.")
+        "It is not an achieved accuracy. Achieved accuracy: the measured compensation in the "
+        "Compensation section." + omitted)
 
 
 def models(ctx: Context) -> Section:
@@ -173,13 +180,18 @@ def calibration(ctx: Context) -> Section:
         return Section("calibration", "Kinematic calibration",
                        (Paragraph(f"Missing: {missing[0]}.", "missing"),), missing)
     identifiable = sum(p.identifiable for p in cal.parameters)
-    condition = num("calibration/condition_number", cal.condition_number, "1")
+    condition = num("calibration/condition_number", cal.condition_number, "significant")
     well = np.isfinite(cal.condition_number) and cal.condition_number < CONDITION_GUIDANCE
+    n_params = len(cal.parameters)
     statement = (
-        f"{identifiable} of {len(cal.parameters)} parameters are identifiable from the "
-        f"{num('calibration/n_poses', cal.n_poses, 'count')} poses (rank "
-        f"{num('calibration/rank', cal.rank, 'count')}); the others are combinations the measurements cannot "
-        f"separate and stay at their nominal values. Condition number {condition} "
+        f"{identifiable} of {n_params} parameters are identifiable on their own from the "
+        f"{num('calibration/n_poses', cal.n_poses, 'count')} poses: their corrections are listed with "
+        f"U below. The identification Jacobian has rank {num('calibration/rank', cal.rank, 'count')}: the "
+        f"poses determine {num('calibration/rank', cal.rank, 'count')} independent combinations of the "
+        f"{n_params} parameters; the {n_params - identifiable} parameters that are not identifiable on their "
+        f"own enter only in combinations the measurements cannot separate: their values below are one "
+        f"minimum-norm split of those combinations, without U, and are not to be used one by one. "
+        f"Condition number {condition} "
         f"({'below' if well else 'above'} the guidance of {CONDITION_GUIDANCE:g}); "
         + ("the identification converged." if cal.converged else f"the identification did NOT converge "
                                                                   f"({cal.reason}).")
@@ -188,8 +200,9 @@ def calibration(ctx: Context) -> Section:
     blocks.append(KeyValues((
         ("RMS leg residual before (mm)", num("calibration/rms_before_mm", cal.rms_residual_before_mm, "mm")),
         ("RMS leg residual after (mm)", num("calibration/rms_after_mm", cal.rms_residual_after_mm, "mm")),
-        ("Reduced χ²", num("calibration/chi2_reduced", cal.chi2_reduced, "1")),
-        ("Noise amplification index", num("calibration/noise_amplification", cal.noise_amplification, "1")),
+        ("Reduced χ²", num("calibration/chi2_reduced", cal.chi2_reduced, "significant")),
+        ("Noise amplification index", num("calibration/noise_amplification", cal.noise_amplification,
+                                           "significant")),
     ), "Fit"))
     rows = []
     for p in cal.parameters:
@@ -200,5 +213,5 @@ def calibration(ctx: Context) -> Section:
         "calibration", "Identified parameter corrections", ("parameter", "value (mm)", "U, k = 2 (mm)",
                                                             "identifiable"),
         rows, "U = 2 × the standard uncertainty from the identification covariance; n/a where the "
-              "parameter is not identifiable (kept at nominal)."))
+              "parameter is not identifiable on its own (its value is part of a combination)."))
     return Section("calibration", "Kinematic calibration", tuple(blocks), ())

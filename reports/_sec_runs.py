@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,7 @@ from ._context import (
     missing_paragraphs,
     trajectory_text,
 )
+from ._format import iso_datetime, units_text
 from ._inputs import RunInput
 from ._model import Figure, KeyValues, Paragraph, Section, Table
 from ._sec_certificate import assumption, robot_toml_of
@@ -177,8 +179,8 @@ def robot_text(robot_toml: Any) -> str:
 
 
 _LABELS = {
-    "constant_mm": "instrument constant (mm)",
-    "per_metre_mm": "distance term (mm per m)",
+    "constant_mm": "instrument constant a (µm)",
+    "per_metre_mm": "distance term b (µm per m)",
     "interpretation": "the figures are",
     "use_export_sigmas": "per-target uncertainties from the export",
     "instrument": "instrument",
@@ -231,8 +233,8 @@ def provenance(ctx: Context, created_utc: str) -> Section:
     runs = ctx.inputs.runs
     items = [
         ("Campaign file", ctx.inputs.campaign_path),
-        ("Campaign created", str(meta.get("created_utc", "")) or "not stated"),
-        ("Report created", created_utc),
+        ("Campaign created", iso_datetime(str(meta.get("created_utc", ""))) or "not stated"),
+        ("Report created", iso_datetime(created_utc)),
         ("Robot description", robot_text(robot_toml_of(ctx.inputs))),
         ("Runs", ", ".join(r.name for r in runs) or "none"),
         ("Software", f"metro {software_version()}"),
@@ -243,7 +245,10 @@ def provenance(ctx: Context, created_utc: str) -> Section:
         label = _LABELS.get(key, key.replace("_", " "))
         if isinstance(value, bool):
             value = "used" if value else "not used"
-        items.append((f"Uncertainty assumption: {label}", str(value)))
+        elif key in ("constant_mm", "per_metre_mm"):
+            with contextlib.suppress(TypeError, ValueError):
+                value = f"{1000.0 * float(value):g}"
+        items.append((f"Uncertainty assumption: {label}", units_text(str(value))))
     blocks: list[Any] = [KeyValues(tuple(items), "Campaign")]
     missing = []
     table = _input_files(ctx)
