@@ -240,7 +240,7 @@ def test_tracker_cube_test_gives_ap_rp_with_u_and_cycles_on_page_1(tmp_path):
     # the instrument's own poses: no target accuracy model is claimed for them
     assert "5 µm + 10 µm/m" not in page1
     assert "uncertainties from the export" in " ".join(page1.split())
-    assert "Method            pose accuracy AP and repeatability RP (ISO 9283:1998, 7.2)" in page1
+    assert "Method pose accuracy AP and repeatability RP (ISO 9283:1998, 7.2)" in " ".join(page1.split())
 
 
 # ---------------------------------------------------------------------------- 4. number formats
