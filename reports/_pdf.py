@@ -296,12 +296,12 @@ class _Layout:
         widths = list(natural)
         if sum(widths) > TEXT_W_IN:
             minimum = [self._min_width(block, j, size) for j in range(ncol)]
-            while sum(widths) > TEXT_W_IN + 1e-6:
-                shrinkable = [j for j in range(ncol) if widths[j] > minimum[j] + 1e-6]
-                if not shrinkable:
-                    break
-                j = max(shrinkable, key=lambda k: widths[k] - minimum[k])
-                widths[j] = max(minimum[j], widths[j] - (sum(widths) - TEXT_W_IN))
+            # every column gives up width in proportion to its slack above its minimum, so
+            # no one column is squeezed into a tall stack of short lines
+            slack = [max(0.0, widths[j] - minimum[j]) for j in range(ncol)]
+            cut = min(sum(widths) - TEXT_W_IN, sum(slack))
+            if cut > 0:
+                widths = [widths[j] - cut * slack[j] / sum(slack) for j in range(ncol)]
         line_h = _line_h(size)
 
         def cell_lines(text: str, width: float, weight: str = "normal") -> list[str]:
@@ -356,7 +356,10 @@ class _Layout:
         group = ""          # first-column value of the group a row belongs to (blank = as above)
         for index, (row, lines, h) in enumerate(body_rows):
             last = index == len(body_rows) - 1
-            if h + (notes_h if last else 0.0) > self.flow.room() and index > 0:
+            need = h + (notes_h if last else 0.0)
+            if index == len(body_rows) - 2 and index > 1:
+                need += body_rows[-1][2] + notes_h      # the last row never goes alone onto a page
+            if need > self.flow.room() and index > 0:
                 self.flow.line(x0, x0 + total_w, self.flow.y, 0.9, "#222222")
                 self.flow.new_page()
                 start(True)
