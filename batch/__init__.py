@@ -9,7 +9,7 @@ report folder, resumably and in parallel across runs.
 
 from ._demo import SAMPLE_MANIFEST, DemoResult, run_demo
 from ._digest import TIME_ATTRS, campaign_differences, campaign_digest, campaign_items
-from ._exceptions import BatchError
+from ._exceptions import BatchError, CampaignInterrupted
 from ._executors import EXECUTORS, DaskExecutor, LocalExecutor, default_jobs, make_executor
 from ._manifest import (
     ROLES,
@@ -36,6 +36,7 @@ __all__ = [
     "STEPS",
     "TIME_ATTRS",
     "BatchError",
+    "CampaignInterrupted",
     "CampaignInfo",
     "CampaignResult",
     "CompensationPlan",

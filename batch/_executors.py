@@ -16,11 +16,13 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from metro.core import interrupts_deferred
+
 from ._exceptions import BatchError
 
 EXECUTORS: tuple[str, ...] = ("local", "dask")
 # Imported once by the fork server (what a worker's first task would import anyway).
-_PRELOAD: tuple[str, ...] = ("numpy", "pandas", "scipy.optimize", "kinematics", "metrology",
+_PRELOAD: tuple[str, ...] = ("numpy", "pandas", "scipy.optimize", "metro.kinematics", "metro.metrology",
                              "metro.batch._steps")
 
 
@@ -103,7 +105,11 @@ class LocalExecutor:
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                                     initializer=_ignore_interrupts) as pool:
             try:
-                with _worker_environment(), _sigint_blocked():  # the processes start with it blocked
+                # The workers start while submitting. A Ctrl-C then is held back until every
+                # worker is started and known to the pool (one cut off half-way would print a
+                # traceback of its own once the pool is gone), and the processes start with
+                # SIGINT blocked (the fork server, while it imports, included).
+                with _worker_environment(), interrupts_deferred(), _sigint_blocked():
                     futures = {pool.submit(_guarded, fn, task): i for i, task in enumerate(tasks)}
                 for future in concurrent.futures.as_completed(futures):
                     try:
@@ -210,7 +216,7 @@ def _sigint_blocked() -> Iterator[None]:
     A started process inherits the blocked mask across exec, so a Ctrl-C sent to the whole
     process group cannot interrupt the fork server while it imports (a traceback on the
     terminal); the signal still reaches this process, through its other threads or once
-    the mask is restored.
+    the mask is restored (:func:`core.interrupts_deferred` holds it back until then).
     """
     import signal
     import threading

@@ -32,7 +32,7 @@ from typing import Any
 
 from metro.core import atomic_path, file_sha256, software_version
 
-from ._exceptions import BatchError
+from ._exceptions import BatchError, CampaignInterrupted
 from ._executors import DaskExecutor, LocalExecutor
 from ._manifest import STEPS, Manifest, RunSpec
 from ._state import StepState, sha256_json
@@ -325,6 +325,7 @@ class _Context:
     run_info: dict[str, dict[str, Any]] = field(default_factory=dict)
     run_failure: dict[str, str] = field(default_factory=dict)
     outcomes: list[StepOutcome] = field(default_factory=list)
+    step: str = "the campaign metadata"  # the step in progress (the interrupt line names it)
 
     @property
     def campaign_path(self) -> Path:
@@ -422,39 +423,84 @@ def run_campaign(manifest: Manifest | str | os.PathLike[str], out_dir: str | os.
         _remove_stale_temporaries(out)
         ctx = _Context(manifest=manifest, out_dir=out, state=StepState(out), force=force,
                        progress=progress if hasattr(progress, "bar") else _Progress(bool(progress)))
-        campaign_path = _step_metadata(ctx)
-        with _timed(ctx):
-            _step_prune(ctx)
-        with _timed(ctx):
-            _step_measure(ctx, executor)
-        with _timed(ctx):
-            calibrated_path = _step_calibrate(ctx)
-        with _timed(ctx):
-            model_path = _step_train(ctx)
-        with _timed(ctx):
-            predictions = _step_evaluate(ctx, model_path)
-        with _timed(ctx):
-            residual_path = _step_train_residual(ctx, calibrated_path)
-        with _timed(ctx):
-            compensated = _step_compensate(ctx, model_path, calibrated_path, residual_path)
-        with _timed(ctx):
-            refined = _step_refine(ctx)
-        with _timed(ctx):
-            reports = _step_report(ctx, model_path)
-        result = CampaignResult(
-            manifest=manifest.path, out_dir=out, campaign_path=campaign_path,
-            model_path=model_path, calibrated_path=calibrated_path, compensated=tuple(compensated),
-            refined=tuple(refined), reports=tuple(reports),
-            runs=tuple(_run_summaries(ctx, predictions)), steps=tuple(ctx.outcomes),
-            executor=executor.description)
-        with atomic_path(out / SUMMARY_FILE) as tmp:
-            tmp.write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
+        try:
+            return _run_steps(ctx, executor)
+        except CampaignInterrupted:
+            raise
+        except KeyboardInterrupt:  # Ctrl-C: the writes in progress were abandoned, say what is kept
+            raise CampaignInterrupted(out, ctx.step, _kept(ctx)) from None
+
+
+def _run_steps(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> CampaignResult:
+    """Run every step of the plan in order, then write ``summary.json`` (:func:`run_campaign`'s body)."""
+    manifest, out = ctx.manifest, ctx.out_dir
+    campaign_path = _step_metadata(ctx)
+    with _timed(ctx, "prune"):
+        _step_prune(ctx)
+    with _timed(ctx, "ingest and pose"):
+        _step_measure(ctx, executor)
+    with _timed(ctx, "calibrate"):
+        calibrated_path = _step_calibrate(ctx)
+    with _timed(ctx, "train"):
+        model_path = _step_train(ctx)
+    with _timed(ctx, "evaluate"):
+        predictions = _step_evaluate(ctx, model_path)
+    with _timed(ctx, "train residual"):
+        residual_path = _step_train_residual(ctx, calibrated_path)
+    with _timed(ctx, "compensate"):
+        compensated = _step_compensate(ctx, model_path, calibrated_path, residual_path)
+    with _timed(ctx, "refine"):
+        refined = _step_refine(ctx)
+    with _timed(ctx, "report"):
+        reports = _step_report(ctx, model_path)
+    ctx.step = "the summary"
+    result = CampaignResult(
+        manifest=manifest.path, out_dir=out, campaign_path=campaign_path,
+        model_path=model_path, calibrated_path=calibrated_path, compensated=tuple(compensated),
+        refined=tuple(refined), reports=tuple(reports),
+        runs=tuple(_run_summaries(ctx, predictions)), steps=tuple(ctx.outcomes),
+        executor=executor.description)
+    with atomic_path(out / SUMMARY_FILE) as tmp:
+        tmp.write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
     return result
 
 
+#: what a step's items are called in the interrupt line
+_ITEM_UNITS = {"ingest": "run", "pose": "run", "evaluate": "run", "compensate": "command",
+               "refine": "iteration"}
+
+
+def _count(n: int, unit: str) -> str:
+    return f"{n} {unit}" + ("" if n == 1 else "s")
+
+
+def _kept(ctx: _Context) -> tuple[str, ...]:
+    """List what is stored and recorded when Ctrl-C ended the run: completed steps, measured runs."""
+    kept: list[str] = []
+    total = len(ctx.manifest.runs)
+    outcomes = {o.step: o for o in ctx.outcomes}
+    for outcome in ctx.outcomes:
+        if outcome.status not in ("done", "up to date", "partial") or outcome.step == "prune":
+            continue
+        if outcome.step == "pose" and "ingest" in outcomes:
+            continue  # said with ingest
+        items = outcome.computed + outcome.skipped
+        name = "ingest and pose" if outcome.step == "ingest" and "pose" in outcomes else outcome.step
+        unit = _ITEM_UNITS.get(outcome.step)
+        kept.append(f"{name} ({_count(items, unit)})" if unit else name)
+    if ctx.step == "ingest and pose":
+        runs = [r.name for r in ctx.manifest.runs if r.name in ctx.run_info]
+        if runs:
+            names = f" ({', '.join(runs)})" if len(runs) <= 5 else ""
+            what = "ingest and pose" if ctx.planned("pose") else "ingest"
+            kept.append(f"{what} of {len(runs)} of {_count(total, 'run')}{names}")
+    return tuple(kept)
+
+
 @contextlib.contextmanager
-def _timed(ctx: _Context) -> Iterator[None]:
-    """Set ``wall_s`` on the first outcome the enclosed step appends."""
+def _timed(ctx: _Context, step: str) -> Iterator[None]:
+    """Name ``step`` as the one in progress; set ``wall_s`` on the first outcome it appends."""
+    ctx.step = step
     first = len(ctx.outcomes)
     start = time.perf_counter()
     yield

@@ -43,8 +43,12 @@ def run(manifest: str, out_dir: str | None, jobs: int | None, force: bool, execu
     from ._progress import Reporter
 
     pool = batch.make_executor(executor, jobs=jobs, scheduler=scheduler)
-    result = batch.run_campaign(manifest, out_dir, executor=pool, force=force,
-                                       progress=Reporter(progress))
+    try:
+        result = batch.run_campaign(manifest, out_dir, executor=pool, force=force,
+                                    progress=Reporter(progress))
+    except batch.CampaignInterrupted as exc:  # Ctrl-C: one line saying what is kept, exit 130
+        click.echo(f"interrupted {exc}; rerun `metro campaign run` to resume", err=True)
+        raise click.exceptions.Exit(130) from None
     click.echo(batch.format_summary(result))
     _echo_outputs(result)
     if not result.ok:

@@ -1,11 +1,13 @@
-"""Atomic file output: write to a temporary sibling, then rename into place.
+"""Atomic, durable file output: write to a temporary sibling, fsync it, rename it into place.
 
 Every output metro writes goes through :func:`atomic_path` (or :func:`atomic_directory`),
 which also holds the promises of docs/reliability.md: links are written through (the
 link's target is replaced, the link kept), a read-only output is refused, the mode of
 a replaced file is kept, a full disk is one clean error, temporaries left by killed
 processes are cleaned, and every committed output is recorded so that an interrupted
-command can say truthfully what it stored (:func:`committed_outputs`).
+command can say truthfully what it stored (:func:`committed_outputs`). The temporary is
+flushed to the disk (``fsync``) before the rename and its folder after it, so an output
+said to be stored survives a power cut (the old or the new file, never an empty one).
 """
 
 from __future__ import annotations
@@ -205,12 +207,21 @@ def _temporary_name(final: Path) -> Path:
 
 
 @contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """Hold Ctrl-C (SIGINT) back in the main thread so that a commit and its record go together.
+def interrupts_deferred() -> Iterator[None]:
+    """Hold Ctrl-C (SIGINT) back in the main thread until the enclosed block is done.
 
-    A process-wide signal may be delivered to any thread, so masking it in the main
-    thread is not enough: the Python-level handler is swapped for one that only notes
-    the signal, and the original handler runs once the commit is recorded.
+    For work that must not be cut in two: a commit and its record, the start of a worker
+    process (a worker half-started when its parent gives up prints a traceback of its
+    own). A process-wide signal may be delivered to any thread, so masking it in the main
+    thread is not enough: the Python-level handler is swapped for one that only notes the
+    signal, and the original handler runs once the block is left (so a Ctrl-C during the
+    block still ends the command, right after it). Outside the main thread, or where
+    SIGINT is ignored, nothing is changed.
+
+    Examples
+    --------
+    >>> with interrupts_deferred():
+    ...     pass   # a Ctrl-C here is handled on leaving the block
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -227,6 +238,29 @@ def _signals_deferred() -> Iterator[None]:
             signal.raise_signal(signal.SIGINT)
 
 
+def _fsync_path(path: Path, directory: bool = False) -> None:
+    """Flush ``path`` (a file's data, or with ``directory`` a folder's entries) to the disk."""
+    fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
+    try:
+        os.fsync(fd)
+    except OSError as exc:  # some file systems cannot sync a folder: the rename is still atomic
+        if not directory or exc.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF):
+            raise
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(path: Path) -> None:
+    """Flush a written temporary to the disk: a file, or every file and folder under a folder."""
+    if not path.is_dir():
+        _fsync_path(path)
+        return
+    for entry in sorted(path.rglob("*")):
+        if not entry.is_symlink():
+            _fsync_path(entry, directory=entry.is_dir())
+    _fsync_path(path, directory=True)
+
+
 def _is_disk_full(exc: BaseException) -> bool:
     if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
         return True
@@ -236,11 +270,15 @@ def _is_disk_full(exc: BaseException) -> bool:
 def _commit(tmp: Path, final: Path, mode: int | None) -> None:
     if _INTERRUPTED.is_set():
         raise KeyboardInterrupt
-    with _signals_deferred():
+    # durable, not only atomic: the data is on the disk before the name points at it, and the
+    # rename is on the disk before the command says "stored" (a power cut leaves old or new)
+    _fsync_tree(tmp)
+    with interrupts_deferred():
         if mode is not None and not tmp.is_dir():
             os.chmod(tmp, mode)
         os.replace(tmp, final)
         _COMMITTED.append(final)
+    _fsync_path(final.parent, directory=True)  # the rename itself, once
 
 
 @contextlib.contextmanager
@@ -253,7 +291,9 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     the link kept); an existing read-only ``path`` is refused before anything is
     written and the mode of a replaced file is kept; a full disk raises one
     :class:`OutputError` ("No space left on device; <path> unchanged"). Temporaries
-    of ``path`` left by killed processes are removed first.
+    of ``path`` left by killed processes are removed first. On success the sequence is
+    write → ``fsync`` (temporary) → rename → ``fsync`` (folder): once the block is left,
+    the new file is on the disk.
 
     Parameters
     ----------
@@ -333,14 +373,22 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
         if _INTERRUPTED.is_set():
             raise KeyboardInterrupt
         final.mkdir(exist_ok=True)
-        with _signals_deferred():
+        for entry in sorted(staging.rglob("*")):
+            if entry.is_file() and not entry.is_symlink():
+                _fsync_path(entry)  # each file's data, before its name moves
+        folders = {final}
+        with interrupts_deferred():
             for entry in sorted(staging.rglob("*")):
                 target = final / entry.relative_to(staging)
                 if entry.is_dir():
                     target.mkdir(exist_ok=True)
                 else:
                     os.replace(entry, target)
+                    folders.add(target.parent)
             _COMMITTED.append(final)
+        for folder in sorted(folders, key=lambda f: len(f.parts), reverse=True):
+            _fsync_path(folder, directory=True)  # the renames, once per folder
+        _fsync_path(final.parent, directory=True)  # a new ``final`` itself
     except BaseException as exc:
         if _is_disk_full(exc):
             raise OutputError(f"No space left on device; {path} unchanged") from None
