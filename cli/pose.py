@@ -136,15 +136,14 @@ def pose(campaign: str, run: str, robot: str | None, replace: bool, register: bo
         echo_pose_result(campaign, run, result.pose, [])
         return
     chosen = pose_run_options(**options)
-    store = metrology.Campaign(campaign)
-    # (a run of instrument body poses has no targets: pose_run says so itself)
-    if not replace and store.has_run(run) and {"poses", "targets"} <= set(store.run_parts(run)):
-        raise click.ClickException(f"{campaign}: run {run!r} already has poses (use --replace to derive "
-                                   f"them again)")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", metrology.AlignmentWarning)
-        result = workflows.pose_run(campaign, run, base_ids=chosen.base_ids, platform_ids=chosen.platform_ids,
-                                    uncertainty=chosen.uncertainty, robot=robot, gate_k=chosen.gate_k,
-                                    mc_samples=chosen.mc_samples, seed=chosen.seed, align=chosen.align,
-                                    frame_method=chosen.frame_method)
+        try:
+            result = workflows.pose_run(campaign, run, base_ids=chosen.base_ids,
+                                        platform_ids=chosen.platform_ids, uncertainty=chosen.uncertainty,
+                                        robot=robot, gate_k=chosen.gate_k, mc_samples=chosen.mc_samples,
+                                        seed=chosen.seed, align=chosen.align,
+                                        frame_method=chosen.frame_method, replace=replace)
+        except workflows.PosesExistError as exc:
+            raise click.ClickException(f"{exc} (use --replace to derive them again)") from None
     echo_pose_result(campaign, run, result, caught)

@@ -84,7 +84,7 @@ def test_monte_carlo_and_first_order_agree(sim_dir, tmp_path):
     campaign = tmp_path / "campaign.h5"
     assert invoke(*ingest_args(sim_dir, "points", campaign, "r")).exit_code == 0
     linear = workflows.pose_run(campaign, "r").poses
-    mc = workflows.pose_run(campaign, "r", uncertainty="mc", mc_samples=500, seed=3).poses
+    mc = workflows.pose_run(campaign, "r", uncertainty="mc", mc_samples=500, seed=3, replace=True).poses
     both = linear.valid & mc.valid
     ratio = np.sqrt(np.diagonal(mc.covariance[both], axis1=1, axis2=2)
                     / np.diagonal(linear.covariance[both], axis1=1, axis2=2))
@@ -229,7 +229,7 @@ def test_instrument_bound_assumption_without_export_sigmas(tmp_path):
     error = series.poses[series.valid] - data.truth.poses[series.valid]
     coverage = (np.abs(error) <= series.expanded_uncertainty[series.valid]).mean(axis=0)
     assert np.all((coverage >= 0.90) & (coverage <= 0.99)), coverage
-    mc = workflows.pose_run(campaign, "r", uncertainty="mc", mc_samples=400, seed=1).poses
+    mc = workflows.pose_run(campaign, "r", uncertainty="mc", mc_samples=400, seed=1, replace=True).poses
     ratio = np.sqrt(np.diagonal(mc.covariance[series.valid], axis1=1, axis2=2)
                     / np.diagonal(series.covariance[series.valid], axis1=1, axis2=2))
     assert np.all(np.abs(np.median(ratio, axis=0) - 1) < 0.10), np.median(ratio, axis=0)

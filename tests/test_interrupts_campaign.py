@@ -34,9 +34,9 @@ def reference(tmp_path_factory):
     """A mini campaign with a GRU model (a train step of seconds) and a report, run once uninterrupted."""
     folder = tmp_path_factory.mktemp("campaign")
     manifest = make_campaign(folder / "c", report=True)
+    gru = 'kind = "gru"\noptions = { epochs = 300, window = 8 }'
     text = manifest.read_text(encoding="utf-8")
-    manifest.write_text(text.replace('kind = "linear"', 'kind = "gru"\noptions = { epochs = 300, window = 8 }'),
-                        encoding="utf-8")
+    manifest.write_text(text.replace('kind = "linear"', gru), encoding="utf-8")
     clean = folder / "clean"
     assert run_campaign(manifest, clean).ok
     return manifest, clean
@@ -55,8 +55,10 @@ def _temporaries(out: Path) -> list[Path]:
 
 #: when to press Ctrl-C: a condition on the output folder, and the most extra delay (s)
 POINTS = {
-    # the campaign file exists, no run is stored: the pool starts, the first runs are read
+    # the campaign file exists, no run is stored: the pool starts (seconds), the first runs are read
+    # (the three runs take a fraction of a second in one process)
     "ingest": (lambda out, r: "metadata" in r and not any(k.startswith("ingest/") for k in r), 0.6),
+    "ingest-1": (lambda out, r: "metadata" in r and not any(k.startswith("ingest/") for k in r), 0.1),
     # the measured runs are being written into the campaign (its temporary exists)
     "store": (lambda out, r: "metadata" in r and any(out.glob(".campaign.h5.*.tmp")), 0.0),
     # every run is posed, the model is not trained yet
@@ -74,7 +76,7 @@ def _interrupt(manifest: Path, out: Path, jobs: int, point: str, rng: np.random.
                              str(jobs), "--no-progress"], cwd=out.parent, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             env={**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"})
-    reached, extra = POINTS[point]
+    reached, extra = POINTS.get(f"{point}-{jobs}", POINTS[point])
     deadline = time.monotonic() + 300
     while proc.poll() is None and time.monotonic() < deadline and not reached(out, _records(out)):
         time.sleep(0.002)
@@ -88,7 +90,8 @@ def _interrupt(manifest: Path, out: Path, jobs: int, point: str, rng: np.random.
 def _check_interrupted(rc: int, err: str, out: Path, point: str) -> str:
     """Exit 130, one line naming the step and what was kept, no traceback, the campaign intact."""
     assert rc == 130, err
-    assert "Traceback" not in err and "Error" not in err, err
+    assert "Traceback" not in err, err
+    assert "Error" not in err, err
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
     match = LINE.fullmatch(lines[0])

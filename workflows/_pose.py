@@ -13,6 +13,7 @@ import tomllib
 
 from metro.metrology import CampaignError, InstrumentModel, MetrologyError, PoseOptions
 
+from ._exceptions import PosesExistError
 from ._provenance import pose_provenance
 
 if TYPE_CHECKING:
@@ -149,12 +150,16 @@ def pose_run(
     align: str | float = "shared-clock",
     compression: str = "auto",
     frame_method: Literal["circle", "rigid"] | None = None,
+    replace: bool = False,
 ) -> PoseRunResult:
     """Derive a run's poses (and errors against its commands) and store them.
 
     Target ids come from the arguments, else from the layout stored with the run
     or the campaign; the robot (target-to-kinematic transforms) likewise; the
-    instrument model from the campaign's recorded assumption.
+    instrument model from the campaign's recorded assumption. A run that already
+    has poses keeps them unless ``replace`` (as :func:`ingest_run` keeps a run): the
+    check is made before the work and again under the campaign's write lock, with
+    the write, so two processes posing one run cannot both replace it unasked.
 
     Parameters
     ----------
@@ -174,15 +179,23 @@ def pose_run(
         HDF5 filter of the stored series (:class:`metrology.Campaign`).
     frame_method : {"circle", "rigid"}, optional
         Target frames (:func:`metrology.derive_poses`); default: what the stored layout allows.
+    replace : bool
+        Derive the poses again when the run already has them (they are replaced).
 
     Returns
     -------
     PoseRunResult
+
+    Raises
+    ------
+    PosesExistError
+        The run already has poses and ``replace`` is false; nothing was changed.
     """
-    from metro.metrology import Campaign, parse_alignment
+    from metro.metrology import Campaign, campaign_write_lock, parse_alignment
 
     parse_alignment(align)  # refuse a bad spec before the work
     store = Campaign(campaign, compression=compression)
+    _refuse_posed(store, campaign, run, replace)
     data = store.read_run(run, parts=("targets", "commands"))
     if data.targets is None:
         source = ((data.attrs.get("pose_provenance") or {}).get("parameters") or {}).get("pose_source")
@@ -197,5 +210,16 @@ def pose_run(
     result, provenance = pose_targets(data.targets, data.commands, run, data.attrs, store.metadata(),
                                       f"{store.path}: run {run!r}", options, robot=robot,
                                       instrument=instrument)
-    store.write_run(run, poses=result.poses, errors=result.errors, attrs={"pose_provenance": provenance})
+    with campaign_write_lock(store.path):  # the check and the write, by one writer at a time
+        _refuse_posed(store, campaign, run, replace)
+        store.write_run(run, poses=result.poses, errors=result.errors, attrs={"pose_provenance": provenance})
     return result
+
+
+def _refuse_posed(store: Any, shown: str | os.PathLike[str], run: str, replace: bool) -> None:
+    """Refuse to derive the poses of a run (of targets) that has them, unless ``replace``.
+
+    A run of instrument body poses has no targets: :func:`pose_run` says so itself.
+    """
+    if not replace and store.has_run(run) and {"poses", "targets"} <= set(store.run_parts(run)):
+        raise PosesExistError(str(shown), run)

@@ -1,0 +1,112 @@
+"""Outputs are durable (fsync before and after the rename), and ``pose_run`` keeps a run's poses
+unless asked to replace them, for every caller (issue #13, docs/reliability.md)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import pytest
+
+from metro import core, kinematics, metrology, workflows
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _record_calls(monkeypatch) -> list[tuple[str, str]]:
+    """Record os.fsync (with the path of its descriptor) and os.replace, in order, letting them run."""
+    calls: list[tuple[str, str]] = []
+    fsync, replace = os.fsync, os.replace
+
+    def recorded_fsync(fd):
+        calls.append(("fsync", os.readlink(f"/proc/self/fd/{fd}")))
+        return fsync(fd)
+
+    def recorded_replace(src, dst):
+        calls.append(("replace", f"{src} -> {dst}"))
+        return replace(src, dst)
+
+    monkeypatch.setattr(os, "fsync", recorded_fsync)
+    monkeypatch.setattr(os, "replace", recorded_replace)
+    return calls
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names descriptors through /proc")
+def test_an_output_is_written_then_fsynced_then_renamed_then_its_folder_fsynced(tmp_path, monkeypatch):
+    calls = _record_calls(monkeypatch)
+    target = tmp_path / "out.csv"
+    with core.atomic_path(target) as tmp:
+        tmp.write_text("x_mm\n1.0\n", encoding="utf-8")
+        assert calls == []  # nothing synced or renamed while the body writes
+    assert calls == [("fsync", str(tmp)), ("replace", f"{tmp} -> {target}"), ("fsync", str(tmp_path))]
+    assert target.read_text(encoding="utf-8") == "x_mm\n1.0\n"
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names descriptors through /proc")
+def test_a_folder_of_outputs_syncs_each_file_before_and_each_folder_after(tmp_path, monkeypatch):
+    calls = _record_calls(monkeypatch)
+    out = tmp_path / "report"
+    with core.atomic_directory(out) as staging:
+        (staging / "report.html").write_text("<html/>", encoding="utf-8")
+        (staging / "figures").mkdir()
+        (staging / "figures" / "a.png").write_bytes(b"png")
+    kinds = [kind for kind, _ in calls]
+    assert kinds == ["fsync", "fsync", "replace", "replace", "fsync", "fsync", "fsync"]
+    synced_before = {Path(p).name for _, p in calls[:2]}
+    assert synced_before == {"report.html", "a.png"}
+    assert [p for _, p in calls[4:]] == [str(out / "figures"), str(out), str(tmp_path)]
+    assert (out / "figures" / "a.png").read_bytes() == b"png"
+
+
+def test_a_failed_write_is_neither_synced_nor_renamed(tmp_path, monkeypatch):
+    calls = _record_calls(monkeypatch)
+    with pytest.raises(RuntimeError), core.atomic_path(tmp_path / "out.csv") as tmp:
+        tmp.write_text("half", encoding="utf-8")
+        raise RuntimeError("stop")
+    assert calls == []
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_campaign_write_goes_through_the_synced_commit(tmp_path, monkeypatch):
+    calls = _record_calls(monkeypatch)
+    campaign = tmp_path / "c.h5"
+    metrology.Campaign.create(campaign, {"operator": "pytest"})
+    renamed = [i for i, (kind, _) in enumerate(calls) if kind == "replace" and _.endswith(f"-> {campaign}")]
+    assert len(renamed) == 1
+    i = renamed[0]
+    source = calls[i][1].split(" -> ")[0]
+    assert calls[i - 1] == ("fsync", source)
+    assert calls[i + 1] == ("fsync", str(tmp_path))
+
+
+# ------------------------------------------------------------------ pose_run keeps poses
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def posed(tmp_path_factory):
+    robot = kinematics.StewartPlatform.from_toml(REPO / "sample_data" / "robots" / "lab_hexapod.toml")
+    trajectory = kinematics.circle_trajectory("xy", 20.0, 1.0, cycles=1, samples_per_cycle=40, center=robot)
+    folder = tmp_path_factory.mktemp("posed")
+    paths = metrology.write_simulated_run(kinematics.simulate(robot, trajectory, seed=5), folder / "sim",
+                                          formats=["points"])
+    campaign = folder / "c.h5"
+    workflows.ingest_run(campaign, [paths["points"]], "r1", commands=paths["commands"], layout=paths["layout"])
+    workflows.pose_run(campaign, "r1")
+    return campaign
+
+
+def test_pose_run_keeps_existing_poses_unless_replace(posed, tmp_path):
+    campaign = tmp_path / "c.h5"
+    campaign.write_bytes(posed.read_bytes())
+    before = _sha(campaign)
+    with pytest.raises(workflows.PosesExistError, match=r"run 'r1' already has poses$") as caught:
+        workflows.pose_run(campaign, "r1", uncertainty="none")
+    assert isinstance(caught.value, metrology.CampaignError)  # a domain error the CLI shows in one line
+    assert "--" not in str(caught.value)  # the lab's words; the command line adds its option
+    assert _sha(campaign) == before
+    result = workflows.pose_run(campaign, "r1", uncertainty="none", replace=True)
+    assert result.poses.summary()["uncertainty_method"] == "none"
+    assert metrology.Campaign(campaign).read_run("r1").poses is not None
