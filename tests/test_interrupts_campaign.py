@@ -53,18 +53,20 @@ def _temporaries(out: Path) -> list[Path]:
     return [p for p in out.rglob(".*.tmp")] if out.exists() else []
 
 
-#: when to press Ctrl-C: a condition on the output folder, and the most extra delay (s)
+#: when to press Ctrl-C: a condition on the output folder, then a delay drawn between two bounds (s)
 POINTS = {
     # the campaign file exists, no run is stored: the pool starts (seconds), the first runs are read
     # (the three runs take a fraction of a second in one process)
-    "ingest": (lambda out, r: "metadata" in r and not any(k.startswith("ingest/") for k in r), 0.6),
-    "ingest-1": (lambda out, r: "metadata" in r and not any(k.startswith("ingest/") for k in r), 0.1),
+    "ingest": (lambda out, r: "metadata" in r and not any(k.startswith("ingest/") for k in r), 0.0, 0.6),
+    "ingest-1": (lambda out, r: "metadata" in r and not any(k.startswith("ingest/") for k in r), 0.0, 0.1),
     # the measured runs are being written into the campaign (its temporary exists)
-    "store": (lambda out, r: "metadata" in r and any(out.glob(".campaign.h5.*.tmp")), 0.0),
-    # every run is posed, the model is not trained yet
-    "train": (lambda out, r: all(f"pose/{n}" in r for n in RUNS) and "train" not in r, 1.0),
+    "store": (lambda out, r: "metadata" in r and any(out.glob(".campaign.h5.*.tmp")), 0.0, 0.0),
+    # every run is posed, the model is not trained yet (a pool of two first lets its workers go: a
+    # Ctrl-C then is still "during ingest and pose", said so; the GRU trains for seconds)
+    "train": (lambda out, r: all(f"pose/{n}" in r for n in RUNS) and "train" not in r, 0.0, 1.0),
+    "train-2": (lambda out, r: all(f"pose/{n}" in r for n in RUNS) and "train" not in r, 1.0, 2.0),
     # everything up to compensation is stored, the report is not
-    "report": (lambda out, r: any(k.startswith("compensate/") for k in r) and "report" not in r, 2.0),
+    "report": (lambda out, r: any(k.startswith("compensate/") for k in r) and "report" not in r, 0.0, 2.0),
 }
 #: the step the line must name for each point ("store" happens at the end of ingest and pose)
 NAMED = {"ingest": "ingest and pose", "store": "ingest and pose", "train": "train", "report": "report"}
@@ -76,11 +78,11 @@ def _interrupt(manifest: Path, out: Path, jobs: int, point: str, rng: np.random.
                              str(jobs), "--no-progress"], cwd=out.parent, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             env={**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"})
-    reached, extra = POINTS.get(f"{point}-{jobs}", POINTS[point])
+    reached, low, high = POINTS.get(f"{point}-{jobs}", POINTS[point])
     deadline = time.monotonic() + 300
     while proc.poll() is None and time.monotonic() < deadline and not reached(out, _records(out)):
         time.sleep(0.002)
-    time.sleep(float(rng.uniform(0.0, extra)))
+    time.sleep(float(rng.uniform(low, high)))
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=300)
