@@ -69,3 +69,39 @@ def _check_cycles(manifest: Manifest) -> None:
                 raise BatchError(f"{manifest.path}: runs: compensated_from makes a loop ({loop})")
             seen.append(current)
             current = source.get(current)
+
+
+def check_bodies(manifest: Manifest) -> None:
+    """Raise :class:`BatchError` for a run whose named instrument body is not in its export.
+
+    The runs with ``platform_body`` (and ``base_body``) are read as the ingest step reads
+    them (``metrology.read_instrument_poses``) and the bodies looked up as it looks them up,
+    so `metro campaign validate` refuses what `metro campaign run` would fail that run for.
+    Missing files are left to :meth:`Manifest.missing_files`.
+
+    Parameters
+    ----------
+    manifest : Manifest
+
+    Raises
+    ------
+    BatchError
+        Naming the manifest, the run's key and the bodies the export holds.
+    """
+    from metro import core, metrology
+
+    for i, run in enumerate(manifest.runs):
+        if run.platform_body is None or not run.files or not run.files[0].is_file():
+            continue
+        options = {k: v for k, v in run.format_options.items() if k in ("units", "target_id", "rate_hz")}
+        try:
+            found = metrology.read_instrument_poses(run.files[0], format=run.format, **options)
+        except (core.MetroError, OSError) as exc:
+            raise BatchError(f"{manifest.path}: runs[{i}].files[0] ({run.name}): {exc}") from None
+        for key, body in (("platform_body", run.platform_body), ("base_body", run.base_body)):
+            if body is None:
+                continue
+            try:
+                metrology.select_body(found, body, str(run.files[0]))
+            except core.MetroError as exc:
+                raise BatchError(f"{manifest.path}: runs[{i}].{key} ({run.name}): {exc}") from None

@@ -214,6 +214,12 @@ class RunSpec:
     refinement : RefinementSpec or None
         This run executed an iteration of a refinement loop (``[runs.refinement]``); its
         ``commands`` are the command executed, scored against ``refinement.desired``.
+    platform_body : str or None
+        The export holds the instrument's body poses (a 6-DoF export): this body's pose
+        is the run's measured pose, as ``metro ingest`` takes it; no targets are fitted.
+    base_body : str or None
+        With ``platform_body``: the body fixed to the base, so the poses are
+        ``platform2base`` (else ``platform2instrument``).
     """
 
     name: str
@@ -228,6 +234,8 @@ class RunSpec:
     compensated_from: str | None = None
     compensation_method: str | None = None
     refinement: RefinementSpec | None = None
+    platform_body: str | None = None
+    base_body: str | None = None
 
     def has_role(self, role: str) -> bool:
         """Return whether the run plays ``role``."""
@@ -716,6 +724,15 @@ def _run(table: _Table, base: Path, defaults: dict[str, Any]) -> RunSpec:
         refinement = RefinementSpec(desired=desired, iteration=iteration, name=loop)
     else:
         table.seen.add("refinement")
+    platform_body = table.get("platform_body", str)
+    base_body = table.get("base_body", str)
+    for key, body in (("platform_body", platform_body), ("base_body", base_body)):
+        if body is not None and not body.strip():
+            table.fail("expected a body name of the export", key)
+    if base_body is not None and platform_body is None:
+        table.fail("applies with platform_body only (the body whose pose is the platform's)", "base_body")
+    if base_body is not None and base_body == platform_body:
+        table.fail(f"the platform and base body are both {base_body!r}", "base_body")
     commands = table.path("commands", base)
     if commands is None and (roles or compensated_from is not None or refinement is not None):
         why = (f"role {roles[0]!r}" if roles else "compensated_from" if compensated_from is not None
@@ -735,6 +752,8 @@ def _run(table: _Table, base: Path, defaults: dict[str, Any]) -> RunSpec:
         compensated_from=compensated_from,
         compensation_method=compensation_method,
         refinement=refinement,
+        platform_body=platform_body,
+        base_body=base_body,
     )
     table.finish()
     return spec

@@ -564,7 +564,9 @@ def _ingest_digest(ctx: _Context, run: RunSpec) -> str:
         "truth": ctx.file_hash(run.truth), "roles": run.roles, "trajectory": run.trajectory,
         "compensated_from": run.compensated_from, "compensation_method": run.compensation_method,
         "refinement": None if run.refinement is None else {
-            "name": run.refinement.name, "iteration": run.refinement.iteration}})
+            "name": run.refinement.name, "iteration": run.refinement.iteration},
+        # (only when given: the records of target runs stay current)
+        **({"bodies": [run.platform_body, run.base_body]} if run.platform_body is not None else {})})
 
 
 def _pose_digest(ctx: _Context, run: RunSpec, ingest_digest: str) -> str:

@@ -85,7 +85,7 @@ class MeasureTask:
 
 
 def measurement_summary(measurement: Any) -> dict[str, Any]:
-    """Target rows, frames, flagged frames and the mean position error of a measured run (JSON).
+    """Target rows (0 for instrument body poses), frames, flagged frames and mean position error (JSON).
 
     Parameters
     ----------
@@ -95,7 +95,8 @@ def measurement_summary(measurement: Any) -> dict[str, Any]:
     -------
     dict
     """
-    out: dict[str, Any] = {"targets_rows": len(measurement.targets.data)}
+    targets = measurement.targets
+    out: dict[str, Any] = {"targets_rows": 0 if targets is None else len(targets.data)}
     if measurement.poses is not None:
         flags = np.asarray(measurement.poses.flags)
         out["frames"] = int(flags.shape[0])
@@ -193,11 +194,18 @@ def measure_run(task: MeasureTask) -> Any:
         attrs["refinement_of"] = run.refinement.name
         attrs["refinement_iteration"] = run.refinement.iteration
     try:
+        bodies = None if run.platform_body is None else workflows.BodyOptions(
+            run.platform_body, run.base_body, align=run.align)
         measured = workflows.measure_run([str(f) for f in run.files], run.name, format=run.format,
                                          read_options=run.format_options, commands=run.commands,
-                                         truth=run.truth, layout=task.layout, robot=task.robot, attrs=attrs)
+                                         truth=run.truth, layout=task.layout, robot=task.robot, attrs=attrs,
+                                         bodies=bodies)
     except (core.MetroError, OSError) as exc:
         raise RunStepError("ingest", _first_line(exc)) from None
+    if bodies is not None:  # the instrument measured the poses: nothing to fit
+        if not np.any(measured.poses.valid):
+            raise RunStepError("pose", f"no frame of {len(measured.poses)} has a tracked platform body")
+        return measured
     if not task.do_pose:
         return measured
     if task.target_ids is None:

@@ -56,7 +56,7 @@ def _timed(work: Callable[[Path], None], durable: bool) -> float:
     real = os.fsync
     folder = Path(tempfile.mkdtemp(prefix="bench_fsync_", dir=REPO / "benchmarks" / "out"))
     if not durable:
-        os.fsync = lambda fd: None  # the baseline: rename without flushing
+        os.fsync = lambda _fd: None  # the baseline: rename without flushing
     try:
         start = time.perf_counter()
         work(folder)

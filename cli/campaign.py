@@ -78,10 +78,11 @@ def _echo_outputs(result) -> None:
 def validate(manifest: str) -> None:
     """Check a manifest: keys, values and referenced files."""
     from metro import batch
-    from metro.batch._checks import check_plan
+    from metro.batch._checks import check_bodies, check_plan
 
     loaded = batch.Manifest.from_toml(manifest)
     check_plan(loaded)  # the model and compensation libraries judge the plan as a run would
+    check_bodies(loaded)  # the instrument bodies named by runs are in their exports
     click.echo(f"campaign {loaded.campaign.name!r}: {len(loaded.runs)} run(s)")
     for run in loaded.runs:
         roles = ",".join(run.roles) or "-"

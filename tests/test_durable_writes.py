@@ -7,6 +7,7 @@ import hashlib
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from metro import core, kinematics, metrology, workflows
@@ -61,9 +62,14 @@ def test_a_folder_of_outputs_syncs_each_file_before_and_each_folder_after(tmp_pa
 
 def test_a_failed_write_is_neither_synced_nor_renamed(tmp_path, monkeypatch):
     calls = _record_calls(monkeypatch)
-    with pytest.raises(RuntimeError), core.atomic_path(tmp_path / "out.csv") as tmp:
-        tmp.write_text("half", encoding="utf-8")
-        raise RuntimeError("stop")
+
+    def fail_half_way():
+        with core.atomic_path(tmp_path / "out.csv") as tmp:
+            tmp.write_text("half", encoding="utf-8")
+            raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError):
+        fail_half_way()
     assert calls == []
     assert list(tmp_path.iterdir()) == []
 
@@ -93,7 +99,8 @@ def posed(tmp_path_factory):
     paths = metrology.write_simulated_run(kinematics.simulate(robot, trajectory, seed=5), folder / "sim",
                                           formats=["points"])
     campaign = folder / "c.h5"
-    workflows.ingest_run(campaign, [paths["points"]], "r1", commands=paths["commands"], layout=paths["layout"])
+    workflows.ingest_run(campaign, [paths["points"]], "r1", commands=paths["commands"],
+                         layout=paths["layout"])
     workflows.pose_run(campaign, "r1")
     return campaign
 
@@ -110,3 +117,69 @@ def test_pose_run_keeps_existing_poses_unless_replace(posed, tmp_path):
     result = workflows.pose_run(campaign, "r1", uncertainty="none", replace=True)
     assert result.poses.summary()["uncertainty_method"] == "none"
     assert metrology.Campaign(campaign).read_run("r1").poses is not None
+
+
+# ------------------------------------------------------ body-pose runs in a campaign manifest
+def _body_manifest(folder: Path, platform_body: str, base_body: str) -> Path:
+    robot = kinematics.StewartPlatform.from_toml(REPO / "sample_data" / "robots" / "lab_hexapod.toml")
+    trajectory = kinematics.circle_trajectory("xy", 20.0, 1.0, cycles=1, samples_per_cycle=40, center=robot)
+    paths = metrology.write_simulated_run(kinematics.simulate(robot, trajectory, seed=8), folder / "sim",
+                                          formats=["qualisys-6d-tsv"])
+    manifest = folder / "campaign.toml"
+    manifest.write_text(f"""
+[campaign]
+name = "bodies"
+
+[plan]
+steps = ["ingest", "pose"]
+
+[[runs]]
+name = "b1"
+files = ["{paths['qualisys-6d-tsv']}"]
+commands = "{paths['commands']}"
+platform_body = "{platform_body}"
+base_body = "{base_body}"
+""", encoding="utf-8")
+    return manifest
+
+
+def test_a_manifest_run_of_instrument_body_poses_goes_through_the_ingest_workflow(tmp_path):
+    from metro.batch import Manifest, format_summary, run_campaign
+
+    manifest = _body_manifest(tmp_path, "platform", "base")
+    assert Manifest.from_toml(manifest).runs[0].platform_body == "platform"
+    result = run_campaign(manifest, tmp_path / "out")
+    assert result.ok, format_summary(result)
+    by_runner = metrology.Campaign(tmp_path / "out" / "campaign.h5").read_run("b1")
+    run = Manifest.from_toml(manifest).runs[0]
+    workflows.ingest_run(tmp_path / "by_hand.h5", [run.files[0]], "b1", commands=run.commands,
+                         bodies=workflows.BodyOptions("platform", "base"))
+    by_hand = metrology.Campaign(tmp_path / "by_hand.h5").read_run("b1")
+    assert by_runner.targets is None  # the instrument's poses, no targets fitted
+    assert by_runner.attrs["pose_provenance"]["parameters"] == by_hand.attrs["pose_provenance"]["parameters"]
+    np.testing.assert_array_equal(by_runner.poses.poses, by_hand.poses.poses)
+    np.testing.assert_array_equal(by_runner.errors.error, by_hand.errors.error)
+    np.testing.assert_array_equal(by_runner.poses.flags, by_hand.poses.flags)
+
+
+def test_validate_refuses_an_unknown_body_as_run_fails_it(tmp_path):
+    from click.testing import CliRunner
+
+    from metro.batch import format_summary, run_campaign
+    from metro.cli.main import metro
+
+    manifest = _body_manifest(tmp_path, "platfrom", "base")
+    checked = CliRunner().invoke(metro, ["campaign", "validate", str(manifest)])
+    assert checked.exit_code == 1
+    last = checked.output.strip().splitlines()[-1]
+    assert last.startswith(f"Error: {manifest}: runs[0].platform_body (b1): ")
+    assert last.endswith("no body 'platfrom'; the export holds 'base', 'platform'")
+    result = run_campaign(manifest, tmp_path / "out")  # the run fails that run, for the same reason
+    assert not result.ok
+    reason = result.failed_runs[0].reason
+    assert reason.startswith("ingest: "), format_summary(result)
+    assert reason.endswith("no body 'platfrom'; the export holds 'base', 'platform'"), format_summary(result)
+    bad_base = _body_manifest(tmp_path / "b", "platform", "bsae")
+    checked = CliRunner().invoke(metro, ["campaign", "validate", str(bad_base)])
+    assert checked.exit_code == 1
+    assert "runs[0].base_body (b1)" in checked.output
