@@ -5,7 +5,9 @@ from __future__ import annotations
 import click
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro reproduce compensation --quick\n"
+                      "  metro reproduce compensation --scenario dynamic --model recommended")
 @click.option("--scenario", type=click.Choice(["geometric", "dynamic", "combined", "all"]), default="all",
               show_default=True, help="Table 1 errors + ±0.04 mm; servo lag, backlash, gain error; both.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="out/reproduce-compensation",

@@ -5,7 +5,9 @@ from __future__ import annotations
 import click
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro reproduce prediction --out out/reproduce\n"
+                      "  metro reproduce prediction --scenario geometric --trajectory sine --epochs 50")
 @click.option("--scenario", type=click.Choice(["geometric", "dynamic", "both"]), default="both",
               show_default=True,
               help="geometric: Table 1 errors + ±0.04 mm (the paper); dynamic: plus leg gain "

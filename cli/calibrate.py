@@ -7,7 +7,11 @@ import click
 from ._progress import Activity
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro calibrate lab.h5 --runs sine_x_10,sine_x_30,circle_xy_50 \\\n"
+                      "      --robot robot.toml -o calibrated.toml\n"
+                      "  metro calibrate lab.h5 --runs sine_x_10,sine_x_30 --robot robot.toml \\\n"
+                      "      -o calibrated.toml --validate-runs sine_x_20 --json calibration.json")
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--runs", required=True, metavar="R1,R2,...", help="Runs used for the identification.")
 @click.option("--robot", "robot_path", required=True, type=click.Path(exists=True, dir_okay=False),

@@ -16,7 +16,10 @@ def campaign() -> None:
     """
 
 
-@campaign.command("run")
+@campaign.command("run", epilog="Examples:\n\n\b\n"
+                  "  metro campaign run lab_campaign.toml\n"
+                  "  metro campaign run lab_campaign.toml --out out/lab --jobs 2\n"
+                  "  metro campaign run lab_campaign.toml --executor dask --scheduler tcp://head:8786")
 @click.argument("manifest", type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False),
               help="Output folder  [default: out/<campaign name>]")
@@ -73,7 +76,7 @@ def _echo_outputs(result) -> None:
     click.echo(f"  summary        {result.out_dir / 'summary.json'}")
 
 
-@campaign.command()
+@campaign.command(epilog="Example:\n\n\b\n  metro campaign validate lab_campaign.toml")
 @click.argument("manifest", type=click.Path(exists=True, dir_okay=False))
 def validate(manifest: str) -> None:
     """Check a manifest: keys, values and referenced files."""
@@ -97,7 +100,7 @@ def validate(manifest: str) -> None:
     click.echo("manifest OK")
 
 
-@campaign.command()
+@campaign.command(epilog="Example:\n\n\b\n  metro campaign status out/lab")
 @click.argument("out_dir", type=click.Path(exists=True, file_okay=False))
 def status(out_dir: str) -> None:
     """Show the last summary of a campaign output folder (written by `metro campaign run`)."""

@@ -10,7 +10,13 @@ from ._progress import Activity
 _METHODS = ("dual-loop", "iterative", "calibrated", "calibrated+residual")
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro compensate model.pt --trajectory desired.csv --method iterative \\\n"
+                      "      -o command.csv\n"
+                      "  metro compensate model.pt --trajectory desired.csv --method dual-loop \\\n"
+                      "      --frequency-hz 0.1 -o command.csv\n"
+                      "  metro compensate calibrated.toml --robot robot.toml --trajectory desired.csv \\\n"
+                      "      --method calibrated -o command.csv")
 @click.argument("model_or_robot", type=click.Path(exists=True, dir_okay=False))
 @click.option("--trajectory", "trajectory", required=True, type=click.Path(exists=True, dir_okay=False),
               help="Desired trajectory CSV (time_s,x_mm,...,gamma_deg).")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n  metro demo\n  metro demo --out lab-demo --jobs 1")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="out/demo",
               show_default=True, help="Output folder.")
 @click.option("--jobs", "-j", type=int, default=None,
@@ -24,7 +24,11 @@ def demo(out_dir: str, jobs: int | None, force: bool, progress: bool) -> None:
 
     from ._progress import Reporter
 
-    outcome = batch.run_demo(out_dir, jobs=jobs, force=force, progress=Reporter(progress))
+    try:
+        outcome = batch.run_demo(out_dir, jobs=jobs, force=force, progress=Reporter(progress))
+    except batch.CampaignInterrupted as exc:  # Ctrl-C: one line saying what is kept, exit 130
+        click.echo(f"interrupted {exc}; rerun `metro demo` to resume", err=True)
+        raise click.exceptions.Exit(130) from None
     result = outcome.campaign
     click.echo(batch.format_summary(result))
     click.echo("")

@@ -7,7 +7,9 @@ import click
 from ._progress import Activity
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro evaluate model.pt lab.h5 --runs sine_x_20,sine_x_40\n"
+                      "  metro evaluate model.pt lab.h5 --runs sine_x_20 --json metrics.json --no-store")
 @click.argument("model", type=click.Path(exists=True, dir_okay=False))
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--runs", "runs", required=True, metavar="R4,R5,...", help="Test runs (not used in training).")

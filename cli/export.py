@@ -5,7 +5,9 @@ from __future__ import annotations
 import click
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro export lab.h5 --run sine_x_20 --what poses -o sine_x_20_poses.csv\n"
+                      "  metro export lab.h5 --run sine_x_20 --what errors -o sine_x_20_errors.csv")
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--run", "run", required=True, help="Run to export.")
 @click.option("--what", type=click.Choice(["poses", "targets", "errors"]), required=True,

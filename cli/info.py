@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n  metro info lab.h5\n  metro info lab.h5 --json")
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def info(campaign: str, as_json: bool) -> None:

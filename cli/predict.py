@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro predict model.pt --trajectory planned.csv -o predicted_error.csv")
 @click.argument("model", type=click.Path(exists=True, dir_okay=False))
 @click.option("--trajectory", required=True, type=click.Path(exists=True, dir_okay=False),
               help="Commanded trajectory CSV (time_s,x_mm,...,gamma_deg).")

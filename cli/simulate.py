@@ -38,7 +38,10 @@ def _parse_occlusions(specs: tuple[str, ...]) -> dict[str, list[int]]:
     return hidden
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro simulate --trajectory sine --axis x --amplitude-mm 20 -o sim/sine20\n"
+                      "  metro simulate --trajectory circle --radius-mm 40 --effects typical \\\n"
+                      "      --formats qualisys-tsv,c3d -o sim/circle40")
 @click.option("--robot", "robot_path", type=click.Path(dir_okay=False),
               help="Nominal robot TOML.  [default: sample_data/robots/lab_hexapod.toml]")
 @click.option("--errors", "errors_path", type=click.Path(dir_okay=False),

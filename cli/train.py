@@ -8,7 +8,10 @@ import click
 _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
 
 
-@click.command()
+@click.command(epilog="Examples:\n\n\b\n"
+                      "  metro train lab.h5 --runs sine_x_10,sine_x_30,sine_x_50 -o model.pt\n"
+                      "  metro train lab.h5 --runs sine_x_10,sine_x_30 --model cnn-gru --epochs 500 \\\n"
+                      "      -o cnn_gru.pt")
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--runs", "runs", required=True, metavar="R1,R2,...",
               help="Training runs (whole runs; test on other runs).")
