@@ -99,12 +99,15 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", metrology.AlignmentWarning)
         what = f"reading {len(inputs)} file(s)" + (" and deriving the poses" if chosen is not None else "")
-        with Activity("ingest", what):
-            result = workflows.ingest_run(
-                campaign, list(inputs), run, format=format_, units=units, columns=columns, rate_hz=rate_hz,
-                commands=commands, truth=truth, layout=layout, robot=robot,
-                instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
-                pose=chosen, target_id=target_id, bodies=bodies)
+        try:
+            with Activity("ingest", what):
+                result = workflows.ingest_run(
+                    campaign, list(inputs), run, format=format_, units=units, columns=columns,
+                    rate_hz=rate_hz, commands=commands, truth=truth, layout=layout, robot=robot,
+                    instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
+                    pose=chosen, target_id=target_id, bodies=bodies)
+        except workflows.RunExistsError as exc:
+            raise click.ClickException(f"{exc} (use --replace to overwrite it)") from None
     if bodies is not None:
         kind = result.pose.poses.parameters["pose_kind"]
         click.echo(f"{result.campaign}: run {result.run!r}: {result.n_frames} frames of body "

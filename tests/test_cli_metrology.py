@@ -136,6 +136,12 @@ def test_existing_run_is_refused_and_left_byte_identical(sim_dir, tmp_path):
     assert sha(campaign) == before
     assert invoke(*ingest_args(sim_dir, "c3d", campaign, "r"), "--replace").exit_code == 0
     assert metrology.Campaign(campaign).read_run("r").attrs["provenance"]["format"] == "c3d"
+    # the workflow says it in the lab's words; only the command line names its option
+    from metro import workflows
+
+    with pytest.raises(workflows.RunExistsError) as caught:
+        workflows.ingest_run(campaign, [sim_dir["paths"]["points"]], "r", layout=sim_dir["paths"]["layout"])
+    assert str(caught.value) == f"{campaign}: run 'r' already exists"
 
 
 @pytest.mark.parametrize(("args", "message"), [

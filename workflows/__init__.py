@@ -20,7 +20,7 @@ True
 from ._annotate import ANNOTATION_FIELDS, annotate_campaign, check_annotations
 from ._calibrate import CalibrationData, CampaignCalibration, calibrate_campaign, calibration_data
 from ._compensate import compensate_files
-from ._exceptions import PosesExistError
+from ._exceptions import PosesExistError, RunExistsError
 from ._export import EXPORT_KINDS, campaign_info, export_run
 from ._ingest import (
     BodyOptions,
@@ -45,6 +45,7 @@ __all__ = [
     "IngestResult",
     "PoseRunResult",
     "PosesExistError",
+    "RunExistsError",
     "RegisterRunResult",
     "RunMeasurement",
     "annotate_campaign",

@@ -25,3 +25,25 @@ class PosesExistError(CampaignError):
 
     def __reduce__(self) -> tuple:
         return (type(self), (self.campaign, self.run))
+
+
+class RunExistsError(CampaignError):
+    """A run of that name is already in the campaign, and replacing it was not asked for.
+
+    The message says so in the lab's words; a command line adds how to ask for it.
+
+    Parameters
+    ----------
+    campaign : str
+        The campaign file, as shown in the message.
+    run : str
+        The run.
+    """
+
+    def __init__(self, campaign: str, run: str) -> None:
+        super().__init__(f"{campaign}: run {run!r} already exists")
+        self.campaign = campaign
+        self.run = run
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.campaign, self.run))

@@ -17,8 +17,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from metro.core import file_sha256
-from metro.metrology import CampaignError, InstrumentModel, MetrologyError, PoseOptions
+from metro.metrology import InstrumentModel, MetrologyError, PoseOptions
 
+from ._exceptions import RunExistsError
 from ._pose import PoseRunResult, pose_targets
 from ._provenance import BackgroundHashes, given_files, pose_provenance, run_provenance, source_files
 
@@ -477,7 +478,7 @@ def ingest_run(
     store = Campaign(campaign, compression=compression)
     exists = store.exists()
     if exists and not replace and run in store.run_names():
-        raise CampaignError(f"{store.path}: run {run!r} already exists (use --replace to overwrite it)")
+        raise RunExistsError(str(store.path), run)
     layout_text = _read_text(layout, "layout") if layout is not None else None
     robot_text = _read_text(robot, "robot description") if robot is not None else None
     defaults: dict[str, Any] = {}
@@ -500,7 +501,7 @@ def ingest_run(
                               where=f"{store.path}: run {run!r}", target_id=target_id, bodies=bodies)
     with campaign_write_lock(store.path):  # the check below and the write, by one writer at a time
         if not replace and store.exists() and run in store.run_names():
-            raise CampaignError(f"{store.path}: run {run!r} already exists (use --replace to overwrite it)")
+            raise RunExistsError(str(store.path), run)
         if not store.exists():  # the new campaign and its run in one write
             Campaign.create(store.path, campaign_meta, runs=[measurement.run_fields()],
                             compression=compression)
