@@ -243,11 +243,12 @@ def instrument_terms(run: RunInput, rotation: bool = False) -> list[InstrumentTe
         out.append(InstrumentTerm(name, "B", u_pos * float(np.sqrt(share_pos)), u_dof * np.sqrt(share_dof)))
     dof = int(parts.get("fit_residual_dof") or 0)
     if dof > 0:
-        from scipy.stats import chi2
+        # the chi-square quantile from scipy.special (scipy.stats costs 1.5 s to import)
+        from scipy.special import chdtri
 
         chi_square = float(parts.get("fit_residual_chi_square") or 0.0)
         s0_sq = chi_square / dof
-        excess = s0_sq - 1.0 if chi_square > chi2.ppf(RESIDUAL_TEST_LEVEL, dof) else 0.0
+        excess = s0_sq - 1.0 if chi_square > chdtri(dof, 1.0 - RESIDUAL_TEST_LEVEL) else 0.0
         verdict = "more scatter than stated" if excess > 0 else "consistent"
         out.append(InstrumentTerm(f"target fit residuals: s0 = {np.sqrt(s0_sq):.2f}, ν = {dof}, {verdict}",
                                   "A", u_pos * float(np.sqrt(excess)), u_dof * float(np.sqrt(excess))))
