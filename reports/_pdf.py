@@ -24,6 +24,7 @@ written with pypdf).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -667,14 +668,36 @@ def _svg_of_slot(fig, op: dict[str, Any], artists: list) -> str:
     return compact_svg(text[text.index("<svg"):])
 
 
-def _render_pages(report: Report, pages: list[_Page], layouts: dict[str, dict[str, float]], path: str,
-                  svgs: dict[str, str] | None,
-                  progress: Callable[[int, int], None] | None = None) -> dict[str, str] | None:
-    """Draw ``pages`` into the PDF file ``path``.
+def _page_cost(page: _Page) -> float:
+    """Relative drawing time of a page: its text ~0.3, each figure ~1.5 (measured on the demo report)."""
+    return 0.3 + 1.5 * sum(1 for kind, _ in page.ops if kind == "figure")
 
-    The figure layer goes to ``path``, the text layer beside it (``path`` +
-    ``.text.pdf``), joined by :func:`_add_outline`.  Returns ``svgs`` filled with
-    the SVG of every figure drawn.
+
+def _split_at(pages: list[_Page]) -> int:
+    """Index of the first page the second process draws.
+
+    This process takes somewhat less than half the drawing: it also reads the
+    campaign, lays the pages out, receives the SVGs and joins the parts (the
+    share measured on the demo report).
+    """
+    costs = [_page_cost(p) for p in pages]
+    target, done = 0.44 * sum(costs), 0.0
+    for index, cost in enumerate(costs):
+        done += cost
+        if done >= target:
+            return min(index + 1, len(pages) - 1)
+    return len(pages) - 1
+
+
+def _render_pages(report: Report, pages: list[_Page], first: int, total: int,
+                  layouts: dict[str, dict[str, float]], path: str, svgs: dict[str, str] | None,
+                  progress: Callable[[int, int], None] | None = None) -> dict[str, str] | None:
+    """Draw ``pages`` (numbered from ``first`` of ``total``) into the PDF file ``path``.
+
+    The one page renderer, run for all pages in one process or for a contiguous
+    share of them in each of two.  The figure layer goes to ``path``, the text
+    layer beside it (``path`` + ``.text.pdf``), joined by :func:`_add_outline`.
+    Returns ``svgs`` filled with the SVG of every figure drawn.
     """
     import matplotlib as mpl
     from matplotlib.backends.backend_pdf import PdfPages
@@ -685,8 +708,7 @@ def _render_pages(report: Report, pages: list[_Page], layouts: dict[str, dict[st
                 "Subject": report.subtitle}
     texts = []
     with mpl.rc_context(STYLE), PdfPages(path, metadata=metadata) as pdf:
-        total = len(pages)
-        for number, page in enumerate(pages, start=1):
+        for number, page in enumerate(pages, start=first):
             fig = MplFigure(figsize=(PAGE_W_IN, PAGE_H_IN))
             drawn, page_text = _draw_page(fig, page, number, total, report, layouts, measure)
             texts.append(page_text.items)
@@ -701,11 +723,35 @@ def _render_pages(report: Report, pages: list[_Page], layouts: dict[str, dict[st
     return svgs
 
 
+def _two_processes() -> bool:
+    """Whether a second process would get a CPU of its own to draw the later pages.
+
+    Two CPUs, one of them idle by the 1-minute load average (on a 2-CPU machine
+    loaded by other work the second process made the report slower: it pays its
+    start-up and the fonts are subset twice), and not inside a daemonic worker (a
+    process pool's), which may not start children.
+    """
+    import multiprocessing
+
+    cpus = os.cpu_count() or 1
+    if cpus < 2 or multiprocessing.current_process().daemon:
+        return False
+    try:
+        return os.getloadavg()[0] <= cpus - 1
+    except OSError:
+        return True
+
+
 def render_pdf(report: Report, path: str | Path,
                layouts: dict[str, dict[str, float]] | None = None,
                svgs: dict[str, str] | None = None,
-               progress: Callable[[int, int], None] | None = None) -> Path:
+               progress: Callable[[int, int], None] | None = None,
+               parallel: bool | None = None) -> Path:
     """Write the report as an A4 PDF, atomically.
+
+    The pages are laid out once; with two CPUs the second process draws the later
+    pages while this one draws the first ones, and the parts are joined in order
+    (the same page renderer either way).
 
     Parameters
     ----------
@@ -720,40 +766,85 @@ def render_pdf(report: Report, path: str | Path,
         once for both files.
     progress : callable, optional
         Called as ``progress(pages_done, pages)`` as pages are drawn.
+    parallel : bool, optional
+        Draw the later pages in a second process (default: when a second CPU is
+        idle).
 
     Returns
     -------
     Path
     """
+    import contextlib
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     import matplotlib as mpl
 
-    with mpl.rc_context(STYLE):
-        layout = _Layout(report)
-        pages = layout.run()
-    with atomic_path(path) as tmp, _removed_after(_text_layer_path(tmp)):
-        _render_pages(report, pages, layouts or {}, str(tmp), svgs, progress)
-        _add_outline(tmp, layout.starts)
+    if parallel is None:
+        parallel = _two_processes()
+    with contextlib.ExitStack() as stack:
+        pool = None
+        if parallel:
+            # spawn: a forked child of a process that loaded torch's thread pools can hang;
+            # the child imports matplotlib and reportlab while this process lays the pages out
+            spawn = multiprocessing.get_context("spawn")
+            pool = stack.enter_context(ProcessPoolExecutor(1, mp_context=spawn))
+            pool.submit(_warm_up)
+        with mpl.rc_context(STYLE):
+            layout = _Layout(report)
+            pages = layout.run()
+        total = len(pages)
+        tmp = stack.enter_context(atomic_path(path))
+        stack.enter_context(_removed_after(_text_layer_path(tmp)))
+        if pool is None or total < 4:
+            _render_pages(report, pages, 1, total, layouts or {}, str(tmp), svgs, progress)
+            _add_outline(tmp, [tmp], layout.starts)
+            return Path(path)
+        split = _split_at(pages)
+        tail = stack.enter_context(_removed_after(Path(str(tmp) + ".tail.pdf")))
+        stack.enter_context(_removed_after(_text_layer_path(tail)))
+        # on an error here the second process may still be writing its part: wait for it
+        # before the parts are removed (the stack unwinds in reverse order)
+        stack.callback(pool.shutdown, wait=True, cancel_futures=True)
+        pending = pool.submit(_render_pages, report, pages[split:], split + 1, total, layouts or {},
+                              str(tail), {} if svgs is not None else None)
+        _render_pages(report, pages[:split], 1, total, layouts or {}, str(tmp), svgs, progress)
+        tail_svgs = pending.result()
+        if svgs is not None and tail_svgs:
+            svgs.update(tail_svgs)
+        _add_outline(tmp, [tmp, tail], layout.starts)
+        if progress is not None:
+            progress(total, total)
     return Path(path)
+
+
+def _warm_up() -> None:
+    """Import what drawing a page needs (run in the second process ahead of its pages)."""
+    import matplotlib.backends.backend_pdf  # noqa: F401
+    import matplotlib.backends.backend_svg  # noqa: F401
+    import reportlab.pdfgen.canvas  # noqa: F401
 
 
 @contextmanager
 def _removed_after(path: Path):
-    """Yield ``path`` and remove the file there afterwards (the temporary text layer of the PDF)."""
+    """Yield ``path`` and remove the file there afterwards (a temporary part or layer of the PDF)."""
     try:
         yield path
     finally:
         path.unlink(missing_ok=True)
 
 
-def _add_outline(path: Path, starts: list[tuple[str, int]]) -> None:
-    """Join the figure layer ``path`` and its text layer into ``path``, with bookmarks.
+def _add_outline(path: Path, parts: list[Path], starts: list[tuple[str, int]]) -> None:
+    """Join ``parts`` (figure layers, in order) and their text layers into ``path``, with bookmarks.
 
     One bookmark per section (heading, 0-based page); the file opens with them.
     """
     import pypdf
 
-    writer = pypdf.PdfWriter(clone_from=str(path))
-    text_pages = pypdf.PdfReader(_text_layer_path(path)).pages
+    writer = pypdf.PdfWriter(clone_from=str(parts[0]))
+    for part in parts[1:]:
+        writer.append(str(part))
+    text_pages = [page for part in parts for page in pypdf.PdfReader(_text_layer_path(part)).pages]
     if len(text_pages) != len(writer.pages):
         raise RuntimeError(f"PDF layers: {len(writer.pages)} figure pages but {len(text_pages)} text pages")
     for number, (page, text_page) in enumerate(zip(writer.pages, text_pages, strict=True), start=1):

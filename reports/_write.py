@@ -47,6 +47,7 @@ def build_report(campaign_path: str | Path, runs: Sequence[str] | None = None,
 
 
 def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMATS,
+                 parallel: bool | None = None,
                  progress: Callable[[int, int], None] | None = None) -> list[Path]:
     """Write ``OUT.html`` and/or ``OUT.pdf`` atomically.
 
@@ -56,6 +57,9 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
     out : str or Path
         Output stem; a ``.html`` or ``.pdf`` suffix is dropped.
     formats : sequence of {"html", "pdf"}
+    parallel : bool, optional
+        Draw the PDF's later pages in a second process (default: when a second
+        CPU is idle; see :func:`render_pdf`).  The content is the same either way.
     progress : callable, optional
         Called as ``progress(done, total)`` while the PDF pages are drawn.
 
@@ -76,8 +80,8 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
     if both:
         # each figure is built once, drawn on its PDF page and cut from it as the HTML's SVG
         svgs: dict[str, str] = {}
-        pdf_written = render_pdf(report, pdf_path, svgs=svgs, progress=progress)
+        pdf_written = render_pdf(report, pdf_path, svgs=svgs, progress=progress, parallel=parallel)
         return [write_html(report, html_path, svgs=svgs), pdf_written]
     if "html" in formats:
         return [write_html(report, html_path)]
-    return [render_pdf(report, pdf_path, progress=progress)]
+    return [render_pdf(report, pdf_path, progress=progress, parallel=parallel)]

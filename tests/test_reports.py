@@ -269,7 +269,7 @@ def test_html_and_pdf_hold_the_same_numbers(tmp_path):
     # the model section's rendering is covered on a real campaign below
     report = build_report_from_inputs(example_inputs(n_runs=1, seed=1, with_model=False),
                                       created_utc=CREATED)
-    html_path, pdf_path = reports.write_report(report, tmp_path / "out")
+    html_path, pdf_path = reports.write_report(report, tmp_path / "out", parallel=False)
     assert (html_path.name, pdf_path.name) == ("out.html", "out.pdf")
     html_text = _check_html(html_path.read_text(encoding="utf-8"), report)
     pdf_text = _pdf_text(pdf_path)
@@ -566,6 +566,41 @@ def test_pdf_text_layer_is_embedded_text_over_the_figures(tmp_path):
     assert f"page {len(reader.pages)} of {len(reader.pages)}" in text
 
 
+@needs_poppler
+def test_parallel_rendering_writes_the_same_numbers(tmp_path):
+    run = example_run("sine_20", "sine", 20.0, np.random.default_rng(4), cycles=2)
+    report = build_report_from_inputs(reports.ReportInputs("p.h5", runs=(run,)), created_utc=CREATED)
+    html_path, pdf_path = reports.write_report(report, tmp_path / "p", parallel=True)
+    pdf_tokens = _tokens(_pdf_text(pdf_path))
+    html_tokens = _tokens(_check_html(html_path.read_text(encoding="utf-8"), report))
+    for value in report.numbers.values():
+        assert value in pdf_tokens
+        assert value in html_tokens
+
+
+@needs_poppler
+def test_the_later_pages_drawn_in_a_second_process_make_the_same_document(tmp_path):
+    import pypdf
+
+    report = build_report_from_inputs(example_inputs(n_runs=4, seed=3), created_utc=CREATED)
+    svgs_one: dict[str, str] = {}
+    svgs_two: dict[str, str] = {}
+    one = reports.render_pdf(report, tmp_path / "one.pdf", svgs=svgs_one, parallel=False)
+    two = reports.render_pdf(report, tmp_path / "two.pdf", svgs=svgs_two, parallel=True)
+    read_one, read_two = pypdf.PdfReader(one), pypdf.PdfReader(two)
+    assert len(read_one.pages) >= 4
+    assert len(read_two.pages) == len(read_one.pages)
+    assert _pdf_text(two) == _pdf_text(one)
+
+    def outline(reader):
+        return [(item.title, reader.get_destination_page_number(item)) for item in reader.outline]
+
+    assert outline(read_two) == outline(read_one)
+    assert svgs_two.keys() == svgs_one.keys() == {f.key for f in report.figures}
+    assert not list(tmp_path.glob("*.tail.pdf"))
+    assert not list(tmp_path.glob("*.text.pdf"))
+
+
 def test_cli_bad_campaign_file_is_one_line(tmp_path):
     bad = tmp_path / "bad.h5"
     bad.write_text("not hdf5", encoding="utf-8")
@@ -588,7 +623,7 @@ def test_both_formats_draw_each_figure_once(tmp_path, monkeypatch):
             calls[_kind] = calls.get(_kind, 0) + 1
             return _drawer(canvas, data)
         monkeypatch.setitem(_figures.DRAWERS, kind, counted)
-    html_path, _ = reports.write_report(report, tmp_path / "once")
+    html_path, _ = reports.write_report(report, tmp_path / "once", parallel=False)   # drawers counted here
     kinds: dict[str, int] = {}
     for figure in report.figures:
         kinds[figure.kind] = kinds.get(figure.kind, 0) + 1
