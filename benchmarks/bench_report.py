@@ -2,7 +2,8 @@
 
 The campaign is the one ``metro demo`` makes (18 runs, the recommended model's
 predictions, compensated runs measured again, a kinematic calibration, a
-specification and certificate metadata); give one with ``--campaign PATH``, else
+specification and certificate metadata); give one with ``--campaign PATH`` (and
+its model with ``--model PATH``, as ``metro demo`` reports it), else
 it is made first (about 2 min, not part of the measurement).  ``--quick`` uses a
 4-run campaign made the way a lab makes one: ``metro simulate`` → ``metro
 ingest`` → ``metro pose`` for sines and circles, a linear error model trained on
@@ -79,25 +80,31 @@ def _timed(func):
     return value, time.perf_counter() - wall, time.process_time() - cpu
 
 
-def main(quick: bool = False, campaign_path: str | None = None) -> None:
+def main(quick: bool = False, campaign_path: str | None = None, model_path: str | None = None) -> None:
     from metro import reports
     from metro.reports._build import build_report_from_inputs
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         start = time.perf_counter()
+        model = None
         if campaign_path is not None:
             campaign = Path(campaign_path)
+            model = model_path
         elif quick:
             campaign, _ = make_campaign(folder, 4, 3, 40)
         else:
             from metro import batch
 
-            campaign = batch.run_demo(folder / "demo").campaign.campaign_path
+            demo = batch.run_demo(folder / "demo").campaign
+            campaign, model = demo.campaign_path, demo.campaign_path.parent / "model.pt"
+        # the report `metro demo` writes: with the model's training curves and predictions
+        model = str(model) if model is not None and Path(model).exists() else None
         n_runs = len(reports.inputs_from_campaign(campaign).runs)
-        print(f"campaign: {n_runs} runs, made in {time.perf_counter() - start:.1f} s (not part of the "
-              "measurement)")
-        inputs, read_s, read_cpu = _timed(lambda: reports.inputs_from_campaign(campaign))
+        with_model = " and its model" if model else ""
+        print(f"campaign: {n_runs} runs{with_model}, made in {time.perf_counter() - start:.1f} s "
+              "(not part of the measurement)")
+        inputs, read_s, read_cpu = _timed(lambda: reports.inputs_from_campaign(campaign, model=model))
         report, build_s, build_cpu = _timed(lambda: build_report_from_inputs(inputs))
         _, html_s, html_cpu = _timed(lambda: reports.write_html(report, folder / "html_only.html"))
         _, pdf_s, pdf_cpu = _timed(lambda: reports.render_pdf(report, folder / "pdf_only.pdf",
@@ -105,7 +112,7 @@ def main(quick: bool = False, campaign_path: str | None = None) -> None:
         _, both_s, both_cpu = _timed(lambda: reports.write_report(report, folder / "both", parallel=False))
 
         def full(parallel: bool) -> list[Path]:
-            built = reports.build_report(campaign)
+            built = reports.build_report(campaign, model=model)
             out = folder / ("report2" if parallel else "report")
             return reports.write_report(built, out, parallel=parallel)
 
@@ -148,4 +155,5 @@ if __name__ == "__main__":
     import sys
 
     given = sys.argv[sys.argv.index("--campaign") + 1] if "--campaign" in sys.argv else None
-    main(quick="--quick" in sys.argv, campaign_path=given)
+    given_model = sys.argv[sys.argv.index("--model") + 1] if "--model" in sys.argv else None
+    main(quick="--quick" in sys.argv, campaign_path=given, model_path=given_model)
