@@ -3,19 +3,21 @@
 from __future__ import annotations
 
 import hashlib
-import mmap
 import os
 from pathlib import Path
+
+_BLOCK_BYTES = 8 << 20
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
     """Return the hex SHA-256 of a file's content, or of a folder's files.
 
-    A file is hashed in one ``update`` over a memory map: one call releases the GIL
-    for the whole file, so a hash running in a worker thread overlaps a parse
-    instead of competing with it (a loop of 1 MiB reads took the GIL back 200 times
-    per 200 MB).  A folder hashes, in sorted order, each file's relative path and
-    content hash.
+    A file is read in 8 MiB blocks: each read and each ``update`` releases the GIL,
+    so a hash running in a worker thread overlaps a parse instead of competing with
+    it (25 GIL round trips per 200 MB).  Not a memory map: a file cut short while it
+    is hashed (a recorder rewriting an export) would kill the process with SIGBUS
+    instead of giving a hash that provenance then refuses as changed.  A folder
+    hashes, in sorted order, each file's relative path and content hash.
 
     Parameters
     ----------
@@ -42,8 +44,10 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
             digest.update(str(child.relative_to(path)).encode())
             digest.update(bytes.fromhex(file_sha256(child)))
         return digest.hexdigest()
-    with open(path, "rb") as handle:
-        if os.fstat(handle.fileno()).st_size == 0:
-            return hashlib.sha256(b"").hexdigest()
-        with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
-            return hashlib.sha256(mapped).hexdigest()
+    digest = hashlib.sha256()
+    block = bytearray(_BLOCK_BYTES)
+    view = memoryview(block)
+    with open(path, "rb", buffering=0) as handle:
+        while n := handle.readinto(block):
+            digest.update(view[:n])
+    return digest.hexdigest()

@@ -93,3 +93,32 @@ def test_background_hash_refuses_a_file_changed_after_submission(tmp_path, chang
             hashes.get(path)
     with BackgroundHashes([path]) as hashes:
         assert hashes.get(path) == _sha(path)  # unchanged: the hash of the parsed bytes
+
+
+def test_hashing_a_file_cut_short_meanwhile_never_kills_the_process(tmp_path):
+    """A recorder rewriting an export while it is hashed: a memory-mapped hash died with SIGBUS."""
+    import threading
+
+    from metro.core import file_sha256
+
+    path = tmp_path / "export.bin"
+    content = bytes(range(256)) * (16 << 12)                   # 16 MiB
+    path.write_bytes(content)
+    stop = threading.Event()
+
+    def rewrite() -> None:
+        while not stop.is_set():
+            with open(path, "r+b") as handle:
+                handle.truncate(1024)                          # cut short ...
+                handle.seek(0, 2)
+                handle.write(content[1024:])                   # ... and written again
+
+    writer = threading.Thread(target=rewrite)
+    writer.start()
+    try:
+        digests = {file_sha256(path) for _ in range(20)}      # would die here with a memory map
+    finally:
+        stop.set()
+        writer.join()
+    assert all(len(d) == 64 for d in digests)
+    assert file_sha256(path) == _sha(path)
