@@ -46,6 +46,13 @@ KEEP_WHOLE_TABLE_IN = 4.5
 MONO = "DejaVu Sans Mono"                   # checksums
 
 
+def _family(cell: str) -> str | None:
+    """Return the face a table cell is set in: checksums monospaced, everything else the body font."""
+    from ._html import _classify
+
+    return MONO if _classify(cell) == "hash" else None
+
+
 class _Measure:
     """Text widths in inches, from the font metrics the text layer draws with."""
 
@@ -279,8 +286,8 @@ class _Layout:
         natural = [0.0] * ncol
         for row in block.rows:
             for j, cell in enumerate(row):
-                family = MONO if _classify(cell) == "hash" else None
-                natural[j] = max(natural[j], self.measure.line_width(cell, size, family=family) + 2 * pad)
+                width = self.measure.line_width(cell, size, family=_family(cell))
+                natural[j] = max(natural[j], width + 2 * pad)
         # single-span header cells set a minimum width; spanned ones widen their last column
         for row in block.header:
             j = 0
@@ -306,8 +313,7 @@ class _Layout:
         line_h = _line_h(size)
 
         def cell_lines(text: str, width: float, weight: str = "normal") -> list[str]:
-            family = MONO if _classify(text) == "hash" else None
-            return self.measure.wrap(text, width - 2 * pad, size, weight, family)
+            return self.measure.wrap(text, width - 2 * pad, size, weight, _family(text))
 
         header_rows = []
         for row in block.header:
@@ -378,9 +384,7 @@ class _Layout:
                     if numeric:
                         self.flow.text(xs[j + 1] - pad, y + i * line_h, line, size, ha="right")
                     else:
-                        self.flow.text(xs[j] + pad, y + i * line_h, line, size,
-                                       family=MONO if _classify(cell_text) == "hash"
-                                       else None)
+                        self.flow.text(xs[j] + pad, y + i * line_h, line, size, family=_family(cell_text))
             self.flow.y += h
             self.flow.line(x0, x0 + total_w, self.flow.y, 0.3)
         self.flow.line(x0, x0 + total_w, self.flow.y, 0.9, "#222222")
@@ -399,8 +403,7 @@ class _Layout:
         for row in block.rows:
             text = row[column]
             if _classify(text) in ("num", "hash"):         # numbers and checksums never wrap
-                family = MONO if _classify(text) == "hash" else None
-                need = max(need, self.measure.line_width(text, size, family=family))
+                need = max(need, self.measure.line_width(text, size, family=_family(text)))
             else:
                 need = max(need, min(1.2, max(self.measure.width(w, size) for w in text.split(" "))))
         return need + 2 * CELL_PAD_IN
@@ -519,7 +522,7 @@ class _PageText:
         x_in = op["x"]
         ha = op.get("ha", "left")
         if ha != "left":
-            width = self.measure.width(op["s"], size, weight)
+            width = self.measure.width(op["s"], size, weight, op.get("family"))
             x_in -= width if ha == "right" else width / 2.0
         baseline_in = op["y"] + _ascent_em(font) * size / 72.0
         self.items.append((x_in, baseline_in, op["s"], font, size, op.get("color") or "#1a1a1a"))
@@ -845,8 +848,7 @@ def _add_outline(path: Path, parts: list[Path], starts: list[tuple[str, int]]) -
     for part in parts[1:]:
         writer.append(str(part))
     text_pages = [page for part in parts for page in pypdf.PdfReader(_text_layer_path(part)).pages]
-    if len(text_pages) != len(writer.pages):
-        raise RuntimeError(f"PDF layers: {len(writer.pages)} figure pages but {len(text_pages)} text pages")
+    # strict: a figure page without its text page (or the reverse) is an error, never a shift
     for number, (page, text_page) in enumerate(zip(writer.pages, text_pages, strict=True), start=1):
         _overlay_text(writer, page, text_page, f"/MetroText{number}")
     for text, page in starts:

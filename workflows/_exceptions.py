@@ -5,8 +5,8 @@ from __future__ import annotations
 from metro.metrology import CampaignError
 
 
-class PosesExistError(CampaignError):
-    """A run already holds poses, and deriving them again (replacing them) was not asked for.
+class _RunConflict(CampaignError):
+    """A run already holds what the call would write, and replacing it was not asked for.
 
     The message says so in the lab's words; a command line adds how to ask for it.
 
@@ -18,8 +18,11 @@ class PosesExistError(CampaignError):
         The run.
     """
 
+    #: what the run already has, in the message (``{campaign}: run {run!r} <holds>``)
+    holds = ""
+
     def __init__(self, campaign: str, run: str) -> None:
-        super().__init__(f"{campaign}: run {run!r} already has poses")
+        super().__init__(f"{campaign}: run {run!r} {self.holds}")
         self.campaign = campaign
         self.run = run
 
@@ -27,23 +30,13 @@ class PosesExistError(CampaignError):
         return (type(self), (self.campaign, self.run))
 
 
-class RunExistsError(CampaignError):
-    """A run of that name is already in the campaign, and replacing it was not asked for.
+class PosesExistError(_RunConflict):
+    """A run already holds poses, and deriving them again (replacing them) was not asked for."""
 
-    The message says so in the lab's words; a command line adds how to ask for it.
+    holds = "already has poses"
 
-    Parameters
-    ----------
-    campaign : str
-        The campaign file, as shown in the message.
-    run : str
-        The run.
-    """
 
-    def __init__(self, campaign: str, run: str) -> None:
-        super().__init__(f"{campaign}: run {run!r} already exists")
-        self.campaign = campaign
-        self.run = run
+class RunExistsError(_RunConflict):
+    """A run of that name is already in the campaign, and replacing it was not asked for."""
 
-    def __reduce__(self) -> tuple:
-        return (type(self), (self.campaign, self.run))
+    holds = "already exists"
