@@ -8,11 +8,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from metro.kinematics import sample_data_dir
+
 from ._exceptions import BatchError
 from ._executors import LocalExecutor, default_jobs
 from ._runner import CampaignResult, run_campaign
 
-SAMPLE_MANIFEST = Path(__file__).resolve().parent.parent / "sample_data" / "campaign" / "campaign.toml"
+SAMPLE_MANIFEST = sample_data_dir() / "campaign" / "campaign.toml"
 
 
 @dataclass(frozen=True)
@@ -54,8 +56,7 @@ def run_demo(out_dir: str | os.PathLike[str] = "out/demo", jobs: int | None = No
     """
     path = Path(manifest) if manifest is not None else SAMPLE_MANIFEST
     if not path.exists():
-        raise BatchError(f"{path}: sample campaign not found (metro demo runs from a source "
-                            f"checkout; regenerate it with tools/make_sample_campaign.py)")
+        raise BatchError(f"{path}: campaign manifest not found")
     start = time.perf_counter()
     executor = LocalExecutor(jobs=default_jobs() if jobs is None else jobs)
     result = run_campaign(path, out_dir, executor=executor, force=force, progress=progress)

@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "report": "metro.cli.report:report",
     "campaign": "metro.cli.campaign:campaign",
     "demo": "metro.cli.demo:demo",
+    "sample-data": "metro.cli.sample_data:sample_data",
     "reproduce": "metro.cli.reproduce:reproduce",
 }
 

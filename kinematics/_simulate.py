@@ -13,6 +13,7 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -365,8 +366,14 @@ def load_trajectory(path: str | Path, robot: StewartPlatform) -> Trajectory:
 
 
 def sample_data_dir() -> Path:
-    """Return the repository's ``sample_data`` directory (robots, errors, layouts)."""
-    return Path(__file__).resolve().parent.parent / "sample_data"
+    """Return metro's shipped ``sample_data`` folder (robots, errors, layouts, specs, campaign).
+
+    The folder is package data of ``metro`` (``metro/sample_data`` in a wheel, the
+    repository's ``sample_data/`` in an editable install), found through
+    :mod:`importlib.resources`, never through a path relative to the source tree.
+    ``metro sample-data DEST`` copies it to a folder of the user's.
+    """
+    return Path(str(resources.files("metro") / "sample_data"))
 
 
 def trajectory_from_spec(spec: str, robot: StewartPlatform, axis: str = "x",

@@ -36,7 +36,7 @@ def _environment():
     import jinja2
 
     return jinja2.Environment(
-        loader=jinja2.PackageLoader("reports", "templates"),
+        loader=jinja2.PackageLoader("metro.reports", "templates"),
         autoescape=jinja2.select_autoescape(["html", "j2"]),
         undefined=jinja2.StrictUndefined,
         trim_blocks=False,
@@ -70,7 +70,7 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
     str
         The HTML text.
     """
-    css = resources.files("reports").joinpath("templates/report.css").read_text(encoding="utf-8")
+    css = resources.files("metro.reports").joinpath("templates/report.css").read_text(encoding="utf-8")
     figures = report.figures
     drawn = svgs or {}
     svgs = {f.key: _svg_ids_unique(drawn[f.key] if f.key in drawn else svg_of(f, layouts), f"f{i}")

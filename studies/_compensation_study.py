@@ -42,6 +42,7 @@ from metro.kinematics import (
     calibrate,
     circle_trajectory,
     command_lengths,
+    sample_data_dir,
     simulate,
     sine_trajectory,
 )
@@ -545,7 +546,7 @@ def reproduce(scenario: str = "all", out_dir: str | Path = "out/reproduce-compen
     study : CompensationStudy
     written : list of Path
     """
-    sample = Path(__file__).resolve().parent.parent / "sample_data"
+    sample = sample_data_dir()
     robot = StewartPlatform.from_toml(robot_path or sample / "robots" / "lab_hexapod.toml")
     table1 = GeometricErrors.from_toml(errors_path or sample / "errors" / "paper_table1.toml")
     scenarios = SCENARIOS if scenario == "all" else (scenario,)

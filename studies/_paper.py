@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from metro.kinematics import sample_data_dir
 from metro.models import ModelConfig, ModelError, RunSeries
 
 PAPER_TABLE3 = {  # amplitude mm -> (RMSE, MAE) in mm
@@ -53,7 +54,7 @@ STATIC_BASELINES = ("zero", "offset", "linear (pose)")
 
 
 def _sample_paths() -> tuple[Path, Path]:
-    root = Path(__file__).resolve().parent.parent / "sample_data"
+    root = sample_data_dir()
     return root / "robots" / "lab_hexapod.toml", root / "errors" / "paper_table1.toml"
 
 

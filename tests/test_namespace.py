@@ -34,7 +34,7 @@ def _bare_imports(path: Path) -> list[str]:
 
 def test_no_file_imports_a_subpackage_by_its_bare_name():
     offences = []
-    for folder in (*SUBPACKAGES, "metro", "tests", "benchmarks", "tools"):
+    for folder in (*SUBPACKAGES, "src", "tests", "benchmarks", "tools"):
         for path in sorted((REPO / folder).rglob("*.py")):
             offences += _bare_imports(path)
     assert offences == []
@@ -71,3 +71,15 @@ def test_user_modules_named_like_metro_folders_do_not_shadow_it(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split() == ["8", "(1,", "6)", "ok"]
+
+
+def test_the_folders_are_not_importable_by_their_bare_names_from_the_venv(tmp_path):
+    # the editable install puts src/ on sys.path (it holds only metro/), never the
+    # repository root: outside the checkout ``import models`` finds nothing of metro's
+    probe = "; ".join(f"__import__('importlib.util').util.find_spec({name!r}) is None or print({name!r})"
+                      for name in SUBPACKAGES)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    done = subprocess.run([sys.executable, "-c", probe + "; import metro; print(metro.__file__)"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [str(REPO / "src" / "metro" / "__init__.py")]

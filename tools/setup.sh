@@ -24,7 +24,7 @@ python3 -m venv "$venv"
 "$venv/bin/python" -m pip install -q --upgrade pip
 # torch first and pinned: an unpinned resolve would pull a multi-GB CUDA build.
 "$venv/bin/python" -m pip install -q "torch==2.13.0"
-# compat mode: the repository root goes on sys.path, so every top-level package
-# (including ones added later) imports without reinstalling.
-"$venv/bin/python" -m pip install -q -e ".[dev,dask]" --config-settings editable_mode=compat
+# the default editable mode: src/ (which holds only metro/, linking the top-level folders)
+# goes on sys.path, so a module or package folder added later imports without reinstalling
+"$venv/bin/python" -m pip install -q -e ".[dev,dask]"
 echo "setup: $venv ready"

@@ -35,6 +35,7 @@ from ._pose import PoseRunResult, pose_run, pose_targets
 from ._refine import RefineRunResult, desired_name, refine_run
 from ._register import RegisterRunResult, register_run
 from ._runs import parse_run_list, predict_trajectory_csv, read_runs, store_predictions
+from ._sample_data import SampleDataCopy, copy_sample_data
 
 __all__ = [
     "ANNOTATION_FIELDS",
@@ -47,6 +48,7 @@ __all__ = [
     "PosesExistError",
     "RunExistsError",
     "RegisterRunResult",
+    "SampleDataCopy",
     "RunMeasurement",
     "annotate_campaign",
     "RefineRunResult",
@@ -55,6 +57,7 @@ __all__ = [
     "campaign_info",
     "check_annotations",
     "compensate_files",
+    "copy_sample_data",
     "export_run",
     "ingest_run",
     "measure_run",
