@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import click
 
-from metro import workflows
-
 
 @click.command("sample-data", epilog="Examples:\n\n\b\n  metro sample-data sample_data\n"
                "  metro sample-data ~/metro-samples")
@@ -17,6 +15,8 @@ def sample_data(dest: str) -> None:
     checkout), `metro sample-data sample_data` in a working folder gives the files the
     README's CLI tour names, at the same paths.
     """
+    from metro import workflows  # the CLI's convention: `metro --help` imports no command's work
+
     copy = workflows.copy_sample_data(dest)
     click.echo(f"copied {copy.files} files ({copy.size_bytes / 1e6:.1f} MB) to {copy.folder}: "
                + ", ".join(copy.entries))
