@@ -17,6 +17,8 @@ from typing import Any
 
 import tomllib
 
+from metro.metrology import InstrumentModel, PoseOptions
+
 from ._exceptions import BatchError
 
 MANIFEST_SCHEMA = "metro-campaign-manifest"
@@ -147,11 +149,12 @@ class InstrumentSpec:
         Use per-target sigmas from the export when present (default true).
     """
 
-    name: str = "not stated"
-    constant_mm: float = 0.005
-    per_metre_mm: float = 0.010
-    interpretation: str = "standard"
-    use_export_sigmas: bool = True
+    # the defaults are the library's own (one source: metrology.InstrumentModel, PoseOptions)
+    name: str = InstrumentModel.name
+    constant_mm: float = InstrumentModel.constant_mm
+    per_metre_mm: float = InstrumentModel.per_metre_mm
+    interpretation: str = InstrumentModel.kind
+    use_export_sigmas: bool = PoseOptions.use_export_sigmas
 
     def as_dict(self) -> dict[str, Any]:
         """Return the assumption as a JSON-serialisable mapping (stored with the campaign)."""
@@ -263,10 +266,11 @@ class PosePlan:
         Seed of the Monte Carlo draws.
     """
 
-    uncertainty: str = "linear"
-    gate_k: float = 3.0
-    mc_samples: int = 200
-    seed: int = 0
+    # the defaults are metrology.PoseOptions' (one source for the CLI, manifests and the API)
+    uncertainty: str = PoseOptions.uncertainty
+    gate_k: float = PoseOptions.gate_k
+    mc_samples: int = PoseOptions.mc_samples
+    seed: int = PoseOptions.seed
 
 
 @dataclass(frozen=True)
@@ -499,11 +503,11 @@ class Manifest:
         inst_t = top.table("instrument")
         unc_t = inst_t.table("uncertainty")
         instrument = InstrumentSpec(
-            name=inst_t.get("name", str, "not stated"),
-            constant_mm=unc_t.get("constant_mm", float, 0.005),
-            per_metre_mm=unc_t.get("per_metre_mm", float, 0.010),
-            interpretation=unc_t.choice("interpretation", INTERPRETATIONS, "standard"),
-            use_export_sigmas=unc_t.get("use_export_sigmas", bool, True),
+            name=inst_t.get("name", str, InstrumentSpec.name),
+            constant_mm=unc_t.get("constant_mm", float, InstrumentSpec.constant_mm),
+            per_metre_mm=unc_t.get("per_metre_mm", float, InstrumentSpec.per_metre_mm),
+            interpretation=unc_t.choice("interpretation", INTERPRETATIONS, InstrumentSpec.interpretation),
+            use_export_sigmas=unc_t.get("use_export_sigmas", bool, InstrumentSpec.use_export_sigmas),
         )
         for name in ("constant_mm", "per_metre_mm"):
             if not getattr(instrument, name) >= 0.0:
@@ -768,10 +772,10 @@ def _plan(table: _Table) -> ProcessingPlan:
 
     pose_t = table.table("pose")
     pose = PosePlan(
-        uncertainty=pose_t.choice("uncertainty", UNCERTAINTY_METHODS, "linear"),
-        gate_k=pose_t.get("gate_k", float, 3.0),
-        mc_samples=pose_t.get("mc_samples", int, 200),
-        seed=pose_t.get("seed", int, 0),
+        uncertainty=pose_t.choice("uncertainty", UNCERTAINTY_METHODS, PosePlan.uncertainty),
+        gate_k=pose_t.get("gate_k", float, PosePlan.gate_k),
+        mc_samples=pose_t.get("mc_samples", int, PosePlan.mc_samples),
+        seed=pose_t.get("seed", int, PosePlan.seed),
     )
     if not pose.gate_k > 0:
         pose_t.fail("must be positive", "gate_k")

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import click
 
+from ._defaults import LibraryDefault
+
+_POSE = "metro.metrology:PoseOptions."
 
 def _ids(value: str | None) -> list[str] | None:
     return None if value is None else [part.strip() for part in value.split(",") if part.strip()]
@@ -21,15 +24,18 @@ POSE_OPTIONS = (
                  help="Target frames from circle fits (targets on a circle, the first on +x) or from a "
                       "rigid fit of the layout's nominal positions (any 3 or more non-collinear "
                       "targets). Default: circle when the layout's targets lie on circles, else rigid."),
-    click.option("--uncertainty", type=click.Choice(["linear", "mc", "none"]), default="linear",
-                 show_default=True, help="First-order propagation, Monte Carlo (JCGM 101), or none."),
-    click.option("--gate-k", type=float, default=3.0, show_default=True,
+    click.option("--uncertainty", type=click.Choice(["linear", "mc", "none"]), cls=LibraryDefault,
+                 default_from=_POSE + "uncertainty",
+                 help="First-order propagation, Monte Carlo (JCGM 101), or none."),
+    click.option("--gate-k", type=float, cls=LibraryDefault, default_from=_POSE + "gate_k",
                  help="Flag frames with a target more than k sigma off its fitted circle (or layout "
                       "position)."),
-    click.option("--mc-samples", type=int, default=1000, show_default=True,
+    click.option("--mc-samples", type=int, cls=LibraryDefault, default_from=_POSE + "mc_samples",
                  help="Monte Carlo draws per frame."),
-    click.option("--seed", type=int, default=0, show_default=True, help="Seed of the Monte Carlo draws."),
-    click.option("--align", default="shared-clock", show_default=True, metavar="shared-clock|xcorr|offset=S",
+    click.option("--seed", type=int, cls=LibraryDefault, default_from=_POSE + "seed",
+                 help="Seed of the Monte Carlo draws."),
+    click.option("--align", cls=LibraryDefault, default_from=_POSE + "align",
+                 metavar="shared-clock|xcorr|offset=S",
                  help="Clock alignment of measured and commanded poses for the errors."),
 )
 

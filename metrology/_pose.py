@@ -68,8 +68,10 @@ class PoseOptions:
     gate_k : float
         Residual gate (k sigma).
     mc_samples : int
+        Monte Carlo draws per frame (``uncertainty="mc"``).
     seed : int or None
-        Seed of the Monte Carlo draws.
+        Seed of the Monte Carlo draws (default 0: the same uncertainties every time;
+        None draws fresh entropy).
     align : str or float
         Clock alignment for the errors (:func:`metrology.compute_pose_errors`).
     use_export_sigmas : bool
@@ -85,7 +87,7 @@ class PoseOptions:
     uncertainty: Literal["linear", "mc", "none"] = "linear"
     gate_k: float = 3.0
     mc_samples: int = 1000
-    seed: int | None = None
+    seed: int | None = 0
     align: str | float = "shared-clock"
     use_export_sigmas: bool = True
     frame_method: Literal["circle", "rigid"] | None = None
@@ -207,10 +209,10 @@ def derive_poses(
     base_ids: Sequence[str],
     platform_ids: Sequence[str],
     robot: StewartPlatform | None = None,
-    uncertainty: Literal["linear", "mc", "none"] = "linear",
+    uncertainty: Literal["linear", "mc", "none"] = PoseOptions.uncertainty,
     instrument: InstrumentModel | None = None,
-    gate_k: float = 3.0,
-    mc_samples: int = 1000,
+    gate_k: float = PoseOptions.gate_k,
+    mc_samples: int = PoseOptions.mc_samples,
     rng: np.random.Generator | int | None = None,
     chunk_frames: int = 2048,
     layout: TargetLayout | None = None,

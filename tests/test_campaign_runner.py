@@ -32,6 +32,7 @@ from metro.batch import (
     format_summary,
     run_campaign,
 )
+from metro.metrology import Campaign
 
 REPO = Path(__file__).resolve().parent.parent
 BASE_IDS = ("B1", "B2", "B3", "B4")
@@ -159,7 +160,7 @@ def test_mini_campaign_runs_and_resumes(tmp_path):
                      "report": "not in plan"}
     compensated = out / "compensated" / "sine_20.dual-loop.csv"
     assert result.compensated == (compensated,)
-    camp = __import__("metrology").Campaign(out / "campaign.h5")
+    camp = Campaign(out / "campaign.h5")
     assert camp.run_names() == ["circle_10", "sine_10", "sine_20"]
     assert camp.metadata()["operator"] == "pytest"
     assert "linear" in camp.read_run("sine_20").predictions
@@ -217,7 +218,7 @@ def test_corrupt_file_and_missing_targets_fail_alone(tmp_path):
     assert "FAILED" in format_summary(result)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ok"] is False
-    assert __import__("metrology").Campaign(out / "campaign.h5").run_names() == ["sine_10", "sine_20"]
+    assert Campaign(out / "campaign.h5").run_names() == ["sine_10", "sine_20"]
 
     from click.testing import CliRunner
 

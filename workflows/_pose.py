@@ -141,13 +141,13 @@ def pose_run(
     *,
     base_ids: Sequence[str] | None = None,
     platform_ids: Sequence[str] | None = None,
-    uncertainty: Literal["linear", "mc", "none"] = "linear",
+    uncertainty: Literal["linear", "mc", "none"] = PoseOptions.uncertainty,
     robot: str | os.PathLike[str] | StewartPlatform | None = None,
     instrument: InstrumentModel | None = None,
-    gate_k: float = 3.0,
-    mc_samples: int = 1000,
-    seed: int | None = None,
-    align: str | float = "shared-clock",
+    gate_k: float = PoseOptions.gate_k,
+    mc_samples: int = PoseOptions.mc_samples,
+    seed: int | None = PoseOptions.seed,
+    align: str | float = PoseOptions.align,
     compression: str = "auto",
     frame_method: Literal["circle", "rigid"] | None = None,
     replace: bool = False,
@@ -172,7 +172,7 @@ def pose_run(
     gate_k : float
     mc_samples : int
     seed : int, optional
-        Seed of the Monte Carlo draws.
+        Seed of the Monte Carlo draws (None: fresh entropy).
     align : str or float
         Clock alignment for the errors (:func:`metrology.compute_pose_errors`).
     compression : str
