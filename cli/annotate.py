@@ -16,6 +16,15 @@ import click
 @click.option("--reviewer", help="Who reviews and signs the certificate.")
 @click.option("--lab", help="Laboratory.")
 @click.option("--customer", help="Customer.")
+@click.option("--lab-address", help="Laboratory address (street, post code, city), for the DCC.")
+@click.option("--lab-country", metavar="CC", help="Laboratory country, ISO 3166-1 code (DE, FR, GB...).")
+@click.option("--customer-address", help="Customer address, for the DCC.")
+@click.option("--measured-at", type=click.Choice(["laboratory", "customer", "laboratory-branch",
+                                                  "customer-branch", "other"]),
+              help="Where the robot was measured.")
+@click.option("--robot-manufacturer", help="Manufacturer of the robot.")
+@click.option("--measurement-end-date", metavar="YYYY-MM-DD",
+              help="Last date of measurement, when it took several days [the date of measurement].")
 @click.option("--robot-serial", help="Serial number of the robot.")
 @click.option("--controller", help="Robot controller (model, firmware).")
 @click.option("--instrument", help="Measuring instrument (make and model).")

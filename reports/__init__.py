@@ -7,7 +7,9 @@ calibration, and the appendices (details per run, provenance), every number
 formatted by :func:`format_value`; ``write_report(report, out)`` renders it to
 ``out.html`` and ``out.pdf``.  ``path_performance`` and ``pose_performance``
 give the ISO 9283 characteristics, :class:`Specification` and :func:`decide`
-the conformity decision.
+the conformity decision.  Beside the PDF, ``write_report`` writes the Digital
+Calibration Certificate ``out.dcc.xml`` (:func:`write_dcc`, PTB DCC 3.2.0, validated
+against the vendored schema); :func:`read_dcc` reads and checks any DCC.
 
 >>> from metro.reports import build_report_from_inputs, example_inputs
 >>> report = build_report_from_inputs(example_inputs(n_runs=1, with_model=False))
@@ -18,6 +20,9 @@ the conformity decision.
 from ._build import build_report_from_inputs
 from ._campaign import inputs_from_campaign
 from ._characteristics import Contribution, Result, characteristics
+from ._dcc import DccError, DccMissing, dcc_bytes, write_dcc
+from ._dcc_model import PERFORMANCE_LOCATIONS, DccRecord, DccResult
+from ._dcc_read import DccReading, DccRow, read_dcc
 from ._example import example_inputs, example_run
 from ._exceptions import ReportError
 from ._figures import DRAWERS, STYLE
@@ -54,6 +59,16 @@ __all__ = [
     "PASS",
     "RULES",
     "Contribution",
+    "DccError",
+    "DccMissing",
+    "DccReading",
+    "DccRecord",
+    "DccResult",
+    "DccRow",
+    "PERFORMANCE_LOCATIONS",
+    "dcc_bytes",
+    "read_dcc",
+    "write_dcc",
     "Decision",
     "PosePerformance",
     "Result",

@@ -16,6 +16,7 @@ from metro.core import software_version
 
 from ._characteristics import characteristics
 from ._context import Context
+from ._dcc_model import dcc_record
 from ._inputs import ReportInputs
 from ._model import Report
 from ._sec_certificate import certificate, report_number, robot_toml_of
@@ -85,10 +86,12 @@ def build_report_from_inputs(inputs: ReportInputs, title: str | None = None,
         run_details(ctx),
         provenance(ctx, created),
     ) if s is not None)
+    verdict = next((b.text for b in cert.blocks if getattr(b, "style", "") == "verdict"), "")
     campaign = str(inputs.metadata.get("campaign", "")) or inputs.campaign_path
     names = [r.name for r in inputs.runs]
     kind = "single-run report" if len(names) == 1 else f"campaign report, {len(names)} runs"
     return Report(title=title or f"Test report: {campaign}",
                   subtitle=f"{kind} · metro {software_version()}", sections=sections,
                   numbers=dict(ctx.num.values), created_utc=created,
-                  certificate_number=report_number(ctx, created))
+                  certificate_number=report_number(ctx, created),
+                  dcc=dcc_record(ctx, results, created, verdict))

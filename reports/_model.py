@@ -147,6 +147,10 @@ class Report:
         Every key number by a stable name (``"run/sine_20/mae/x_mm"``), formatted as
         printed; the tests compare them with the rendered HTML and PDF text.
     created_utc : str
+    certificate_number : str
+    dcc : reports._dcc_model.DccRecord or None
+        What the report's Digital Calibration Certificate states (``write_report`` writes
+        it beside the PDF when it lists no missing field).
     """
 
     title: str
@@ -155,6 +159,7 @@ class Report:
     numbers: Mapping[str, str] = field(default_factory=dict)
     created_utc: str = ""
     certificate_number: str = ""
+    dcc: Any = None
 
     def heading(self, section: Section) -> str:
         """Return the numbered heading of a section: ``2. Summary``, ``Appendix A. Details per run``.

@@ -48,8 +48,14 @@ def build_report(campaign_path: str | Path, runs: Sequence[str] | None = None,
 
 def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMATS,
                  parallel: bool | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> list[Path]:
-    """Write ``OUT.html`` and/or ``OUT.pdf`` atomically.
+                 progress: Callable[[int, int], None] | None = None,
+                 sign_key: str | Path | None = None, sign_cert: str | Path | None = None) -> list[Path]:
+    """Write ``OUT.html`` and/or ``OUT.pdf`` atomically, and ``OUT.dcc.xml`` beside the PDF.
+
+    The DCC (:func:`reports.write_dcc`, the PDF embedded) is written when the PDF is and
+    the campaign states every field the DCC schema requires (``report.dcc.missing`` is
+    empty); otherwise none is written, and an ``OUT.dcc.xml`` left by an earlier run is
+    removed (it would not match the new PDF).
 
     Parameters
     ----------
@@ -62,11 +68,13 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
         CPU is idle; see :func:`render_pdf`).  The content is the same either way.
     progress : callable, optional
         Called as ``progress(done, total)`` while the PDF pages are drawn.
+    sign_key, sign_cert : str or Path, optional
+        Sign the DCC with this private key and X.509 certificate (PEM).
 
     Returns
     -------
     list of Path
-        The files written, HTML first.
+        The files written, HTML first, the DCC last.
     """
     unknown = [f for f in formats if f not in FORMATS]
     if unknown or not formats:
@@ -81,7 +89,21 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMA
         # each figure is built once, drawn on its PDF page and cut from it as the HTML's SVG
         svgs: dict[str, str] = {}
         pdf_written = render_pdf(report, pdf_path, svgs=svgs, progress=progress, parallel=parallel)
-        return [write_html(report, html_path, svgs=svgs), pdf_written]
-    if "html" in formats:
+        written = [write_html(report, html_path, svgs=svgs), pdf_written]
+    elif "html" in formats:
         return [write_html(report, html_path)]
-    return [render_pdf(report, pdf_path, progress=progress, parallel=parallel)]
+    else:
+        written = [render_pdf(report, pdf_path, progress=progress, parallel=parallel)]
+    return written + _dcc_beside(report, stem, written[-1], sign_key, sign_cert)
+
+
+def _dcc_beside(report: Report, stem: Path, pdf_path: Path, key: str | Path | None,
+                cert: str | Path | None) -> list[Path]:
+    """Write ``STEM.dcc.xml`` when the report's DCC is complete, else remove a stale one."""
+    from ._dcc import write_dcc
+
+    path = stem.with_name(stem.name + ".dcc.xml")
+    if report.dcc is None or report.dcc.missing:
+        path.unlink(missing_ok=True)
+        return []
+    return [write_dcc(report, path, pdf_path, key, cert)]

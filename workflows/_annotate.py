@@ -13,12 +13,20 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-# field -> (what it is, kind): "text", "date" (YYYY-MM-DD) or a numeric range (lo, hi, unit)
+# field -> (what it is, kind): "text", "date" (YYYY-MM-DD), "country" (ISO 3166-1 alpha-2),
+# "site" (where the robot was measured: reports.PERFORMANCE_LOCATIONS) or a numeric range (lo, hi, unit)
 ANNOTATION_FIELDS: dict[str, tuple[str, Any]] = {
     "operator": ("who measured", "text"),
     "reviewer": ("who reviews and signs", "text"),
     "lab": ("laboratory", "text"),
     "customer": ("customer", "text"),
+    # what a Digital Calibration Certificate (DCC) requires besides the certificate's fields
+    "lab_address": ("laboratory address", "text"),
+    "lab_country": ("laboratory country code (ISO 3166-1, two letters)", "country"),
+    "customer_address": ("customer address", "text"),
+    "measured_at": ("where the robot was measured", "site"),
+    "robot_manufacturer": ("robot manufacturer", "text"),
+    "measurement_end_date": ("last date of measurement (several days)", "date"),
     "robot_serial": ("robot serial number", "text"),
     "controller": ("robot controller (model, firmware)", "text"),
     "instrument": ("measuring instrument", "text"),
@@ -49,6 +57,18 @@ def _checked(field: str, value: Any) -> Any:
             _dt.date.fromisoformat(text)
         except ValueError:
             raise MetrologyError(f"{field}: {text!r} is not a date YYYY-MM-DD") from None
+        return text
+    if kind == "country":
+        text = str(value).strip().upper()
+        if len(text) != 2 or not text.isascii() or not text.isalpha():
+            raise MetrologyError(f"{field}: {value!r} is not a two-letter country code (ISO 3166-1)")
+        return text
+    if kind == "site":
+        from metro.reports import PERFORMANCE_LOCATIONS
+
+        text = str(value).strip().lower()
+        if text not in PERFORMANCE_LOCATIONS:
+            raise MetrologyError(f"{field}: {value!r} unknown (known: {', '.join(PERFORMANCE_LOCATIONS)})")
         return text
     lo, hi, unit = kind
     try:
