@@ -11,7 +11,7 @@ completed by rerunning it.  Outputs under ``OUT``::
     model.pt                    the trained error model (plan.model)
     compensated/<run>.<method>.csv  compensated commanded trajectories
     refined/<loop>.it<k>.csv    refined commands of each refinement loop (+ .lineage.json)
-    reports/campaign.html|.pdf  the campaign report
+    reports/campaign.html|.pdf  the campaign report (+ campaign.dcc.xml, its DCC)
     summary.json                the summary table as data
     state.json                  step records (input hashes)
 """
@@ -45,7 +45,7 @@ CALIBRATED_FILE = "calibrated_robot.toml"
 SUMMARY_FILE = "summary.json"
 # Bump when a step's recipe changes in a way its inputs do not show.
 _RECIPE = {"metadata": 1, "ingest": 2, "pose": 2, "calibrate": 1, "train": 1, "evaluate": 1,
-           "compensate": 1, "refine": 1, "report": 1, "train residual": 1}
+           "compensate": 1, "refine": 1, "report": 2, "train residual": 1}
 
 
 @dataclass(frozen=True)
@@ -1043,7 +1043,11 @@ def _step_report(ctx: _Context, model_path: Path | None) -> list[Path]:
                           "evaluated": {k: v.get("hash") for k, v in sorted(evaluated.items())},
                           "failed": sorted(ctx.run_failure), "plan": vars(plan),
                           "model": model_path is not None})
-    if _intact(ctx.current("report", None, digest), *targets):
+    record = ctx.current("report", None, digest)
+    dcc = stem.with_name(stem.name + ".dcc.xml")  # beside the PDF when the campaign states what a DCC needs
+    if record and dcc.name in (record.get("outputs") or {}):
+        targets.append(dcc)
+    if _intact(record, *targets):
         ctx.outcomes.append(StepOutcome("report", "up to date", skipped=1))
         return targets
     with ctx.progress.bar("report", 1, unit="report") as bar:
@@ -1055,7 +1059,7 @@ def _step_report(ctx: _Context, model_path: Path | None) -> list[Path]:
             ctx.outcomes.append(StepOutcome("report", "failed", _one_line(exc), failed=1))
             return []
         bar.update(1)
-    ctx.state.record("report", None, digest, outputs=_output_hashes(*targets))
+    ctx.state.record("report", None, digest, outputs=_output_hashes(*written))
     ctx.outcomes.append(StepOutcome("report", "done", computed=1))
     return written
 

@@ -451,7 +451,7 @@ def compensate_run(campaign_path: Path, model_path: Path, run_name: str, command
 
 def build_reports(campaign_path: Path, stem: Path, plan: ReportPlan, model_path: Path | None,
                   run_names: list[str]) -> list[Path]:
-    """Build the campaign report once and render it to ``stem.html`` / ``stem.pdf``.
+    """Build the campaign report once and render it to ``stem.html`` / ``stem.pdf`` (and ``stem.dcc.xml``).
 
     Parameters
     ----------

@@ -42,7 +42,8 @@ def demo(out_dir: str, jobs: int | None, force: bool, progress: bool) -> None:
 def _where(result) -> list[tuple[str, object]]:
     rows = []
     for path in result.reports:
-        rows.append((f"report ({path.suffix.lstrip('.')})", path))
+        dcc = path.name.endswith(".dcc.xml")
+        rows.append(("certificate (DCC xml)" if dcc else f"report ({path.suffix.lstrip('.')})", path))
     if result.campaign_path is not None:
         rows.append(("campaign HDF5", result.campaign_path))
     if result.calibrated_path is not None:

@@ -33,6 +33,8 @@ COMMANDS: dict[str, str] = {
     "refine": "metro.cli.refine:refine",
     "calibrate": "metro.cli.calibrate:calibrate",
     "report": "metro.cli.report:report",
+    "dcc": "metro.cli.dcc:dcc",
+    "dcc-check": "metro.cli.dcc:dcc_check",
     "campaign": "metro.cli.campaign:campaign",
     "demo": "metro.cli.demo:demo",
     "reproduce": "metro.cli.reproduce:reproduce",

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from .dcc import check_sign, missing_line, sign_options
+
 
 @click.command(epilog="Examples:\n\n\b\n  metro report campaign.h5 -o out/report\n"
                       "  metro report campaign.h5 -o out/report --spec spec.toml\n"
@@ -23,9 +25,10 @@ import click
 @click.option("--format", "fmt", type=click.Choice(["html", "pdf", "both"]), default="both",
               show_default=True, help="Which files to write.")
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="Output stem: writes OUT.html and/or OUT.pdf (atomically).")
+              help="Output stem: writes OUT.html and/or OUT.pdf, and OUT.dcc.xml beside the PDF (atomically).")
+@sign_options
 def report(campaign: str, runs: str | None, spec: str | None, model: str | None, calibration: str | None,
-           title: str | None, fmt: str, out: str) -> None:
+           title: str | None, fmt: str, out: str, key: str | None, cert: str | None) -> None:
     """Write the test report of CAMPAIGN (PDF and HTML from one report model).
 
     Page 1 is a certificate: robot, instrument, conditions, method, the ISO 9283
@@ -34,6 +37,11 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     models (predictions, labelled), compensation (measured), calibration, and the
     appendices: details per run and provenance (input files with SHA-256). Set
     operator, instrument and conditions with `metro annotate`.
+
+    Beside the PDF, OUT.dcc.xml: the Digital Calibration Certificate (PTB DCC
+    3.2.0, XML, the PDF embedded), when the campaign states every field the DCC
+    requires; otherwise one line names the missing fields and their `metro
+    annotate` options.
     """
     from metro import reports
 
@@ -42,15 +50,21 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     names = None if runs is None else [r.strip() for r in runs.split(",") if r.strip()]
     if names is not None and not names:
         raise click.BadParameter("expected comma-separated run names", param_hint="--runs")
+    check_sign(key, cert)
+    if key is not None and fmt == "html":
+        raise click.UsageError("--sign signs the DCC, which is written beside the PDF: use --format pdf or both")
     formats = reports.FORMATS if fmt == "both" else (fmt,)
     with Bar("report", 2, "step") as bar:
         built = reports.build_report(campaign, runs=names, model=model, title=title,
                                      calibration=calibration, spec=spec)
         bar.set(1, 2)
         written = reports.write_report(built, out, formats,
-                                       progress=lambda done, total: bar.set(done + 1, total + 1))
+                                       progress=lambda done, total: bar.set(done + 1, total + 1),
+                                       sign_key=key, sign_cert=cert)
     for path in written:
         click.echo(f"wrote {path}")
+    if "pdf" in formats and built.dcc.missing:
+        click.echo(missing_line(built.dcc.missing))
     click.echo(built.verdict)
     for section in built.sections:
         for block in section.blocks:

@@ -22,7 +22,8 @@ from ._campaign import inputs_from_campaign
 from ._characteristics import Contribution, Result, characteristics
 from ._dcc import DccError, DccMissing, dcc_bytes, write_dcc
 from ._dcc_model import PERFORMANCE_LOCATIONS, DccRecord, DccResult
-from ._dcc_read import DccReading, DccRow, read_dcc
+from ._dcc_read import DccReading, DccRow, format_dsi_unit, read_dcc
+from ._dcc_schema import SCHEMA_VERSION as DCC_SCHEMA_VERSION
 from ._example import example_inputs, example_run
 from ._exceptions import ReportError
 from ._figures import DRAWERS, STYLE
@@ -59,6 +60,7 @@ __all__ = [
     "PASS",
     "RULES",
     "Contribution",
+    "DCC_SCHEMA_VERSION",
     "DccError",
     "DccMissing",
     "DccReading",
@@ -67,6 +69,7 @@ __all__ = [
     "DccRow",
     "PERFORMANCE_LOCATIONS",
     "dcc_bytes",
+    "format_dsi_unit",
     "read_dcc",
     "write_dcc",
     "Decision",

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ._dcc import DccError
+from ._dcc_model import DSI_UNITS
 from ._dcc_schema import DCC_NS, DS_NS, SCHEMA_VERSION, SI_NS, schema_errors
 
 _NS = {"dcc": DCC_NS, "si": SI_NS, "ds": DS_NS}
@@ -29,6 +30,8 @@ class DccRow:
     ----------
     result : str
         The result's name.
+    section : str
+        The name of the measurement result it belongs to (metro: one per robot state).
     name : str
         The quantity's name (or its D-SI label).
     label : str
@@ -43,6 +46,8 @@ class DccRow:
         ``pass``, ``fail``, ``conditionalPass`` ...
     ident : str
         The quantity's XML id.
+    ref_type : str
+        Its ``refType`` (``basic_measuredValue``; metro: ``metro_cycles`` for a result's cycles n).
     """
 
     result: str
@@ -55,6 +60,8 @@ class DccRow:
     limit: str
     conformity: str
     ident: str = ""
+    ref_type: str = ""
+    section: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,6 +104,18 @@ class DccReading:
                 and self.signature in ("", "valid"))
 
 
+def format_dsi_unit(unit: str) -> str:
+    r"""Return a D-SI unit the way metro prints units (``\milli\metre`` -> ``mm``), else as written.
+
+    Examples
+    --------
+    >>> format_dsi_unit(r"\milli\metre"), format_dsi_unit(r"\kelvin")
+    ('mm', 'kelvin')
+    """
+    known = {dsi: unit for unit, dsi in DSI_UNITS.items()}
+    return known.get(unit, unit.replace("\\", " ").strip() or "—")
+
+
 def _first(element: Any, path: str) -> str:
     found = element.find(path, _NS)
     return "" if found is None or found.text is None else " ".join(found.text.split())
@@ -130,6 +149,7 @@ def _rows(root: Any) -> tuple[DccRow, ...]:
     out = []
     for result in root.iterfind(".//dcc:measurementResults//dcc:results/dcc:result", _NS):
         result_name = _name(result)
+        section = _name(next(result.iterancestors(f"{{{DCC_NS}}}measurementResult")))
         for quantity in result.iterfind(".//dcc:quantity", _NS):
             if any(a.tag == f"{{{DCC_NS}}}metaData" for a in quantity.iterancestors()):
                 continue  # a limit or calibration value stated about another quantity
@@ -146,7 +166,7 @@ def _rows(root: Any) -> tuple[DccRow, ...]:
                 if upper is not None:
                     limit = _values(upper)[1]
             out.append(DccRow(result_name, _name(quantity) or label, label, value, unit, u, k, limit,
-                              conformity, quantity.get("id", "")))
+                              conformity, quantity.get("id", ""), quantity.get("refType", ""), section))
     return tuple(out)
 
 

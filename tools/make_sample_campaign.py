@@ -307,6 +307,17 @@ certificate = "none (simulated instrument)"
 temperature_c = 20.0
 pressure_hpa = 1013.0
 humidity_pct = 45.0
+# What the Digital Calibration Certificate (reports/campaign.dcc.xml) needs besides: the dates the
+# simulated exports were made (tools/make_sample_campaign.py; the _ilc runs two days later), and a
+# simulated laboratory that is nowhere: ZZ is the ISO 3166-1 user-assigned code for an unknown country.
+measurement_date = "2026-12-14"
+measurement_end_date = "2026-12-16"
+measured_at = "laboratory"
+lab_address = "none (simulated laboratory)"
+lab_country = "ZZ"
+customer = "none (demonstration campaign)"
+customer_address = "none (demonstration campaign)"
+robot_manufacturer = "none (simulated hexapod, sample_data/robots/lab_hexapod.toml)"
 
 [specification]
 # Acceptance limits for the demo hexapod, ISO 9283 path characteristics (mm); the
