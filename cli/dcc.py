@@ -85,7 +85,7 @@ def dcc(campaign: str, runs: str | None, spec: str | None, calibration: str | No
 
 
 def _results_table(reading) -> list[str]:
-    """The results as aligned text lines: result, quantity, value, U (k), limit, conformity, cycles n."""
+    """Return the results as aligned text lines: result, quantity, value, U (k), limit, conformity, n."""
     from metro.reports import format_dsi_unit
 
     header = ("result", "quantity", "value", "unit", "U (k)", "limit", "conformity", "n")

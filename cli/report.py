@@ -25,7 +25,8 @@ from .dcc import check_sign, missing_line, sign_options
 @click.option("--format", "fmt", type=click.Choice(["html", "pdf", "both"]), default="both",
               show_default=True, help="Which files to write.")
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="Output stem: writes OUT.html and/or OUT.pdf, and OUT.dcc.xml beside the PDF (atomically).")
+              help="Output stem: writes OUT.html and/or OUT.pdf, and OUT.dcc.xml beside the PDF "
+                   "(atomically).")
 @sign_options
 def report(campaign: str, runs: str | None, spec: str | None, model: str | None, calibration: str | None,
            title: str | None, fmt: str, out: str, key: str | None, cert: str | None) -> None:
@@ -52,7 +53,8 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
         raise click.BadParameter("expected comma-separated run names", param_hint="--runs")
     check_sign(key, cert)
     if key is not None and fmt == "html":
-        raise click.UsageError("--sign signs the DCC, which is written beside the PDF: use --format pdf or both")
+        raise click.UsageError("--sign signs the DCC, which is written beside the PDF: "
+                               "use --format pdf or both")
     formats = reports.FORMATS if fmt == "both" else (fmt,)
     with Bar("report", 2, "step") as bar:
         built = reports.build_report(campaign, runs=names, model=model, title=title,

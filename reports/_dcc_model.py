@@ -11,12 +11,13 @@ each).  Nothing is substituted.  The field-by-field mapping is in docs/reports.m
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
-import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+
+import tomllib
 
 from metro.core import software_version
 
@@ -207,10 +208,8 @@ def _conditions(ctx: Context) -> tuple[DccCondition, ...]:
     for key, name, unit in CONDITIONS:
         stated = ctx.inputs.metadata.get(key)
         if stated not in (None, ""):
-            try:
+            with contextlib.suppress(TypeError, ValueError):
                 out.append(DccCondition(key, name, unit, value=float(stated)))
-            except (TypeError, ValueError):
-                pass
             continue
         lows, highs, runs = [], [], 0
         for run in ctx.inputs.runs:
@@ -318,10 +317,3 @@ def dcc_record(ctx: Context, results: list[Result], created_utc: str, verdict: s
         missing.append("results")
     return DccRecord(**{**record.__dict__, "missing": tuple(missing)})
 
-
-def finite(text: str) -> bool:
-    """True when a printed number is a finite decimal."""
-    try:
-        return math.isfinite(float(text))
-    except ValueError:
-        return False

@@ -133,7 +133,8 @@ def _values(quantity: Any) -> tuple[str, str, str, str, str]:
     real = quantity.find("si:real", _NS)
     if real is not None:
         return (_first(real, "si:label"), _first(real, "si:value"), _first(real, "si:unit"),
-                _first(real, "si:expandedUnc/si:uncertainty"), _first(real, "si:expandedUnc/si:coverageFactor"))
+                _first(real, "si:expandedUnc/si:uncertainty"),
+                _first(real, "si:expandedUnc/si:coverageFactor"))
     listed = quantity.find("si:realListXMLList", _NS)
     if listed is None:
         listed = quantity.find("si:hybrid/si:realListXMLList", _NS)
@@ -173,10 +174,9 @@ def _rows(root: Any) -> tuple[DccRow, ...]:
 def _verify(data: bytes, cert: str | Path | None) -> tuple[str, str]:
     """Verify the enveloped signature: against ``cert`` when given, else the one embedded in it."""
     from cryptography import x509
+    from lxml import etree
     from signxml import XMLVerifier
     from signxml.exceptions import InvalidInput, InvalidSignature
-
-    from lxml import etree
 
     root = etree.fromstring(data)
     embedded = root.find("ds:Signature/ds:KeyInfo/ds:X509Data/ds:X509Certificate", _NS)

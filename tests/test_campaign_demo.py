@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from metro import batch
+from metro import batch, reports
 from metro.batch import SAMPLE_MANIFEST, Manifest
 from metro.cli.main import metro
 
@@ -74,6 +74,9 @@ def _check_demo_outputs(out):
                  "reports/campaign.pdf"):
         assert (out / name).stat().st_size > 0, name
     assert len(list((out / "compensated").glob("*.csv"))) == 18  # 6 runs x 3 methods
+    dcc = reports.read_dcc(out / "reports" / "campaign.dcc.xml")  # the demo states what a DCC needs
+    assert dcc.valid
+    assert dcc.document == (out / "reports" / "campaign.pdf").read_bytes()
     calibrate = next(s for s in summary["steps"] if s["step"] == "calibrate")
     assert calibrate["status"] == "done"
     assert "held-out position MAE" in calibrate["detail"]

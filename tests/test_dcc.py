@@ -84,7 +84,8 @@ def _page_one_rows(pdf: Path) -> dict[tuple[str, str], tuple[str, str, str, str]
                           capture_output=True, text=True, check=True).stdout
     rows = {}
     for line in text.splitlines():
-        match = re.match(r"\s*(?P<label>\S.*?)\s{2,}(?P<group>as found|after compensation)\s+(?P<rest>.*)$", line)
+        match = re.match(r"\s*(?P<label>\S.*?)\s{2,}(?P<group>as found|after compensation)\s+(?P<rest>.*)$",
+                         line)
         if not match:
             continue
         numbers = re.findall(r"(-?\d+\.\d+) (?:mm|deg)", match["rest"])
@@ -99,7 +100,7 @@ def _page_one_rows(pdf: Path) -> dict[tuple[str, str], tuple[str, str, str, str]
 @needs_poppler
 def test_report_writes_a_valid_dcc_with_the_numbers_of_page_one_and_the_pdf_inside(campaign, tmp_path):
     path = _copy(campaign, tmp_path)
-    printed = _invoke(["report", path, "-o", tmp_path / "report"])
+    printed = _invoke(["report", path, "-o", tmp_path / "report", "--format", "pdf"])
     dcc_path, pdf_path = tmp_path / "report.dcc.xml", tmp_path / "report.pdf"
     assert f"wrote {dcc_path}" in printed
     assert "no DCC" not in printed
@@ -132,14 +133,16 @@ def test_report_writes_a_valid_dcc_with_the_numbers_of_page_one_and_the_pdf_insi
     assert core.findtext("dcc:endPerformanceDate", namespaces=NS) == "2026-12-20"
     assert core.findtext("dcc:performanceLocation", namespaces=NS) == "laboratory"
     roles = [r.text for r in root.iterfind(".//dcc:respPerson/dcc:role", NS)]
-    assert len(roles) == 2 and roles[1].startswith("reviewer")
+    assert len(roles) == 2
+    assert roles[1].startswith("reviewer")
     assert root.find(".//dcc:item/dcc:manufacturer/dcc:name/dcc:content", NS).text == "Hexa GmbH"
     assert {e.text for e in root.iterfind(".//dcc:item//dcc:identification/dcc:value", NS)} == {
         "HX-1", "C-887 fw 2.1"}
     unc = root.find(".//si:real/si:expandedUnc", NS)
     assert (unc.findtext("si:coverageFactor", namespaces=NS),
             unc.findtext("si:coverageProbability", namespaces=NS)) == ("2", "0.95")
-    assert base64.b64decode(root.findtext("dcc:document/dcc:dataBase64", namespaces=NS)) == pdf_path.read_bytes()
+    embedded = root.findtext("dcc:document/dcc:dataBase64", namespaces=NS)
+    assert base64.b64decode(embedded) == pdf_path.read_bytes()
 
 
 def test_dcc_read_back_gives_the_campaigns_values(campaign, tmp_path):
@@ -179,7 +182,8 @@ def test_a_campaign_without_a_measurement_date_gets_no_dcc_and_one_line(campaign
     path = _copy(campaign, tmp_path, ANNOTATIONS[:i] + ANNOTATIONS[i + 2:])
     (tmp_path / "report.dcc.xml").write_text("an earlier DCC", encoding="utf-8")
     printed = _invoke(["report", path, "-o", tmp_path / "report"])
-    assert (tmp_path / "report.pdf").exists() and (tmp_path / "report.html").exists()
+    assert (tmp_path / "report.pdf").exists()
+    assert (tmp_path / "report.html").exists()
     assert not (tmp_path / "report.dcc.xml").exists()  # the earlier one would not match the new PDF
     lines = [line for line in printed.splitlines() if "DCC" in line]
     assert len(lines) == 1
@@ -187,15 +191,16 @@ def test_a_campaign_without_a_measurement_date_gets_no_dcc_and_one_line(campaign
     assert "--lab" not in lines[0]
     result = CliRunner().invoke(metro, ["dcc", str(path), "-o", str(tmp_path / "x.dcc.xml")])
     assert result.exit_code == 1
-    assert "--measurement-date" in result.output and not (tmp_path / "x.dcc.xml").exists()
+    assert "--measurement-date" in result.output
+    assert not (tmp_path / "x.dcc.xml").exists()
 
 
 def test_every_required_field_is_named_with_its_annotate_option():
     report = build_report_from_inputs(reports.ReportInputs("x.h5", runs=example_inputs(1).runs),
                                       created_utc=CREATED)
-    assert set(report.dcc.missing) == {"report_number", "measurement_date", "lab", "lab_address", "lab_country",
-                                       "measured_at", "customer", "customer_address", "operator",
-                                       "robot_manufacturer", "robot_serial"}
+    assert set(report.dcc.missing) == {"report_number", "measurement_date", "lab", "lab_address",
+                                       "lab_country", "measured_at", "customer", "customer_address",
+                                       "operator", "robot_manufacturer", "robot_serial"}
     from metro.cli.dcc import missing_line
 
     line = missing_line(report.dcc.missing)
@@ -217,7 +222,8 @@ def test_annotate_checks_the_dcc_fields(tmp_path):
                           (["--measured-at", "garage"], "Invalid value for '--measured-at'"),
                           (["--measurement-end-date", "16.12.2026"], "is not a date YYYY-MM-DD")):
         result = CliRunner().invoke(metro, ["annotate", str(path), *args])
-        assert result.exit_code != 0 and message in result.output, result.output
+        assert result.exit_code != 0, result.output
+        assert message in result.output, result.output
     assert "lab_country: DE" in _invoke(["annotate", path, "--lab-country", "de"])
 
 
@@ -237,7 +243,8 @@ def test_decisions_map_to_the_schemas_conformity_values(factor, rule, decision, 
     base = build_report_from_inputs(inputs, created_utc=CREATED, spec=Specification.none())
     result = next(r for r in base.dcc.results if r.key == "AT_p_mm")
     limit = float(result.value) + factor * float(result.expanded_u)
-    report = build_report_from_inputs(inputs, created_utc=CREATED, spec=Specification({"AT_p_mm": limit}, rule))
+    spec = Specification({"AT_p_mm": limit}, rule)
+    report = build_report_from_inputs(inputs, created_utc=CREATED, spec=spec)
     assert report.dcc.missing == ()
     row = next(r for r in report.dcc.results if r.key == "AT_p_mm" and r.group == "as found")
     assert (row.decision, row.conformity) == (decision, value)
@@ -322,7 +329,8 @@ def test_the_ptb_example_is_read_and_reported():
     assert result.exit_code == 1  # not a valid 3.2.0 DCC
     assert "Traceback" not in result.output
     first = result.output.splitlines()[0]
-    assert "DCC schema 3.1.1" in first and "3.2.0 schema only" in first
+    assert "DCC schema 3.1.1" in first
+    assert "3.2.0 schema only" in first
     assert "schemaVersion='3.1.1'" in result.output
     assert "certificate: GP_DCC_temperature_typical_1.2" in result.output
     # the results as written in the file, read here with lxml
@@ -330,7 +338,9 @@ def test_the_ptb_example_is_read_and_reported():
     error = root.find(".//dcc:quantity[@refType='basic_measurementError']/si:realListXMLList", NS)
     values = " ".join(error.findtext("si:valueXMLList", namespaces=NS).split())
     line = next(x for x in result.output.splitlines() if "Measurement error" in x)
-    assert values in line and "0.061 (k = 2)" in line and "pass" in line
+    assert values in line
+    assert "0.061 (k = 2)" in line
+    assert "pass" in line
 
 
 def test_not_a_dcc_is_one_line(tmp_path):
@@ -338,7 +348,8 @@ def test_not_a_dcc_is_one_line(tmp_path):
         bad = tmp_path / "bad.xml"
         bad.write_text(text, encoding="utf-8")
         result = CliRunner().invoke(metro, ["dcc-check", str(bad)])
-        assert result.exit_code == 1 and message in result.output, result.output
+        assert result.exit_code == 1, result.output
+        assert message in result.output, result.output
         assert len(result.output.strip().splitlines()) == 1
 
 
@@ -368,22 +379,25 @@ def test_a_signed_dcc_verifies_and_a_tampered_value_fails(campaign, tmp_path):
     path = _copy(campaign, tmp_path)
     key, cert = _key_and_cert(tmp_path, "lab")
     _, other = _key_and_cert(tmp_path, "someone")
-    printed = _invoke(["report", path, "-o", tmp_path / "report", "--format", "pdf", "--sign", key, "--cert", cert])
+    printed = _invoke(["report", path, "-o", tmp_path / "report", "--format", "pdf",
+                       "--sign", key, "--cert", cert])
     signed = tmp_path / "report.dcc.xml"
     assert f"wrote {signed}" in printed
     out = _invoke(["dcc-check", signed, "--cert", cert])
-    assert "DCC schema 3.2.0: valid" in out and "signature: valid (signer CN=lab)" in out
+    assert "DCC schema 3.2.0: valid" in out
+    assert "signature: valid (signer CN=lab)" in out
     assert "signature: valid" in _invoke(["dcc-check", signed])  # the certificate in the file
     assert "signature: invalid" in _invoke(["dcc-check", signed, "--cert", other], code=1)
     # one measured value changed, the file otherwise intact and still schema-valid
     text = signed.read_text(encoding="utf-8")
     value = re.search(r"<si:value>(\d+\.\d+)</si:value>", text)[1]
     tampered = tmp_path / "tampered.dcc.xml"
-    tampered.write_text(text.replace(f"<si:value>{value}</si:value>", f"<si:value>{float(value) / 2:.5f}</si:value>",
-                                     1), encoding="utf-8")
+    halved = f"<si:value>{float(value) / 2:.5f}</si:value>"
+    tampered.write_text(text.replace(f"<si:value>{value}</si:value>", halved, 1), encoding="utf-8")
     out = _invoke(["dcc-check", tampered, "--cert", cert], code=1)
     assert "DCC schema 3.2.0: valid" in out
     assert "signature: invalid" in out
     assert reports.read_dcc(tampered, cert=cert).signature.startswith("invalid")
     result = CliRunner().invoke(metro, ["dcc", str(path), "-o", str(tmp_path / "x.xml"), "--sign", str(key)])
-    assert result.exit_code == 2 and "--sign and --cert go together" in result.output
+    assert result.exit_code == 2
+    assert "--sign and --cert go together" in result.output
