@@ -24,9 +24,9 @@ def missing_line(fields: tuple[str, ...], out: str = "") -> str:
 
 def sign_options(command: click.Command) -> click.Command:
     """Add ``--sign KEY.pem --cert CERT.pem`` to a command."""
-    command = click.option("--cert", "cert", type=click.Path(exists=True, dir_okay=False),
+    command = click.option("--cert", "cert", type=click.Path(exists=True, dir_okay=False), metavar="CERT.pem",
                            help="The signer's X.509 certificate (PEM), with --sign.")(command)
-    return click.option("--sign", "key", type=click.Path(exists=True, dir_okay=False),
+    return click.option("--sign", "key", type=click.Path(exists=True, dir_okay=False), metavar="KEY.pem",
                         help="Sign the DCC with this private key (PEM; enveloped XML signature).")(command)
 
 
@@ -109,10 +109,10 @@ def _results_table(reading) -> list[str]:
             for row in rows]
 
 
-@click.command("dcc-check", epilog="Examples:\n\n\b\n  metro dcc-check out/demo/report.dcc.xml\n"
+@click.command("dcc-check", epilog="Examples:\n\n\b\n  metro dcc-check out/demo/reports/campaign.dcc.xml\n"
                                    "  metro dcc-check signed.dcc.xml --cert lab-cert.pem")
 @click.argument("file", type=click.Path(exists=True, dir_okay=False))
-@click.option("--cert", "cert", type=click.Path(exists=True, dir_okay=False),
+@click.option("--cert", "cert", type=click.Path(exists=True, dir_okay=False), metavar="CERT.pem",
               help="Verify the signature against this X.509 certificate (PEM) [the one in the file].")
 def dcc_check(file: str, cert: str | None) -> None:
     """Check a DCC against the DCC 3.2.0 schema and print its results.
