@@ -22,6 +22,7 @@ from typing import Any
 from metro.core import atomic_path
 
 from ._dcc_model import (
+    CONDITION_REFTYPES,
     DECISION_NORMS,
     DSI_UNITS,
     GUM,
@@ -147,14 +148,13 @@ def _administrative(b: _Builder, root: Any, record: DccRecord) -> None:
     b.el(where, "countryCode", record.country)
     b.text(where, "further", record.lab_address)
     persons = b.el(admin, "respPersons")
-    for name, role, main in ((record.operator, "operator: performed the measurement", False),
-                             (record.reviewer, "reviewer: reviews and signs the certificate", True)):
+    # no mainSigner: who signs the DCC is not recorded (an XML signature says it, when made)
+    for name, role in ((record.operator, "operator: performed the measurement"),
+                       (record.reviewer, "reviewer: reviews and signs the certificate")):
         if name:
             person = b.el(persons, "respPerson")
             b.text(b.el(person, "person"), "name", name)
             b.el(person, "role", role)
-            if main:
-                b.el(person, "mainSigner", "true")
     customer = b.el(admin, "customer")
     b.text(customer, "name", record.customer)
     b.text(b.el(customer, "location"), "further", record.customer_address)
@@ -234,7 +234,7 @@ def _equipment(b: _Builder, parent: Any, record: DccRecord) -> None:
 
 
 def _condition(b: _Builder, parent: Any, c: DccCondition) -> None:
-    condition = b.el(parent, "influenceCondition")
+    condition = b.el(parent, "influenceCondition", refType=CONDITION_REFTYPES.get(c.key, ""))
     b.text(condition, "name", c.name)
     if c.note:
         b.text(condition, "description", c.note)

@@ -49,6 +49,9 @@ CONDITIONS: tuple[tuple[str, str, str], ...] = (
     ("payload_kg", "payload", "kg"),
     ("velocity_mm_s", "path velocity", "mm/s"),
 )
+#: the DCC good-practice refTypes of the ambient conditions (PTB's examples)
+CONDITION_REFTYPES: dict[str, str] = {"temperature_c": "basic_temperature",
+                                      "humidity_pct": "basic_humidityRelative"}
 #: the run attribute ``conditions`` (logged by the instrument): condition key -> its logged key
 LOGGED: dict[str, str] = {"temperature_c": "temperature_c", "pressure_hpa": "pressure_hpa",
                           "humidity_pct": "humidity_percent"}
