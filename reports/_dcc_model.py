@@ -12,6 +12,7 @@ each).  Nothing is substituted.  The field-by-field mapping is in docs/reports.m
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as _dt
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -318,5 +319,5 @@ def dcc_record(ctx: Context, results: list[Result], created_utc: str, verdict: s
         missing.append("measurement_end_date")
     if not record.results:
         missing.append("results")
-    return DccRecord(**{**record.__dict__, "missing": tuple(missing)})
+    return dataclasses.replace(record, missing=tuple(missing))
 
