@@ -31,9 +31,13 @@ def sign_options(command: click.Command) -> click.Command:
 
 
 def check_sign(key: str | None, cert: str | None) -> None:
-    """Refuse ``--sign`` without ``--cert`` and the reverse."""
+    """Refuse ``--sign`` without ``--cert`` and the reverse; check both files before any work."""
     if (key is None) != (cert is None):
         raise click.UsageError("--sign and --cert go together (the private key and its certificate)")
+    if key is not None:
+        from metro import reports
+
+        reports.check_signing(key, cert)
 
 
 @click.command(epilog="Examples:\n\n\b\n  metro dcc campaign.h5 -o out/report.dcc.xml\n"

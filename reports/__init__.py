@@ -20,7 +20,7 @@ against the vendored schema); :func:`read_dcc` reads and checks any DCC.
 from ._build import build_report_from_inputs
 from ._campaign import inputs_from_campaign
 from ._characteristics import Contribution, Result, characteristics
-from ._dcc import DccError, DccMissing, dcc_bytes, write_dcc
+from ._dcc import DccError, DccMissing, check_signing, dcc_bytes, write_dcc
 from ._dcc_model import PERFORMANCE_LOCATIONS, DccRecord, DccResult
 from ._dcc_read import DccReading, DccRow, format_dsi_unit, read_dcc
 from ._dcc_schema import SCHEMA_VERSION as DCC_SCHEMA_VERSION
@@ -68,6 +68,7 @@ __all__ = [
     "DccResult",
     "DccRow",
     "PERFORMANCE_LOCATIONS",
+    "check_signing",
     "dcc_bytes",
     "format_dsi_unit",
     "read_dcc",

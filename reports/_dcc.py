@@ -322,6 +322,39 @@ def _read_pem(path: str | Path, what: str) -> bytes:
         raise DccError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
 
 
+def check_signing(key: str | Path, cert: str | Path) -> tuple[bytes, bytes]:
+    """Read a PEM private key and X.509 certificate for signing, each checked on its own.
+
+    Returns
+    -------
+    tuple of bytes
+        The key and the certificate, PEM.
+
+    Raises
+    ------
+    DccError
+        A file that cannot be read, is no PEM key / certificate, or a key that is not the
+        certificate's.
+    """
+    from cryptography import x509
+    from cryptography.hazmat.primitives import serialization
+
+    key_pem, cert_pem = _read_pem(key, "private key"), _read_pem(cert, "certificate")
+    try:
+        private = serialization.load_pem_private_key(key_pem, password=None)
+    except (ValueError, TypeError) as exc:
+        raise DccError(f"{key}: not an unencrypted PEM private key ({str(exc).splitlines()[0]})") from None
+    try:
+        public = x509.load_pem_x509_certificate(cert_pem).public_key()
+    except ValueError as exc:
+        raise DccError(f"{cert}: not a PEM X.509 certificate ({str(exc).splitlines()[0]})") from None
+    pem = serialization.PublicFormat.SubjectPublicKeyInfo
+    if private.public_key().public_bytes(serialization.Encoding.PEM, pem) != public.public_bytes(
+            serialization.Encoding.PEM, pem):
+        raise DccError(f"{key}: this private key is not the one of the certificate {cert}")
+    return key_pem, cert_pem
+
+
 def sign(root: Any, key: str | Path, cert: str | Path) -> Any:
     """Return ``root`` with an enveloped XML signature (RSA or EC key, SHA-256; signxml).
 
@@ -341,7 +374,7 @@ def sign(root: Any, key: str | Path, cert: str | Path) -> Any:
     from signxml import XMLSigner
     from signxml.exceptions import SignXMLException
 
-    key_pem, cert_pem = _read_pem(key, "private key"), _read_pem(cert, "certificate")
+    key_pem, cert_pem = check_signing(key, cert)
     try:
         return XMLSigner(c14n_algorithm="http://www.w3.org/2001/10/xml-exc-c14n#").sign(
             root, key=key_pem, cert=cert_pem)

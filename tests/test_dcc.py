@@ -398,6 +398,12 @@ def test_a_signed_dcc_verifies_and_a_tampered_value_fails(campaign, tmp_path):
     assert "DCC schema 3.2.0: valid" in out
     assert "signature: invalid" in out
     assert reports.read_dcc(tampered, cert=cert).signature.startswith("invalid")
+    other_key = tmp_path / "someone-key.pem"
+    result = CliRunner().invoke(metro, ["dcc", str(path), "-o", str(tmp_path / "x.xml"),
+                                        "--sign", str(other_key), "--cert", str(cert)])
+    assert result.exit_code == 1
+    assert f"{other_key}: this private key is not the one of the certificate" in result.output
+    assert not (tmp_path / "x.xml").exists()
     result = CliRunner().invoke(metro, ["dcc", str(path), "-o", str(tmp_path / "x.xml"), "--sign", str(key)])
     assert result.exit_code == 2
     assert "--sign and --cert go together" in result.output
