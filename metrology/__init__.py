@@ -22,7 +22,7 @@ from ._commands import (
     estimate_clock_offset,
     parse_alignment,
 )
-from ._exceptions import CampaignError, GeometryError, IngestError, MetrologyError
+from ._exceptions import CampaignError, GeometryError, IngestError, MetrologyError, TruncatedFileError
 from ._frames import poses_from_targets
 from ._instrument_poses import INSTRUMENT_FLAG_REASONS, InstrumentPoses, pose_series_from_bodies, select_body
 from ._io import *  # noqa: F403 - the readers/writers API is owned by metrology/_io
@@ -57,6 +57,7 @@ __all__ = [
     "GeometryError",
     "GroupData",
     "IngestError",
+    "TruncatedFileError",
     "InstrumentModel",
     "InstrumentPoses",
     "MetrologyError",

@@ -23,3 +23,20 @@ class GeometryError(MetrologyError):
 
 class CampaignError(MetrologyError):
     """A campaign HDF5 file is missing, malformed, of an unknown schema, or lacks a run."""
+
+
+class TruncatedFileError(IngestError):
+    """An export holds fewer frames than its header declares (a cut file), and was not read.
+
+    Attributes
+    ----------
+    path : str
+    field : str
+        The header field that declares the length (``NO_OF_FRAMES``, ``NumFrames`` ...).
+    declared, found : int
+        Frames the header declares and frames the file holds.
+    """
+
+    def __init__(self, message: str, *, path: str, field: str, declared: int, found: int) -> None:
+        super().__init__(message)
+        self.path, self.field, self.declared, self.found = path, field, declared, found

@@ -21,7 +21,8 @@ from ._simfiles import (
     table_from_simulation,
     write_simulated_run,
 )
-from ._table import TARGET_COLUMNS, TargetArrays, TargetTable
+from ._table import SAMPLE_TYPES, TARGET_COLUMNS, TargetArrays, TargetTable
+from ._trc import read_trc, write_trc
 from ._tracker import read_tracker_commands, read_tracker_csv, read_tracker_poses, write_tracker_csv
 from ._uncoded import assign_target_ids
 from ._vicon import read_vicon_csv, write_vicon_csv
@@ -34,6 +35,7 @@ __all__ = [
     "PLATFORM_BODY",
     "POSE_FORMATS",
     "TARGET_FORMATS",
+    "SAMPLE_TYPES",
     "TARGET_COLUMNS",
     "TargetArrays",
     "TargetTable",
@@ -52,6 +54,7 @@ __all__ = [
     "read_tracker_commands",
     "read_tracker_csv",
     "read_tracker_poses",
+    "read_trc",
     "read_vicon_csv",
     "table_from_simulation",
     "write_c3d",
@@ -61,6 +64,7 @@ __all__ = [
     "write_qualisys_6d_tsv",
     "write_qualisys_tsv",
     "write_tracker_csv",
+    "write_trc",
     "write_simulated_run",
     "write_vicon_csv",
 ]

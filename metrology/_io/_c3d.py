@@ -7,10 +7,18 @@ point: such points become absent rows, never zeros. C3D stores coordinates as
 float32, so a written file keeps about 7 significant digits.
 
 A data block shorter than the frame range the file header declares (a cut file:
-ezc3d shortens the frame count silently) is read with a warning naming both
-counts. Repeated labels (a real lab quirk) are read as ``NAME``, ``NAME#2``, ...
-with a warning. Files written on SGI/MIPS machines (big-endian) are refused with a
-message saying so (the C3D library does not read them).
+ezc3d shortens the frame count silently) follows the one truncation policy
+(:mod:`._truncation`): refused, or read with a warning under ``accept_truncated``.
+Repeated labels (a real lab quirk) are read as ``NAME``, ``NAME#2``, ... with a
+warning. Files written on SGI/MIPS machines (big-endian) are refused with a message
+saying so (the C3D library does not read them).
+
+OptiTrack Motive writes parameter records whose "offset to the next record" word does
+not point at the next record (ezc3d issue 233: "Bad c3d formatting"); the records
+themselves follow one another as the standard lays them out. Such a file is read
+again with ezc3d's ``ignore_bad_formatting`` (which walks the records one after the
+other and skips that check), with a one-line warning naming the first record whose
+offset is wrong (:func:`_misplaced_offset`).
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import numpy as np
 from .._exceptions import IngestError
 from ._sniff import length_unit_factor
 from ._table import TargetTable
+from ._truncation import check_declared_frames, truncation_warning
 from ._validate import build_table_from_dense
 from ._writers import uniform_rate_hz
 
@@ -92,10 +101,11 @@ class _C3DPoints:
     rate_hz: float
     unit_note: str
     warnings: list[str]
+    truncated: dict | None = None  # the record of an accepted cut file
 
 
 def read_c3d(path: str | os.PathLike[str], *, units: str | None = None, strip_prefix: bool = False,
-             layout_groups: dict[str, list[str]] | None = None) -> TargetTable:
+             layout_groups: dict[str, list[str]] | None = None, accept_truncated: bool = False) -> TargetTable:
     """Read the 3D points of a C3D file.
 
     Parameters
@@ -108,25 +118,35 @@ def read_c3d(path: str | os.PathLike[str], *, units: str | None = None, strip_pr
         -> ``gauche_ext``. Labels are kept as they are by default.
     layout_groups : dict or None
         Group name -> IDs, for the "fewer than 3 targets" warning.
+    accept_truncated : bool
+        Read a file whose data block holds fewer frames than its header declares (with a
+        warning and a ``metadata["truncated"]`` record) instead of refusing it.
 
     Returns
     -------
     TargetTable
     """
-    points = _read_points(Path(path), units, strip_prefix)
+    points = _read_points(Path(path), units, strip_prefix, accept_truncated)
     frame, labels = points.frame, points.labels
 
     def locate(frame_pos: int, target_pos: int, key: str) -> str:
         return f"frame {int(frame[frame_pos])}, point {labels[target_pos]!r}, {key}"
 
-    return build_table_from_dense(frame, points.time_s, labels, points.xyz, points.visible, path=points.path,
-                                  format="c3d", locate=locate, unit_note=points.unit_note,
-                                  warnings=points.warnings, layout_groups=layout_groups)
+    table = build_table_from_dense(frame, points.time_s, labels, points.xyz, points.visible, path=points.path,
+                                   format="c3d", locate=locate, unit_note=points.unit_note,
+                                   warnings=points.warnings, layout_groups=layout_groups)
+    return replace(table, metadata=_c3d_metadata([points]))
+
+
+def _c3d_metadata(parts: Sequence[_C3DPoints]) -> dict:
+    """Table metadata of C3D parts: the truncation records of accepted cut files."""
+    truncated = [part.truncated for part in parts if part.truncated]
+    return {"truncated": truncated} if truncated else {}
 
 
 def read_c3d_files(paths: Sequence[str | os.PathLike[str]], *, units: str | None = None,
-                   strip_prefix: bool = False, layout_groups: dict[str, list[str]] | None = None
-                   ) -> TargetTable:
+                   strip_prefix: bool = False, layout_groups: dict[str, list[str]] | None = None,
+                   accept_truncated: bool = False) -> TargetTable:
     """Read the parts of one capture, several C3D files, as one table in time order.
 
     A long capture is often exported in parts whose header frame numbers continue
@@ -138,7 +158,7 @@ def read_c3d_files(paths: Sequence[str | os.PathLike[str]], *, units: str | None
     Parameters
     ----------
     paths : sequence of path-like
-    units, strip_prefix, layout_groups
+    units, strip_prefix, layout_groups, accept_truncated
         As in :func:`read_c3d`.
 
     Returns
@@ -148,8 +168,10 @@ def read_c3d_files(paths: Sequence[str | os.PathLike[str]], *, units: str | None
     """
     paths = [Path(p) for p in paths]
     if len(paths) == 1:
-        return read_c3d(paths[0], units=units, strip_prefix=strip_prefix, layout_groups=layout_groups)
-    parts = sorted((_read_points(p, units, strip_prefix) for p in paths), key=lambda part: int(part.frame[0]))
+        return read_c3d(paths[0], units=units, strip_prefix=strip_prefix, layout_groups=layout_groups,
+                        accept_truncated=accept_truncated)
+    parts = sorted((_read_points(p, units, strip_prefix, accept_truncated) for p in paths),
+                   key=lambda part: int(part.frame[0]))
     first = parts[0]
     for part in parts[1:]:
         if part.rate_hz != first.rate_hz:
@@ -191,10 +213,10 @@ def read_c3d_files(paths: Sequence[str | os.PathLike[str]], *, units: str | None
     table = build_table_from_dense(frame, time_s, labels, xyz, visible, path=where, format="c3d",
                                    locate=locate, unit_note="; ".join(notes), warnings=warnings,
                                    layout_groups=layout_groups)
-    return replace(table, source=[str(part.path) for part in parts])
+    return replace(table, source=[str(part.path) for part in parts], metadata=_c3d_metadata(parts))
 
 
-def _read_points(path: Path, units: str | None, strip_prefix: bool) -> _C3DPoints:
+def _read_points(path: Path, units: str | None, strip_prefix: bool, accept_truncated: bool) -> _C3DPoints:
     """Read the 3D points of one C3D file with their labels, rate, unit and warnings."""
     import ezc3d
 
@@ -205,11 +227,21 @@ def _read_points(path: Path, units: str | None, strip_prefix: bool) -> _C3DPoint
     if len(magic) < 2 or magic[1] != 0x50:
         raise IngestError(f"{path}: not a C3D file (byte 2 is not the C3D key 0x50)")
     declared = _declared_frames(path)
+    format_warnings: list[str] = []
     try:
         c3d = ezc3d.c3d(str(path), extract_forceplat_data=False)
     except Exception as exc:  # noqa: BLE001 - ezc3d raises bare RuntimeError/IOError on corrupt files
-        raise IngestError(f"{path}: unreadable C3D file ({str(exc).splitlines()[0] if str(exc) else exc})") \
-            from None
+        misplaced = _misplaced_offset(path) if "bad c3d formatting" in str(exc).lower() else None
+        if misplaced is None:
+            raise IngestError(f"{path}: unreadable C3D file ({str(exc).splitlines()[0] if str(exc) else exc})") \
+                from None
+        try:
+            c3d = ezc3d.c3d(str(path), extract_forceplat_data=False, ignore_bad_formatting=True)
+        except Exception as again:  # noqa: BLE001 - as above
+            raise IngestError(f"{path}: unreadable C3D file (non-standard parameter section: {misplaced}; "
+                              f"{str(again).splitlines()[0] if str(again) else again})") from None
+        format_warnings.append(f"{path}: non-standard C3D parameter section ({misplaced}, as OptiTrack Motive "
+                               "writes them); read record after record, ignoring the offsets")
     parameters, header = c3d["parameters"], c3d["header"]["points"]
     points = np.asarray(c3d["data"]["points"], dtype=float)  # -> (4, n, F)
     labels = _labels(parameters)
@@ -242,12 +274,67 @@ def _read_points(path: Path, units: str | None, strip_prefix: bool) -> _C3DPoint
     xyz = np.moveaxis(points[:3], 0, -1).transpose(1, 0, 2) * factor  # (3, n, F) -> (F, n, 3)
     residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=float)[0].T  # -> (F, n)
     visible = np.isfinite(xyz).all(axis=2) & ~(residuals < 0)
-    warnings = ([] if file_unit else [f"{path}: {unit_note}"]) + duplicate_warnings
+    warnings = format_warnings + ([] if file_unit else [f"{path}: {unit_note}"]) + duplicate_warnings
+    truncated = None
     if declared is not None and n_frames < declared[1] - declared[0] + 1:
-        warnings.append(f"{path}: the header declares frames {declared[0]} to {declared[1]} "
-                        f"({declared[1] - declared[0] + 1} frames) but the data block holds {n_frames}; "
-                        f"file cut short? {declared[1] - declared[0] + 1 - n_frames} frame(s) missing")
-    return _C3DPoints(path, frame, time_s, labels, xyz, visible, rate, unit_note, warnings)
+        truncated = check_declared_frames(
+            path, f"the header's frame range {declared[0]} to {declared[1]}", declared[1] - declared[0] + 1,
+            n_frames, accept_truncated=accept_truncated)
+        warnings.append(truncation_warning(truncated))
+    return _C3DPoints(path, frame, time_s, labels, xyz, visible, rate, unit_note, warnings, truncated)
+
+
+def _misplaced_offset(path: Path) -> str | None:
+    """Name the first parameter record whose offset-to-next word does not point at the next record.
+
+    Walks the parameter section as the C3D standard lays it out (c3d.org, "The parameter
+    section"): per record the name length (int8, negative when locked), the id (int8,
+    negative for a group), the name, the offset to the next record (uint16, counted from
+    the offset word), then a group's description or a parameter's type, dimensions,
+    data and description. Intel and DEC files store these integers little-endian.
+
+    Returns
+    -------
+    str or None
+        ``"parameter POINT:LABELS: its offset points 6 byte(s) past the next record"``,
+        or None when every offset is right (or the section cannot be walked).
+    """
+    data = path.read_bytes()
+    if len(data) < 512:
+        return None
+    start = (data[0] - 1) * 512 if data[0] > 0 else 512
+    position = start + 4
+    groups: dict[int, str] = {}
+    while position + 2 <= len(data):
+        n_name = int.from_bytes(data[position:position + 1], "little", signed=True)
+        if n_name == 0:
+            return None
+        ident = int.from_bytes(data[position + 1:position + 2], "little", signed=True)
+        name = data[position + 2:position + 2 + abs(n_name)].decode("latin-1").strip()
+        offset_at = position + 2 + abs(n_name)
+        offset = int.from_bytes(data[offset_at:offset_at + 2], "little")
+        cursor = offset_at + 2
+        if ident < 0:
+            groups[-ident] = name
+            what = f"group {name}"
+        else:
+            size = abs(int.from_bytes(data[cursor:cursor + 1], "little", signed=True))
+            n_dims = data[cursor + 1] if cursor + 1 < len(data) else 0
+            dims = list(data[cursor + 2:cursor + 2 + n_dims])
+            cursor += 2 + n_dims + size * int(np.prod(dims, dtype=np.int64))
+            what = f"parameter {groups.get(ident, f'group {ident}')}:{name}"
+        if cursor >= len(data):
+            return None
+        cursor += 1 + data[cursor]  # description length and text
+        if offset == 0:  # the last record
+            return None
+        expected = offset_at + offset
+        if expected != cursor:
+            ahead = expected - cursor
+            return (f"{what}: its offset points {abs(ahead)} byte(s) {'past' if ahead > 0 else 'before'} "
+                    "the next record")
+        position = cursor
+    return None
 
 
 def write_c3d(table: TargetTable, path: str | os.PathLike[str], ids: list[str] | None = None) -> Path:

@@ -10,7 +10,7 @@ from .._exceptions import IngestError
 from ._sniff import read_head
 
 FORMATS: tuple[str, ...] = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "optitrack-csv",
-                            "tracker-csv", "vicon-csv", "c3d")
+                            "tracker-csv", "vicon-csv", "c3d", "trc")
 #: formats that hold instrument poses of bodies (read with :func:`read_instrument_poses`)
 POSE_FORMATS: tuple[str, ...] = ("qualisys-6d-tsv", "optitrack-csv", "tracker-csv")
 #: formats that hold targets (read with :func:`read_targets`)
@@ -28,7 +28,8 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     line starts with ``Format Version,`` is ``optitrack-csv``; one whose header holds
     ``X [mm]`` with ``U(95)`` or ``Q0`` columns, or ``measurement_x/y/z``, is
     ``tracker-csv``; one with a ``Trajectories`` line within its first lines is
-    ``vicon-csv``; anything else is read as ``points``.
+    ``vicon-csv``; one whose first line starts with ``PathFileType`` is ``trc``;
+    anything else is read as ``points``.
 
     Parameters
     ----------
@@ -55,6 +56,8 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         return "qualisys-6d-tsv" if "BODY_NAMES" in keys and "MARKER_NAMES" not in keys else "qualisys-tsv"
     if lines and lines[0].split(",")[0].strip() == "Format Version":
         return "optitrack-csv"
+    if lines and lines[0].split("\t")[0].strip() == "PathFileType":
+        return "trc"
     if lines and _is_tracker_header(lines[0]):
         return "tracker-csv"
     if any(line.split(",")[0].strip().lower() == "trajectories" for line in lines[:50]):
@@ -102,6 +105,7 @@ def read_targets(
     *,
     strip_prefix: bool = False,
     target_id: str | None = None,
+    accept_truncated: bool = False,
 ):
     """Read any supported export into a :class:`TargetTable`.
 
@@ -127,6 +131,10 @@ def read_targets(
         Drop ``subject:`` prefixes of C3D / Vicon labels.
     target_id : str or None
         ID of the single target of a ``tracker-csv`` export without an ID column.
+    accept_truncated : bool
+        Read a file that holds fewer frames than its header declares (C3D, Motive CSV,
+        QTM TSV, TRC), with a warning and a ``metadata["truncated"]`` record, instead of
+        refusing it (:class:`TruncatedFileError`): the one truncation policy of docs/formats.md.
 
     Returns
     -------
@@ -138,6 +146,7 @@ def read_targets(
     from ._points import read_points
     from ._qualisys import read_qualisys_tsv
     from ._tracker import read_tracker_csv
+    from ._trc import read_trc
     from ._vicon import read_vicon_csv
 
     items = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
@@ -177,15 +186,18 @@ def read_targets(
     elif format == "points-per-epoch":
         table = read_points_per_epoch(items, units=units, columns=columns, rate_hz=rate_hz)
     elif format == "qualisys-tsv":
-        table = read_qualisys_tsv(single, units=units)
+        table = read_qualisys_tsv(single, units=units, accept_truncated=accept_truncated)
     elif format == "optitrack-csv":
-        table = read_optitrack_csv(single, units=units)
+        table = read_optitrack_csv(single, units=units, accept_truncated=accept_truncated,
+                                   **_motive_selection(single, layout))
+    elif format == "trc":
+        table = read_trc(single, units=units, accept_truncated=accept_truncated)
     elif format == "tracker-csv":
         table = read_tracker_csv(single, target_id=target_id, rate_hz=rate_hz, units=units)
     elif format == "vicon-csv":
         table = read_vicon_csv(single, units=units, strip_prefix=strip_prefix)
     else:
-        table = read_c3d_files(items, units=units, strip_prefix=strip_prefix)
+        table = read_c3d_files(items, units=units, strip_prefix=strip_prefix, accept_truncated=accept_truncated)
     if layout is None:
         return table
     from ._uncoded import assign_target_ids
@@ -196,6 +208,23 @@ def read_targets(
     if not present & known:
         return assign_target_ids(table, layout)
     return with_group_warnings(table, groups)
+
+
+def _motive_selection(path, layout) -> dict:
+    """Which markers of a Motive take to parse: the layout's (when it names labelled ones), else all labelled.
+
+    A layout none of whose IDs is a labelled marker of the take means uncoded targets:
+    the unlabelled markers are then read too, and get their IDs by registration.
+    """
+    if layout is None:
+        return {}
+    from ._optitrack import is_unlabeled, motive_marker_names
+
+    names = motive_marker_names(path)
+    wanted = [name for name in names if name in set(layout.target_ids)]
+    if wanted:
+        return {"targets": wanted}
+    return {"include_unlabeled": any(is_unlabeled(name) for name in names)}
 
 
 def _load_layout(layout):
@@ -210,7 +239,7 @@ def _load_layout(layout):
 
 def read_instrument_poses(path: str | os.PathLike[str], format: str | None = None, *,
                           units: str | None = None, target_id: str | None = None,
-                          rate_hz: float | None = None):
+                          rate_hz: float | None = None, accept_truncated: bool = False):
     """Read the body poses an instrument exported (6-DoF probe, mocap rigid bodies).
 
     Parameters
@@ -224,6 +253,8 @@ def read_instrument_poses(path: str | os.PathLike[str], format: str | None = Non
         Body name of a single-probe ``tracker-csv`` export.
     rate_hz : float or None
         Row rate of a ``tracker-csv`` export without usable time stamps.
+    accept_truncated : bool
+        Read a QTM 6D or Motive export with fewer rows than it declares (as :func:`read_targets`).
 
     Returns
     -------
@@ -242,9 +273,9 @@ def read_instrument_poses(path: str | os.PathLike[str], format: str | None = Non
     if target_id is not None and format != "tracker-csv":
         raise IngestError(f"target_id= applies to tracker-csv exports only, not to {format}")
     if format == "qualisys-6d-tsv":
-        return read_qualisys_6d_tsv(path, units=units)
+        return read_qualisys_6d_tsv(path, units=units, accept_truncated=accept_truncated)
     if format == "optitrack-csv":
-        return read_optitrack_poses(path, units=units)
+        return read_optitrack_poses(path, units=units, accept_truncated=accept_truncated)
     if units is not None:
         raise IngestError(f"{path}: units= does not apply to tracker-csv poses (the header gives the units)")
     return read_tracker_poses(path, target_id=target_id, rate_hz=rate_hz)

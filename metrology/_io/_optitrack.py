@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -36,6 +37,7 @@ from .._instrument_poses import InstrumentPoses
 from ._sniff import file_encoding, length_unit_factor, read_head
 from ._table import TargetTable
 from ._text import check_last_line, read_block
+from ._truncation import check_declared_frames, truncation_warning
 from ._validate import build_table_from_dense
 from ._writers import uniform_rate_hz, write_text_atomic
 
@@ -150,24 +152,41 @@ def _version_warnings(path: Path, header: MotiveHeader) -> list[str]:
     return []
 
 
-def _read_values(path: Path, header: MotiveHeader) -> np.ndarray:
+def _read_values(path: Path, header: MotiveHeader, columns: list[int], accept_truncated: bool
+                 ) -> tuple[np.ndarray, dict[int, int], dict | None]:
+    """Parse only the given columns (plus Frame and Time) of the data block.
+
+    The other columns are skipped by the tokenizer and never converted or stored, so a
+    take with thousands of unlabelled-marker columns costs the time and memory of the
+    columns kept.
+
+    Returns
+    -------
+    tuple
+        The values (F, k), file column -> position in them, and the truncation record of
+        an accepted cut file (else None).
+    """
     encoding = file_encoding(path)
     n = len(header.axes)
     check_last_line(path, ",", n, encoding, what="row")
-    block = read_block(path, skiprows=header.data_start, sep=",", n_columns=n, encoding=encoding)
-    values = block.to_numpy(dtype=float)  # -> (F, n)
+    kept = sorted({0, 1, *columns})
+    block = read_block(path, skiprows=header.data_start, sep=",", n_columns=n, encoding=encoding, usecols=kept)
+    values = block.to_numpy(dtype=float)  # -> (F, k)
     if values.shape[0] == 0:
         raise IngestError(f"{path}: no data rows")
     declared = header.settings.get("Total Exported Frames", "")
-    if declared.isdigit() and int(declared) != values.shape[0]:
-        short = " (truncated?)" if values.shape[0] < int(declared) else ""
-        raise IngestError(f"{path}: line 1: Total Exported Frames is {declared} but the file has "
-                          f"{values.shape[0]} data row(s){short}")
+    truncated = check_declared_frames(path, "Total Exported Frames", int(declared) if declared.isdigit() else None,
+                                      values.shape[0], accept_truncated=accept_truncated, where="line 1: ")
     bad = ~np.isfinite(values[:, 0])
     if bad.any():
         raise IngestError(f"{path}: line {header.data_start + 1 + int(np.flatnonzero(bad)[0])}, column 1: "
                           "empty Frame cell")
-    return values
+    return values, {c: i for i, c in enumerate(kept)}, truncated
+
+
+def is_unlabeled(name: str) -> bool:
+    """Whether a Motive marker name is an unlabelled marker (``Unlabeled:108``, ``Unlabeled 2003``)."""
+    return name.lower().startswith("unlabeled")
 
 
 def _groups(header: MotiveHeader, types: tuple[str, ...]) -> dict[tuple[str, str], dict[str, int]]:
@@ -196,8 +215,15 @@ def _unique_names(path: Path, names: list[str], what: str) -> tuple[list[str], l
 
 
 def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None,
-                       layout_groups: dict[str, list[str]] | None = None) -> TargetTable:
-    """Read the markers and rigid-body markers of a Motive CSV export as targets.
+                       layout_groups: dict[str, list[str]] | None = None,
+                       targets: Sequence[str] | None = None, include_unlabeled: bool = False,
+                       accept_truncated: bool = False) -> TargetTable:
+    """Read the labelled markers and rigid-body markers of a Motive CSV export as targets.
+
+    Only the columns of the markers read are parsed (column selection before parsing).
+    Unlabelled markers (``Unlabeled:108`` ...: every short-lived marker of a take gets
+    its own columns) are no targets: they are left out, with a warning saying how many,
+    unless ``include_unlabeled``.
 
     Parameters
     ----------
@@ -206,11 +232,18 @@ def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None
         Must agree with ``Length Units`` when given; used when the export has none.
     layout_groups : dict or None
         Group name -> IDs, for the "fewer than 3 targets" warning.
+    targets : sequence of str or None
+        Read only these markers (by Name-row name); None: every labelled marker.
+    include_unlabeled : bool
+        Read the unlabelled markers too (uncoded targets whose IDs are assigned later).
+    accept_truncated : bool
+        Read a file with fewer rows than ``Total Exported Frames`` (with a warning and a
+        ``metadata["truncated"]`` record) instead of refusing it.
 
     Returns
     -------
     TargetTable
-        IDs as the Name row writes them (``Rigid Body 1_1``, ``Unlabeled:108`` ...);
+        IDs as the Name row writes them (``Rigid Body 1_1``, ``Rigid Body 1:Marker1`` ...);
         ``metadata`` holds the settings row and the column type of each ID.
     """
     path = Path(path)
@@ -222,6 +255,18 @@ def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None
         raise IngestError(f"{path}: no Marker or Rigid Body Marker columns (export markers, or read the "
                           "rigid bodies as instrument poses with format optitrack-csv poses)")
     keys = list(groups)
+    unlabeled = [name for _, name in keys if is_unlabeled(name)]
+    if unlabeled and not include_unlabeled and targets is None:
+        keys = [key for key in keys if not is_unlabeled(key[1])]
+        warnings.append(f"{path}: {len(unlabeled)} unlabelled marker(s) ({unlabeled[0]} ...) not read: an "
+                        "unlabelled marker is no target (label it in Motive, or give a layout to assign IDs)")
+    if targets is not None:
+        wanted = {str(t) for t in targets}
+        keys = [key for key in keys if key[1] in wanted]
+    if not keys:
+        raise IngestError(f"{path}: no labelled Marker or Rigid Body Marker columns"
+                          + (" among the selected targets" if targets is not None else
+                             f" ({len(unlabeled)} unlabelled marker(s) only: give a layout to assign their IDs)"))
     positions = []
     for kind, name in keys:
         cols = groups[(kind, name)]
@@ -232,11 +277,14 @@ def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None
         positions += [cols[f"position {a}"] for a in "xyz"]
     ids, dup_warnings = _unique_names(path, [name for _, name in keys], "marker")
     warnings += dup_warnings
-    values = _read_values(path, header)
+    values, index_of, truncated = _read_values(path, header, positions, accept_truncated)
+    if truncated:
+        warnings.append(truncation_warning(truncated))
     n_frames = values.shape[0]
-    frame = values[:, 0].astype(np.int64)
-    time_s = values[:, 1]
-    xyz = values[:, positions].reshape(n_frames, len(ids), 3) * factor  # -> (F, n, 3)
+    frame = values[:, index_of[0]].astype(np.int64)
+    time_s = values[:, index_of[1]]
+    xyz = values[:, [index_of[c] for c in positions]].reshape(n_frames, len(ids), 3) * factor  # -> (F, n, 3)
+    del values
     empty = np.isnan(xyz)
     partial = empty.any(axis=2) & ~empty.all(axis=2)
     if partial.any():
@@ -255,11 +303,19 @@ def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None
                                    layout_groups=layout_groups)
     meta = {"instrument": "OptiTrack Motive", "settings": dict(header.settings),
             "target_types": {i: kind for i, (kind, _) in zip(ids, keys, strict=True)}}
+    if truncated:
+        meta["truncated"] = [truncated]
     return replace(table, metadata=meta)
 
 
-def read_optitrack_poses(path: str | os.PathLike[str], *, units: str | None = None
-                         ) -> dict[str, InstrumentPoses]:
+def motive_marker_names(path: str | os.PathLike[str]) -> list[str]:
+    """Names of the Marker and Rigid Body Marker columns of a Motive CSV export (header rows only)."""
+    header = read_motive_header(Path(path))
+    return [name for _, name in _groups(header, TARGET_TYPES)]
+
+
+def read_optitrack_poses(path: str | os.PathLike[str], *, units: str | None = None,
+                         accept_truncated: bool = False) -> dict[str, InstrumentPoses]:
     """Read the rigid bodies (and skeleton bones) of a Motive CSV export as instrument poses.
 
     Parameters
@@ -267,6 +323,9 @@ def read_optitrack_poses(path: str | os.PathLike[str], *, units: str | None = No
     path : path-like
     units : str or None
         Must agree with ``Length Units`` when given.
+    accept_truncated : bool
+        Read a file with fewer rows than ``Total Exported Frames`` (with a warning and a
+        ``metadata["truncated"]`` record) instead of refusing it.
 
     Returns
     -------
@@ -287,12 +346,17 @@ def read_optitrack_poses(path: str | os.PathLike[str], *, units: str | None = No
     if not groups:
         raise IngestError(f"{path}: no Rigid Body columns (export rigid bodies to read instrument poses)")
     names, dup_warnings = _unique_names(path, [name for _, name in groups], "rigid body")
-    values = _read_values(path, header)
-    frame = values[:, 0].astype(np.int64)
-    time_s = values[:, 1]
+    values, index_of, truncated = _read_values(path, header, [c for cols in groups.values()
+                                                              for c in cols.values()], accept_truncated)
+    if truncated:
+        warnings.append(truncation_warning(truncated))
+    frame = values[:, index_of[0]].astype(np.int64)
+    time_s = values[:, index_of[1]]
     bodies: dict[str, InstrumentPoses] = {}
     meta = {"instrument": "OptiTrack Motive", "settings": dict(header.settings), "length_unit": unit_note,
             "rotation_type": rotation_type}
+    if truncated:
+        meta["truncated"] = [truncated]
     for name, ((kind, _), cols) in zip(names, groups.items(), strict=True):
         body_warnings = list(warnings) + dup_warnings
         rotation_axes = "xyzw" if rotation_type == "Quaternion" else "xyz"
@@ -301,14 +365,14 @@ def read_optitrack_poses(path: str | os.PathLike[str], *, units: str | None = No
         if lacking:
             raise IngestError(f"{path}: line {header.axis_line}: {kind} {name!r} lacks column(s) "
                               f"{', '.join(k.title() for k in lacking)} (Rotation Type {rotation_type})")
-        position = values[:, [cols[f"position {a}"] for a in "xyz"]] * factor
+        position = values[:, [index_of[cols[f"position {a}"]] for a in "xyz"]] * factor
         if rotation_type == "Quaternion":
-            quat = values[:, [cols[f"rotation {a}"] for a in "xyzw"]]
+            quat = values[:, [index_of[cols[f"rotation {a}"]] for a in "xyzw"]]
             poses = InstrumentPoses.from_quaternions(name, frame, time_s, position, quat, scalar_first=False)
             convention = "unit quaternion X, Y, Z, W (scalar last)"
         else:
             order = rotation_type.upper()
-            angles = values[:, [cols[f"rotation {a.lower()}"] for a in order]]
+            angles = values[:, [index_of[cols[f"rotation {a.lower()}"]] for a in order]]
             poses = InstrumentPoses.from_euler(name, frame, time_s, position, angles, sequence=order)
             convention = f"Euler {order} in deg, about the body's own axes in that order"
             body_warnings.append(f"{path}: rigid body {name!r}: Euler angles ({order}) read as rotations "
@@ -317,7 +381,8 @@ def read_optitrack_poses(path: str | os.PathLike[str], *, units: str | None = No
         quality = {}
         error_col = next((c for label, c in cols.items() if label.startswith(ERROR_CATEGORIES)), None)
         if error_col is not None:
-            quality["mean_marker_error_mm"] = np.where(poses.tracked, values[:, error_col] * factor, np.nan)
+            quality["mean_marker_error_mm"] = np.where(poses.tracked, values[:, index_of[error_col]] * factor,
+                                                       np.nan)
         n_untracked = int((~poses.tracked).sum())
         if n_untracked:
             body_warnings.append(f"{path}: rigid body {name!r} not tracked in {n_untracked} of {len(frame)} "

@@ -29,8 +29,9 @@ import pandas as pd
 from .._exceptions import IngestError
 from .._instrument_poses import InstrumentPoses
 from ._sniff import file_encoding, is_number, length_unit_factor, read_head
-from ._table import TargetTable
+from ._table import TYPE_NOT_STATED, TargetTable
 from ._text import check_last_line, read_block
+from ._truncation import check_declared_frames, truncation_warning
 from ._validate import build_table_from_dense
 from ._writers import uniform_rate_hz, write_text_atomic
 
@@ -127,8 +128,13 @@ def read_qtm_header(path: Path) -> QtmHeader:
     return out
 
 
-def _read_rows(path: Path, header: QtmHeader, n_columns: int, what: str) -> np.ndarray:
-    """Return the numeric block (F, n_columns); a trailing tab on every row is allowed, nothing else."""
+def _read_rows(path: Path, header: QtmHeader, n_columns: int, what: str,
+               text_columns: tuple[int, ...] = ()) -> tuple[np.ndarray, pd.DataFrame | None]:
+    """Return the numeric block (F, n_columns) and the text columns; a trailing tab on every row is allowed.
+
+    Text columns (QTM's Type columns) are NaN in the numeric block and come back as a
+    frame of ``str`` (NaN where empty), None without text columns.
+    """
     encoding = file_encoding(path)
     n_first = len(header.first_row)
     trailing_tab = n_first == n_columns + 1 and not header.first_row[-1].strip()
@@ -137,8 +143,16 @@ def _read_rows(path: Path, header: QtmHeader, n_columns: int, what: str) -> np.n
         raise IngestError(f"{path}: line {header.data_start + 1}: {len(_strip_trailing(header.first_row))} "
                           f"field(s) but {what} {n_columns}; a column the header does not name would be lost")
     check_last_line(path, "\t", n_columns, encoding, what="row")
-    block = read_block(path, skiprows=header.data_start, sep="\t", n_columns=n_read, encoding=encoding)
-    values = block.to_numpy(dtype=float)  # -> (F, n_read)
+    block = read_block(path, skiprows=header.data_start, sep="\t", n_columns=n_read, encoding=encoding,
+                       text_columns=text_columns)
+    texts = None
+    if text_columns:
+        texts = block[list(text_columns)]
+        block = block.drop(columns=list(text_columns))
+        values = np.full((len(block), n_read), np.nan)
+        values[:, block.columns.to_numpy()] = block.to_numpy(dtype=float)  # -> (F, n_read)
+    else:
+        values = block.to_numpy(dtype=float)  # -> (F, n_read)
     if trailing_tab:
         extra = np.isfinite(values[:, n_columns])
         if extra.any():
@@ -146,16 +160,17 @@ def _read_rows(path: Path, header: QtmHeader, n_columns: int, what: str) -> np.n
             raise IngestError(f"{path}: line {header.data_start + 1 + row}: {n_columns + 1} field(s) but "
                               f"{what} {n_columns}; a column the header does not name would be lost")
         values = values[:, :n_columns]
-    return values
+    return values, texts
 
 
-def _check_frames(path: Path, header: QtmHeader, n_frames: int) -> None:
-    declared = _optional_int(header, "NO_OF_FRAMES", path)
-    if declared is not None and declared != n_frames:
-        raise IngestError(f"{path}: line {header.line('NO_OF_FRAMES')}: NO_OF_FRAMES is {declared} but the "
-                          f"file has {n_frames} data row(s){' (truncated?)' if n_frames < declared else ''}")
+def _check_frames(path: Path, header: QtmHeader, n_frames: int, accept_truncated: bool) -> dict | None:
+    """Apply the truncation policy to ``NO_OF_FRAMES``; return the record of an accepted cut file."""
     if n_frames == 0:
         raise IngestError(f"{path}: no data rows")
+    declared = _optional_int(header, "NO_OF_FRAMES", path)
+    where = f"line {header.line('NO_OF_FRAMES')}: " if declared is not None else ""
+    return check_declared_frames(path, "NO_OF_FRAMES", declared, n_frames, accept_truncated=accept_truncated,
+                                 where=where)
 
 
 def _frame_time(path: Path, header: QtmHeader, values: np.ndarray, has_frame: bool,
@@ -213,8 +228,15 @@ def _declared_names(header, path: Path, key: str, noun: str, kind: str,
 
 
 def read_qualisys_tsv(path: str | os.PathLike[str], *, units: str | None = None,
-                      layout_groups: dict[str, list[str]] | None = None) -> TargetTable:
+                      layout_groups: dict[str, list[str]] | None = None,
+                      accept_truncated: bool = False) -> TargetTable:
     """Read a QTM 3D TSV export.
+
+    Beside each marker's ``X Y Z`` columns the column header may hold a ``<name> Type``
+    column (QTM's "Include type information": measured, gap-filled, virtual or edited
+    per frame) and a ``<name> Residual`` column, for any mix of markers; the types become
+    the table's ``sample_type`` column (:data:`SAMPLE_TYPES`), the residuals are checked
+    as numbers and not kept.
 
     Parameters
     ----------
@@ -223,6 +245,9 @@ def read_qualisys_tsv(path: str | os.PathLike[str], *, units: str | None = None,
         Unit of the coordinates (QTM writes mm; default mm).
     layout_groups : dict or None
         Group name -> IDs, for the "fewer than 3 targets" warning.
+    accept_truncated : bool
+        Read a file with fewer rows than ``NO_OF_FRAMES`` (with a warning and a
+        ``metadata["truncated"]`` record) instead of refusing it.
 
     Returns
     -------
@@ -233,18 +258,19 @@ def read_qualisys_tsv(path: str | os.PathLike[str], *, units: str | None = None,
     header = read_qtm_header(path)
     names, names_line, rate = _declared_names(header, path, "MARKER", "marker", "3D",
                                               other=("BODY", "6D", "qualisys-6d-tsv"))
-    positions, has_frame = _marker_columns(header, names, path)
+    columns = _marker_columns(header, names, path)
     if header.columns is not None:
         n_columns = len(header.columns)
         what = f"the column header (line {header.header_line}) names"
     else:
         n_columns = 3 * len(names)
         what = f"MARKER_NAMES (line {names_line}) lists {len(names)} marker(s), 3 coordinates each:"
-    values = _read_rows(path, header, n_columns, what)
+    typed = {m: c for m, c in enumerate(columns.types) if c >= 0}
+    values, texts = _read_rows(path, header, n_columns, what, tuple(typed.values()))
     n_frames = values.shape[0]
-    _check_frames(path, header, n_frames)
-    frame, time_s = _frame_time(path, header, values, has_frame, rate)
-    xyz = values[:, positions].reshape(n_frames, len(names), 3)  # -> (F, n, 3)
+    truncated = _check_frames(path, header, n_frames, accept_truncated)
+    frame, time_s = _frame_time(path, header, values, columns.has_frame, rate)
+    xyz = values[:, columns.xyz].reshape(n_frames, len(names), 3)  # -> (F, n, 3)
     factor = length_unit_factor(units, "units=") if units else 1.0
     xyz = xyz * factor
     empty = np.isnan(xyz)
@@ -254,45 +280,93 @@ def read_qualisys_tsv(path: str | os.PathLike[str], *, units: str | None = None,
         raise IngestError(f"{path}: line {header.data_start + 1 + f}: marker {names[m]!r} has "
                           f"{int(3 - empty[f, m].sum())} of 3 coordinates (truncated or misaligned row)")
     visible = ~empty.all(axis=2) & ~(xyz == 0.0).all(axis=2)
+    sample_type = None
+    if typed:
+        sample_type = np.full((n_frames, len(names)), TYPE_NOT_STATED, dtype=np.uint8)  # -> (F, n)
+        for m, column in typed.items():
+            sample_type[:, m] = _sample_types(texts[column], visible[:, m], path, header, names[m],
+                                              column)
     unit_note = f"unit {units} from units=" if units else "QTM exports mm"
     data_start = header.data_start
 
     def locate(frame_pos: int, target_pos: int, key: str) -> str:
         return f"line {data_start + 1 + frame_pos}, marker {names[target_pos]!r} {key.upper()}"
 
+    warnings = [truncation_warning(truncated)] if truncated else []
     table = build_table_from_dense(frame, time_s, names, xyz, visible, path=path, format="qualisys-tsv",
-                                   locate=locate, unit_note=unit_note, layout_groups=layout_groups)
-    return replace(table, metadata=_metadata(header))
+                                   locate=locate, unit_note=unit_note, layout_groups=layout_groups,
+                                   warnings=warnings, sample_type=sample_type)
+    meta = _metadata(header)
+    if truncated:
+        meta["truncated"] = [truncated]
+    return replace(table, metadata=meta)
 
 
-def _marker_columns(header: QtmHeader, names: list[str], path: Path) -> tuple[np.ndarray, bool]:
-    """Column positions of (marker, axis) in MARKER_NAMES order, shape (3 n,), and whether Frame/Time lead."""
+#: QTM's trajectory types (QTM manual, "Data in Trajectory info windows") -> sample-type code;
+#: the Twin-file variants ("Measured Secondary", older "Measured slave") are the same kinds
+_QTM_TYPES = {"measured": 0, "gap-filled": 1, "gap filled": 1, "gapfilled": 1, "virtual": 2, "edited": 3}
+
+
+def _sample_types(cells: pd.Series, visible: np.ndarray, path: Path, header: QtmHeader, name: str,
+                  column: int) -> np.ndarray:
+    """Sample-type codes (F,) of one marker's Type column; an unknown type is an error naming its line."""
+    text = cells.fillna("").astype(str).str.strip().str.lower()
+    text = text.str.replace(r"\s+(secondary|slave)$", "", regex=True)
+    codes = text.map(_QTM_TYPES)
+    unknown = codes.isna().to_numpy() & (text != "").to_numpy()
+    if unknown.any():
+        row = int(np.flatnonzero(unknown)[0])
+        raise IngestError(f"{path}: line {header.data_start + 1 + row}, column {column + 1} "
+                          f"({name!r} Type): {cells.iloc[row]!r} is not a QTM trajectory type (Measured, "
+                          "Gap-filled, Virtual, Edited)")
+    out = codes.fillna(TYPE_NOT_STATED).to_numpy(dtype=np.uint8)
+    return np.where(visible, out, TYPE_NOT_STATED)
+
+
+@dataclass(frozen=True)
+class _MarkerColumns:
+    """Where each marker's columns are: ``xyz`` (3 n,) positions, ``types`` (n,) Type column or -1."""
+
+    xyz: np.ndarray
+    types: list[int]
+    has_frame: bool
+
+
+def _marker_columns(header: QtmHeader, names: list[str], path: Path) -> _MarkerColumns:
+    """Column positions of (marker, axis) in MARKER_NAMES order, the Type columns, and whether Frame/Time lead.
+
+    A marker's ``<name> Type`` and ``<name> Residual`` columns may appear or not, for any
+    marker; any other column is an error.
+    """
     columns = header.columns
     if columns is None:
-        return np.arange(3 * len(names)), False
+        return _MarkerColumns(np.arange(3 * len(names)), [-1] * len(names), False)
     line = header.header_line
     has_time = len(columns) > 1 and columns[1].strip().lower() == "time"
     if not has_time:
         raise IngestError(f"{path}: line {line}: expected 'Frame<TAB>Time' to start the column header")
     lookup = {_column_key(name): i for i, name in enumerate(columns)}
-    positions = []
+    positions, types, extras = [], [], []
     for name in names:
         for axis in "XYZ":
             key = _column_key(f"{name} {axis}")
             if key not in lookup:
                 raise IngestError(f"{path}: line {line}: column '{name} {axis}' missing from the header")
             positions.append(lookup[key])
-    unused = sorted(set(range(2, len(columns))) - set(positions))
+        types.append(lookup.get(_column_key(f"{name} Type"), -1))
+        extras.append(lookup.get(_column_key(f"{name} Residual"), -1))
+    used = set(positions) | {c for c in types + extras if c >= 0}
+    unused = sorted(set(range(2, len(columns))) - used)
     if unused:
         in_header = {c[:-2] for c in columns[2:] if c[-2:] in (" X", " Y", " Z")}
         unknown = sorted(in_header - set(names))
         detail = (f"the column header holds {len(in_header)} marker(s) but MARKER_NAMES (line "
                   f"{header.line('MARKER_NAMES')}) lists {len(names)}; not in MARKER_NAMES: "
                   f"{', '.join(repr(u) for u in unknown)}") if unknown else (
-            f"column(s) {', '.join(repr(columns[i]) for i in unused[:5])} are not coordinates of a listed "
-            "marker")
+            f"column(s) {', '.join(repr(columns[i]) for i in unused[:5])} are not the coordinates, Type or "
+            "Residual of a listed marker")
         raise IngestError(f"{path}: line {line}, column {unused[0] + 1}: {detail}")
-    return np.asarray(positions), True
+    return _MarkerColumns(np.asarray(positions), types, True)
 
 
 def _column_key(label: str) -> str:
@@ -324,8 +398,8 @@ def _optional_int(header: QtmHeader, key: str, path: Path) -> int | None:
 # ---------------------------------------------------------------------------------------------- 6D
 
 
-def read_qualisys_6d_tsv(path: str | os.PathLike[str], *, units: str | None = None
-                         ) -> dict[str, InstrumentPoses]:
+def read_qualisys_6d_tsv(path: str | os.PathLike[str], *, units: str | None = None,
+                         accept_truncated: bool = False) -> dict[str, InstrumentPoses]:
     """Read a QTM 6D TSV export (rigid bodies) as instrument poses.
 
     Parameters
@@ -333,6 +407,9 @@ def read_qualisys_6d_tsv(path: str | os.PathLike[str], *, units: str | None = No
     path : path-like
     units : str or None
         Length unit of the positions (QTM writes mm; default mm).
+    accept_truncated : bool
+        Read a file with fewer rows than ``NO_OF_FRAMES`` (with a warning and a
+        ``metadata["truncated"]`` record) instead of refusing it.
 
     Returns
     -------
@@ -348,12 +425,14 @@ def read_qualisys_6d_tsv(path: str | os.PathLike[str], *, units: str | None = No
     groups, has_frame, n_columns = _body_columns(header, names, path)
     what = (f"the column header (line {header.header_line}) names" if header.columns is not None else
             f"BODY_NAMES (line {names_line}) with {len(names)} bod(y/ies) needs")
-    values = _read_rows(path, header, n_columns, what)
+    values, _ = _read_rows(path, header, n_columns, what)
     n_frames = values.shape[0]
-    _check_frames(path, header, n_frames)
+    truncated = _check_frames(path, header, n_frames, accept_truncated)
     frame, time_s = _frame_time(path, header, values, has_frame, rate)
     factor = length_unit_factor(units, "units=") if units else 1.0
     meta = _metadata(header)
+    if truncated:
+        meta["truncated"] = [truncated]
     bodies: dict[str, InstrumentPoses] = {}
     for name in names:
         cols = groups[name]
@@ -365,6 +444,8 @@ def read_qualisys_6d_tsv(path: str | os.PathLike[str], *, units: str | None = No
         if not has_matrix and not has_rpy:
             raise IngestError(f"{path}: line {header.header_line}: body {name!r} has neither Roll/Pitch/Yaw "
                               "nor Rot[0]..Rot[8] columns")
+        if truncated:
+            warnings.append(truncation_warning(truncated))
         rpy = values[:, [cols["Roll"], cols["Pitch"], cols["Yaw"]]] if has_rpy else None
         if has_matrix:
             rot = values[:, [cols[f"Rot[{i}]"] for i in range(9)]].reshape(n_frames, 3, 3).transpose(0, 2, 1)

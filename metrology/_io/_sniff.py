@@ -216,6 +216,9 @@ def _complete_lines(raw: bytes) -> int:
     return max(raw.count(b"\n"), raw.count(b"\r"))
 
 
+_CONTROL = re.compile("[\x00-\x08\x0b\x0e-\x1f]")  # control characters other than tab, LF, FF, CR
+
+
 def decode(raw: bytes, path: Path, final: bool = True) -> str:
     """Decode bytes as UTF-8 (BOM allowed), falling back to Latin-1; reject control-character junk.
 
@@ -226,7 +229,7 @@ def decode(raw: bytes, path: Path, final: bool = True) -> str:
         text, _ = codecs.utf_8_decode(raw[3:] if raw.startswith(codecs.BOM_UTF8) else raw, "strict", final)
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    control = sum(1 for ch in text if ord(ch) < 32 and ch not in "\t\r\n\f")
+    control = len(_CONTROL.findall(text))  # C speed: a wide export's head is megabytes
     if control > max(2, len(text) // 100):
         raise IngestError(f"{path}: not a text export ({control} control characters in the first "
                           f"{len(raw)} bytes)")

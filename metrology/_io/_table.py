@@ -17,6 +17,10 @@ TARGET_COLUMNS: tuple[str, ...] = (
 )
 XYZ_COLUMNS: tuple[str, ...] = ("x_mm", "y_mm", "z_mm")
 SIGMA_COLUMNS: tuple[str, ...] = ("sigma_x_mm", "sigma_y_mm", "sigma_z_mm")
+#: codes of the optional per-row ``sample_type`` column (exports that state how each sample was
+#: obtained, e.g. QTM's Type columns); 255: the export states no type for that sample
+SAMPLE_TYPES: dict[int, str] = {0: "measured", 1: "gap-filled", 2: "virtual", 3: "edited", 255: "not stated"}
+MEASURED, TYPE_NOT_STATED = 0, 255
 
 
 @dataclass(frozen=True)
@@ -288,6 +292,38 @@ class TargetTable:
         row_codes, uniques = pd.factorize(column, use_na_sentinel=True)
         frames, first_row, frame_index = frame_runs(self.data["frame"].to_numpy(dtype=np.int64))
         return row_codes, uniques, frame_index, frames, first_row
+
+    @property
+    def has_sample_type(self) -> bool:
+        """Whether the export stated how each sample was obtained (the ``sample_type`` column)."""
+        return "sample_type" in self.data.columns
+
+    def measured_only(self) -> tuple[TargetTable, dict[str, int]]:
+        """Keep only the samples the export states as measured (not gap-filled, virtual, edited).
+
+        Returns
+        -------
+        tuple of (TargetTable, dict of str to int)
+            The table of measured samples and the number of samples left out per type
+            (:data:`SAMPLE_TYPES` names; samples without a stated type are left out too).
+
+        Raises
+        ------
+        IngestError
+            The table has no ``sample_type`` column (the export states no sample type).
+        """
+        if not self.has_sample_type:
+            where = ", ".join(self.source[:2]) or "the targets"
+            raise IngestError(f"{where}: the export states no sample type (no Type columns): measured samples "
+                              "cannot be told from gap-filled or virtual ones")
+        codes = self.data["sample_type"].to_numpy()
+        keep = codes == MEASURED
+        counts = np.bincount(codes[~keep], minlength=256)
+        excluded = {SAMPLE_TYPES.get(int(c), f"type {int(c)}"): int(counts[c]) for c in np.flatnonzero(counts)}
+        if keep.all():
+            return self, excluded
+        return (TargetTable(self.data.loc[keep].reset_index(drop=True), list(self.source), self.format,
+                            list(self.warnings), metadata=dict(self.metadata)), excluded)
 
     def select(self, ids: Sequence[str]) -> TargetTable:
         """Restrict the table to the given target IDs (same source, format, warnings)."""

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import io
 import os
+import re
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -42,7 +45,8 @@ def check_last_line(path: Path, delimiter: str, n_columns: int, encoding: str, w
 
 
 def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding: str,
-               nrows: int | None = None, decimal: str = ".") -> pd.DataFrame:
+               nrows: int | None = None, decimal: str = ".", usecols: Sequence[int] | None = None,
+               text_columns: Sequence[int] = ()) -> pd.DataFrame:
     """Parse a numeric block with one ``read_csv`` call; empty cells are NaN; errors name the line.
 
     Parameters
@@ -56,27 +60,69 @@ def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding:
     encoding : str
     nrows : int or None
         Rows of the block (None: to the end of the file).
+    usecols : sequence of int or None
+        Only these columns are converted (the others are skipped by the tokenizer, never
+        stored): the time and memory of a wide export then follow the columns kept.
+    text_columns : sequence of int
+        Columns read as text (``str``, empty cells NaN) instead of numbers.
 
     Returns
     -------
     pandas.DataFrame
-        Float columns ``0 .. n_columns - 1``.
+        Float columns ``0 .. n_columns - 1`` (those of ``usecols`` only, when given).
     """
+    source: Path | io.BytesIO = path
+    n_names = n_columns
+    if usecols is not None and sep != " " and 2 * (max(usecols) + 1) < n_columns:
+        source = _leading_fields(path, skiprows, sep, max(usecols) + 1)
+        n_names = max(usecols) + 2  # a cut line ends with its delimiter
+    dtype: type | dict = float
+    if text_columns:
+        dtype = {c: (str if c in set(text_columns) else float) for c in (usecols or range(n_columns))}
+    skip = skiprows if source is path else 0  # the cut copy starts at the block
     try:
         with warnings.catch_warnings():
             # pandas only warns when the FIRST row has surplus fields, and drops them: the row would
             # be read shifted (a decimal comma in a comma-delimited export); an error names it
             warnings.simplefilter("error", pd.errors.ParserWarning)
-            block = pd.read_csv(path, sep=sep, header=None, skiprows=skiprows, nrows=nrows, engine="c",
-                                names=list(range(n_columns)), dtype=float, encoding=encoding,
-                                decimal=decimal, skip_blank_lines=True, index_col=False)
+            block = pd.read_csv(source, sep=sep, header=None, skiprows=skip, nrows=nrows, engine="c",
+                                names=list(range(n_names)), dtype=dtype, encoding=encoding,
+                                decimal=decimal, skip_blank_lines=True, index_col=False,
+                                usecols=None if usecols is None else sorted(set(usecols)))
     except (ValueError, pd.errors.ParserError, pd.errors.ParserWarning) as exc:
-        raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal)) from None
+        raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal, text_columns)) from None
     return block
 
 
+def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int) -> io.BytesIO:
+    """The lines after ``skiprows`` (the block), each cut after its first ``n_fields`` fields.
+
+    The columns of a wide export that are not read (a Motive take's thousands of
+    unlabelled-marker columns, after the labelled ones) then never reach the tokenizer:
+    one regular expression per 4 MiB block keeps the leading fields of each line (a cut
+    line keeps its delimiter: one empty field more). Lines are kept one for one.
+    """
+    delimiter = re.escape(sep.encode("latin-1"))
+    line = re.compile(b"((?:[^" + delimiter + b"\n]*" + delimiter + b"){" + str(n_fields).encode()
+                      + b"}|[^\n]*)[^\n]*\n")
+    out = io.BytesIO()
+    with open(path, "rb") as handle:
+        for _ in range(skiprows):
+            handle.readline()
+        rest = b""
+        for chunk in iter(lambda: handle.read(1 << 22), b""):
+            chunk = rest + chunk
+            cut = chunk.rfind(b"\n") + 1
+            rest = chunk[cut:]
+            out.write(b"\n".join(line.findall(chunk, 0, cut)) + b"\n" if cut else b"")
+        if rest:
+            out.write(rest)
+    out.seek(0)
+    return out
+
+
 def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str, exc: Exception,
-              decimal: str) -> str:
+              decimal: str, text_columns: Sequence[int] = ()) -> str:
     with open(path, encoding=encoding, errors="replace") as handle:
         for number, text in enumerate(handle, start=1):
             if number <= skiprows or not text.strip():
@@ -87,7 +133,7 @@ def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str
                 return f"{path}: line {number}: {len(fields)} fields, expected {n_columns} ({hint})"
             for column, value in enumerate(fields):
                 value = value.strip()
-                if not value:
+                if not value or column in text_columns:
                     continue
                 mixed = decimal_mismatch(value, decimal)
                 if mixed:

@@ -47,6 +47,7 @@ def build_table(
     unit_note: str,
     warnings: Sequence[str] = (),
     layout_groups: dict[str, list[str]] | None = None,
+    sample_type: np.ndarray | None = None,
 ) -> TargetTable:
     """Validate long-form target rows and assemble a :class:`TargetTable`.
 
@@ -79,6 +80,9 @@ def build_table(
     layout_groups : dict or None
         Group name -> target IDs (``{"base": [...], "platform": [...]}``) for the
         "fewer than 3 targets of a group" warning.
+    sample_type : numpy.ndarray of uint8, shape (n,), or None
+        Per-row sample type (:data:`SAMPLE_TYPES`) where the export states it; stored as
+        the table's ``sample_type`` column.
 
     Returns
     -------
@@ -114,6 +118,7 @@ def build_table(
         ids = ids.take(order).reset_index(drop=True)
         xyz_rows = xyz_rows[order]
         sigma_rows = None if sigma_rows is None else sigma_rows[order]
+        sample_type = None if sample_type is None else sample_type[order]
     if regular is not None:  # sorted, no duplicates, one time per frame, increasing: nothing to report
         frames, first_row, frame_index = regular
     else:
@@ -132,6 +137,8 @@ def build_table(
         "x_mm": xyz_rows[:, 0], "y_mm": xyz_rows[:, 1], "z_mm": xyz_rows[:, 2],
         "sigma_x_mm": sigma_rows[:, 0], "sigma_y_mm": sigma_rows[:, 1], "sigma_z_mm": sigma_rows[:, 2],
     }, copy=False)
+    if sample_type is not None:
+        data["sample_type"] = np.asarray(sample_type, dtype=np.uint8)
     id_names = [str(u) for u in id_uniques]
     all_warnings = list(warnings)
     all_warnings += missing_target_warnings(frame_index, id_codes, id_names, len(frames), path)
@@ -446,6 +453,7 @@ def build_table_from_dense(
     unit_note: str,
     warnings: Sequence[str] = (),
     layout_groups: dict[str, list[str]] | None = None,
+    sample_type: np.ndarray | None = None,
 ) -> TargetTable:
     """Validate and assemble a table from per-frame arrays (C3D, Qualisys, Vicon readers).
 
@@ -461,6 +469,8 @@ def build_table_from_dense(
         As in :func:`build_table`.
     locate : callable
         ``locate(frame_position, target_position, key)`` -> location text.
+    sample_type : numpy.ndarray of uint8, shape (F, n), or None
+        Per-sample type where the export states it (:data:`SAMPLE_TYPES`).
 
     Returns
     -------
@@ -485,7 +495,8 @@ def build_table_from_dense(
 
     return build_table(np.asarray(frame)[frame_pos], np.asarray(time_s)[frame_pos], id_column, points, None,
                        path=path, source=[path], format=format, locate=locate_row, unit_note=unit_note,
-                       warnings=warnings, layout_groups=layout_groups)
+                       warnings=warnings, layout_groups=layout_groups,
+                       sample_type=None if sample_type is None else sample_type[frame_pos, target_pos])
 
 
 def with_group_warnings(table: TargetTable, layout_groups: dict[str, list[str]]) -> TargetTable:
