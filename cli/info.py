@@ -37,6 +37,9 @@ def info(campaign: str, as_json: bool) -> None:
         details = [timing] if timing else []
         if "target_rows" in entry:
             details.append(f"{entry['target_rows']} target rows ({entry.get('format')})")
+        for cut in entry.get("truncated") or []:
+            details.append(f"TRUNCATED input accepted: {cut['path']}: {cut['field']} declares "
+                           f"{cut['declared_frames']} frames, the file holds {cut['found_frames']}")
         if "frames" in entry:
             details.append(f"{entry['frames']} pose frames, {entry['clean_frames']} unflagged, "
                            f"uncertainty {entry['uncertainty']}")

@@ -8,7 +8,7 @@ from ._progress import Activity
 from .pose import echo_pose_result, pose_options, pose_run_options
 
 _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "optitrack-csv", "tracker-csv",
-            "vicon-csv", "c3d")
+            "vicon-csv", "c3d", "trc")
 
 
 @click.command()
@@ -42,6 +42,9 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "op
               help="Rigid body fixed to the base: the poses are then platform-to-base, else "
                    "platform-to-instrument.")
 @click.option("--replace", is_flag=True, help="Replace an existing run of that name.")
+@click.option("--accept-truncated", is_flag=True,
+              help="Read an export that holds fewer frames than its header declares (a cut file); the cut "
+                   "is recorded with the run and shown by `metro info` and on the certificate.")
 @click.option("--pose", "with_pose", is_flag=True,
               help="Also derive the poses (and errors) in the same step, as `metro pose` would, with the "
                    "options below; the campaign is written once.")
@@ -49,13 +52,14 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "op
 def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None, units: str | None,
            columns: str | None, rate_hz: float | None, commands: str | None, truth: str | None,
            layout: str | None, robot: str | None, instrument: str, target_id: str | None,
-           platform_body: str | None, base_body: str | None, replace: bool, with_pose: bool,
-           **options) -> None:
+           platform_body: str | None, base_body: str | None, replace: bool, accept_truncated: bool,
+           with_pose: bool, **options) -> None:
     """Read target exports FILE_OR_DIR... into run RUN of a campaign file.
 
     Formats: point lists (any delimiter, decimal comma, vendor headers), a directory
-    of per-epoch point files, Qualisys TSV, OptiTrack Motive CSV (markers), laser-tracker
-    CSV (one point per row), Vicon CSV, C3D. Several C3D files are the parts of one
+    of per-epoch point files, Qualisys TSV, OptiTrack Motive CSV (labelled markers),
+    laser-tracker CSV (one point per row), Vicon CSV, C3D, TRC. A file shorter than its
+    header declares is refused unless --accept-truncated. Several C3D files are the parts of one
     capture (one rate and label set, frames that continue): they are stored as one run
     in frame order. Errors name the file,
     line and column; the campaign is only changed when everything was read. With
@@ -69,6 +73,7 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
           --commands sine10_commands.csv
       metro ingest probe_log.csv -o lab.h5 --run cubes --platform-body probe --target-id probe
       metro ingest take_part1.c3d take_part2.c3d -o lab.h5 --run long_take
+      metro ingest cut_take.trc -o lab.h5 --run cut --accept-truncated
     """
     import warnings
     from pathlib import Path
@@ -105,9 +110,13 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
                     campaign, list(inputs), run, format=format_, units=units, columns=columns,
                     rate_hz=rate_hz, commands=commands, truth=truth, layout=layout, robot=robot,
                     instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
-                    pose=chosen, target_id=target_id, bodies=bodies)
+                    pose=chosen, target_id=target_id, bodies=bodies, accept_truncated=accept_truncated)
         except workflows.RunExistsError as exc:
             raise click.ClickException(f"{exc} (use --replace to overwrite it)") from None
+        except metrology.TruncatedFileError as exc:
+            raise click.ClickException(f"{exc.path}: {exc.field} declares {exc.declared} frame(s) but the file "
+                                       f"holds {exc.found}: truncated file, nothing stored (use "
+                                       f"--accept-truncated to read the {exc.found} frame(s) it holds)") from None
     if bodies is not None:
         kind = result.pose.poses.parameters["pose_kind"]
         click.echo(f"{result.campaign}: run {result.run!r}: {result.n_frames} frames of body "

@@ -31,6 +31,9 @@ POSE_OPTIONS = (
     click.option("--seed", type=int, default=0, show_default=True, help="Seed of the Monte Carlo draws."),
     click.option("--align", default="shared-clock", show_default=True, metavar="shared-clock|xcorr|offset=S",
                  help="Clock alignment of measured and commanded poses for the errors."),
+    click.option("--measured-only", is_flag=True,
+                 help="Use only target samples the export marks as measured (QTM Type columns): gap-filled, "
+                      "virtual and edited samples are left out and counted."),
 )
 
 
@@ -42,7 +45,8 @@ def pose_options(command):
 
 
 def pose_run_options(base_targets: str | None, platform_targets: str | None, uncertainty: str, gate_k: float,
-                     mc_samples: int, seed: int, align: str, frame_method: str | None = None):
+                     mc_samples: int, seed: int, align: str, frame_method: str | None = None,
+                     measured_only: bool = False):
     """Return the :class:`metrology.PoseOptions` of the parsed options."""
     from metro import metrology
 
@@ -50,7 +54,7 @@ def pose_run_options(base_targets: str | None, platform_targets: str | None, unc
     return metrology.PoseOptions(base_ids=None if base is None else tuple(base),
                                  platform_ids=None if platform is None else tuple(platform),
                                  uncertainty=uncertainty, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
-                                 align=align, frame_method=frame_method)
+                                 align=align, frame_method=frame_method, measured_only=measured_only)
 
 
 def echo_pose_result(campaign: str, run: str, result, caught) -> None:
@@ -114,6 +118,7 @@ def pose(campaign: str, run: str, robot: str | None, replace: bool, register: bo
     Examples:
       metro pose campaign.h5 --run r1
       metro pose campaign.h5 --run r1 --frame-method rigid --uncertainty mc
+      metro pose campaign.h5 --run qtm1 --measured-only --replace
     """
     import warnings
 
@@ -143,7 +148,8 @@ def pose(campaign: str, run: str, robot: str | None, replace: bool, register: bo
                                         platform_ids=chosen.platform_ids, uncertainty=chosen.uncertainty,
                                         robot=robot, gate_k=chosen.gate_k, mc_samples=chosen.mc_samples,
                                         seed=chosen.seed, align=chosen.align,
-                                        frame_method=chosen.frame_method, replace=replace)
+                                        frame_method=chosen.frame_method, replace=replace,
+                                        measured_only=chosen.measured_only)
         except workflows.PosesExistError as exc:
             raise click.ClickException(f"{exc} (use --replace to derive them again)") from None
     echo_pose_result(campaign, run, result, caught)

@@ -53,7 +53,8 @@ METADATA_FIELDS: tuple[str, ...] = (
 
 # dataset -> unit, per run part; a reader refuses a dataset whose unit differs.
 _UNITS: dict[str, dict[str, str]] = {
-    "targets": {"frame": "1", "time_s": "s", "target_id": "1", "xyz_mm": "mm", "sigma_mm": "mm"},
+    "targets": {"frame": "1", "time_s": "s", "target_id": "1", "xyz_mm": "mm", "sigma_mm": "mm",
+                "sample_type": "1"},
     "poses": {"frame": "1", "time_s": "s", "pose": POSE_UNIT, "covariance": COVARIANCE_UNIT,
               "expanded_uncertainty": POSE_UNIT, "flags": "1"},
     "commands": {"time_s": "s", "pose": POSE_UNIT},
@@ -383,6 +384,8 @@ class Campaign:
             "x_mm": xyz[:, 0], "y_mm": xyz[:, 1], "z_mm": xyz[:, 2],
             "sigma_x_mm": sigma[:, 0], "sigma_y_mm": sigma[:, 1], "sigma_z_mm": sigma[:, 2],
         }, copy=False)
+        if "sample_type" in group:  # the export stated how each sample was obtained (QTM Type columns)
+            data["sample_type"] = get("sample_type").astype(np.uint8, copy=False)
         frames, first_row, frame_index = frame_runs(data["frame"].to_numpy())
         attrs = _attrs(group)
         return TargetTable(data=data, source=list(attrs.get("source") or []),
@@ -468,6 +471,8 @@ class Campaign:
                 if isinstance(provenance, dict):
                     entry["format"] = provenance.get("format")
                     entry["sources"] = [s.get("path") for s in provenance.get("sources", [])]
+                    if provenance.get("truncated"):
+                        entry["truncated"] = provenance["truncated"]
                 if "targets" in group:
                     targets = group["targets"]
                     entry["target_rows"] = int(targets["frame"].shape[0])
@@ -684,6 +689,11 @@ def _write_targets(group: h5py.Group, table: TargetTable, compression: str) -> N
     _put(group, "xyz_mm", xyz, "mm", compression)
     sigma = interleave([data[c].to_numpy(dtype=float) for c in ("sigma_x_mm", "sigma_y_mm", "sigma_z_mm")])
     _put(group, "sigma_mm", sigma, "mm", compression)
+    if "sample_type" in data.columns:
+        from ._io._table import SAMPLE_TYPES
+
+        _put(group, "sample_type", data["sample_type"].to_numpy(dtype=np.uint8), "1", compression)
+        group["sample_type"].attrs["codes"] = _encode_attr({str(k): v for k, v in SAMPLE_TYPES.items()})
     group.attrs["source"] = _encode_attr([str(s) for s in table.source])
     group.attrs["format"] = str(table.format)
     group.attrs["warnings"] = _encode_attr(list(table.warnings))

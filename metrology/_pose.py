@@ -78,6 +78,9 @@ class PoseOptions:
     frame_method : {"circle", "rigid"} or None
         How each group's target frame is built (:func:`derive_poses`); None: what the
         layout allows.
+    measured_only : bool
+        Use only the samples the export states as measured (``TargetTable.measured_only``):
+        gap-filled, virtual and edited samples are left out and counted.
     """
 
     base_ids: tuple[str, ...] | None = None
@@ -89,6 +92,7 @@ class PoseOptions:
     align: str | float = "shared-clock"
     use_export_sigmas: bool = True
     frame_method: Literal["circle", "rigid"] | None = None
+    measured_only: bool = False
 
 
 @dataclass(frozen=True, eq=False)

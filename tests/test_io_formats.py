@@ -171,7 +171,7 @@ def test_read_targets_rejects_unknown_format_and_misused_options(tmp_path, table
 
 # --------------------------------------------------------------------------- real C3D files
 def test_real_optotrak_c3d_nan_points_are_absent(real_data):
-    table = read_c3d(real_data / "c3d" / "Optotrak.c3d")
+    table = read_c3d(real_data / "c3d" / "Optotrak.c3d", accept_truncated=True)  # declares 1149 frames
     assert len(table.frames) == 29
     assert table.frames[0] == 0
     assert np.diff(table.as_arrays().time_s) == pytest.approx(np.full(28, 1 / 30))

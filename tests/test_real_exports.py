@@ -19,6 +19,7 @@ from metro.metrology import (
     detect_format,
     pose_series_from_bodies,
     read_instrument_poses,
+    read_optitrack_csv,
     read_targets,
 )
 from metro.workflows import export_run
@@ -90,11 +91,21 @@ def test_optitrack_markers_as_targets(real_data):
                 xyz = row[c:c + 3]
                 if all(v.strip() for v in xyz):
                     expected[(int(row[0]), names[c])] = (float(row[1]), *(1000.0 * float(v) for v in xyz))
+    # unlabelled markers (each short-lived marker of a take has its own columns) are no targets: left out,
+    # and said so; read on request (uncoded targets whose IDs are assigned by registration)
     table = read_targets(path)
-    _compare(table, expected)
-    assert "Rigid Body 1_1" in table.target_ids
-    assert "Unlabeled:108" in table.target_ids
+    labelled = {key: value for key, value in expected.items() if not key[1].startswith("Unlabeled")}
+    _compare(table, labelled)
+    assert "Rigid Body 1_1" in table.target_ids and "Rigid Body 1:Marker1" in table.target_ids
+    assert not any(t.startswith("Unlabeled") for t in table.target_ids)
+    assert any("6 unlabelled marker(s)" in w for w in table.warnings), table.warnings
     assert table.metadata["target_types"]["Rigid Body 1_1"] == "Rigid Body Marker"
+    everything = read_optitrack_csv(path, include_unlabeled=True)
+    _compare(everything, expected)
+    assert "Unlabeled:108" in everything.target_ids
+    chosen = {"Rigid Body 1:Marker2", "Rigid Body 1_1"}
+    only = read_optitrack_csv(path, targets=sorted(chosen))
+    _compare(only, {key: value for key, value in expected.items() if key[1] in chosen})
 
 
 def _quat_to_matrix(x, y, z, w):
@@ -253,7 +264,17 @@ def test_c3d_against_ezc3d(real_data, name):
             v = xyz[:, m, f]
             if np.isfinite(v).all() and residual[m, f] >= 0:
                 expected[(first + f, label)] = ((first + f) / rate, *(float(c) * scale for c in v))
-    table = read_targets(path)
+    if name == "Optotrak.c3d":
+        # a cut real file: its header (bytes 8-9, the last frame) and POINT:FRAMES say 1149 frames, its data
+        # block holds 29 (54 points x 16 bytes x 29 = the bytes after DATA_START): refused unless accepted
+        assert int.from_bytes(path.read_bytes()[8:10], "little") == 1149
+        with pytest.raises(metrology.TruncatedFileError, match="declares 1149 frame.s. but the file holds 29"):
+            read_targets(path)
+        table = read_targets(path, accept_truncated=True)
+        assert table.metadata["truncated"] == [{"path": str(path), "field": "the header's frame range 1 to 1149",
+                                                "declared_frames": 1149, "found_frames": 29}]
+    else:
+        table = read_targets(path)
     _compare(table, expected)
     if name == "kst_duplicate_labels.c3d":
         assert any("POINT:LABELS repeat" in w for w in table.warnings)

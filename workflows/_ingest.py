@@ -136,7 +136,8 @@ class BodyOptions:
 
 def _measure_bodies(path: Path, run: str, bodies: BodyOptions, format: str | None, units: str | None,
                     target_id: str | None, rate_hz: float | None, commands: Trajectory | None,
-                    ) -> tuple[PoseRunResult, dict[str, Any], dict[str, Any], str]:
+                    accept_truncated: bool = False,
+                    ) -> tuple[PoseRunResult, dict[str, Any], dict[str, Any], str, list]:
     """Read one body-pose export and turn it into the run's poses (and errors); pure."""
     from metro.metrology import (
         compute_pose_errors,
@@ -145,7 +146,9 @@ def _measure_bodies(path: Path, run: str, bodies: BodyOptions, format: str | Non
         select_body,
     )
 
-    found = read_instrument_poses(path, format=format, units=units, target_id=target_id, rate_hz=rate_hz)
+    kwargs = {"accept_truncated": True} if accept_truncated else {}
+    found = read_instrument_poses(path, format=format, units=units, target_id=target_id, rate_hz=rate_hz,
+                                  **kwargs)
     platform = select_body(found, bodies.platform_body, str(path))
     base = select_body(found, bodies.base_body, str(path)) if bodies.base_body is not None else None
     if base is not None and base.body == platform.body:
@@ -158,8 +161,9 @@ def _measure_bodies(path: Path, run: str, bodies: BodyOptions, format: str | Non
                  "instrument-to-base transform (register the run to the robot)",)
     provenance = pose_provenance(series.parameters, bodies.align, None)
     conditions = conditions_attr(series.parameters.get("conditions"))
+    truncated = list((platform.metadata or {}).get("truncated") or [])
     return (PoseRunResult(run=run, poses=series, errors=errors, notes=notes), provenance, conditions,
-            platform.format)
+            platform.format, truncated)
 
 
 def _read_commands(path: str | os.PathLike[str], rate_hz: float | None) -> Trajectory:
@@ -299,8 +303,9 @@ def measure_run(
         posed = None
         if bodies is not None:
             table = None
-            posed, run_attrs["pose_provenance"], conditions, read_format = _measure_bodies(
-                Path(items[0]), run, bodies, format, units, target_id, rate_hz, commands_traj)
+            posed, run_attrs["pose_provenance"], conditions, read_format, truncated = _measure_bodies(
+                Path(items[0]), run, bodies, format, units, target_id, rate_hz, commands_traj,
+                bool(options.get("accept_truncated")))
             read_sources: Sequence[str] = [str(items[0])]
         else:
             try:
@@ -310,6 +315,7 @@ def measure_run(
                 raise MetrologyError(f"{', '.join(map(str, items))}: a number is too large for its column "
                                      f"(frame numbers must be below 2^63)") from None
             conditions = conditions_attr((table.metadata or {}).get("conditions"))
+            truncated = list((table.metadata or {}).get("truncated") or [])
             read_format, read_sources = table.format, table.source
             if pose is not None:
                 posed, run_attrs["pose_provenance"] = pose_targets(
@@ -333,8 +339,11 @@ def measure_run(
     if bodies is not None:
         parameters.update(platform_body=bodies.platform_body, base_body=bodies.base_body,
                           pose_kind=posed.poses.parameters["pose_kind"])
+    provenance = run_provenance(sources, read_format, parameters)
+    if truncated:  # accepted cut files: shown by `metro info` and on the certificate
+        provenance["truncated"] = truncated
     return RunMeasurement(run=run, targets=table, commands=commands_traj, truth=truth_traj, pose=posed,
-                          provenance=run_provenance(sources, read_format, parameters), attrs=run_attrs)
+                          provenance=provenance, attrs=run_attrs)
 
 
 def pose_measurement(measurement: RunMeasurement, options: PoseOptions, *,
@@ -422,6 +431,7 @@ def ingest_run(
     pose: PoseOptions | None = None,
     target_id: str | None = None,
     bodies: BodyOptions | None = None,
+    accept_truncated: bool = False,
 ) -> IngestResult:
     """Read target exports (and optional commands, truth, layout, robot) into a campaign run.
 
@@ -466,6 +476,9 @@ def ingest_run(
         Name of the one target of a single-target tracker log.
     bodies : BodyOptions, optional
         Store the instrument's pose of a body as the run's poses (:func:`measure_run`).
+    accept_truncated : bool
+        Read an export that holds fewer frames than its header declares (refused by
+        default); the run's ``provenance["truncated"]`` records declared and found frames.
 
     Returns
     -------
@@ -498,7 +511,8 @@ def ingest_run(
     measurement = measure_run(inputs, run, format=format, units=units, columns=columns, rate_hz=rate_hz,
                               commands=commands, truth=truth, layout=layout, robot=robot, pose=pose,
                               metadata={**campaign_meta, **defaults}, attrs=attrs,
-                              where=f"{store.path}: run {run!r}", target_id=target_id, bodies=bodies)
+                              where=f"{store.path}: run {run!r}", target_id=target_id, bodies=bodies,
+                              read_options={"accept_truncated": True} if accept_truncated else None)
     with campaign_write_lock(store.path):  # the check below and the write, by one writer at a time
         if not replace and store.exists() and run in store.run_names():
             raise RunExistsError(str(store.path), run)

@@ -118,6 +118,12 @@ def pose_targets(targets: TargetTable, commands: Trajectory | None, run: str, ru
     else:
         robot_obj = StewartPlatform.from_toml(robot)
     instrument = instrument or instrument_from_assumption(metadata.get("uncertainty_assumption"))
+    excluded: dict[str, int] | None = None
+    if options.measured_only:
+        try:
+            targets, excluded = targets.measured_only()
+        except MetrologyError as exc:
+            raise MetrologyError(f"{where}: measured-only poses asked for, but {exc}") from None
     table = targets if options.use_export_sigmas else _without_sigmas(targets)
     series = derive_poses(table, list(base_ids), list(platform_ids), robot=robot_obj,
                           uncertainty=options.uncertainty, instrument=instrument, gate_k=options.gate_k,
@@ -132,6 +138,11 @@ def pose_targets(targets: TargetTable, commands: Trajectory | None, run: str, ru
                  "target frames, so the errors include any offset between target and kinematic "
                  "frames",)
     provenance = pose_provenance(series.parameters, options.align, options.seed)
+    if excluded is not None:
+        total = sum(excluded.values())
+        detail = ", ".join(f"{name} {count}" for name, count in excluded.items()) or "none"
+        notes = (*notes, f"{where}: measured samples only: {total} target sample(s) left out ({detail})")
+        provenance["parameters"]["measured_only"] = {"excluded_samples": excluded, "excluded_total": total}
     return PoseRunResult(run=run, poses=series, errors=errors, notes=notes), provenance
 
 
@@ -151,6 +162,7 @@ def pose_run(
     compression: str = "auto",
     frame_method: Literal["circle", "rigid"] | None = None,
     replace: bool = False,
+    measured_only: bool = False,
 ) -> PoseRunResult:
     """Derive a run's poses (and errors against its commands) and store them.
 
@@ -181,6 +193,9 @@ def pose_run(
         Target frames (:func:`metrology.derive_poses`); default: what the stored layout allows.
     replace : bool
         Derive the poses again when the run already has them (they are replaced).
+    measured_only : bool
+        Use only the target samples the export states as measured (QTM Type columns);
+        the samples left out are counted in the result's notes and the pose provenance.
 
     Returns
     -------
@@ -206,7 +221,7 @@ def pose_run(
     options = PoseOptions(base_ids=None if base_ids is None else tuple(base_ids),
                           platform_ids=None if platform_ids is None else tuple(platform_ids),
                           uncertainty=uncertainty, gate_k=gate_k, mc_samples=mc_samples, seed=seed,
-                          align=align, frame_method=frame_method)
+                          align=align, frame_method=frame_method, measured_only=measured_only)
     result, provenance = pose_targets(data.targets, data.commands, run, data.attrs, store.metadata(),
                                       f"{store.path}: run {run!r}", options, robot=robot,
                                       instrument=instrument)

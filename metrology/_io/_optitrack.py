@@ -171,7 +171,8 @@ def _read_values(path: Path, header: MotiveHeader, columns: list[int], accept_tr
     check_last_line(path, ",", n, encoding, what="row")
     kept = sorted({0, 1, *columns})
     block = read_block(path, skiprows=header.data_start, sep=",", n_columns=n, encoding=encoding, usecols=kept)
-    values = block.to_numpy(dtype=float)  # -> (F, k)
+    values = block[kept].to_numpy(dtype=float)  # -> (F, k)
+    del block
     if values.shape[0] == 0:
         raise IngestError(f"{path}: no data rows")
     declared = header.settings.get("Total Exported Frames", "")

@@ -17,10 +17,11 @@ from ._points import write_points_csv
 from ._qualisys import write_qualisys_6d_tsv, write_qualisys_tsv
 from ._table import TargetTable
 from ._tracker import write_tracker_csv
+from ._trc import write_trc
 from ._vicon import write_vicon_csv
 
 ALL_FORMATS: tuple[str, ...] = ("points", "points-per-epoch", "qualisys-tsv", "vicon-csv", "c3d",
-                                "qualisys-6d-tsv", "optitrack-csv", "tracker-csv")
+                                "qualisys-6d-tsv", "optitrack-csv", "tracker-csv", "trc")
 
 #: export file (or directory) name per format, as listed in docs/architecture.md
 EXPORT_NAMES: dict[str, str] = {
@@ -32,6 +33,7 @@ EXPORT_NAMES: dict[str, str] = {
     "qualisys-6d-tsv": "bodies_qualisys_6d.tsv",
     "optitrack-csv": "bodies_optitrack.csv",
     "tracker-csv": "probe_tracker.csv",
+    "trc": "targets.trc",
 }
 #: body names of the simulated 6-DoF exports
 BASE_BODY, PLATFORM_BODY = "base", "platform"
@@ -116,7 +118,8 @@ def write_simulated_run(result, out_dir: str | os.PathLike[str],
     ``platform`` bodies (:func:`bodies_from_simulation`): ``bodies_qualisys_6d.tsv``
     (QTM 6D), ``bodies_optitrack.csv`` (Motive: both rigid bodies and every target as
     a marker, in metres) and ``probe_tracker.csv`` (Leica tracker CSV of the platform
-    probe). Ground truth: ``commands.csv``, ``truth.csv``, ``layout.toml``,
+    probe), ``targets.trc`` (TRC markers in mm, empty cells). Ground truth: ``commands.csv``,
+    ``truth.csv``, ``layout.toml``,
     ``simulation.json`` through :func:`kinematics.write_ground_truth`. Every file is
     written atomically.
 
@@ -159,6 +162,8 @@ def write_simulated_run(result, out_dir: str | os.PathLike[str],
             write_optitrack_csv(path, bodies=list(bodies.values()), table=table, ids=ids, digits=12)
         elif name == "tracker-csv":
             write_tracker_csv(bodies[PLATFORM_BODY], path, digits=9)
+        elif name == "trc":
+            write_trc(table, path, ids=ids, digits=10)
         else:
             write_c3d(table, path, ids=ids)
         written[name] = path

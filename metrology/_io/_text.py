@@ -73,9 +73,12 @@ def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding:
     """
     source: Path | io.BytesIO = path
     n_names = n_columns
-    if usecols is not None and sep != " " and 2 * (max(usecols) + 1) < n_columns:
-        source = _leading_fields(path, skiprows, sep, max(usecols) + 1)
-        n_names = max(usecols) + 2  # a cut line ends with its delimiter
+    if usecols is not None and (sep == " " or 2 * len(set(usecols)) >= n_columns):
+        usecols = None  # most columns kept: every one is parsed, and the parser refuses a row too long
+    if usecols is not None:  # a wide export: the field count of every row is checked by a byte count
+        cut = 2 * (max(usecols) + 1) < n_columns  # the columns kept lead the row: the rest is cut off
+        source = _leading_fields(path, skiprows, sep, max(usecols) + 1 if cut else None, n_columns) or path
+        n_names = max(usecols) + 2 if cut else n_columns  # a cut line ends with its delimiter
     dtype: type | dict = float
     if text_columns:
         dtype = {c: (str if c in set(text_columns) else float) for c in (usecols or range(n_columns))}
@@ -94,18 +97,26 @@ def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding:
     return block
 
 
-def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int) -> io.BytesIO:
+def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int | None, n_columns: int
+                    ) -> io.BytesIO | None:
     """The lines after ``skiprows`` (the block), each cut after its first ``n_fields`` fields.
+
+    With ``n_fields`` None nothing is cut (None is returned): only the field counts are checked.
 
     The columns of a wide export that are not read (a Motive take's thousands of
     unlabelled-marker columns, after the labelled ones) then never reach the tokenizer:
     one regular expression per 4 MiB block keeps the leading fields of each line (a cut
-    line keeps its delimiter: one empty field more). Lines are kept one for one.
+    line keeps its delimiter: one empty field more). Lines are kept one for one. Every
+    non-blank line must still have ``n_columns`` fields (one count of the delimiter per
+    block; the first line that has not is named), so a row shifted by a stray delimiter
+    is refused, not read shifted.
     """
-    delimiter = re.escape(sep.encode("latin-1"))
-    line = re.compile(b"((?:[^" + delimiter + b"\n]*" + delimiter + b"){" + str(n_fields).encode()
-                      + b"}|[^\n]*)[^\n]*\n")
+    byte = sep.encode("latin-1")
+    delimiter = re.escape(byte)
+    line = re.compile(b"([^\n]*)\n" if n_fields is None else b"((?:[^" + delimiter + b"\n]*" + delimiter
+                      + b"){" + str(n_fields).encode() + b"}|[^\n]*)[^\n]*\n")
     out = io.BytesIO()
+    number = skiprows
     with open(path, "rb") as handle:
         for _ in range(skiprows):
             handle.readline()
@@ -114,11 +125,28 @@ def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int) -> io.By
             chunk = rest + chunk
             cut = chunk.rfind(b"\n") + 1
             rest = chunk[cut:]
-            out.write(b"\n".join(line.findall(chunk, 0, cut)) + b"\n" if cut else b"")
+            pieces = line.findall(chunk, 0, cut)
+            blank = sum(1 for piece in pieces if not piece.strip())
+            if chunk.count(byte, 0, cut) != (len(pieces) - blank) * (n_columns - 1):
+                _refuse_field_count(path, chunk[:cut], number, byte, n_columns)
+            number += len(pieces)
+            if n_fields is not None:
+                out.write(b"\n".join(pieces) + b"\n" if pieces else b"")
         if rest:
+            _refuse_field_count(path, rest + b"\n", number, byte, n_columns)
             out.write(rest)
     out.seek(0)
-    return out
+    return out if n_fields is not None else None
+
+
+def _refuse_field_count(path: Path, block: bytes, before: int, byte: bytes, n_columns: int) -> None:
+    """Raise naming the first non-blank line of ``block`` without ``n_columns`` fields (error path)."""
+    for offset, text in enumerate(block.split(b"\n")[:-1], start=1):
+        if text.strip() and text.count(byte) != n_columns - 1:
+            n = text.count(byte) + 1
+            hint = (" (a decimal comma, or a wrong delimiter?)" if byte == b"," else " (wrong delimiter?)") \
+                if n > n_columns else " (truncated line?)"
+            raise IngestError(f"{path}: line {before + offset}: {n} fields, expected {n_columns}{hint}")
 
 
 def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str, exc: Exception,
