@@ -247,6 +247,17 @@ def overall(results: list[Result], has_spec: bool) -> Paragraph:
     return Paragraph(". ".join(clauses) + ".", "verdict")
 
 
+def _truncation_note(ctx: Context) -> list[Paragraph]:
+    """One line naming the truncated input files accepted at ingest (``provenance["truncated"]``), if any."""
+    cuts = [(run.name, cut) for run in ctx.inputs.runs
+            for cut in ((run.attrs.get("provenance") or {}).get("truncated") or [])]
+    if not cuts:
+        return []
+    listed = "; ".join(f"run {name}: {str(cut['path']).rsplit('/', 1)[-1]} holds {cut['found_frames']} of the "
+                       f"{cut['declared_frames']} frames its header declares" for name, cut in cuts)
+    return [Paragraph(f"Truncated input accepted ({listed}).", "missing")]
+
+
 def certificate(ctx: Context, results: list[Result], created_utc: str) -> Section:
     """Return the certificate section (page 1)."""
     meta = ctx.meta
@@ -311,6 +322,7 @@ def certificate(ctx: Context, results: list[Result], created_utc: str) -> Sectio
                 "commands executed and measured again."
             )
         )
+    blocks += _truncation_note(ctx)
     blocks.append(
         Table.simple(
             "sign-off",
