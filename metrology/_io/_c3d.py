@@ -15,7 +15,8 @@ saying so (the C3D library does not read them).
 
 OptiTrack Motive writes parameter records whose "offset to the next record" word does
 not point at the next record (ezc3d issue 233: "Bad c3d formatting"); the records
-themselves follow one another as the standard lays them out. Such a file is read
+themselves follow one another as the standard lays them out (ezc3d 1.7 says "The
+format is not standard"). Such a file is read
 again with ezc3d's ``ignore_bad_formatting`` (which walks the records one after the
 other and skips that check), with a one-line warning naming the first record whose
 offset is wrong (:func:`_misplaced_offset`).
@@ -231,7 +232,8 @@ def _read_points(path: Path, units: str | None, strip_prefix: bool, accept_trunc
     try:
         c3d = ezc3d.c3d(str(path), extract_forceplat_data=False)
     except Exception as exc:  # noqa: BLE001 - ezc3d raises bare RuntimeError/IOError on corrupt files
-        misplaced = _misplaced_offset(path) if "bad c3d formatting" in str(exc).lower() else None
+        said = str(exc).lower()  # ezc3d 1.7: "The format is not standard ..."; older: "Bad c3d formatting"
+        misplaced = _misplaced_offset(path) if "not standard" in said or "bad c3d formatting" in said else None
         if misplaced is None:
             raise IngestError(f"{path}: unreadable C3D file ({str(exc).splitlines()[0] if str(exc) else exc})") \
                 from None
