@@ -114,9 +114,8 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
         except workflows.RunExistsError as exc:
             raise click.ClickException(f"{exc} (use --replace to overwrite it)") from None
         except metrology.TruncatedFileError as exc:
-            raise click.ClickException(f"{exc.path}: {exc.field} declares {exc.declared} frame(s) but the file "
-                                       f"holds {exc.found}: truncated file, nothing stored (use "
-                                       f"--accept-truncated to read the {exc.found} frame(s) it holds)") from None
+            raise click.ClickException(f"{exc.reason} (use --accept-truncated to read the "
+                                       f"{exc.found} frame(s) it holds)") from None
     if bodies is not None:
         kind = result.pose.poses.parameters["pose_kind"]
         click.echo(f"{result.campaign}: run {result.run!r}: {result.n_frames} frames of body "

@@ -35,8 +35,12 @@ class TruncatedFileError(IngestError):
         The header field that declares the length (``NO_OF_FRAMES``, ``NumFrames`` ...).
     declared, found : int
         Frames the header declares and frames the file holds.
+    reason : str
+        The message without the hint on how to accept the file (a caller adds its own).
     """
 
-    def __init__(self, message: str, *, path: str, field: str, declared: int, found: int) -> None:
+    def __init__(self, message: str, *, path: str, field: str, declared: int, found: int,
+                 reason: str = "") -> None:
         super().__init__(message)
         self.path, self.field, self.declared, self.found = path, field, declared, found
+        self.reason = reason or message

@@ -38,8 +38,9 @@ def _rows(table) -> dict:
 def _compare(table, expected: dict, tol: float = 1e-9) -> None:
     got = _rows(table)
     assert set(got) == set(expected)
-    for key, want in expected.items():
-        assert got[key] == pytest.approx(want, abs=tol, rel=1e-12), key
+    keys = sorted(expected)
+    np.testing.assert_allclose(np.array([got[k] for k in keys]), np.array([expected[k] for k in keys]),
+                               rtol=1e-12, atol=tol)
 
 
 # --------------------------------------------------------------------------------------- QTM Type columns

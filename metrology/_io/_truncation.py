@@ -56,7 +56,7 @@ def check_declared_frames(path: str | PathLike[str], field: str, declared: int |
                f"(truncated file, {declared - found} frame(s) missing); nothing read")
     if not accept_truncated:
         raise TruncatedFileError(message + f" (accept a truncated file to read the {found} frame(s) it holds)",
-                                 path=str(path), field=field, declared=declared, found=found)
+                                 path=str(path), field=field, declared=declared, found=found, reason=message)
     return truncation_record(path, field, declared, found)
 
 
