@@ -27,7 +27,7 @@ N_LABELLED, N_UNLABELLED, LIFETIME = 16, 3000, 120
 
 
 def _write_take(path: Path, n_frames: int, unlabelled: int, seed: int = 26) -> None:
-    """Write a Motive 1.21 CSV take: 1 rigid body with 4 markers, 16 labelled markers, ``unlabelled`` others."""
+    """Write a Motive 1.21 CSV take: 1 rigid body (4 markers), 16 labelled and `unlabelled` more markers."""
     rng = np.random.default_rng(seed)
     time_s = np.arange(n_frames) / 120.0
     names, types, cats, axes = ["", ""], ["", ""], ["", ""], ["Frame", "Time (Seconds)"]
@@ -48,8 +48,8 @@ def _write_take(path: Path, n_frames: int, unlabelled: int, seed: int = 26) -> N
         axes += ["X", "Y", "Z"]
     settings = ["Format Version", "1.21", "Take Name", "bench", "Capture Frame Rate", "120.000000",
                 "Export Frame Rate", "120.000000", "Total Frames in Take", str(n_frames),
-                "Total Exported Frames", str(n_frames), "Rotation Type", "Quaternion", "Length Units", "Meters",
-                "Coordinate Space", "Global"]
+                "Total Exported Frames", str(n_frames), "Rotation Type", "Quaternion", "Length Units",
+                "Meters", "Coordinate Space", "Global"]
     quat = np.column_stack([np.zeros((n_frames, 3)), np.ones(n_frames)])
     body = np.column_stack([quat, 0.1 * np.sin(time_s)[:, None] + [0.0, 1.0, 0.5], np.full(n_frames, 0.0002)])
     markers = rng.normal(size=(n_frames, 3 * len(labelled))) * 0.3  # -> (F, 60) m
@@ -90,7 +90,8 @@ print(json.dumps({"s": seconds, "mib": (peak - before) / 1024, "rows": len(table
 
 
 def _ingest(path: Path) -> dict:
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(path)], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", _CHILD, str(path)], capture_output=True, text=True,
+                         check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -106,8 +107,8 @@ def main(quick: bool = False) -> None:
     memory = {p: min(r["mib"] for r in results) for p, results in runs.items()}
     first = runs[wide][0]
     assert first["targets"] == runs[narrow][0]["targets"] == 4 + N_LABELLED, first
-    print(f"{n_frames} frames at 120 Hz; 1 rigid body, {4 + N_LABELLED} labelled markers (best of 3, each in a "
-          "fresh process)")
+    print(f"{n_frames} frames at 120 Hz; 1 rigid body, {4 + N_LABELLED} labelled markers (best of 3, each "
+          "in a fresh process)")
     for label, path in (("without unlabelled markers", narrow), (f"with {N_UNLABELLED} unlabelled", wide)):
         print(f"  {label:28s}: {sizes[path]:7.1f} MiB file, ingest {best[path]:6.2f} s, peak memory "
               f"+{memory[path]:6.1f} MiB over the imports")

@@ -253,8 +253,8 @@ def _truncation_note(ctx: Context) -> list[Paragraph]:
             for cut in ((run.attrs.get("provenance") or {}).get("truncated") or [])]
     if not cuts:
         return []
-    listed = "; ".join(f"run {name}: {str(cut['path']).rsplit('/', 1)[-1]} holds {cut['found_frames']} of the "
-                       f"{cut['declared_frames']} frames its header declares" for name, cut in cuts)
+    listed = "; ".join(f"run {name}: {str(cut['path']).rsplit('/', 1)[-1]} holds {cut['found_frames']} of "
+                       f"the {cut['declared_frames']} frames its header declares" for name, cut in cuts)
     return [Paragraph(f"Truncated input accepted ({listed}).", "missing")]
 
 

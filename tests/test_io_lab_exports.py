@@ -47,7 +47,8 @@ def _compare(table, expected: dict, tol: float = 1e-9) -> None:
 QTM_TYPES = {"measured": 0, "gap-filled": 1, "virtual": 2, "edited": 3}
 
 
-def _qtm_with_types(source: Path, out: Path, types: dict[str, callable], residual: tuple[str, ...] = ()) -> Path:
+def _qtm_with_types(source: Path, out: Path, types: dict[str, callable],
+                    residual: tuple[str, ...] = ()) -> Path:
     """Copy a QTM 3D TSV, adding a ``<name> Type`` column after the Z of the markers in ``types``.
 
     This is how QTM lays out a TSV exported with "Include type information": one Type
@@ -124,7 +125,9 @@ def test_qtm_type_and_residual_columns_of_the_real_export(real_data, tmp_path):
                                                          table.data["sample_type"], strict=True)}
     assert got == codes
     counts = np.bincount(table.data["sample_type"].to_numpy(), minlength=256)
-    assert counts[1] == 50 and counts[2] == 10 and counts[3] == 1  # none of those samples is missing
+    assert counts[1] == 50
+    assert counts[2] == 10
+    assert counts[3] == 1
     measured, excluded = table.measured_only()
     assert excluded == {"gap-filled": 50, "virtual": 10, "edited": 1, "not stated": int(counts[255])}
     assert len(measured) == int(counts[0])
@@ -151,7 +154,8 @@ def test_qtm_column_that_is_neither_coordinate_type_nor_residual_is_refused(real
 
 @pytest.fixture(scope="module")
 def typed_sim(tmp_path_factory):
-    """A simulated run (200 frames) as a QTM TSV with Type columns: P1 gap-filled in 40 frames, B2 virtual in 10."""
+    """A simulated run (200 frames) as a QTM TSV with Type columns: P1 gap-filled in 40 frames, B2 virtual
+    in 10."""
     robot = kinematics.StewartPlatform.from_toml(REPO / "sample_data" / "robots" / "lab_hexapod.toml")
     trajectory = kinematics.circle_trajectory("xy", 20.0, 1.0, cycles=2, samples_per_cycle=100, center=robot)
     result = kinematics.simulate(robot, trajectory, seed=5)
@@ -178,7 +182,8 @@ def test_pose_measured_only_excludes_and_counts(typed_sim, tmp_path):
     with h5py.File(campaign, "r") as handle:
         stored = handle["runs/r/targets/sample_type"]
         assert stored.attrs["unit"] == "1"
-        assert int((stored[...] == 1).sum()) == 40 and int((stored[...] == 2).sum()) == 10
+        assert int((stored[...] == 1).sum()) == 40
+        assert int((stored[...] == 2).sum()) == 10
     back = metrology.Campaign(campaign).read_run("r").targets
     assert int((back.data["sample_type"] == 0).sum()) == len(back) - 50
     every = invoke("pose", campaign, "--run", "r")
@@ -188,10 +193,12 @@ def test_pose_measured_only_excludes_and_counts(typed_sim, tmp_path):
     assert "measured samples only: 50 target sample(s) left out (gap-filled 40, virtual 10)" in only.output
     data = metrology.Campaign(campaign).read_run("r")
     params = data.attrs["pose_provenance"]["parameters"]
-    assert params["measured_only"] == {"excluded_samples": {"gap-filled": 40, "virtual": 10}, "excluded_total": 50}
+    assert params["measured_only"] == {"excluded_samples": {"gap-filled": 40, "virtual": 10},
+                                       "excluded_total": 50}
     # P1 (platform) gap-filled in frames 59-98 (QTM frames 60-99): 3 platform targets left there, an exact fit
     flags = data.poses.flags
-    assert (flags[59:99] & 2048).all() and not (flags[:59] & 2048).any()
+    assert (flags[59:99] & 2048).all()
+    assert not (flags[:59] & 2048).any()
 
 
 def test_pose_measured_only_refused_without_type_columns(typed_sim, tmp_path):
@@ -201,7 +208,8 @@ def test_pose_measured_only_refused_without_type_columns(typed_sim, tmp_path):
                   paths["layout"]).exit_code == 0
     result = CliRunner().invoke(metro, ["pose", str(campaign), "--run", "r", "--measured-only"])
     assert result.exit_code != 0
-    assert "measured-only poses asked for, but" in result.output and "states no sample type" in result.output
+    assert "measured-only poses asked for, but" in result.output
+    assert "states no sample type" in result.output
     assert "Traceback" not in result.output
 
 
@@ -223,7 +231,8 @@ def _walk_parameters(data: bytes) -> list[dict]:
             dims = list(data[end + 2:end + 2 + data[end + 1]])
             end += 2 + len(dims) + size * math.prod(dims)
         end += 1 + data[end]
-        records.append({"name": name, "group": ident < 0, "offset_at": offset_at, "offset": offset, "end": end})
+        records.append({"name": name, "group": ident < 0, "offset_at": offset_at, "offset": offset,
+                        "end": end})
         if offset == 0:
             return records
         position = offset_at + offset
@@ -261,7 +270,8 @@ def test_motive_c3d_with_a_misplaced_parameter_offset_is_read_with_a_warning(rea
         ezc3d.c3d(str(path))
     table = read_targets(path)
     notes = [w for w in table.warnings if "non-standard C3D parameter section" in w]
-    assert len(notes) == 1 and "DESCRIPTIONS: its offset points 6 byte(s) past the next record" in notes[0]
+    assert len(notes) == 1
+    assert "DESCRIPTIONS: its offset points 6 byte(s) past the next record" in notes[0]
     assert "OptiTrack Motive" in notes[0]
     xyz, residual = _float_points(bytes(data))
     point = ezc3d.c3d(str(source))["parameters"]["POINT"]  # labels and rate of the untouched file
@@ -308,7 +318,9 @@ def test_real_trc_read_as_is(real_data):
     table = read_targets(path)
     expected, settings = _independent_trc(path)
     _compare(table, expected)
-    assert len(table.frames) == 151 and table.frames[0] == 1 and len(table.target_ids) == 41
+    assert len(table.frames) == 151
+    assert table.frames[0] == 1
+    assert len(table.target_ids) == 41
     assert table.target_ids[:3] == ["R.ASIS", "L.ASIS", "V.Sacral"]
     assert table.metadata["settings"]["OrigDataStartFrame"] == settings["OrigDataStartFrame"] == "1"
     assert not table.warnings
@@ -331,10 +343,12 @@ def test_trc_in_metres_with_missing_markers_and_a_cut(real_data, tmp_path):
     original, _ = _independent_trc(real_data / "trc" / "osim_subject01_walk1.trc")
     for key, value in _rows(table).items():
         assert value == pytest.approx(original[key], abs=1e-6)  # m -> mm: the real file's mm values
-    assert (5, "V.Sacral") not in _rows(table) and (4, "V.Sacral") in _rows(table)
+    assert (5, "V.Sacral") not in _rows(table)
+    assert (4, "V.Sacral") in _rows(table)
     cut = tmp_path / "cut.trc"
     cut.write_text("\n".join(lines[:-31]) + "\n", encoding="utf-8")
-    with pytest.raises(TruncatedFileError, match="line 3: NumFrames declares 151 frame.s. but the file holds 120"):
+    with pytest.raises(TruncatedFileError,
+                       match="line 3: NumFrames declares 151 frame.s. but the file holds 120"):
         read_targets(cut)
     accepted = read_targets(cut, accept_truncated=True)
     assert len(accepted.frames) == 120
@@ -348,7 +362,8 @@ def test_simulate_writes_trc_that_reads_back(typed_sim, tmp_path):
     out = tmp_path / "sim"
     assert invoke("simulate", "--robot", REPO / "sample_data" / "robots" / "lab_hexapod.toml", "--trajectory",
                   "circle", "--formats", "trc", "-o", out).exit_code == 0
-    assert (out / "targets.trc").is_file() and metrology.detect_format(out / "targets.trc") == "trc"
+    assert (out / "targets.trc").is_file()
+    assert metrology.detect_format(out / "targets.trc") == "trc"
     paths = metrology.write_simulated_run(result, tmp_path / "direct", formats=["trc"])
     back = read_targets(paths["trc"])
     expected, _ = _independent_trc(paths["trc"])
@@ -383,7 +398,8 @@ def test_one_truncation_policy_for_every_format(real_data, tmp_path, kind, field
     with pytest.raises(TruncatedFileError) as info:
         read_targets(path)
     assert (info.value.field, info.value.declared, info.value.found) == (field, declared, found)
-    assert f"{field} declares {declared} frame(s) but the file holds {found} (truncated file" in str(info.value)
+    said = f"{field} declares {declared} frame(s) but the file holds {found} (truncated file"
+    assert said in str(info.value)
     table = read_targets(path, accept_truncated=True)
     assert len(table.frames) == found
     assert table.metadata["truncated"] == [{"path": str(path), "field": field, "declared_frames": declared,
@@ -400,8 +416,8 @@ def test_more_rows_than_declared_is_always_refused(real_data, tmp_path):
     text = (real_data / "trc" / "osim_subject01_walk1.trc").read_text(encoding="utf-8")
     path = tmp_path / "long.trc"
     path.write_text(text.replace("       151\t41", "       150\t41", 1), encoding="utf-8")
-    with pytest.raises(IngestError, match="NumFrames declares 150 frame.s. but the file holds 151: the header "
-                                          "contradicts"):
+    with pytest.raises(IngestError,
+                       match="NumFrames declares 150 frame.s. but the file holds 151: the header contradicts"):
         read_targets(path, accept_truncated=True)
 
 
@@ -409,7 +425,8 @@ def test_cli_refuses_a_cut_file_and_records_an_accepted_one(real_data, tmp_path)
     cut = _cut_lines(real_data / "trc" / "osim_subject01_walk1.trc", tmp_path / "cut.trc", 31)
     campaign = tmp_path / "c.h5"
     refused = CliRunner().invoke(metro, ["ingest", str(cut), "-o", str(campaign), "--run", "r"])
-    assert refused.exit_code != 0 and "Traceback" not in refused.output
+    assert refused.exit_code != 0
+    assert "Traceback" not in refused.output
     assert "NumFrames declares 151 frame(s) but the file holds 120" in refused.output
     assert "use --accept-truncated" in refused.output
     assert not campaign.exists()
@@ -421,7 +438,8 @@ def test_cli_refuses_a_cut_file_and_records_an_accepted_one(real_data, tmp_path)
                                         "found_frames": 120}]
     assert provenance["parameters"]["read_options"]["accept_truncated"] is True
     shown = invoke("info", campaign)
-    assert f"TRUNCATED input accepted: {cut}: NumFrames declares 151 frames, the file holds 120" in shown.output
+    said = f"TRUNCATED input accepted: {cut}: NumFrames declares 151 frames, the file holds 120"
+    assert said in shown.output
 
 
 def test_certificate_names_an_accepted_truncated_input():
@@ -439,13 +457,15 @@ def test_certificate_names_an_accepted_truncated_input():
         inputs = Inputs()
 
     (note,) = _truncation_note(Ctx())
-    assert note.text == "Truncated input accepted (run r: cut.trc holds 120 of the 151 frames its header declares)."
+    assert note.text == ("Truncated input accepted (run r: cut.trc holds 120 of the 151 frames its header "
+                         "declares).")
 
 
 # --------------------------------------------------------------------------------------- wide Motive takes
 def _wide_take(real_data: Path, out: Path, extra: int) -> Path:
     """The real Motive take with ``extra`` more unlabelled markers appended (empty but in 3 rows each)."""
-    with open(real_data / "optitrack" / "hmv-s16_sample_optitrack_take.csv", newline="", encoding="utf-8") as f:
+    source = real_data / "optitrack" / "hmv-s16_sample_optitrack_take.csv"
+    with open(source, newline="", encoding="utf-8") as f:
         rows = list(csv.reader(f))
     pad = {2: ["Marker"] * 3, 3: None, 4: ["ID"] * 3, 5: ["Position"] * 3, 6: ["X", "Y", "Z"]}
     for k in range(extra):

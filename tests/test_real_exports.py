@@ -96,7 +96,8 @@ def test_optitrack_markers_as_targets(real_data):
     table = read_targets(path)
     labelled = {key: value for key, value in expected.items() if not key[1].startswith("Unlabeled")}
     _compare(table, labelled)
-    assert "Rigid Body 1_1" in table.target_ids and "Rigid Body 1:Marker1" in table.target_ids
+    assert "Rigid Body 1_1" in table.target_ids
+    assert "Rigid Body 1:Marker1" in table.target_ids
     assert not any(t.startswith("Unlabeled") for t in table.target_ids)
     assert any("6 unlabelled marker(s)" in w for w in table.warnings), table.warnings
     assert table.metadata["target_types"]["Rigid Body 1_1"] == "Rigid Body Marker"
@@ -268,10 +269,12 @@ def test_c3d_against_ezc3d(real_data, name):
         # a cut real file: its header (bytes 8-9, the last frame) and POINT:FRAMES say 1149 frames, its data
         # block holds 29 (54 points x 16 bytes x 29 = the bytes after DATA_START): refused unless accepted
         assert int.from_bytes(path.read_bytes()[8:10], "little") == 1149
-        with pytest.raises(metrology.TruncatedFileError, match="declares 1149 frame.s. but the file holds 29"):
+        with pytest.raises(metrology.TruncatedFileError,
+                           match="declares 1149 frame.s. but the file holds 29"):
             read_targets(path)
         table = read_targets(path, accept_truncated=True)
-        assert table.metadata["truncated"] == [{"path": str(path), "field": "the header's frame range 1 to 1149",
+        assert table.metadata["truncated"] == [{"path": str(path),
+                                                "field": "the header's frame range 1 to 1149",
                                                 "declared_frames": 1149, "found_frames": 29}]
     else:
         table = read_targets(path)

@@ -22,8 +22,8 @@ from ._simfiles import (
     write_simulated_run,
 )
 from ._table import SAMPLE_TYPES, TARGET_COLUMNS, TargetArrays, TargetTable
-from ._trc import read_trc, write_trc
 from ._tracker import read_tracker_commands, read_tracker_csv, read_tracker_poses, write_tracker_csv
+from ._trc import read_trc, write_trc
 from ._uncoded import assign_target_ids
 from ._vicon import read_vicon_csv, write_vicon_csv
 

@@ -106,7 +106,8 @@ class _C3DPoints:
 
 
 def read_c3d(path: str | os.PathLike[str], *, units: str | None = None, strip_prefix: bool = False,
-             layout_groups: dict[str, list[str]] | None = None, accept_truncated: bool = False) -> TargetTable:
+             layout_groups: dict[str, list[str]] | None = None, accept_truncated: bool = False
+             ) -> TargetTable:
     """Read the 3D points of a C3D file.
 
     Parameters
@@ -233,17 +234,18 @@ def _read_points(path: Path, units: str | None, strip_prefix: bool, accept_trunc
         c3d = ezc3d.c3d(str(path), extract_forceplat_data=False)
     except Exception as exc:  # noqa: BLE001 - ezc3d raises bare RuntimeError/IOError on corrupt files
         said = str(exc).lower()  # ezc3d 1.7: "The format is not standard ..."; older: "Bad c3d formatting"
-        misplaced = _misplaced_offset(path) if "not standard" in said or "bad c3d formatting" in said else None
+        bad_layout = "not standard" in said or "bad c3d formatting" in said
+        misplaced = _misplaced_offset(path) if bad_layout else None
         if misplaced is None:
-            raise IngestError(f"{path}: unreadable C3D file ({str(exc).splitlines()[0] if str(exc) else exc})") \
-                from None
+            first_line = str(exc).splitlines()[0] if str(exc) else exc
+            raise IngestError(f"{path}: unreadable C3D file ({first_line})") from None
         try:
             c3d = ezc3d.c3d(str(path), extract_forceplat_data=False, ignore_bad_formatting=True)
         except Exception as again:  # noqa: BLE001 - as above
             raise IngestError(f"{path}: unreadable C3D file (non-standard parameter section: {misplaced}; "
                               f"{str(again).splitlines()[0] if str(again) else again})") from None
-        format_warnings.append(f"{path}: non-standard C3D parameter section ({misplaced}, as OptiTrack Motive "
-                               "writes them); read record after record, ignoring the offsets")
+        format_warnings.append(f"{path}: non-standard C3D parameter section ({misplaced}, as OptiTrack "
+                               "Motive writes them); read record after record, ignoring the offsets")
     parameters, header = c3d["parameters"], c3d["header"]["points"]
     points = np.asarray(c3d["data"]["points"], dtype=float)  # -> (4, n, F)
     labels = _labels(parameters)

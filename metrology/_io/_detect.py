@@ -197,7 +197,8 @@ def read_targets(
     elif format == "vicon-csv":
         table = read_vicon_csv(single, units=units, strip_prefix=strip_prefix)
     else:
-        table = read_c3d_files(items, units=units, strip_prefix=strip_prefix, accept_truncated=accept_truncated)
+        table = read_c3d_files(items, units=units, strip_prefix=strip_prefix,
+                               accept_truncated=accept_truncated)
     if layout is None:
         return table
     from ._uncoded import assign_target_ids

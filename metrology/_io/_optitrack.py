@@ -36,7 +36,7 @@ from .._exceptions import IngestError
 from .._instrument_poses import InstrumentPoses
 from ._sniff import file_encoding, length_unit_factor, read_head
 from ._table import TargetTable
-from ._text import check_last_line, read_block
+from ._text import check_last_line, read_block, wide_selection
 from ._truncation import check_declared_frames, truncation_warning
 from ._validate import build_table_from_dense
 from ._writers import uniform_rate_hz, write_text_atomic
@@ -168,16 +168,19 @@ def _read_values(path: Path, header: MotiveHeader, columns: list[int], accept_tr
     """
     encoding = file_encoding(path)
     n = len(header.axes)
-    check_last_line(path, ",", n, encoding, what="row")
     kept = sorted({0, 1, *columns})
-    block = read_block(path, skiprows=header.data_start, sep=",", n_columns=n, encoding=encoding, usecols=kept)
+    if not wide_selection(kept, n, ","):  # (a wide selection checks the field count of every row)
+        check_last_line(path, ",", n, encoding, what="row")
+    block = read_block(path, skiprows=header.data_start, sep=",", n_columns=n, encoding=encoding,
+                       usecols=kept)
     values = block[kept].to_numpy(dtype=float)  # -> (F, k)
     del block
     if values.shape[0] == 0:
         raise IngestError(f"{path}: no data rows")
     declared = header.settings.get("Total Exported Frames", "")
-    truncated = check_declared_frames(path, "Total Exported Frames", int(declared) if declared.isdigit() else None,
-                                      values.shape[0], accept_truncated=accept_truncated, where="line 1: ")
+    truncated = check_declared_frames(path, "Total Exported Frames",
+                                      int(declared) if declared.isdigit() else None, values.shape[0],
+                                      accept_truncated=accept_truncated, where="line 1: ")
     bad = ~np.isfinite(values[:, 0])
     if bad.any():
         raise IngestError(f"{path}: line {header.data_start + 1 + int(np.flatnonzero(bad)[0])}, column 1: "
@@ -267,7 +270,8 @@ def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None
     if not keys:
         raise IngestError(f"{path}: no labelled Marker or Rigid Body Marker columns"
                           + (" among the selected targets" if targets is not None else
-                             f" ({len(unlabeled)} unlabelled marker(s) only: give a layout to assign their IDs)"))
+                             f" ({len(unlabeled)} unlabelled marker(s) only: give a layout to assign their "
+                                "IDs)"))
     positions = []
     for kind, name in keys:
         cols = groups[(kind, name)]

@@ -333,7 +333,7 @@ class _MarkerColumns:
 
 
 def _marker_columns(header: QtmHeader, names: list[str], path: Path) -> _MarkerColumns:
-    """Column positions of (marker, axis) in MARKER_NAMES order, the Type columns, and whether Frame/Time lead.
+    """Column positions of (marker, axis) in MARKER_NAMES order, the Type columns, whether Frame/Time lead.
 
     A marker's ``<name> Type`` and ``<name> Residual`` columns may appear or not, for any
     marker; any other column is an error.

@@ -314,12 +314,13 @@ class TargetTable:
         """
         if not self.has_sample_type:
             where = ", ".join(self.source[:2]) or "the targets"
-            raise IngestError(f"{where}: the export states no sample type (no Type columns): measured samples "
-                              "cannot be told from gap-filled or virtual ones")
+            raise IngestError(f"{where}: the export states no sample type (no Type columns): measured "
+                              "samples cannot be told from gap-filled or virtual ones")
         codes = self.data["sample_type"].to_numpy()
         keep = codes == MEASURED
         counts = np.bincount(codes[~keep], minlength=256)
-        excluded = {SAMPLE_TYPES.get(int(c), f"type {int(c)}"): int(counts[c]) for c in np.flatnonzero(counts)}
+        excluded = {SAMPLE_TYPES.get(int(c), f"type {int(c)}"): int(counts[c])
+                    for c in np.flatnonzero(counts)}
         if keep.all():
             return self, excluded
         return (TargetTable(self.data.loc[keep].reset_index(drop=True), list(self.source), self.format,

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import io
 import os
-import re
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from .._exceptions import IngestError
@@ -73,7 +73,7 @@ def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding:
     """
     source: Path | io.BytesIO = path
     n_names = n_columns
-    if usecols is not None and (sep == " " or 2 * len(set(usecols)) >= n_columns):
+    if not wide_selection(usecols, n_columns, sep):
         usecols = None  # most columns kept: every one is parsed, and the parser refuses a row too long
     if usecols is not None:  # a wide export: the field count of every row is checked by a byte count
         cut = 2 * (max(usecols) + 1) < n_columns  # the columns kept lead the row: the rest is cut off
@@ -93,29 +93,31 @@ def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding:
                                 decimal=decimal, skip_blank_lines=True, index_col=False,
                                 usecols=None if usecols is None else sorted(set(usecols)))
     except (ValueError, pd.errors.ParserError, pd.errors.ParserWarning) as exc:
-        raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal, text_columns)) from None
+        raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal,
+                                    text_columns)) from None
     return block
+
+
+def wide_selection(usecols: Sequence[int] | None, n_columns: int, sep: str) -> bool:
+    """Whether :func:`read_block` reads these columns by selection (and checks every row's field count)."""
+    return usecols is not None and sep != " " and 2 * len(set(usecols)) < n_columns
 
 
 def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int | None, n_columns: int
                     ) -> io.BytesIO | None:
-    """The lines after ``skiprows`` (the block), each cut after its first ``n_fields`` fields.
-
-    With ``n_fields`` None nothing is cut (None is returned): only the field counts are checked.
+    """Return the lines after ``skiprows`` (the block), each cut after its first ``n_fields`` fields.
 
     The columns of a wide export that are not read (a Motive take's thousands of
-    unlabelled-marker columns, after the labelled ones) then never reach the tokenizer:
-    one regular expression per 4 MiB block keeps the leading fields of each line (a cut
-    line keeps its delimiter: one empty field more). Lines are kept one for one. Every
-    non-blank line must still have ``n_columns`` fields (one count of the delimiter per
-    block; the first line that has not is named), so a row shifted by a stray delimiter
-    is refused, not read shifted.
+    unlabelled-marker columns, after the labelled ones) then never reach the tokenizer: per
+    4 MiB block, numpy finds the delimiters and line ends and each line is cut after its
+    ``n_fields``-th delimiter (which it keeps: one empty field more). Lines are kept one
+    for one. Every non-blank line must still have ``n_columns`` fields (counted in the same
+    pass; the first line that has not is named), so a row shifted by a stray delimiter is
+    refused, not read shifted. With ``n_fields`` None nothing is cut (None is returned):
+    only the field counts are checked.
     """
-    byte = sep.encode("latin-1")
-    delimiter = re.escape(byte)
-    line = re.compile(b"([^\n]*)\n" if n_fields is None else b"((?:[^" + delimiter + b"\n]*" + delimiter
-                      + b"){" + str(n_fields).encode() + b"}|[^\n]*)[^\n]*\n")
-    out = io.BytesIO()
+    byte = sep.encode("latin-1")[0]
+    out = io.BytesIO() if n_fields is not None else None
     number = skiprows
     with open(path, "rb") as handle:
         for _ in range(skiprows):
@@ -125,28 +127,63 @@ def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int | None, n
             chunk = rest + chunk
             cut = chunk.rfind(b"\n") + 1
             rest = chunk[cut:]
-            pieces = line.findall(chunk, 0, cut)
-            blank = sum(1 for piece in pieces if not piece.strip())
-            if chunk.count(byte, 0, cut) != (len(pieces) - blank) * (n_columns - 1):
-                _refuse_field_count(path, chunk[:cut], number, byte, n_columns)
-            number += len(pieces)
-            if n_fields is not None:
-                out.write(b"\n".join(pieces) + b"\n" if pieces else b"")
+            if cut:
+                number = _cut_block(path, chunk[:cut], number, byte, n_fields, n_columns, out)
         if rest:
-            _refuse_field_count(path, rest + b"\n", number, byte, n_columns)
-            out.write(rest)
-    out.seek(0)
-    return out if n_fields is not None else None
+            _cut_block(path, rest + b"\n", number, byte, n_fields, n_columns, out)
+    if out is not None:
+        out.seek(0)
+    return out
 
 
-def _refuse_field_count(path: Path, block: bytes, before: int, byte: bytes, n_columns: int) -> None:
-    """Raise naming the first non-blank line of ``block`` without ``n_columns`` fields (error path)."""
-    for offset, text in enumerate(block.split(b"\n")[:-1], start=1):
-        if text.strip() and text.count(byte) != n_columns - 1:
-            n = text.count(byte) + 1
-            hint = (" (a decimal comma, or a wrong delimiter?)" if byte == b"," else " (wrong delimiter?)") \
-                if n > n_columns else " (truncated line?)"
-            raise IngestError(f"{path}: line {before + offset}: {n} fields, expected {n_columns}{hint}")
+def _refuse_field_count(path: Path, buf: np.ndarray, starts: np.ndarray, blank: np.ndarray, before: int,
+                        byte: int, n_columns: int) -> None:
+    """Raise naming the first non-blank line without ``n_columns`` fields (the error path)."""
+    positions = np.flatnonzero(buf == byte)
+    counts = np.diff(np.append(np.searchsorted(positions, starts), positions.shape[0]))  # -> (L,)
+    line = int(np.flatnonzero(~blank & (counts != n_columns - 1))[0])
+    n = int(counts[line]) + 1
+    hint = (" (a decimal comma, or a wrong delimiter?)" if byte == ord(",") else " (wrong delimiter?)") \
+        if n > n_columns else " (truncated line?)"
+    raise IngestError(f"{path}: line {before + line + 1}: {n} fields, expected {n_columns}{hint}")
+
+
+def _prefix_bytes(block: bytes, start: int, byte: int, n_fields: int) -> int:
+    """Bytes of the first ``n_fields`` fields (with their delimiters) of the line at ``start``."""
+    delimiter, position = bytes([byte]), start
+    for _ in range(n_fields):
+        position = block.find(delimiter, position) + 1
+    return position - start
+
+
+def _cut_block(path: Path, block: bytes, before: int, byte: int, n_fields: int | None, n_columns: int,
+               out: io.BytesIO | None) -> int:
+    """Check (and cut, into ``out``) the complete lines of ``block``; return the line number after them."""
+    buf = np.frombuffer(block, dtype=np.uint8)
+    ends = np.flatnonzero(buf == 10)  # -> (L,) line ends
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    length = ends - starts
+    blank = (length == 0) | ((length == 1) & (buf[starts] == 13))
+    if np.count_nonzero(buf == byte) != int((~blank).sum()) * (n_columns - 1):  # else every line is right
+        _refuse_field_count(path, buf, starts, blank, before, byte, n_columns)
+    if out is not None:
+        cuts = ends.copy()
+        rows = np.flatnonzero(~blank)
+        window = _prefix_bytes(block, int(starts[rows[0]]), byte, n_fields) * 5 // 4 + 32 if rows.size else 0
+        # (the leading fields of the first line, and a margin; doubled for the lines they do not hold)
+        while rows.size:
+            columns = np.arange(window)
+            index = starts[rows, None] + columns  # -> (r, window)
+            inside = columns < length[rows, None]
+            hits = np.cumsum((buf[np.minimum(index, buf.shape[0] - 1)] == byte) & inside, axis=1,
+                             dtype=np.int32) >= n_fields
+            found = hits[:, -1]
+            cuts[rows[found]] = starts[rows[found]] + np.argmax(hits[found], axis=1) + 1
+            rows = rows[~found]
+            window *= 2
+        pieces = [block[a:b] for a, b in zip(starts.tolist(), cuts.tolist(), strict=True)]
+        out.write(b"\n".join(pieces) + b"\n")
+    return before + len(ends)
 
 
 def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str, exc: Exception,

@@ -34,8 +34,8 @@ from ._validate import build_table_from_dense
 from ._writers import uniform_rate_hz, write_text_atomic
 
 #: header keys of the second line (OpenSim, Cortex, Motive), as written
-TRC_KEYS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units", "OrigDataRate", "OrigDataStartFrame",
-            "OrigNumFrames")
+TRC_KEYS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units", "OrigDataRate",
+            "OrigDataStartFrame", "OrigNumFrames")
 
 
 @dataclass(frozen=True)
@@ -101,8 +101,8 @@ def read_trc_header(path: Path) -> TrcHeader:
             position = 2 + 3 * m + k
             found = axes[position] if position < len(axes) else ""
             if found.upper() != f"{axis}{m + 1}":
-                raise IngestError(f"{path}: line 5, column {position + 1}: expected '{axis}{m + 1}' under marker "
-                                  f"{name!r}, found {found!r}")
+                raise IngestError(f"{path}: line 5, column {position + 1}: expected '{axis}{m + 1}' under "
+                                  f"marker {name!r}, found {found!r}")
     data_start = 5
     while data_start < len(lines) and not lines[data_start].strip():
         data_start += 1
@@ -116,12 +116,14 @@ def _setting(header: TrcHeader, key: str, path: Path, kind: type) -> float | int
     if not text:
         return None
     if not is_number(text) or (kind is int and not text.lstrip("+-").isdigit()):
-        raise IngestError(f"{path}: line 3, {key}: {text!r} is not {'an integer' if kind is int else 'a number'}")
+        kind_text = "an integer" if kind is int else "a number"
+        raise IngestError(f"{path}: line 3, {key}: {text!r} is not {kind_text}")
     return kind(text)
 
 
 def read_trc(path: str | os.PathLike[str], *, units: str | None = None,
-             layout_groups: dict[str, list[str]] | None = None, accept_truncated: bool = False) -> TargetTable:
+             layout_groups: dict[str, list[str]] | None = None, accept_truncated: bool = False
+             ) -> TargetTable:
     """Read the markers of a TRC file as targets.
 
     Parameters
@@ -150,7 +152,8 @@ def read_trc(path: str | os.PathLike[str], *, units: str | None = None,
         raise IngestError(f"{path}: line 4: duplicate marker name(s) {', '.join(duplicates)}")
     n_markers = _setting(header, "NumMarkers", path, int)
     if n_markers is not None and n_markers != len(names):
-        raise IngestError(f"{path}: line 3: NumMarkers is {n_markers} but line 4 names {len(names)} marker(s)")
+        raise IngestError(f"{path}: line 3: NumMarkers is {n_markers} but line 4 names {len(names)} "
+                          "marker(s)")
     file_unit = header.settings.get("Units") or None
     if file_unit and units and length_unit_factor(file_unit, f"{path}: line 3, Units") != length_unit_factor(
             units, "units="):

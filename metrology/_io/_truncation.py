@@ -55,8 +55,9 @@ def check_declared_frames(path: str | PathLike[str], field: str, declared: int |
     message = (f"{path}: {where}{field} declares {declared} frame(s) but the file holds {found} "
                f"(truncated file, {declared - found} frame(s) missing); nothing read")
     if not accept_truncated:
-        raise TruncatedFileError(message + f" (accept a truncated file to read the {found} frame(s) it holds)",
-                                 path=str(path), field=field, declared=declared, found=found, reason=message)
+        hint = f" (accept a truncated file to read the {found} frame(s) it holds)"
+        raise TruncatedFileError(message + hint, path=str(path), field=field, declared=declared, found=found,
+                                 reason=message)
     return truncation_record(path, field, declared, found)
 
 
