@@ -9,8 +9,10 @@ and in memory that follows the columns kept.
 
 Both takes hold the same frames and the same labelled markers (the same values); each
 ingest (``metrology.read_targets`` and ``read_instrument_poses`` of the rigid body) runs
-in a fresh process, which reports its wall time and the growth of its peak resident
-memory over the imports. ``--quick``: 3,000 frames (else 10,000).
+in a fresh process, which reports its wall time (as ``metro ingest`` pays it: the first
+read also loads the modules it uses), the time of the same two reads again in that
+process (the parse alone), and the growth of its peak resident memory over the imports.
+``--quick``: 3,000 frames (else 10,000).
 """
 
 from __future__ import annotations
@@ -84,7 +86,11 @@ table = metrology.read_targets(sys.argv[1])
 bodies = metrology.read_instrument_poses(sys.argv[1])
 seconds = time.perf_counter() - start
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"s": seconds, "mib": (peak - before) / 1024, "rows": len(table),
+start = time.perf_counter()
+metrology.read_targets(sys.argv[1])
+metrology.read_instrument_poses(sys.argv[1])
+again = time.perf_counter() - start
+print(json.dumps({"s": seconds, "again_s": again, "mib": (peak - before) / 1024, "rows": len(table),
                   "targets": len(table.target_ids), "bodies": len(bodies)}))
 """
 
@@ -104,16 +110,18 @@ def main(quick: bool = False) -> None:
         sizes = {p: p.stat().st_size / 2**20 for p in (narrow, wide)}
         runs = {p: [_ingest(p) for _ in range(3)] for p in (narrow, wide)}
     best = {p: min(r["s"] for r in results) for p, results in runs.items()}
+    parse = {p: min(r["again_s"] for r in results) for p, results in runs.items()}
     memory = {p: min(r["mib"] for r in results) for p, results in runs.items()}
     first = runs[wide][0]
     assert first["targets"] == runs[narrow][0]["targets"] == 4 + N_LABELLED, first
     print(f"{n_frames} frames at 120 Hz; 1 rigid body, {4 + N_LABELLED} labelled markers (best of 3, each "
           "in a fresh process)")
     for label, path in (("without unlabelled markers", narrow), (f"with {N_UNLABELLED} unlabelled", wide)):
-        print(f"  {label:28s}: {sizes[path]:7.1f} MiB file, ingest {best[path]:6.2f} s, peak memory "
-              f"+{memory[path]:6.1f} MiB over the imports")
-    print(f"  ratio wide / narrow: time {best[wide] / best[narrow]:.2f}x (goal <= 2x), peak memory "
-          f"{memory[wide] / max(memory[narrow], 1e-9):.2f}x; file size {sizes[wide] / sizes[narrow]:.0f}x")
+        print(f"  {label:28s}: {sizes[path]:7.1f} MiB file, ingest {best[path]:6.2f} s (parse again "
+              f"{parse[path]:5.2f} s), peak memory +{memory[path]:6.1f} MiB over the imports")
+    print(f"  ratio wide / narrow: ingest {best[wide] / best[narrow]:.2f}x (goal <= 2x), parse again "
+          f"{parse[wide] / parse[narrow]:.2f}x, peak memory {memory[wide] / max(memory[narrow], 1e-9):.2f}x; "
+          f"file size {sizes[wide] / sizes[narrow]:.0f}x")
 
 
 if __name__ == "__main__":

@@ -417,7 +417,8 @@ def test_more_rows_than_declared_is_always_refused(real_data, tmp_path):
     path = tmp_path / "long.trc"
     path.write_text(text.replace("       151\t41", "       150\t41", 1), encoding="utf-8")
     with pytest.raises(IngestError,
-                       match="NumFrames declares 150 frame.s. but the file holds 151: the header contradicts"):
+                       match="NumFrames declares 150 frame.s. but the file holds 151: the header "
+                             "contradicts"):
         read_targets(path, accept_truncated=True)
 
 
