@@ -38,7 +38,7 @@ from ._sniff import file_encoding, length_unit_factor, read_head
 from ._table import TargetTable
 from ._text import check_last_line, read_block, wide_selection
 from ._truncation import check_declared_frames, truncation_warning
-from ._validate import build_table_from_dense
+from ._validate import build_table_from_dense, missing_points
 from ._writers import uniform_rate_hz, write_text_atomic
 
 #: Motive's Length Units -> unit symbol
@@ -290,13 +290,7 @@ def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None
     time_s = values[:, index_of[1]]
     xyz = values[:, [index_of[c] for c in positions]].reshape(n_frames, len(ids), 3) * factor  # -> (F, n, 3)
     del values
-    empty = np.isnan(xyz)
-    partial = empty.any(axis=2) & ~empty.all(axis=2)
-    if partial.any():
-        f, m = (int(v) for v in np.argwhere(partial)[0])
-        raise IngestError(f"{path}: line {header.data_start + 1 + f}: marker {ids[m]!r} has "
-                          f"{int(3 - empty[f, m].sum())} of 3 coordinates (truncated or misaligned row)")
-    visible = ~empty.all(axis=2)
+    visible = ~missing_points(xyz, ids, path, header.data_start + 1)
     data_start = header.data_start
 
     def locate(frame_pos: int, target_pos: int, key: str) -> str:

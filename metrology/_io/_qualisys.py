@@ -32,7 +32,7 @@ from ._sniff import file_encoding, is_number, length_unit_factor, read_head
 from ._table import TYPE_NOT_STATED, TargetTable
 from ._text import check_last_line, read_block
 from ._truncation import check_declared_frames, truncation_warning
-from ._validate import build_table_from_dense
+from ._validate import build_table_from_dense, missing_points
 from ._writers import uniform_rate_hz, write_text_atomic
 
 QUALISYS_KEYS = ("FILE_VERSION", "NO_OF_FRAMES", "NO_OF_CAMERAS", "NO_OF_MARKERS", "NO_OF_BODIES",
@@ -273,13 +273,7 @@ def read_qualisys_tsv(path: str | os.PathLike[str], *, units: str | None = None,
     xyz = values[:, columns.xyz].reshape(n_frames, len(names), 3)  # -> (F, n, 3)
     factor = length_unit_factor(units, "units=") if units else 1.0
     xyz = xyz * factor
-    empty = np.isnan(xyz)
-    partial = empty.any(axis=2) & ~empty.all(axis=2)
-    if partial.any():
-        f, m = (int(v) for v in np.argwhere(partial)[0])
-        raise IngestError(f"{path}: line {header.data_start + 1 + f}: marker {names[m]!r} has "
-                          f"{int(3 - empty[f, m].sum())} of 3 coordinates (truncated or misaligned row)")
-    visible = ~empty.all(axis=2) & ~(xyz == 0.0).all(axis=2)
+    visible = ~missing_points(xyz, names, path, header.data_start + 1) & ~(xyz == 0.0).all(axis=2)
     sample_type = None
     if typed:
         sample_type = np.full((n_frames, len(names)), TYPE_NOT_STATED, dtype=np.uint8)  # -> (F, n)

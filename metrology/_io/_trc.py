@@ -30,7 +30,7 @@ from ._sniff import file_encoding, is_number, length_unit_factor, read_head
 from ._table import TargetTable
 from ._text import check_last_line, read_block
 from ._truncation import check_declared_frames, truncation_warning
-from ._validate import build_table_from_dense
+from ._validate import build_table_from_dense, missing_points
 from ._writers import uniform_rate_hz, write_text_atomic
 
 #: header keys of the second line (OpenSim, Cortex, Motive), as written
@@ -193,19 +193,14 @@ def read_trc(path: str | os.PathLike[str], *, units: str | None = None,
     frame = frame_values.astype(np.int64)
     time_s = values[:, 1].copy()
     xyz = values[:, 2:n_columns].reshape(n_frames, len(names), 3) * factor  # -> (F, n, 3)
-    empty = np.isnan(xyz)
-    partial = empty.any(axis=2) & ~empty.all(axis=2)
-    if partial.any():
-        f, m = (int(v) for v in np.argwhere(partial)[0])
-        raise IngestError(f"{path}: line {header.data_start + 1 + f}: marker {names[m]!r} has "
-                          f"{int(3 - empty[f, m].sum())} of 3 coordinates (truncated or misaligned row)")
+    missing = missing_points(xyz, names, path, header.data_start + 1)
     data_start = header.data_start
 
     def locate(frame_pos: int, target_pos: int, key: str) -> str:
         column = 3 + 3 * target_pos + ("xyz".index(key) if key in ("x", "y", "z") else 0)
         return f"line {data_start + 1 + frame_pos}, column {column}, marker {names[target_pos]!r}"
 
-    table = build_table_from_dense(frame, time_s, names, xyz, ~empty.all(axis=2), path=path, format="trc",
+    table = build_table_from_dense(frame, time_s, names, xyz, ~missing, path=path, format="trc",
                                    locate=locate, unit_note=unit_note, warnings=warnings,
                                    layout_groups=layout_groups)
     meta: dict = {"settings": dict(header.settings)}

@@ -440,6 +440,32 @@ def group_warnings(frame_index: np.ndarray, codes: np.ndarray, ids: Sequence[str
     return messages
 
 
+def missing_points(xyz_mm: np.ndarray, names: Sequence[str], path: Path | str, first_line: int) -> np.ndarray:
+    """Return where a point has no coordinates (F, n); refuse a point with one or two of its three.
+
+    Parameters
+    ----------
+    xyz_mm : numpy.ndarray, shape (F, n, 3)
+        NaN where a cell was empty.
+    names : sequence of str, length n
+    path : Path or str
+    first_line : int
+        1-based line of frame 0 (for the message).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (F, n)
+    """
+    empty = np.isnan(xyz_mm)
+    missing = empty.all(axis=2)
+    partial = empty.any(axis=2) & ~missing
+    if partial.any():
+        f, m = (int(v) for v in np.argwhere(partial)[0])
+        raise IngestError(f"{path}: line {first_line + f}: marker {names[m]!r} has "
+                          f"{int(3 - empty[f, m].sum())} of 3 coordinates (truncated or misaligned row)")
+    return missing
+
+
 def build_table_from_dense(
     frame: np.ndarray,
     time_s: np.ndarray,
