@@ -501,3 +501,11 @@ def test_wide_motive_take_refuses_a_row_with_a_stray_field(real_data, tmp_path):
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     with pytest.raises(IngestError, match=r"line 21: 950 fields, expected 949 \(a decimal comma"):
         read_targets(path)
+
+
+def test_wide_motive_take_cut_inside_its_last_row_is_refused(real_data, tmp_path):
+    path = _wide_take(real_data, tmp_path / "wide.csv", 300)
+    data = path.read_bytes()
+    path.write_bytes(data[:len(data) - 1500])  # the file ends inside its last row, without a line end
+    with pytest.raises(IngestError, match=r"line 256: \d+ fields, expected 949 \(truncated line\?\)"):
+        read_targets(path)

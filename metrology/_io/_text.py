@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import mmap
 import os
 import warnings
 from collections.abc import Sequence
@@ -118,37 +119,39 @@ def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int | None, n
     """
     byte = sep.encode("latin-1")[0]
     out = io.BytesIO() if n_fields is not None else None
-    number = skiprows
     with open(path, "rb") as handle:
         for _ in range(skiprows):
             handle.readline()
-        rest = b""
-        for chunk in iter(lambda: handle.read(1 << 22), b""):
-            chunk = rest + chunk
-            cut = chunk.rfind(b"\n") + 1
-            rest = chunk[cut:]
-            if cut:
-                number = _cut_block(path, chunk[:cut], number, byte, n_fields, n_columns, out)
-        if rest:
-            _cut_block(path, rest + b"\n", number, byte, n_fields, n_columns, out)
+        start = handle.tell()
+        size = os.fstat(handle.fileno()).st_size
+        if size == start:
+            return out
+        with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:  # no copy of the file
+            number = skiprows
+            while start < size:
+                stop = data.rfind(b"\n", start, min(size, start + (1 << 22))) + 1
+                if stop <= start:  # a line longer than the block, or the last line without a line end
+                    stop = data.find(b"\n", start) + 1 or size
+                number = _cut_block(path, data, start, stop, number, byte, n_fields, n_columns, out)
+                start = stop
     if out is not None:
         out.seek(0)
     return out
 
 
-def _refuse_field_count(path: Path, buf: np.ndarray, starts: np.ndarray, blank: np.ndarray, before: int,
-                        byte: int, n_columns: int) -> None:
-    """Raise naming the first non-blank line without ``n_columns`` fields (the error path)."""
+def _field_count_problem(path: Path, buf: np.ndarray, starts: np.ndarray, blank: np.ndarray, before: int,
+                         byte: int, n_columns: int) -> str:
+    """Name the first non-blank line without ``n_columns`` fields (the error path)."""
     positions = np.flatnonzero(buf == byte)
     counts = np.diff(np.append(np.searchsorted(positions, starts), positions.shape[0]))  # -> (L,)
     line = int(np.flatnonzero(~blank & (counts != n_columns - 1))[0])
     n = int(counts[line]) + 1
     hint = (" (a decimal comma, or a wrong delimiter?)" if byte == ord(",") else " (wrong delimiter?)") \
         if n > n_columns else " (truncated line?)"
-    raise IngestError(f"{path}: line {before + line + 1}: {n} fields, expected {n_columns}{hint}")
+    return f"{path}: line {before + line + 1}: {n} fields, expected {n_columns}{hint}"
 
 
-def _prefix_bytes(block: bytes, start: int, byte: int, n_fields: int) -> int:
+def _prefix_bytes(block: bytes | mmap.mmap, start: int, byte: int, n_fields: int) -> int:
     """Bytes of the first ``n_fields`` fields (with their delimiters) of the line at ``start``."""
     delimiter, position = bytes([byte]), start
     for _ in range(n_fields):
@@ -156,20 +159,25 @@ def _prefix_bytes(block: bytes, start: int, byte: int, n_fields: int) -> int:
     return position - start
 
 
-def _cut_block(path: Path, block: bytes, before: int, byte: int, n_fields: int | None, n_columns: int,
-               out: io.BytesIO | None) -> int:
-    """Check (and cut, into ``out``) the complete lines of ``block``; return the line number after them."""
-    buf = np.frombuffer(block, dtype=np.uint8)
+def _cut_block(path: Path, data: mmap.mmap, begin: int, end: int, before: int, byte: int,
+               n_fields: int | None, n_columns: int, out: io.BytesIO | None) -> int:
+    """Check (and cut, into ``out``) the lines in ``data[begin:end]``; return the line number after them."""
+    buf = np.frombuffer(data, dtype=np.uint8, count=end - begin, offset=begin)  # a view of the map
     ends = np.flatnonzero(buf == 10)  # -> (L,) line ends
+    if ends.shape[0] == 0 or ends[-1] != buf.shape[0] - 1:  # the last line has no line end
+        ends = np.append(ends, buf.shape[0])
     starts = np.concatenate([[0], ends[:-1] + 1])
     length = ends - starts
-    blank = (length == 0) | ((length == 1) & (buf[starts] == 13))
+    blank = (length == 0) | ((length == 1) & (buf[np.minimum(starts, buf.shape[0] - 1)] == 13))
     if np.count_nonzero(buf == byte) != int((~blank).sum()) * (n_columns - 1):  # else every line is right
-        _refuse_field_count(path, buf, starts, blank, before, byte, n_columns)
+        problem = _field_count_problem(path, buf, starts, blank, before, byte, n_columns)
+        del buf  # no view of the map may outlive it (the error unwinds through its closing)
+        raise IngestError(problem)
     if out is not None:
         cuts = ends.copy()
         rows = np.flatnonzero(~blank)
-        window = _prefix_bytes(block, int(starts[rows[0]]), byte, n_fields) * 5 // 4 + 32 if rows.size else 0
+        window = _prefix_bytes(data, begin + int(starts[rows[0]]), byte, n_fields) * 5 // 4 + 32 \
+            if rows.size else 0
         # (the leading fields of the first line, and a margin; doubled for the lines they do not hold)
         while rows.size:
             columns = np.arange(window)
@@ -181,8 +189,9 @@ def _cut_block(path: Path, block: bytes, before: int, byte: int, n_fields: int |
             cuts[rows[found]] = starts[rows[found]] + np.argmax(hits[found], axis=1) + 1
             rows = rows[~found]
             window *= 2
-        pieces = [block[a:b] for a, b in zip(starts.tolist(), cuts.tolist(), strict=True)]
+        pieces = [data[begin + a:begin + b] for a, b in zip(starts.tolist(), cuts.tolist(), strict=True)]
         out.write(b"\n".join(pieces) + b"\n")
+    del buf  # the view must go before the map is closed
     return before + len(ends)
 
 
