@@ -509,3 +509,18 @@ def test_wide_motive_take_cut_inside_its_last_row_is_refused(real_data, tmp_path
     path.write_bytes(data[:len(data) - 1500])  # the file ends inside its last row, without a line end
     with pytest.raises(IngestError, match=r"line 256: \d+ fields, expected 949 \(truncated line\?\)"):
         read_targets(path)
+
+
+def test_cli_records_an_accepted_truncated_body_pose_export(real_data, tmp_path):
+    cut = _cut_lines(real_data / "optitrack" / "hmv-s16_sample_optitrack_take.csv", tmp_path / "cut.csv", 50)
+    campaign = tmp_path / "c.h5"
+    refused = CliRunner().invoke(metro, ["ingest", str(cut), "-o", str(campaign), "--run", "r",
+                                         "--platform-body", "Rigid Body 1"])
+    assert refused.exit_code != 0
+    assert "Total Exported Frames declares 250 frame(s) but the file holds 200" in refused.output
+    accepted = invoke("ingest", cut, "-o", campaign, "--run", "r", "--platform-body", "Rigid Body 1",
+                      "--accept-truncated")
+    assert accepted.exit_code == 0, accepted.output
+    provenance = metrology.Campaign(campaign).read_run("r").attrs["provenance"]
+    assert provenance["truncated"] == [{"path": str(cut), "field": "Total Exported Frames",
+                                        "declared_frames": 250, "found_frames": 200}]
