@@ -154,16 +154,16 @@ def test_qtm_column_that_is_neither_coordinate_type_nor_residual_is_refused(real
 
 @pytest.fixture(scope="module")
 def typed_sim(tmp_path_factory):
-    """A simulated run (200 frames) as a QTM TSV with Type columns: P1 gap-filled in 40 frames, B2 virtual
+    """A simulated run (100 frames) as a QTM TSV with Type columns: P1 gap-filled in 30 frames, B2 virtual
     in 10."""
     robot = kinematics.StewartPlatform.from_toml(REPO / "sample_data" / "robots" / "lab_hexapod.toml")
-    trajectory = kinematics.circle_trajectory("xy", 20.0, 1.0, cycles=2, samples_per_cycle=100, center=robot)
+    trajectory = kinematics.circle_trajectory("xy", 20.0, 1.0, cycles=1, samples_per_cycle=100, center=robot)
     result = kinematics.simulate(robot, trajectory, seed=5)
     out = tmp_path_factory.mktemp("typed")
     paths = metrology.write_simulated_run(result, out, formats=["qualisys-tsv"])
     typed = _qtm_with_types(paths["qualisys-tsv"], out / "typed.tsv", {
-        "P1": lambda f: "Gap-filled" if 60 <= f < 100 else "Measured",
-        "B2": lambda f: "Virtual" if 150 <= f < 160 else "Measured",
+        "P1": lambda f: "Gap-filled" if 30 <= f < 60 else "Measured",
+        "B2": lambda f: "Virtual" if 70 <= f < 80 else "Measured",
         **{name: (lambda f: "Measured") for name in ("B1", "B3", "B4", "P2", "P3", "P4")},
     })
     robot_path = out / "robot.toml"
@@ -182,23 +182,27 @@ def test_pose_measured_only_excludes_and_counts(typed_sim, tmp_path):
     with h5py.File(campaign, "r") as handle:
         stored = handle["runs/r/targets/sample_type"]
         assert stored.attrs["unit"] == "1"
-        assert int((stored[...] == 1).sum()) == 40
+        assert int((stored[...] == 1).sum()) == 30
         assert int((stored[...] == 2).sum()) == 10
     back = metrology.Campaign(campaign).read_run("r").targets
-    assert int((back.data["sample_type"] == 0).sum()) == len(back) - 50
+    assert int((back.data["sample_type"] == 0).sum()) == len(back) - 40
     every = invoke("pose", campaign, "--run", "r")
     assert every.exit_code == 0, every.output
     only = invoke("pose", campaign, "--run", "r", "--measured-only", "--replace")
     assert only.exit_code == 0, only.output
-    assert "measured samples only: 50 target sample(s) left out (gap-filled 40, virtual 10)" in only.output
+    assert "measured samples only: 40 target sample(s) left out (gap-filled 30, virtual 10)" in only.output
     data = metrology.Campaign(campaign).read_run("r")
     params = data.attrs["pose_provenance"]["parameters"]
-    assert params["measured_only"] == {"excluded_samples": {"gap-filled": 40, "virtual": 10},
-                                       "excluded_total": 50}
-    # P1 (platform) gap-filled in frames 59-98 (QTM frames 60-99): 3 platform targets left there, an exact fit
+    assert params["measured_only"] == {"excluded_samples": {"gap-filled": 30, "virtual": 10},
+                                       "excluded_total": 40}
+    # P1 (platform) gap-filled in frames 29-58 (QTM frames 30-59): 3 platform targets left, an exact fit;
+    # B2 (base) virtual in frames 69-78: 3 base targets there
     flags = data.poses.flags
-    assert (flags[59:99] & 2048).all()
-    assert not (flags[:59] & 2048).any()
+    assert (flags[29:59] & 2048).all()
+    assert not (flags[:29] & 2048).any()
+    assert not (flags[59:] & 2048).any()
+    assert (flags[69:79] & 1024).all()
+    assert not (flags[:69] & 1024).any()
 
 
 def test_pose_measured_only_refused_without_type_columns(typed_sim, tmp_path):
