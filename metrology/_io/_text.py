@@ -127,12 +127,16 @@ def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int | None, n
         if size == start:
             return out
         with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:  # no copy of the file
-            number = skiprows
+            number, released = skiprows, 0
             while start < size:
                 stop = data.rfind(b"\n", start, min(size, start + (1 << 22))) + 1
                 if stop <= start:  # a line longer than the block, or the last line without a line end
                     stop = data.find(b"\n", start) + 1 or size
                 number = _cut_block(path, data, start, stop, number, byte, n_fields, n_columns, out)
+                done = stop - stop % mmap.PAGESIZE
+                if hasattr(mmap, "MADV_DONTNEED") and done > released:  # the pages read leave the
+                    data.madvise(mmap.MADV_DONTNEED, released, done - released)  # process (not the cache)
+                    released = done
                 start = stop
     if out is not None:
         out.seek(0)
