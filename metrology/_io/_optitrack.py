@@ -28,6 +28,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -300,8 +301,8 @@ def read_optitrack_csv(path: str | os.PathLike[str], *, units: str | None = None
     table = build_table_from_dense(frame, time_s, ids, xyz, visible, path=path, format="optitrack-csv",
                                    locate=locate, unit_note=unit_note, warnings=warnings,
                                    layout_groups=layout_groups)
-    meta = {"instrument": "OptiTrack Motive", "settings": dict(header.settings),
-            "target_types": {i: kind for i, (kind, _) in zip(ids, keys, strict=True)}}
+    meta: dict[str, Any] = {"instrument": "OptiTrack Motive", "settings": dict(header.settings),
+                            "target_types": {i: kind for i, (kind, _) in zip(ids, keys, strict=True)}}
     if truncated:
         meta["truncated"] = [truncated]
     return replace(table, metadata=meta)
@@ -352,8 +353,8 @@ def read_optitrack_poses(path: str | os.PathLike[str], *, units: str | None = No
     frame = values[:, index_of[0]].astype(np.int64)
     time_s = values[:, index_of[1]]
     bodies: dict[str, InstrumentPoses] = {}
-    meta = {"instrument": "OptiTrack Motive", "settings": dict(header.settings), "length_unit": unit_note,
-            "rotation_type": rotation_type}
+    meta: dict[str, Any] = {"instrument": "OptiTrack Motive", "settings": dict(header.settings),
+                            "length_unit": unit_note, "rotation_type": rotation_type}
     if truncated:
         meta["truncated"] = [truncated]
     for name, ((kind, _), cols) in zip(names, groups.items(), strict=True):
