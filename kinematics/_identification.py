@@ -27,16 +27,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.optimize
 from numpy.typing import ArrayLike
 
 from metro.core import POSE_COLUMNS, atomic_path, rotation_matrices, software_version
 
 from ._exceptions import KinematicsError
 from ._geometric_errors import GeometricErrors
+from ._identifiability import Identifiability
+from ._identifiability import assess as _assess
 from ._poses import check_poses
 from ._robot import StewartPlatform
 
 N_PARAMETERS = 42
+CONDITION_GUIDANCE = 100.0  # METHODS.md section 6: condition number below ~100
 
 # The matrices here are tall and thin (6N x 42) or tiny.  Multithreaded BLAS is up to
 # 100x slower on them when the cores are shared (svd of 900 x 42: 0.3 s instead of
@@ -206,121 +210,67 @@ class CalibrationConfig:
     Attributes
     ----------
     max_iterations : int
-        Levenberg-Marquardt iterations.
+        Evaluations of the residuals allowed to the Levenberg-Marquardt solver.
     tolerance : float
         Stop when the relative decrease of the cost falls below this.
     rcond : float
         Singular values of the column-scaled, whitened identification Jacobian
-        below ``rcond * s_max`` count as zero (the rank threshold).  They come from
-        the Gram matrix, resolved down to about ``1e-8 * s_max``: keep
+        below ``rcond * s_max`` count as zero (the rank threshold); keep
         ``rcond >= 1e-7``.
     leg_sigma_mm : float
         Extra actuator (leg-length) noise, standard uncertainty, added to the
         propagated pose covariance.
+    max_uncertainty_mm : float
+        A parameter is estimated only while every estimated parameter's standard
+        uncertainty stays at or below this; the others are fixed at nominal
+        (docs/calibration.md, "Identifiability").
     """
 
-    max_iterations: int = 50
+    max_iterations: int = 200
     tolerance: float = 1e-12
     rcond: float = 1e-6
     leg_sigma_mm: float = 0.0
+    max_uncertainty_mm: float = 1.0
 
     def __post_init__(self) -> None:
         if not 1e-7 <= self.rcond < 1.0:
             raise CalibrationError(f"rcond: expected 1e-7 <= rcond < 1, got {self.rcond}")
         if not (self.leg_sigma_mm >= 0.0 and math.isfinite(self.leg_sigma_mm)):
             raise CalibrationError(f"leg_sigma_mm: expected a finite value >= 0, got {self.leg_sigma_mm}")
+        if not self.max_uncertainty_mm > 0.0:
+            raise CalibrationError(f"max_uncertainty_mm: expected a value > 0, got {self.max_uncertainty_mm}")
         if self.max_iterations < 1 or not self.tolerance > 0.0:
             raise CalibrationError("max_iterations must be >= 1 and tolerance > 0")
 
 
-@dataclass(frozen=True)
-class Identifiability:
-    """How well the data determine the 42 parameters.
-
-    Attributes
-    ----------
-    singular_values : numpy.ndarray, shape (42,)
-        Of the whitened identification Jacobian with unit-norm columns, descending.
-    rank : int
-        Number above ``rcond * s_max``.
-    condition_number : float
-        ``s_max / s_min`` over the identifiable directions (``s_max / s_rank``).
-    condition_number_full : float
-        ``s_max / s_42`` (infinite when rank-deficient).
-    noise_amplification : float
-        ``s_rank**2 / s_max`` (Nahvi and Hollerbach's O4 index; larger is better).
-    identifiable : numpy.ndarray, shape (42,), bool
-        Parameters with no component in the numerical null space.
-    null_combinations : tuple of str
-        The non-identifiable parameter combinations, one per null direction,
-        in physical units (found per leg, since the legs decouple).
-    gauge : str
-        How the gauge (the null space) is fixed.
-    """
-
-    singular_values: np.ndarray
-    rank: int
-    condition_number: float
-    condition_number_full: float
-    noise_amplification: float
-    identifiable: np.ndarray
-    null_combinations: tuple[str, ...]
-    gauge: str
-
-
 _GAUGE = ("poses are measured in the base/platform kinematic frames (measured target frames "
           "composed with the robot's fixed target2kinematic transforms), so no rigid motion of "
-          "the joints is free; the remaining null space is fixed by minimum-norm steps: those "
-          "combinations keep their nominal values")
+          "the joints is free; the parameters these runs cannot identify, or determine only "
+          "poorly, are fixed at their nominal values")
 
 
-def _describe_null_vector(vector: np.ndarray, columns: np.ndarray) -> str:
+def _describe_null_vector(vector: np.ndarray, columns: np.ndarray,
+                          names: tuple[str, ...] = PARAMETER_NAMES) -> str:
     vector = vector / np.max(np.abs(vector))
     if vector[np.argmax(np.abs(vector))] < 0:
         vector = -vector
-    terms = [f"{v:+.2f}*{PARAMETER_NAMES[c]}" for v, c in zip(vector, columns, strict=True)
+    terms = [f"{v:+.2f}*{names[c]}" for v, c in zip(vector, columns, strict=True)
              if abs(v) >= 0.05]
     return " ".join(terms).lstrip("+")
 
 
-def _identifiability(design_w: np.ndarray, design_raw: np.ndarray, rcond: float
-                     ) -> tuple[Identifiability, np.ndarray, np.ndarray]:
-    """Assess identifiability of the experiment design.
-
-    ``design_w`` (M, 42) is the whitened Jacobian and ``design_raw`` (N, 6, 42) the
-    raw one, both at the *commanded* (noise-free) poses: measurement noise in the
-    poses must not make a direction look identifiable.  Returns the assessment,
-    the column norms (42,) and the identifiable basis (42, rank) in scaled units.
-    """
-    norms = np.linalg.norm(design_w, axis=0)
-    norms = np.where(norms > 0, norms, 1.0)
-    singular, vt = _right_singular(design_w / norms)
-    rank = int(np.sum(singular > rcond * singular[0]))
-    basis = vt[:rank].T
-    null_scaled = vt[rank:].T  # -> (42, 42 - rank)
-    identifiable = np.linalg.norm(null_scaled, axis=1) < 1e-3
+def _leg_null_combinations(design_raw: np.ndarray, rcond: float) -> tuple[str, ...]:
+    """Describe the null space of an IK design (N, 6, 42) per leg (the legs decouple)."""
     combos: list[str] = []
     for leg in range(6):
         cols = _leg_columns(leg)
-        block = design_raw[:, leg, cols]  # -> (N, 7); the legs decouple, so does the null space
+        block = design_raw[:, leg, cols]  # -> (N, 7)
         bnorm = np.linalg.norm(block, axis=0)
         bnorm = np.where(bnorm > 0, bnorm, 1.0)
         s_leg, vt_leg = _right_singular(block / bnorm)
         for vec in vt_leg[s_leg <= rcond * s_leg[0]]:
             combos.append(f"leg {leg + 1}: " + _describe_null_vector(vec / bnorm, cols))
-    s_min_id = singular[rank - 1] if rank else 0.0
-    ident = Identifiability(
-        singular_values=singular,
-        rank=rank,
-        condition_number=float(singular[0] / s_min_id) if rank else math.inf,
-        condition_number_full=(float(singular[0] / singular[-1]) if rank == N_PARAMETERS
-                               else math.inf),
-        noise_amplification=float(s_min_id**2 / singular[0]) if rank else 0.0,
-        identifiable=identifiable,
-        null_combinations=tuple(combos),
-        gauge=_GAUGE,
-    )
-    return ident, norms, basis
+    return tuple(combos)
 
 
 @dataclass(frozen=True)
@@ -333,15 +283,20 @@ class CalibrationResult:
         Robot the identification started from.
     robot : StewartPlatform
         Calibrated robot: identified joints and ``length_offset_mm``.
-    parameters : numpy.ndarray, shape (42,)
-        Corrections ``[da (18), db (18), dl (6)]`` in mm (names: ``parameter_names``).
-    standard_uncertainty : numpy.ndarray, shape (42,)
-        Standard uncertainties in mm; NaN for non-identifiable parameters.
-    covariance : numpy.ndarray, shape (42, 42)
-        Covariance of the identifiable part (pseudo-inverse of the information).
+    parameters : numpy.ndarray, shape (K,)
+        Corrections ``[da (18), db (18), dl (6)]`` in mm (names: ``parameter_names``);
+        a position-only calibration appends the SMR offset (3, platform frame).
+        Parameters fixed at nominal are exactly 0.
+    standard_uncertainty : numpy.ndarray, shape (K,)
+        Standard uncertainties in mm of the parameters identifiable on their own;
+        NaN for the others (their value is part of a combination).
+    covariance : numpy.ndarray, shape (K, K)
+        Covariance of the estimated parameters given the fixed ones at nominal
+        (zero rows/columns for the fixed).
     identifiability : Identifiability
     converged : bool
     iterations : int
+        Residual evaluations used by the solver.
     reason : str
         Why the iteration stopped.
     rms_residual_before_mm, rms_residual_after_mm : float
@@ -353,6 +308,9 @@ class CalibrationResult:
         Whether pose covariances (or leg noise) weighted the fit.
     n_poses : int
     parameter_names : tuple of str
+    measurement : str
+        ``"pose"`` (6-DoF poses, IK residuals) or ``"position"`` (one point's
+        positions, e.g. a laser tracker's SMR).
     """
 
     nominal: StewartPlatform
@@ -370,11 +328,36 @@ class CalibrationResult:
     weighted: bool
     n_poses: int
     parameter_names: tuple[str, ...] = PARAMETER_NAMES
+    measurement: str = "pose"
+
+    @property
+    def conditional_uncertainty(self) -> np.ndarray:
+        """Standard uncertainties (K,) of the estimated parameters given the fixed ones at nominal, mm.
+
+        NaN for the fixed parameters.  For an estimated parameter that is not
+        identifiable on its own this is the uncertainty of the combination it
+        stands for, not of the parameter.
+        """
+        sigma = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
+        return np.where(self.identifiability.estimated, sigma, np.nan)
 
     @property
     def errors(self) -> GeometricErrors:
-        """The identified corrections as :class:`GeometricErrors`."""
-        return GeometricErrors.from_vector(self.parameters, source="metro calibration")
+        """The identified joint and length corrections as :class:`GeometricErrors`."""
+        return GeometricErrors.from_vector(self.parameters[:N_PARAMETERS], source="metro calibration")
+
+    def warnings(self) -> tuple[str, ...]:
+        """One line per caveat: not converged, parameters fixed, ill-conditioned."""
+        ident = self.identifiability
+        out = []
+        if not self.converged:
+            out.append(f"not converged: {self.reason} after {self.iterations} evaluations")
+        if ident.statement():
+            out.append(ident.statement())
+        if np.isfinite(ident.subset_condition_number) and ident.subset_condition_number > CONDITION_GUIDANCE:
+            out.append(f"ill-conditioned: condition number {ident.subset_condition_number:.3g} of the "
+                       f"estimated parameters (guidance: below {CONDITION_GUIDANCE:g})")
+        return tuple(out)
 
     @property
     def delta_a_mm(self) -> np.ndarray:
@@ -408,12 +391,16 @@ class CalibrationResult:
             "rms_residual_before_mm": self.rms_residual_before_mm,
             "rms_residual_after_mm": self.rms_residual_after_mm,
             "chi2_reduced": self.chi2_reduced,
+            "measurement": self.measurement,
+            "warnings": list(self.warnings()),
             "parameters": {
                 name: {"value_mm": float(v), "standard_uncertainty_mm": num(u),
-                       "identifiable": bool(ok)}
-                for name, v, u, ok in zip(self.parameter_names, self.parameters,
-                                          self.standard_uncertainty, ident.identifiable,
-                                          strict=True)},
+                       "identifiable": bool(ok), "estimated": bool(est),
+                       "conditional_uncertainty_mm": num(cu)}
+                for name, v, u, ok, est, cu in zip(self.parameter_names, self.parameters,
+                                                   self.standard_uncertainty, ident.identifiable,
+                                                   ident.estimated, self.conditional_uncertainty,
+                                                   strict=True)},
             "length_offset_mm": length_offset_of(self.robot).tolist(),
             "identifiability": {
                 "rank": ident.rank,
@@ -423,6 +410,12 @@ class CalibrationResult:
                 "singular_values": ident.singular_values.tolist(),
                 "null_combinations": list(ident.null_combinations),
                 "gauge": ident.gauge,
+                "estimated_parameters": [n for n, e in zip(self.parameter_names, ident.estimated,
+                                                           strict=True) if e],
+                "fixed_parameters": list(ident.fixed_names),
+                "fixed_statement": ident.statement(),
+                "max_uncertainty_mm": ident.max_uncertainty_mm,
+                "subset_condition_number": num(ident.subset_condition_number),
             },
         }
 
@@ -434,8 +427,12 @@ class CalibrationResult:
         robot_toml : str or Path
         summary_json : str or Path, optional
         """
-        text = (f"# calibrated by metro {software_version()} from {self.n_poses} poses; "
-                f"rank {self.identifiability.rank}/42\n" + self.robot.to_toml())
+        ident = self.identifiability
+        header = (f"# calibrated by metro {software_version()} from {self.n_poses} {self.measurement}s; "
+                  f"rank {ident.rank}/{len(self.parameter_names)}, {ident.n_estimated} parameters "
+                  f"estimated\n")
+        header += "".join(f"# warning: {line}\n" for line in self.warnings())
+        text = header + self.robot.to_toml()
         if summary_json is not None:
             with atomic_path(summary_json) as tmp:
                 tmp.write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
@@ -467,15 +464,114 @@ def _check_inputs(poses: ArrayLike, lengths: ArrayLike, covariance: ArrayLike | 
     return poses, lengths, cov
 
 
+@dataclass(frozen=True)
+class _Fit:
+    """Outcome of :func:`fit_subset` (internal)."""
+
+    parameters: np.ndarray
+    covariance: np.ndarray
+    standard_uncertainty: np.ndarray
+    identifiability: Identifiability
+    converged: bool
+    evaluations: int
+    reason: str
+    rms_before: float
+    rms_after: float
+    chi2_reduced: float
+
+
+def fit_subset(evaluate, design_w: np.ndarray, names: tuple[str, ...], config: CalibrationConfig,
+               weighted: bool, null_combinations: tuple[str, ...], gauge: str) -> _Fit:
+    """Levenberg-Marquardt over the parameters the design can estimate; the rest stay 0.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(parameters (K,)) -> (raw residual (M,), whitened residual (M,),
+        whitened Jacobian (M, K))``.
+    design_w : numpy.ndarray, shape (M, K)
+        Whitened Jacobian at the commanded (noise-free) poses: the design.
+    names : tuple of str, length K
+    config : CalibrationConfig
+    weighted : bool
+        False: uncertainties are scaled by the residual scatter (chi2/dof).
+    null_combinations : tuple of str
+    gauge : str
+
+    Returns
+    -------
+    _Fit
+    """
+    n_params = design_w.shape[1]
+    cache: dict = {}
+
+    def at(x: np.ndarray, estimated: np.ndarray) -> tuple:
+        key = (x.tobytes(), estimated.tobytes())
+        if cache.get("key") != key:
+            full = np.zeros(n_params)
+            full[estimated] = x
+            cache["key"], cache["value"] = key, evaluate(full)
+        return cache["value"]
+
+    def solve(estimated: np.ndarray) -> tuple:
+        count = int(estimated.sum())
+        result = scipy.optimize.least_squares(
+            lambda x: at(x, estimated)[1], np.zeros(count),
+            jac=lambda x: at(x, estimated)[2][:, estimated], method="lm", x_scale="jac",
+            ftol=max(config.tolerance, 1e-15), xtol=1e-12, gtol=1e-12,
+            max_nfev=config.max_iterations)
+        full = np.zeros(n_params)
+        full[estimated] = result.x
+        raw, res_w, jac_w = at(result.x, estimated)
+        dof = max(res_w.size - count, 1)
+        return full, raw, res_w, jac_w, result, float(res_w @ res_w) / dof
+
+    def describe(scale: float) -> Identifiability:
+        return _assess(design_w, names, config.rcond, config.max_uncertainty_mm, null_combinations,
+                       gauge, scale)
+
+    ident = describe(1.0)
+    if ident.rank == 0:
+        raise CalibrationError("nothing can be identified: the identification Jacobian of these "
+                               "runs is zero (no parameter changes a residual)")
+    if not weighted:  # the uncertainties need the residual scatter: a first fit at full rank
+        first = _assess(design_w, names, config.rcond, math.inf, null_combinations, gauge, 1.0)
+        chi2_first = solve(first.estimated)[5]
+        ident = describe(math.sqrt(chi2_first))
+    if ident.n_estimated == 0:
+        scale = 1.0 if weighted else math.sqrt(chi2_first)
+        best = scale / float(np.max(np.linalg.norm(design_w, axis=0)))
+        raise CalibrationError(
+            f"nothing can be identified to within {config.max_uncertainty_mm:g} mm: the best-determined "
+            f"parameter alone has a standard uncertainty of {best:.3g} mm (rank {ident.rank} of "
+            f"{n_params}); add poses that move the platform more (docs/calibration.md)")
+    raw0 = evaluate(np.zeros(n_params))[0]
+    params, raw, res_w, jac_w, result, chi2 = solve(ident.estimated)
+    sub = jac_w[:, ident.estimated]
+    _, s_sub, vt_sub = np.linalg.svd(sub, full_matrices=False)
+    keep = s_sub > 1e-12 * s_sub[0]
+    cov_sub = np.einsum("ki,k,kj->ij", vt_sub[keep], 1.0 / s_sub[keep] ** 2, vt_sub[keep])
+    if not weighted:
+        cov_sub = cov_sub * chi2
+    covariance = np.zeros((n_params, n_params))
+    covariance[np.ix_(ident.estimated, ident.estimated)] = cov_sub
+    sigma = np.where(ident.identifiable & ident.estimated,
+                     np.sqrt(np.maximum(np.diag(covariance), 0.0)), np.nan)
+    return _Fit(parameters=params, covariance=covariance, standard_uncertainty=sigma,
+                identifiability=ident, converged=bool(result.status > 0), evaluations=int(result.nfev),
+                reason=str(result.message), rms_before=float(np.sqrt(np.mean(raw0**2))),
+                rms_after=float(np.sqrt(np.mean(raw**2))), chi2_reduced=chi2)
+
+
 def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengths_mm: ArrayLike,
               pose_covariance: ArrayLike | None = None,
               config: CalibrationConfig | None = None) -> CalibrationResult:
     """Identify the 42 geometric parameters (Levenberg-Marquardt, analytic Jacobian).
 
-    The identifiable subspace is taken from the design (the Jacobian at the
-    commanded poses, i.e. the nominal FK of the commanded lengths); the fit is a
-    Levenberg-Marquardt in that subspace on the measured poses, so the
-    non-identifiable combinations keep their nominal values.
+    The design (the Jacobian at the commanded poses, i.e. the nominal FK of the
+    commanded lengths) decides which parameters are estimated: those the runs
+    determine to within ``config.max_uncertainty_mm``, chosen by QR with column
+    pivoting; the others are fixed at nominal (docs/calibration.md).
 
     Parameters
     ----------
@@ -493,6 +589,11 @@ def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengt
     Returns
     -------
     CalibrationResult
+
+    Raises
+    ------
+    CalibrationError
+        Bad input, or nothing can be identified (the message says why).
     """
     config = config or CalibrationConfig()
     poses, lengths, cov = _check_inputs(measured_poses, commanded_lengths_mm, pose_covariance)
@@ -504,72 +605,28 @@ def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengt
             jac = np.einsum("nij,njk->nik", white, jac)
         return res.reshape(-1), jac.reshape(-1, N_PARAMETERS)
 
+    def evaluate(params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        res, jac = _residuals_and_jacobian(robot, poses, lengths, params)
+        return (res.reshape(-1), *whiten(res, jac))
+
     design = solve_forward(robot, lengths + length_offset_of(robot), poses)
     design_raw = _residuals_and_jacobian(robot, design, lengths, np.zeros(N_PARAMETERS))[1]
-    ident, norms, basis = _identifiability(whiten(np.zeros(design_raw.shape[:2]), design_raw)[1],
-                                           design_raw, config.rcond)
-    to_params = basis / norms[:, None]  # theta (rank,) -> corrections (42,)
-
-    def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        res, jac = _residuals_and_jacobian(robot, poses, lengths, to_params @ theta)
-        res_w, jac_w = whiten(res, jac)
-        return res, res_w, np.einsum("ij,jk->ik", jac_w, to_params)
-
-    theta = np.zeros(ident.rank)
-    raw_res, res_w, jac_w = evaluate(theta)
-    rms_before = float(np.sqrt(np.mean(raw_res**2)))
-    cost = float(res_w @ res_w)
-    damping = 1e-3
-    converged, reason, iteration = False, "maximum iterations reached", 0
-    for iteration in range(1, config.max_iterations + 1):  # noqa: B007 - reported below
-        info = _gram(jac_w)
-        grad = np.einsum("ij,i->j", jac_w, res_w)
-        scale = float(np.max(np.diag(info)))
-        improved = False
-        while damping < 1e12:
-            step = -np.linalg.solve(info + damping * scale * np.eye(ident.rank), grad)
-            trial = theta + step
-            t_raw, t_res_w, t_jac_w = evaluate(trial)
-            t_cost = float(t_res_w @ t_res_w)
-            if t_cost <= cost:
-                improved = True
-                break
-            damping *= 10.0
-        if not improved:
-            converged, reason = True, "no further decrease of the cost"
-            break
-        decrease = (cost - t_cost) / max(cost, 1e-300)
-        theta, raw_res, res_w, jac_w, cost = trial, t_raw, t_res_w, t_jac_w, t_cost
-        damping = max(damping / 10.0, 1e-15)
-        if decrease < config.tolerance or cost == 0.0:
-            converged, reason = True, "relative cost decrease below tolerance"
-            break
-    params = to_params @ theta
-    eig, vec = np.linalg.eigh(_gram(jac_w))
-    keep = eig > 1e-12 * max(float(eig.max(initial=0.0)), 1e-300)
-    cov_theta = np.einsum("ik,k,jk->ij", vec[:, keep], 1.0 / eig[keep], vec[:, keep])
-    covariance = np.einsum("ik,kl,jl->ij", to_params, cov_theta, to_params)
-    dof = max(res_w.size - ident.rank, 1)
-    chi2_reduced = cost / dof
-    weighted = white is not None
-    if not weighted:
-        covariance = covariance * chi2_reduced
-    sigma = np.sqrt(np.maximum(np.diag(covariance), 0.0))
-    sigma = np.where(ident.identifiable, sigma, np.nan)
+    fit = fit_subset(evaluate, whiten(np.zeros(design_raw.shape[:2]), design_raw)[1], PARAMETER_NAMES,
+                     config, white is not None, _leg_null_combinations(design_raw, config.rcond), _GAUGE)
     return CalibrationResult(
         nominal=robot,
-        robot=with_parameters(robot, params),
-        parameters=params,
-        standard_uncertainty=sigma,
-        covariance=covariance,
-        identifiability=ident,
-        converged=converged,
-        iterations=iteration,
-        reason=reason,
-        rms_residual_before_mm=rms_before,
-        rms_residual_after_mm=float(np.sqrt(np.mean(raw_res**2))),
-        chi2_reduced=float(chi2_reduced),
-        weighted=weighted,
+        robot=with_parameters(robot, fit.parameters),
+        parameters=fit.parameters,
+        standard_uncertainty=fit.standard_uncertainty,
+        covariance=fit.covariance,
+        identifiability=fit.identifiability,
+        converged=fit.converged,
+        iterations=fit.evaluations,
+        reason=fit.reason,
+        rms_residual_before_mm=fit.rms_before,
+        rms_residual_after_mm=fit.rms_after,
+        chi2_reduced=fit.chi2_reduced,
+        weighted=white is not None,
         n_poses=int(poses.shape[0]),
     )
 

@@ -152,10 +152,15 @@ def test_translation_only_data_leave_joint_combinations_unidentifiable(sample_ro
     assert np.all(np.isnan(result.standard_uncertainty[:36]))
     z = (result.parameters[36:] - table1[36:]) / result.standard_uncertainty[36:]
     assert np.max(np.abs(z)) < 3.0
-    # gauge: the estimated correction has no component along the null directions,
-    # so da_i + db_i (the null combination when R = I) stays at its nominal zero (to the
-    # accuracy of the SVD null space)
-    np.testing.assert_allclose(result.delta_a_mm + result.delta_b_mm, 0.0, atol=1e-9)
+    # gauge: the parameters fixed at nominal stay exactly there (in the calibrated robot too);
+    # with R = I each leg's da_i - db_i is estimated through one of the pair, never both
+    fixed = ~ident.estimated
+    assert np.all(result.parameters[fixed] == 0.0)
+    assert ident.n_estimated <= ident.rank
+    assert not np.any(ident.estimated[:18] & ident.estimated[18:36])
+    moved = np.concatenate([(result.robot.platform_joints_mm - sample_robot.platform_joints_mm).ravel(),
+                            (result.robot.base_joints_mm - sample_robot.base_joints_mm).ravel()])
+    assert np.all(moved[fixed[:36]] == 0.0)
     # and the identified combination da_i - db_i is right
     np.testing.assert_allclose(result.delta_a_mm - result.delta_b_mm,
                                (table1[:18] - table1[18:36]).reshape(6, 3), atol=0.5)
