@@ -27,6 +27,9 @@ from ._progress import Activity
               help="Relative singular-value threshold of the rank decision.")
 @click.option("--leg-sigma-mm", type=float, default=0.0, show_default=True,
               help="Actuator noise (standard uncertainty) added to the propagated pose covariance.")
+@click.option("--max-uncertainty-mm", type=float, default=1.0, show_default=True,
+              help="Estimate a parameter only while every estimated one is determined to within this "
+                   "(standard uncertainty); the others stay at nominal.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the suggestion candidates.")
 @click.option("--store/--no-store", default=True, show_default=True,
               help="Also store the result in CAMPAIGN under /calibration/NAME (read by metro report).")
@@ -35,12 +38,16 @@ from ._progress import Activity
               help="Write (and store) the result even when the fit did not converge.")
 def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_path: str | None,
               validate_runs: str | None, suggest: int, rcond: float, leg_sigma_mm: float,
-              seed: int, store: bool, name: str | None, allow_unconverged: bool) -> None:
+              max_uncertainty_mm: float, seed: int, store: bool, name: str | None,
+              allow_unconverged: bool) -> None:
     """Calibrate ROBOT from measured poses and commanded leg lengths in CAMPAIGN.
 
     Levenberg-Marquardt on the IK residuals of the runs' valid frames, weighted by
     the pose covariances; reports rank, condition number, the non-identifiable
-    parameter combinations and the parameters' standard uncertainties.
+    parameter combinations and the parameters' standard uncertainties.  Parameters
+    the runs cannot identify, or determine only to worse than --max-uncertainty-mm,
+    stay at their nominal values (one line names them); it fails only when nothing
+    can be identified.
     """
     from pathlib import Path
 
@@ -48,7 +55,13 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
 
     if name is not None and (not name or "/" in name):
         raise click.ClickException(f"--name: expected a group name without '/', got {name!r}")
-    config = kinematics.CalibrationConfig(rcond=rcond, leg_sigma_mm=leg_sigma_mm)
+    if not max_uncertainty_mm > 0.0:
+        raise click.ClickException(f"--max-uncertainty-mm: expected a value > 0, got {max_uncertainty_mm:g}")
+    try:
+        config = kinematics.CalibrationConfig(rcond=rcond, leg_sigma_mm=leg_sigma_mm,
+                                              max_uncertainty_mm=max_uncertainty_mm)
+    except kinematics.CalibrationError as exc:
+        raise click.ClickException(str(exc)) from None
     held = workflows.parse_run_list(validate_runs, "--validate-runs") if validate_runs else []
     with Activity("calibrate", "identifying the geometric parameters"):
         outcome = workflows.calibrate_campaign(campaign, workflows.parse_run_list(runs, "--runs"), robot_path,
@@ -57,13 +70,15 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
     ident = result.identifiability
     click.echo(f"{result.n_poses} poses from {len(outcome.runs)} run(s), "
                f"{'covariance-weighted' if result.weighted else 'unweighted'}; {result.reason} "
-               f"after {result.iterations} iterations")
-    click.echo(f"rank {ident.rank}/42, condition number {ident.condition_number:.3g}; RMS leg residual "
+               f"after {result.iterations} evaluations")
+    n_params = len(result.parameter_names)
+    residual = "leg" if result.measurement == "pose" else "position"
+    click.echo(f"rank {ident.rank}/{n_params}, {ident.n_estimated} parameters estimated (condition number "
+               f"{ident.subset_condition_number:.3g}); RMS {residual} residual "
                f"{result.rms_residual_before_mm:.4g} -> {result.rms_residual_after_mm:.4g} mm, "
                f"chi2/dof {result.chi2_reduced:.3g}")
-    if ident.null_combinations:
-        click.echo(f"{len(ident.null_combinations)} non-identifiable combinations (kept nominal), e.g. "
-                   f"{ident.null_combinations[0]}")
+    if ident.statement():
+        click.echo(ident.statement())
     if outcome.validation is not None:
         val = outcome.validation
         click.echo(f"validation on {', '.join(outcome.validation_runs)} ({val.n_poses} poses): position "
@@ -74,7 +89,7 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
                    f"-> {s.min_singular_after:.3g} (in the JSON summary)")
     if not result.converged and not allow_unconverged:
         raise click.ClickException(f"calibration did NOT converge ({result.reason} after {result.iterations} "
-                                   f"iterations); nothing written (--allow-unconverged keeps the result)")
+                                   f"evaluations); nothing written (--allow-unconverged keeps the result)")
     outcome.write(output, summary_path)
     click.echo(f"wrote {output}" + (f" and {summary_path}" if summary_path else ""))
     if store:
@@ -82,4 +97,4 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
         click.echo(f"stored {group} in {campaign}")
     if not result.converged:
         click.echo(f"warning: calibration did NOT converge ({result.reason} after {result.iterations} "
-                   f"iterations); the result was kept as asked")
+                   f"evaluations); the result was kept as asked")

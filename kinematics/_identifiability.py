@@ -89,8 +89,8 @@ class Identifiability:
         weak = len(fixed) - (total - self.rank)
         why = f"these runs cannot identify them (rank {self.rank} of {total})"
         if weak > 0:
-            why += (f" or determine {weak} of them only to worse than {self.max_uncertainty_mm:g} mm "
-                    f"(standard uncertainty)")
+            why += (f" or, {weak} of them, not to within {self.max_uncertainty_mm:g} mm (standard "
+                    f"uncertainty)")
         return f"fixed {len(fixed)} of {total} parameters at nominal: {why}: {', '.join(fixed)}"
 
 

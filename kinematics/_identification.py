@@ -480,6 +480,15 @@ class _Fit:
     chi2_reduced: float
 
 
+_STOP_REASONS = {  # scipy.optimize.least_squares status -> words
+    0: "evaluation limit reached",
+    1: "gradient below tolerance",
+    2: "relative cost decrease below tolerance",
+    3: "relative step below tolerance",
+    4: "relative cost decrease and step below tolerance",
+}
+
+
 def fit_subset(evaluate, design_w: np.ndarray, names: tuple[str, ...], config: CalibrationConfig,
                weighted: bool, null_combinations: tuple[str, ...], gauge: str) -> _Fit:
     """Levenberg-Marquardt over the parameters the design can estimate; the rest stay 0.
@@ -559,8 +568,9 @@ def fit_subset(evaluate, design_w: np.ndarray, names: tuple[str, ...], config: C
                      np.sqrt(np.maximum(np.diag(covariance), 0.0)), np.nan)
     return _Fit(parameters=params, covariance=covariance, standard_uncertainty=sigma,
                 identifiability=ident, converged=bool(result.status > 0), evaluations=int(result.nfev),
-                reason=str(result.message), rms_before=float(np.sqrt(np.mean(raw0**2))),
-                rms_after=float(np.sqrt(np.mean(raw**2))), chi2_reduced=chi2)
+                reason=_STOP_REASONS.get(int(result.status), str(result.message)),
+                rms_before=float(np.sqrt(np.mean(raw0**2))), rms_after=float(np.sqrt(np.mean(raw**2))),
+                chi2_reduced=chi2)
 
 
 def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengths_mm: ArrayLike,
