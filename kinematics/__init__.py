@@ -32,6 +32,13 @@ from ._identification import (
 )
 from ._layout import TargetLayout
 from ._poses import check_poses
+from ._position_calibration import (
+    MIN_POSITION_POSES,
+    POSITION_PARAMETER_NAMES,
+    SMR_NAMES,
+    calibrate_positions,
+    position_model,
+)
 from ._robot import StewartPlatform, WorkspaceCheck
 from ._simulate import (
     CameraSetup,
@@ -47,6 +54,9 @@ from ._trajectory import TRAJECTORY_COLUMNS, Trajectory
 
 __all__ = [
     "AXES",
+    "MIN_POSITION_POSES",
+    "POSITION_PARAMETER_NAMES",
+    "SMR_NAMES",
     "N_GEOMETRIC_PARAMETERS",
     "PARAMETER_NAMES",
     "PLANES",
@@ -72,6 +82,7 @@ __all__ = [
     "TrajectoryError",
     "WorkspaceCheck",
     "calibrate",
+    "calibrate_positions",
     "check_poses",
     "circle_trajectory",
     "figure_eight_trajectory",
@@ -80,6 +91,7 @@ __all__ = [
     "gravity_leg_forces",
     "load_trajectory",
     "play_operator",
+    "position_model",
     "predict_reached_poses",
     "sample_reachable_poses",
     "sample_data_dir",

@@ -14,8 +14,10 @@ Gauge: the poses are measured in the base and platform *kinematic* frames (targe
 frames composed with the robot's fixed ``*_target2kinematic`` transforms), so no rigid
 motion of the joint sets is free; what the data cannot separate (for instance
 ``da_i`` and ``db_i`` when the platform never rotates) lies in the null space of the
-identification Jacobian.  Steps are minimum-norm (truncated SVD), so those
-combinations stay at their nominal values; they are listed in ``Identifiability``.
+identification Jacobian.  Only a subset of parameters chosen by QR with column
+pivoting, within the numerical rank and with every standard uncertainty at most
+``max_uncertainty_mm``, is estimated; the others stay at nominal
+(:mod:`._identifiability`, docs/calibration.md).
 """
 
 from __future__ import annotations
@@ -311,6 +313,8 @@ class CalibrationResult:
     measurement : str
         ``"pose"`` (6-DoF poses, IK residuals) or ``"position"`` (one point's
         positions, e.g. a laser tracker's SMR).
+    smr_offset_mm : numpy.ndarray or None, shape (3,)
+        Position-only: the identified SMR offset in the platform frame.
     """
 
     nominal: StewartPlatform
@@ -329,6 +333,7 @@ class CalibrationResult:
     n_poses: int
     parameter_names: tuple[str, ...] = PARAMETER_NAMES
     measurement: str = "pose"
+    smr_offset_mm: np.ndarray | None = None
 
     @property
     def conditional_uncertainty(self) -> np.ndarray:
@@ -402,6 +407,7 @@ class CalibrationResult:
                                                    ident.estimated, self.conditional_uncertainty,
                                                    strict=True)},
             "length_offset_mm": length_offset_of(self.robot).tolist(),
+            "smr_offset_mm": None if self.smr_offset_mm is None else self.smr_offset_mm.tolist(),
             "identifiability": {
                 "rank": ident.rank,
                 "condition_number": num(ident.condition_number),
