@@ -11,7 +11,9 @@ from ._progress import Activity
                       "  metro calibrate lab.h5 --runs sine_x_10,sine_x_30,circle_xy_50 \\\n"
                       "      --robot robot.toml -o calibrated.toml\n"
                       "  metro calibrate lab.h5 --runs sine_x_10,sine_x_30 --robot robot.toml \\\n"
-                      "      -o calibrated.toml --validate-runs sine_x_20 --json calibration.json")
+                      "      -o calibrated.toml --validate-runs sine_x_20 --json calibration.json\n"
+                      "  metro calibrate lab.h5 --runs smr_grid --robot robot.toml -o calibrated.toml \\\n"
+                      "      --positions")
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--runs", required=True, metavar="R1,R2,...", help="Runs used for the identification.")
 @click.option("--robot", "robot_path", required=True, type=click.Path(exists=True, dir_okay=False),
@@ -31,6 +33,10 @@ from ._progress import Activity
               help="Estimate a parameter only while every estimated one is determined to within this "
                    "(standard uncertainty); the others stay at nominal.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the suggestion candidates.")
+@click.option("--positions", is_flag=True,
+              help="Calibrate from the measured positions of each run's single target (a 3-DoF laser "
+                   "tracker's SMR, in the robot base frame) instead of poses; the SMR's offset on the "
+                   "platform is identified too.")
 @click.option("--store/--no-store", default=True, show_default=True,
               help="Also store the result in CAMPAIGN under /calibration/NAME (read by metro report).")
 @click.option("--name", help="Group name under /calibration [default: the output file's stem].")
@@ -38,7 +44,7 @@ from ._progress import Activity
               help="Write (and store) the result even when the fit did not converge.")
 def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_path: str | None,
               validate_runs: str | None, suggest: int, rcond: float, leg_sigma_mm: float,
-              max_uncertainty_mm: float, seed: int, store: bool, name: str | None,
+              max_uncertainty_mm: float, seed: int, positions: bool, store: bool, name: str | None,
               allow_unconverged: bool) -> None:
     """Calibrate ROBOT from measured poses and commanded leg lengths in CAMPAIGN.
 
@@ -65,10 +71,12 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
     held = workflows.parse_run_list(validate_runs, "--validate-runs") if validate_runs else []
     with Activity("calibrate", "identifying the geometric parameters"):
         outcome = workflows.calibrate_campaign(campaign, workflows.parse_run_list(runs, "--runs"), robot_path,
-                                               validate_runs=held, config=config, suggest=suggest, seed=seed)
+                                               validate_runs=held, config=config, suggest=suggest, seed=seed,
+                                               positions=positions)
     result = outcome.result
     ident = result.identifiability
-    click.echo(f"{result.n_poses} poses from {len(outcome.runs)} run(s), "
+    what = "poses" if result.measurement == "pose" else "positions of one point"
+    click.echo(f"{result.n_poses} {what} from {len(outcome.runs)} run(s), "
                f"{'covariance-weighted' if result.weighted else 'unweighted'}; {result.reason} "
                f"after {result.iterations} evaluations")
     n_params = len(result.parameter_names)
@@ -77,8 +85,13 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
                f"{ident.subset_condition_number:.3g}); RMS {residual} residual "
                f"{result.rms_residual_before_mm:.4g} -> {result.rms_residual_after_mm:.4g} mm, "
                f"chi2/dof {result.chi2_reduced:.3g}")
+    if result.measurement == "position":
+        click.echo(f"positions only: {ident.gauge}")
     if ident.statement():
         click.echo(ident.statement())
+    if result.smr_offset_mm is not None:
+        smr = ", ".join(f"{v:.4g}" for v in result.smr_offset_mm)
+        click.echo(f"SMR offset (platform frame, in the frame the fixed parameters define): ({smr}) mm")
     if outcome.validation is not None:
         val = outcome.validation
         click.echo(f"validation on {', '.join(outcome.validation_runs)} ({val.n_poses} poses): position "

@@ -36,8 +36,10 @@ from ._position_calibration import (
     MIN_POSITION_POSES,
     POSITION_PARAMETER_NAMES,
     SMR_NAMES,
+    PositionValidation,
     calibrate_positions,
     position_model,
+    validate_positions,
 )
 from ._robot import StewartPlatform, WorkspaceCheck
 from ._simulate import (
@@ -72,6 +74,7 @@ __all__ = [
     "KinematicsError",
     "NonGeometricEffects",
     "PoseErrorStats",
+    "PositionValidation",
     "PoseSuggestion",
     "RobotDescriptionError",
     "SimulationResult",
@@ -101,6 +104,7 @@ __all__ = [
     "suggest_poses",
     "trajectory_from_spec",
     "validate_calibration",
+    "validate_positions",
     "with_parameters",
     "write_ground_truth",
 ]

@@ -438,6 +438,9 @@ class CalibrationResult:
                   f"rank {ident.rank}/{len(self.parameter_names)}, {ident.n_estimated} parameters "
                   f"estimated\n")
         header += "".join(f"# warning: {line}\n" for line in self.warnings())
+        if self.smr_offset_mm is not None:
+            header += ("# SMR offset (platform frame): "
+                       + " ".join(f"{v:.6g}" for v in self.smr_offset_mm) + " mm\n")
         text = header + self.robot.to_toml()
         if summary_json is not None:
             with atomic_path(summary_json) as tmp:

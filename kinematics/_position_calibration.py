@@ -22,6 +22,7 @@ do not excite) at nominal.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -35,6 +36,7 @@ from ._identification import (
     CalibrationError,
     CalibrationResult,
     _residuals_and_jacobian,
+    command_lengths,
     fit_subset,
     length_offset_of,
     solve_forward,
@@ -225,3 +227,82 @@ def calibrate_positions(robot: StewartPlatform, measured_positions: ArrayLike,
         measurement="position",
         smr_offset_mm=smr0 + params[N_PARAMETERS:],
     )
+
+
+@dataclass(frozen=True)
+class PointErrorStats:
+    """Statistics of one point's position error ``|measured - model|`` (mm).
+
+    Attributes
+    ----------
+    position_mae_mm, position_rms_mm, position_max_mm : float
+        Mean, RMS and largest distance.
+    """
+
+    position_mae_mm: float
+    position_rms_mm: float
+    position_max_mm: float
+
+    @classmethod
+    def from_distances(cls, distance_mm: np.ndarray) -> PointErrorStats:
+        """Statistics of (N,) distances in mm."""
+        return cls(position_mae_mm=float(np.mean(distance_mm)),
+                   position_rms_mm=float(np.sqrt(np.mean(distance_mm**2))),
+                   position_max_mm=float(np.max(distance_mm)))
+
+    def as_dict(self) -> dict:
+        """JSON-serialisable form."""
+        return {"position_mae_mm": self.position_mae_mm, "position_rms_mm": self.position_rms_mm,
+                "position_max_mm": self.position_max_mm}
+
+
+@dataclass(frozen=True)
+class PositionValidation:
+    """One point's predicted positions on held-out data, before and after calibration.
+
+    Attributes
+    ----------
+    before : PointErrorStats
+        ``|measured - nominal model|`` (nominal geometry, the first SMR estimate).
+    after : PointErrorStats
+        ``|measured - calibrated model|``.
+    n_poses : int
+    """
+
+    before: PointErrorStats
+    after: PointErrorStats
+    n_poses: int
+
+    def as_dict(self) -> dict:
+        """JSON-serialisable form."""
+        return {"n_poses": self.n_poses, "before": self.before.as_dict(), "after": self.after.as_dict()}
+
+
+def validate_positions(result: CalibrationResult, commanded: ArrayLike, measured_positions: ArrayLike
+                       ) -> PositionValidation:
+    """Compare held-out measured positions with the nominal and the calibrated model.
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        A position-only calibration (``measurement == "position"``).
+    commanded : array_like, shape (N, 6)
+        Commanded poses (the nominal controller turns them into leg lengths).
+    measured_positions : array_like, shape (N, 3)
+
+    Returns
+    -------
+    PositionValidation
+    """
+    if result.measurement != "position" or result.smr_offset_mm is None:
+        raise CalibrationError("validate_positions: expected a position-only calibration")
+    commanded = check_poses(commanded, "commanded poses")
+    points, lengths, _ = _check(measured_positions, command_lengths(result.nominal, commanded), None)
+    zeros = np.zeros(len(POSITION_PARAMETER_NAMES))
+    first_smr = result.smr_offset_mm - result.parameters[N_PARAMETERS:]
+    before = np.linalg.norm(points - position_model(result.nominal, lengths, zeros, first_smr, commanded)[0],
+                            axis=1)
+    after = np.linalg.norm(points - position_model(result.nominal, lengths, result.parameters, first_smr,
+                                                   commanded)[0], axis=1)
+    return PositionValidation(before=PointErrorStats.from_distances(before),
+                              after=PointErrorStats.from_distances(after), n_poses=int(points.shape[0]))

@@ -18,7 +18,14 @@ True
 """
 
 from ._annotate import ANNOTATION_FIELDS, annotate_campaign, check_annotations
-from ._calibrate import CalibrationData, CampaignCalibration, calibrate_campaign, calibration_data
+from ._calibrate import (
+    CalibrationData,
+    CampaignCalibration,
+    PositionData,
+    calibrate_campaign,
+    calibration_data,
+    position_data,
+)
 from ._compensate import compensate_files
 from ._exceptions import PosesExistError, RunExistsError
 from ._export import EXPORT_KINDS, campaign_info, export_run
@@ -42,6 +49,7 @@ __all__ = [
     "BodyOptions",
     "CalibrationData",
     "CampaignCalibration",
+    "PositionData",
     "IngestResult",
     "PoseRunResult",
     "PosesExistError",
@@ -52,6 +60,7 @@ __all__ = [
     "RefineRunResult",
     "calibrate_campaign",
     "calibration_data",
+    "position_data",
     "campaign_info",
     "check_annotations",
     "compensate_files",

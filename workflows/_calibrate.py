@@ -21,10 +21,12 @@ from metro.kinematics import (
     CalibrationError,
     StewartPlatform,
     calibrate,
+    calibrate_positions,
     command_lengths,
     sample_reachable_poses,
     suggest_poses,
     validate_calibration,
+    validate_positions,
 )
 from metro.models import CompensationError
 
@@ -86,7 +88,16 @@ def calibration_data(robot: StewartPlatform, runs: list) -> CalibrationData:
         else:
             have_cov = False
     commanded_all = np.concatenate(commanded)
-    lengths = command_lengths(robot, commanded_all)
+    lengths = _commanded_lengths(robot, commanded_all)
+    return CalibrationData(measured=np.concatenate(measured), commanded=commanded_all,
+                           commanded_lengths_mm=lengths,
+                           covariance=np.concatenate(covariance) if have_cov else None,
+                           runs=tuple(run.name for run in runs))
+
+
+def _commanded_lengths(robot: StewartPlatform, commanded: np.ndarray) -> np.ndarray:
+    """Leg lengths the controller commanded; refuse poses outside the robot's stroke."""
+    lengths = command_lengths(robot, commanded)
     geometric = lengths + np.asarray(robot.length_offset_mm, dtype=float).reshape(6)
     outside = (geometric < robot.min_length_mm - 1.0) | (geometric > robot.max_length_mm + 1.0)
     if outside.any():
@@ -95,10 +106,83 @@ def calibration_data(robot: StewartPlatform, runs: list) -> CalibrationData:
             f"robot {robot.name!r} does not match the campaign: commanded pose {row} needs leg "
             f"{leg + 1} = {geometric[row, leg]:.1f} mm, outside its stroke "
             f"[{robot.min_length_mm[leg]:g}, {robot.max_length_mm[leg]:g}] mm")
-    return CalibrationData(measured=np.concatenate(measured), commanded=commanded_all,
-                           commanded_lengths_mm=lengths,
-                           covariance=np.concatenate(covariance) if have_cov else None,
-                           runs=tuple(run.name for run in runs))
+    return lengths
+
+
+@dataclass(frozen=True)
+class PositionData:
+    """Position-only calibration input: one point's measured positions and the commands.
+
+    Attributes
+    ----------
+    positions : numpy.ndarray, shape (N, 3)
+        Measured positions of the run's single target (robot base frame, mm).
+    commanded : numpy.ndarray, shape (N, 6)
+        Commanded poses at the measurement times (shared clock).
+    commanded_lengths_mm : numpy.ndarray, shape (N, 6)
+    covariance : numpy.ndarray or None, shape (N, 3, 3)
+        From the export's per-axis sigmas, when every run has them.
+    runs : tuple of str
+    target_ids : tuple of str
+        The measured point of each run.
+    """
+
+    positions: np.ndarray
+    commanded: np.ndarray
+    commanded_lengths_mm: np.ndarray
+    covariance: np.ndarray | None
+    runs: tuple[str, ...]
+    target_ids: tuple[str, ...]
+
+
+def position_data(robot: StewartPlatform, runs: list) -> PositionData:
+    """Collect one point's measured positions and the commanded poses from campaign runs.
+
+    Each run must hold ``targets`` of exactly one target (e.g. an ingested 3-DoF
+    tracker export with one SMR) and ``commands``; the commands are interpolated at
+    the measurement times (shared clock).
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+    runs : list of metrology.RunData
+
+    Returns
+    -------
+    PositionData
+    """
+    positions, commanded, covariance, ids = [], [], [], []
+    have_cov = True
+    for run in runs:
+        table, commands = getattr(run, "targets", None), getattr(run, "commands", None)
+        if table is None or commands is None:
+            missing = "targets" if table is None else "commands"
+            raise CalibrationError(f"run {run.name}: has no {missing} (position-only calibration needs the "
+                                   f"measured positions of one target and the commands)")
+        names = table.target_ids
+        if len(names) != 1:
+            raise CalibrationError(f"run {run.name}: position-only calibration needs the positions of one "
+                                   f"point; the run holds {len(names)} targets ({', '.join(names[:5])}"
+                                   f"{', ...' if len(names) > 5 else ''})")
+        frame = table.data
+        xyz = frame[["x_mm", "y_mm", "z_mm"]].to_numpy(dtype=float)
+        sigma = frame[["sigma_x_mm", "sigma_y_mm", "sigma_z_mm"]].to_numpy(dtype=float)
+        at = metrology.commanded_at(commands, frame["time_s"].to_numpy(dtype=float))
+        valid = np.isfinite(xyz).all(axis=1) & np.isfinite(at).all(axis=1)
+        if not valid.any():
+            raise CalibrationError(f"run {run.name}: no measured position inside the commanded span")
+        positions.append(xyz[valid])
+        commanded.append(at[valid])
+        ids.append(names[0])
+        if np.isfinite(sigma[valid]).all() and (sigma[valid] > 0).all():
+            covariance.append(np.einsum("ni,ij->nij", sigma[valid] ** 2, np.eye(3)))
+        else:
+            have_cov = False
+    commanded_all = np.concatenate(commanded)
+    return PositionData(positions=np.concatenate(positions), commanded=commanded_all,
+                        commanded_lengths_mm=_commanded_lengths(robot, commanded_all),
+                        covariance=np.concatenate(covariance) if have_cov else None,
+                        runs=tuple(run.name for run in runs), target_ids=tuple(ids))
 
 
 @dataclass(frozen=True)
@@ -145,8 +229,11 @@ class CampaignCalibration:
         """Store the calibration in the campaign under ``/calibration/<name>``.
 
         Datasets ``parameters_mm``, ``standard_uncertainty_mm`` (NaN: not
-        identifiable), ``identifiable``, ``singular_values``, ``length_offset_mm``;
-        attributes ``summary`` (:meth:`summary`, JSON) and ``robot_toml``.
+        identifiable), ``identifiable``, ``estimated`` (False: fixed at nominal),
+        ``singular_values``, ``length_offset_mm`` (and ``smr_offset_mm`` for a
+        position-only calibration); attributes ``summary`` (:meth:`summary`, JSON:
+        its ``warnings`` list holds one line per caveat — not converged, parameters
+        fixed at nominal, ill-conditioned) and ``robot_toml``.
 
         Parameters
         ----------
@@ -163,13 +250,18 @@ class CampaignCalibration:
             raise CompensationError(f"calibration name: expected a group name without '/', got {name!r}")
         result = self.result
         group = f"/calibration/{name}"
-        metrology.Campaign(campaign_path).write_group(group, {
+        datasets = {
             "parameters_mm": (result.parameters, "mm"),
             "standard_uncertainty_mm": (result.standard_uncertainty, "mm"),
             "identifiable": (result.identifiability.identifiable, "1"),
+            "estimated": (result.identifiability.estimated, "1"),
             "singular_values": (result.identifiability.singular_values, "1"),
             "length_offset_mm": (result.robot.length_offset_mm, "mm"),
-        }, attrs={"summary": self.summary(), "robot_toml": result.robot.to_toml()})
+        }
+        if result.smr_offset_mm is not None:
+            datasets["smr_offset_mm"] = (result.smr_offset_mm, "mm")
+        metrology.Campaign(campaign_path).write_group(
+            group, datasets, attrs={"summary": self.summary(), "robot_toml": result.robot.to_toml()})
         return group
 
 
@@ -193,7 +285,7 @@ def _robot_matches_campaign(robot: StewartPlatform, robot_path: Path, metadata: 
 
 def calibrate_campaign(campaign_path: str | Path, runs: list[str], robot_path: str | Path,
                        validate_runs: list[str] | None = None, config: object | None = None,
-                       suggest: int = 0, seed: int = 0) -> CampaignCalibration:
+                       suggest: int = 0, seed: int = 0, positions: bool = False) -> CampaignCalibration:
     """Calibrate the robot from campaign runs and validate on held-out runs.
 
     Parameters
@@ -211,6 +303,10 @@ def calibrate_campaign(campaign_path: str | Path, runs: list[str], robot_path: s
         Number of extra poses to suggest (greedy D-optimal over reachable candidates).
     seed : int
         Seeds the candidate poses of the suggestion.
+    positions : bool
+        Position-only: calibrate from the measured positions of each run's single
+        target (a 3-DoF tracker's SMR, robot base frame) and identify its offset on
+        the platform (:func:`kinematics.calibrate_positions`).
 
     Returns
     -------
@@ -230,13 +326,24 @@ def calibrate_campaign(campaign_path: str | Path, runs: list[str], robot_path: s
     if overlap:
         raise CompensationError(f"validation runs {', '.join(overlap)}: also used for calibration")
     _robot_matches_campaign(robot, robot_path, campaign.metadata(), campaign_path)
-    data = calibration_data(robot, [campaign.read_run(n) for n in runs])
-    result = calibrate(robot, data.measured, data.commanded_lengths_mm, data.covariance, config)
+    if positions and suggest > 0:
+        raise CompensationError("suggested poses: not available for a position-only calibration")
+    if positions:
+        pdata = position_data(robot, [campaign.read_run(n) for n in runs])
+        result = calibrate_positions(robot, pdata.positions, pdata.commanded_lengths_mm, pdata.covariance,
+                                     config, commanded_poses=pdata.commanded)
+    else:
+        data = calibration_data(robot, [campaign.read_run(n) for n in runs])
+        result = calibrate(robot, data.measured, data.commanded_lengths_mm, data.covariance, config)
     if result.rms_residual_before_mm > 50.0:
-        raise CompensationError(f"{robot_path}: does not match the campaign: RMS leg residual "
+        what = "leg" if result.measurement == "pose" else "position"
+        raise CompensationError(f"{robot_path}: does not match the campaign: RMS {what} residual "
                                 f"{result.rms_residual_before_mm:.1f} mm at the nominal geometry")
     validation = None
-    if validate_runs:
+    if validate_runs and positions:
+        held_p = position_data(robot, [campaign.read_run(n) for n in validate_runs])
+        validation = validate_positions(result, held_p.commanded, held_p.positions)
+    elif validate_runs:
         held = calibration_data(robot, [campaign.read_run(n) for n in validate_runs])
         validation = validate_calibration(robot, result.robot, held.commanded, held.measured)
     suggestion = None
