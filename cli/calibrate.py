@@ -29,9 +29,10 @@ from ._progress import Activity
               help="Relative singular-value threshold of the rank decision.")
 @click.option("--leg-sigma-mm", type=float, default=0.0, show_default=True,
               help="Actuator noise (standard uncertainty) added to the propagated pose covariance.")
-@click.option("--max-uncertainty-mm", type=float, default=1.0, show_default=True,
-              help="Estimate a parameter only while every estimated one is determined to within this "
-                   "(standard uncertainty); the others stay at nominal.")
+@click.option("--typical-error-mm", type=float, default=2.0, show_default=True,
+              help="Typical size of the robot's geometric errors (joint positions, leg zeros): a "
+                   "parameter is estimated only where that lowers the expected error over the "
+                   "workspace; the others stay at nominal.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the suggestion candidates.")
 @click.option("--positions", is_flag=True,
               help="Calibrate from the measured positions of each run's single target (a 3-DoF laser "
@@ -44,14 +45,14 @@ from ._progress import Activity
               help="Write (and store) the result even when the fit did not converge.")
 def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_path: str | None,
               validate_runs: str | None, suggest: int, rcond: float, leg_sigma_mm: float,
-              max_uncertainty_mm: float, seed: int, positions: bool, store: bool, name: str | None,
+              typical_error_mm: float, seed: int, positions: bool, store: bool, name: str | None,
               allow_unconverged: bool) -> None:
     """Calibrate ROBOT from measured poses and commanded leg lengths in CAMPAIGN.
 
     Levenberg-Marquardt on the IK residuals of the runs' valid frames, weighted by
     the pose covariances; reports rank, condition number, the non-identifiable
     parameter combinations and the parameters' standard uncertainties.  Parameters
-    the runs cannot identify, or determine only to worse than --max-uncertainty-mm,
+    the runs cannot identify, or whose estimate would make the workspace worse,
     stay at their nominal values (one line names them); it fails only when nothing
     can be identified.
     """
@@ -61,11 +62,11 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
 
     if name is not None and (not name or "/" in name):
         raise click.ClickException(f"--name: expected a group name without '/', got {name!r}")
-    if not max_uncertainty_mm > 0.0:
-        raise click.ClickException(f"--max-uncertainty-mm: expected a value > 0, got {max_uncertainty_mm:g}")
+    if not typical_error_mm > 0.0:
+        raise click.ClickException(f"--typical-error-mm: expected a value > 0, got {typical_error_mm:g}")
     try:
         config = kinematics.CalibrationConfig(rcond=rcond, leg_sigma_mm=leg_sigma_mm,
-                                              max_uncertainty_mm=max_uncertainty_mm)
+                                              typical_error_mm=typical_error_mm)
     except kinematics.CalibrationError as exc:
         raise click.ClickException(str(exc)) from None
     held = workflows.parse_run_list(validate_runs, "--validate-runs") if validate_runs else []

@@ -56,6 +56,23 @@ def sample_reachable_poses(robot: StewartPlatform, count: int, rng: np.random.Ge
                            f"+-{rotation_deg} deg of home")
 
 
+def workspace_poses(robot: StewartPlatform) -> np.ndarray:
+    """Return the fixed pose set that stands for the robot's workspace in calibration decisions.
+
+    300 reachable poses, uniform within +-50 mm and +-5 deg of home (seed 0), the
+    box of :func:`sample_reachable_poses`.
+
+    Parameters
+    ----------
+    robot : StewartPlatform
+
+    Returns
+    -------
+    numpy.ndarray, shape (300, 6)
+    """
+    return sample_reachable_poses(robot, 300, np.random.default_rng(0))
+
+
 @dataclass(frozen=True)
 class PoseSuggestion:
     """Extra poses that improve the conditioning of the identification.

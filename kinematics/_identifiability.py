@@ -9,11 +9,10 @@ Two decisions on the whitened identification Jacobian ``J`` (M, K) at the comman
 2. The estimated subset: columns in the order of QR with column pivoting of ``J``
    (Businger and Golub, Numer. Math. 7, 1965; used for the identifiable parameters
    of robot calibration by Khalil, Gautier and Enguehard, Robotica 9, 1991), the
-   longest prefix, at most the rank, whose standard uncertainties (conditional on
-   the others at nominal) are all at most ``max_uncertainty_mm``.  The remaining
-   parameters are fixed at their nominal values.  A direction determined only to
-   within more than the size of the errors themselves does more harm than good
-   where the calibration runs did not move (measured in docs/calibration.md).
+   prefix, at most the rank, with the least expected error over the robot's
+   workspace for geometric errors of a typical size (bias of what stays at nominal
+   plus noise of what is estimated, :func:`select_parameters`).  The remaining
+   parameters are fixed at their nominal values.
 """
 
 from __future__ import annotations
@@ -50,11 +49,14 @@ class Identifiability:
         How the gauge (the null space) is fixed.
     estimated : numpy.ndarray, shape (K,), bool
         Parameters the fit estimated; the others are fixed at nominal.
-    max_uncertainty_mm : float
-        The limit on the standard uncertainty of an estimated parameter.
+    typical_error_mm : float
+        The typical size of the geometric errors the selection assumed.
     parameter_names : tuple of str
     subset_condition_number : float
         Condition number of the estimated columns (unit-norm), ``nan`` when none.
+    workspace_risk_mm2 : numpy.ndarray, shape (rank + 1,)
+        Expected mean squared workspace error with the first ``k`` parameters of
+        the pivoted-QR order estimated, ``k = 0 .. rank`` (mm^2).
     """
 
     singular_values: np.ndarray
@@ -66,9 +68,10 @@ class Identifiability:
     null_combinations: tuple[str, ...]
     gauge: str
     estimated: np.ndarray
-    max_uncertainty_mm: float
+    typical_error_mm: float
     parameter_names: tuple[str, ...]
     subset_condition_number: float = math.nan
+    workspace_risk_mm2: np.ndarray | None = None
 
     @property
     def fixed_names(self) -> tuple[str, ...]:
@@ -86,17 +89,34 @@ class Identifiability:
         if not fixed:
             return ""
         total = len(self.parameter_names)
-        weak = len(fixed) - (total - self.rank)
-        why = f"these runs cannot identify them (rank {self.rank} of {total})"
-        if weak > 0:
-            why += (f" or, {weak} of them, not to within {self.max_uncertainty_mm:g} mm (standard "
-                    f"uncertainty)")
-        return f"fixed {len(fixed)} of {total} parameters at nominal: {why}: {', '.join(fixed)}"
+        blind = total - self.rank
+        weak = len(fixed) - blind
+        parts = []
+        if blind:
+            parts.append(f"these runs cannot identify {'them' if not weak else f'{blind} of them'} "
+                         f"(rank {self.rank} of {total})")
+        if weak:
+            parts.append(f"estimating {'them' if not blind else f'the other {weak}'} would make the "
+                         f"expected error over the workspace larger (for geometric errors of about "
+                         f"{self.typical_error_mm:g} mm)")
+        return (f"fixed {len(fixed)} of {total} parameters at nominal: {', and '.join(parts)}: "
+                f"{', '.join(fixed)}")
 
 
-def select_parameters(design_w: np.ndarray, rank: int, max_uncertainty_mm: float,
-                      residual_scale: float = 1.0) -> tuple[np.ndarray, float]:
-    """Choose the estimated subset: pivoted-QR order, uncertainty-limited prefix.
+def select_parameters(design_w: np.ndarray, rank: int, workspace_jac: np.ndarray, typical_error_mm: float,
+                      residual_scale: float = 1.0) -> tuple[np.ndarray, float, np.ndarray]:
+    """Choose the estimated subset: pivoted-QR order, the prefix of least expected workspace error.
+
+    For the prefix ``S`` of the pivoted-QR order (size ``k <= rank``) the linearised
+    estimate is ``theta_S = J_S^+ (J theta + noise)`` and the rest stay 0, so the
+    parameter error is ``(M_S - I) theta + J_S^+ noise`` with ``M_S = J_S^+ J``.  For
+    geometric errors ``theta ~ N(0, typical_error_mm^2 I)`` its expected squared effect on
+    the workspace Jacobian ``W`` is::
+
+        risk(k) = error_scale^2 ||W (M_S - I)||_F^2 + trace(W_S C_S W_S^T),   C_S = (J_S^T J_S)^-1
+
+    (bias of what stays at nominal plus the noise of what is estimated); the ``k``
+    with the least risk wins.  With the QR factors ``J P = Q R`` this needs only ``R``.
 
     Parameters
     ----------
@@ -104,34 +124,44 @@ def select_parameters(design_w: np.ndarray, rank: int, max_uncertainty_mm: float
         Whitened identification Jacobian (residual / sigma per mm of parameter).
     rank : int
         Numerical rank (upper bound on the subset size).
-    max_uncertainty_mm : float
-        Largest standard uncertainty an estimated parameter may have.
+    workspace_jac : numpy.ndarray, shape (L, K)
+        Effect of the parameters on what the robot is used for (leg lengths or
+        point positions at poses spread over its workspace), mm per mm.
+    typical_error_mm : float
+        Typical size of the geometric errors (the prior's standard deviation).
     residual_scale : float
-        Multiplies the uncertainties (``sqrt(chi2/dof)`` of an unweighted fit).
+        Multiplies the noise (``sqrt(chi2/dof)`` of an unweighted fit).
 
     Returns
     -------
     estimated : numpy.ndarray, shape (K,), bool
     subset_condition_number : float
+    risk_mm2 : numpy.ndarray, shape (rank + 1,)
+        Expected mean squared workspace error for ``k = 0 .. rank``, mm^2.
     """
     n_params = design_w.shape[1]
     estimated = np.zeros(n_params, dtype=bool)
     if rank == 0:
-        return estimated, math.nan
+        return estimated, math.nan, np.zeros(1)
     _, upper, order = scipy.linalg.qr(design_w, mode="economic", pivoting=True)
-    keep = 0
-    for size in range(rank, 0, -1):
-        inv = scipy.linalg.solve_triangular(upper[:size, :size], np.eye(size))
-        sigma = residual_scale * np.linalg.norm(inv, axis=1)  # rows of R^-1: u of each column
-        if np.all(sigma <= max_uncertainty_mm):
-            keep = size
-            break
+    work = workspace_jac[:, order]  # -> (L, K), columns in pivoted order
+    rows = max(work.shape[0], 1)
+    risk = np.empty(rank + 1)
+    risk[0] = typical_error_mm**2 * float(np.sum(work**2)) / rows
+    for size in range(1, rank + 1):
+        inv = scipy.linalg.solve_triangular(upper[:size, :size], np.eye(size))  # R_k^-1
+        moved = -np.eye(n_params)[:, :]  # M_S - I, pivoted coordinates -> (K, K)
+        moved[:size] += inv @ upper[:size]
+        bias = typical_error_mm**2 * float(np.sum((work @ moved) ** 2))
+        noise = residual_scale**2 * float(np.sum((work[:, :size] @ inv) ** 2))
+        risk[size] = (bias + noise) / rows
+    keep = int(np.argmin(risk))
     estimated[order[:keep]] = True
     if keep == 0:
-        return estimated, math.nan
+        return estimated, math.nan, risk
     cols = design_w[:, estimated]
     singular = np.linalg.svd(cols / np.linalg.norm(cols, axis=0), compute_uv=False)
-    return estimated, float(singular[0] / singular[-1])
+    return estimated, float(singular[0] / singular[-1]), risk
 
 
 def spectrum(design_w: np.ndarray, rcond: float) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
@@ -159,9 +189,9 @@ def spectrum(design_w: np.ndarray, rcond: float) -> tuple[np.ndarray, int, np.nd
     return singular, rank, vt[rank:].T, norms
 
 
-def assess(design_w: np.ndarray, names: tuple[str, ...], rcond: float, max_uncertainty_mm: float,
-           null_combinations: tuple[str, ...], gauge: str, residual_scale: float = 1.0
-           ) -> Identifiability:
+def assess(design_w: np.ndarray, names: tuple[str, ...], rcond: float, workspace_jac: np.ndarray,
+           typical_error_mm: float, null_combinations: tuple[str, ...], gauge: str,
+           residual_scale: float = 1.0) -> Identifiability:
     """Rank, conditioning and the estimated subset of a calibration design.
 
     Parameters
@@ -171,8 +201,10 @@ def assess(design_w: np.ndarray, names: tuple[str, ...], rcond: float, max_uncer
     names : tuple of str, length K
     rcond : float
         Relative singular-value threshold of the rank decision.
-    max_uncertainty_mm : float
-        Limit on the standard uncertainty of an estimated parameter.
+    workspace_jac : numpy.ndarray, shape (L, K)
+        Effect of the parameters over the robot's workspace (see :func:`select_parameters`).
+    typical_error_mm : float
+        Typical size of the geometric errors.
     null_combinations : tuple of str
         Description of the null space (the caller knows its structure).
     gauge : str
@@ -184,7 +216,8 @@ def assess(design_w: np.ndarray, names: tuple[str, ...], rcond: float, max_uncer
     Identifiability
     """
     singular, rank, null_scaled, _ = spectrum(design_w, rcond)
-    estimated, subset_cond = select_parameters(design_w, rank, max_uncertainty_mm, residual_scale)
+    estimated, subset_cond, risk = select_parameters(design_w, rank, workspace_jac, typical_error_mm,
+                                                     residual_scale)
     s_min = singular[rank - 1] if rank else 0.0
     return Identifiability(
         singular_values=singular,
@@ -196,7 +229,8 @@ def assess(design_w: np.ndarray, names: tuple[str, ...], rcond: float, max_uncer
         null_combinations=null_combinations,
         gauge=gauge,
         estimated=estimated,
-        max_uncertainty_mm=float(max_uncertainty_mm),
+        typical_error_mm=float(typical_error_mm),
         parameter_names=tuple(names),
         subset_condition_number=subset_cond,
+        workspace_risk_mm2=risk,
     )

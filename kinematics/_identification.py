@@ -16,7 +16,7 @@ motion of the joint sets is free; what the data cannot separate (for instance
 ``da_i`` and ``db_i`` when the platform never rotates) lies in the null space of the
 identification Jacobian.  Only a subset of parameters chosen by QR with column
 pivoting, within the numerical rank and with every standard uncertainty at most
-``max_uncertainty_mm``, is estimated; the others stay at nominal
+least expected error over the workspace, is estimated; the others stay at nominal
 (:mod:`._identifiability`, docs/calibration.md).
 """
 
@@ -222,9 +222,10 @@ class CalibrationConfig:
     leg_sigma_mm : float
         Extra actuator (leg-length) noise, standard uncertainty, added to the
         propagated pose covariance.
-    max_uncertainty_mm : float
-        A parameter is estimated only while every estimated parameter's standard
-        uncertainty stays at or below this; the others are fixed at nominal
+    typical_error_mm : float
+        Typical size of the geometric errors (joint positions, leg zeros): the
+        parameters estimated are those that, for errors of this size, lower the
+        expected error over the workspace; the others are fixed at nominal
         (docs/calibration.md, "Identifiability").
     """
 
@@ -232,15 +233,16 @@ class CalibrationConfig:
     tolerance: float = 1e-12
     rcond: float = 1e-6
     leg_sigma_mm: float = 0.0
-    max_uncertainty_mm: float = 1.0
+    typical_error_mm: float = 2.0  # the RMS of the paper's Table 1 errors is 2.2 mm
 
     def __post_init__(self) -> None:
         if not 1e-7 <= self.rcond < 1.0:
             raise CalibrationError(f"rcond: expected 1e-7 <= rcond < 1, got {self.rcond}")
         if not (self.leg_sigma_mm >= 0.0 and math.isfinite(self.leg_sigma_mm)):
             raise CalibrationError(f"leg_sigma_mm: expected a finite value >= 0, got {self.leg_sigma_mm}")
-        if not self.max_uncertainty_mm > 0.0:
-            raise CalibrationError(f"max_uncertainty_mm: expected a value > 0, got {self.max_uncertainty_mm}")
+        if not (self.typical_error_mm > 0.0 and math.isfinite(self.typical_error_mm)):
+            raise CalibrationError(f"typical_error_mm: expected a finite value > 0, "
+                                   f"got {self.typical_error_mm}")
         if self.max_iterations < 1 or not self.tolerance > 0.0:
             raise CalibrationError("max_iterations must be >= 1 and tolerance > 0")
 
@@ -420,7 +422,9 @@ class CalibrationResult:
                                                            strict=True) if e],
                 "fixed_parameters": list(ident.fixed_names),
                 "fixed_statement": ident.statement(),
-                "max_uncertainty_mm": ident.max_uncertainty_mm,
+                "typical_error_mm": ident.typical_error_mm,
+                "workspace_risk_mm2": (None if ident.workspace_risk_mm2 is None
+                                       else ident.workspace_risk_mm2.tolist()),
                 "subset_condition_number": num(ident.subset_condition_number),
             },
         }
@@ -498,8 +502,9 @@ _STOP_REASONS = {  # scipy.optimize.least_squares status -> words
 }
 
 
-def fit_subset(evaluate, design_w: np.ndarray, names: tuple[str, ...], config: CalibrationConfig,
-               weighted: bool, null_combinations: tuple[str, ...], gauge: str) -> _Fit:
+def fit_subset(evaluate, design_w: np.ndarray, workspace_jac: np.ndarray, names: tuple[str, ...],
+               config: CalibrationConfig, weighted: bool, null_combinations: tuple[str, ...],
+               gauge: str) -> _Fit:
     """Levenberg-Marquardt over the parameters the design can estimate; the rest stay 0.
 
     Parameters
@@ -509,6 +514,8 @@ def fit_subset(evaluate, design_w: np.ndarray, names: tuple[str, ...], config: C
         whitened Jacobian (M, K))``.
     design_w : numpy.ndarray, shape (M, K)
         Whitened Jacobian at the commanded (noise-free) poses: the design.
+    workspace_jac : numpy.ndarray, shape (L, K)
+        Effect of the parameters over the robot's workspace (mm per mm).
     names : tuple of str, length K
     config : CalibrationConfig
     weighted : bool
@@ -545,23 +552,22 @@ def fit_subset(evaluate, design_w: np.ndarray, names: tuple[str, ...], config: C
         return full, raw, res_w, jac_w, result, float(res_w @ res_w) / dof
 
     def describe(scale: float) -> Identifiability:
-        return _assess(design_w, names, config.rcond, config.max_uncertainty_mm, null_combinations,
-                       gauge, scale)
+        return _assess(design_w, names, config.rcond, workspace_jac, config.typical_error_mm,
+                       null_combinations, gauge, scale)
 
     ident = describe(1.0)
     if ident.rank == 0:
         raise CalibrationError("nothing can be identified: the identification Jacobian of these "
                                "runs is zero (no parameter changes a residual)")
     if not weighted:  # the uncertainties need the residual scatter: a first fit at full rank
-        first = _assess(design_w, names, config.rcond, math.inf, null_combinations, gauge, 1.0)
+        first = _assess(design_w, names, config.rcond, workspace_jac, 1e6, null_combinations, gauge, 1.0)
         chi2_first = solve(first.estimated)[5]
         ident = describe(math.sqrt(chi2_first))
     if ident.n_estimated == 0:
-        scale = 1.0 if weighted else math.sqrt(chi2_first)
-        best = scale / float(np.max(np.linalg.norm(design_w, axis=0)))
         raise CalibrationError(
-            f"nothing can be identified to within {config.max_uncertainty_mm:g} mm: the best-determined "
-            f"parameter alone has a standard uncertainty of {best:.3g} mm (rank {ident.rank} of "
+            f"nothing can be identified usefully: with the noise of these runs, estimating any parameter "
+            f"would make the expected error over the workspace larger than the nominal geometry does, "
+            f"for geometric errors of about {config.typical_error_mm:g} mm (rank {ident.rank} of "
             f"{n_params}); add poses that move the platform more (docs/calibration.md)")
     raw0 = evaluate(np.zeros(n_params))[0]
     params, raw, res_w, jac_w, result, chi2 = solve(ident.estimated)
@@ -630,8 +636,14 @@ def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengt
 
     design = solve_forward(robot, lengths + length_offset_of(robot), poses)
     design_raw = _residuals_and_jacobian(robot, design, lengths, np.zeros(N_PARAMETERS))[1]
-    fit = fit_subset(evaluate, whiten(np.zeros(design_raw.shape[:2]), design_raw)[1], PARAMETER_NAMES,
-                     config, white is not None, _leg_null_combinations(design_raw, config.rcond), _GAUGE)
+    from ._design import workspace_poses
+
+    workspace = workspace_poses(robot)
+    workspace_jac = _residuals_and_jacobian(robot, workspace, command_lengths(robot, workspace),
+                                            np.zeros(N_PARAMETERS))[1].reshape(-1, N_PARAMETERS)
+    fit = fit_subset(evaluate, whiten(np.zeros(design_raw.shape[:2]), design_raw)[1], workspace_jac,
+                     PARAMETER_NAMES, config, white is not None,
+                     _leg_null_combinations(design_raw, config.rcond), _GAUGE)
     return CalibrationResult(
         nominal=robot,
         robot=with_parameters(robot, fit.parameters),

@@ -205,8 +205,13 @@ def calibrate_positions(robot: StewartPlatform, measured_positions: ArrayLike,
 
     design_jac = position_model(robot, lengths, np.zeros(n_params), smr0, nominal_poses)[1]
     design_w = whiten(np.zeros(points.shape), design_jac)[1]
-    fit = fit_subset(evaluate, design_w, POSITION_PARAMETER_NAMES, config, white is not None,
-                     (), _POSITION_GAUGE)
+    from ._design import workspace_poses
+
+    workspace = workspace_poses(robot)
+    workspace_jac = position_model(robot, command_lengths(robot, workspace), np.zeros(n_params), smr0,
+                                   workspace)[1].reshape(-1, n_params)
+    fit = fit_subset(evaluate, design_w, workspace_jac, POSITION_PARAMETER_NAMES, config,
+                     white is not None, (), _POSITION_GAUGE)
     params = fit.parameters
     return CalibrationResult(
         nominal=robot,

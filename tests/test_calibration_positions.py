@@ -138,7 +138,7 @@ def test_identifiability_report_says_what_positions_cannot_reach(sample_robot, r
     assert MIN_POSITION_POSES == 13
     line = result.identifiability.statement()
     assert line.startswith("fixed 6 of 45 parameters at nominal: these runs cannot identify them "
-                           "(rank 39 of 45)")
+                           "(rank 39 of 45):")
     # fewer poses than needed: fewer equations than parameters, and it says so through the rank
     commanded = sample_reachable_poses(sample_robot, 8, np.random.default_rng(4), rotation_deg=6.0)
     few = calibrate_positions(sample_robot, smr_positions(sample_robot, real_robot, commanded),

@@ -1,7 +1,7 @@
 """Calibration on runs that excite only part of the geometry (issue #20 point 2).
 
 The tour's runs move the platform along x only: 18 of the 42 parameter directions
-are excited, and only 12 of those are determined to within 1 mm.  ``metro
+are excited, and only 12 of those are worth estimating (the others would make the workspace worse).  ``metro
 calibrate`` then estimates those, fixes the rest at nominal, says so in one line,
 and the calibrated robot must be better on held-out runs of the same kind and no
 worse on poses the runs never visited.
@@ -83,12 +83,17 @@ def test_rank_deficient_runs_estimate_a_subset_and_fix_the_rest(sample_robot, si
                              result.robot.length_offset_mm - sample_robot.length_offset_mm])
     assert np.all(joints[fixed] == 0.0)
     assert np.all(np.isnan(result.conditional_uncertainty[fixed]))
-    # every estimated parameter is determined to within the limit
-    assert np.nanmax(result.conditional_uncertainty) <= CalibrationConfig().max_uncertainty_mm
+    # the estimated prefix is the one of least expected workspace error, and estimating all 18
+    # identifiable directions would be expected to do worse on the workspace
+    risk = ident.workspace_risk_mm2
+    assert risk.shape == (19,)
+    assert ident.n_estimated == int(np.argmin(risk))
+    assert risk[ident.n_estimated] < risk[18]
     # one line names every fixed parameter and says why
     line = ident.statement()
     assert "\n" not in line
-    assert line.startswith(f"fixed {int(fixed.sum())} of 42 parameters at nominal: these runs cannot")
+    assert line.startswith(f"fixed {int(fixed.sum())} of 42 parameters at nominal: these runs cannot "
+                           f"identify 24 of them (rank 18 of 42), and estimating the other")
     assert "rank 18 of 42" in line
     assert all(name in line for name in np.asarray(PARAMETER_NAMES)[fixed])
     assert not any(name in line for name in np.asarray(PARAMETER_NAMES)[ident.estimated])
@@ -149,13 +154,13 @@ def test_well_excited_design_estimates_all_42(sample_robot, real_robot, rng):
 def test_nothing_identifiable_is_an_error_with_the_reason(sample_robot, sine_x_fit, real_robot):
     commanded = sine_x(sample_robot, 10.0).poses
     rng = np.random.default_rng(2)
-    with pytest.raises(CalibrationError, match=r"nothing can be identified to within 1e-05 mm: the "
-                                               r"best-determined parameter alone has a standard "
-                                               r"uncertainty of [0-9.e-]+ mm"):
+    with pytest.raises(CalibrationError, match=r"nothing can be identified usefully: with the noise of "
+                                               r"these runs, estimating any parameter would make the "
+                                               r"expected error over the workspace larger"):
         calibrate(sample_robot, measured(sample_robot, real_robot, commanded, rng),
                   command_lengths(sample_robot, commanded),
                   np.broadcast_to(np.diag(TOUR_SIGMA**2), (len(commanded), 6, 6)),
-                  CalibrationConfig(max_uncertainty_mm=1e-5))
+                  CalibrationConfig(typical_error_mm=1e-4))
 
 
 # ---------------------------------------------------------------- CLI, as the tour runs it
@@ -215,9 +220,9 @@ def test_cli_fails_only_when_nothing_can_be_identified(sine_campaign, sample_rob
     out = tmp_path / "calibrated.toml"
     result = CliRunner().invoke(metro, [
         "calibrate", str(sine_campaign), "--runs", "sine10", "--robot", str(sample_robot_path),
-        "-o", str(out), "--max-uncertainty-mm", "1e-5"])
+        "-o", str(out), "--typical-error-mm", "1e-4"])
     assert result.exit_code != 0
     assert "Traceback" not in result.output
     message = [line for line in result.output.splitlines() if line.strip()]
-    assert message[-1].startswith("Error: nothing can be identified to within 1e-05 mm")
+    assert message[-1].startswith("Error: nothing can be identified usefully")
     assert not out.exists()
