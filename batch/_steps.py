@@ -263,7 +263,7 @@ def calibrate_robot(campaign_path: Path, run_names: list[str], validate_names: l
     outcome.write(target)
     outcome.store(campaign_path, "campaign")
     ident = outcome.result.identifiability
-    detail = f"rank {ident.rank}/42 from {len(run_names)} run(s)"
+    detail = f"rank {ident.rank}/42, {ident.n_estimated} estimated, from {len(run_names)} run(s)"
     if outcome.validation is not None:
         detail += (f"; held-out position MAE {outcome.validation.before.position_mae_mm:.4g} -> "
                    f"{outcome.validation.after.position_mae_mm:.4g} mm")

@@ -278,6 +278,22 @@ def _leg_null_combinations(design_raw: np.ndarray, rcond: float) -> tuple[str, .
 
 
 @dataclass(frozen=True)
+class _Fit:
+    """Outcome of :func:`fit_subset` (internal)."""
+
+    parameters: np.ndarray
+    covariance: np.ndarray
+    standard_uncertainty: np.ndarray
+    identifiability: Identifiability
+    converged: bool
+    evaluations: int
+    reason: str
+    rms_before: float
+    rms_after: float
+    chi2_reduced: float
+
+
+@dataclass(frozen=True)
 class CalibrationResult:
     """The identified geometry and what the data say about it.
 
@@ -292,8 +308,9 @@ class CalibrationResult:
         a position-only calibration appends the SMR offset (3, platform frame).
         Parameters fixed at nominal are exactly 0.
     standard_uncertainty : numpy.ndarray, shape (K,)
-        Standard uncertainties in mm of the parameters identifiable on their own;
-        NaN for the others (their value is part of a combination).
+        Standard uncertainties in mm of the parameters identifiable on their own,
+        when only the null space was fixed; NaN otherwise (the value is part of a
+        combination, or conditional on identifiable directions held at nominal).
     covariance : numpy.ndarray, shape (K, K)
         Covariance of the estimated parameters given the fixed ones at nominal
         (zero rows/columns for the fixed).
@@ -336,6 +353,19 @@ class CalibrationResult:
     parameter_names: tuple[str, ...] = PARAMETER_NAMES
     measurement: str = "pose"
     smr_offset_mm: np.ndarray | None = None
+
+    @classmethod
+    def from_fit(cls, nominal: StewartPlatform, fit: _Fit, weighted: bool, n_poses: int,
+                 names: tuple[str, ...] = PARAMETER_NAMES, measurement: str = "pose",
+                 smr_offset_mm: np.ndarray | None = None) -> CalibrationResult:
+        """Build the result of a :func:`fit_subset` run (the robot from the first 42 parameters)."""
+        return cls(nominal=nominal, robot=with_parameters(nominal, fit.parameters[:N_PARAMETERS]),
+                   parameters=fit.parameters, standard_uncertainty=fit.standard_uncertainty,
+                   covariance=fit.covariance, identifiability=fit.identifiability,
+                   converged=fit.converged, iterations=fit.evaluations, reason=fit.reason,
+                   rms_residual_before_mm=fit.rms_before, rms_residual_after_mm=fit.rms_after,
+                   chi2_reduced=fit.chi2_reduced, weighted=weighted, n_poses=n_poses,
+                   parameter_names=names, measurement=measurement, smr_offset_mm=smr_offset_mm)
 
     @property
     def conditional_uncertainty(self) -> np.ndarray:
@@ -453,16 +483,21 @@ class CalibrationResult:
             tmp.write_text(text, encoding="utf-8")
 
 
-def _check_inputs(poses: ArrayLike, lengths: ArrayLike, covariance: ArrayLike | None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    poses = check_poses(poses, "measured poses")
+def _check_lengths(lengths: ArrayLike, count: int) -> np.ndarray:
+    """Commanded leg lengths as a finite (count, 6) array, or a CalibrationError naming the row."""
     lengths = np.atleast_2d(np.asarray(lengths, dtype=float))
-    if lengths.shape != poses.shape:
-        raise CalibrationError(f"commanded lengths: expected shape {poses.shape}, "
-                               f"got {lengths.shape}")
+    if lengths.shape != (count, 6):
+        raise CalibrationError(f"commanded lengths: expected shape ({count}, 6), got {lengths.shape}")
     if not np.all(np.isfinite(lengths)):
         bad = int(np.flatnonzero(~np.all(np.isfinite(lengths), axis=1))[0])
         raise CalibrationError(f"commanded lengths: row {bad} holds a non-finite value")
+    return lengths
+
+
+def _check_inputs(poses: ArrayLike, lengths: ArrayLike, covariance: ArrayLike | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    poses = check_poses(poses, "measured poses")
+    lengths = _check_lengths(lengths, poses.shape[0])
     cov = None
     if covariance is not None:
         cov = np.asarray(covariance, dtype=float)
@@ -475,22 +510,6 @@ def _check_inputs(poses: ArrayLike, lengths: ArrayLike, covariance: ArrayLike | 
     if poses.shape[0] < 7:
         raise CalibrationError(f"calibration needs at least 7 poses, got {poses.shape[0]}")
     return poses, lengths, cov
-
-
-@dataclass(frozen=True)
-class _Fit:
-    """Outcome of :func:`fit_subset` (internal)."""
-
-    parameters: np.ndarray
-    covariance: np.ndarray
-    standard_uncertainty: np.ndarray
-    identifiability: Identifiability
-    converged: bool
-    evaluations: int
-    reason: str
-    rms_before: float
-    rms_after: float
-    chi2_reduced: float
 
 
 _STOP_REASONS = {  # scipy.optimize.least_squares status -> words
@@ -579,8 +598,10 @@ def fit_subset(evaluate, design_w: np.ndarray, workspace_jac: np.ndarray, names:
         cov_sub = cov_sub * chi2
     covariance = np.zeros((n_params, n_params))
     covariance[np.ix_(ident.estimated, ident.estimated)] = cov_sub
-    sigma = np.where(ident.identifiable & ident.estimated,
-                     np.sqrt(np.maximum(np.diag(covariance), 0.0)), np.nan)
+    # a parameter's own uncertainty is known only when it is identifiable on its own and nothing but
+    # the null space was fixed: a fixed direction the runs do see biases every estimate it touches
+    known = ident.identifiable & ident.estimated & (ident.n_estimated == ident.rank)
+    sigma = np.where(known, np.sqrt(np.maximum(np.diag(covariance), 0.0)), np.nan)
     return _Fit(parameters=params, covariance=covariance, standard_uncertainty=sigma,
                 identifiability=ident, converged=bool(result.status > 0), evaluations=int(result.nfev),
                 reason=_STOP_REASONS.get(int(result.status), str(result.message)),
@@ -644,22 +665,7 @@ def calibrate(robot: StewartPlatform, measured_poses: ArrayLike, commanded_lengt
     fit = fit_subset(evaluate, whiten(np.zeros(design_raw.shape[:2]), design_raw)[1], workspace_jac,
                      PARAMETER_NAMES, config, white is not None,
                      _leg_null_combinations(design_raw, config.rcond), _GAUGE)
-    return CalibrationResult(
-        nominal=robot,
-        robot=with_parameters(robot, fit.parameters),
-        parameters=fit.parameters,
-        standard_uncertainty=fit.standard_uncertainty,
-        covariance=fit.covariance,
-        identifiability=fit.identifiability,
-        converged=fit.converged,
-        iterations=fit.evaluations,
-        reason=fit.reason,
-        rms_residual_before_mm=fit.rms_before,
-        rms_residual_after_mm=fit.rms_after,
-        chi2_reduced=fit.chi2_reduced,
-        weighted=white is not None,
-        n_poses=int(poses.shape[0]),
-    )
+    return CalibrationResult.from_fit(robot, fit, white is not None, int(poses.shape[0]))
 
 
 # ---------------------------------------------------------------- validation
@@ -724,9 +730,10 @@ class CalibrationValidation:
 
     Attributes
     ----------
-    before : PoseErrorStats
-        ``measured - commanded``.
-    after : PoseErrorStats
+    before : PoseErrorStats or PointErrorStats
+        ``measured - commanded`` (position-only: measured positions against the
+        nominal model).
+    after : PoseErrorStats or PointErrorStats
         ``measured - predicted by the calibrated model``.
     n_poses : int
     """

@@ -35,6 +35,8 @@ from ._identification import (
     CalibrationConfig,
     CalibrationError,
     CalibrationResult,
+    CalibrationValidation,
+    _check_lengths,
     _residuals_and_jacobian,
     command_lengths,
     fit_subset,
@@ -119,13 +121,7 @@ def _check(positions: ArrayLike, lengths: ArrayLike, covariance: ArrayLike | Non
     if not np.all(np.isfinite(points)):
         bad = int(np.flatnonzero(~np.all(np.isfinite(points), axis=1))[0])
         raise CalibrationError(f"measured positions: row {bad} holds a non-finite value")
-    lengths = np.atleast_2d(np.asarray(lengths, dtype=float))
-    if lengths.shape != (points.shape[0], 6):
-        raise CalibrationError(f"commanded lengths: expected shape ({points.shape[0]}, 6), "
-                               f"got {lengths.shape}")
-    if not np.all(np.isfinite(lengths)):
-        bad = int(np.flatnonzero(~np.all(np.isfinite(lengths), axis=1))[0])
-        raise CalibrationError(f"commanded lengths: row {bad} holds a non-finite value")
+    lengths = _check_lengths(lengths, points.shape[0])
     cov = None
     if covariance is not None:
         cov = np.asarray(covariance, dtype=float)
@@ -212,26 +208,9 @@ def calibrate_positions(robot: StewartPlatform, measured_positions: ArrayLike,
                                    workspace)[1].reshape(-1, n_params)
     fit = fit_subset(evaluate, design_w, workspace_jac, POSITION_PARAMETER_NAMES, config,
                      white is not None, (), _POSITION_GAUGE)
-    params = fit.parameters
-    return CalibrationResult(
-        nominal=robot,
-        robot=with_parameters(robot, params[:N_PARAMETERS]),
-        parameters=params,
-        standard_uncertainty=fit.standard_uncertainty,
-        covariance=fit.covariance,
-        identifiability=fit.identifiability,
-        converged=fit.converged,
-        iterations=fit.evaluations,
-        reason=fit.reason,
-        rms_residual_before_mm=fit.rms_before,
-        rms_residual_after_mm=fit.rms_after,
-        chi2_reduced=fit.chi2_reduced,
-        weighted=white is not None,
-        n_poses=int(points.shape[0]),
-        parameter_names=POSITION_PARAMETER_NAMES,
-        measurement="position",
-        smr_offset_mm=smr0 + params[N_PARAMETERS:],
-    )
+    return CalibrationResult.from_fit(robot, fit, white is not None, int(points.shape[0]),
+                                      POSITION_PARAMETER_NAMES, "position",
+                                      smr0 + fit.parameters[N_PARAMETERS:])
 
 
 @dataclass(frozen=True)
@@ -261,30 +240,8 @@ class PointErrorStats:
                 "position_max_mm": self.position_max_mm}
 
 
-@dataclass(frozen=True)
-class PositionValidation:
-    """One point's predicted positions on held-out data, before and after calibration.
-
-    Attributes
-    ----------
-    before : PointErrorStats
-        ``|measured - nominal model|`` (nominal geometry, the first SMR estimate).
-    after : PointErrorStats
-        ``|measured - calibrated model|``.
-    n_poses : int
-    """
-
-    before: PointErrorStats
-    after: PointErrorStats
-    n_poses: int
-
-    def as_dict(self) -> dict:
-        """JSON-serialisable form."""
-        return {"n_poses": self.n_poses, "before": self.before.as_dict(), "after": self.after.as_dict()}
-
-
 def validate_positions(result: CalibrationResult, commanded: ArrayLike, measured_positions: ArrayLike
-                       ) -> PositionValidation:
+                       ) -> CalibrationValidation:
     """Compare held-out measured positions with the nominal and the calibrated model.
 
     Parameters
@@ -297,7 +254,9 @@ def validate_positions(result: CalibrationResult, commanded: ArrayLike, measured
 
     Returns
     -------
-    PositionValidation
+    CalibrationValidation
+        With :class:`PointErrorStats` before (nominal geometry, the first SMR
+        estimate) and after.
     """
     if result.measurement != "position" or result.smr_offset_mm is None:
         raise CalibrationError("validate_positions: expected a position-only calibration")
@@ -309,5 +268,5 @@ def validate_positions(result: CalibrationResult, commanded: ArrayLike, measured
                             axis=1)
     after = np.linalg.norm(points - position_model(result.nominal, lengths, result.parameters, first_smr,
                                                    commanded)[0], axis=1)
-    return PositionValidation(before=PointErrorStats.from_distances(before),
-                              after=PointErrorStats.from_distances(after), n_poses=int(points.shape[0]))
+    return CalibrationValidation(before=PointErrorStats.from_distances(before),
+                                 after=PointErrorStats.from_distances(after), n_poses=int(points.shape[0]))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,6 +34,7 @@ from metro.kinematics import (
     validate_positions,
 )
 
+SAMPLE = Path(__file__).resolve().parent.parent / "sample_data"
 SMR_MM = np.array([120.0, -40.0, 60.0])  # the reflector's nest on the platform (platform frame)
 SIGMA_MM = 0.01
 TRACKER = "/work/shared/real-data/tracker/ipa_Series_D_measurements_iso_cubes.csv"
@@ -84,8 +86,10 @@ def test_position_jacobian_matches_central_differences(sample_robot, rng):
     np.testing.assert_allclose(jac, numeric, atol=1e-6)
 
 
-@pytest.fixture
-def position_fit(sample_robot, real_robot):
+@pytest.fixture(scope="module")
+def position_fit():
+    sample_robot = StewartPlatform.from_toml(SAMPLE / "robots" / "lab_hexapod.toml")
+    real_robot = GeometricErrors.from_toml(SAMPLE / "errors" / "paper_table1.toml").apply(sample_robot)
     rng = np.random.default_rng(26)
     commanded = sample_reachable_poses(sample_robot, 200, rng, rotation_deg=6.0)
     points = smr_positions(sample_robot, real_robot, commanded, rng)

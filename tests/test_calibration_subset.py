@@ -10,6 +10,7 @@ worse on poses the runs never visited.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,6 +35,7 @@ from metro.kinematics._identification import _residuals_and_jacobian
 
 # per-pose standard uncertainty of the tour's simulated photogrammetry (median of its
 # pose covariances: x, y, z in mm; alpha, beta, gamma in deg)
+SAMPLE = Path(__file__).resolve().parent.parent / "sample_data"
 TOUR_SIGMA = np.array([0.044, 0.044, 0.023, 0.0068, 0.0068, 0.0117])
 
 
@@ -53,14 +55,22 @@ def mean_position_error(real, nominal, model, commanded):
                                         axis=1)))
 
 
+@pytest.fixture(scope="module")
+def repo_robots():
+    """The sample robot and the same robot with Table 1's errors (module scope: the fits are shared)."""
+    nominal = StewartPlatform.from_toml(SAMPLE / "robots" / "lab_hexapod.toml")
+    return nominal, GeometricErrors.from_toml(SAMPLE / "errors" / "paper_table1.toml").apply(nominal)
+
+
 @pytest.fixture
 def real_robot(sample_robot, repo):
     errors = GeometricErrors.from_toml(repo / "sample_data" / "errors" / "paper_table1.toml")
     return errors.apply(sample_robot)
 
 
-@pytest.fixture
-def sine_x_fit(sample_robot, real_robot):
+@pytest.fixture(scope="module")
+def sine_x_fit(repo_robots):
+    sample_robot, real_robot = repo_robots
     rng = np.random.default_rng(11)
     commanded = np.concatenate([sine_x(sample_robot, a).poses for a in (10.0, 30.0, 50.0)])
     cov = np.broadcast_to(np.diag(TOUR_SIGMA**2), (len(commanded), 6, 6))
