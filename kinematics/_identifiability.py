@@ -143,17 +143,22 @@ def select_parameters(design_w: np.ndarray, rank: int, workspace_jac: np.ndarray
     estimated = np.zeros(n_params, dtype=bool)
     if rank == 0:
         return estimated, math.nan, np.zeros(1)
-    _, upper, order = scipy.linalg.qr(design_w, mode="economic", pivoting=True)
-    work = workspace_jac[:, order]  # -> (L, K), columns in pivoted order
-    rows = max(work.shape[0], 1)
+    # Only small matrices from here on: scipy's multithreaded BLAS is ~100x slower on tall thin
+    # ones when the cores are shared (pivoted QR of 900 x 42: 1.3 s), numpy's QR is not.  The
+    # pivoted QR of R0 (J = Q0 R0) has J's pivots; ||W X|| = ||R_W X|| with W = Q_W R_W.
+    _, upper, order = scipy.linalg.qr(np.linalg.qr(design_w, mode="r"), pivoting=True)
+    work = np.linalg.qr(workspace_jac[:, order], mode="r")  # -> (K, K), pivoted column order
+    rows = max(workspace_jac.shape[0], 1)
+    # leading blocks of an upper-triangular inverse are the inverses of the leading blocks
+    inverse = np.linalg.inv(upper[:rank, :rank])
     risk = np.empty(rank + 1)
     risk[0] = typical_error_mm**2 * float(np.sum(work**2)) / rows
     for size in range(1, rank + 1):
-        inv = scipy.linalg.solve_triangular(upper[:size, :size], np.eye(size))  # R_k^-1
-        moved = -np.eye(n_params)[:, :]  # M_S - I, pivoted coordinates -> (K, K)
-        moved[:size] += inv @ upper[:size]
-        bias = typical_error_mm**2 * float(np.sum((work @ moved) ** 2))
-        noise = residual_scale**2 * float(np.sum((work[:, :size] @ inv) ** 2))
+        inv = inverse[:size, :size]  # R_k^-1
+        moved = -np.eye(n_params)  # M_S - I in pivoted coordinates -> (K, K)
+        moved[:size] += np.einsum("ij,jk->ik", inv, upper[:size])
+        bias = typical_error_mm**2 * float(np.sum(np.einsum("ij,jk->ik", work, moved) ** 2))
+        noise = residual_scale**2 * float(np.sum(np.einsum("ij,jk->ik", work[:, :size], inv) ** 2))
         risk[size] = (bias + noise) / rows
     keep = int(np.argmin(risk))
     estimated[order[:keep]] = True
