@@ -11,7 +11,9 @@ from ._progress import Activity
                       "  metro calibrate lab.h5 --runs sine_x_10,sine_x_30,circle_xy_50 \\\n"
                       "      --robot robot.toml -o calibrated.toml\n"
                       "  metro calibrate lab.h5 --runs sine_x_10,sine_x_30 --robot robot.toml \\\n"
-                      "      -o calibrated.toml --validate-runs sine_x_20 --json calibration.json")
+                      "      -o calibrated.toml --validate-runs sine_x_20 --json calibration.json\n"
+                      "  metro calibrate lab.h5 --runs smr_grid --robot robot.toml -o calibrated.toml \\\n"
+                      "      --positions")
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--runs", required=True, metavar="R1,R2,...", help="Runs used for the identification.")
 @click.option("--robot", "robot_path", required=True, type=click.Path(exists=True, dir_okay=False),
@@ -27,7 +29,15 @@ from ._progress import Activity
               help="Relative singular-value threshold of the rank decision.")
 @click.option("--leg-sigma-mm", type=float, default=0.0, show_default=True,
               help="Actuator noise (standard uncertainty) added to the propagated pose covariance.")
+@click.option("--typical-error-mm", type=float, default=2.0, show_default=True,
+              help="Typical size of the robot's geometric errors (joint positions, leg zeros): a "
+                   "parameter is estimated only where that lowers the expected error over the "
+                   "workspace; the others stay at nominal.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the suggestion candidates.")
+@click.option("--positions", is_flag=True,
+              help="Calibrate from the measured positions of each run's single target (a 3-DoF laser "
+                   "tracker's SMR, in the robot base frame) instead of poses; the SMR's offset on the "
+                   "platform is identified too.")
 @click.option("--store/--no-store", default=True, show_default=True,
               help="Also store the result in CAMPAIGN under /calibration/NAME (read by metro report).")
 @click.option("--name", help="Group name under /calibration [default: the output file's stem].")
@@ -35,12 +45,16 @@ from ._progress import Activity
               help="Write (and store) the result even when the fit did not converge.")
 def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_path: str | None,
               validate_runs: str | None, suggest: int, rcond: float, leg_sigma_mm: float,
-              seed: int, store: bool, name: str | None, allow_unconverged: bool) -> None:
+              typical_error_mm: float, seed: int, positions: bool, store: bool, name: str | None,
+              allow_unconverged: bool) -> None:
     """Calibrate ROBOT from measured poses and commanded leg lengths in CAMPAIGN.
 
     Levenberg-Marquardt on the IK residuals of the runs' valid frames, weighted by
     the pose covariances; reports rank, condition number, the non-identifiable
-    parameter combinations and the parameters' standard uncertainties.
+    parameter combinations and the parameters' standard uncertainties.  Parameters
+    the runs cannot identify, or whose estimate would make the workspace worse,
+    stay at their nominal values (one line names them); it fails only when nothing
+    can be identified.
     """
     from pathlib import Path
 
@@ -48,22 +62,37 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
 
     if name is not None and (not name or "/" in name):
         raise click.ClickException(f"--name: expected a group name without '/', got {name!r}")
-    config = kinematics.CalibrationConfig(rcond=rcond, leg_sigma_mm=leg_sigma_mm)
+    if not typical_error_mm > 0.0:
+        raise click.ClickException(f"--typical-error-mm: expected a value > 0, got {typical_error_mm:g}")
+    try:
+        config = kinematics.CalibrationConfig(rcond=rcond, leg_sigma_mm=leg_sigma_mm,
+                                              typical_error_mm=typical_error_mm)
+    except kinematics.CalibrationError as exc:
+        raise click.ClickException(str(exc)) from None
     held = workflows.parse_run_list(validate_runs, "--validate-runs") if validate_runs else []
     with Activity("calibrate", "identifying the geometric parameters"):
         outcome = workflows.calibrate_campaign(campaign, workflows.parse_run_list(runs, "--runs"), robot_path,
-                                               validate_runs=held, config=config, suggest=suggest, seed=seed)
+                                               validate_runs=held, config=config, suggest=suggest, seed=seed,
+                                               positions=positions)
     result = outcome.result
     ident = result.identifiability
-    click.echo(f"{result.n_poses} poses from {len(outcome.runs)} run(s), "
+    what = "poses" if result.measurement == "pose" else "positions of one point"
+    click.echo(f"{result.n_poses} {what} from {len(outcome.runs)} run(s), "
                f"{'covariance-weighted' if result.weighted else 'unweighted'}; {result.reason} "
-               f"after {result.iterations} iterations")
-    click.echo(f"rank {ident.rank}/42, condition number {ident.condition_number:.3g}; RMS leg residual "
+               f"after {result.iterations} evaluations")
+    n_params = len(result.parameter_names)
+    residual = "leg" if result.measurement == "pose" else "position"
+    click.echo(f"rank {ident.rank}/{n_params}, {ident.n_estimated} parameters estimated (condition number "
+               f"{ident.subset_condition_number:.3g}); RMS {residual} residual "
                f"{result.rms_residual_before_mm:.4g} -> {result.rms_residual_after_mm:.4g} mm, "
                f"chi2/dof {result.chi2_reduced:.3g}")
-    if ident.null_combinations:
-        click.echo(f"{len(ident.null_combinations)} non-identifiable combinations (kept nominal), e.g. "
-                   f"{ident.null_combinations[0]}")
+    if result.measurement == "position":
+        click.echo(f"positions only: {ident.gauge}")
+    if ident.statement():
+        click.echo(ident.statement())
+    if result.smr_offset_mm is not None:
+        smr = ", ".join(f"{v:.4g}" for v in result.smr_offset_mm)
+        click.echo(f"SMR offset (platform frame, in the frame the fixed parameters define): ({smr}) mm")
     if outcome.validation is not None:
         val = outcome.validation
         click.echo(f"validation on {', '.join(outcome.validation_runs)} ({val.n_poses} poses): position "
@@ -74,7 +103,7 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
                    f"-> {s.min_singular_after:.3g} (in the JSON summary)")
     if not result.converged and not allow_unconverged:
         raise click.ClickException(f"calibration did NOT converge ({result.reason} after {result.iterations} "
-                                   f"iterations); nothing written (--allow-unconverged keeps the result)")
+                                   f"evaluations); nothing written (--allow-unconverged keeps the result)")
     outcome.write(output, summary_path)
     click.echo(f"wrote {output}" + (f" and {summary_path}" if summary_path else ""))
     if store:
@@ -82,4 +111,4 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
         click.echo(f"stored {group} in {campaign}")
     if not result.converged:
         click.echo(f"warning: calibration did NOT converge ({result.reason} after {result.iterations} "
-                   f"iterations); the result was kept as asked")
+                   f"evaluations); the result was kept as asked")

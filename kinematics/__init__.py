@@ -32,6 +32,15 @@ from ._identification import (
 )
 from ._layout import TargetLayout
 from ._poses import check_poses
+from ._position_calibration import (
+    MIN_POSITION_POSES,
+    POSITION_PARAMETER_NAMES,
+    SMR_NAMES,
+    PointErrorStats,
+    calibrate_positions,
+    position_model,
+    validate_positions,
+)
 from ._robot import StewartPlatform, WorkspaceCheck
 from ._simulate import (
     CameraSetup,
@@ -47,6 +56,9 @@ from ._trajectory import TRAJECTORY_COLUMNS, Trajectory
 
 __all__ = [
     "AXES",
+    "MIN_POSITION_POSES",
+    "POSITION_PARAMETER_NAMES",
+    "SMR_NAMES",
     "N_GEOMETRIC_PARAMETERS",
     "PARAMETER_NAMES",
     "PLANES",
@@ -62,6 +74,7 @@ __all__ = [
     "KinematicsError",
     "NonGeometricEffects",
     "PoseErrorStats",
+    "PointErrorStats",
     "PoseSuggestion",
     "RobotDescriptionError",
     "SimulationResult",
@@ -72,6 +85,7 @@ __all__ = [
     "TrajectoryError",
     "WorkspaceCheck",
     "calibrate",
+    "calibrate_positions",
     "check_poses",
     "circle_trajectory",
     "figure_eight_trajectory",
@@ -80,6 +94,7 @@ __all__ = [
     "gravity_leg_forces",
     "load_trajectory",
     "play_operator",
+    "position_model",
     "predict_reached_poses",
     "sample_reachable_poses",
     "sample_data_dir",
@@ -89,6 +104,7 @@ __all__ = [
     "suggest_poses",
     "trajectory_from_spec",
     "validate_calibration",
+    "validate_positions",
     "with_parameters",
     "write_ground_truth",
 ]
