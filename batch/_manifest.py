@@ -395,7 +395,7 @@ class Manifest:
     plan : ProcessingPlan
     certificate : dict
         ``[certificate]``: metadata the report's certificate prints (reviewer,
-        robot_serial, instrument_serial, certificate, temperature_c, ...; the fields
+        robot_serial, instrument_serial, instrument_certificate, temperature_c, ...; the fields
         of ``metro annotate``).
     specification : dict
         ``[specification]``: limits named after ISO 9283 characteristics
@@ -642,7 +642,7 @@ def _certificate(table: _Table) -> dict[str, Any]:
 
     for name in table.values:
         table.seen.add(name)
-        if name not in workflows.ANNOTATION_FIELDS:
+        if workflows.RENAMED_FIELDS.get(name, name) not in workflows.ANNOTATION_FIELDS:
             table.fail(f"unknown key (known: {', '.join(workflows.ANNOTATION_FIELDS)})", name)
     try:
         return workflows.check_annotations(table.values)

@@ -18,13 +18,15 @@ from ._characteristics import characteristics
 from ._context import Context
 from ._inputs import ReportInputs
 from ._model import Report
-from ._sec_certificate import certificate, report_number, robot_toml_of
+from ._assess import assessments
+from ._sec_certificate import certificate, certificate_fields, certificate_number, robot_toml_of
 from ._sec_method import budget, method
 from ._sec_models import calibration, compensation, models
 from ._sec_refinement import refinement
 from ._sec_runs import provenance, run_details
 from ._sec_summary import summary
 from ._spec import Specification
+from ._warnings import report_warnings
 
 
 def specification_of(inputs: ReportInputs, spec: Specification | None = None) -> Specification:
@@ -72,9 +74,11 @@ def build_report_from_inputs(inputs: ReportInputs, title: str | None = None,
     created = created_utc or _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     ctx = Context(inputs, specification_of(inputs, spec))
     results = characteristics(ctx)
-    cert = certificate(ctx, results, created)
+    rows = assessments(ctx, results)
+    cert, continued = certificate(ctx, results, created, rows)
     sections = tuple(s for s in (
         cert,
+        continued,
         summary(ctx, results),
         method(ctx),
         budget(ctx, results),
@@ -85,10 +89,12 @@ def build_report_from_inputs(inputs: ReportInputs, title: str | None = None,
         run_details(ctx),
         provenance(ctx, created),
     ) if s is not None)
-    campaign = str(inputs.metadata.get("campaign", "")) or inputs.campaign_path
+    campaign = str(inputs.metadata.get("campaign", ""))
     names = [r.name for r in inputs.runs]
     kind = "single-run report" if len(names) == 1 else f"campaign report, {len(names)} runs"
-    return Report(title=title or f"Test report: {campaign}",
+    fields = certificate_fields(ctx)
+    return Report(title=title or (f"Test report: {campaign}" if campaign else "Test report"),
                   subtitle=f"{kind} · metro {software_version()}", sections=sections,
                   numbers=dict(ctx.num.values), created_utc=created,
-                  certificate_number=report_number(ctx, created))
+                  certificate_number=certificate_number(ctx), draft=fields["reviewer"] == "not stated",
+                  assessments=tuple(rows), fields=fields, warnings=tuple(report_warnings(ctx)))

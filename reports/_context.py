@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._exceptions import ReportError
-from ._format import format_value
+from ._format import format_measurement, format_value
 from ._inputs import ReportInputs, RunInput
 from ._iso9283 import PathPerformance, PosePerformance, is_pose_test, path_performance, pose_performance
 from ._metrics import ErrorStatistics
@@ -43,6 +43,13 @@ class Numbers:
         text = format_value(value, unit)
         self.values[key] = text
         return text
+
+    def measurement(self, key: str, value: float | None, expanded_u: float | None,
+                    unit: str) -> tuple[str, str]:
+        """Format a value and its U (k = 2) after GUM 7.2.6; recorded as ``key/value`` and ``key/U``."""
+        value_text, u_text = format_measurement(value, expanded_u, unit)
+        self.values[f"{key}/value"], self.values[f"{key}/U"] = value_text, u_text
+        return value_text, u_text
 
 
 def attr(run: RunInput, *keys: str) -> Any:

@@ -1,7 +1,8 @@
 """The one function that turns a reported number into text.
 
 Every number a report shows (HTML tables, PDF tables, summary lines) goes through
-:func:`format_value`, so the two renderings print identical strings.
+:func:`format_value`, so the two renderings print identical strings; a measured value
+with its expanded uncertainty goes through :func:`format_measurement` (GUM 7.2.6).
 """
 
 from __future__ import annotations
@@ -111,3 +112,65 @@ def format_value(value: float | int | None, unit: str = "1") -> str:
     if float(text) == 0.0:
         text = text.lstrip("-")
     return text
+
+
+def _decimals_of_u(expanded_u: float) -> int:
+    """Decimal places that leave U with two significant digits (negative: tens, hundreds...)."""
+    return 1 - math.floor(math.log10(abs(expanded_u)))
+
+
+def _rounded(number: float, decimals: int) -> str:
+    """``number`` rounded half up to ``decimals`` places (negative: to tens...), no "-0"."""
+    from decimal import ROUND_HALF_UP, Decimal
+
+    quantum = Decimal(1).scaleb(-decimals)
+    text = format(Decimal(repr(float(number))).quantize(quantum, rounding=ROUND_HALF_UP), "f")
+    if decimals < 0:
+        text = format(Decimal(text).to_integral_value(), "f")
+    if float(text) == 0.0:
+        text = text.lstrip("-")
+    return text
+
+
+def format_measurement(value: float | None, expanded_u: float | None, unit: str = "1") -> tuple[str, str]:
+    """Format a measured value and its expanded uncertainty U after GUM (JCGM 100:2008) 7.2.6.
+
+    U is given with at most two significant digits and the value to the same
+    decimal place, both rounded half up (U = 0.0951 -> ``0.095``, 0.0996 ->
+    ``0.10``).  The one rounding of value ± U for every rendering (PDF, HTML,
+    DCC): a report never prints more digits than its uncertainty supports.
+
+    Parameters
+    ----------
+    value : float or None
+        The measured value.
+    expanded_u : float or None
+        Its expanded uncertainty U, same unit.  Without a finite, positive U the
+        value is printed by :func:`format_value` and U as ``"n/a"``.
+    unit : str
+        Unit, for the fallback of :func:`format_value`.
+
+    Returns
+    -------
+    tuple of str
+        (value, U), without units; ``"n/a"`` for what is unknown.
+
+    Examples
+    --------
+    >>> format_measurement(1.97443, 0.09613, "mm")
+    ('1.974', '0.096')
+    >>> format_measurement(1.97443, 0.0996, "mm")
+    ('1.97', '0.10')
+    >>> format_measurement(1234.5, 153.0, "mm")
+    ('1230', '150')
+    """
+    u = float("nan") if expanded_u is None else float(expanded_u)
+    known = value is not None and math.isfinite(float(value))
+    if not (math.isfinite(u) and u > 0.0):
+        return (format_value(value, unit) if known else "n/a"), "n/a"
+    decimals = _decimals_of_u(u)
+    u_text = _rounded(u, decimals)
+    if _decimals_of_u(float(u_text)) != decimals:      # 0.0996 -> 0.100: two digits are 0.10
+        decimals = _decimals_of_u(float(u_text))
+        u_text = _rounded(u, decimals)
+    return (_rounded(float(value), decimals) if known else "n/a"), u_text

@@ -14,9 +14,9 @@ from pathlib import Path
 from metro.core import atomic_path, software_version
 
 from ._figures import svg_of
-from ._model import Report
+from ._model import DRAFT_MARK, Report
 
-_NUMBER = re.compile(r"^[-+]?(\d+(\.\d*)?|n/a)$")
+_NUMBER = re.compile(r"^([-+]?(\d+(\.\d*)?|n/a)|—)$")
 _HASH = re.compile(r"^[0-9a-f]{64}$")
 
 
@@ -80,7 +80,7 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
     template = _environment().get_template("report.html.j2")
     return template.render(report=report, css=css, svgs=svgs, figure_numbers=numbers,
                            table_numbers=table_numbers,
-                           classify=_classify, version=software_version())
+                           classify=_classify, version=software_version(), draft_mark=DRAFT_MARK)
 
 
 def write_html(report: Report, path: str | Path,

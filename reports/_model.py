@@ -33,6 +33,13 @@ class KeyValues:
 
 
 @dataclass(frozen=True)
+class Columns:
+    """Key-value lists set side by side (page 1: item tested beside the instrument)."""
+
+    blocks: tuple[KeyValues, ...]
+
+
+@dataclass(frozen=True)
 class HeaderCell:
     """A table header cell spanning ``span`` columns."""
 
@@ -111,7 +118,69 @@ class Figure:
     size_in: tuple[float, float] = (7.0, 4.2)
 
 
-Block = Paragraph | KeyValues | Table | Figure
+@dataclass(frozen=True)
+class Assessment:
+    """One specification limit on the certificate: assessed, or not assessed and why.
+
+    The certificate's results table, its verdict and a DCC are made from these.
+
+    Attributes
+    ----------
+    key : str
+        Characteristic key (``AT_p_mm``; see ``reports.CHARACTERISTICS``).
+    characteristic : str
+        Its name in words with the ISO 9283 symbol: ``Path accuracy (AT_p)``.
+    group : str
+        Robot state: ``as found`` or ``after compensation``.
+    unit : str
+        ``mm`` or ``deg``.
+    limit : float or None
+        Upper limit; ``None`` for a headline value shown without a specification.
+    value, expanded_u : float
+        Measured value and its U (k = 2); NaN when not assessed (or U unknown).
+    value_text, u_text, limit_text : str
+        As printed (:func:`reports.format_measurement`), without the unit.
+    decision : str
+        ``pass``, ``fail``, ``not proven``, ``no limit`` or ``not assessed``.
+    reason : str
+        Why it was not assessed (empty when assessed).
+    run : str
+        The measured run that gave the value (the worst of the group).
+    cycles : int
+        Cycles n of that run (0 when not assessed).
+    source : str
+        For ``after compensation``: which compensation and of which run the measured
+        run executed (``dual-loop compensation of run sine_x_20``); else empty.
+    """
+
+    key: str
+    characteristic: str
+    group: str
+    unit: str
+    limit: float | None
+    value: float
+    expanded_u: float
+    value_text: str
+    u_text: str
+    limit_text: str
+    decision: str
+    reason: str = ""
+    run: str = ""
+    cycles: int = 0
+    source: str = ""
+
+    @property
+    def assessed(self) -> bool:
+        """True when a value was measured for it."""
+        return self.decision != NOT_ASSESSED
+
+
+NOT_ASSESSED = "not assessed"
+NOT_STATED = "not stated"
+# printed at the top of every page (PDF, HTML) until a reviewer is named
+DRAFT_MARK = "DRAFT — not reviewed: no reviewer named, not valid as a certificate"
+
+Block = Paragraph | KeyValues | Columns | Table | Figure
 
 
 @dataclass(frozen=True)
@@ -147,6 +216,20 @@ class Report:
         Every key number by a stable name (``"run/sine_20/mae/x_mm"``), formatted as
         printed; the tests compare them with the rendered HTML and PDF text.
     created_utc : str
+    certificate_number : str
+        As stated (``metro annotate --certificate-number``); empty when not stated.
+    draft : bool
+        True until a reviewer is set: every page says DRAFT.
+    assessments : tuple of Assessment
+        Page 1's results: every specification limit (or, without one, the headline
+        characteristics), in the order printed.
+    fields : Mapping[str, str]
+        The certificate's fields by annotation name (``operator``, ``lab``,
+        ``instrument_serial``, ``payload_kg``, ``measurement_date`` ...) as printed:
+        ``"not stated"`` where nobody gave one.
+    warnings : tuple of str
+        Warnings page 1 repeats from the summary (calibration not converged or
+        ill-conditioned, a diverging refinement loop).
     """
 
     title: str
@@ -155,6 +238,10 @@ class Report:
     numbers: Mapping[str, str] = field(default_factory=dict)
     created_utc: str = ""
     certificate_number: str = ""
+    draft: bool = True
+    assessments: tuple[Assessment, ...] = ()
+    fields: Mapping[str, str] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
     def heading(self, section: Section) -> str:
         """Return the numbered heading of a section: ``2. Summary``, ``Appendix A. Details per run``.
@@ -162,12 +249,13 @@ class Report:
         The certificate (the first section) has no number.
         """
         index = self.sections.index(section)
-        if index == 0 and section.key == "certificate":
+        if section.key in ("certificate", "certificate-continued"):
             return section.title
         if section.appendix:
             letter = "ABCDEFGHIJ"[sum(s.appendix for s in self.sections[:index])]
             return f"Appendix {letter}. {section.title}"
-        number = sum(not s.appendix and s.key != "certificate" for s in self.sections[:index]) + 1
+        number = sum(not s.appendix and not s.key.startswith("certificate")
+                     for s in self.sections[:index]) + 1
         return f"{number}. {section.title}"
 
     def section(self, key: str) -> Section:

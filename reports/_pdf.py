@@ -33,13 +33,15 @@ from typing import Any
 
 from metro.core import atomic_path, software_version
 
+from ._format import iso_datetime
 from ._figures import RASTER_DPI, STYLE, Canvas, compact_svg, draw, svg_of
-from ._model import Figure, KeyValues, Paragraph, Report, Table
+from ._model import DRAFT_MARK, Columns, Figure, KeyValues, Paragraph, Report, Table
 
 PAGE_W_IN, PAGE_H_IN = 8.27, 11.69          # A4
 MARGIN_X_IN, MARGIN_TOP_IN, MARGIN_BOTTOM_IN = 0.7, 0.75, 0.8
 TEXT_W_IN = PAGE_W_IN - 2 * MARGIN_X_IN
 ACCENT, MUTED, WARN, RULE = "#1f4e79", "#555555", "#8a4b00", "#b0b0b0"
+DRAFT = "#b3261e"                           # the DRAFT mark of a certificate nobody reviewed
 BODY_PT, TABLE_PT, CAPTION_PT = 9.0, 7.5, 8.0
 CELL_PAD_IN = 0.06
 KEEP_WHOLE_TABLE_IN = 4.5
@@ -228,6 +230,7 @@ class _Layout:
             return
         style = {"body": {}, "verdict": {"weight": "bold", "color": ACCENT},
                  "warning": {"weight": "bold", "color": WARN},
+                 "draft": {"weight": "bold", "color": DRAFT},
                  "missing": {"color": WARN, "style": "italic"}}[block.style]
         lines = self.paragraph_lines(block.text, size, TEXT_W_IN - (0.15 if block.style == "verdict" else 0),
                                      style.get("weight", "normal"))
@@ -250,31 +253,61 @@ class _Layout:
             # a paragraph up to 3 in high is kept whole (see paragraph), a longer one may break
             height = len(self.paragraph_lines(block.text, BODY_PT)) * _line_h(BODY_PT)
             return height if height <= 3.0 else 3 * _line_h(BODY_PT)
-        if isinstance(block, Table | KeyValues):
+        if isinstance(block, Table | KeyValues | Columns):
             return 0.9
         return 0.3
 
-    def keyvalues(self, block: KeyValues) -> None:
+    def _keyvalue_lines(self, block: KeyValues, width: float) -> tuple[float, list[tuple[list, list, float]]]:
+        """Label width and, per item, its label lines, value lines and height, in a column ``width`` wide."""
         size = BODY_PT - 0.5
-        label_w = min(2.3, max(self.measure.line_width(k, size) for k, _ in block.items) + 0.15)
-        value_w = TEXT_W_IN - label_w
-        if block.caption:
-            self.flow.ensure(_line_h(size) * 3)
-            self.put_lines([block.caption], size, weight="bold")
+        label_w = min(2.3, 0.46 * width, max(self.measure.line_width(k, size) for k, _ in block.items) + 0.15)
+        out = []
         for label, value in block.items:
             label_lines = self.paragraph_lines(label, size, label_w - 0.1)
-            value_lines = self.paragraph_lines(value, size, value_w)
-            n = max(len(label_lines), len(value_lines))
-            height = n * _line_h(size) + 0.04
-            self.flow.ensure(height)
+            value_lines = self.paragraph_lines(value, size, width - label_w)
+            out.append((label_lines, value_lines, max(len(label_lines), len(value_lines)) * _line_h(size) + 0.025))
+        return label_w, out
+
+    def keyvalues(self, block: KeyValues, x0: float = MARGIN_X_IN, width: float = TEXT_W_IN,
+                  breaks: bool = True) -> float:
+        """Lay a key-value list out in the column from ``x0``; return the y below it.
+
+        ``breaks``: the list may move to a new page item by item (a list beside another
+        is placed whole, see :meth:`columns`).
+        """
+        size = BODY_PT - 0.5
+        label_w, items = self._keyvalue_lines(block, width)
+        if block.caption:
+            if breaks:
+                self.flow.ensure(_line_h(size) * 3)
+            self.flow.text(x0, self.flow.y, block.caption, size, weight="bold")
+            self.flow.y += _line_h(size)
+        for label_lines, value_lines, height in items:
+            if breaks:
+                self.flow.ensure(height)
             y0 = self.flow.y
             for i, line in enumerate(label_lines):
-                self.flow.text(MARGIN_X_IN, y0 + i * _line_h(size), line, size, color=MUTED)
+                self.flow.text(x0, y0 + i * _line_h(size), line, size, color=MUTED)
             for i, line in enumerate(value_lines):
-                self.flow.text(MARGIN_X_IN + label_w, y0 + i * _line_h(size), line, size)
+                self.flow.text(x0 + label_w, y0 + i * _line_h(size), line, size)
             self.flow.y = y0 + height
-            self.flow.line(MARGIN_X_IN, PAGE_W_IN - MARGIN_X_IN, self.flow.y - 0.02, 0.3)
-        self.flow.y += 0.12
+            self.flow.line(x0, x0 + width, self.flow.y - 0.015, 0.3)
+        self.flow.y += 0.1
+        return self.flow.y
+
+    def columns(self, block: Columns) -> None:
+        """Key-value lists side by side, each in its share of the text width, kept on one page."""
+        gap = 0.25
+        width = (TEXT_W_IN - gap * (len(block.blocks) - 1)) / len(block.blocks)
+        size = BODY_PT - 0.5
+        height = max(_line_h(size) * bool(kv.caption) + sum(h for *_, h in self._keyvalue_lines(kv, width)[1])
+                     for kv in block.blocks) + 0.1
+        self.flow.ensure(height)
+        top, bottom = self.flow.y, self.flow.y
+        for i, kv in enumerate(block.blocks):
+            self.flow.y = top
+            bottom = max(bottom, self.keyvalues(kv, MARGIN_X_IN + i * (width + gap), width, breaks=False))
+        self.flow.y = bottom
 
     def table(self, block: Table) -> None:
         from ._html import _classify
@@ -438,6 +471,10 @@ class _Layout:
             heading = self.report.heading(section)
             if index == 0 and section.key == "certificate":
                 self.title(heading)
+            elif section.key == "certificate-continued" and toc_page is None:
+                # page 2: the certificate's limits beyond page 1, before the contents
+                self.flow.new_page()
+                self.title(heading)
             else:
                 if toc_page is None:
                     # page 2: the contents, filled in below once every section has its page
@@ -455,6 +492,8 @@ class _Layout:
                     self.paragraph(block)
                 elif isinstance(block, KeyValues):
                     self.keyvalues(block)
+                elif isinstance(block, Columns):
+                    self.columns(block)
                 elif isinstance(block, Table):
                     self.table(block)
                 elif isinstance(block, Figure):
@@ -635,18 +674,41 @@ def _draw_page(fig, page: _Page, number: int, total: int, report: Report,
     footer_y = PAGE_H_IN - MARGIN_BOTTOM_IN + 0.35
     fig.add_artist(Line2D([fx(MARGIN_X_IN), fx(PAGE_W_IN - MARGIN_X_IN)], [fy(footer_y - 0.08)] * 2,
                           linewidth=0.4, color=RULE, transform=fig.transFigure))
-    page_text.add({"x": MARGIN_X_IN, "y": footer_y, "s": f"{report.title} · metro {software_version()}",
+    issued = f" · issued {iso_datetime(report.created_utc)}" if report.created_utc else ""
+    page_text.add({"x": MARGIN_X_IN, "y": footer_y, "s": f"{report.title}{issued} by metro {software_version()}",
                    "size": 7, "color": MUTED})
-    if number > 1 and report.certificate_number:
-        header_y = MARGIN_TOP_IN - 0.35
+    header_y = MARGIN_TOP_IN - 0.35
+    if number > 1:
         page_text.add({"x": PAGE_W_IN - MARGIN_X_IN, "y": header_y,
-                       "s": f"Certificate {report.certificate_number}", "size": 7, "color": MUTED,
-                       "ha": "right"})
+                       "s": f"Certificate {report.certificate_number or 'number not stated'}", "size": 7,
+                       "color": MUTED, "ha": "right"})
+    if report.draft:
+        page_text.add({"x": MARGIN_X_IN, "y": header_y - 0.06, "s": DRAFT_MARK, "size": 10,
+                       "weight": "bold", "color": DRAFT})
+        _draw_watermark(fig)
+    if number > 1 or report.draft:
         fig.add_artist(Line2D([fx(MARGIN_X_IN), fx(PAGE_W_IN - MARGIN_X_IN)], [fy(header_y + 0.16)] * 2,
                               linewidth=0.4, color=RULE, transform=fig.transFigure))
     page_text.add({"x": PAGE_W_IN - MARGIN_X_IN, "y": footer_y, "s": f"page {number} of {total}",
                    "size": 7, "color": MUTED, "ha": "right"})
     return drawn, page_text
+
+
+def _draw_watermark(fig) -> None:
+    """A large pale "DRAFT" across the page, drawn as outlines (the text layer stays the page's text)."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.patches import PathPatch
+    from matplotlib.textpath import TextPath
+    from matplotlib.transforms import Affine2D
+
+    path = TextPath((0, 0), "DRAFT", size=1.0, prop=FontProperties(family=STYLE["font.family"], weight="bold"))
+    box = path.get_extents()
+    width_in = 6.5                                   # along the diagonal
+    scale = width_in / box.width
+    to_page = (Affine2D().translate(-box.x0 - box.width / 2, -box.y0 - box.height / 2).scale(scale)
+               .rotate_deg(55).scale(1.0 / PAGE_W_IN, 1.0 / PAGE_H_IN).translate(0.5, 0.5))
+    fig.add_artist(PathPatch(to_page.transform_path(path), facecolor=DRAFT, edgecolor="none", alpha=0.07,
+                             transform=fig.transFigure, zorder=-2))
 
 
 def _svg_of_slot(fig, op: dict[str, Any], artists: list) -> str:

@@ -9,12 +9,16 @@ import tomllib
 
 from metro.core import software_version
 
-from ._characteristics import Result, headline
-from ._context import AS_LEFT, Context
+from ._assess import compensation_source, robot_states, verdict
+from ._characteristics import Result
+from ._context import AS_LEFT, Context, group_of
 from ._format import iso_datetime, units_text
 from ._inputs import ReportInputs
-from ._model import KeyValues, Paragraph, Section, Table
-from ._spec import CHARACTERISTICS, FAIL, NOT_PROVEN, PASS, RULES
+from ._model import NOT_ASSESSED, NOT_STATED, Assessment, Columns, HeaderCell, KeyValues, Paragraph, Section, Table
+from ._spec import CHARACTERISTICS, RULES
+from ._warnings import report_warnings
+
+PAGE_ONE_LIMITS = 12          # more continue on page 2
 
 
 def robot_name(robot_toml: Any) -> str:
@@ -98,13 +102,9 @@ def _model_statement(ctx: Context) -> str:
     return "not stated"
 
 
-def report_number(ctx: Context, created_utc: str) -> str:
-    """Return the certificate number: ``report_number`` in the metadata, else campaign and date."""
-    stated = ctx.meta.get("report_number", "certificate_number", default="")
-    if stated:
-        return stated
-    campaign = ctx.meta.get("campaign", default="campaign")
-    return f"{campaign}-{created_utc[:10].replace('-', '')}"
+def certificate_number(ctx: Context) -> str:
+    """Return this certificate's number as stated (``metro annotate --certificate-number``), else ""."""
+    return ctx.meta.get("certificate_number", "report_number", default="")
 
 
 def _logged_range(ctx: Context, key: str, unit: str) -> str:
@@ -135,37 +135,54 @@ def _conditions(ctx: Context) -> list[tuple[str, str]]:
     ):
         value = meta.get(key, default="")
         text = f"{value} {unit}" if value else _logged_range(ctx, logged_key, unit)
-        items.append((label, text or "not stated"))
-    items.append(
-        ("Date of measurement", meta.get("measurement_date", "date", "created_utc")[:10] or "not stated")
-    )
+        items.append((label, text or NOT_STATED))
+    # the date someone gave (metro annotate, a manifest's [campaign] date); never a file's time
+    items.append(("Date of measurement", meta.get("measurement_date", "date")))
     return items
+
+
+def _cycle_range(ctx: Context) -> str:
+    """The cycles n the runs' ISO 9283 characteristics were evaluated over: ``10``, ``5–10`` or ""."""
+    cycles = sorted({p.cycles for p in ctx.paths.values()}
+                    | {int(c) for p in ctx.poses.values() for c in p.cycles})
+    if not cycles:
+        return ""
+    return f"{cycles[0]}" + (f"–{cycles[-1]}" if len(cycles) > 1 else "")
+
+
+def _test_conditions(ctx: Context) -> list[tuple[str, str]]:
+    """ISO 9283:1998 clause 6 test conditions as stated with ``metro annotate``."""
+    meta = ctx.meta
+    payload = meta.get("payload_kg", default="")
+    stated = meta.get("cycles", default="")
+    evaluated = f"{_cycle_range(ctx)} per run evaluated" if _cycle_range(ctx) else ""
+    cycles = f"{stated} programmed" if stated else NOT_STATED
+    if evaluated:
+        cycles += f"; {evaluated}" if stated else f" ({evaluated})"
+    return [
+        ("Test load", f"{payload} kg" if payload else NOT_STATED),
+        ("Velocity", meta.get("velocity")),
+        ("Cycles", cycles),
+        ("Warm-up", meta.get("warm_up")),
+    ]
 
 
 def _method(ctx: Context) -> str:
     runs = ctx.inputs.runs
     n_path, n_pose = len(ctx.paths), len(ctx.poses)
-    cycles = sorted(
-        {p.cycles for p in ctx.paths.values()} | {int(c) for p in ctx.poses.values() for c in p.cycles}
-    )
     parts = []
     if n_pose:
         poses = sorted({p.poses for p in ctx.poses.values()})
-        parts.append(
-            f"pose accuracy AP and repeatability RP (ISO 9283:1998, 7.2) on {n_pose} pose run(s) "
-            f"of {', '.join(map(str, poses))} pose(s)"
-        )
+        parts.append(f"pose accuracy AP and repeatability RP (7.2) on {n_pose} pose run(s) of "
+                     f"{', '.join(map(str, poses))} pose(s)")
     if n_path:
-        parts.append(
-            f"path accuracy AT and repeatability RT (ISO 9283:1998, 8.2 and 8.3) on {n_path} "
-            "trajectory run(s), attained points taken in the plane normal to the commanded path"
-        )
+        parts.append(f"path accuracy AT and repeatability RT (8.2, 8.3) on {n_path} trajectory run(s), "
+                     "attained points in the plane normal to the commanded path")
     if not parts:
         return "no ISO 9283 characteristic could be computed (see the summary)."
-    text = "; ".join(parts)
-    if cycles:
-        text += f"; {cycles[0]}" + (f"–{cycles[-1]}" if len(cycles) > 1 else "") + " cycles per run"
-    return text + f"; {len(runs)} run(s) in all, measured − commanded pose."
+    cycles = _cycle_range(ctx)
+    return ("ISO 9283:1998 " + "; ".join(parts) + (f"; {cycles} cycles per run" if cycles else "")
+            + f"; error = measured − commanded pose; {len(runs)} run(s) in all.")
 
 
 def decision_cell(result: Result) -> str:
@@ -182,18 +199,20 @@ def results_table(
     for r in results:
         info = CHARACTERISTICS[r.key]
         k = f"{key}/{r.group}/{r.key}"
-        limit = num(f"{k}/limit", r.limit, r.unit) if r.limit is not None else "—"
+        if r.limit is not None:
+            num.values[f"{k}/limit"] = f"{r.limit:g}"
+        limit = f"{r.limit:g} {r.unit}" if r.limit is not None else "—"
         cycles = str(r.cycles) if not r.key.startswith("max_error") else "—"
         where = (r.run, cycles) if with_run else (cycles,)
-        u_text = num(f"{k}/U", r.expanded_u, r.unit)
+        value_text, u_text = num.measurement(k, r.value, r.expanded_u, r.unit)
         rows.append(
             (
                 info.label,
                 r.group,
                 *where,
-                f"{num(f'{k}/value', r.value, r.unit)} {r.unit}",
+                f"{value_text} {r.unit}",
                 f"{u_text} {r.unit}" if u_text != "n/a" else "not known",
-                f"{limit} {r.unit}" if r.limit is not None else limit,
+                limit,
                 decision_cell(r),
             )
         )
@@ -213,120 +232,184 @@ def results_table(
         rows,
         ("" if with_run else "n: cycles; ")
         + "value: the worst pose, path point or run of the group; U: expanded uncertainty "
-        "of that value, coverage factor k = 2 (about 95 %); measured values only.",
+        "of that value, coverage factor k = 2 (about 95 %), given to two significant digits and the value "
+        "to the same decimal place (GUM 7.2.6); measured values only.",
     )
 
 
-def overall(results: list[Result], has_spec: bool) -> Paragraph:
-    """Return the statement of conformity, one clause per robot state (as found, after compensation)."""
-    if not has_spec:
-        return Paragraph(
-            "No specification was given: the values are reported without a conformity decision.", "verdict"
-        )
-    decided = [r for r in results if r.decision.outcome]
-    if not decided:
-        return Paragraph(
-            "The specification names no characteristic measured in this campaign: no conformity decision.",
-            "verdict",
-        )
-    clauses = []
-    for group in dict.fromkeys(r.group for r in decided):
-        mine = [r for r in decided if r.group == group]
-        count = {o: sum(r.decision.outcome == o for r in mine) for o in (PASS, FAIL, NOT_PROVEN)}
-        names = {
-            o: ", ".join(r.key.rsplit("_", 1)[0] for r in mine if r.decision.outcome == o)
-            for o in (FAIL, NOT_PROVEN)
-        }
-        if count[FAIL]:
-            text = f"does not conform ({names[FAIL]} fail{'s' if count[FAIL] == 1 else ''})"
-        elif count[NOT_PROVEN]:
-            text = f"conformity not proven ({names[NOT_PROVEN]} within the uncertainty of the limit)"
+def _superscript(number: int) -> str:
+    return str(number).translate(str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹"))
+
+
+def _results_rows(rows: list[Assessment], states: list[str], notes: dict[str, str]) -> list[tuple[str, ...]]:
+    """Table rows of page 1: one per limit; per robot state value, U and decision (reasons lettered)."""
+
+    def cells(a: Assessment | None) -> tuple[str, ...]:
+        if a is None:
+            return ("—", "—", "—")
+        if not a.assessed:
+            mark = notes.setdefault(a.reason, _superscript(len(notes) + 1))
+            return ("—", "—", f"{NOT_ASSESSED}{mark}")
+        return (a.value_text, a.u_text if a.u_text != "n/a" else "not known", a.decision)
+
+    by = {(a.key, a.group): a for a in rows}
+    out = []
+    for key in dict.fromkeys(a.key for a in rows):
+        first = next(a for a in rows if a.key == key)
+        head = (first.characteristic, first.unit, first.limit_text)
+        if len(states) == 1:
+            a = by.get((key, states[0]))
+            n = str(a.cycles) if a is not None and a.assessed and not key.startswith("max_error") else "—"
+            out.append((*head, n, *cells(a)))
         else:
-            text = f"conforms (all {len(mine)} specified characteristics pass)"
-        clauses.append(f"{group[0].upper()}{group[1:]}: {text}")
-    return Paragraph(". ".join(clauses) + ".", "verdict")
+            out.append((*head, *(c for g in states for c in cells(by.get((key, g))))))
+    return out
 
 
-def certificate(ctx: Context, results: list[Result], created_utc: str) -> Section:
-    """Return the certificate section (page 1)."""
+def _results_tables(ctx: Context, rows: list[Assessment], states: list[str],
+                    extra: str = "") -> tuple[Table, Table | None]:
+    """Page 1's results table (the first ``PAGE_ONE_LIMITS`` limits) and its continuation, if any.
+
+    ``extra``: more notes under page 1's table (decision rule, what the robot states are).
+    """
+    notes: dict[str, str] = {}
+    table_rows = _results_rows(rows, states, notes)
+    if len(states) == 1:
+        header = (tuple(HeaderCell(c) for c in ("characteristic", "unit", "limit", "n", "value", "U (k = 2)",
+                                                "decision")),)
+        legend = "n: cycles; "
+    else:
+        header = ((HeaderCell("characteristic"), HeaderCell("unit"), HeaderCell("limit"),
+                   *(HeaderCell(g, 3) for g in states)),
+                  (HeaderCell(""), HeaderCell(""), HeaderCell(""),
+                   *(HeaderCell(c) for _ in states for c in ("value", "U (k = 2)", "decision"))))
+        legend = ""
+    reasons = " ".join(f"{mark} {reason}." for reason, mark in notes.items())
+    legend += ("value: measured, the worst of the robot state; U: its expanded uncertainty (k = 2, about "
+               "95 %) to two significant digits, the value to the same decimal place (GUM 7.2.6)."
+               + (f" Not assessed: {reasons}" if reasons else ""))
+    first, rest = table_rows[:PAGE_ONE_LIMITS], table_rows[PAGE_ONE_LIMITS:]
+    what = "limits" if not ctx.spec.empty else "characteristics"
+    caption = "Results" + (f" ({states[0]})" if len(states) == 1 else "")
+    extra = f" {extra}" if extra else ""
+    if not rest:
+        return Table("certificate-results", caption, header, tuple(first), legend + extra), None
+    more = (f" {what.capitalize()} {PAGE_ONE_LIMITS + 1}–{len(table_rows)} of {len(table_rows)} continue on "
+            "page 2 (Results, continued).")
+    return (Table("certificate-results", f"{caption}, {what} 1–{PAGE_ONE_LIMITS} of {len(table_rows)}", header,
+                  tuple(first), legend + more + extra),
+            Table("certificate-results-continued", f"{caption}, continued from page 1: {what} "
+                  f"{PAGE_ONE_LIMITS + 1}–{len(table_rows)} of {len(table_rows)}", header, tuple(rest), legend))
+
+
+def _states_note(ctx: Context, rows: list[Assessment], states: list[str]) -> str:
+    """What 'as found' and 'after compensation' mean here, naming the compensations and measured runs."""
+    if AS_LEFT not in states:
+        return ""
+    runs = [r.name for r in ctx.inputs.runs if group_of(r) == AS_LEFT]
+    methods = ", ".join(dict.fromkeys(compensation_source(ctx, name).partition(" of run ")[0] for name in runs))
+    sources = f"{methods}, {len(runs)} measured run{'s' if len(runs) > 1 else ''}"
+    worst: dict[str, list[str]] = {}
+    for a in rows:
+        if a.group == AS_LEFT and a.run:
+            # several methods: each value names the one its run executed
+            run = f"run {a.run}" + (f" ({a.source})" if "," in methods else "")
+            worst.setdefault(run, []).append(CHARACTERISTICS[a.key].symbol or a.characteristic)
+    which = "; ".join(f"{', '.join(symbols)} from {run}" for run, symbols in worst.items())
+    return ("'As found': the robot as received; 'after compensation': compensated commands executed and "
+            f"measured again ({sources})." + (f" Values after compensation: {which}." if which else ""))
+
+
+def certificate_fields(ctx: Context) -> dict[str, str]:
+    """The certificate's fields by annotation name, as printed ("not stated" where nobody gave one)."""
     meta = ctx.meta
+    out = {name: meta.get(name) for name in (
+        "operator", "reviewer", "lab", "customer", "robot_serial", "controller", "instrument_serial",
+        "velocity", "warm_up", "campaign")}
+    out["robot"] = robot_name(robot_toml_of(ctx.inputs))
+    out["instrument"] = units_text(meta.get("instrument"))
+    out["instrument_certificate"] = meta.get("instrument_certificate", "certificate")
+    out["instrument_certificate_date"] = meta.get("instrument_certificate_date", "certificate_date")
+    out["instrument_accuracy"] = accuracy_statement(ctx)
+    out["certificate_number"] = certificate_number(ctx) or NOT_STATED
+    names = {"Air temperature": "temperature_c", "Air pressure": "pressure_hpa",
+             "Relative humidity": "humidity_pct", "Date of measurement": "measurement_date",
+             "Test load": "payload_kg", "Cycles": "cycles"}
+    for label, value in _conditions(ctx) + _test_conditions(ctx):
+        if label in names:
+            out[names[label]] = value
+    return out
+
+
+def certificate(ctx: Context, results: list[Result], created_utc: str,
+                rows: list[Assessment]) -> tuple[Section, Section | None]:
+    """Return the certificate (page 1) and, past ``PAGE_ONE_LIMITS`` limits, its continuation (page 2)."""
     spec = ctx.spec
-    number = report_number(ctx, created_utc)
+    f = certificate_fields(ctx)
+    number = certificate_number(ctx)
+    cert_date = f["instrument_certificate_date"]
     item = KeyValues(
         (
-            ("Certificate number", number),
-            ("Item tested", robot_name(robot_toml_of(ctx.inputs))),
-            ("Serial number", meta.get("robot_serial")),
-            ("Controller", meta.get("controller")),
-            ("Customer", meta.get("customer")),
+            ("Robot", f["robot"]),
+            ("Serial number", f["robot_serial"]),
+            ("Controller", f["controller"]),
+            ("Customer", f["customer"]),
         ),
         "Item tested",
     )
     instrument = KeyValues(
         (
-            ("Instrument", units_text(meta.get("instrument"))),
-            ("Serial number", meta.get("instrument_serial")),
-            (
-                "Calibration certificate",
-                meta.get("certificate")
-                + (
-                    f", dated {meta.get('certificate_date')}"
-                    if meta.get("certificate_date", default="")
-                    else ""
-                ),
-            ),
-            ("Accuracy statement", accuracy_statement(ctx)),
+            ("Instrument", f["instrument"]),
+            ("Serial number", f["instrument_serial"]),
+            ("Calibration certificate", f["instrument_certificate"]
+             + (f", dated {cert_date}" if cert_date != NOT_STATED else "")),
+            ("Accuracy statement", f["instrument_accuracy"]),
         ),
         "Measuring instrument",
     )
-    conditions = KeyValues(tuple(_conditions(ctx)), "Conditions")
     method = KeyValues(
         (
             ("Method", _method(ctx)),
-            ("Laboratory", meta.get("lab")),
-            ("Campaign", meta.get("campaign")),
+            ("Laboratory", f["lab"]),
         ),
-        "Method",
     )
-    shown = headline(results, set(spec.limits))
-    blocks: list[Any] = [item, instrument, conditions, method]
-    if shown:
-        blocks.append(results_table(ctx, shown, "certificate-results", "Results"))
-    else:
-        blocks.append(
-            Paragraph(
-                "No ISO 9283 characteristic could be computed from this campaign (see the summary).",
-                "missing",
-            )
-        )
-    blocks.append(overall(results, not spec.empty))
+    blocks: list[Any] = [Columns((item, instrument)),
+               Columns((KeyValues(tuple(_conditions(ctx)), "Environment"),
+                        KeyValues(tuple(_test_conditions(ctx)), "Test conditions (ISO 9283:1998, 6)"))),
+               method]
+    states = robot_states(ctx, results)
+    continued = None
+    extra = []
     if not spec.empty:
-        source = f" Limits from {spec.source}." if spec.source else ""
-        blocks.append(Paragraph(f"Decision rule: {RULES[spec.rule]}.{source}"))
-    groups = {r.group for r in results}
-    if AS_LEFT in groups:
-        blocks.append(
-            Paragraph(
-                "'as found': the robot as received; 'after compensation': compensated "
-                "commands executed and measured again."
-            )
-        )
+        extra.append(f"Decision rule: {RULES[spec.rule]}." + (f" Limits from {spec.source}." if spec.source else ""))
+    note = _states_note(ctx, rows, states)
+    if note:
+        extra.append(note)
+    extra.append(f"Issued {iso_datetime(created_utc)} by metro {software_version()}; not to be reproduced except "
+                 "in full; input files and their checksums: appendix Provenance.")
+    if rows:
+        table, rest = _results_tables(ctx, rows, states, " ".join(extra))
+        blocks.append(table)
+        if rest is not None:
+            continued = Section("certificate-continued",
+                                f"Test certificate {number or '(number not stated)'}, continued", (rest,))
+    else:
+        blocks.append(Paragraph("No ISO 9283 characteristic could be computed from this campaign (see the "
+                                "summary).", "missing"))
+    blocks.append(verdict(ctx, rows))
+    blocks += [Paragraph(f"Warning: {w}.", "warning") for w in report_warnings(ctx)]
+    if not rows:
+        blocks += [Paragraph(text) for text in extra]
     blocks.append(
         Table.simple(
             "sign-off",
             "Sign-off",
             ("role", "name", "signature", "date"),
             [
-                ("Operator", meta.get("operator"), "_" * 22, "____-__-__"),
-                ("Reviewer", meta.get("reviewer"), "_" * 22, "____-__-__"),
+                ("Operator", f["operator"], "_" * 22, "____-__-__"),
+                ("Reviewer", f["reviewer"], "_" * 22, "____-__-__"),
             ],
         )
     )
-    blocks.append(
-        Paragraph(
-            f"Issued {iso_datetime(created_utc)} by metro {software_version()}. This certificate "
-            "shall not be reproduced except in full. Input file checksums: appendix "
-            "Provenance."
-        )
-    )
-    return Section("certificate", f"Test certificate {number}", tuple(blocks))
+    title = f"Test certificate {number}" if number else "Test certificate (number not stated)"
+    return Section("certificate", title, tuple(blocks)), continued

@@ -304,8 +304,7 @@ def budget(ctx: Context, results: list[Result]) -> Section:
         key = f"budget/{r.group}/{r.key}"
         # the symbol and the robot state on two lines of the first column: the contribution column
         # keeps the width for its words
-        label, symbol = CHARACTERISTICS[r.key].label, r.key.rsplit("_", 1)[0]
-        first = (label[label.index(symbol):] if symbol in label else label, r.group)
+        first = (CHARACTERISTICS[r.key].label, r.group)
         for i, c in enumerate(r.contributions):
             budget_rows.append(
                 (

@@ -11,7 +11,8 @@ from metro.core import POSE_UNITS
 from ._context import DOF_HEADERS, DOF_KEYS, Context, missing_paragraphs, trajectory_text
 from ._inputs import RunInput
 from ._model import Figure, HeaderCell, KeyValues, Paragraph, Section, Table
-from ._sec_summary import CONDITION_GUIDANCE, measured_compensation
+from ._sec_summary import measured_compensation
+from ._warnings import CONDITION_GUIDANCE
 
 
 def _distinct_models(runs: list[RunInput]) -> list[str]:

@@ -10,29 +10,8 @@ from ._characteristics import Result
 from ._context import AS_FOUND, REFINED, Context, group_of, kind, missing_paragraphs, trajectory_text
 from ._model import Figure, HeaderCell, Paragraph, Section, Table
 from ._sec_certificate import results_table
-from ._sec_refinement import diverged_loops
-
-CONDITION_GUIDANCE = 100.0
-
-
-def calibration_warnings(ctx: Context) -> list[str]:
-    """Return a calibration that did not converge or is ill-conditioned."""
-    cal = ctx.inputs.calibration
-    if cal is None:
-        return []
-    out = []
-    if not cal.converged:
-        out.append(
-            f"the kinematic calibration did not converge ({cal.reason or 'no reason recorded'}); "
-            "its parameters should not be used"
-        )
-    if not (np.isfinite(cal.condition_number) and cal.condition_number < CONDITION_GUIDANCE):
-        out.append(
-            f"the kinematic calibration is ill-conditioned (condition number "
-            f"{ctx.num('summary/calibration_condition', cal.condition_number, 'significant')}, guidance "
-            f"< {CONDITION_GUIDANCE:g}): some parameters are poorly determined by these poses"
-        )
-    return out
+from ._spec import CHARACTERISTICS
+from ._warnings import report_warnings
 
 
 def measured_compensation(ctx: Context) -> Table | None:
@@ -94,7 +73,7 @@ def _limit_for(ctx: Context, group_kind: str) -> tuple[float | None, str]:
     key = "AP_p_mm" if group_kind == "poses" else "AT_p_mm"
     limit = ctx.spec.limits.get(key)
     if limit is not None:
-        return limit, f"{key.replace('_mm', '')} limit {limit:g} mm"
+        return limit, f"{CHARACTERISTICS[key].label} limit {limit:g} mm"
     return None, ""
 
 
@@ -142,7 +121,7 @@ def summary(ctx: Context, results: list[Result]) -> Section:
     """Return the summary section."""
     blocks: list[Any] = []
     missing: list[str] = []
-    warnings = calibration_warnings(ctx) + diverged_loops(ctx)
+    warnings = report_warnings(ctx)
     for problem in warnings:
         blocks.append(Paragraph(f"Warning: {problem}.", "warning"))
     if results:

@@ -38,37 +38,46 @@ RULES: dict[str, str] = {
 
 @dataclass(frozen=True)
 class CharacteristicInfo:
-    """What a characteristic key means: label, unit and the ISO 9283:1998 clause."""
+    """What a characteristic key means: its name in words, ISO 9283 symbol, unit and clause.
+
+    ``label`` is what a report prints: the name in words with the symbol,
+    ``Path accuracy (AT_p)``; never the key (``AT_p_mm``).
+    """
 
     key: str
-    label: str
+    name: str
+    symbol: str
     unit: str
     clause: str
+
+    @property
+    def label(self) -> str:
+        """``Path accuracy (AT_p)``, ``Largest absolute error in z`` (no ISO symbol)."""
+        return f"{self.name} ({self.symbol})" if self.symbol else self.name
 
 
 def _catalogue() -> dict[str, CharacteristicInfo]:
     out: dict[str, CharacteristicInfo] = {}
 
-    def add(key: str, label: str, unit: str, clause: str) -> None:
-        out[key] = CharacteristicInfo(key, label, unit, clause)
+    def add(key: str, name: str, symbol: str, unit: str, clause: str) -> None:
+        out[key] = CharacteristicInfo(key, name, symbol, unit, clause)
 
-    add("AP_p_mm", "pose accuracy AP_p (position)", "mm", "ISO 9283:1998, 7.2.1")
-    add("RP_l_mm", "pose repeatability RP_l (position)", "mm", "ISO 9283:1998, 7.2.2")
+    add("AP_p_mm", "Pose accuracy", "AP_p", "mm", "ISO 9283:1998, 7.2.1")
+    add("RP_l_mm", "Pose repeatability", "RP_l", "mm", "ISO 9283:1998, 7.2.2")
     for axis, angle in zip("abc", "αβγ", strict=True):
-        add(f"AP_{axis}_deg", f"pose accuracy AP_{axis} (orientation {angle})", "deg",
-            "ISO 9283:1998, 7.2.1")
-        add(f"RP_{axis}_deg", f"pose repeatability RP_{axis} (orientation {angle})", "deg",
+        add(f"AP_{axis}_deg", f"Pose accuracy, orientation {angle}", f"AP_{axis}", "deg", "ISO 9283:1998, 7.2.1")
+        add(f"RP_{axis}_deg", f"Pose repeatability, orientation {angle}", f"RP_{axis}", "deg",
             "ISO 9283:1998, 7.2.2")
-    add("AT_p_mm", "path accuracy AT_p (position)", "mm", "ISO 9283:1998, 8.2")
-    add("RT_p_mm", "path repeatability RT_p (position)", "mm", "ISO 9283:1998, 8.3")
+    add("AT_p_mm", "Path accuracy", "AT_p", "mm", "ISO 9283:1998, 8.2")
+    add("RT_p_mm", "Path repeatability", "RT_p", "mm", "ISO 9283:1998, 8.3")
     for axis, angle in zip("abc", "αβγ", strict=True):
-        add(f"AT_{axis}_deg", f"path accuracy AT_{axis} (orientation {angle})", "deg", "ISO 9283:1998, 8.2")
-        add(f"RT_{axis}_deg", f"path repeatability RT_{axis} (orientation {angle})", "deg",
+        add(f"AT_{axis}_deg", f"Path accuracy, orientation {angle}", f"AT_{axis}", "deg", "ISO 9283:1998, 8.2")
+        add(f"RT_{axis}_deg", f"Path repeatability, orientation {angle}", f"RT_{axis}", "deg",
             "ISO 9283:1998, 8.3")
     for dof, unit in (("x", "mm"), ("y", "mm"), ("z", "mm"), ("alpha", "deg"), ("beta", "deg"),
                       ("gamma", "deg")):
         symbol = {"alpha": "α", "beta": "β", "gamma": "γ"}.get(dof, dof)
-        add(f"max_error_{dof}_{unit}", f"largest |error| in {symbol}", unit,
+        add(f"max_error_{dof}_{unit}", f"Largest absolute error in {symbol}", "", unit,
             "metro: largest absolute error over the usable frames")
     return out
 

@@ -17,7 +17,7 @@ so the batch runner computes in workers and writes from its parent only.
 True
 """
 
-from ._annotate import ANNOTATION_FIELDS, annotate_campaign, check_annotations
+from ._annotate import ANNOTATION_FIELDS, RENAMED_FIELDS, annotate_campaign, check_annotations
 from ._calibrate import CalibrationData, CampaignCalibration, calibrate_campaign, calibration_data
 from ._compensate import compensate_files
 from ._exceptions import PosesExistError, RunExistsError
@@ -38,6 +38,7 @@ from ._runs import parse_run_list, predict_trajectory_csv, read_runs, store_pred
 
 __all__ = [
     "ANNOTATION_FIELDS",
+    "RENAMED_FIELDS",
     "EXPORT_KINDS",
     "BodyOptions",
     "CalibrationData",

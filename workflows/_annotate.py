@@ -13,7 +13,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-# field -> (what it is, kind): "text", "date" (YYYY-MM-DD) or a numeric range (lo, hi, unit)
+# field -> (what it is, kind): "text", "date" (YYYY-MM-DD), "count" (a whole number >= 1) or a
+# numeric range (lo, hi, unit)
 ANNOTATION_FIELDS: dict[str, tuple[str, Any]] = {
     "operator": ("who measured", "text"),
     "reviewer": ("who reviews and signs", "text"),
@@ -24,13 +25,25 @@ ANNOTATION_FIELDS: dict[str, tuple[str, Any]] = {
     "instrument": ("measuring instrument", "text"),
     "instrument_serial": ("instrument serial number", "text"),
     "instrument_accuracy": ("instrument accuracy statement", "text"),
-    "certificate": ("instrument calibration certificate", "text"),
-    "certificate_date": ("date of the instrument certificate", "date"),
+    "instrument_certificate": ("number of the instrument's calibration certificate", "text"),
+    "instrument_certificate_date": ("date of the instrument's calibration certificate", "date"),
     "measurement_date": ("date of measurement", "date"),
-    "report_number": ("certificate number of the report", "text"),
+    "certificate_number": ("number of this test certificate", "text"),
     "temperature_c": ("air temperature", (-50.0, 80.0, "°C")),
     "pressure_hpa": ("air pressure", (500.0, 1200.0, "hPa")),
     "humidity_pct": ("relative humidity", (0.0, 100.0, "%")),
+    # ISO 9283:1998, clause 6 (test conditions)
+    "payload_kg": ("test load carried by the platform (ISO 9283, 6.2)", (0.0, 100000.0, "kg")),
+    "velocity": ("test velocity (ISO 9283, 6.5), e.g. '50 % of rated, 250 mm/s'", "text"),
+    "cycles": ("number of cycles programmed (ISO 9283, 6.6)", "count"),
+    "warm_up": ("warm-up before the test (ISO 9283, 6.3), e.g. '30 min at 50 % velocity'", "text"),
+}
+
+# old field names, still read from campaigns and manifests written before they were renamed
+RENAMED_FIELDS: dict[str, str] = {
+    "certificate": "instrument_certificate",
+    "certificate_date": "instrument_certificate_date",
+    "report_number": "certificate_number",
 }
 
 
@@ -43,6 +56,11 @@ def _checked(field: str, value: Any) -> Any:
         if not text:
             raise MetrologyError(f"{field}: {what} is empty")
         return text
+    if kind == "count":
+        text = str(value).strip()
+        if not text.isdigit() or int(text) < 1:
+            raise MetrologyError(f"{field}: {text!r} is not a whole number of at least 1 ({what})")
+        return int(text)
     if kind == "date":
         text = str(value).strip()
         try:
@@ -66,7 +84,8 @@ def check_annotations(fields: Mapping[str, Any]) -> dict[str, Any]:
     Parameters
     ----------
     fields : Mapping
-        Field name (see :data:`ANNOTATION_FIELDS`) -> value.
+        Field name (see :data:`ANNOTATION_FIELDS`; an old name of :data:`RENAMED_FIELDS`
+        is stored under its new one) -> value.
 
     Returns
     -------
@@ -84,6 +103,7 @@ def check_annotations(fields: Mapping[str, Any]) -> dict[str, Any]:
     for field, value in fields.items():
         if value is None:
             continue
+        field = RENAMED_FIELDS.get(field, field)
         if field not in ANNOTATION_FIELDS:
             raise MetrologyError(f"{field}: unknown metadata field (known: {', '.join(ANNOTATION_FIELDS)})")
         out[field] = _checked(field, value)
