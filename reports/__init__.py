@@ -4,7 +4,8 @@
 a campaign and returns a :class:`Report`: a certificate (page 1), summary,
 method, uncertainty budget, error models (predictions), compensation (measured),
 calibration, and the appendices (details per run, provenance), every number
-formatted by :func:`format_value`; ``write_report(report, out)`` renders it to
+formatted by :func:`format_value` (a value with its U by :func:`format_measurement`,
+GUM 7.2.6); page 1's results are :attr:`Report.assessments`; ``write_report(report, out)`` renders it to
 ``out.html`` and ``out.pdf``.  ``path_performance`` and ``pose_performance``
 give the ISO 9283 characteristics, :class:`Specification` and :func:`decide`
 the conformity decision.
@@ -21,7 +22,7 @@ from ._characteristics import Contribution, Result, characteristics
 from ._example import example_inputs, example_run
 from ._exceptions import ReportError
 from ._figures import DRAWERS, STYLE
-from ._format import format_value
+from ._format import format_measurement, format_value
 from ._html import render_html, write_html
 from ._inputs import (
     CalibrationInput,
@@ -41,13 +42,32 @@ from ._iso9283 import (
     pose_performance,
 )
 from ._metrics import ErrorStatistics
-from ._model import Figure, HeaderCell, KeyValues, Paragraph, Report, Section, Table
+from ._model import (
+    DRAFT_MARK,
+    NOT_ASSESSED,
+    NOT_STATED,
+    Assessment,
+    Columns,
+    Figure,
+    HeaderCell,
+    KeyValues,
+    Paragraph,
+    Report,
+    Section,
+    Table,
+)
 from ._pdf import render_pdf
 from ._spec import CHARACTERISTICS, FAIL, NOT_PROVEN, PASS, RULES, Decision, Specification, decide
 from ._write import FORMATS, build_report, write_report
 
 __all__ = [
     "CHARACTERISTICS",
+    "DRAFT_MARK",
+    "NOT_ASSESSED",
+    "NOT_STATED",
+    "Assessment",
+    "Columns",
+    "format_measurement",
     "DRAWERS",
     "FAIL",
     "NOT_PROVEN",

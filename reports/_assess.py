@@ -18,7 +18,7 @@ from ._spec import CHARACTERISTICS, FAIL, NOT_PROVEN, PASS
 
 
 def robot_states(ctx: Context, results: list[Result]) -> list[str]:
-    """The robot states page 1 reports: ``as found`` and, where measured, ``after compensation``."""
+    """Return the robot states page 1 reports: ``as found`` and, where measured, ``after compensation``."""
     present = {group_of(r) for r in ctx.inputs.runs} | {r.group for r in results}
     return [g for g in (AS_FOUND, AS_LEFT) if g in present] or [AS_FOUND]
 
@@ -102,7 +102,7 @@ def assessments(ctx: Context, results: list[Result]) -> list[Assessment]:
 
 
 def _names(items: list[Assessment], most: int = 4) -> str:
-    """The characteristics by name; past ``most``, their number (the results table names them)."""
+    """Name the characteristics; past ``most``, give their number (the results table names them)."""
     names = list(dict.fromkeys(a.characteristic for a in items))
     if len(names) <= most:
         return ", ".join(names)
@@ -110,7 +110,7 @@ def _names(items: list[Assessment], most: int = 4) -> str:
 
 
 def verdict(ctx: Context, rows: list[Assessment]) -> Paragraph:
-    """The statement of conformity, one clause per robot state; names in words, never keys.
+    """Return the statement of conformity, one clause per robot state; names in words, never keys.
 
     A limit not assessed keeps a state from "conforms": the clause says which are
     missing.  The clause after compensation names the compensation and the measured
@@ -135,7 +135,8 @@ def verdict(ctx: Context, rows: list[Assessment]) -> Paragraph:
             verb = "fails" if len(by[FAIL]) == 1 else "fail"
             text = f"does not conform ({_names(by[FAIL])} {verb}{missing})"
         elif by[NOT_PROVEN]:
-            text = f"conformity not proven ({_names(by[NOT_PROVEN])} within the uncertainty of the limit{missing})"
+            text = (f"conformity not proven ({_names(by[NOT_PROVEN])} within the uncertainty of the "
+                    f"limit{missing})")
         elif by[NOT_ASSESSED]:
             text = (f"conformity with the whole specification not established: the {len(by[PASS])} assessed "
                     f"characteristic(s) pass{missing}")
@@ -143,12 +144,12 @@ def verdict(ctx: Context, rows: list[Assessment]) -> Paragraph:
             text = f"conforms (all {len(mine)} specified characteristics pass)"
         label = group[0].upper() + group[1:]
         if group == AS_LEFT:
-            label += _compensation_clause(ctx, mine)
+            label += _compensation_clause(ctx)
         clauses.append(f"{label}: {text}")
     return Paragraph(". ".join(clauses) + ".", "verdict")
 
 
-def _compensation_clause(ctx: Context, rows: list[Assessment]) -> str:
+def _compensation_clause(ctx: Context) -> str:
     """`` (dual-loop compensation, worst of 6 measured runs)``: what the state after compensation is."""
     runs = [r.name for r in ctx.inputs.runs if group_of(r) == AS_LEFT]
     methods = list(dict.fromkeys(compensation_source(ctx, name).split(" of run ")[0] for name in runs))

@@ -14,11 +14,11 @@ import datetime as _dt
 
 from metro.core import software_version
 
+from ._assess import assessments
 from ._characteristics import characteristics
 from ._context import Context
 from ._inputs import ReportInputs
 from ._model import Report
-from ._assess import assessments
 from ._sec_certificate import certificate, certificate_fields, certificate_number, robot_toml_of
 from ._sec_method import budget, method
 from ._sec_models import calibration, compensation, models

@@ -120,7 +120,7 @@ def _decimals_of_u(expanded_u: float) -> int:
 
 
 def _rounded(number: float, decimals: int) -> str:
-    """``number`` rounded half up to ``decimals`` places (negative: to tens...), no "-0"."""
+    """Round ``number`` half up to ``decimals`` places (negative: to tens...); never "-0"."""
     from decimal import ROUND_HALF_UP, Decimal
 
     quantum = Decimal(1).scaleb(-decimals)

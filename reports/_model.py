@@ -198,6 +198,13 @@ class Section:
     appendix: bool = False
 
     @property
+    def key_values(self) -> tuple[tuple[str, str], ...]:
+        """Every (label, value) of the section's key-value lists, those set side by side included."""
+        lists = [kv for b in self.blocks for kv in (b.blocks if isinstance(b, Columns) else (b,))
+                 if isinstance(kv, KeyValues)]
+        return tuple(item for kv in lists for item in kv.items)
+
+    @property
     def available(self) -> bool:
         """True when the section holds any content beyond its missing notes."""
         return any(not (isinstance(b, Paragraph) and b.style == "missing") for b in self.blocks)

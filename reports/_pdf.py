@@ -33,8 +33,8 @@ from typing import Any
 
 from metro.core import atomic_path, software_version
 
-from ._format import iso_datetime
 from ._figures import RASTER_DPI, STYLE, Canvas, compact_svg, draw, svg_of
+from ._format import iso_datetime
 from ._model import DRAFT_MARK, Columns, Figure, KeyValues, Paragraph, Report, Table
 
 PAGE_W_IN, PAGE_H_IN = 8.27, 11.69          # A4
@@ -265,7 +265,8 @@ class _Layout:
         for label, value in block.items:
             label_lines = self.paragraph_lines(label, size, label_w - 0.1)
             value_lines = self.paragraph_lines(value, size, width - label_w)
-            out.append((label_lines, value_lines, max(len(label_lines), len(value_lines)) * _line_h(size) + 0.025))
+            lines = max(len(label_lines), len(value_lines))
+            out.append((label_lines, value_lines, lines * _line_h(size) + 0.025))
         return label_w, out
 
     def keyvalues(self, block: KeyValues, x0: float = MARGIN_X_IN, width: float = TEXT_W_IN,
@@ -675,7 +676,8 @@ def _draw_page(fig, page: _Page, number: int, total: int, report: Report,
     fig.add_artist(Line2D([fx(MARGIN_X_IN), fx(PAGE_W_IN - MARGIN_X_IN)], [fy(footer_y - 0.08)] * 2,
                           linewidth=0.4, color=RULE, transform=fig.transFigure))
     issued = f" · issued {iso_datetime(report.created_utc)}" if report.created_utc else ""
-    page_text.add({"x": MARGIN_X_IN, "y": footer_y, "s": f"{report.title}{issued} by metro {software_version()}",
+    page_text.add({"x": MARGIN_X_IN, "y": footer_y,
+                   "s": f"{report.title}{issued} by metro {software_version()}",
                    "size": 7, "color": MUTED})
     header_y = MARGIN_TOP_IN - 0.35
     if number > 1:
@@ -695,13 +697,14 @@ def _draw_page(fig, page: _Page, number: int, total: int, report: Report,
 
 
 def _draw_watermark(fig) -> None:
-    """A large pale "DRAFT" across the page, drawn as outlines (the text layer stays the page's text)."""
+    """Draw a large pale "DRAFT" across the page as outlines (the text layer keeps only the page text)."""
     from matplotlib.font_manager import FontProperties
     from matplotlib.patches import PathPatch
     from matplotlib.textpath import TextPath
     from matplotlib.transforms import Affine2D
 
-    path = TextPath((0, 0), "DRAFT", size=1.0, prop=FontProperties(family=STYLE["font.family"], weight="bold"))
+    face = FontProperties(family=STYLE["font.family"], weight="bold")
+    path = TextPath((0, 0), "DRAFT", size=1.0, prop=face)
     box = path.get_extents()
     width_in = 6.5                                   # along the diagonal
     scale = width_in / box.width

@@ -14,7 +14,17 @@ from ._characteristics import Result
 from ._context import AS_LEFT, Context, group_of
 from ._format import iso_datetime, units_text
 from ._inputs import ReportInputs
-from ._model import NOT_ASSESSED, NOT_STATED, Assessment, Columns, HeaderCell, KeyValues, Paragraph, Section, Table
+from ._model import (
+    NOT_ASSESSED,
+    NOT_STATED,
+    Assessment,
+    Columns,
+    HeaderCell,
+    KeyValues,
+    Paragraph,
+    Section,
+    Table,
+)
 from ._spec import CHARACTERISTICS, RULES
 from ._warnings import report_warnings
 
@@ -67,11 +77,13 @@ def _instrument_pose_notes(ctx: Context) -> tuple[int, list[str]]:
 
 
 def accuracy_statement(ctx: Context) -> str:
-    """Return the instrument's accuracy statement in words.
+    """Return the instrument's accuracy statement in words: the stated one, else "not stated".
 
-    The stated one (``instrument_accuracy``), else the campaign's target uncertainty
-    model; runs whose poses are the instrument's own 6-DoF poses carry the export's
-    uncertainties instead, and say so (all such runs: no target model is claimed).
+    Only ``instrument_accuracy`` (``metro annotate --instrument-accuracy``) is a
+    statement; without it the text says "not stated" and, in brackets, which
+    uncertainty model the poses were derived with (metro's default when the ingest
+    named none), or that the runs' poses are the instrument's own with the export's
+    uncertainties.
     """
     stated = ctx.meta.get("instrument_accuracy", default="")
     if stated:
@@ -80,9 +92,12 @@ def accuracy_statement(ctx: Context) -> str:
     own = "the instrument's own poses, their uncertainties from the export: " + "; ".join(notes)
     with_poses = sum(r.measured is not None for r in ctx.inputs.runs)
     if count and count >= with_poses:
-        return f"not stated ({own})"
+        return f"{NOT_STATED} ({own})"
     model = _model_statement(ctx)
-    return f"{model}; {own}" if count else model
+    if model == NOT_STATED:
+        return f"{NOT_STATED} ({own})" if count else NOT_STATED
+    used = f"uncertainty model used for the poses: {model}"
+    return f"{NOT_STATED} ({used}; {own})" if count else f"{NOT_STATED} ({used})"
 
 
 def _model_statement(ctx: Context) -> str:
@@ -142,7 +157,7 @@ def _conditions(ctx: Context) -> list[tuple[str, str]]:
 
 
 def _cycle_range(ctx: Context) -> str:
-    """The cycles n the runs' ISO 9283 characteristics were evaluated over: ``10``, ``5–10`` or ""."""
+    """Return the cycles n the ISO 9283 characteristics were evaluated over: ``10``, ``5–10`` or ""."""
     cycles = sorted({p.cycles for p in ctx.paths.values()}
                     | {int(c) for p in ctx.poses.values() for c in p.cycles})
     if not cycles:
@@ -296,18 +311,20 @@ def _results_tables(ctx: Context, rows: list[Assessment], states: list[str],
         return Table("certificate-results", caption, header, tuple(first), legend + extra), None
     more = (f" {what.capitalize()} {PAGE_ONE_LIMITS + 1}–{len(table_rows)} of {len(table_rows)} continue on "
             "page 2 (Results, continued).")
-    return (Table("certificate-results", f"{caption}, {what} 1–{PAGE_ONE_LIMITS} of {len(table_rows)}", header,
+    n = len(table_rows)
+    return (Table("certificate-results", f"{caption}, {what} 1–{PAGE_ONE_LIMITS} of {n}", header,
                   tuple(first), legend + more + extra),
             Table("certificate-results-continued", f"{caption}, continued from page 1: {what} "
-                  f"{PAGE_ONE_LIMITS + 1}–{len(table_rows)} of {len(table_rows)}", header, tuple(rest), legend))
+                  f"{PAGE_ONE_LIMITS + 1}–{n} of {n}", header, tuple(rest), legend))
 
 
 def _states_note(ctx: Context, rows: list[Assessment], states: list[str]) -> str:
-    """What 'as found' and 'after compensation' mean here, naming the compensations and measured runs."""
+    """Say what 'as found' and 'after compensation' mean here, naming the compensations and runs."""
     if AS_LEFT not in states:
         return ""
     runs = [r.name for r in ctx.inputs.runs if group_of(r) == AS_LEFT]
-    methods = ", ".join(dict.fromkeys(compensation_source(ctx, name).partition(" of run ")[0] for name in runs))
+    methods = ", ".join(dict.fromkeys(compensation_source(ctx, name).partition(" of run ")[0]
+                                      for name in runs))
     sources = f"{methods}, {len(runs)} measured run{'s' if len(runs) > 1 else ''}"
     worst: dict[str, list[str]] = {}
     for a in rows:
@@ -321,7 +338,7 @@ def _states_note(ctx: Context, rows: list[Assessment], states: list[str]) -> str
 
 
 def certificate_fields(ctx: Context) -> dict[str, str]:
-    """The certificate's fields by annotation name, as printed ("not stated" where nobody gave one)."""
+    """Return the certificate's fields by annotation name, as printed ("not stated" where not given)."""
     meta = ctx.meta
     out = {name: meta.get(name) for name in (
         "operator", "reviewer", "lab", "customer", "robot_serial", "controller", "instrument_serial",
@@ -381,12 +398,13 @@ def certificate(ctx: Context, results: list[Result], created_utc: str,
     continued = None
     extra = []
     if not spec.empty:
-        extra.append(f"Decision rule: {RULES[spec.rule]}." + (f" Limits from {spec.source}." if spec.source else ""))
+        source = f" Limits from {spec.source}." if spec.source else ""
+        extra.append(f"Decision rule: {RULES[spec.rule]}.{source}")
     note = _states_note(ctx, rows, states)
     if note:
         extra.append(note)
-    extra.append(f"Issued {iso_datetime(created_utc)} by metro {software_version()}; not to be reproduced except "
-                 "in full; input files and their checksums: appendix Provenance.")
+    extra.append(f"Issued {iso_datetime(created_utc)} by metro {software_version()}; not to be reproduced "
+                 "except in full; input files and their checksums: appendix Provenance.")
     if rows:
         table, rest = _results_tables(ctx, rows, states, " ".join(extra))
         blocks.append(table)

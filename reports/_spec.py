@@ -65,13 +65,15 @@ def _catalogue() -> dict[str, CharacteristicInfo]:
     add("AP_p_mm", "Pose accuracy", "AP_p", "mm", "ISO 9283:1998, 7.2.1")
     add("RP_l_mm", "Pose repeatability", "RP_l", "mm", "ISO 9283:1998, 7.2.2")
     for axis, angle in zip("abc", "αβγ", strict=True):
-        add(f"AP_{axis}_deg", f"Pose accuracy, orientation {angle}", f"AP_{axis}", "deg", "ISO 9283:1998, 7.2.1")
+        add(f"AP_{axis}_deg", f"Pose accuracy, orientation {angle}", f"AP_{axis}", "deg",
+            "ISO 9283:1998, 7.2.1")
         add(f"RP_{axis}_deg", f"Pose repeatability, orientation {angle}", f"RP_{axis}", "deg",
             "ISO 9283:1998, 7.2.2")
     add("AT_p_mm", "Path accuracy", "AT_p", "mm", "ISO 9283:1998, 8.2")
     add("RT_p_mm", "Path repeatability", "RT_p", "mm", "ISO 9283:1998, 8.3")
     for axis, angle in zip("abc", "αβγ", strict=True):
-        add(f"AT_{axis}_deg", f"Path accuracy, orientation {angle}", f"AT_{axis}", "deg", "ISO 9283:1998, 8.2")
+        add(f"AT_{axis}_deg", f"Path accuracy, orientation {angle}", f"AT_{axis}", "deg",
+            "ISO 9283:1998, 8.2")
         add(f"RT_{axis}_deg", f"Path repeatability, orientation {angle}", f"RT_{axis}", "deg",
             "ISO 9283:1998, 8.3")
     for dof, unit in (("x", "mm"), ("y", "mm"), ("z", "mm"), ("alpha", "deg"), ("beta", "deg"),

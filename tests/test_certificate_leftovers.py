@@ -221,26 +221,36 @@ def test_tracker_cube_test_gives_ap_rp_with_u_and_cycles_on_page_1(tmp_path):
         ap.append(np.linalg.norm(bary))
         rp.append(dist.mean() + 3.0 * dist.std(ddof=1))
         n_of.append(len(members))
-    lines = {line.split("  ")[0].strip(): line for line in page1.splitlines() if "pose " in line}
-    for label, values in (("pose accuracy AP_p (position)", ap), ("pose repeatability RP_l (position)", rp)):
-        row = lines[label].split()
+    import re
+
+    lines = {re.split(r"\s{2,}", line.strip())[0]: line for line in page1.splitlines() if "Pose " in line}
+
+    def cells(label: str) -> tuple[str, float, int, float, int]:
+        """unit, value, n, U of a page-1 row (characteristic, unit, limit, n, value, U, decision)."""
+        unit, _limit, n, value, u = lines[label].split(label, 1)[1].split()[:5]
+        decimals = len(value.split(".")[1]) if "." in value else 0
+        assert decimals == (len(u.split(".")[1]) if "." in u else 0)   # value to U's decimal place
+        return unit, float(value), int(n), float(u), decimals
+
+    for label, values in (("Pose accuracy (AP_p)", ap), ("Pose repeatability (RP_l)", rp)):
         worst = int(np.argmax(values))
-        assert f"{values[worst]:.5f}" in row, (label, row)
-        assert str(n_of[worst]) in row                         # cycles n
-        u = float(row[row.index("mm", row.index(f"{values[worst]:.5f}")) + 1])
+        unit, value, n, u, decimals = cells(label)
+        assert unit == "mm"
+        assert value == pytest.approx(values[worst], abs=0.51 * 10.0 ** -decimals), (label, value)
+        assert n == n_of[worst]                                 # cycles n
         assert 0.0 < u < 0.2                                    # U (k = 2), mm, stated
     for axis, dof in zip("abc", "αβγ", strict=True):
-        for kind in ("accuracy AP", "repeatability RP"):
-            row = lines[f"pose {kind}_{axis} (orientation {dof})"].split()
-            value, u = float(row[row.index("deg") - 1]), float(row[row.index("deg") + 1])
+        for kind in ("accuracy", "repeatability"):
+            unit, value, _, u, _ = cells(f"Pose {kind}, orientation {dof} ({kind[0].upper()}P_{axis})")
             # the log's goal orientations sit at beta = 90 deg: deviations and U as small rotations,
             # about 0.1 deg and a few thousandths (the probe's own standard deviations), not Euler artefacts
+            assert unit == "deg"
             assert value < 0.2
             assert 0.0 < u < 0.05
     # the instrument's own poses: no target accuracy model is claimed for them
     assert "5 µm + 10 µm/m" not in page1
     assert "uncertainties from the export" in " ".join(page1.split())
-    assert "Method pose accuracy AP and repeatability RP (ISO 9283:1998, 7.2)" in " ".join(page1.split())
+    assert "Method ISO 9283:1998 pose accuracy AP and repeatability RP (7.2)" in " ".join(page1.split())
 
 
 # ---------------------------------------------------------------------------- 4. number formats

@@ -291,8 +291,7 @@ def test_certificate_shows_the_runs_logged_conditions_when_metadata_has_none():
                                                                                              strict=False))
     report = reports.build_report_from_inputs(reports.ReportInputs("x.h5", runs=runs),
                                               created_utc="2026-12-16 00:00 UTC")
-    items = dict(item for b in report.section("certificate").blocks if isinstance(b, reports.KeyValues)
-                 for item in b.items)
+    items = dict(report.section("certificate").key_values)
     assert items["Air temperature"] == "20.1 to 20.9 °C (logged by the instrument, 2 run(s))"
     assert items["Air pressure"] == "1013 hPa (logged by the instrument, 1 run(s))"
     assert items["Relative humidity"] == "not stated"

@@ -203,8 +203,7 @@ def test_report_sections_say_what_is_missing():
     assert keys == ["certificate", "summary", "method", "uncertainty", "models", "compensation",
                     "calibration", "runs", "provenance"]
     assert [s.key for s in report.sections if s.appendix] == ["runs", "provenance"]
-    certificate = dict(item for b in report.section("certificate").blocks
-                       if isinstance(b, reports.KeyValues) for item in b.items)
+    certificate = dict(report.section("certificate").key_values)
     assert certificate["Serial number"] == "not stated"
     assert certificate["Instrument"] == "not stated"
     assert any("nocmd" in m and "no commanded trajectory" in m for m in report.section("runs").missing)
@@ -244,9 +243,9 @@ def test_measured_and_predicted_compensation_are_never_in_one_table():
     assert prediction in report.section("models").blocks              # labelled predictions
     assert prediction.caption.startswith("Predicted by the model")
     assert "predictions/compensation/sine_20/dual-loop/predicted_mae_mm" in report.numbers
-    for key in ("summary-results", "certificate-results"):
-        table = next(t for t in report.tables if t.key == key)
-        assert {row[1] for row in table.rows} <= {"as found", "after compensation"}
+    table = next(t for t in report.tables if t.key == "summary-results")
+    assert {row[1] for row in table.rows} <= {"as found", "after compensation"}
+    assert {a.group for a in report.assessments} <= {"as found", "after compensation"}
     keys = [f.key for f in report.figures]
     assert len(keys) == len(set(keys))
 
@@ -414,9 +413,13 @@ def test_report_of_a_simulated_campaign_matches_metro_evaluate(simulated_campaig
     assert "nocmd" in errors_missing
     assert "no compensation results" in " ".join(report.section("compensation").missing)
     assert report.numbers["iso9283/circle20/cycles"] == "3"
-    # the certificate's AT_p is the method table's ISO 9283 value of the worst run
-    assert report.numbers["certificate-results/as found/AT_p_mm/value"] == report.numbers[
-        "iso9283/circle20/at_p_normal_mm"]
+    # the certificate's AT_p is the method table's ISO 9283 value of the worst run, rounded to the
+    # decimal place of its U (GUM 7.2.6: U to two significant digits)
+    shown = report.numbers["certificate-results/as found/AT_p_mm/value"]
+    u_shown = report.numbers["certificate-results/as found/AT_p_mm/U"]
+    decimals = len(u_shown.split(".")[1]) if "." in u_shown else 0
+    assert len(u_shown.replace(".", "").lstrip("0")) <= 2
+    assert shown == f"{float(report.numbers['iso9283/circle20/at_p_normal_mm']):.{decimals}f}"
     # provenance (last) names every input file with its SHA-256; page 1 holds no hash
     assert report.sections[-1].key == "provenance"
     assert not re.search(r"[0-9a-f]{64}", pdf_text.split("\f")[0])

@@ -28,8 +28,13 @@ needs_poppler = pytest.mark.skipif(shutil.which("pdftotext") is None, reason="po
 CREATED = "2026-12-14 00:00 UTC"
 
 
-def _results(report: reports.Report, key: str = "certificate-results") -> dict[tuple[str, str], tuple]:
-    table = next(t for t in report.tables if t.key == key)
+def _results(report: reports.Report) -> dict[tuple[str, str], reports.Assessment]:
+    """Page 1's results by (key, robot state)."""
+    return {(a.key, a.group): a for a in report.assessments}
+
+
+def _summary_rows(report: reports.Report) -> dict[tuple[str, str], tuple]:
+    table = next(t for t in report.tables if t.key == "summary-results")
     labels = {info.label: k for k, info in reports.CHARACTERISTICS.items()}
     return {(labels[row[0]], row[1]): row for row in table.rows}
 
@@ -121,9 +126,9 @@ def test_a_pose_run_gets_ap_and_rp_on_the_certificate():
         spec=Specification({"AP_p_mm": 0.2, "RP_l_mm": 0.001}),
     )
     rows = _results(report)
-    assert rows[("AP_p_mm", "as found")][-1] == PASS
-    assert rows[("RP_l_mm", "as found")][-1] == FAIL
-    assert float(rows[("AP_p_mm", "as found")][3].split()[0]) == pytest.approx(0.05, abs=0.01)
+    assert rows[("AP_p_mm", "as found")].decision == PASS
+    assert rows[("RP_l_mm", "as found")].decision == FAIL
+    assert float(rows[("AP_p_mm", "as found")].value_text) == pytest.approx(0.05, abs=0.01)
     assert "iso9283/cube/P3/ap_p_mm" in report.numbers
 
 
@@ -149,11 +154,11 @@ def test_a_specification_met_failed_or_inside_the_guard_band(factor, outcome):
     inputs = example_inputs(n_runs=1, seed=4, with_model=False)
     report, result = _with_limit(inputs, factor)
     assert result.expanded_u > 0
-    assert _results(report)[("AT_p_mm", "as found")][-1] == outcome
+    assert _results(report)[("AT_p_mm", "as found")].decision == outcome
     assert report.verdict.startswith("As found: ")
     if outcome == NOT_PROVEN:
         assert "conformity not proven" in report.verdict
-        assert _results(report, "summary-results")[("AT_p_mm", "as found")][-1] == NOT_PROVEN
+        assert _summary_rows(report)[("AT_p_mm", "as found")][-1] == NOT_PROVEN
 
 
 @needs_poppler
@@ -165,13 +170,13 @@ def test_page_one_is_a_certificate_with_a_decision_per_characteristic(tmp_path):
         "controller": "C-887",
         "instrument": "Leica AT960",
         "instrument_serial": "LT-7",
-        "certificate": "DAkkS D-K-1234-2026",
-        "certificate_date": "2026-03-01",
+        "instrument_certificate": "DAkkS D-K-1234-2026",
+        "instrument_certificate_date": "2026-03-01",
         "temperature_c": 20.3,
         "pressure_hpa": 1011.0,
         "humidity_pct": 41.0,
         "reviewer": "B. Reviewer",
-        "report_number": "CERT-2026-17",
+        "certificate_number": "CERT-2026-17",
     }
     inputs = dataclasses.replace(inputs, metadata=meta)
     spec = Specification({"AT_p_mm": 10.0, "RT_p_mm": 0.0001}, "guarded", "spec.toml")
@@ -189,7 +194,8 @@ def test_page_one_is_a_certificate_with_a_decision_per_characteristic(tmp_path):
         "C-887",
         "Leica AT960",
         "LT-7",
-        "DAkkS D-K-1234-2026, dated 2026-03-01",
+        "DAkkS D-K-1234-2026, dated",      # the date wraps onto the next line of its column
+        "2026-03-01",
         "20.3 °C",
         "1011.0 hPa",
         "41.0 %",
@@ -203,11 +209,12 @@ def test_page_one_is_a_certificate_with_a_decision_per_characteristic(tmp_path):
         assert text in page1, text
     rows = _results(report)
     for row in rows.values():
-        assert row[-1] in (PASS, FAIL, NOT_PROVEN, "no limit")
-        assert " ".join(row[-1].split()) in " ".join(page1.split())
-    assert rows[("AT_p_mm", "as found")][-1] == PASS
-    assert rows[("RT_p_mm", "as found")][-1] == FAIL
+        assert row.decision in (PASS, FAIL, NOT_PROVEN, "no limit")
+        assert f"{row.characteristic} {row.unit} {row.limit_text} " in " ".join(page1.split())
+    assert rows[("AT_p_mm", "as found")].decision == PASS
+    assert rows[("RT_p_mm", "as found")].decision == FAIL
     assert "SHA-256" not in page1
+    assert "DRAFT" not in page1                              # a reviewer is named
 
 
 def test_instrument_is_never_claimed_when_not_named():
@@ -217,12 +224,7 @@ def test_instrument_is_never_claimed_when_not_named():
     report = build_report_from_inputs(
         reports.ReportInputs("x.h5", runs=example_inputs(1).runs), created_utc=CREATED
     )
-    assert "MoveInspect" not in " ".join(
-        v
-        for b in report.section("certificate").blocks
-        if isinstance(b, reports.KeyValues)
-        for _, v in b.items
-    )
+    assert "MoveInspect" not in " ".join(v for _, v in report.section("certificate").key_values)
 
 
 # ---------------------------------------------------------------------------- metro annotate
@@ -242,9 +244,9 @@ def test_metro_annotate_writes_metadata_shown_by_info_and_the_certificate(tmp_pa
             "A. Tester",
             "--instrument",
             "Leica AT960",
-            "--certificate",
+            "--instrument-certificate",
             "DAkkS-1",
-            "--certificate-date",
+            "--instrument-certificate-date",
             "2026-03-01",
             "--temperature-c",
             "20.5",
@@ -261,19 +263,14 @@ def test_metro_annotate_writes_metadata_shown_by_info_and_the_certificate(tmp_pa
     assert "temperature_c: 20.5" in info
     inputs = reports.ReportInputs(str(campaign), metadata=meta, runs=example_inputs(1).runs)
     report = build_report_from_inputs(inputs, created_utc=CREATED)
-    items = dict(
-        item
-        for b in report.section("certificate").blocks
-        if isinstance(b, reports.KeyValues)
-        for item in b.items
-    )
+    items = dict(report.section("certificate").key_values)
     assert items["Instrument"] == "Leica AT960"
     assert items["Calibration certificate"] == "DAkkS-1, dated 2026-03-01"
     assert items["Air temperature"] == "20.5 °C"
-    assert _results(report)[("AT_p_mm", "as found")][5] == "0.30000 mm"  # the stored specification
+    assert _results(report)[("AT_p_mm", "as found")].limit == 0.3  # the stored specification
     for args, message in (
         (["--humidity-pct", "140"], "humidity_pct: 140 % is outside 0..100 %"),
-        (["--certificate-date", "1.3.2026"], "is not a date YYYY-MM-DD"),
+        (["--instrument-certificate-date", "1.3.2026"], "is not a date YYYY-MM-DD"),
     ):
         bad = CliRunner().invoke(metro, ["annotate", str(campaign), *args])
         assert bad.exit_code != 0

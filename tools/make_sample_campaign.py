@@ -279,7 +279,7 @@ def _header(out: Path) -> str:
 [campaign]
 name = "metro-demo"
 operator = "metro simulator"
-lab = "simulated laboratory (sample_data/robots/lab_hexapod.toml)"
+lab = "simulated laboratory"
 description = "Paper protocol (Zhou et al. 2025, section 3), sine-x and circle-xy runs, mixed export formats"
 
 [robot]
@@ -297,13 +297,16 @@ interpretation = "standard"
 
 [certificate]
 # What the report's certificate prints (the fields of `metro annotate`); a simulated
-# campaign, so the instrument is named as simulated and the serials say so.
-reviewer = "not yet reviewed"
-report_number = "METRO-DEMO-0001"
-robot_serial = "simulated (lab_hexapod.toml)"
+# campaign, so the instrument is named as simulated and the serials say so.  No reviewer:
+# nobody reviewed it, so every page of its report says DRAFT.  Fields not given here
+# (payload, velocity, warm-up, date of measurement) print as "not stated".
+certificate_number = "METRO-DEMO-0001"
+robot_serial = "simulated"
 controller = "simulated position loop (typical non-geometric effects)"
 instrument_serial = "simulated"
-certificate = "none (simulated instrument)"
+instrument_accuracy = "5 um + 10 um/m (the simulated measurement noise, standard uncertainty)"
+instrument_certificate = "none (simulated instrument)"
+cycles = 10
 temperature_c = 20.0
 pressure_hpa = 1013.0
 humidity_pct = 45.0
