@@ -178,7 +178,7 @@ class Assessment:
 NOT_ASSESSED = "not assessed"
 NOT_STATED = "not stated"
 # printed at the top of every page (PDF, HTML) until a reviewer is named
-DRAFT_MARK = "DRAFT — not reviewed: no reviewer named, not valid as a certificate"
+DRAFT_MARK = "DRAFT — not reviewed: not valid as a certificate"
 
 Block = Paragraph | KeyValues | Columns | Table | Figure
 

@@ -230,7 +230,6 @@ class _Layout:
             return
         style = {"body": {}, "verdict": {"weight": "bold", "color": ACCENT},
                  "warning": {"weight": "bold", "color": WARN},
-                 "draft": {"weight": "bold", "color": DRAFT},
                  "missing": {"color": WARN, "style": "italic"}}[block.style]
         lines = self.paragraph_lines(block.text, size, TEXT_W_IN - (0.15 if block.style == "verdict" else 0),
                                      style.get("weight", "normal"))

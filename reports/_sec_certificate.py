@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 import tomllib
@@ -398,7 +399,8 @@ def certificate(ctx: Context, results: list[Result], created_utc: str,
     continued = None
     extra = []
     if not spec.empty:
-        source = f" Limits from {spec.source}." if spec.source else ""
+        # a file by its name only: its path is in the provenance appendix
+        source = f" Limits from {Path(spec.source).name}." if spec.source else ""
         extra.append(f"Decision rule: {RULES[spec.rule]}.{source}")
     note = _states_note(ctx, rows, states)
     if note:

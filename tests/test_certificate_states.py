@@ -197,6 +197,8 @@ def test_a_limit_the_runs_cannot_assess_is_on_page_1_with_its_reason(campaign, t
     reason = ("¹ no pose run: ISO 9283, 7.2 needs repeated visits to commanded poses; the runs are "
               "trajectories")
     assert reason in page1
+    assert "Limits from spec.toml." in page1
+    assert str(tmp_path) not in page1
     assert re.search(r"Path accuracy \(AT_p\) mm 5 3 \d+\.\d+ \d\.\d+ pass", page1)
     assert re.search(r"Largest absolute error in z mm 5 — \d+\.\d+ \d\.\d+ pass", page1)
     verdict = result.stdout.splitlines()[1]
