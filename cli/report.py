@@ -28,9 +28,10 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
            title: str | None, fmt: str, out: str) -> None:
     """Write the test report of CAMPAIGN (PDF and HTML from one report model).
 
-    Page 1 is a certificate: robot, instrument, conditions, method, the ISO 9283
-    characteristics with U (k = 2), the limit and the decision (pass, fail, not
-    proven), sign-off fields. Then the summary, method, uncertainty budget, error
+    Page 1 is a certificate: robot, instrument, conditions, method, every
+    specified limit with the ISO 9283 value, U (k = 2) and the decision (pass,
+    fail, not proven) or why it was not assessed, sign-off fields; DRAFT on
+    every page until a reviewer is named (`metro annotate --reviewer`). Then the summary, method, uncertainty budget, error
     models (predictions, labelled), compensation (measured), calibration, and the
     appendices: details per run and provenance (input files with SHA-256). Set
     operator, instrument and conditions with `metro annotate`.

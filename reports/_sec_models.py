@@ -9,6 +9,7 @@ import numpy as np
 from metro.core import POSE_UNITS
 
 from ._context import DOF_HEADERS, DOF_KEYS, Context, missing_paragraphs, trajectory_text
+from ._format import format_measurement
 from ._inputs import RunInput
 from ._model import Figure, HeaderCell, KeyValues, Paragraph, Section, Table
 from ._sec_summary import measured_compensation
@@ -207,12 +208,14 @@ def calibration(ctx: Context) -> Section:
     ), "Fit"))
     rows = []
     for p in cal.parameters:
-        rows.append((p.name, num(f"calibration/{p.name}/value_mm", p.value_mm, "mm"),
-                     num(f"calibration/{p.name}/U_mm", 2.0 * p.standard_uncertainty_mm, "mm"),
-                     "yes" if p.identifiable else "no"))
+        # value and U rounded together (GUM 7.2.6); without a U the value keeps 5 decimals
+        value, u = format_measurement(p.value_mm, 2.0 * p.standard_uncertainty_mm, "mm")
+        num.values[f"calibration/{p.name}/value_mm"], num.values[f"calibration/{p.name}/U_mm"] = value, u
+        rows.append((p.name, value, u, "yes" if p.identifiable else "no"))
     blocks.append(Table.simple(
         "calibration", "Identified parameter corrections", ("parameter", "value (mm)", "U, k = 2 (mm)",
                                                             "identifiable"),
-        rows, "U = 2 × the standard uncertainty from the identification covariance; n/a where the "
-              "parameter is not identifiable on its own (its value is part of a combination)."))
+        rows, "U = 2 × the standard uncertainty from the identification covariance, to two significant "
+              "digits and the value to the same decimal place (GUM 7.2.6); n/a where the parameter is not "
+              "identifiable on its own (its value is part of a combination)."))
     return Section("calibration", "Kinematic calibration", tuple(blocks), ())

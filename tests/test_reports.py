@@ -503,7 +503,7 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
     cal = report.section("calibration")
     assert cal.available
     assert report.numbers["calibration/condition_number"] == "57.5"
-    assert report.numbers["calibration/a1_x_mm/U_mm"] == "0.00200"
+    assert report.numbers["calibration/a1_x_mm/U_mm"] == "0.0020"          # two significant digits
     assert report.numbers["calibration/l1_mm/U_mm"] == "n/a"
     only_calibration = dataclasses.replace(report, sections=(cal,))
     out = reports.write_report(only_calibration, tmp_path / "r", formats=("pdf",))[0]
@@ -520,6 +520,11 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
                 if isinstance(b, reports.Paragraph) and b.style == "warning"]
     assert warnings
     assert "ill-conditioned" in warnings[0]
+    # ... and on page 1, in the same words
+    page1 = [b.text for b in ill.section("certificate").blocks
+             if isinstance(b, reports.Paragraph) and b.style == "warning"]
+    assert page1 == warnings
+    assert ill.warnings == tuple(w.removeprefix("Warning: ").rstrip(".") for w in warnings)
 
 
 @needs_poppler
