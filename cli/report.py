@@ -31,10 +31,11 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     Page 1 is a certificate: robot, instrument, conditions, method, every
     specified limit with the ISO 9283 value, U (k = 2) and the decision (pass,
     fail, not proven) or why it was not assessed, sign-off fields; DRAFT on
-    every page until a reviewer is named (`metro annotate --reviewer`). Then the summary, method, uncertainty budget, error
-    models (predictions, labelled), compensation (measured), calibration, and the
-    appendices: details per run and provenance (input files with SHA-256). Set
-    operator, instrument and conditions with `metro annotate`.
+    every page until a reviewer is named (`metro annotate --reviewer`). Then the
+    summary, method, uncertainty budget, error models (predictions, labelled),
+    compensation (measured), calibration, and the appendices: details per run and
+    provenance (input files with SHA-256). Set operator, instrument and conditions
+    with `metro annotate`.
     """
     from metro import reports
 
