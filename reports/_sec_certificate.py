@@ -209,7 +209,7 @@ def decision_cell(result: Result) -> str:
 def results_table(
     ctx: Context, results: list[Result], key: str, caption: str, with_run: bool = False
 ) -> Table:
-    """Characteristic, robot state, value, U, limit, decision (numbers recorded under ``key``)."""
+    """Characteristic, unit, robot state, value, U, limit, decision (numbers recorded under ``key``)."""
     num = ctx.num
     rows = []
     for r in results:
@@ -217,39 +217,22 @@ def results_table(
         k = f"{key}/{r.group}/{r.key}"
         if r.limit is not None:
             num.values[f"{k}/limit"] = f"{r.limit:g}"
-        limit = f"{r.limit:g} {r.unit}" if r.limit is not None else "—"
         cycles = str(r.cycles) if not r.key.startswith("max_error") else "—"
         where = (r.run, cycles) if with_run else (cycles,)
         value_text, u_text = num.measurement(k, r.value, r.expanded_u, r.unit)
-        rows.append(
-            (
-                info.label,
-                r.group,
-                *where,
-                f"{value_text} {r.unit}",
-                f"{u_text} {r.unit}" if u_text != "n/a" else "not known",
-                limit,
-                decision_cell(r),
-            )
-        )
-    columns = (
-        "characteristic",
-        "robot state",
-        *(("worst run", "cycles n") if with_run else ("n",)),
-        "measured value",
-        "U (k = 2)",
-        "limit",
-        "decision",
-    )
+        u_shown = u_text if u_text != "n/a" else "not known"
+        limit = f"{r.limit:g}" if r.limit is not None else "—"
+        rows.append((info.label, r.unit, r.group, *where, value_text, u_shown, limit, decision_cell(r)))
+    columns = ("characteristic", "unit", "robot state", *(("worst run", "cycles n") if with_run else ("n",)),
+               "value", "U (k = 2)", "limit", "decision")
     return Table.simple(
         key,
         caption,
         columns,
         rows,
         ("" if with_run else "n: cycles; ")
-        + "value: the worst pose, path point or run of the group; U: expanded uncertainty "
-        "of that value, coverage factor k = 2 (about 95 %), given to two significant digits and the value "
-        "to the same decimal place (GUM 7.2.6); measured values only.",
+        + "value: measured, the worst pose, path point or run of the group; U: its expanded uncertainty "
+        "(k = 2, about 95 %) to two significant digits, the value to the same decimal place (GUM 7.2.6).",
     )
 
 

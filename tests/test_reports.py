@@ -244,7 +244,7 @@ def test_measured_and_predicted_compensation_are_never_in_one_table():
     assert prediction.caption.startswith("Predicted by the model")
     assert "predictions/compensation/sine_20/dual-loop/predicted_mae_mm" in report.numbers
     table = next(t for t in report.tables if t.key == "summary-results")
-    assert {row[1] for row in table.rows} <= {"as found", "after compensation"}
+    assert {row[2] for row in table.rows} <= {"as found", "after compensation"}
     assert {a.group for a in report.assessments} <= {"as found", "after compensation"}
     keys = [f.key for f in report.figures]
     assert len(keys) == len(set(keys))

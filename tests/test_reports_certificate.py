@@ -36,7 +36,7 @@ def _results(report: reports.Report) -> dict[tuple[str, str], reports.Assessment
 def _summary_rows(report: reports.Report) -> dict[tuple[str, str], tuple]:
     table = next(t for t in report.tables if t.key == "summary-results")
     labels = {info.label: k for k, info in reports.CHARACTERISTICS.items()}
-    return {(labels[row[0]], row[1]): row for row in table.rows}
+    return {(labels[row[0]], row[2]): row for row in table.rows}
 
 
 # ---------------------------------------------------------------------------- decision rule
