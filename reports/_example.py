@@ -9,6 +9,7 @@ it gives report code data of the right shape and size without the ingest chain.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 
 import numpy as np
@@ -119,8 +120,11 @@ def example_inputs(n_runs: int = 2, seed: int = 0, *, with_model: bool = True,
     if with_compensation and runs:
         first = runs[0]
         kind = str(first.attrs["trajectory_kind"])
-        runs.append(example_run(f"{first.name}_compensated", kind, float(first.attrs["amplitude_mm"]),
-                                rng, error_scale=0.05))
+        rerun = example_run(f"{first.name}_compensated", kind, float(first.attrs["amplitude_mm"]), rng,
+                            error_scale=0.05)
+        # it executed the compensated command of the first run: measured "after compensation"
+        runs.append(dataclasses.replace(rerun, attrs={**rerun.attrs, "compensated_from": first.name,
+                                                      "compensation_method": "dual-loop"}))
         pairs.append(CompensationPair(first.name, first.name, runs[-1].name, "dual-loop"))
     histories = ()
     if with_model:

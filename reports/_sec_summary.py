@@ -32,6 +32,7 @@ def measured_compensation(ctx: Context) -> Table | None:
             (
                 trajectory_text(ctx.run(pair.before)),
                 pair.method or "not recorded",
+                f"{pair.before} → {pair.after}",
                 num(f"{key}/before_mae_mm", before.position_mae_mm, "mm"),
                 num(f"{key}/after_mae_mm", after.position_mae_mm, "mm"),
                 num(f"{key}/before_max_mm", before.position_max_mm, "mm"),
@@ -45,6 +46,7 @@ def measured_compensation(ctx: Context) -> Table | None:
         (
             HeaderCell("trajectory"),
             HeaderCell("method"),
+            HeaderCell("measured runs"),
             HeaderCell("mean |e_p| (mm)", 2),
             HeaderCell("max |e_p| (mm)", 2),
             HeaderCell("reduction of"),
@@ -52,6 +54,7 @@ def measured_compensation(ctx: Context) -> Table | None:
         (
             HeaderCell(""),
             HeaderCell(""),
+            HeaderCell("before → after"),
             HeaderCell("before"),
             HeaderCell("after"),
             HeaderCell("before"),
@@ -65,7 +68,7 @@ def measured_compensation(ctx: Context) -> Table | None:
         header,
         tuple(rows),
         "|e_p|: Euclidean position error, measured − commanded (desired), over the usable frames; "
-        "before and after both measured.",
+        "before and after both measured: the run as found and the run that executed its compensated command.",
     )
 
 

@@ -254,12 +254,13 @@ def test_compensation_table_holds_measured_before_and_after():
     report = build_report_from_inputs(example_inputs(n_runs=1, seed=2, with_model=False),
                                       created_utc=CREATED)
     table = next(t for t in report.tables if t.key == "compensation")
-    assert [c.text for c in table.header[0]] == ["trajectory", "method", "mean |e_p| (mm)",
+    assert [c.text for c in table.header[0]] == ["trajectory", "method", "measured runs", "mean |e_p| (mm)",
                                                  "max |e_p| (mm)", "reduction of"]
-    assert [c.text for c in table.header[1]][2:6] == ["before", "after", "before", "after"]
+    assert [c.text for c in table.header[1]][3:7] == ["before", "after", "before", "after"]
     row = table.rows[0]
     assert row[0] == "sine in x, amplitude 20 mm"
-    assert float(row[3]) < 0.2 * float(row[2])              # the compensated rerun is far better
+    assert row[2] == "sine_20 → sine_20_compensated"         # the measured run each value comes from
+    assert float(row[4]) < 0.2 * float(row[3])              # the compensated rerun is far better
 
 
 # ---------------------------------------------------------------------------- renderings

@@ -98,8 +98,9 @@ def test_refinement_iterations_are_not_scored_as_found_on_the_certificate():
     # ten times the error of the worst run: scored as found, it would decide every characteristic
     refined = dataclasses.replace(last, name="circle_r20_ilc1",
                                   measured=last.commanded + 10.0 * (last.measured - last.commanded),
-                                  attrs={**last.attrs, "refinement_of": "circle_r20",
-                                         "refinement_iteration": 1})
+                                  attrs={**{k: v for k, v in last.attrs.items()
+                                            if not k.startswith("compensat")},   # a plain run's loop
+                                         "refinement_of": "circle_r20", "refinement_iteration": 1})
     with_loop = dataclasses.replace(inputs, runs=(*runs, refined))
     scored = {r.run for r in characteristics_of(with_loop)}
     assert "circle_r20_ilc1" not in scored
