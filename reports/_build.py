@@ -75,7 +75,7 @@ def build_report_from_inputs(inputs: ReportInputs, title: str | None = None,
     ctx = Context(inputs, specification_of(inputs, spec))
     results = characteristics(ctx)
     rows = assessments(ctx, results)
-    cert, continued = certificate(ctx, results, created, rows)
+    cert, continued = certificate(ctx, results, rows)
     sections = tuple(s for s in (
         cert,
         continued,

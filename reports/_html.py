@@ -14,6 +14,7 @@ from pathlib import Path
 from metro.core import atomic_path, software_version
 
 from ._figures import svg_of
+from ._format import iso_datetime
 from ._model import DRAFT_MARK, Report
 
 _NUMBER = re.compile(r"^([-+]?(\d+(\.\d*)?|n/a)|—)$")
@@ -80,7 +81,8 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
     template = _environment().get_template("report.html.j2")
     return template.render(report=report, css=css, svgs=svgs, figure_numbers=numbers,
                            table_numbers=table_numbers,
-                           classify=_classify, version=software_version(), draft_mark=DRAFT_MARK)
+                           classify=_classify, version=software_version(), draft_mark=DRAFT_MARK,
+                           issued=iso_datetime(report.created_utc))
 
 
 def write_html(report: Report, path: str | Path,

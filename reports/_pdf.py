@@ -296,17 +296,32 @@ class _Layout:
         return self.flow.y
 
     def columns(self, block: Columns) -> None:
-        """Key-value lists side by side, each in its share of the text width, kept on one page."""
+        """Key-value lists side by side, kept on one page.
+
+        Equal columns, or for two lists the split (35-65 % of the width) that makes
+        the taller of them shortest: long values wrap less beside short ones.
+        """
         gap = 0.25
-        width = (TEXT_W_IN - gap * (len(block.blocks) - 1)) / len(block.blocks)
         size = BODY_PT - 0.5
-        height = max(_line_h(size) * bool(kv.caption) + sum(h for *_, h in self._keyvalue_lines(kv, width)[1])
-                     for kv in block.blocks) + 0.1
-        self.flow.ensure(height)
-        top, bottom = self.flow.y, self.flow.y
-        for i, kv in enumerate(block.blocks):
+        room = TEXT_W_IN - gap * (len(block.blocks) - 1)
+
+        def height(kv: KeyValues, width: float) -> float:
+            return _line_h(size) * bool(kv.caption) + sum(h for *_, h in self._keyvalue_lines(kv, width)[1])
+
+        def tallest(widths: list[float]) -> float:
+            return max(height(kv, w) for kv, w in zip(block.blocks, widths, strict=True))
+
+        n = len(block.blocks)
+        widths = [room / n] * n
+        if n == 2:
+            splits = [[room * f, room * (1.0 - f)] for f in (0.5, 0.45, 0.55, 0.4, 0.6, 0.35, 0.65)]
+            widths = min(splits, key=tallest)          # ties keep the first: equal columns
+        self.flow.ensure(tallest(widths) + 0.1)
+        top, bottom, x = self.flow.y, self.flow.y, MARGIN_X_IN
+        for kv, width in zip(block.blocks, widths, strict=True):
             self.flow.y = top
-            bottom = max(bottom, self.keyvalues(kv, MARGIN_X_IN + i * (width + gap), width, breaks=False))
+            bottom = max(bottom, self.keyvalues(kv, x, width, breaks=False))
+            x += width + gap
         self.flow.y = bottom
 
     def table(self, block: Table) -> None:
@@ -472,8 +487,12 @@ class _Layout:
             if index == 0 and section.key == "certificate":
                 self.title(heading)
             elif section.key == "certificate-continued" and toc_page is None:
-                # page 2: the certificate's limits beyond page 1, before the contents
-                self.flow.new_page()
+                # page 2: the certificate's limits beyond page 1, before the contents (page 1 says
+                # so; a certificate that already ran onto page 2 continues there)
+                if len(self.flow.pages) == 1:
+                    self.flow.new_page()
+                else:
+                    self.flow.y += 0.2
                 self.title(heading)
             else:
                 if toc_page is None:

@@ -8,12 +8,10 @@ from typing import Any
 
 import tomllib
 
-from metro.core import software_version
-
 from ._assess import compensation_source, robot_states, verdict
 from ._characteristics import Result
 from ._context import AS_LEFT, Context, group_of
-from ._format import iso_datetime, units_text
+from ._format import units_text
 from ._inputs import ReportInputs
 from ._model import (
     NOT_ASSESSED,
@@ -97,7 +95,7 @@ def accuracy_statement(ctx: Context) -> str:
     model = _model_statement(ctx)
     if model == NOT_STATED:
         return f"{NOT_STATED} ({own})" if count else NOT_STATED
-    used = f"uncertainty model used for the poses: {model}"
+    used = f"poses derived with {model}"
     return f"{NOT_STATED} ({used}; {own})" if count else f"{NOT_STATED} ({used})"
 
 
@@ -193,12 +191,14 @@ def _method(ctx: Context) -> str:
                      f"{', '.join(map(str, poses))} pose(s)")
     if n_path:
         parts.append(f"path accuracy AT and repeatability RT (8.2, 8.3) on {n_path} trajectory run(s), "
-                     "attained points in the plane normal to the commanded path")
+                     "attained points in the plane normal to the path")
     if not parts:
         return "no ISO 9283 characteristic could be computed (see the summary)."
     cycles = _cycle_range(ctx)
+    others = len(runs) - n_path - n_pose
     return ("ISO 9283:1998 " + "; ".join(parts) + (f"; {cycles} cycles per run" if cycles else "")
-            + f"; error = measured − commanded pose; {len(runs)} run(s) in all.")
+            + "; error = measured − commanded pose"
+            + (f"; {others} more run(s) without ISO 9283 characteristics." if others > 0 else "."))
 
 
 def decision_cell(result: Result) -> str:
@@ -283,23 +283,26 @@ def _results_tables(ctx: Context, rows: list[Assessment], states: list[str],
                   (HeaderCell(""), HeaderCell(""), HeaderCell(""),
                    *(HeaderCell(c) for _ in states for c in ("value", "U (k = 2)", "decision"))))
         legend = ""
-    reasons = " ".join(f"{mark} {reason}." for reason, mark in notes.items())
     legend += ("value: measured, the worst of the robot state; U: its expanded uncertainty (k = 2, about "
-               "95 %) to two significant digits, the value to the same decimal place (GUM 7.2.6)."
-               + (f" Not assessed: {reasons}" if reasons else ""))
+               "95 %) to two significant digits, the value to the same decimal place (GUM 7.2.6).")
+
+    def notes_of(part: list[tuple[str, ...]]) -> str:
+        """Return the legend with the reasons the rows of ``part`` refer to."""
+        used = [f"{mark} {reason}." for reason, mark in notes.items()
+                if any(cell == f"{NOT_ASSESSED}{mark}" for row in part for cell in row)]
+        return f"{legend} Not assessed: {' '.join(used)}" if used else legend
     first, rest = table_rows[:PAGE_ONE_LIMITS], table_rows[PAGE_ONE_LIMITS:]
     what = "limits" if not ctx.spec.empty else "characteristics"
     caption = "Results" + (f" ({states[0]})" if len(states) == 1 else "")
     extra = f" {extra}" if extra else ""
     if not rest:
-        return Table("certificate-results", caption, header, tuple(first), legend + extra), None
-    more = (f" {what.capitalize()} {PAGE_ONE_LIMITS + 1}–{len(table_rows)} of {len(table_rows)} continue on "
-            "page 2 (Results, continued).")
+        return Table("certificate-results", caption, header, tuple(first), notes_of(first) + extra), None
     n = len(table_rows)
+    more = f" {what.capitalize()} {PAGE_ONE_LIMITS + 1}–{n} of {n} continue on page 2 (Results, continued)."
     return (Table("certificate-results", f"{caption}, {what} 1–{PAGE_ONE_LIMITS} of {n}", header,
-                  tuple(first), legend + more + extra),
+                  tuple(first), notes_of(first) + more + extra),
             Table("certificate-results-continued", f"{caption}, continued from page 1: {what} "
-                  f"{PAGE_ONE_LIMITS + 1}–{n} of {n}", header, tuple(rest), legend))
+                  f"{PAGE_ONE_LIMITS + 1}–{n} of {n}", header, tuple(rest), notes_of(rest)))
 
 
 def _states_note(ctx: Context, rows: list[Assessment], states: list[str]) -> str:
@@ -342,7 +345,7 @@ def certificate_fields(ctx: Context) -> dict[str, str]:
     return out
 
 
-def certificate(ctx: Context, results: list[Result], created_utc: str,
+def certificate(ctx: Context, results: list[Result],
                 rows: list[Assessment]) -> tuple[Section, Section | None]:
     """Return the certificate (page 1) and, past ``PAGE_ONE_LIMITS`` limits, its continuation (page 2)."""
     spec = ctx.spec
@@ -388,8 +391,8 @@ def certificate(ctx: Context, results: list[Result], created_utc: str,
     note = _states_note(ctx, rows, states)
     if note:
         extra.append(note)
-    extra.append(f"Issued {iso_datetime(created_utc)} by metro {software_version()}; not to be reproduced "
-                 "except in full; input files and their checksums: appendix Provenance.")
+    # the issue time and software are in every page's footer
+    extra.append("Not to be reproduced except in full; input files and checksums: appendix Provenance.")
     if rows:
         table, rest = _results_tables(ctx, rows, states, " ".join(extra))
         blocks.append(table)

@@ -266,7 +266,7 @@ def test_condition_number_and_times_read_as_a_reviewer_expects():
     report = reports.build_report_from_inputs(reports.example_inputs(n_runs=1, with_model=False),
                                               created_utc="2026-12-16 00:00 UTC")
     text = " ".join(str(b) for s in report.sections for b in s.blocks)
-    assert "Issued 2026-12-16T00:00Z" in text
+    assert "('Report created', '2026-12-16T00:00Z')" in text     # provenance; every page's footer says it too
     assert " um" not in text.replace("uum", "")
 
 

@@ -110,7 +110,7 @@ def test_a_campaign_with_nothing_annotated_says_not_stated_and_draft(campaign, t
     for label in ("Test load", "Velocity", "Warm-up", "Customer", "Serial number", "Calibration certificate"):
         assert f"{label} not stated" in page1, label
     assert "Cycles not stated (3 per run evaluated)" in page1
-    assert "Accuracy statement not stated (uncertainty model used for the poses: 5 µm + 10 µm/m" in page1
+    assert "Accuracy statement not stated (poses derived with 5 µm + 10 µm/m" in page1
     assert "Reviewer not stated" in page1
     # the campaign file was made today: today's date appears only where the report says it was issued
     today = __import__("datetime").datetime.now(__import__("datetime").timezone.utc).date().isoformat()
