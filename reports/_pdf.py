@@ -295,28 +295,33 @@ class _Layout:
         self.flow.y += 0.1
         return self.flow.y
 
-    def columns(self, block: Columns) -> None:
-        """Key-value lists side by side, kept on one page.
-
-        Equal columns, or for two lists the split (35-65 % of the width) that makes
-        the taller of them shortest: long values wrap less beside short ones.
-        """
-        gap = 0.25
+    def _column_height(self, kv: KeyValues, width: float) -> float:
         size = BODY_PT - 0.5
-        room = TEXT_W_IN - gap * (len(block.blocks) - 1)
+        return _line_h(size) * bool(kv.caption) + sum(h for *_, h in self._keyvalue_lines(kv, width)[1])
 
-        def height(kv: KeyValues, width: float) -> float:
-            return _line_h(size) * bool(kv.caption) + sum(h for *_, h in self._keyvalue_lines(kv, width)[1])
+    def column_split(self, blocks: list[Columns]) -> float:
+        """Share of the left column for the side-by-side pairs of a section, the same for all of them.
 
-        def tallest(widths: list[float]) -> float:
-            return max(height(kv, w) for kv, w in zip(block.blocks, widths, strict=True))
+        The split (35-65 % of the width) that makes the pairs shortest in all: long
+        values wrap less beside short ones, and the columns stay aligned down the page.
+        """
+        room = TEXT_W_IN - 0.25
+        pairs = [b for b in blocks if len(b.blocks) == 2]
 
+        def total(f: float) -> float:
+            return sum(max(self._column_height(b.blocks[0], room * f),
+                           self._column_height(b.blocks[1], room * (1.0 - f))) for b in pairs)
+
+        return min((0.5, 0.45, 0.55, 0.4, 0.6, 0.35, 0.65), key=total) if pairs else 0.5
+
+    def columns(self, block: Columns, split: float = 0.5) -> None:
+        """Key-value lists side by side, kept on one page; two lists split ``split`` : 1 - ``split``."""
+        gap = 0.25
         n = len(block.blocks)
-        widths = [room / n] * n
-        if n == 2:
-            splits = [[room * f, room * (1.0 - f)] for f in (0.5, 0.45, 0.55, 0.4, 0.6, 0.35, 0.65)]
-            widths = min(splits, key=tallest)          # ties keep the first: equal columns
-        self.flow.ensure(tallest(widths) + 0.1)
+        room = TEXT_W_IN - gap * (n - 1)
+        widths = [room * split, room * (1.0 - split)] if n == 2 else [room / n] * n
+        self.flow.ensure(max(self._column_height(kv, w) for kv, w in zip(block.blocks, widths, strict=True))
+                         + 0.1)
         top, bottom, x = self.flow.y, self.flow.y, MARGIN_X_IN
         for kv, width in zip(block.blocks, widths, strict=True):
             self.flow.y = top
@@ -506,13 +511,14 @@ class _Layout:
                 first = self.estimate(section.blocks[0]) if section.blocks else 0.3
                 self.heading(heading, first)
             self.starts.append((heading, len(self.flow.pages) - 1))
+            split = self.column_split([b for b in section.blocks if isinstance(b, Columns)])
             for block in section.blocks:
                 if isinstance(block, Paragraph):
                     self.paragraph(block)
                 elif isinstance(block, KeyValues):
                     self.keyvalues(block)
                 elif isinstance(block, Columns):
-                    self.columns(block)
+                    self.columns(block, split)
                 elif isinstance(block, Table):
                     self.table(block)
                 elif isinstance(block, Figure):
