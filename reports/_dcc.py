@@ -169,6 +169,12 @@ def _statements(b: _Builder, statements: Any, record: DccRecord) -> None:
             b.el(rule, "norm", norm)
         source = f" Limits from {record.limits_source}." if record.limits_source else ""
         b.text(rule, "declaration", f"Decision rule: {record.rule_text}.{source}")
+    if not record.reviewer:
+        # the PDF says DRAFT on every page until a reviewer is named; the DCC says so too
+        draft = b.el(statements, "statement")
+        b.text(draft, "name", "DRAFT")
+        b.text(draft, "declaration", "DRAFT: no reviewer is named (metro annotate --reviewer); this document "
+               "has not been reviewed and is not a valid certificate.")
     verdict = b.el(statements, "statement")
     b.text(verdict, "name", "statement of conformity")
     b.text(verdict, "declaration", record.verdict or "no conformity decision")

@@ -48,7 +48,6 @@ CONDITIONS: tuple[tuple[str, str, str], ...] = (
     ("pressure_hpa", "air pressure", "hPa"),
     ("humidity_pct", "relative humidity", "%"),
     ("payload_kg", "payload", "kg"),
-    ("velocity_mm_s", "path velocity", "mm/s"),
 )
 #: the DCC good-practice refTypes of the ambient conditions (PTB's examples)
 CONDITION_REFTYPES: dict[str, str] = {"temperature_c": "basic_temperature",
@@ -286,7 +285,7 @@ def dcc_record(ctx: Context, results: list[Result], created_utc: str, verdict: s
     robot = robot_name(robot_toml_of(ctx.inputs))
     accuracy = accuracy_statement(ctx)
     record = DccRecord(
-        certificate_number=stated("report_number") or stated("certificate_number"),
+        certificate_number=stated("certificate_number") or stated("report_number"),
         issue_date=_date(created_utc), begin_date=begin, end_date=end, country=country,
         performance_location=location, lab=stated("lab"), lab_address=stated("lab_address"),
         customer=stated("customer"), customer_address=stated("customer_address"),
@@ -294,15 +293,17 @@ def dcc_record(ctx: Context, results: list[Result], created_utc: str, verdict: s
         robot="" if robot.startswith("not stated") else robot,
         robot_manufacturer=_robot_manufacturer(ctx), robot_serial=stated("robot_serial"),
         controller=stated("controller"), instrument=units_text(stated("instrument")),
-        instrument_serial=stated("instrument_serial"), instrument_certificate=stated("certificate"),
-        instrument_certificate_date=_date(stated("certificate_date")),
+        instrument_serial=stated("instrument_serial"),
+        instrument_certificate=stated("instrument_certificate") or stated("certificate"),
+        instrument_certificate_date=_date(stated("instrument_certificate_date")
+                                          or stated("certificate_date")),
         accuracy="" if accuracy.startswith("not stated") else accuracy,
         conditions=_conditions(ctx), rule=ctx.spec.rule if not ctx.spec.empty else "",
         rule_text=RULES[ctx.spec.rule] if not ctx.spec.empty else "",
         limits_source=ctx.spec.source, verdict=verdict, results=_results(ctx, results),
         software=software_version())
     required = {
-        "report_number": record.certificate_number,
+        "certificate_number": record.certificate_number,
         "measurement_date": record.begin_date,
         "lab": record.lab,
         "lab_address": record.lab_address,

@@ -10,29 +10,8 @@ from ._characteristics import Result
 from ._context import AS_FOUND, REFINED, Context, group_of, kind, missing_paragraphs, trajectory_text
 from ._model import Figure, HeaderCell, Paragraph, Section, Table
 from ._sec_certificate import results_table
-from ._sec_refinement import diverged_loops
-
-CONDITION_GUIDANCE = 100.0
-
-
-def calibration_warnings(ctx: Context) -> list[str]:
-    """Return a calibration that did not converge or is ill-conditioned."""
-    cal = ctx.inputs.calibration
-    if cal is None:
-        return []
-    out = []
-    if not cal.converged:
-        out.append(
-            f"the kinematic calibration did not converge ({cal.reason or 'no reason recorded'}); "
-            "its parameters should not be used"
-        )
-    if not (np.isfinite(cal.condition_number) and cal.condition_number < CONDITION_GUIDANCE):
-        out.append(
-            f"the kinematic calibration is ill-conditioned (condition number "
-            f"{ctx.num('summary/calibration_condition', cal.condition_number, 'significant')}, guidance "
-            f"< {CONDITION_GUIDANCE:g}): some parameters are poorly determined by these poses"
-        )
-    return out
+from ._spec import CHARACTERISTICS
+from ._warnings import report_warnings
 
 
 def measured_compensation(ctx: Context) -> Table | None:
@@ -53,6 +32,7 @@ def measured_compensation(ctx: Context) -> Table | None:
             (
                 trajectory_text(ctx.run(pair.before)),
                 pair.method or "not recorded",
+                f"{pair.before} → {pair.after}",
                 num(f"{key}/before_mae_mm", before.position_mae_mm, "mm"),
                 num(f"{key}/after_mae_mm", after.position_mae_mm, "mm"),
                 num(f"{key}/before_max_mm", before.position_max_mm, "mm"),
@@ -66,6 +46,7 @@ def measured_compensation(ctx: Context) -> Table | None:
         (
             HeaderCell("trajectory"),
             HeaderCell("method"),
+            HeaderCell("measured runs"),
             HeaderCell("mean |e_p| (mm)", 2),
             HeaderCell("max |e_p| (mm)", 2),
             HeaderCell("reduction of"),
@@ -73,6 +54,7 @@ def measured_compensation(ctx: Context) -> Table | None:
         (
             HeaderCell(""),
             HeaderCell(""),
+            HeaderCell("before → after"),
             HeaderCell("before"),
             HeaderCell("after"),
             HeaderCell("before"),
@@ -86,7 +68,7 @@ def measured_compensation(ctx: Context) -> Table | None:
         header,
         tuple(rows),
         "|e_p|: Euclidean position error, measured − commanded (desired), over the usable frames; "
-        "before and after both measured.",
+        "before and after both measured: the run as found and the run that executed its compensated command.",
     )
 
 
@@ -94,7 +76,7 @@ def _limit_for(ctx: Context, group_kind: str) -> tuple[float | None, str]:
     key = "AP_p_mm" if group_kind == "poses" else "AT_p_mm"
     limit = ctx.spec.limits.get(key)
     if limit is not None:
-        return limit, f"{key.replace('_mm', '')} limit {limit:g} mm"
+        return limit, f"{CHARACTERISTICS[key].label} limit {limit:g} mm"
     return None, ""
 
 
@@ -142,7 +124,7 @@ def summary(ctx: Context, results: list[Result]) -> Section:
     """Return the summary section."""
     blocks: list[Any] = []
     missing: list[str] = []
-    warnings = calibration_warnings(ctx) + diverged_loops(ctx)
+    warnings = report_warnings(ctx)
     for problem in warnings:
         blocks.append(Paragraph(f"Warning: {problem}.", "warning"))
     if results:

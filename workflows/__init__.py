@@ -17,7 +17,7 @@ so the batch runner computes in workers and writes from its parent only.
 True
 """
 
-from ._annotate import ANNOTATION_FIELDS, annotate_campaign, check_annotations
+from ._annotate import ANNOTATION_FIELDS, RENAMED_FIELDS, annotate_campaign, check_annotations
 from ._calibrate import (
     CalibrationData,
     CampaignCalibration,
@@ -46,6 +46,7 @@ from ._sample_data import SampleDataCopy, copy_sample_data
 
 __all__ = [
     "ANNOTATION_FIELDS",
+    "RENAMED_FIELDS",
     "EXPORT_KINDS",
     "BodyOptions",
     "CalibrationData",
