@@ -1,38 +1,49 @@
-"""Training and inference speed of the paper's CNN-GRU in torch, each figure beside a baseline.
+"""Training and inference of the paper's CNN-GRU at the limit eager PyTorch allows, each beside its baseline.
 
-There is one implementation (torch ``SequenceNet``, trained by ``models.fit_network`` and
-evaluated by ``SequenceNet.predict``); the baselines are the same network run the plain
-way, in the same process:
+There is one implementation: the torch ``SequenceNet``, trained by ``models.fit_network``
+and evaluated through ``models.Predictor`` (the same module, traced and frozen at first
+use).  The baselines are the same network run the plain way, in the same process, with
+the same data, interleaved round by round (the development machine is shared: compare
+the ratios within one run; the load average is printed):
 
-1. Training wall time for the paper protocol (Table 2: 500 epochs, batch 32, Adam,
-   lr 0.01 x0.1 at epoch 400, MAE) on the 10/30/50 mm sine runs (720 training and
-   480 validation windows): ``models.fit_network`` (one thread, fused Adam, whole set
-   as one tensor, loss read once per epoch) against
-
-   - the same loop with torch's defaults (default threads, for-loop Adam), and
-   - a plain PyTorch loop (TensorDataset + DataLoader, shuffle, StepLR, per-batch
-     ``loss.item()``, a validation pass per epoch), with one thread and with torch's
-     default threads.
-
-   The baselines are timed over a few epochs and scaled (their cost per epoch is
-   constant), so the benchmark finishes on a loaded machine.  Goal: <= 20 s.
-2. Single-window inference latency: ``SequenceNet.predict`` against eager
-   ``net(x)`` under ``torch.no_grad`` with torch's default threads.  Goal: <= 0.1 ms.
-3. Batched inference throughput on 200,000 windows: ``SequenceNet.predict`` against
-   eager ``net(x)`` on the whole batch (``torch.inference_mode``, default threads).
-   Goal: >= 1,000,000 windows/s.
-
-Both sides are checked to give the same outputs.  The load average is printed: the
-development machine is shared, so compare ratios within one run.
+1. Training, paper protocol (Table 2: 500 epochs, batch 32, Adam, lr 0.01 x0.1 at 4/5,
+   MAE) on the 10/30/50 mm sine runs (720 training and 480 validation windows):
+   ``fit_network`` against a lean plain one-thread PyTorch loop of the same model and
+   data (fused Adam, batches split once per epoch from one tensor, the loss read once
+   per epoch, a validation pass per epoch) and a typical DataLoader loop.  Goal: metro
+   <= 1.2x the lean loop's CPU time (eager PyTorch's limit: nothing wasted around it).
+   The ratios come from interleaved short rounds (best CPU time of each side); the
+   whole protocol is then timed once for metro.
+2. One window through the public predictor (``Predictor.predict`` of a one-sample
+   commanded trajectory: input checks, features, normalisation, the causal window, the
+   network, the inverse scaling) against the traced and frozen plain module on a
+   prepared (1, T, C) tensor, one thread.  Goal: <= 1.5x.
+3. Batched: ``Predictor.predict`` of a 200,000-sample trajectory (windows built from the
+   commanded poses) against the traced and frozen module on prepared contiguous windows
+   in chunks, over chunk sizes (the curve).  Goals: >= 0.9x the module's throughput at
+   metro's chunk size, and >= 1,000,000 windows/s.
+4. ``metro compensate`` of a 1-hour trajectory at 100 Hz (360,000 poses, iterative
+   method, a CNN-GRU checkpoint): in process (``workflows.compensate_files``: read the
+   CSV, load the model, compensate, write the CSV) and as a fresh command.  Goal: <= 2 s.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _load() -> str:
+    return f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
 
 
 def _paper_windows(cycles: int):
@@ -40,7 +51,7 @@ def _paper_windows(cycles: int):
     from metro.studies import simulate_run
 
     rng = np.random.default_rng(0)
-    runs = [simulate_run(f"sine_{a}", "sine", a, False, rng, cycles=cycles) for a in (10.0, 30.0, 50.0)]
+    runs = [simulate_run(f"sine_{a:g}", "sine", a, False, rng, cycles=cycles) for a in (10.0, 30.0, 50.0)]
     config = ModelConfig.for_kind("cnn-gru")
     split = split_runs(runs, config.validation_fraction)
     features = [input_features(r.time_s, r.commanded, config.inputs) for r in runs]
@@ -52,56 +63,23 @@ def _paper_windows(cycles: int):
     def gather(parts, index):
         return np.concatenate([p[i] for p, i in zip(parts, index, strict=True)])
 
-    return (gather(windows, split.train), gather(targets, split.train), gather(windows, split.validation),
-            gather(targets, split.validation))
+    return (runs, gather(windows, split.train), gather(targets, split.train),
+            gather(windows, split.validation), gather(targets, split.validation))
 
 
-def _plain_pytorch_loop(x_train, y_train, x_val, y_val, epochs: int, seed: int) -> float:
-    from torch.utils.data import DataLoader, TensorDataset
-
+def _lean_loop(x_train, y_train, x_val, y_val, epochs: int, seed: int) -> None:
+    """The plain PyTorch loop at its leanest, one thread: what metro's loop must match."""
     from metro.models import SequenceNet
 
     torch.manual_seed(seed)
     net = SequenceNet(6, (6, 3), 3, 6)
-    optimizer = torch.optim.Adam(net.parameters(), lr=0.01)
-    scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=int(0.8 * epochs), gamma=0.1)
-    loader = DataLoader(TensorDataset(torch.tensor(x_train, dtype=torch.float32),
-                                      torch.tensor(y_train, dtype=torch.float32)),
-                        batch_size=32, shuffle=True)
-    xv = torch.tensor(x_val, dtype=torch.float32)
-    yv = torch.tensor(y_val, dtype=torch.float32)
-    loss_fn = torch.nn.L1Loss()
-    start = time.perf_counter()
-    for _ in range(epochs):
-        net.train()
-        total = 0.0
-        for xb, yb in loader:
-            optimizer.zero_grad()
-            loss = loss_fn(net(xb), yb)
-            loss.backward()
-            optimizer.step()
-            total += loss.item()
-        scheduler.step()
-        net.eval()
-        with torch.no_grad():
-            loss_fn(net(xv), yv).item()
-    return time.perf_counter() - start
-
-
-def _same_loop_torch_defaults(x_train, y_train, x_val, y_val, epochs: int, seed: int) -> float:
-    """fit_network's loop without its settings: default threads, for-loop Adam."""
-    from metro.models import SequenceNet
-
-    torch.manual_seed(seed)
-    generator = torch.Generator().manual_seed(seed)
-    net = SequenceNet(6, (6, 3), 3, 6)
-    optimizer = torch.optim.Adam(net.parameters(), lr=0.01, foreach=False)
-    x, y = torch.as_tensor(x_train, dtype=torch.float32), torch.as_tensor(y_train, dtype=torch.float32)
-    xv, yv = torch.as_tensor(x_val, dtype=torch.float32), torch.as_tensor(y_val, dtype=torch.float32)
+    optimizer = torch.optim.Adam(net.parameters(), lr=0.01, fused=True)
+    scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=max(1, int(0.8 * epochs)), gamma=0.1)
+    x, y = torch.tensor(x_train, dtype=torch.float32), torch.tensor(y_train, dtype=torch.float32)
+    xv, yv = torch.tensor(x_val, dtype=torch.float32), torch.tensor(y_val, dtype=torch.float32)
     loss_fn = torch.nn.functional.l1_loss
-    start = time.perf_counter()
     for _ in range(epochs):
-        order = torch.randperm(x.shape[0], generator=generator)
+        order = torch.randperm(x.shape[0])
         total = torch.zeros(())
         net.train()
         for xb, yb in zip(x[order].split(32), y[order].split(32), strict=True):
@@ -111,10 +89,39 @@ def _same_loop_torch_defaults(x_train, y_train, x_val, y_val, epochs: int, seed:
             optimizer.step()
             total += loss.detach() * xb.shape[0]
         float(total)
+        scheduler.step()
         net.eval()
         with torch.inference_mode():
             float(loss_fn(net(xv), yv))
-    return time.perf_counter() - start
+
+
+def _dataloader_loop(x_train, y_train, x_val, y_val, epochs: int, seed: int) -> None:
+    """A typical PyTorch loop: TensorDataset + DataLoader, per-batch ``loss.item()``."""
+    from torch.utils.data import DataLoader, TensorDataset
+
+    from metro.models import SequenceNet
+
+    torch.manual_seed(seed)
+    net = SequenceNet(6, (6, 3), 3, 6)
+    optimizer = torch.optim.Adam(net.parameters(), lr=0.01)
+    scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=max(1, int(0.8 * epochs)), gamma=0.1)
+    loader = DataLoader(TensorDataset(torch.tensor(x_train, dtype=torch.float32),
+                                      torch.tensor(y_train, dtype=torch.float32)),
+                        batch_size=32, shuffle=True)
+    xv, yv = torch.tensor(x_val, dtype=torch.float32), torch.tensor(y_val, dtype=torch.float32)
+    loss_fn = torch.nn.L1Loss()
+    for _ in range(epochs):
+        net.train()
+        for xb, yb in loader:
+            optimizer.zero_grad()
+            loss = loss_fn(net(xb), yb)
+            loss.backward()
+            optimizer.step()
+            loss.item()
+        scheduler.step()
+        net.eval()
+        with torch.no_grad():
+            loss_fn(net(xv), yv).item()
 
 
 def _one_thread(function):
@@ -126,92 +133,203 @@ def _one_thread(function):
         torch.set_num_threads(threads)
 
 
-def _best_time(function, repeats: int, rounds: int = 5) -> float:
-    for _ in range(min(repeats, 50)):
-        function()
-    best = float("inf")
-    for _ in range(rounds):
-        start = time.perf_counter()
-        for _ in range(repeats):
-            function()
-        best = min(best, (time.perf_counter() - start) / repeats)
-    return best
-
-
 def _cpu_and_wall(function) -> tuple[float, float]:
     cpu, wall = time.process_time(), time.perf_counter()
     function()
     return time.process_time() - cpu, time.perf_counter() - wall
 
 
-def main(quick: bool = False) -> None:
-    from metro.models import ModelConfig, SequenceNet, fit_network
+def _per_call(function, repeats: int) -> float:
+    """Best CPU seconds per call of ``repeats`` calls (CPU time: the machine is shared)."""
+    start = time.process_time()
+    for _ in range(repeats):
+        function()
+    return (time.process_time() - start) / repeats
+
+
+def _training(quick: bool) -> None:
+    from metro.models import ModelConfig, fit_network
 
     epochs = 50 if quick else 500
-    x_train, y_train, x_val, y_val = _paper_windows(cycles=10)
+    _, x_train, y_train, x_val, y_val = _paper_windows(cycles=10)
     print(f"training set: {x_train.shape[0]} windows {x_train.shape[1:]}, validation {x_val.shape[0]}; "
-          f"{epochs} epochs, batch 32; torch {torch.__version__}, {torch.get_num_threads()} threads "
-          f"by default; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+          f"batch 32; torch {torch.__version__}, {torch.get_num_threads()} threads by default; {_load()}")
     config = ModelConfig.for_kind("cnn-gru", epochs=epochs, lr_decay_epoch=int(0.8 * epochs), device="cpu")
-    ours_cpu, ours = _cpu_and_wall(lambda: fit_network(config, x_train, y_train, x_val, y_val, seed=0))
-    goal = 20.0 * epochs / 500
-    print("train, paper protocol")
-    print(f"  metro fit_network (torch, 1 thread, fused Adam)  {ours:8.2f} s wall  {ours_cpu:8.2f} s CPU   "
-          f"goal <= {goal:.0f} s: {'met' if ours <= goal else 'MISSED'}")
-    # Ratios: the same few epochs of each, interleaved rounds, best CPU time of each (the
-    # machine is shared, so wall time drifts with other jobs between rounds), scaled.
-    short = min(epochs, 10)
+    short = 10 if quick else 20
     short_config = config.replace(epochs=short, lr_decay_epoch=int(0.8 * short))
     sides = {
         "metro fit_network": lambda: fit_network(short_config, x_train, y_train, x_val, y_val, seed=0),
-        "same loop, torch defaults (threads, for-loop Adam)":
-            lambda: _same_loop_torch_defaults(x_train, y_train, x_val, y_val, short, 0),
-        "plain PyTorch loop, 1 thread":
-            lambda: _one_thread(lambda: _plain_pytorch_loop(x_train, y_train, x_val, y_val, short, 0)),
-        "plain PyTorch loop, default threads":
-            lambda: _plain_pytorch_loop(x_train, y_train, x_val, y_val, max(1, short // 5), 0),
+        "lean plain PyTorch loop, 1 thread (parity baseline)":
+            lambda: _one_thread(lambda: _lean_loop(x_train, y_train, x_val, y_val, short, 0)),
+        "DataLoader loop, 1 thread":
+            lambda: _one_thread(lambda: _dataloader_loop(x_train, y_train, x_val, y_val, short, 0)),
     }
-    scale = {name: epochs / (max(1, short // 5) if "default threads" in name else short) for name in sides}
-    best = {name: (float("inf"), float("inf")) for name in sides}
-    for _ in range(2):
+    best = {name: float("inf") for name in sides}
+    for _ in range(3):
         for name, side in sides.items():
-            cpu, wall = _cpu_and_wall(side)
-            best[name] = (min(best[name][0], cpu * scale[name]), min(best[name][1], wall * scale[name]))
-    reference = best["metro fit_network"][0]
-    print(f"  scaled to {epochs} epochs from {short}-epoch rounds (default threads: {short // 5 or 1}), "
-          "best of 2 interleaved rounds:")
-    for name, (cpu, wall) in best.items():
-        print(f"    {name:52s} {wall:8.2f} s wall {cpu:8.2f} s CPU   CPU ratio {cpu / reference:6.2f}x")
+            best[name] = min(best[name], _cpu_and_wall(side)[0] / short)
+    reference = best["lean plain PyTorch loop, 1 thread (parity baseline)"]
+    ratio = best["metro fit_network"] / reference
+    print(f"train, {short}-epoch rounds, best of 3 interleaved, CPU per epoch ({_load()}):")
+    for name, cpu in best.items():
+        print(f"  {name:54s} {cpu * 1e3:8.1f} ms/epoch   x{cpu / reference:5.2f} the lean loop")
+    print(f"  goal metro <= 1.2x the lean loop: {ratio:.2f}x {'met' if ratio <= 1.2 else 'MISSED'}")
+    cpu, wall = _cpu_and_wall(lambda: fit_network(config, x_train, y_train, x_val, y_val, seed=0))
+    print(f"train, paper protocol {epochs} epochs, metro fit_network: {wall:.1f} s wall, {cpu:.1f} s CPU "
+          f"({_load()}); the lean loop at its per-epoch CPU: {reference * epochs:.1f} s CPU")
 
-    torch.manual_seed(0)
-    net = SequenceNet(6, (6, 3), 3, 6).eval()
-    one = x_val[:1]
-    one_tensor = torch.tensor(one, dtype=torch.float32)
-    with torch.no_grad():
-        np.testing.assert_array_equal(net.predict(one), net(one_tensor).double().numpy())
-        eager_1 = _best_time(lambda: net(one_tensor), 200 if quick else 2000)
-    ours_1 = _best_time(lambda: net.predict(one), 200 if quick else 2000)
-    print("inference, 1 window (latency)")
-    print(f"  SequenceNet.predict (1 thread, inference_mode)      {ours_1 * 1e3:9.4f} ms   "
-          f"goal <= 0.1 ms: {'met' if ours_1 <= 1e-4 else 'MISSED'}")
-    print(f"  eager net(x), no_grad, default threads              {eager_1 * 1e3:9.4f} ms   "
-          f"ratio {eager_1 / ours_1:6.2f}x")
 
-    count = 20_000 if quick else 200_000
+def _predictor(kind: str, epochs: int):
+    from metro.models import ModelConfig, train
+
+    runs = _paper_windows(cycles=10)[0]
+    return train(runs, ModelConfig.for_kind(kind, epochs=epochs, lr_decay_epoch=max(1, int(0.8 * epochs)),
+                                            device="cpu"), seed=0)
+
+
+def _inference(quick: bool, predictor) -> None:
+    from metro.models import _nets
+
+    net = predictor._net
+    module = _nets.frozen(net, predictor.config.window)
     rng = np.random.default_rng(1)
-    batch = x_val[rng.integers(0, x_val.shape[0], count)] + rng.normal(0.0, 0.01, (count,) + x_val.shape[1:])
-    batch_tensor = torch.tensor(batch, dtype=torch.float32)
+    time_1, command_1 = np.zeros(1), _home() + rng.normal(0.0, 10.0, (1, 6))
+    prepared = torch.as_tensor(predictor.network_windows(time_1, command_1), dtype=torch.float32).contiguous()
+
+    def module_call():
+        with torch.inference_mode():
+            return module(prepared)
+
+    def eager_call():
+        with torch.inference_mode():
+            return net(prepared)
+
     with torch.inference_mode():
-        expected = net(batch_tensor[:5000]).double().numpy()
-        eager_b = _best_time(lambda: net(batch_tensor), 1, rounds=3)
-    np.testing.assert_allclose(net.predict(batch[:5000]), expected, rtol=0, atol=1e-6)
-    ours_b = _best_time(lambda: net.predict(batch), 1, rounds=3)
-    print(f"inference, {count:,} windows (throughput)")
-    print(f"  SequenceNet.predict (1 thread, chunks)      {count / ours_b:12,.0f} windows/s   "
-          f"goal >= 1,000,000: {'met' if count / ours_b >= 1e6 else 'MISSED'}")
-    print(f"  eager net(x), whole batch, default threads  {count / eager_b:12,.0f} windows/s   "
-          f"ratio {eager_b / ours_b:6.2f}x")
+        expected = predictor.target_normalisation.invert(module(prepared).double().numpy())
+    np.testing.assert_allclose(predictor.predict(time_1, command_1), expected, rtol=0, atol=1e-9)
+    repeats = 300 if quick else 2000
+    sides = {"traced + frozen module, prepared window (baseline)": module_call,
+             "eager module, prepared window": eager_call,
+             "metro Predictor.predict, 1-sample trajectory": lambda: predictor.predict(time_1, command_1)}
+    best = {name: float("inf") for name in sides}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for side in sides.values():
+            for _ in range(100):
+                side()
+        for _ in range(5):
+            for name, side in sides.items():
+                best[name] = min(best[name], _per_call(side, repeats))
+    finally:
+        torch.set_num_threads(threads)
+    reference = best["traced + frozen module, prepared window (baseline)"]
+    print(f"inference, one window ({predictor.kind}), one thread, best CPU per call of 5 interleaved rounds "
+          f"({_load()}):")
+    for name, seconds in best.items():
+        print(f"  {name:54s} {seconds * 1e3:8.3f} ms   x{seconds / reference:5.2f}")
+    ratio = best["metro Predictor.predict, 1-sample trajectory"] / reference
+    print(f"  goal metro <= 1.5x the traced module: {ratio:.2f}x {'met' if ratio <= 1.5 else 'MISSED'}")
+
+    count = 40_000 if quick else 200_000
+    time_s = np.arange(count) / 100.0
+    commanded = predictor_trajectory(time_s)
+    windows = predictor.network_windows(time_s, commanded)
+    prepared = torch.as_tensor(np.ascontiguousarray(windows), dtype=torch.float32)
+
+    def module_chunks(chunk):
+        with torch.inference_mode():
+            for part in prepared.split(chunk):
+                module(part)
+
+    chunks = (1024, 4096, 8192, 16384) if quick else (256, 1024, 2048, 4096, 8192, 16384, 65536)
+    chosen = _nets.INFERENCE_CHUNK
+    print(f"inference, {count:,} windows ({predictor.kind}), one thread, windows/s from the best CPU time of "
+          f"3 interleaved rounds ({_load()}):")
+    print(f"  {'chunk':>7s} {'traced module, prepared':>24s} {'metro Predictor.predict':>24s} {'ratio':>6s}")
+    rates = {}
+    torch.set_num_threads(1)
+    try:
+        for chunk in chunks:
+            best_module = best_metro = float("inf")
+            for _ in range(3):
+                best_module = min(best_module, _per_call(lambda c=chunk: module_chunks(c), 1))
+                _nets.INFERENCE_CHUNK = chunk
+                try:
+                    best_metro = min(best_metro, _per_call(lambda: predictor.predict(time_s, commanded), 1))
+                finally:
+                    _nets.INFERENCE_CHUNK = chosen
+            rates[chunk] = (count / best_module, count / best_metro)
+            print(f"  {chunk:7d} {rates[chunk][0]:24,.0f} {rates[chunk][1]:24,.0f} "
+                  f"{rates[chunk][1] / rates[chunk][0]:6.2f}x", flush=True)
+    finally:
+        torch.set_num_threads(threads)
+    top = max(rate[0] for rate in rates.values())
+    if chosen in rates:
+        ours = rates[chosen][1]
+        print(f"  metro's chunk {chosen}: {ours:,.0f} windows/s, x{ours / top:.2f} the module's best "
+              f"({top:,.0f}): goal >= 0.9x {'met' if ours >= 0.9 * top else 'MISSED'}; "
+              f">= 1,000,000 windows/s {'met' if ours >= 1e6 else 'MISSED'}")
+
+
+def _home() -> np.ndarray:
+    from metro.kinematics import StewartPlatform
+
+    return StewartPlatform.from_toml(ROOT / "sample_data" / "robots" / "lab_hexapod.toml").home_pose
+
+
+def predictor_trajectory(time_s: np.ndarray) -> np.ndarray:
+    """A multi-axis figure-eight with rotations about the sample robot's home pose (mm, deg)."""
+    poses = np.tile(_home(), (time_s.size, 1))
+    phase = 2 * np.pi * 0.05 * time_s
+    poses[:, 0] += 40 * np.sin(phase)
+    poses[:, 1] += 20 * np.sin(2 * phase)
+    poses[:, 2] += 10 * np.sin(0.5 * phase)
+    poses[:, 3] += 2 * np.cos(phase)
+    poses[:, 5] += 3 * np.sin(phase)
+    return poses
+
+
+def _compensate(quick: bool, predictor) -> None:
+    from metro.core import POSE_COLUMNS
+    from metro.models import save_predictor
+    from metro.workflows import compensate_files
+
+    seconds = 360.0 if quick else 3600.0
+    time_s = np.arange(int(seconds * 100)) / 100.0
+    desired = predictor_trajectory(time_s)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        model, trajectory, out = tmp / "model.pt", tmp / "desired.csv", tmp / "command.csv"
+        save_predictor(predictor, model)
+        header = "time_s," + ",".join(POSE_COLUMNS)
+        np.savetxt(trajectory, np.column_stack([time_s, desired]), delimiter=",", header=header,
+                   comments="", fmt="%.9g")
+        cpu, wall = _cpu_and_wall(lambda: compensate_files(model, trajectory, "iterative", out))
+        result = compensate_files(model, trajectory, "iterative", out)
+        print(f"compensate, {time_s.size:,} poses ({seconds:g} s at 100 Hz), iterative, {predictor.kind} "
+              f"checkpoint, {result.iterations} model evaluations ({_load()}):")
+        print(f"  in process (read CSV, load, compensate, write CSV): {wall:.2f} s wall, {cpu:.2f} s CPU   "
+              f"goal <= 2 s: {'met' if wall <= 2.0 else 'MISSED'}")
+        command = [sys.executable, "-c", "from metro.cli.main import main; main()", "compensate", str(model),
+                   "--trajectory", str(trajectory), "--method", "iterative", "-o", str(out)]
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        start = time.perf_counter()
+        subprocess.run(command, check=True, env=env, capture_output=True)
+        fresh = time.perf_counter() - start
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import torch"], check=True, env=env)
+        bare = time.perf_counter() - start
+        print(f"  fresh `metro compensate`: {fresh:.2f} s wall (a bare `python -c 'import torch'`: "
+              f"{bare:.2f} s)")
+
+
+def main(quick: bool = False) -> None:
+    _training(quick)
+    predictor = _predictor("cnn-gru", 20 if quick else 100)
+    _inference(quick, predictor)
+    _compensate(quick, predictor)
 
 
 if __name__ == "__main__":
-    main()
+    main(quick="--quick" in sys.argv)

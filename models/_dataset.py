@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 from ._exceptions import ModelError
 
@@ -205,8 +204,18 @@ def causal_windows(features: np.ndarray, window: int) -> np.ndarray:
     numpy.ndarray, shape (N, T, C)
         A read-only view where possible; copy before writing.
     """
-    padded = np.concatenate([np.repeat(features[:1], window - 1, axis=0), features], axis=0)
-    return sliding_window_view(padded, window, axis=0).transpose(0, 2, 1)  # -> (N, T, C)
+    count, channels = features.shape
+    padded = np.empty((count + window - 1, channels), dtype=features.dtype)
+    padded[window - 1:] = features
+    if count:
+        padded[:window - 1] = features[0]
+    # window i is rows i .. i + T - 1 of the padded (contiguous) array: a strided view made
+    # with the ndarray constructor (a few microseconds, where sliding_window_view's checks
+    # cost ~0.1 ms, a third of a one-window prediction)
+    row, column = padded.strides
+    windows = np.ndarray((count, window, channels), padded.dtype, buffer=padded, strides=(row, row, column))
+    windows.flags.writeable = False
+    return windows
 
 
 @dataclass(frozen=True)

@@ -33,10 +33,10 @@ def single_thread(device: torch.device | str = "cpu") -> Iterator[None]:
     device : torch.device or str
         Nothing changes for a CUDA device.
     """
-    if torch.device(device).type != "cpu":
+    previous = torch.get_num_threads()
+    if previous == 1 or torch.device(device).type != "cpu":
         yield
         return
-    previous = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         yield
@@ -68,6 +68,7 @@ class SequenceNet(nn.Module):
     def __init__(self, in_channels: int, conv_filters: Sequence[int], kernel_size: int,
                  gru_units: int) -> None:
         super().__init__()
+        self.in_channels = in_channels
         layers: list[nn.Module] = []
         channels = in_channels
         for filters in conv_filters:
@@ -95,8 +96,10 @@ class SequenceNet(nn.Module):
     def predict(self, windows: np.ndarray) -> np.ndarray:
         """Evaluate windows at inference: eval mode, ``torch.inference_mode``, one thread.
 
-        The windows go through the network in a few large batched calls
-        (:data:`INFERENCE_CHUNK` windows each) on the module's device, in its dtype.
+        The windows go through the network in batched calls of :data:`INFERENCE_CHUNK`
+        windows (:func:`predict_windows`) on the module's device, in its dtype.
+        :class:`~models.Predictor` runs the same function on this module traced and
+        frozen (:func:`frozen`).
 
         Parameters
         ----------
@@ -107,14 +110,81 @@ class SequenceNet(nn.Module):
         -------
         numpy.ndarray, shape (B, 6), float64
         """
-        parameter = self.head.bias
         if self.training:
             self.eval()
-        with single_thread(parameter.device), torch.inference_mode():
-            dtype = np.float64 if parameter.dtype == torch.float64 else np.float32
-            x = torch.from_numpy(np.array(windows, dtype=dtype)).to(parameter.device)
-            if x.shape[0] <= INFERENCE_CHUNK:
-                out = self(x) if x.shape[0] else x.new_zeros((0, OUTPUTS))
-            else:
-                out = torch.cat([self(part) for part in x.split(INFERENCE_CHUNK)])
-            return out.cpu().numpy().astype(np.float64)
+        return predict_windows(self, windows, self.head.bias)
+
+
+def frozen(net: SequenceNet, window: int) -> torch.jit.ScriptModule:
+    """Trace and freeze the module for inference on its device: the same ops, the same weights.
+
+    Tracing records the module's own ``forward`` (Conv1d, ``aten::gru``, Linear) once;
+    freezing makes the weights constants.  The call then skips the ``nn.Module``
+    machinery and the Python of ``nn.GRU.forward`` (about a third of a one-window
+    call); the outputs equal the eager module's (tests/test_models.py).  The batch size
+    stays free; the trace is specific to the device and dtype of the weights.
+    ``torch.jit`` is deprecated in favour of ``torch.compile``, which was measured
+    slower here (docs/performance.md), so its warnings are silenced at this one call.
+
+    Parameters
+    ----------
+    net : SequenceNet
+    window : int
+        Samples per window of the example input.
+
+    Returns
+    -------
+    torch.jit.ScriptModule
+        Callable as ``module(windows)`` with windows (B, T, C) -> (B, 6).
+    """
+    import warnings
+
+    parameter = net.head.bias
+    example = torch.zeros((2, window, net.in_channels), dtype=parameter.dtype, device=parameter.device)
+    net.eval()
+    with warnings.catch_warnings(), single_thread(parameter.device), torch.inference_mode():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        return torch.jit.freeze(torch.jit.trace(net, example))
+
+
+def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndarray,
+                    parameter: torch.Tensor) -> np.ndarray:
+    """Run ``module`` over windows in chunks of :data:`INFERENCE_CHUNK`, one thread, no autograd.
+
+    Each chunk is copied into one input buffer allocated per call (float32 or the
+    module's dtype, laid out (B, C, T) so the first Conv1d reads it as it is) and the
+    outputs go into one preallocated (B, 6) tensor: no per-chunk allocation.
+
+    Parameters
+    ----------
+    module : SequenceNet or its :func:`frozen` form
+    windows : numpy.ndarray, shape (B, T, C)
+        Normalised input windows (a strided view is fine: nothing is copied whole).
+    parameter : torch.Tensor
+        A weight of the module: gives its device and dtype.
+
+    Returns
+    -------
+    numpy.ndarray, shape (B, 6), float64
+    """
+    count, window, channels = windows.shape
+    dtype = torch.float64 if parameter.dtype == torch.float64 else torch.float32
+    device = parameter.device
+    if count == 0:
+        return np.zeros((0, OUTPUTS))
+    chunk = min(count, INFERENCE_CHUNK)
+    staging = np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
+    buffer = torch.from_numpy(staging)
+    staging = staging.transpose(0, 2, 1)                                # (chunk, T, C) view
+    with single_thread(device), torch.inference_mode():
+        if count == chunk:                                              # one call: no output buffer
+            np.copyto(staging, windows, casting="unsafe")
+            out = module(buffer.to(device).transpose(1, 2))             # (B, T, C) view
+        else:
+            out = torch.empty((count, OUTPUTS), dtype=dtype, device=device)
+            for start in range(0, count, chunk):
+                size = min(chunk, count - start)
+                np.copyto(staging[:size], windows[start:start + size], casting="unsafe")
+                out[start:start + size] = module(buffer[:size].to(device).transpose(1, 2))
+        return out.cpu().numpy().astype(np.float64)

@@ -25,7 +25,7 @@ from ._baselines import LinearBase
 from ._config import ModelConfig
 from ._dataset import Normalisation, causal_windows, input_features
 from ._exceptions import ModelError
-from ._nets import SequenceNet
+from ._nets import SequenceNet, frozen, predict_windows
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,13 @@ class Predictor:
             net.load_state_dict(self.net_state)
             net.requires_grad_(False).eval()
         object.__setattr__(self, "_net", net)
+        object.__setattr__(self, "_frozen", None)
+
+    def _module(self) -> object:
+        """Return the network traced and frozen on first use (:func:`models._nets.frozen`)."""
+        if self._frozen is None:
+            object.__setattr__(self, "_frozen", frozen(self._net, self.config.window))
+        return self._frozen
 
     @property
     def kind(self) -> str:
@@ -176,7 +183,7 @@ class Predictor:
         if commanded.ndim != 2 or commanded.shape[1] != 6 or commanded.shape[0] != time_s.shape[0]:
             raise ModelError(f"predict: expected time_s (N,) and commanded (N, 6), got {time_s.shape} "
                              f"and {commanded.shape}")
-        if not (np.all(np.isfinite(commanded)) and np.all(np.isfinite(time_s))):
+        if not (np.isfinite(commanded).all() and np.isfinite(time_s).all()):
             raise ModelError("predict: commanded poses or time_s hold non-finite values")
         if time_s.shape[0] > 1 and np.any(np.diff(time_s) <= 0):
             raise ModelError("predict: time_s does not increase")
@@ -184,6 +191,9 @@ class Predictor:
         if self.base is not None:
             prediction += self.base.predict(time_s, commanded)
         if self._net is not None:
-            raw = self._net.predict(self.network_windows(time_s, commanded))
+            # the windows are a strided view of the features: each chunk is copied into the
+            # network's float32 input buffer, never the whole (N, T, C) array
+            raw = predict_windows(self._module(), self.network_windows(time_s, commanded),
+                                  self._net.head.bias)
             prediction += self.target_normalisation.invert(raw)
         return prediction
