@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ._device import checked_device, device_option
 from ._progress import Activity
 
 # Mirrors models.COMPENSATION_METHODS (kept here so `metro compensate --help` stays light).
@@ -40,9 +41,10 @@ _METHODS = ("dual-loop", "iterative", "calibrated", "calibrated+residual")
               help="Converged when max |q + e(q) - desired| is below this (mm, deg).")
 @click.option("--json", "summary_path", type=click.Path(dir_okay=False),
               help="Also write a JSON summary (iterations, residual, fit).")
+@device_option
 def compensate(model_or_robot: str, trajectory: str, method: str, output: str, robot_path: str | None,
                frequency_hz: float | None, dual_loop_form: str, residual_model: str | None,
-               max_iterations: int, tolerance: float, summary_path: str | None) -> None:
+               max_iterations: int, tolerance: float, summary_path: str | None, device: str) -> None:
     """Compensate the DESIRED trajectory with MODEL_OR_ROBOT and write the command.
 
     MODEL_OR_ROBOT is a model checkpoint (.pt) for dual-loop and iterative, or a
@@ -61,10 +63,11 @@ def compensate(model_or_robot: str, trajectory: str, method: str, output: str, r
         raise click.ClickException("--residual-model is only used by --method calibrated+residual")
     config = models.CompensationConfig(frequency_hz=frequency_hz, dual_loop_form=dual_loop_form,
                                        max_iterations=max_iterations, tolerance=tolerance)
+    device = checked_device(device)
     with Activity("compensate", f"{method} compensation"):
         result = workflows.compensate_files(model_or_robot, trajectory, method, output, robot_path=robot_path,
                                             residual_model=residual_model, config=config,
-                                            summary_path=summary_path)
+                                            summary_path=summary_path, device=device)
     from metro.core import POSE_COLUMNS
 
     worst = ", ".join(f"{name} {v:.2g}" for name, v in zip(POSE_COLUMNS, result.max_residual, strict=True))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._device import checked_device, device_option
+
 # Mirrors models.MODEL_KINDS (kept here so `metro train --help` does not import torch).
 _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
 
@@ -11,7 +13,8 @@ _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
 @click.command(epilog="Examples:\n\n\b\n"
                       "  metro train lab.h5 --runs sine_x_10,sine_x_30,sine_x_50 -o model.pt\n"
                       "  metro train lab.h5 --runs sine_x_10,sine_x_30 --model cnn-gru --epochs 500 \\\n"
-                      "      -o cnn_gru.pt")
+                      "      -o cnn_gru.pt\n"
+                      "  metro train lab.h5 --runs sine_x_10,sine_x_30 --device cpu -o model.pt")
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--runs", "runs", required=True, metavar="R1,R2,...",
               help="Training runs (whole runs; test on other runs).")
@@ -41,9 +44,10 @@ _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
               help="Chronological tail of each training run used for validation [0.4 = 3:2].")
 @click.option("--early-stopping", "early_stopping_patience", type=int,
               help="Stop after N epochs without a better validation loss [0 = off].")
+@device_option
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Show a progress bar.")
 def train(campaign: str, runs: str, kind: str | None, output: str, config_path: str | None, seed: int,
-          progress: bool, **options: object) -> None:
+          device: str, progress: bool, **options: object) -> None:
     """Train an error predictor (measured − commanded pose) on runs of CAMPAIGN.
 
     The runs must have been ingested with --commands and posed. Inside each run the
@@ -53,6 +57,7 @@ def train(campaign: str, runs: str, kind: str | None, output: str, config_path: 
     from metro import models, workflows
 
     overrides = {k: v for k, v in options.items() if v is not None}
+    overrides["device"] = checked_device(device)
     if "conv_filters" in overrides:
         overrides["conv_filters"] = models.parse_int_list(str(overrides["conv_filters"]), "--conv-filters")
     if kind is not None:

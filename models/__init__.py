@@ -36,7 +36,7 @@ from ._dataset import (
 from ._evaluate import EvaluationResult, RunEvaluation, Scores, evaluate
 from ._exceptions import ModelError
 from ._io import training_summary, write_metrics_json
-from ._nets import SequenceNet
+from ._nets import SequenceNet, resolve_device
 from ._predictor import Predictor, TrainingHistory
 from ._refine import (
     REFINE_STATUSES,
@@ -50,7 +50,7 @@ from ._refine import (
     pose_fingerprint,
     refine_command,
 )
-from ._train import fit_network, library_versions, resolve_device, train
+from ._train import fit_network, library_versions, train
 
 __all__ = [
     "write_metrics_json",

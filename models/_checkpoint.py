@@ -84,7 +84,7 @@ def save_predictor(predictor: Predictor, path: str | Path) -> Path:
     return path
 
 
-def load_predictor(path: str | Path, expected: ModelConfig | None = None) -> Predictor:
+def load_predictor(path: str | Path, expected: ModelConfig | None = None, device: str = "cpu") -> Predictor:
     """Load any metro checkpoint (cnn-gru, gru, linear, offset, zero, recommended).
 
     Parameters
@@ -94,6 +94,10 @@ def load_predictor(path: str | Path, expected: ModelConfig | None = None) -> Pre
         The configuration the caller expects; the differences between it (default:
         the kind's current defaults) and the stored one are listed in
         ``predictor.config_differences``.
+    device : str
+        Where the network predicts (``cpu``, ``cuda``, ``auto``); the weights are read
+        onto the CPU first, so a model trained on a GPU loads on a CPU-only machine and
+        the other way round.
 
     Returns
     -------
@@ -139,7 +143,7 @@ def load_predictor(path: str | Path, expected: ModelConfig | None = None) -> Pre
             target_normalisation=_norm_from_dict(checkpoint["target_normalisation"]),
             history=history, seed=int(checkpoint["seed"]),
             training_runs=tuple(checkpoint["training_runs"]), versions=dict(checkpoint["versions"]),
-            config_differences=tuple(reference.differences(config)))
+            config_differences=tuple(reference.differences(config)), device=device)
     except KeyError as exc:
         raise ModelError(f"{path}: checkpoint misses field {exc.args[0]!r}") from None
     if predictor.net_state is not None and set(predictor.net_state) != _expected_keys(config):

@@ -18,10 +18,34 @@ import numpy as np
 import torch
 from torch import nn
 
+from ._exceptions import ModelError
+
 OUTPUTS = 6
 
 INFERENCE_CHUNK = 16384
 """Windows per forward call at inference: the GRU's gates of one chunk stay in cache."""
+
+
+def resolve_device(device: str) -> torch.device:
+    """``auto`` -> CUDA when available, else CPU; ``cuda`` without a GPU is an error.
+
+    The one place where a device name becomes a torch device (training, the
+    predictor's network), so a missing GPU gives the same one-line error everywhere.
+
+    Parameters
+    ----------
+    device : str
+
+    Returns
+    -------
+    torch.device
+    """
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ModelError(f"device 'cuda': no CUDA device is available (torch {torch.__version__}, "
+                         f"{'built without CUDA' if torch.version.cuda is None else 'no GPU visible'})")
+    return torch.device(device)
 
 
 @contextlib.contextmanager

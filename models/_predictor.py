@@ -17,6 +17,7 @@ recommended   intercept + features on the base's residual (if it helps)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,7 @@ from ._baselines import LinearBase
 from ._config import ModelConfig
 from ._dataset import Normalisation, causal_windows, input_features
 from ._exceptions import ModelError
-from ._nets import SequenceNet, frozen, predict_windows
+from ._nets import SequenceNet, frozen, predict_windows, resolve_device
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,10 @@ class Predictor:
         Library versions at training time.
     config_differences : tuple of str
         Set by :func:`models.load_predictor`: stored config vs the expected one.
+    device : str
+        Where the network predicts: ``"cpu"`` (default), ``"cuda"`` or ``"auto"`` (CUDA
+        when available).  Not saved: the weights are stored on the CPU whatever device
+        trained them, so a checkpoint loads on any machine (:meth:`on` moves it).
     """
 
     config: ModelConfig
@@ -120,6 +125,7 @@ class Predictor:
     training_runs: tuple[str, ...] = ()
     versions: dict = field(default_factory=dict)
     config_differences: tuple[str, ...] = ()
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         net = None
@@ -128,7 +134,7 @@ class Predictor:
             net = SequenceNet(config.input_channels, config.conv_filters, config.kernel_size,
                               config.gru_units)
             net.load_state_dict(self.net_state)
-            net.requires_grad_(False).eval()
+            net.requires_grad_(False).eval().to(resolve_device(self.device))
         object.__setattr__(self, "_net", net)
         object.__setattr__(self, "_frozen", None)
 
@@ -137,6 +143,27 @@ class Predictor:
         if self._frozen is None:
             object.__setattr__(self, "_frozen", frozen(self._net, self.config.window))
         return self._frozen
+
+    def on(self, device: str) -> Predictor:
+        """Return the same predictor with its network on ``device`` (``auto``, ``cpu`` or ``cuda``).
+
+        Parameters
+        ----------
+        device : str
+
+        Returns
+        -------
+        Predictor
+            ``self`` when the device is unchanged.
+
+        Raises
+        ------
+        ModelError
+            ``cuda`` without a CUDA device.
+        """
+        if device == self.device:
+            return self
+        return dataclasses.replace(self, device=device)
 
     @property
     def kind(self) -> str:

@@ -20,8 +20,7 @@ import torch
 from ._baselines import LinearBase
 from ._config import ModelConfig
 from ._dataset import Normalisation, RunSeries, causal_windows, input_features, split_runs
-from ._exceptions import ModelError
-from ._nets import SequenceNet, single_thread
+from ._nets import SequenceNet, resolve_device, single_thread
 from ._predictor import Predictor, TrainingHistory
 
 _LOSSES = {"mae": torch.nn.functional.l1_loss, "mse": torch.nn.functional.mse_loss}
@@ -40,24 +39,6 @@ def library_versions() -> dict[str, str]:
 
     return {"metro": software_version(), "torch": str(torch.__version__), "numpy": str(np.__version__),
             "scipy": str(scipy.__version__)}
-
-
-def resolve_device(device: str) -> torch.device:
-    """``auto`` -> CUDA when available, else CPU; ``cuda`` without a GPU is an error.
-
-    Parameters
-    ----------
-    device : str
-
-    Returns
-    -------
-    torch.device
-    """
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ModelError("model config: device = 'cuda' but no CUDA device is available")
-    return torch.device(device)
 
 
 def as_run_series(runs: Sequence[object]) -> list[RunSeries]:

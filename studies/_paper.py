@@ -283,14 +283,67 @@ def _pooled(residual: np.ndarray) -> tuple[float, float]:
     return float(np.sqrt(np.mean(position ** 2))), float(np.mean(np.abs(position)))
 
 
+def _train_and_score(task: dict) -> dict:
+    """Train one model variant on the training runs and score it on the test runs (one task).
+
+    A module-level function of plain data, so an executor can run it in a worker process
+    or on a Dask worker; the training runs on one intra-op thread (``models.fit_network``).
+
+    Parameters
+    ----------
+    task : dict
+        ``label``, ``epochs``, ``seed``, ``device``, ``train_runs`` and ``test_runs``
+        (RunSeries).
+
+    Returns
+    -------
+    dict
+        ``scores``: per test amplitude ``(rmse, mae, rmse_truth, mae_truth)``; ``train_s``;
+        ``note``: the recommended model's gate decision, or None.
+    """
+    from metro.models import evaluate, train
+
+    kind, overrides = MODEL_VARIANTS[task["label"]]
+    epochs = task["epochs"]
+    config = ModelConfig.for_kind(kind, epochs=epochs, lr_decay_epoch=max(1, int(round(0.8 * epochs))),
+                                  device=task["device"], **overrides)
+    start = time.perf_counter()
+    predictor = train(task["train_runs"], config, seed=task["seed"])
+    train_s = time.perf_counter() - start
+    result = evaluate(predictor, task["test_runs"])
+    note = None
+    if kind == "recommended":
+        scores = predictor.history.validation_mae_mm_deg
+        decision = "kept" if predictor.history.residual_net_kept else "dropped"
+        note = (f"recommended: residual GRU {decision} (validation MAE, mean over DOF: "
+                f"regression base {scores.get('base', float('nan')):.5f}, "
+                f"base + GRU {scores.get('base+net', float('nan')):.5f}).")
+    scores = []
+    for run in task["test_runs"]:
+        predicted = result.predictions[run.name]
+        scores.append((*_pooled(predicted - run.error), *_pooled(predicted - run.truth_error)))
+    return {"scores": scores, "train_s": train_s, "note": note}
+
+
+def _in_process(fn: Callable[[dict], dict], tasks: Sequence[dict]):
+    for index, task in enumerate(tasks):
+        yield index, fn(task)
+
+
 def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
               trajectories: Sequence[str] = ("sine", "circle"),
               models: Sequence[str] = tuple(MODEL_VARIANTS),
               train_amplitudes_mm: Sequence[float] = (10.0, 30.0, 50.0),
               test_amplitudes_mm: Sequence[float] = (20.0, 40.0, 60.0),
               epochs: int = 500, cycles: int = 10, seed: int = 0,
-              progress: Callable[[int, int], None] | None = None) -> ReproductionResult:
+              progress: Callable[[int, int], None] | None = None,
+              executor: object | None = None, device: str = "auto") -> ReproductionResult:
     """Simulate, train every model, and score it on the test amplitudes.
+
+    The runs are simulated here, one seeded stream per scenario and trajectory; each
+    model's training and scoring is an independent task (the same seed, one intra-op
+    thread), so running the tasks in parallel processes gives the rows of the serial
+    run (only the recorded training wall times differ).
 
     Parameters
     ----------
@@ -311,19 +364,23 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
     progress : callable, optional
         Called as ``progress(models_done, models)`` after each model is trained and
         scored (one model per scenario, trajectory and variant).
+    executor : object, optional
+        Runs the tasks: anything with ``map_unordered(fn, tasks)`` yielding
+        ``(index, result or exception)`` as tasks finish (``batch.LocalExecutor``, a
+        local process pool, or ``batch.DaskExecutor``).  Default: one after the other
+        in this process.
+    device : str
+        Where the networks train (``auto``: CUDA when available, ``cpu``, ``cuda``).
 
     Returns
     -------
     ReproductionResult
     """
-    from metro.models import evaluate, train
-
     unknown = [m for m in models if m not in MODEL_VARIANTS]
     if unknown:
         raise ModelError(f"reproduce: unknown model(s) {', '.join(unknown)}; expected "
                          f"{', '.join(MODEL_VARIANTS)}")
-    rows, uncorrected, notes = [], {}, {}
-    total, done = len(scenarios) * len(trajectories) * len(models), 0
+    uncorrected, tasks = {}, []
     for s_index, scenario in enumerate(scenarios):
         if scenario not in ("geometric", "dynamic"):
             raise ModelError(f"scenario {scenario!r}: expected 'geometric' or 'dynamic'")
@@ -332,35 +389,30 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
             runs = {a: simulate_run(f"{trajectory}_{a:g}", trajectory, a, scenario == "dynamic", rng,
                                     cycles=cycles)
                     for a in (*train_amplitudes_mm, *test_amplitudes_mm)}
-            train_runs = [runs[a] for a in train_amplitudes_mm]
             test_runs = [runs[a] for a in test_amplitudes_mm]
             for a, run in zip(test_amplitudes_mm, test_runs, strict=True):
                 uncorrected[(scenario, trajectory, a)] = _pooled(run.error)
-            for label in models:
-                kind, overrides = MODEL_VARIANTS[label]
-                config = ModelConfig.for_kind(kind, epochs=epochs,
-                                              lr_decay_epoch=max(1, int(round(0.8 * epochs))),
-                                              **overrides)
-                start = time.perf_counter()
-                predictor = train(train_runs, config, seed=seed)
-                train_s = time.perf_counter() - start
-                result = evaluate(predictor, test_runs)
-                if kind == "recommended":
-                    scores = predictor.history.validation_mae_mm_deg
-                    decision = "kept" if predictor.history.residual_net_kept else "dropped"
-                    notes[(scenario, trajectory)] = (
-                        f"recommended: residual GRU {decision} (validation MAE, mean over DOF: "
-                        f"regression base {scores.get('base', float('nan')):.5f}, "
-                        f"base + GRU {scores.get('base+net', float('nan')):.5f}).")
-                for a, run in zip(test_amplitudes_mm, test_runs, strict=True):
-                    predicted = result.predictions[run.name]
-                    rmse, mae = _pooled(predicted - run.error)
-                    rmse_truth, mae_truth = _pooled(predicted - run.truth_error)
-                    rows.append(ReproductionRow(scenario, trajectory, label, float(a), rmse, mae,
-                                                rmse_truth, mae_truth, train_s))
-                done += 1
-                if progress is not None:
-                    progress(done, total)
+            tasks += [{"scenario": scenario, "trajectory": trajectory, "label": label, "epochs": epochs,
+                       "seed": seed, "device": device, "train_runs": [runs[a] for a in train_amplitudes_mm],
+                       "test_runs": test_runs} for label in models]
+    # the networks' trainings are the long tasks: start them first so the workers finish together
+    order = sorted(range(len(tasks)), key=lambda i: not ModelConfig.for_kind(
+        MODEL_VARIANTS[tasks[i]["label"]][0]).has_network)
+    results: list[dict | None] = [None] * len(tasks)
+    run_all = executor.map_unordered if executor is not None else _in_process
+    for done, (index, result) in enumerate(run_all(_train_and_score, [tasks[i] for i in order]), 1):
+        if isinstance(result, BaseException):
+            raise result
+        results[order[index]] = result
+        if progress is not None:
+            progress(done, len(tasks))
+    rows, notes = [], {}
+    for task, result in zip(tasks, results, strict=True):
+        key = (task["scenario"], task["trajectory"])
+        if result["note"] is not None:
+            notes[key] = result["note"]
+        for a, scores in zip(test_amplitudes_mm, result["scores"], strict=True):
+            rows.append(ReproductionRow(*key, task["label"], float(a), *scores, result["train_s"]))
     settings = {"scenarios": list(scenarios), "trajectories": list(trajectories),
                 "train_amplitudes_mm": list(train_amplitudes_mm),
                 "test_amplitudes_mm": list(test_amplitudes_mm), "epochs": epochs, "cycles": cycles,

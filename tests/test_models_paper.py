@@ -73,3 +73,24 @@ def test_reproduce_command_writes_tables(tmp_path):
     document = json.loads((out / "prediction.json").read_text())
     assert len(document["rows"]) == 8 * 3
     assert (out / "prediction.md").read_text().startswith("#### geometric scenario, sine")
+
+
+def _rows_without_times(result):
+    return [{k: v for k, v in row.__dict__.items() if k != "train_s"} for row in result.rows]
+
+
+def test_parallel_trainings_give_the_serial_rows():
+    """The study's trainings in two worker processes: the rows, notes and floors of the serial run."""
+    from metro.batch import LocalExecutor
+
+    protocol = {"scenarios": ("geometric",), "trajectories": ("sine", "circle"),
+                "models": ("linear (pose)", "cnn-gru (paper)", "recommended"), "epochs": 2,
+                "cycles": 2, "seed": 4}
+    seen = []
+    serial = reproduce(**protocol)
+    parallel = reproduce(**protocol, executor=LocalExecutor(jobs=2), progress=lambda d, t: seen.append((d, t)))
+    assert _rows_without_times(parallel) == _rows_without_times(serial)
+    assert len(serial.rows) == 2 * 3 * 3
+    assert parallel.notes == serial.notes
+    assert parallel.uncorrected == serial.uncorrected
+    assert seen == [(done, 6) for done in range(1, 7)]           # progress after every model

@@ -19,7 +19,7 @@ def compensate_files(model_or_robot: str | Path, trajectory_path: str | Path, me
                      output: str | Path, robot_path: str | Path | None = None,
                      residual_model: str | Path | None = None,
                      config: CompensationConfig | None = None,
-                     summary_path: str | Path | None = None) -> CompensationResult:
+                     summary_path: str | Path | None = None, device: str = "cpu") -> CompensationResult:
     """Compensate a desired trajectory CSV and write the commanded CSV (the CLI's work).
 
     Parameters
@@ -39,6 +39,8 @@ def compensate_files(model_or_robot: str | Path, trajectory_path: str | Path, me
     config : CompensationConfig, optional
     summary_path : str or Path, optional
         JSON summary.
+    device : str
+        Where a model's network predicts (``cpu``, ``cuda``, ``auto``).
 
     Returns
     -------
@@ -56,12 +58,12 @@ def compensate_files(model_or_robot: str | Path, trajectory_path: str | Path, me
         if method in ("calibrated", "calibrated+residual"):
             raise CompensationError(f"{source}: method {method} needs a calibrated robot TOML as "
                                     f"MODEL_OR_ROBOT")
-        model = load_predictor(source)
+        model = load_predictor(source, device=device)
     if residual_model is not None:
         if method != "calibrated+residual":
             raise CompensationError(f"{residual_model}: a residual model is only used by the method "
                                     "calibrated+residual")
-        model = load_predictor(residual_model)
+        model = load_predictor(residual_model, device=device)
     if calibrated is not None and robot is None:
         raise CompensationError(f"{source}: a calibrated robot needs the nominal robot TOML too")
     if robot is not None:

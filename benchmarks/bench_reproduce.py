@@ -1,0 +1,82 @@
+"""``metro reproduce prediction``: its trainings one after the other against side by side, one core each.
+
+The study trains 32 models (2 scenarios x 2 trajectories x 8 variants; 12 of them
+networks) on independent tasks.  Measured here on a reduced protocol (every scenario,
+trajectory and model, but ``E`` epochs instead of the paper's 500; the networks' cost
+per epoch is constant):
+
+- serial, in this process, with each task's CPU time (``time.process_time``);
+- parallel, ``batch.LocalExecutor(jobs = cores)``: worker processes of one thread each,
+  the same rows (checked).
+
+Goal (issue #25): the full protocol <= 8 min on 2 cores, or, where the trainings' CPU
+time makes that impossible, the total CPU time / cores + <= 10 %.  The full-protocol
+figures are extrapolated from the reduced run (the network tasks' CPU time x 500 / E,
+the other tasks' as measured) and printed as such.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+
+class _TimedInProcess:
+    """Runs the tasks in this process, one after the other, recording each task's CPU time."""
+
+    def __init__(self) -> None:
+        self.cpu_s: list[float] = []
+
+    def map_unordered(self, fn, tasks):
+        for index, task in enumerate(tasks):
+            start = time.process_time()
+            result = fn(task)
+            self.cpu_s.append(time.process_time() - start)
+            yield index, result
+
+
+def main(quick: bool = False) -> None:
+    from metro.batch import LocalExecutor, default_jobs
+    from metro.models import ModelConfig
+    from metro.studies import MODEL_VARIANTS, reproduce_prediction
+
+    epochs = 10 if quick else 50
+    cores = default_jobs()
+    print(f"reduced protocol: 2 scenarios x 2 trajectories x {len(MODEL_VARIANTS)} models, {epochs} epochs "
+          f"(paper 500), 10 cycles; {cores} cores, load average {os.getloadavg()[0]:.1f}")
+    timed = _TimedInProcess()
+    start = time.perf_counter()
+    serial = reproduce_prediction(epochs=epochs, executor=timed)
+    serial_s = time.perf_counter() - start
+    start = time.perf_counter()
+    parallel = reproduce_prediction(epochs=epochs, executor=LocalExecutor(jobs=cores))
+    parallel_s = time.perf_counter() - start
+
+    def rows(result):
+        return [{k: v for k, v in row.__dict__.items() if k != "train_s"} for row in result.rows]
+
+    same = rows(serial) == rows(parallel)
+    # the tasks ran networks first (the study's order): the first 12 of 32 are the networks
+    network = [ModelConfig.for_kind(kind).has_network for kind, _ in MODEL_VARIANTS.values()]
+    networks = sum(network) * 4
+    net_cpu, other_cpu = sum(timed.cpu_s[:networks]), sum(timed.cpu_s[networks:])
+    total_cpu = net_cpu + other_cpu
+    print(f"  serial, in process:      {serial_s:7.1f} s wall, {total_cpu:7.1f} s CPU "
+          f"({networks} network trainings {net_cpu:.1f} s, {len(timed.cpu_s) - networks} others "
+          f"{other_cpu:.1f} s)")
+    overhead = parallel_s / (total_cpu / cores)
+    print(f"  parallel, {cores} processes:   {parallel_s:7.1f} s wall   x{serial_s / parallel_s:.2f} faster; "
+          f"CPU / cores = {total_cpu / cores:.1f} s, overhead {100 * (overhead - 1):+.0f} %; "
+          f"rows identical to the serial run: {same}  (load average {os.getloadavg()[0]:.1f})")
+    full_cpu = net_cpu * 500 / epochs + other_cpu
+    full_wall = full_cpu / cores * overhead
+    print(f"  extrapolated to 500 epochs (network CPU x {500 / epochs:g}): {full_cpu / 60:.1f} min CPU, "
+          f"/ {cores} cores = {full_cpu / cores / 60:.1f} min; at this run's overhead "
+          f"{full_wall / 60:.1f} min wall; goal <= 8 min: {'met' if full_wall <= 480 else 'MISSED'}, "
+          f"or CPU / cores + <= 10 %: "
+          f"{'met' if full_wall <= 1.1 * full_cpu / cores else 'MISSED'} (extrapolated, not measured)")
+
+
+if __name__ == "__main__":
+    main(quick="--quick" in sys.argv)
