@@ -65,15 +65,20 @@ def main(quick: bool = False) -> None:
     print(f"  serial, in process:      {serial_s:7.1f} s wall, {total_cpu:7.1f} s CPU "
           f"({networks} network trainings {net_cpu:.1f} s, {len(timed.cpu_s) - networks} others "
           f"{other_cpu:.1f} s)")
-    overhead = parallel_s / (total_cpu / cores)
+    # against the serial wall time / cores: what the parallel run adds (worker start, imbalance),
+    # with the machine's share of CPU the same in both runs (a shared machine stretches both)
+    overhead = parallel_s / (serial_s / cores)
     print(f"  parallel, {cores} processes:   {parallel_s:7.1f} s wall   x{serial_s / parallel_s:.2f} faster; "
-          f"CPU / cores = {total_cpu / cores:.1f} s, overhead {100 * (overhead - 1):+.0f} %; "
+          f"serial wall / cores = {serial_s / cores:.1f} s, overhead {100 * (overhead - 1):+.0f} %; "
           f"rows identical to the serial run: {same}  (load average {os.getloadavg()[0]:.1f})")
+    if serial_s > 1.5 * total_cpu:
+        print(f"  note: the serial run had {100 * total_cpu / serial_s:.0f} % of a core (a shared machine): "
+              "its wall times are the machine's, not metro's")
     full_cpu = net_cpu * 500 / epochs + other_cpu
     full_wall = full_cpu / cores * overhead
     print(f"  extrapolated to 500 epochs (network CPU x {500 / epochs:g}): {full_cpu / 60:.1f} min CPU, "
-          f"/ {cores} cores = {full_cpu / cores / 60:.1f} min; at this run's overhead "
-          f"{full_wall / 60:.1f} min wall; goal <= 8 min: {'met' if full_wall <= 480 else 'MISSED'}, "
+          f"/ {cores} cores = {full_cpu / cores / 60:.1f} min on idle cores; with this run's overhead "
+          f"{full_wall / 60:.1f} min; goal <= 8 min: {'met' if full_wall <= 480 else 'MISSED'}, "
           f"or CPU / cores + <= 10 %: "
           f"{'met' if full_wall <= 1.1 * full_cpu / cores else 'MISSED'} (extrapolated, not measured)")
 
