@@ -88,9 +88,25 @@ def test_parallel_trainings_give_the_serial_rows():
                 "cycles": 2, "seed": 4}
     seen = []
     serial = reproduce(**protocol)
-    parallel = reproduce(**protocol, executor=LocalExecutor(jobs=2), progress=lambda d, t: seen.append((d, t)))
+    parallel = reproduce(**protocol, executor=LocalExecutor(jobs=2),
+                         progress=lambda done, total: seen.append((done, total)))
     assert _rows_without_times(parallel) == _rows_without_times(serial)
     assert len(serial.rows) == 2 * 3 * 3
     assert parallel.notes == serial.notes
     assert parallel.uncorrected == serial.uncorrected
     assert seen == [(done, 6) for done in range(1, 7)]           # progress after every model
+
+
+@pytest.mark.slow
+def test_trainings_on_a_dask_cluster_give_the_serial_rows():
+    """The same tasks on Dask workers (one thread each, as for the campaign runner): the serial rows."""
+    distributed = pytest.importorskip("distributed")
+    from metro.batch import DaskExecutor
+
+    protocol = {"scenarios": ("dynamic",), "trajectories": ("sine",),
+                "models": ("offset", "gru (paper)"), "epochs": 2, "cycles": 2, "seed": 1}
+    serial = reproduce(**protocol)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        on_dask = reproduce(**protocol, executor=DaskExecutor(cluster.scheduler_address))
+    assert _rows_without_times(on_dask) == _rows_without_times(serial)
