@@ -155,7 +155,7 @@ def _training(quick: bool) -> None:
     print(f"training set: {x_train.shape[0]} windows {x_train.shape[1:]}, validation {x_val.shape[0]}; "
           f"batch 32; torch {torch.__version__}, {torch.get_num_threads()} threads by default; {_load()}")
     config = ModelConfig.for_kind("cnn-gru", epochs=epochs, lr_decay_epoch=int(0.8 * epochs), device="cpu")
-    short = 10 if quick else 20
+    short = 5 if quick else 10
     short_config = config.replace(epochs=short, lr_decay_epoch=int(0.8 * short))
     sides = {
         "metro fit_network": lambda: fit_network(short_config, x_train, y_train, x_val, y_val, seed=0),
@@ -165,12 +165,14 @@ def _training(quick: bool) -> None:
             lambda: _one_thread(lambda: _dataloader_loop(x_train, y_train, x_val, y_val, short, 0)),
     }
     best = {name: float("inf") for name in sides}
-    for _ in range(3):
+    for round_ in range(6):                       # the first round warms up (first calls, caches)
         for name, side in sides.items():
-            best[name] = min(best[name], _cpu_and_wall(side)[0] / short)
+            cpu = _cpu_and_wall(side)[0] / short
+            best[name] = min(best[name], cpu) if round_ else best[name]
     reference = best["lean plain PyTorch loop, 1 thread (parity baseline)"]
     ratio = best["metro fit_network"] / reference
-    print(f"train, {short}-epoch rounds, best of 3 interleaved, CPU per epoch ({_load()}):")
+    print(f"train, {short}-epoch rounds, best of 5 interleaved after a warm-up round, CPU per epoch "
+          f"({_load()}):")
     for name, cpu in best.items():
         print(f"  {name:54s} {cpu * 1e3:8.1f} ms/epoch   x{cpu / reference:5.2f} the lean loop")
     print(f"  goal metro <= 1.2x the lean loop: {ratio:.2f}x {'met' if ratio <= 1.2 else 'MISSED'}")

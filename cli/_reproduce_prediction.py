@@ -42,16 +42,21 @@ def prediction(scenario: str, trajectories: str, out_dir: str | None, epochs: in
     error and the noise-free truth. The trainings are independent: they run side by
     side, one per core (same results as one after the other).
     """
+    import sys
+
     from metro import batch, studies
 
-    from ._progress import Bar
+    from ._progress import Activity, Bar
 
     scenarios = ("geometric", "dynamic") if scenario == "both" else (scenario,)
     chosen = ("sine", "circle") if trajectories == "both" else (trajectories,)
     device = checked_device(device)
     pool = batch.make_executor(executor, jobs=jobs, scheduler=scheduler)
+    # in a log, a line every few seconds also while the first (longest) trainings run
+    beat = Activity("reproduce", f"training ({pool.description})",
+                    enabled=progress and not sys.stderr.isatty())
     with Bar("reproduce", len(scenarios) * len(chosen) * len(studies.MODEL_VARIANTS), "model",
-             enabled=progress) as bar:
+             enabled=progress) as bar, beat:
         result = studies.reproduce_prediction(scenarios=scenarios, trajectories=chosen, epochs=epochs,
                                               cycles=cycles, seed=seed, progress=bar.set, executor=pool,
                                               device=device)
