@@ -138,6 +138,10 @@ class Predictor:
         object.__setattr__(self, "_net", net)
         object.__setattr__(self, "_frozen", None)
 
+    def __getstate__(self) -> dict:
+        # the traced module does not pickle (worker processes, Dask): it is traced again on use
+        return {**self.__dict__, "_frozen": None}
+
     def _module(self) -> object:
         """Return the network traced and frozen on first use (:func:`models._nets.frozen`)."""
         if self._frozen is None:

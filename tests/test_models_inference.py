@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 import torch
@@ -66,6 +68,9 @@ def test_predictions_equal_the_eager_module_within_float32_rounding(kind, rng, m
     np.testing.assert_allclose(predictor.predict(test.time_s[:1], test.commanded[:1]),
                                _previous_prediction(predictor, test.time_s[:1], test.commanded[:1]),
                                rtol=0, atol=tolerance)
+    copy = pickle.loads(pickle.dumps(predictor))              # to a worker process, after use
+    np.testing.assert_array_equal(copy.predict(test.time_s, test.commanded),
+                                  predictor.predict(test.time_s, test.commanded))
 
 
 def test_frozen_module_is_the_module(rng):
