@@ -196,7 +196,7 @@ def _inference(quick: bool, predictor) -> None:
     module = _nets.frozen(net, predictor.config.window)
     rng = np.random.default_rng(1)
     time_1, command_1 = np.zeros(1), _home() + rng.normal(0.0, 10.0, (1, 6))
-    prepared = torch.as_tensor(predictor.network_windows(time_1, command_1), dtype=torch.float32).contiguous()
+    prepared = torch.tensor(np.array(predictor.network_windows(time_1, command_1)), dtype=torch.float32)
 
     def module_call():
         with torch.inference_mode():
