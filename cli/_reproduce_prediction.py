@@ -28,7 +28,8 @@ from ._device import checked_device, device_option
 @click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
               help="Where the trainings run: local processes, or a Dask cluster.")
 @click.option("--scheduler", metavar="ADDRESS",
-              help="Dask scheduler address (tcp://host:8786), with --executor dask.")
+              help="Dask scheduler address (tcp://host:8786), with --executor dask; start the workers "
+                   "with --nthreads 1 (one training per process).")
 @device_option
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Progress on stderr: a bar on a terminal, else a line every few seconds.")

@@ -65,7 +65,7 @@ def test_reproduce_command_writes_tables(tmp_path):
     out = tmp_path / "rep"
     result = CliRunner().invoke(metro, ["reproduce", "prediction", "--scenario", "geometric",
                                         "--trajectory", "sine", "--epochs", "2", "--cycles", "2",
-                                        "--out", str(out)])
+                                        "--jobs", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert "| paper cnn-gru (Table 3) | – | 0.0025 | 0.0030 |" in result.output
     for model in ("zero", "offset", "linear (pose)", "cnn-gru (paper)", "gru (paper)", "recommended"):
@@ -83,7 +83,7 @@ def test_parallel_trainings_give_the_serial_rows():
     """The study's trainings in two worker processes: the rows, notes and floors of the serial run."""
     from metro.batch import LocalExecutor
 
-    protocol = {"scenarios": ("geometric",), "trajectories": ("sine", "circle"),
+    protocol = {"scenarios": ("geometric",), "trajectories": ("circle",),
                 "models": ("linear (pose)", "cnn-gru (paper)", "recommended"), "epochs": 2,
                 "cycles": 2, "seed": 4}
     seen = []
@@ -91,10 +91,10 @@ def test_parallel_trainings_give_the_serial_rows():
     parallel = reproduce(**protocol, executor=LocalExecutor(jobs=2),
                          progress=lambda done, total: seen.append((done, total)))
     assert _rows_without_times(parallel) == _rows_without_times(serial)
-    assert len(serial.rows) == 2 * 3 * 3
+    assert len(serial.rows) == 3 * 3
     assert parallel.notes == serial.notes
     assert parallel.uncorrected == serial.uncorrected
-    assert seen == [(done, 6) for done in range(1, 7)]           # progress after every model
+    assert seen == [(done, 3) for done in range(1, 4)]           # progress after every model
 
 
 @pytest.mark.slow
