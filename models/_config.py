@@ -70,7 +70,8 @@ class ModelConfig:
         The weights of the best validation epoch are kept either way when it is on.
     device : str
         Where the network trains: ``"auto"`` (CUDA when present), ``"cpu"`` or
-        ``"cuda"`` (a library setting; the CLI always uses ``auto``).
+        ``"cuda"`` (``metro train --device``); recorded in the checkpoint as provenance,
+        the weights themselves are stored on the CPU.
     """
 
     kind: str = "recommended"
