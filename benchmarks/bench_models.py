@@ -315,7 +315,10 @@ def _compensate(quick: bool, predictor) -> None:
               f"goal <= 2 s: {'met' if wall <= 2.0 else 'MISSED'}")
         command = [sys.executable, "-c", "from metro.cli.main import main; main()", "compensate", str(model),
                    "--trajectory", str(trajectory), "--method", "iterative", "-o", str(out)]
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        import metro
+
+        # the fresh command imports the same metro as this process (a checkout or an install)
+        env = {**os.environ, "PYTHONPATH": str(Path(metro.__file__).resolve().parent.parent)}
         start = time.perf_counter()
         subprocess.run(command, check=True, env=env, capture_output=True)
         fresh = time.perf_counter() - start
