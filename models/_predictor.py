@@ -17,6 +17,7 @@ recommended   intercept + features on the base's residual (if it helps)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,7 @@ from ._baselines import LinearBase
 from ._config import ModelConfig
 from ._dataset import Normalisation, causal_windows, input_features
 from ._exceptions import ModelError
-from ._nets import SequenceNet
+from ._nets import SequenceNet, frozen, predict_windows, resolve_device
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,10 @@ class Predictor:
         Library versions at training time.
     config_differences : tuple of str
         Set by :func:`models.load_predictor`: stored config vs the expected one.
+    device : str
+        Where the network predicts: ``"cpu"`` (default), ``"cuda"`` or ``"auto"`` (CUDA
+        when available).  Not saved: the weights are stored on the CPU whatever device
+        trained them, so a checkpoint loads on any machine (:meth:`on` moves it).
     """
 
     config: ModelConfig
@@ -120,6 +125,7 @@ class Predictor:
     training_runs: tuple[str, ...] = ()
     versions: dict = field(default_factory=dict)
     config_differences: tuple[str, ...] = ()
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         net = None
@@ -128,8 +134,40 @@ class Predictor:
             net = SequenceNet(config.input_channels, config.conv_filters, config.kernel_size,
                               config.gru_units)
             net.load_state_dict(self.net_state)
-            net.requires_grad_(False).eval()
+            net.requires_grad_(False).eval().to(resolve_device(self.device))
         object.__setattr__(self, "_net", net)
+        object.__setattr__(self, "_frozen", None)
+
+    def __getstate__(self) -> dict:
+        # the traced module does not pickle (worker processes, Dask): it is traced again on use
+        return {**self.__dict__, "_frozen": None}
+
+    def _module(self) -> object:
+        """Return the network traced and frozen on first use (:func:`models._nets.frozen`)."""
+        if self._frozen is None:
+            object.__setattr__(self, "_frozen", frozen(self._net, self.config.window))
+        return self._frozen
+
+    def on(self, device: str) -> Predictor:
+        """Return the same predictor with its network on ``device`` (``auto``, ``cpu`` or ``cuda``).
+
+        Parameters
+        ----------
+        device : str
+
+        Returns
+        -------
+        Predictor
+            ``self`` when the device is unchanged.
+
+        Raises
+        ------
+        ModelError
+            ``cuda`` without a CUDA device.
+        """
+        if device == self.device:
+            return self
+        return dataclasses.replace(self, device=device)
 
     @property
     def kind(self) -> str:
@@ -176,7 +214,7 @@ class Predictor:
         if commanded.ndim != 2 or commanded.shape[1] != 6 or commanded.shape[0] != time_s.shape[0]:
             raise ModelError(f"predict: expected time_s (N,) and commanded (N, 6), got {time_s.shape} "
                              f"and {commanded.shape}")
-        if not (np.all(np.isfinite(commanded)) and np.all(np.isfinite(time_s))):
+        if not (np.isfinite(commanded).all() and np.isfinite(time_s).all()):
             raise ModelError("predict: commanded poses or time_s hold non-finite values")
         if time_s.shape[0] > 1 and np.any(np.diff(time_s) <= 0):
             raise ModelError("predict: time_s does not increase")
@@ -184,6 +222,9 @@ class Predictor:
         if self.base is not None:
             prediction += self.base.predict(time_s, commanded)
         if self._net is not None:
-            raw = self._net.predict(self.network_windows(time_s, commanded))
+            # the windows are a strided view of the features: each chunk is copied into the
+            # network's float32 input buffer, never the whole (N, T, C) array
+            raw = predict_windows(self._module(), self.network_windows(time_s, commanded),
+                                  self._net.head.bias)
             prediction += self.target_normalisation.invert(raw)
         return prediction

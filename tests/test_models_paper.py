@@ -65,7 +65,7 @@ def test_reproduce_command_writes_tables(tmp_path):
     out = tmp_path / "rep"
     result = CliRunner().invoke(metro, ["reproduce", "prediction", "--scenario", "geometric",
                                         "--trajectory", "sine", "--epochs", "2", "--cycles", "2",
-                                        "--out", str(out)])
+                                        "--jobs", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert "| paper cnn-gru (Table 3) | – | 0.0025 | 0.0030 |" in result.output
     for model in ("zero", "offset", "linear (pose)", "cnn-gru (paper)", "gru (paper)", "recommended"):
@@ -73,3 +73,40 @@ def test_reproduce_command_writes_tables(tmp_path):
     document = json.loads((out / "prediction.json").read_text())
     assert len(document["rows"]) == 8 * 3
     assert (out / "prediction.md").read_text().startswith("#### geometric scenario, sine")
+
+
+def _rows_without_times(result):
+    return [{k: v for k, v in row.__dict__.items() if k != "train_s"} for row in result.rows]
+
+
+def test_parallel_trainings_give_the_serial_rows():
+    """The study's trainings in two worker processes: the rows, notes and floors of the serial run."""
+    from metro.batch import LocalExecutor
+
+    protocol = {"scenarios": ("geometric",), "trajectories": ("circle",),
+                "models": ("linear (pose)", "cnn-gru (paper)", "recommended"), "epochs": 2,
+                "cycles": 2, "seed": 4}
+    seen = []
+    serial = reproduce(**protocol)
+    parallel = reproduce(**protocol, executor=LocalExecutor(jobs=2),
+                         progress=lambda done, total: seen.append((done, total)))
+    assert _rows_without_times(parallel) == _rows_without_times(serial)
+    assert len(serial.rows) == 3 * 3
+    assert parallel.notes == serial.notes
+    assert parallel.uncorrected == serial.uncorrected
+    assert seen == [(done, 3) for done in range(1, 4)]           # progress after every model
+
+
+@pytest.mark.slow
+def test_trainings_on_a_dask_cluster_give_the_serial_rows():
+    """The same tasks on Dask workers (one thread each, as for the campaign runner): the serial rows."""
+    distributed = pytest.importorskip("distributed")
+    from metro.batch import DaskExecutor
+
+    protocol = {"scenarios": ("dynamic",), "trajectories": ("sine",),
+                "models": ("offset", "gru (paper)"), "epochs": 2, "cycles": 2, "seed": 1}
+    serial = reproduce(**protocol)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        on_dask = reproduce(**protocol, executor=DaskExecutor(cluster.scheduler_address))
+    assert _rows_without_times(on_dask) == _rows_without_times(serial)
