@@ -413,7 +413,9 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
         if result["note"] is not None:
             notes[key] = result["note"]
         for a, scores in zip(test_amplitudes_mm, result["scores"], strict=True):
-            rows.append(ReproductionRow(*key, task["label"], float(a), *scores, result["train_s"]))
+            rmse_mm, mae_mm, rmse_truth_mm, mae_truth_mm = scores
+            rows.append(ReproductionRow(*key, task["label"], float(a), rmse_mm, mae_mm, rmse_truth_mm,
+                                        mae_truth_mm, result["train_s"]))
     settings = {"scenarios": list(scenarios), "trajectories": list(trajectories),
                 "train_amplitudes_mm": list(train_amplitudes_mm),
                 "test_amplitudes_mm": list(test_amplitudes_mm), "epochs": epochs, "cycles": cycles,

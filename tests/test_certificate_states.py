@@ -201,7 +201,8 @@ def test_a_limit_the_runs_cannot_assess_is_on_page_1_with_its_reason(campaign, t
     assert str(tmp_path) not in page1
     assert re.search(r"Path accuracy \(AT_p\) mm 5 3 \d+\.\d+ \d\.\d+ pass", page1)
     assert re.search(r"Largest absolute error in z mm 5 — \d+\.\d+ \d\.\d+ pass", page1)
-    verdict = result.stdout.splitlines()[1]
+    # what metro report prints: the files written (and why no DCC), then the verdict
+    verdict = next(line for line in result.stdout.splitlines() if line.startswith("As found:"))
     assert verdict.startswith("As found: conformity with the whole specification not established")
     assert "not assessed: Pose accuracy (AP_p), Pose repeatability (RP_l)" in verdict
     assert verdict in page1

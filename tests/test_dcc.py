@@ -34,8 +34,9 @@ ANNOTATIONS = ["--operator", "A. Tester", "--reviewer", "B. Reviewer", "--lab", 
                "--customer", "ACME Robots", "--customer-address", "Road 2, 54321 Town",
                "--measured-at", "laboratory", "--robot-manufacturer", "Hexa GmbH", "--robot-serial", "HX-1",
                "--controller", "C-887 fw 2.1", "--instrument", "Leica AT960", "--instrument-serial", "LT-7",
-               "--certificate", "D-K-15000-01-00", "--certificate-date", "2026-03-01",
-               "--report-number", "CERT-2026-7", "--measurement-date", "2026-12-20",
+               "--instrument-certificate", "D-K-15000-01-00",
+               "--instrument-certificate-date", "2026-03-01", "--certificate-number", "CERT-2026-7",
+               "--measurement-date", "2026-12-20",
                "--temperature-c", "20.1", "--humidity-pct", "45"]
 
 
@@ -79,20 +80,23 @@ def _copy(campaign, tmp_path, annotations=ANNOTATIONS):
 
 
 def _page_one_rows(pdf: Path) -> dict[tuple[str, str], tuple[str, str, str, str]]:
-    """(label, robot state) -> (value, U, limit, decision) as page 1 of the PDF prints them."""
+    """(label, robot state) -> (value, U, limit, decision) as page 1 of the PDF prints them.
+
+    Page 1's results table of a campaign with one robot state: caption "Results (as found)",
+    columns characteristic, unit, limit, n, value, U (k = 2), decision.
+    """
     text = subprocess.run(["pdftotext", "-f", "1", "-l", "1", "-layout", str(pdf), "-"],
                           capture_output=True, text=True, check=True).stdout
+    state = re.search(r"Results \((as found|after compensation)\)", text)
+    assert state, text
     rows = {}
     for line in text.splitlines():
-        match = re.match(r"\s*(?P<label>\S.*?)\s{2,}(?P<group>as found|after compensation)\s+(?P<rest>.*)$",
-                         line)
-        if not match:
-            continue
-        numbers = re.findall(r"(-?\d+\.\d+) (?:mm|deg)", match["rest"])
-        decision = re.search(r"(pass|fail|not proven|no limit)\s*$", match["rest"])
-        u = "" if "not known" in match["rest"] else numbers[1]
-        limit = numbers[-1] if len(numbers) == 3 or (not u and len(numbers) == 2) else ""
-        rows[(match["label"], match["group"])] = (numbers[0], u, limit, decision[1] if decision else "")
+        match = re.match(r"\s*(?P<label>\S.*?\))\s{2,}(?P<unit>mm|deg)\s+(?P<limit>\S+)\s+(?P<n>\S+)\s+"
+                         r"(?P<value>-?\d+(?:\.\d+)?)\s+(?P<u>not known|\d+(?:\.\d+)?)\s+"
+                         r"(?P<decision>pass|fail|not proven)\s*$", line)
+        if match:
+            u = "" if match["u"] == "not known" else match["u"]
+            rows[(match["label"], state[1])] = (match["value"], u, match["limit"], match["decision"])
     return rows
 
 
@@ -160,12 +164,19 @@ def test_dcc_read_back_gives_the_campaigns_values(campaign, tmp_path):
     for (key, group), result in results.items():
         row = read[(key, group)]
         assert row.value == built.numbers[f"summary-results/{group}/{key}/value"]
-        assert float(row.value) == pytest.approx(result.value, abs=0.6e-5)  # printed to 5 decimals
-        assert float(row.expanded_u) == pytest.approx(result.expanded_u, abs=0.6e-5)
+        # printed after GUM 7.2.6 (U to two significant digits, the value to the same place):
+        # each within half a unit of its last printed digit of the campaign's value
+        assert float(row.value) == pytest.approx(result.value, abs=_half_last_digit(row.value))
+        assert float(row.expanded_u) == pytest.approx(result.expanded_u, abs=_half_last_digit(row.expanded_u))
     out = _invoke(["dcc-check", tmp_path / "alone.dcc.xml"])
     assert "DCC schema 3.2.0: valid" in out
     at_p = read[("AT_p_mm", "as found")]
     assert re.search(rf"AT_p_mm\s+{re.escape(at_p.value)}\s+mm\s+{re.escape(at_p.expanded_u)} \(k = 2\)", out)
+
+
+def _half_last_digit(text: str) -> float:
+    places = len(text.split(".")[1]) if "." in text else 0
+    return 0.5 * 10.0 ** -places * (1 + 1e-9)
 
 
 def _context(path):
@@ -198,13 +209,13 @@ def test_a_campaign_without_a_measurement_date_gets_no_dcc_and_one_line(campaign
 def test_every_required_field_is_named_with_its_annotate_option():
     report = build_report_from_inputs(reports.ReportInputs("x.h5", runs=example_inputs(1).runs),
                                       created_utc=CREATED)
-    assert set(report.dcc.missing) == {"report_number", "measurement_date", "lab", "lab_address",
+    assert set(report.dcc.missing) == {"certificate_number", "measurement_date", "lab", "lab_address",
                                        "lab_country", "measured_at", "customer", "customer_address",
                                        "operator", "robot_manufacturer", "robot_serial"}
     from metro.cli.dcc import missing_line
 
     line = missing_line(report.dcc.missing)
-    for option in ("--report-number", "--measurement-date", "--lab", "--lab-address", "--lab-country",
+    for option in ("--certificate-number", "--measurement-date", "--lab", "--lab-address", "--lab-country",
                    "--measured-at", "--customer", "--customer-address", "--operator", "--robot-manufacturer",
                    "--robot-serial"):
         assert f"({option})" in line
