@@ -25,7 +25,7 @@ from ._provenance import BackgroundHashes, given_files, pose_provenance, run_pro
 
 if TYPE_CHECKING:
     from metro.kinematics import Trajectory
-    from metro.metrology import PoseErrorSeries, PoseSeries, TargetTable
+    from metro.metrology import Campaign, InstrumentPoses, PoseErrorSeries, PoseSeries, TargetTable
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,18 +138,21 @@ def _measure_bodies(path: Path, run: str, bodies: BodyOptions, format: str | Non
                     target_id: str | None, rate_hz: float | None, commands: Trajectory | None,
                     ) -> tuple[PoseRunResult, dict[str, Any], dict[str, Any], str]:
     """Read one body-pose export and turn it into the run's poses (and errors); pure."""
-    from metro.metrology import (
-        compute_pose_errors,
-        pose_series_from_bodies,
-        read_instrument_poses,
-        select_body,
-    )
+    from metro.metrology import read_instrument_poses
 
     found = read_instrument_poses(path, format=format, units=units, target_id=target_id, rate_hz=rate_hz)
-    platform = select_body(found, bodies.platform_body, str(path))
-    base = select_body(found, bodies.base_body, str(path)) if bodies.base_body is not None else None
+    return pose_from_bodies(found, str(path), run, bodies, commands)
+
+
+def pose_from_bodies(found: Mapping[str, InstrumentPoses], where: str, run: str, bodies: BodyOptions,
+                     commands: Trajectory | None) -> tuple[PoseRunResult, dict[str, Any], dict[str, Any], str]:
+    """The run's poses (and errors) from the instrument poses of its bodies (an export's or a recording's); pure."""
+    from metro.metrology import compute_pose_errors, pose_series_from_bodies, select_body
+
+    platform = select_body(found, bodies.platform_body, where)
+    base = select_body(found, bodies.base_body, where) if bodies.base_body is not None else None
     if base is not None and base.body == platform.body:
-        raise MetrologyError(f"{path}: the platform and base body are both {platform.body!r}")
+        raise MetrologyError(f"{where}: the platform and base body are both {platform.body!r}")
     series = pose_series_from_bodies(platform, base)
     errors = compute_pose_errors(series, commands, bodies.align) if commands is not None else None
     notes: tuple[str, ...] = ()
@@ -370,6 +373,50 @@ def store_measurements(campaign: str | os.PathLike[str], measurements: Sequence[
     Campaign(campaign, compression=compression).write_runs([m.run_fields() for m in measurements])
 
 
+def campaign_defaults(store: Campaign, layout_text: str | None, robot_text: str | None,
+                      metadata: Mapping[str, Any] | None, instrument: InstrumentModel | None
+                      ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The metadata of a campaign to create (or the existing one's) and the defaults a run adds to it.
+
+    Returns
+    -------
+    (dict, dict)
+        Campaign metadata; layout/robot defaults to add to an existing campaign that has none.
+    """
+    defaults: dict[str, Any] = {}
+    if not store.exists():
+        campaign_meta = {"campaign": store.path.stem, **(metadata or {})}
+        campaign_meta["uncertainty_assumption"] = (instrument or InstrumentModel()).assumption()
+        if layout_text is not None:
+            campaign_meta["layout_toml"] = layout_text
+        if robot_text is not None:
+            campaign_meta["robot_toml"] = robot_text
+        return campaign_meta, defaults
+    campaign_meta = store.metadata()
+    if layout_text is not None and not campaign_meta.get("layout_toml"):
+        defaults["layout_toml"] = layout_text
+    if robot_text is not None and not campaign_meta.get("robot_toml"):
+        defaults["robot_toml"] = robot_text
+    return campaign_meta, defaults
+
+
+def write_measurement(store: Campaign, measurement: RunMeasurement, campaign_meta: Mapping[str, Any],
+                      defaults: Mapping[str, Any], *, replace: bool) -> None:
+    """Store one measured run, creating the campaign with ``campaign_meta`` when missing (under the lock)."""
+    from metro.metrology import Campaign, campaign_write_lock
+
+    with campaign_write_lock(store.path):  # the check below and the write, by one writer at a time
+        if not replace and store.exists() and measurement.run in store.run_names():
+            raise RunExistsError(str(store.path), measurement.run)
+        if not store.exists():  # the new campaign and its run in one write
+            Campaign.create(store.path, dict(campaign_meta), runs=[measurement.run_fields()],
+                            compression=store.compression)
+        else:  # (another process may have created it meanwhile)
+            if defaults:
+                store.update_metadata(dict(defaults))
+            store.write_runs([measurement.run_fields()])
+
+
 @dataclass(frozen=True)
 class IngestResult:
     """What :func:`ingest_run` stored.
@@ -471,7 +518,7 @@ def ingest_run(
     -------
     IngestResult
     """
-    from metro.metrology import Campaign, campaign_write_lock
+    from metro.metrology import Campaign
     from metro.metrology._campaign import _check_run_name
 
     run = _check_run_name(run)
@@ -481,34 +528,12 @@ def ingest_run(
         raise RunExistsError(str(store.path), run)
     layout_text = _read_text(layout, "layout") if layout is not None else None
     robot_text = _read_text(robot, "robot description") if robot is not None else None
-    defaults: dict[str, Any] = {}
-    if not exists:
-        campaign_meta = {"campaign": store.path.stem, **(metadata or {})}
-        campaign_meta["uncertainty_assumption"] = (instrument or InstrumentModel()).assumption()
-        if layout_text is not None:
-            campaign_meta["layout_toml"] = layout_text
-        if robot_text is not None:
-            campaign_meta["robot_toml"] = robot_text
-    else:
-        campaign_meta = store.metadata()
-        if layout_text is not None and not campaign_meta.get("layout_toml"):
-            defaults["layout_toml"] = layout_text
-        if robot_text is not None and not campaign_meta.get("robot_toml"):
-            defaults["robot_toml"] = robot_text
+    campaign_meta, defaults = campaign_defaults(store, layout_text, robot_text, metadata, instrument)
     measurement = measure_run(inputs, run, format=format, units=units, columns=columns, rate_hz=rate_hz,
                               commands=commands, truth=truth, layout=layout, robot=robot, pose=pose,
                               metadata={**campaign_meta, **defaults}, attrs=attrs,
                               where=f"{store.path}: run {run!r}", target_id=target_id, bodies=bodies)
-    with campaign_write_lock(store.path):  # the check below and the write, by one writer at a time
-        if not replace and store.exists() and run in store.run_names():
-            raise RunExistsError(str(store.path), run)
-        if not store.exists():  # the new campaign and its run in one write
-            Campaign.create(store.path, campaign_meta, runs=[measurement.run_fields()],
-                            compression=compression)
-        else:  # (another process may have created it meanwhile)
-            if defaults:
-                store.update_metadata(defaults)
-            store.write_runs([measurement.run_fields()])
+    write_measurement(store, measurement, campaign_meta, defaults, replace=replace)
     table = measurement.targets
     if table is None:  # body poses: frames are the pose series'
         series = measurement.poses

@@ -1,0 +1,37 @@
+"""Live streams from motion-capture systems: NatNet (OptiTrack Motive) decoding and client, the recording spool."""
+
+from ._natnet import (
+    ModelDefinitions,
+    NatNetFrame,
+    RigidBodyDescription,
+    ServerInfo,
+    decode_frame,
+    decode_model_definitions,
+    decode_server_info,
+    split_packet,
+)
+from ._natnet_client import NatNetAddress, NatNetClient
+from ._spool import RecordingSpool, SpoolContents, find_spools, spool_path
+from ._tables import FrameIndex, index_frames, marker_namer, recorded_bodies, recorded_targets
+
+__all__ = [
+    "FrameIndex",
+    "ModelDefinitions",
+    "NatNetAddress",
+    "NatNetClient",
+    "NatNetFrame",
+    "RecordingSpool",
+    "RigidBodyDescription",
+    "ServerInfo",
+    "SpoolContents",
+    "decode_frame",
+    "decode_model_definitions",
+    "decode_server_info",
+    "find_spools",
+    "index_frames",
+    "marker_namer",
+    "recorded_bodies",
+    "recorded_targets",
+    "spool_path",
+    "split_packet",
+]
