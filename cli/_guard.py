@@ -21,7 +21,7 @@ from typing import Any
 import click
 
 #: commands that write a campaign (and so take the campaign write lock)
-CAMPAIGN_WRITERS = {("ingest",), ("pose",), ("calibrate",), ("evaluate",), ("campaign", "run")}
+CAMPAIGN_WRITERS = {("ingest",), ("record",), ("pose",), ("calibrate",), ("evaluate",), ("campaign", "run")}
 #: file name suffixes of a campaign HDF5 file
 CAMPAIGN_SUFFIXES = {".h5", ".hdf5", ".hdf", ".he5"}
 #: option names of outputs

@@ -22,6 +22,7 @@ from ._lazy import LazyGroup
 COMMANDS: dict[str, str] = {
     "simulate": "metro.cli.simulate:simulate",
     "ingest": "metro.cli.ingest:ingest",
+    "record": "metro.cli.record:record",
     "pose": "metro.cli.pose:pose",
     "export": "metro.cli.export:export",
     "info": "metro.cli.info:info",

@@ -32,6 +32,16 @@ from ._ingest import (
     store_measurements,
 )
 from ._pose import PoseRunResult, pose_run, pose_targets
+from ._record import (
+    ConnectionLost,
+    RecordInterrupted,
+    RecordOptions,
+    RecordResult,
+    RecordStatus,
+    commit_recording,
+    record_run,
+    recover_recordings,
+)
 from ._refine import RefineRunResult, desired_name, refine_run
 from ._register import RegisterRunResult, register_run
 from ._runs import parse_run_list, predict_trajectory_csv, read_runs, store_predictions
@@ -47,6 +57,14 @@ __all__ = [
     "PoseRunResult",
     "PosesExistError",
     "RunExistsError",
+    "ConnectionLost",
+    "RecordInterrupted",
+    "RecordOptions",
+    "RecordResult",
+    "RecordStatus",
+    "commit_recording",
+    "record_run",
+    "recover_recordings",
     "RegisterRunResult",
     "SampleDataCopy",
     "RunMeasurement",

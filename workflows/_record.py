@@ -12,6 +12,7 @@ reported, never filled.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -278,6 +279,7 @@ def record_run(
     on_recovered: Callable[[RecordResult], None] | None = None,
     flush_s: float = 0.25,
     connect_timeout_s: float = 2.0,
+    stop: threading.Event | None = None,
 ) -> RecordResult:
     """Record run ``run`` from ``source`` (``natnet://...``) into ``campaign`` until a limit or Ctrl-C.
 
@@ -306,6 +308,8 @@ def record_run(
         Most seconds of frames held in memory (the data at risk on a crash).
     connect_timeout_s : float
         Seconds to wait for each server reply.
+    stop : threading.Event, optional
+        Set by the caller (a SIGINT handler) to stop as Ctrl-C does; KeyboardInterrupt works too.
 
     Returns
     -------
@@ -338,7 +342,7 @@ def record_run(
         session = _session(source, client, run, options)
         spool = RecordingSpool.create(spool_path(campaign, run), session, flush_s=flush_s)
         live = _Live(session, options.platform_body)
-        stopped = _receive(client, spool, live, duration_s, frames, reconnect, status_every_s, on_status)
+        stopped = _receive(client, spool, live, duration_s, frames, reconnect, status_every_s, on_status, stop)
     result = commit_recording(campaign, spool.folder, stopped=stopped if isinstance(stopped, str) else "interrupted")
     if stopped is KeyboardInterrupt:
         raise RecordInterrupted(result)
@@ -348,7 +352,7 @@ def record_run(
 
 
 def _receive(client, spool, live: _Live, duration_s: float | None, frames: int | None, reconnect: bool,
-             status_every_s: float, on_status) -> str | type:
+             status_every_s: float, on_status, stop: threading.Event | None) -> str | type:
     """The receive loop; returns why it stopped (KeyboardInterrupt for Ctrl-C). Flushes the spool."""
     next_status = time.monotonic() + status_every_s
     lost = False
@@ -361,6 +365,8 @@ def _receive(client, spool, live: _Live, duration_s: float | None, frames: int |
     try:
         while True:
             now = time.monotonic()
+            if stop is not None and stop.is_set():
+                return KeyboardInterrupt
             if duration_s is not None and now - live.start >= duration_s:
                 return "duration"
             if frames is not None and live.frames >= frames:
@@ -430,6 +436,9 @@ def commit_recording(campaign: str | os.PathLike[str], folder: str | os.PathLike
     contents = spool.load()
     session = contents.session
     run = session["run"]
+    if contents.frame.shape[0] == 0:
+        spool.remove()
+        raise MetrologyError(f"{session['source']}: recording {run!r}: no frame was received; nothing stored")
     options = RecordOptions.from_dict(session.get("options", {}))
     index = index_frames(contents)
     table = recorded_targets(contents, index, markers=options.markers, bodies=options.bodies)
