@@ -163,3 +163,42 @@ def capture_session() -> dict[str, object]:
         elif message_id == 7:
             found["frames"].append(payload)
     return found
+
+
+def _packet(message_id: int, payload: bytes) -> bytes:
+    return struct.pack("<HH", message_id, len(payload)) + payload
+
+
+def synthetic_session(n_frames: int, rate_hz: float, bodies: int = 2, markers_per_body: int = 4
+                      ) -> dict[str, object]:
+    """A NatNet 3.0 session built from the packet layout: ``bodies`` rigid bodies moving slowly.
+
+    Bodies ``Body1``, ``Body2`` ... (ids 1, 2 ...), each with ``markers_per_body`` labelled
+    markers; frames numbered from 1000, Motive timestamps ``i / rate_hz``.
+    """
+    info = b"Motive".ljust(256, b"\0") + bytes((3, 0, 0, 0)) + bytes((3, 0, 0, 0))
+    info += struct.pack("<QHB4s", 10_000_000, 1511, 1, bytes((239, 255, 42, 99)))
+    models = [struct.pack("<i", 2 * bodies)]
+    for b in range(1, bodies + 1):
+        offsets = [(0.05 * k, 0.02 * b, -0.01 * k) for k in range(markers_per_body)]
+        models.append(struct.pack("<i", 1) + f"Body{b}".encode() + b"\0"
+                      + struct.pack("<ii3fi", b, -1, 0.0, 0.0, 0.0, markers_per_body)
+                      + b"".join(struct.pack("<3f", *o) for o in offsets)
+                      + struct.pack(f"<{markers_per_body}i", *([0] * markers_per_body)))
+        models.append(struct.pack("<i", 0) + f"Body{b}".encode() + b"\0" + struct.pack("<i", markers_per_body)
+                      + b"".join(f"Marker{k}".encode() + b"\0" for k in range(1, markers_per_body + 1)))
+    frames = []
+    for i in range(n_frames):
+        t = i / rate_hz
+        parts = [struct.pack("<iii", 1000 + i, 0, 0), struct.pack("<i", bodies)]
+        labeled = []
+        for b in range(1, bodies + 1):
+            x, y, z = 0.1 * b + 0.01 * t, 1.0, -0.5 + 0.001 * i % 0.1
+            parts.append(struct.pack("<i3f4ffh", b, x, y, z, 0.0, 0.0, 0.0, 1.0, 0.0003, 1))
+            labeled += [struct.pack("<i3ffhf", b << 16 | k, x + 0.05 * k, y, z, 0.014, 10, 0.0002)
+                        for k in range(1, markers_per_body + 1)]
+        parts += [struct.pack("<i", 0), struct.pack("<i", len(labeled)), *labeled, struct.pack("<ii", 0, 0),
+                  struct.pack("<IIdQQQ", 0, 0, t, i, i, i), struct.pack("<hi", 0, 0)]
+        frames.append(_packet(7, b"".join(parts)))
+    return {"server_info": _packet(1, info), "model_definitions": _packet(5, b"".join(models)),
+            "frame_rate": _packet(3, struct.pack("<f", rate_hz)), "frames": frames}

@@ -11,6 +11,7 @@ reported, never filled.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import threading
 import time
@@ -144,6 +145,8 @@ class RecordResult:
         Instrument time from the first to the last frame.
     events : list of dict
     pose : PoseRunResult or None
+    store_latency_s : numpy.ndarray or None
+        Seconds from each frame's arrival to its chunk being on disk (None for a recovered spool).
     """
 
     campaign: Path
@@ -163,6 +166,7 @@ class RecordResult:
     duration_s: float
     events: list[dict] = field(default_factory=list)
     pose: PoseRunResult | None = None
+    store_latency_s: np.ndarray | None = None
 
     def summary(self) -> str:
         """One line: what was kept, with units."""
@@ -344,6 +348,7 @@ def record_run(
         live = _Live(session, options.platform_body)
         stopped = _receive(client, spool, live, duration_s, frames, reconnect, status_every_s, on_status, stop)
     result = commit_recording(campaign, spool.folder, stopped=stopped if isinstance(stopped, str) else "interrupted")
+    result = dataclasses.replace(result, store_latency_s=spool.latencies_s())
     if stopped is KeyboardInterrupt:
         raise RecordInterrupted(result)
     if stopped == "connection lost":

@@ -114,6 +114,7 @@ class RecordingSpool:
         self._last_flush = time.monotonic()
         self.n_chunks = len(list(self.folder.glob("[0-9]*.npz"))) if self.folder.is_dir() else 0
         self.n_flushed_frames = 0
+        self._latencies: list[np.ndarray] = []
 
     @classmethod
     def create(cls, folder: str | os.PathLike[str], session: Mapping[str, Any], flush_s: float = 0.5
@@ -151,8 +152,13 @@ class RecordingSpool:
         arrays["events_json"] = np.array(json.dumps(events))
         path = self.folder / f"{self.n_chunks:06d}.npz"
         _write_atomic(path, lambda h: np.savez(h, **arrays))
+        self._latencies.append(time.time() - arrays["received_s"])
         self.n_chunks += 1
         self.n_flushed_frames += len(frames)
+
+    def latencies_s(self) -> np.ndarray:
+        """Seconds from each flushed frame's arrival to its chunk being on disk, shape (F,)."""
+        return np.concatenate(self._latencies) if self._latencies else np.empty(0)
 
     def load(self) -> SpoolContents:
         """Read the session and every chunk back, in order (a chunk that cannot be read is an error)."""
