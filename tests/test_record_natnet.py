@@ -432,3 +432,34 @@ def test_cli_ctrl_c_keeps_what_came_and_exits_130(tmp_path):
     assert len(lines) == 1 and "run 'cc'" in lines[0] and "frames" in lines[0], err
     assert "Traceback" not in err
     assert Campaign(campaign).read_run("cc").poses.frame.shape[0] > 0
+
+
+def test_live_view_line_labels_every_number():
+    from metro.cli.record import status_line
+
+    status = workflows.RecordStatus(elapsed_s=12.04, frames=1440, rate_hz=119.6, nominal_hz=120.0, dropped=3,
+                                    markers_per_body={"Platform": 4, "Unlabeled": 1},
+                                    platform_pose=np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]))
+    assert status_line(status) == ("record: 12.0 s; 1440 frames; 119.6 Hz received (nominal 120.0 Hz); 3 dropped; "
+                                   "markers Platform 4, Unlabeled 1; platform x 1.00 y 2.00 z 3.00 mm, "
+                                   "alpha 0.100 beta 0.200 gamma 0.300 deg")
+    lost = workflows.RecordStatus(elapsed_s=1.0, frames=0, rate_hz=0.0, nominal_hz=None, dropped=0,
+                                  platform_pose=np.full(6, np.nan))
+    assert status_line(lost).endswith("(nominal not stated); 0 dropped; platform not tracked")
+
+
+def test_cli_record_prints_what_it_kept_and_plain_status_lines(tmp_path):
+    from click.testing import CliRunner
+
+    from metro.cli.main import metro
+
+    campaign = tmp_path / "lab.h5"
+    with _server(free_udp_port(), rate_hz=400, drop={7}) as server:
+        result = CliRunner().invoke(metro, ["record", str(campaign), "--run", "r1", "--source", server.url,
+                                            "--platform-body", "RaceQuad", "--frames", "300"])
+    assert result.exit_code == 0, result.output
+    assert "run 'r1': 300 frames (162734-163034" in result.output
+    assert "1 dropped frame(s) in 1 gap(s); 6 targets, 1800 target rows; stored targets, poses" in result.output
+    again = CliRunner().invoke(metro, ["record", str(campaign), "--run", "r1", "--source", server.url,
+                                       "--frames", "10"])
+    assert again.exit_code == 1 and "--replace" in again.output

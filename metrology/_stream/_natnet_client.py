@@ -191,13 +191,19 @@ class NatNetClient:
             self._command.sendto(encode_packet(NAT_KEEPALIVE), self._server)  # unicast subscription
             self._last_keepalive = time.monotonic()
         out: list[tuple[float, NatNetFrame]] = []
-        ready, _, _ = select.select([self._data], [], [], timeout_s)
+        # frames may also come back to the command socket (a server answering unicast clients there)
+        sockets = [self._data, self._command]
+        ready, _, _ = select.select(sockets, [], [], timeout_s)
         version = self.server.natnet_version
         while ready:
-            data = self._data.recv(65536)
-            arrived = time.time()
-            message_id, payload = split_packet(data)
-            if message_id == NAT_FRAMEOFDATA:
-                out.append((arrived, decode_frame(payload, version)))
-            ready, _, _ = select.select([self._data], [], [], 0)
+            for sock in ready:
+                try:
+                    data = sock.recv(65536)
+                except ConnectionError:  # ICMP unreachable for an earlier request: the server is away
+                    continue
+                arrived = time.time()
+                message_id, payload = split_packet(data)
+                if message_id == NAT_FRAMEOFDATA:
+                    out.append((arrived, decode_frame(payload, version)))
+            ready, _, _ = select.select(sockets, [], [], 0)
         return out
