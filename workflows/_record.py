@@ -195,17 +195,20 @@ class ConnectionLost(MetrologyError):  # noqa: N818
 
 
 def _session(url: str, client, run: str, options: RecordOptions) -> dict[str, Any]:
-    server = client.server
-    return {"run": run, "source": url, "host": client.address.host, "protocol": server.protocol,
-            "server": {"application": server.application,
-                       "version": ".".join(map(str, server.application_version)),
-                       "natnet_version": ".".join(map(str, server.natnet_version)),
-                       "clock_frequency_hz": server.clock_frequency_hz, "data_port": server.data_port,
-                       "multicast": server.multicast, "multicast_address": server.multicast_address},
-            "frame_rate_hz": client.frame_rate_hz,
-            "models": {"bodies": {str(k): v for k, v in client.models.body_names().items()},
-                       "marker_sets": {k: list(v) for k, v in client.models.marker_sets.items()}},
+    return {"run": run, "source": url, "host": client.address.host, **client.describe(),
             "options": options.as_dict(), "started_utc": utc_timestamp()}
+
+
+def _client(source: str, timeout_s: float):
+    """The stream client of a source URL (natnet:// or qtm://)."""
+    from metro.metrology._stream import NatNetAddress, NatNetClient, QtmAddress, QtmClient
+
+    if source.startswith("natnet://"):
+        return NatNetClient(NatNetAddress.from_url(source), timeout_s=timeout_s)
+    if source.startswith("qtm://"):
+        return QtmClient(QtmAddress.from_url(source), timeout_s=timeout_s)
+    raise MetrologyError(f"{source}: unknown source (natnet://HOST[:PORT][?data_port=N&multicast=GROUP] for "
+                         "OptiTrack Motive, qtm://HOST[:PORT] for Qualisys QTM)")
 
 
 class _Live:
@@ -285,7 +288,7 @@ def record_run(
     connect_timeout_s: float = 2.0,
     stop: threading.Event | None = None,
 ) -> RecordResult:
-    """Record run ``run`` from ``source`` (``natnet://...``) into ``campaign`` until a limit or Ctrl-C.
+    """Record run ``run`` from ``source`` (``natnet://``, ``qtm://``) into ``campaign`` until a limit or Ctrl-C.
 
     Parameters
     ----------
@@ -293,7 +296,8 @@ def record_run(
         Campaign HDF5 file (created when missing).
     run : str
     source : str
-        ``natnet://HOST[:COMMAND_PORT][?data_port=N&multicast=GROUP]``.
+        ``natnet://HOST[:COMMAND_PORT][?data_port=N&multicast=GROUP]`` (OptiTrack Motive) or
+        ``qtm://HOST[:PORT]`` (Qualisys QTM, through ``qtm-rt``).
     options : RecordOptions
     duration_s : float, optional
         Stop after this many seconds of recording.
@@ -328,7 +332,7 @@ def record_run(
     """
     from metro.metrology import Campaign
     from metro.metrology._campaign import _check_run_name
-    from metro.metrology._stream import NatNetAddress, NatNetClient, RecordingSpool, spool_path
+    from metro.metrology._stream import RecordingSpool, spool_path
 
     run = _check_run_name(run)
     for result in recover_recordings(campaign):
@@ -338,10 +342,7 @@ def record_run(
     if store.exists() and not options.replace and run in store.run_names():
         raise RunExistsError(str(store.path), run)
     _check_options(options)
-    if not source.startswith("natnet://"):
-        raise MetrologyError(f"{source}: unknown source (natnet://HOST[:PORT][?data_port=N&multicast=GROUP])")
-    address = NatNetAddress.from_url(source)
-    with NatNetClient(address, timeout_s=connect_timeout_s) as client:
+    with _client(source, connect_timeout_s) as client:
         client.connect()
         session = _session(source, client, run, options)
         spool = RecordingSpool.create(spool_path(campaign, run), session, flush_s=flush_s)
@@ -474,8 +475,9 @@ def commit_recording(campaign: str | os.PathLike[str], folder: str | os.PathLike
                   "started_utc": session.get("started_utc"), "stopped": stopped, "chunks": contents.n_chunks}
     if posed is not None:
         parameters["pose_kind"] = posed.poses.parameters["pose_kind"]
+    fmt = "qtm-rt" if str(session["source"]).startswith("qtm://") else "natnet"
     measurement = RunMeasurement(run=run, targets=table, commands=commands, pose=posed,
-                                 provenance=run_provenance(sources, "natnet", parameters), attrs=attrs)
+                                 provenance=run_provenance(sources, fmt, parameters), attrs=attrs)
     store = Campaign(campaign)
     campaign_meta, defaults = campaign_defaults(store, None, robot_text, None, None)
     write_measurement(store, measurement, campaign_meta, defaults, replace=options.replace)

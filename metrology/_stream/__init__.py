@@ -1,4 +1,4 @@
-"""Live streams from motion-capture systems: NatNet (OptiTrack Motive) decoding and client, the recording spool."""
+"""Live streams from motion-capture systems: NatNet (Motive) and QTM RT clients, the recording spool."""
 
 from ._natnet import (
     ModelDefinitions,
@@ -11,6 +11,7 @@ from ._natnet import (
     split_packet,
 )
 from ._natnet_client import NatNetAddress, NatNetClient
+from ._qtm import QtmAddress, QtmClient, parse_parameters
 from ._spool import RecordingSpool, SpoolContents, find_spools, spool_path
 from ._tables import FrameIndex, index_frames, marker_namer, recorded_bodies, recorded_targets
 
@@ -20,6 +21,8 @@ __all__ = [
     "NatNetAddress",
     "NatNetClient",
     "NatNetFrame",
+    "QtmAddress",
+    "QtmClient",
     "RecordingSpool",
     "RigidBodyDescription",
     "ServerInfo",
@@ -30,6 +33,7 @@ __all__ = [
     "find_spools",
     "index_frames",
     "marker_namer",
+    "parse_parameters",
     "recorded_bodies",
     "recorded_targets",
     "spool_path",

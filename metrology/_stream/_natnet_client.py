@@ -11,6 +11,7 @@ import struct
 import time
 import urllib.parse
 from dataclasses import dataclass
+from typing import Any
 
 from .._exceptions import MetrologyError
 from ._natnet import (
@@ -177,6 +178,21 @@ class NatNetClient:
             self._ask(encode_packet(NAT_REQUEST_MODELDEF), NAT_MODELDEF, "model definitions"),
             self.server.natnet_version)
         return self.server
+
+    def describe(self) -> dict[str, Any]:
+        """The session facts a recording stores (protocol, server, rate, models)."""
+        server = self.server
+        assert server is not None, "connect() first"
+        return {"protocol": server.protocol,
+                "server": {"application": server.application,
+                           "version": ".".join(map(str, server.application_version)),
+                           "natnet_version": ".".join(map(str, server.natnet_version)),
+                           "clock_frequency_hz": server.clock_frequency_hz, "data_port": server.data_port,
+                           "multicast": server.multicast, "multicast_address": server.multicast_address},
+                "frame_rate_hz": self.frame_rate_hz,
+                "models": {"bodies": {str(k): v for k, v in self.models.body_names().items()},
+                           "marker_sets": {k: list(v) for k, v in self.models.marker_sets.items()}},
+                "length_unit": "m"}
 
     def receive(self, timeout_s: float) -> list[tuple[float, NatNetFrame]]:
         """Frames that arrived within ``timeout_s`` (all already waiting, else the first to come).

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,16 +26,20 @@ OCCLUDED = 0x01
 METRES_TO_MM = 1000.0
 
 
-def marker_namer(models: Mapping) -> callable:
+def marker_namer(models: Mapping) -> Callable[[int], str]:
     """Return ``name(label)`` for NatNet labelled-marker ids (``model << 16 | marker``).
 
     Parameters
     ----------
     models : mapping
-        ``{"bodies": {id: name}, "marker_sets": {name: [marker names]}}`` as the session stores it.
+        ``{"bodies": {id: name}, "marker_sets": {name: [marker names]}}`` as the session stores it
+        (NatNet), or with ``"marker_labels"``: the label is the index into that list (QTM).
     """
     bodies = {int(k): v for k, v in models.get("bodies", {}).items()}
     sets = models.get("marker_sets", {})
+    labels = models.get("marker_labels")
+    if labels is not None:  # QTM: the label is the index into its 3D labels
+        return lambda label: labels[int(label)] if labels[int(label)] else f"Marker {int(label) + 1}"
 
     def name(label: int) -> str:
         model, marker = int(label) >> 16, int(label) & 0xFFFF
@@ -46,6 +50,15 @@ def marker_namer(models: Mapping) -> callable:
         return f"{body}:{names[marker - 1]}" if 1 <= marker <= len(names) else f"{body}:Marker{marker}"
 
     return name
+
+
+def _format(contents: SpoolContents) -> str:
+    return "qtm-rt" if str(contents.session.get("source", "")).startswith("qtm://") else "natnet"
+
+
+def _instrument(contents: SpoolContents) -> str:
+    server = contents.session.get("server", {})
+    return f"{server.get('application', 'unknown')} ({contents.session.get('protocol', 'stream')})"
 
 
 @dataclass(frozen=True)
@@ -135,8 +148,8 @@ def recorded_targets(contents: SpoolContents, index: FrameIndex, *, markers: Seq
 
     table = build_table(index.frame[frame_pos], index.time_s[frame_pos], names[inverse[rows]],
                         contents.marker_m[rows] * METRES_TO_MM, None, path=source, source=[source],
-                        format="natnet", locate=locate, unit_note="unit m of the NatNet stream")
-    return dataclasses.replace(table, metadata={**table.metadata, "instrument": "OptiTrack Motive (NatNet stream)"})
+                        format=_format(contents), locate=locate, unit_note="unit m in the spool")
+    return dataclasses.replace(table, metadata={**table.metadata, "instrument": _instrument(contents)})
 
 
 def recorded_bodies(contents: SpoolContents, index: FrameIndex, names: Sequence[str]
@@ -169,9 +182,9 @@ def recorded_bodies(contents: SpoolContents, index: FrameIndex, names: Sequence[
         warnings = ([f"{source}: rigid body {name!r} not tracked in {n_untracked} of {n} frame(s)"]
                     if n_untracked else [])
         out[name] = InstrumentPoses(
-            body=name, frame=poses.frame, time_s=poses.time_s, poses=poses.poses, source=[source], format="natnet",
-            instrument_frame="Motive global", quality={"mean_marker_error_mm": error}, warnings=warnings,
-            uncertainty_note="NatNet gives no pose uncertainty; the mean marker error (mm) is kept as quality",
-            metadata={"instrument": "OptiTrack Motive (NatNet stream)", "rotation": "unit quaternion X, Y, Z, W "
+            body=name, frame=poses.frame, time_s=poses.time_s, poses=poses.poses, source=[source],
+            format=_format(contents), instrument_frame="QTM global" if _format(contents) == "qtm-rt" else "Motive global", quality={"mean_marker_error_mm": error}, warnings=warnings,
+            uncertainty_note="the stream gives no pose uncertainty; the mean marker error or residual (mm) is kept as quality",
+            metadata={"instrument": _instrument(contents), "rotation": "unit quaternion X, Y, Z, W "
                       "(scalar last)", "natnet_id": ids[name]})
     return out
