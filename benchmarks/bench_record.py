@@ -45,33 +45,51 @@ def measure(rate_hz: float, seconds: float) -> dict[str, float]:
     from metro import workflows
 
     port = free_udp_port()
-    server = subprocess.Popen([sys.executable, "-c", _SERVER, str(rate_hz), str(seconds), str(port),
-                               str(HERE.parent / "tests")], stdout=subprocess.PIPE, text=True)
+    server = subprocess.Popen(
+        [sys.executable, "-c", _SERVER, str(rate_hz), str(seconds), str(port), str(HERE.parent / "tests")],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     url = server.stdout.readline().strip()
     n_frames = int(rate_hz * seconds)
     with tempfile.TemporaryDirectory() as folder:
-        result = workflows.record_run(Path(folder) / "bench.h5", "bench", url,
-                                      workflows.RecordOptions(platform_body="Body1"), frames=n_frames,
-                                      duration_s=seconds + 20)
+        result = workflows.record_run(
+            Path(folder) / "bench.h5",
+            "bench",
+            url,
+            workflows.RecordOptions(platform_body="Body1"),
+            frames=n_frames,
+            duration_s=seconds + 20,
+        )
     sent = int(server.stdout.readline())
     server.wait(30)
     latency_ms = 1e3 * result.store_latency_s
-    return {"rate_hz": rate_hz, "sent": sent, "stored": result.n_frames, "dropped": result.n_dropped,
-            "median_ms": float(np.median(latency_ms)), "p99_ms": float(np.percentile(latency_ms, 99)),
-            "max_ms": float(latency_ms.max())}
+    return {
+        "rate_hz": rate_hz,
+        "sent": sent,
+        "stored": result.n_frames,
+        "dropped": result.n_dropped,
+        "median_ms": float(np.median(latency_ms)),
+        "p99_ms": float(np.percentile(latency_ms, 99)),
+        "max_ms": float(latency_ms.max()),
+    }
 
 
 def main(quick: bool = False) -> None:
     seconds = 3.0 if quick else 10.0
     flush_ms = 250.0
-    print(f"frame received -> stored in the spool (fsynced chunk), 8 markers + 2 bodies, {seconds:g} s each; "
-          f"baseline: the flush interval {flush_ms:g} ms")
+    print(
+        f"frame received -> stored in the spool (fsynced chunk), 8 markers + 2 bodies, {seconds:g} s each; "
+        f"baseline: the flush interval {flush_ms:g} ms"
+    )
     for rate in (120.0, 1000.0):
         r = measure(rate, seconds)
-        print(f"{rate:6.0f} Hz: sent {r['sent']}, stored {r['stored']}, lost {r['sent'] - r['stored']}, "
-              f"dropped (numbering) {r['dropped']}; latency median {r['median_ms']:.1f} ms "
-              f"({r['median_ms'] / flush_ms:.2f} x flush), p99 {r['p99_ms']:.1f} ms "
-              f"({r['p99_ms'] / flush_ms:.2f} x flush), max {r['max_ms']:.1f} ms")
+        print(
+            f"{rate:6.0f} Hz: sent {r['sent']}, stored {r['stored']}, lost {r['sent'] - r['stored']}, "
+            f"dropped (numbering) {r['dropped']}; latency median {r['median_ms']:.1f} ms "
+            f"({r['median_ms'] / flush_ms:.2f} x flush), p99 {r['p99_ms']:.1f} ms "
+            f"({r['p99_ms'] / flush_ms:.2f} x flush), max {r['max_ms']:.1f} ms"
+        )
 
 
 if __name__ == "__main__":

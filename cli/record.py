@@ -10,17 +10,24 @@ def _names(text: str | None) -> tuple[str, ...]:
 
 
 def status_line(status) -> str:
-    """The live view's line: elapsed, rate received vs nominal, drops, markers per body, platform pose."""
+    """Return the live view's line: elapsed, rate vs nominal, drops, markers per body, platform pose."""
     nominal = "not stated" if status.nominal_hz is None else f"{status.nominal_hz:.1f} Hz"
-    parts = [f"{status.elapsed_s:.1f} s", f"{status.frames} frames", f"{status.rate_hz:.1f} Hz received "
-             f"(nominal {nominal})", f"{status.dropped} dropped"]
+    parts = [
+        f"{status.elapsed_s:.1f} s",
+        f"{status.frames} frames",
+        f"{status.rate_hz:.1f} Hz received (nominal {nominal})",
+        f"{status.dropped} dropped",
+    ]
     if status.markers_per_body:
         parts.append("markers " + ", ".join(f"{k} {v}" for k, v in status.markers_per_body.items()))
     if status.platform_pose is not None:
         p = status.platform_pose
-        parts.append("platform not tracked" if p[0] != p[0] else
-                     f"platform x {p[0]:.2f} y {p[1]:.2f} z {p[2]:.2f} mm, "
-                     f"alpha {p[3]:.3f} beta {p[4]:.3f} gamma {p[5]:.3f} deg")
+        parts.append(
+            "platform not tracked"
+            if p[0] != p[0]
+            else f"platform x {p[0]:.2f} y {p[1]:.2f} z {p[2]:.2f} mm, "
+            f"alpha {p[3]:.3f} beta {p[4]:.3f} gamma {p[5]:.3f} deg"
+        )
     return "record: " + "; ".join(parts)
 
 
@@ -60,29 +67,65 @@ class _LiveView:
 @click.command()
 @click.argument("campaign", type=click.Path(dir_okay=False))
 @click.option("--run", "run", help="Run name inside the campaign.")
-@click.option("--source", metavar="URL",
-              help="natnet://HOST[:PORT][?data_port=N&multicast=GROUP] (OptiTrack Motive; command port 1510, "
-                   "default multicast 239.255.42.99:1511; data_port=N receives unicast frames on local port N).")
+@click.option(
+    "--source",
+    metavar="URL",
+    help="natnet://HOST[:PORT][?data_port=N&multicast=GROUP] (OptiTrack Motive; command port 1510, "
+    "default multicast 239.255.42.99:1511; data_port=N receives unicast frames on local port N).",
+)
 @click.option("--duration", "duration_s", type=float, metavar="S", help="Stop after S seconds.")
 @click.option("--frames", type=int, metavar="N", help="Stop after N frames.")
-@click.option("--markers", metavar="NAMES",
-              help="Markers kept as targets, comma-separated names or patterns (Platform:*); default all.")
-@click.option("--bodies", metavar="NAMES", help="Rigid bodies whose markers are kept as targets; default all.")
-@click.option("--platform-body", metavar="NAME",
-              help="Store Motive's pose of this rigid body as the run's measured poses (as ingest does).")
-@click.option("--base-body", metavar="NAME",
-              help="Rigid body fixed to the base: the poses are then platform-to-base.")
-@click.option("--commands", type=click.Path(dir_okay=False),
-              help="Commanded trajectory CSV (time_s,x_mm,...,gamma_deg).")
-@click.option("--robot", type=click.Path(dir_okay=False), help="Robot description TOML (stored with the run).")
-@click.option("--reconnect", is_flag=True,
-              help="On a lost connection, reconnect and resume; the gap is recorded as dropped frames.")
+@click.option(
+    "--markers",
+    metavar="NAMES",
+    help="Markers kept as targets, comma-separated names or patterns (Platform:*); default all.",
+)
+@click.option(
+    "--bodies", metavar="NAMES", help="Rigid bodies whose markers are kept as targets; default all."
+)
+@click.option(
+    "--platform-body",
+    metavar="NAME",
+    help="Store Motive's pose of this rigid body as the run's measured poses (as ingest does).",
+)
+@click.option(
+    "--base-body", metavar="NAME", help="Rigid body fixed to the base: the poses are then platform-to-base."
+)
+@click.option(
+    "--commands",
+    type=click.Path(dir_okay=False),
+    help="Commanded trajectory CSV (time_s,x_mm,...,gamma_deg).",
+)
+@click.option(
+    "--robot", type=click.Path(dir_okay=False), help="Robot description TOML (stored with the run)."
+)
+@click.option(
+    "--reconnect",
+    is_flag=True,
+    help="On a lost connection, reconnect and resume; the gap is recorded as dropped frames.",
+)
 @click.option("--replace", is_flag=True, help="Replace an existing run of that name.")
-@click.option("--recover", is_flag=True,
-              help="Only commit recordings a crash left beside the campaign (CAMPAIGN.record-RUN folders).")
-def record(campaign: str, run: str | None, source: str | None, duration_s: float | None, frames: int | None,
-           markers: str | None, bodies: str | None, platform_body: str | None, base_body: str | None,
-           commands: str | None, robot: str | None, reconnect: bool, replace: bool, recover: bool) -> None:
+@click.option(
+    "--recover",
+    is_flag=True,
+    help="Only commit recordings a crash left beside the campaign (CAMPAIGN.record-RUN folders).",
+)
+def record(
+    campaign: str,
+    run: str | None,
+    source: str | None,
+    duration_s: float | None,
+    frames: int | None,
+    markers: str | None,
+    bodies: str | None,
+    platform_body: str | None,
+    base_body: str | None,
+    commands: str | None,
+    robot: str | None,
+    reconnect: bool,
+    replace: bool,
+    recover: bool,
+) -> None:
     """Record run RUN of CAMPAIGN live from Motive's NatNet stream, until --duration, --frames or Ctrl-C.
 
     Frames are kept in CAMPAIGN.record-RUN/ as they arrive (at most 0.25 s at risk); at the
@@ -122,14 +165,31 @@ def record(campaign: str, run: str | None, source: str | None, duration_s: float
         raise click.UsageError("--base-body applies with --platform-body only")
     if duration_s is not None and duration_s <= 0 or frames is not None and frames <= 0:
         raise click.UsageError("--duration and --frames must be positive")
-    options = workflows.RecordOptions(markers=_names(markers), bodies=_names(bodies), platform_body=platform_body,
-                                      base_body=base_body, commands=commands, robot=robot, replace=replace)
+    options = workflows.RecordOptions(
+        markers=_names(markers),
+        bodies=_names(bodies),
+        platform_body=platform_body,
+        base_body=base_body,
+        commands=commands,
+        robot=robot,
+        replace=replace,
+    )
     stop = threading.Event()  # Ctrl-C stops the recording, which is then committed (not abandoned)
     previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
-        result = workflows.record_run(campaign, run, source, options, duration_s=duration_s, frames=frames,
-                                      reconnect=reconnect, status_every_s=1.0 if view.tty else 0.5,
-                                      on_status=view, on_recovered=recovered, stop=stop)
+        result = workflows.record_run(
+            campaign,
+            run,
+            source,
+            options,
+            duration_s=duration_s,
+            frames=frames,
+            reconnect=reconnect,
+            status_every_s=1.0 if view.tty else 0.5,
+            on_status=view,
+            on_recovered=recovered,
+            stop=stop,
+        )
     except workflows.RecordInterrupted as exc:  # Ctrl-C: one line saying what was kept, exit 130
         view.end()
         click.echo(f"interrupted; kept {exc.result.summary()}", err=True)

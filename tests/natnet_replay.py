@@ -38,14 +38,22 @@ def read_pcapng_udp(path: Path) -> list[tuple[int, str, int, str, int, bytes]]:
         block_type, length = struct.unpack_from("<II", data, offset)
         if block_type == 6:  # enhanced packet block
             _, high, low, captured, _ = struct.unpack_from("<IIIII", data, offset + 8)
-            packet = data[offset + 28:offset + 28 + captured]
+            packet = data[offset + 28 : offset + 28 + captured]
             if struct.unpack_from("!H", packet, 12)[0] == 0x0800 and packet[23] == 17:
                 ihl = (packet[14] & 15) * 4
                 sport, dport, ulen = struct.unpack_from("!HHH", packet, 14 + ihl)
                 src = ".".join(map(str, packet[26:30]))
                 dst = ".".join(map(str, packet[30:34]))
-                out.append(((high << 32) | low, src, sport, dst, dport,
-                            bytes(packet[14 + ihl + 8:14 + ihl + ulen])))
+                out.append(
+                    (
+                        (high << 32) | low,
+                        src,
+                        sport,
+                        dst,
+                        dport,
+                        bytes(packet[14 + ihl + 8 : 14 + ihl + ulen]),
+                    )
+                )
         offset += length
     return out
 
@@ -72,10 +80,20 @@ class ReplayServer:
         Stop sending after that many frames (the connection is lost for good).
     """
 
-    def __init__(self, server_info: bytes, model_definitions: bytes, frames: Sequence[bytes], data_port: int, *,
-                 rate_hz: float = 500.0, frame_rate_reply: bytes | None = None, drop: set[int] = frozenset(),
-                 silence: tuple[int, float] | None = None, stop_after: int | None = None,
-                 loop: bool = False) -> None:
+    def __init__(
+        self,
+        server_info: bytes,
+        model_definitions: bytes,
+        frames: Sequence[bytes],
+        data_port: int,
+        *,
+        rate_hz: float = 500.0,
+        frame_rate_reply: bytes | None = None,
+        drop: set[int] = frozenset(),
+        silence: tuple[int, float] | None = None,
+        stop_after: int | None = None,
+        loop: bool = False,
+    ) -> None:
         self.server_info, self.model_definitions = server_info, model_definitions
         self.frames, self.data_port, self.rate_hz = list(frames), data_port, rate_hz
         self.frame_rate_reply, self.drop, self.silence = frame_rate_reply, set(drop), silence
@@ -84,13 +102,15 @@ class ReplayServer:
         self.command.bind(("127.0.0.1", 0))
         self.command.settimeout(0.05)
         self.port = self.command.getsockname()[1]
-        self.sent: list[int] = []           # indices of the frames sent
-        self.sent_at: list[float] = []      # time.time() just before each send
+        self.sent: list[int] = []  # indices of the frames sent
+        self.sent_at: list[float] = []  # time.time() just before each send
         self.connects = 0
         self._go = threading.Event()
         self._stop = threading.Event()
-        self._threads = [threading.Thread(target=self._answer, daemon=True),
-                         threading.Thread(target=self._stream, daemon=True)]
+        self._threads = [
+            threading.Thread(target=self._answer, daemon=True),
+            threading.Thread(target=self._stream, daemon=True),
+        ]
 
     @property
     def url(self) -> str:
@@ -138,8 +158,11 @@ class ReplayServer:
                 if wait > 0:
                     time.sleep(wait)
                 k = i % len(self.frames)
-                quiet = self.silence is not None and self.silence[0] < i and \
-                    due < start + (self.silence[0] + 1) * period + self.silence[1]
+                quiet = (
+                    self.silence is not None
+                    and self.silence[0] < i
+                    and due < start + (self.silence[0] + 1) * period + self.silence[1]
+                )
                 if self.stop_after is not None and len(self.sent) >= self.stop_after:
                     quiet = True
                 if k not in self.drop and not quiet:
@@ -152,7 +175,7 @@ class ReplayServer:
 def capture_session() -> dict[str, object]:
     """The real session of ``traffic.pcapng``: server info, frame-rate reply, model definitions, frames."""
     found: dict[str, object] = {"frames": []}
-    for _, src, sport, _, dport, payload in read_pcapng_udp(NATNET / "traffic.pcapng"):
+    for _, _src, _sport, _, _dport, payload in read_pcapng_udp(NATNET / "traffic.pcapng"):
         message_id = struct.unpack_from("<H", payload)[0]
         if message_id == 1 and "server_info" not in found:
             found["server_info"] = payload
@@ -169,8 +192,9 @@ def _packet(message_id: int, payload: bytes) -> bytes:
     return struct.pack("<HH", message_id, len(payload)) + payload
 
 
-def synthetic_session(n_frames: int, rate_hz: float, bodies: int = 2, markers_per_body: int = 4
-                      ) -> dict[str, object]:
+def synthetic_session(
+    n_frames: int, rate_hz: float, bodies: int = 2, markers_per_body: int = 4
+) -> dict[str, object]:
     """A NatNet 3.0 session built from the packet layout: ``bodies`` rigid bodies moving slowly.
 
     Bodies ``Body1``, ``Body2`` ... (ids 1, 2 ...), each with ``markers_per_body`` labelled
@@ -181,12 +205,21 @@ def synthetic_session(n_frames: int, rate_hz: float, bodies: int = 2, markers_pe
     models = [struct.pack("<i", 2 * bodies)]
     for b in range(1, bodies + 1):
         offsets = [(0.05 * k, 0.02 * b, -0.01 * k) for k in range(markers_per_body)]
-        models.append(struct.pack("<i", 1) + f"Body{b}".encode() + b"\0"
-                      + struct.pack("<ii3fi", b, -1, 0.0, 0.0, 0.0, markers_per_body)
-                      + b"".join(struct.pack("<3f", *o) for o in offsets)
-                      + struct.pack(f"<{markers_per_body}i", *([0] * markers_per_body)))
-        models.append(struct.pack("<i", 0) + f"Body{b}".encode() + b"\0" + struct.pack("<i", markers_per_body)
-                      + b"".join(f"Marker{k}".encode() + b"\0" for k in range(1, markers_per_body + 1)))
+        models.append(
+            struct.pack("<i", 1)
+            + f"Body{b}".encode()
+            + b"\0"
+            + struct.pack("<ii3fi", b, -1, 0.0, 0.0, 0.0, markers_per_body)
+            + b"".join(struct.pack("<3f", *o) for o in offsets)
+            + struct.pack(f"<{markers_per_body}i", *([0] * markers_per_body))
+        )
+        models.append(
+            struct.pack("<i", 0)
+            + f"Body{b}".encode()
+            + b"\0"
+            + struct.pack("<i", markers_per_body)
+            + b"".join(f"Marker{k}".encode() + b"\0" for k in range(1, markers_per_body + 1))
+        )
     frames = []
     for i in range(n_frames):
         t = i / rate_hz
@@ -195,10 +228,22 @@ def synthetic_session(n_frames: int, rate_hz: float, bodies: int = 2, markers_pe
         for b in range(1, bodies + 1):
             x, y, z = 0.1 * b + 0.01 * t, 1.0, -0.5 + 0.001 * i % 0.1
             parts.append(struct.pack("<i3f4ffh", b, x, y, z, 0.0, 0.0, 0.0, 1.0, 0.0003, 1))
-            labeled += [struct.pack("<i3ffhf", b << 16 | k, x + 0.05 * k, y, z, 0.014, 10, 0.0002)
-                        for k in range(1, markers_per_body + 1)]
-        parts += [struct.pack("<i", 0), struct.pack("<i", len(labeled)), *labeled, struct.pack("<ii", 0, 0),
-                  struct.pack("<IIdQQQ", 0, 0, t, i, i, i), struct.pack("<hi", 0, 0)]
+            labeled += [
+                struct.pack("<i3ffhf", b << 16 | k, x + 0.05 * k, y, z, 0.014, 10, 0.0002)
+                for k in range(1, markers_per_body + 1)
+            ]
+        parts += [
+            struct.pack("<i", 0),
+            struct.pack("<i", len(labeled)),
+            *labeled,
+            struct.pack("<ii", 0, 0),
+            struct.pack("<IIdQQQ", 0, 0, t, i, i, i),
+            struct.pack("<hi", 0, 0),
+        ]
         frames.append(_packet(7, b"".join(parts)))
-    return {"server_info": _packet(1, info), "model_definitions": _packet(5, b"".join(models)),
-            "frame_rate": _packet(3, struct.pack("<f", rate_hz)), "frames": frames}
+    return {
+        "server_info": _packet(1, info),
+        "model_definitions": _packet(5, b"".join(models)),
+        "frame_rate": _packet(3, struct.pack("<f", rate_hz)),
+        "frames": frames,
+    }

@@ -39,7 +39,7 @@ V3 = (3, 0, 0, 0)
 def _payload(name: str) -> bytes:
     data = (NATNET / name).read_bytes()
     message_id, size = struct.unpack_from("<HH", data)
-    return data[4:4 + size]
+    return data[4 : 4 + size]
 
 
 # --------------------------------------------------------------------- independent reading
@@ -62,19 +62,30 @@ def _read_frame_v3(p: bytes) -> dict:
     out["other"] = [take("3f") for _ in range(take("i")[0])]
     for _ in range(take("i")[0]):
         body_id, x, y, z, qx, qy, qz, qw, err, params = take("i3f4ffh")
-        out["bodies"].append({"id": body_id, "xyz": (x, y, z), "q": (qx, qy, qz, qw), "error": err,
-                              "valid": bool(params & 1)})
+        out["bodies"].append(
+            {"id": body_id, "xyz": (x, y, z), "q": (qx, qy, qz, qw), "error": err, "valid": bool(params & 1)}
+        )
     assert take("i")[0] == 0  # skeletons
     for _ in range(take("i")[0]):
         label, x, y, z, size, params, residual = take("i3ffhf")
-        out["labeled"].append({"model": label >> 16, "marker": label & 0xFFFF, "xyz": (x, y, z), "size": size,
-                               "params": params, "residual": residual})
-    assert take("i")[0] == 0 and take("i")[0] == 0  # force plates, devices
+        out["labeled"].append(
+            {
+                "model": label >> 16,
+                "marker": label & 0xFFFF,
+                "xyz": (x, y, z),
+                "size": size,
+                "params": params,
+                "residual": residual,
+            }
+        )
+    assert take("i")[0] == 0
+    assert take("i")[0] == 0
     out["timecode"] = take("II")
     out["timestamp"] = take("d")[0]
     out["stamps"] = take("QQQ")
     out["params"] = take("h")[0]
-    assert take("i")[0] == 0 and o == len(p)  # end-of-data tag, nothing after
+    assert take("i")[0] == 0
+    assert o == len(p)
     return out
 
 
@@ -82,21 +93,32 @@ def _compare(frame, ref: dict) -> None:
     assert frame.frame == ref["frame"]
     assert frame.timestamp_s == ref["timestamp"]
     assert (frame.stamp_camera_mid_exposure, frame.stamp_data_received, frame.stamp_transmit) == ref["stamps"]
-    assert frame.timecode == ref["timecode"] and frame.params == ref["params"]
+    assert frame.timecode == ref["timecode"]
+    assert frame.params == ref["params"]
     assert list(frame.marker_sets) == list(ref["sets"])
     for name, xyz in ref["sets"].items():
         np.testing.assert_array_equal(frame.marker_sets[name], np.array(xyz, dtype=np.float32).reshape(-1, 3))
     np.testing.assert_array_equal(frame.unlabeled_m, np.array(ref["other"], dtype=np.float32).reshape(-1, 3))
     assert frame.body_id.tolist() == [b["id"] for b in ref["bodies"]]
-    np.testing.assert_array_equal(frame.body_position_m, np.array([b["xyz"] for b in ref["bodies"]], np.float32))
-    np.testing.assert_array_equal(frame.body_quaternion_xyzw, np.array([b["q"] for b in ref["bodies"]], np.float32))
-    np.testing.assert_array_equal(frame.body_error_m, np.array([b["error"] for b in ref["bodies"]], np.float32))
+    np.testing.assert_array_equal(
+        frame.body_position_m, np.array([b["xyz"] for b in ref["bodies"]], np.float32)
+    )
+    np.testing.assert_array_equal(
+        frame.body_quaternion_xyzw, np.array([b["q"] for b in ref["bodies"]], np.float32)
+    )
+    np.testing.assert_array_equal(
+        frame.body_error_m, np.array([b["error"] for b in ref["bodies"]], np.float32)
+    )
     assert frame.body_valid.tolist() == [b["valid"] for b in ref["bodies"]]
     lab = ref["labeled"]
     assert frame.labeled_id.tolist() == [m["model"] << 16 | m["marker"] for m in lab]
-    np.testing.assert_array_equal(frame.labeled_m, np.array([m["xyz"] for m in lab], np.float32).reshape(-1, 3))
+    np.testing.assert_array_equal(
+        frame.labeled_m, np.array([m["xyz"] for m in lab], np.float32).reshape(-1, 3)
+    )
     np.testing.assert_array_equal(frame.labeled_size_m, np.array([m["size"] for m in lab], np.float32))
-    np.testing.assert_array_equal(frame.labeled_residual_m, np.array([m["residual"] for m in lab], np.float32))
+    np.testing.assert_array_equal(
+        frame.labeled_residual_m, np.array([m["residual"] for m in lab], np.float32)
+    )
     assert frame.labeled_params.tolist() == [m["params"] for m in lab]
 
 
@@ -106,13 +128,22 @@ def _sample_client() -> dict[int, dict]:
     frames = {}
     for block in text.split("FrameID : ")[1:]:
         number = int(block.split("\n", 1)[0])
-        frame = {"timestamp": float(re.search(r"Timestamp : ([\d.]+)", block).group(1)),
-                 "other": [tuple(map(float, m.split())) for m in re.findall(r"Other Marker \d+ : (.*)", block)],
-                 "bodies": [], "labeled": []}
+        frame = {
+            "timestamp": float(re.search(r"Timestamp : ([\d.]+)", block).group(1)),
+            "other": [tuple(map(float, m.split())) for m in re.findall(r"Other Marker \d+ : (.*)", block)],
+            "bodies": [],
+            "labeled": [],
+        }
         for head, values in re.findall(r"Rigid Body \[(ID=.*?)\]\n\t.*\n\t(.*)", block):
             fields = dict(re.findall(r"(\w+)=([\d.-]+)", head))
-            frame["bodies"].append({"id": int(fields["ID"]), "error": float(fields["Error"]),
-                                    "valid": fields["Valid"] == "1", "values": tuple(map(float, values.split()))})
+            frame["bodies"].append(
+                {
+                    "id": int(fields["ID"]),
+                    "error": float(fields["Error"]),
+                    "valid": fields["Valid"] == "1",
+                    "values": tuple(map(float, values.split())),
+                }
+            )
         for flags, size, pos in re.findall(r"Labeled Marker \[(.*?)\] \[size=(.*?)\] \[pos=(.*?)\]", block):
             fields = {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)", flags)}
             frame["labeled"].append({**fields, "size": float(size), "pos": tuple(map(float, pos.split(",")))})
@@ -129,7 +160,11 @@ def test_server_info_gives_the_protocol_version():
     assert info.natnet_version == tuple(p[260:264]) == V3
     assert info.protocol == "NatNet 3.0.0.0"
     assert info.clock_frequency_hz == struct.unpack_from("<Q", p, 264)[0]
-    assert (info.data_port, info.multicast) == (struct.unpack_from("<H", p, 272)[0], bool(p[274])) == (1511, True)
+    assert (
+        (info.data_port, info.multicast)
+        == (struct.unpack_from("<H", p, 272)[0], bool(p[274]))
+        == (1511, True)
+    )
     assert info.multicast_address == "239.255.42.99"
 
 
@@ -143,13 +178,14 @@ def test_model_definitions_of_the_real_session():
     (body,) = models.rigid_bodies
     assert (body.name, body.id, body.parent_id, body.offset_m) == ("RaceQuad", body_id, parent, (ox, oy, oz))
     assert (body_id, parent, n) == (2, -1, 5)
-    np.testing.assert_array_equal(body.marker_positions_m,
-                                  np.array(struct.unpack_from("<15f", p, 41), np.float32).reshape(5, 3))
+    np.testing.assert_array_equal(
+        body.marker_positions_m, np.array(struct.unpack_from("<15f", p, 41), np.float32).reshape(5, 3)
+    )
     assert body.marker_labels == struct.unpack_from("<5i", p, 101)
     offset, sets = 121, {}
     for _ in range(2):
         assert struct.unpack_from("<i", p, offset)[0] == 0
-        words = p[offset + 4:].split(b"\0", 1)
+        words = p[offset + 4 :].split(b"\0", 1)
         name = words[0].decode()
         count = struct.unpack_from("<i", p, offset + 4 + len(name) + 1)[0]
         offset += 4 + len(name) + 1 + 4
@@ -158,8 +194,10 @@ def test_model_definitions_of_the_real_session():
         sets[name] = tuple(n.decode() for n in names)
     assert offset == len(p)
     assert models.marker_sets == sets
-    assert sets == {"RaceQuad": tuple(f"Marker{i}" for i in range(1, 6)),
-                    "all": tuple(f"RaceQuad_{i}" for i in range(1, 6))}
+    assert sets == {
+        "RaceQuad": tuple(f"Marker{i}" for i in range(1, 6)),
+        "all": tuple(f"RaceQuad_{i}" for i in range(1, 6)),
+    }
 
 
 @pytest.mark.parametrize("name", ["mocapframe_packet_v3.bin", "mocapframe_packet_occluded_v3.bin"])
@@ -171,10 +209,12 @@ def test_frame_packets_against_an_independent_reading(name):
 
 def test_the_readme_frame_values():
     frame = decode_frame(_payload("mocapframe_packet_v3.bin"), V3)
-    assert frame.frame == 162734 and frame.body_id.tolist() == [2]
+    assert frame.frame == 162734
+    assert frame.body_id.tolist() == [2]
     np.testing.assert_allclose(frame.body_position_m[0], [0.1744466, 1.4471314, -0.7343040], atol=5e-8)
-    np.testing.assert_allclose(frame.body_quaternion_xyzw[0], [-0.05459423, 0.5099482, 0.04370357, -0.8573577],
-                               atol=5e-8)
+    np.testing.assert_allclose(
+        frame.body_quaternion_xyzw[0], [-0.05459423, 0.5099482, 0.04370357, -0.8573577], atol=5e-8
+    )
 
 
 def test_occluded_packet_flags_its_occluded_marker():
@@ -189,7 +229,8 @@ def test_occluded_packet_flags_its_occluded_marker():
 def test_every_captured_frame_against_the_independent_reading_and_the_sample_client():
     printed = _sample_client()
     frames = [decode_frame(split_packet(d)[1], V3) for d in SESSION["frames"]]
-    assert len(frames) == 518 and [f.frame for f in frames] == list(range(162734, 163252))
+    assert len(frames) == 518
+    assert [f.frame for f in frames] == list(range(162734, 163252))
     for data, frame in zip(SESSION["frames"], frames, strict=True):
         _compare(frame, _read_frame_v3(split_packet(data)[1]))
     compared = 0
@@ -204,14 +245,19 @@ def test_every_captured_frame_against_the_independent_reading_and_the_sample_cli
         for i, body in enumerate(ref["bodies"]):
             assert bool(frame.body_valid[i]) == body["valid"]
             assert frame.body_error_m[i] == pytest.approx(body["error"], abs=0.0051)
-            np.testing.assert_allclose(np.r_[frame.body_position_m[i], frame.body_quaternion_xyzw[i]],
-                                       body["values"], atol=0.0051)
-        assert [(m >> 16, m & 0xFFFF) for m in frame.labeled_id] == [(m["ModelID"], m["MarkerID"])
-                                                                     for m in ref["labeled"]]
+            np.testing.assert_allclose(
+                np.r_[frame.body_position_m[i], frame.body_quaternion_xyzw[i]], body["values"], atol=0.0051
+            )
+        assert [(m >> 16, m & 0xFFFF) for m in frame.labeled_id] == [
+            (m["ModelID"], m["MarkerID"]) for m in ref["labeled"]
+        ]
         for i, marker in enumerate(ref["labeled"]):
             params = int(frame.labeled_params[i])
-            assert (params & 1, params >> 1 & 1, params >> 2 & 1) == (marker["Occluded"], marker["PCSolved"],
-                                                                      marker["ModelSolved"])
+            assert (params & 1, params >> 1 & 1, params >> 2 & 1) == (
+                marker["Occluded"],
+                marker["PCSolved"],
+                marker["ModelSolved"],
+            )
             assert frame.labeled_size_m[i] == pytest.approx(marker["size"], abs=0.0051)
             np.testing.assert_allclose(frame.labeled_m[i], marker["pos"], atol=0.0051)
     assert compared == len(printed) == 251
@@ -223,11 +269,24 @@ def _v41_frame() -> bytes:
     marker = struct.pack("<i3ffhf", 3 << 16 | 1, 0.11, 0.21, 0.31, 0.014, 2, 0.0001)
     other = struct.pack("<3f", 1.0, 2.0, 3.0)
     asset = struct.pack("<ii", 9, 0) + struct.pack("<i", 0)  # an asset with no bodies, no markers
-    parts = [struct.pack("<i", 1234), struct.pack("<ii", 0, 0), struct.pack("<ii", 1, len(other)), other,
-             struct.pack("<ii", 1, len(body)), body, struct.pack("<ii", 0, 0),
-             struct.pack("<ii", 1, len(asset)), asset, struct.pack("<ii", 1, len(marker)), marker,
-             struct.pack("<ii", 0, 0), struct.pack("<ii", 0, 0),
-             struct.pack("<IIdQQQ", 0, 0, 10.25, 1, 2, 3), struct.pack("<II", 77, 88), struct.pack("<hi", 2, 0)]
+    parts = [
+        struct.pack("<i", 1234),
+        struct.pack("<ii", 0, 0),
+        struct.pack("<ii", 1, len(other)),
+        other,
+        struct.pack("<ii", 1, len(body)),
+        body,
+        struct.pack("<ii", 0, 0),
+        struct.pack("<ii", 1, len(asset)),
+        asset,
+        struct.pack("<ii", 1, len(marker)),
+        marker,
+        struct.pack("<ii", 0, 0),
+        struct.pack("<ii", 0, 0),
+        struct.pack("<IIdQQQ", 0, 0, 10.25, 1, 2, 3),
+        struct.pack("<II", 77, 88),
+        struct.pack("<hi", 2, 0),
+    ]
     return b"".join(parts)
 
 
@@ -235,7 +294,8 @@ def test_natnet_41_layout():
     frame = decode_frame(_v41_frame(), (4, 1, 0, 0))
     assert (frame.frame, frame.timestamp_s, frame.params) == (1234, 10.25, 2)
     assert (frame.stamp_camera_mid_exposure, frame.stamp_data_received, frame.stamp_transmit) == (1, 2, 3)
-    assert frame.body_id.tolist() == [3] and frame.body_valid.tolist() == [True]
+    assert frame.body_id.tolist() == [3]
+    assert frame.body_valid.tolist() == [True]
     np.testing.assert_array_equal(frame.body_position_m[0], np.array([0.1, 0.2, 0.3], np.float32))
     assert frame.labeled_id.tolist() == [3 << 16 | 1]
     np.testing.assert_array_equal(frame.unlabeled_m, np.array([[1.0, 2.0, 3.0]]))
@@ -257,16 +317,26 @@ def test_source_urls():
     assert (unicast.command_port, unicast.data_port, unicast.multicast) == (1600, 1700, None)
     group = NatNetAddress.from_url("natnet://h?multicast=239.1.2.3")
     assert group.multicast == "239.1.2.3"
-    for bad, why in [("natnet://h?data_port=x", "data_port"), ("natnet://h?multicast=10.0.0.1", "multicast"),
-                     ("natnet://h?rate=3", "unknown parameter"), ("qtm://h", "not a NatNet source")]:
+    for bad, why in [
+        ("natnet://h?data_port=x", "data_port"),
+        ("natnet://h?multicast=10.0.0.1", "multicast"),
+        ("natnet://h?rate=3", "unknown parameter"),
+        ("qtm://h", "not a NatNet source"),
+    ]:
         with pytest.raises(MetrologyError, match=why):
             NatNetAddress.from_url(bad)
 
 
 # --------------------------------------------------------------------- recording from a replay server
 def _server(port: int, **kwargs) -> ReplayServer:
-    return ReplayServer(SESSION["server_info"], SESSION["model_definitions"], SESSION["frames"], port,
-                        frame_rate_reply=SESSION["frame_rate"], **kwargs)
+    return ReplayServer(
+        SESSION["server_info"],
+        SESSION["model_definitions"],
+        SESSION["frames"],
+        port,
+        frame_rate_reply=SESSION["frame_rate"],
+        **kwargs,
+    )
 
 
 def _decoded() -> dict[int, object]:
@@ -286,8 +356,15 @@ def _check_run(campaign: Path, run: str, sent_frames: list[int]) -> None:
         for m in ref["labeled"]:
             if m["params"] & 1:
                 continue
-            name = "Unlabeled:%d" % m["marker"] if m["model"] == 0 else f"RaceQuad:Marker{m['marker']}"
-            rows.append((number, ref["timestamp"] - origin, name, *(1000.0 * np.array(m["xyz"], np.float32).astype(float))))
+            name = f"Unlabeled:{m['marker']}" if m["model"] == 0 else f"RaceQuad:Marker{m['marker']}"
+            rows.append(
+                (
+                    number,
+                    ref["timestamp"] - origin,
+                    name,
+                    *(1000.0 * np.array(m["xyz"], np.float32).astype(float)),
+                )
+            )
     got = list(table[["frame", "time_s", "target_id", "x_mm", "y_mm", "z_mm"]].itertuples(index=False))
     assert len(got) == len(rows)
     key = sorted(rows, key=lambda r: (r[0], r[2]))
@@ -299,8 +376,9 @@ def _check_run(campaign: Path, run: str, sent_frames: list[int]) -> None:
     assert poses.frame.tolist() == expected
     for i, number in enumerate(expected):
         ref = _read_frame_v3(split_packet(SESSION["frames"][number - 162734])[1])["bodies"][0]
-        np.testing.assert_allclose(poses.poses[i, :3], 1000.0 * np.array(ref["xyz"], np.float32).astype(float),
-                                   rtol=1e-12)
+        np.testing.assert_allclose(
+            poses.poses[i, :3], 1000.0 * np.array(ref["xyz"], np.float32).astype(float), rtol=1e-12
+        )
         euler = Rotation.from_quat(np.array(ref["q"], np.float32)).as_euler("xyz", degrees=True)
         np.testing.assert_allclose(poses.poses[i, 3:], euler, atol=1e-6)
     assert Campaign(campaign).read_run(run, ["targets"]) is not None
@@ -310,11 +388,23 @@ def test_record_a_session_as_an_ordinary_run(tmp_path):
     campaign = tmp_path / "lab.h5"
     seen = []
     with _server(free_udp_port(), rate_hz=600) as server:
-        result = workflows.record_run(campaign, "live", server.url,
-                                      workflows.RecordOptions(platform_body="RaceQuad"), frames=518,
-                                      on_status=seen.append, status_every_s=0.2)
-    assert (result.n_frames, result.first_frame, result.last_frame, result.n_dropped) == (518, 162734, 163251, 0)
-    assert result.protocol == "NatNet 3.0.0.0" and result.parts == ["targets", "poses"]
+        result = workflows.record_run(
+            campaign,
+            "live",
+            server.url,
+            workflows.RecordOptions(platform_body="RaceQuad"),
+            frames=518,
+            on_status=seen.append,
+            status_every_s=0.2,
+        )
+    assert (result.n_frames, result.first_frame, result.last_frame, result.n_dropped) == (
+        518,
+        162734,
+        163251,
+        0,
+    )
+    assert result.protocol == "NatNet 3.0.0.0"
+    assert result.parts == ["targets", "poses"]
     _check_run(campaign, "live", list(range(518)))
     store = Campaign(campaign)
     attrs = store.read_run("live").attrs
@@ -328,7 +418,13 @@ def test_record_a_session_as_an_ordinary_run(tmp_path):
     assert provenance["parameters"]["time_origin_instrument_s"] == decoded[162734].timestamp_s
     assert attrs["dropped_frames"]["count"] == 0
     assert not spool_path(campaign, "live").exists()
-    assert seen and seen[-1].nominal_hz == 120.0 and seen[-1].markers_per_body == {"RaceQuad": 5, "Unlabeled": 1}
+    assert seen
+    assert (
+        seen[-1].nominal_hz == 120.0
+    )
+    assert (
+        seen[-1].markers_per_body == {"RaceQuad": 5, "Unlabeled": 1}
+    )
     assert np.isfinite(seen[-1].platform_pose).all()
 
 
@@ -336,11 +432,17 @@ def test_dropped_frames_are_counted_and_stored_never_filled(tmp_path):
     campaign = tmp_path / "lab.h5"
     drop = {20, 21, 22, 300}
     with _server(free_udp_port(), rate_hz=600, drop=drop) as server:
-        result = workflows.record_run(campaign, "drops", server.url,
-                                      workflows.RecordOptions(platform_body="RaceQuad"), frames=514)
-    assert result.n_dropped == 4 and result.gaps == [[162754, 3], [163034, 1]]
+        result = workflows.record_run(
+            campaign, "drops", server.url, workflows.RecordOptions(platform_body="RaceQuad"), frames=514
+        )
+    assert result.n_dropped == 4
+    assert result.gaps == [[162754, 3], [163034, 1]]
     attrs = Campaign(campaign).read_run("drops").attrs
-    assert attrs["dropped_frames"]["count"] == 4 and attrs["dropped_frames"]["gaps"] == [[162754, 3], [163034, 1]]
+    assert attrs["dropped_frames"]["count"] == 4
+    assert attrs["dropped_frames"]["gaps"] == [
+        [162754, 3],
+        [163034, 1],
+    ]
     _check_run(campaign, "drops", [i for i in range(518) if i not in drop])
     assert "4 dropped frame(s) in 2 gap(s)" in result.summary()
 
@@ -348,10 +450,12 @@ def test_dropped_frames_are_counted_and_stored_never_filled(tmp_path):
 def test_marker_and_body_selection(tmp_path):
     campaign = tmp_path / "lab.h5"
     with _server(free_udp_port(), rate_hz=600) as server:
-        workflows.record_run(campaign, "sel", server.url, workflows.RecordOptions(markers=("RaceQuad:Marker[12]",)),
-                             frames=50)
+        workflows.record_run(
+            campaign, "sel", server.url, workflows.RecordOptions(markers=("RaceQuad:Marker[12]",)), frames=50
+        )
     data = Campaign(campaign).read_run("sel")
-    assert data.targets.target_ids == ["RaceQuad:Marker1", "RaceQuad:Marker2"] and data.poses is None
+    assert data.targets.target_ids == ["RaceQuad:Marker1", "RaceQuad:Marker2"]
+    assert data.poses is None
 
 
 def test_a_lost_connection_is_reported_within_a_second(tmp_path):
@@ -359,10 +463,13 @@ def test_a_lost_connection_is_reported_within_a_second(tmp_path):
     events = []
     with _server(free_udp_port(), rate_hz=300, stop_after=100) as server:
         with pytest.raises(workflows.ConnectionLost, match="connection lost") as caught:
-            workflows.record_run(campaign, "lost", server.url, on_status=lambda s: events.append((time.time(), s)))
+            workflows.record_run(
+                campaign, "lost", server.url, on_status=lambda s: events.append((time.time(), s))
+            )
         last_sent = server.sent_at[-1]
     reported = [t for t, s in events if s.event and "connection lost" in s.event]
-    assert reported and reported[0] - last_sent < 1.0
+    assert reported
+    assert reported[0] - last_sent < 1.0
     assert caught.value.result.n_frames == 100  # what came was kept
     assert Campaign(campaign).read_run("lost").targets.frames.shape[0] == 100
 
@@ -370,14 +477,17 @@ def test_a_lost_connection_is_reported_within_a_second(tmp_path):
 def test_reconnect_resumes_with_the_gap_recorded(tmp_path):
     campaign = tmp_path / "lab.h5"
     with _server(free_udp_port(), rate_hz=200, silence=(99, 1.5)) as server:
-        result = workflows.record_run(campaign, "resumed", server.url, workflows.RecordOptions(), reconnect=True,
-                                      frames=200)
+        result = workflows.record_run(
+            campaign, "resumed", server.url, workflows.RecordOptions(), reconnect=True, frames=200
+        )
         connects = server.connects
     assert connects >= 2  # the client asked the server again during the silence
     (gap,) = result.gaps
-    assert gap[0] == 162734 + 100 and gap[1] == result.n_dropped > 0
+    assert gap[0] == 162734 + 100
+    assert gap[1] == result.n_dropped > 0
     kinds = [e["event"] for e in result.events]
-    assert kinds[0] == "connection lost" and "resumed" in kinds
+    assert kinds[0] == "connection lost"
+    assert "resumed" in kinds
     attrs = Campaign(campaign).read_run("resumed").attrs
     assert attrs["dropped_frames"]["gaps"] == result.gaps
     assert [e["event"] for e in attrs["recording_events"]] == kinds
@@ -404,10 +514,12 @@ def test_a_killed_recording_leaves_every_flushed_frame_and_is_recovered(tmp_path
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
     chunks = sorted(spool.glob("[0-9]*.npz"))
-    assert len(chunks) >= 4 and not campaign.exists()
+    assert len(chunks) >= 4
+    assert not campaign.exists()
     flushed = np.concatenate([np.load(c)["frame"] for c in chunks])
     (result,) = workflows.recover_recordings(campaign)
-    assert result.stopped == "recovered" and result.n_frames == len(np.unique(flushed))
+    assert result.stopped == "recovered"
+    assert result.n_frames == len(np.unique(flushed))
     data = Campaign(campaign).read_run("killed")
     assert data.poses.frame.tolist() == np.unique(flushed).tolist()
     assert not spool.exists()
@@ -418,9 +530,25 @@ def test_cli_ctrl_c_keeps_what_came_and_exits_130(tmp_path):
     campaign = tmp_path / "lab.h5"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     with _server(free_udp_port(), rate_hz=120, loop=True) as server:
-        proc = subprocess.Popen([sys.executable, "-m", "metro.cli.main", "record", str(campaign), "--run", "cc",
-                                 "--source", server.url, "--platform-body", "RaceQuad"], env=env,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "metro.cli.main",
+                "record",
+                str(campaign),
+                "--run",
+                "cc",
+                "--source",
+                server.url,
+                "--platform-body",
+                "RaceQuad",
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         spool = spool_path(campaign, "cc")
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and len(list(spool.glob("[0-9]*.npz"))) < 2:
@@ -429,7 +557,9 @@ def test_cli_ctrl_c_keeps_what_came_and_exits_130(tmp_path):
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     lines = [line for line in err.splitlines() if line.startswith("interrupted")]
-    assert len(lines) == 1 and "run 'cc'" in lines[0] and "frames" in lines[0], err
+    assert len(lines) == 1, err
+    assert "run 'cc'" in lines[0], err
+    assert "frames" in lines[0], err
     assert "Traceback" not in err
     assert Campaign(campaign).read_run("cc").poses.frame.shape[0] > 0
 
@@ -437,14 +567,23 @@ def test_cli_ctrl_c_keeps_what_came_and_exits_130(tmp_path):
 def test_live_view_line_labels_every_number():
     from metro.cli.record import status_line
 
-    status = workflows.RecordStatus(elapsed_s=12.04, frames=1440, rate_hz=119.6, nominal_hz=120.0, dropped=3,
-                                    markers_per_body={"Platform": 4, "Unlabeled": 1},
-                                    platform_pose=np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]))
-    assert status_line(status) == ("record: 12.0 s; 1440 frames; 119.6 Hz received (nominal 120.0 Hz); 3 dropped; "
-                                   "markers Platform 4, Unlabeled 1; platform x 1.00 y 2.00 z 3.00 mm, "
-                                   "alpha 0.100 beta 0.200 gamma 0.300 deg")
-    lost = workflows.RecordStatus(elapsed_s=1.0, frames=0, rate_hz=0.0, nominal_hz=None, dropped=0,
-                                  platform_pose=np.full(6, np.nan))
+    status = workflows.RecordStatus(
+        elapsed_s=12.04,
+        frames=1440,
+        rate_hz=119.6,
+        nominal_hz=120.0,
+        dropped=3,
+        markers_per_body={"Platform": 4, "Unlabeled": 1},
+        platform_pose=np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]),
+    )
+    assert status_line(status) == (
+        "record: 12.0 s; 1440 frames; 119.6 Hz received (nominal 120.0 Hz); 3 dropped; "
+        "markers Platform 4, Unlabeled 1; platform x 1.00 y 2.00 z 3.00 mm, "
+        "alpha 0.100 beta 0.200 gamma 0.300 deg"
+    )
+    lost = workflows.RecordStatus(
+        elapsed_s=1.0, frames=0, rate_hz=0.0, nominal_hz=None, dropped=0, platform_pose=np.full(6, np.nan)
+    )
     assert status_line(lost).endswith("(nominal not stated); 0 dropped; platform not tracked")
 
 
@@ -455,11 +594,28 @@ def test_cli_record_prints_what_it_kept_and_plain_status_lines(tmp_path):
 
     campaign = tmp_path / "lab.h5"
     with _server(free_udp_port(), rate_hz=400, drop={7}) as server:
-        result = CliRunner().invoke(metro, ["record", str(campaign), "--run", "r1", "--source", server.url,
-                                            "--platform-body", "RaceQuad", "--frames", "300"])
+        result = CliRunner().invoke(
+            metro,
+            [
+                "record",
+                str(campaign),
+                "--run",
+                "r1",
+                "--source",
+                server.url,
+                "--platform-body",
+                "RaceQuad",
+                "--frames",
+                "300",
+            ],
+        )
     assert result.exit_code == 0, result.output
     assert "run 'r1': 300 frames (162734-163034" in result.output
-    assert "1 dropped frame(s) in 1 gap(s); 6 targets, 1800 target rows; stored targets, poses" in result.output
-    again = CliRunner().invoke(metro, ["record", str(campaign), "--run", "r1", "--source", server.url,
-                                       "--frames", "10"])
-    assert again.exit_code == 1 and "--replace" in again.output
+    assert (
+        "1 dropped frame(s) in 1 gap(s); 6 targets, 1800 target rows; stored targets, poses" in result.output
+    )
+    again = CliRunner().invoke(
+        metro, ["record", str(campaign), "--run", "r1", "--source", server.url, "--frames", "10"]
+    )
+    assert again.exit_code == 1
+    assert "--replace" in again.output

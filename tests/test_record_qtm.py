@@ -29,9 +29,9 @@ BODIES = ["Base", "Platform"]
 XML = f"""<QTM_Parameters_Ver_1.25>
 <General><Frequency>200</Frequency></General>
 <The_3D><AxisUpwards>+Z</AxisUpwards><Labels>{len(LABELS)}</Labels>
-{''.join(f'<Label><Name>{n}</Name><RGBColor>255</RGBColor></Label>' for n in LABELS)}</The_3D>
+{"".join(f"<Label><Name>{n}</Name><RGBColor>255</RGBColor></Label>" for n in LABELS)}</The_3D>
 <The_6D><Bodies>{len(BODIES)}</Bodies>
-{''.join(f'<Body><Name>{n}</Name><Color R="1" G="2" B="3"/></Body>' for n in BODIES)}</The_6D>
+{"".join(f'<Body><Name>{n}</Name><Color R="1" G="2" B="3"/></Body>' for n in BODIES)}</The_6D>
 </QTM_Parameters_Ver_1.25>"""
 
 
@@ -44,11 +44,23 @@ def _frames(n: int) -> list[dict]:
         if 10 <= i < 20:
             markers[3] = np.nan
         rotations = Rotation.from_euler("xyz", rng.uniform(-30, 30, (2, 3)), degrees=True).as_matrix()
-        bodies = [(rng.uniform(-500, 500, 3).astype(np.float32), rotations[b].astype(np.float32),
-                   np.float32(rng.uniform(0.2, 0.6))) for b in range(2)]
+        bodies = [
+            (
+                rng.uniform(-500, 500, 3).astype(np.float32),
+                rotations[b].astype(np.float32),
+                np.float32(rng.uniform(0.2, 0.6)),
+            )
+            for b in range(2)
+        ]
         if 30 <= i < 35:
-            bodies[1] = (np.full(3, np.nan, np.float32), np.full((3, 3), np.nan, np.float32), np.float32(np.nan))
-        out.append({"frame": 500 + i, "timestamp_us": 1_000_000 + 5000 * i, "markers": markers, "bodies": bodies})
+            bodies[1] = (
+                np.full(3, np.nan, np.float32),
+                np.full((3, 3), np.nan, np.float32),
+                np.float32(np.nan),
+            )
+        out.append(
+            {"frame": 500 + i, "timestamp_us": 1_000_000 + 5000 * i, "markers": markers, "bodies": bodies}
+        )
     return out
 
 
@@ -60,13 +72,17 @@ def _data_packet(frame: dict) -> bytes:
     three = struct.pack("<Ihh", len(frame["markers"]), 0, 0) + frame["markers"].tobytes()
     six = struct.pack("<ihh", len(frame["bodies"]), 0, 0)
     for position, matrix, residual in frame["bodies"]:
-        six += struct.pack("<3f", *position) + struct.pack("<9f", *matrix.T.reshape(-1)) + struct.pack("<f", residual)
+        six += (
+            struct.pack("<3f", *position)
+            + struct.pack("<9f", *matrix.T.reshape(-1))
+            + struct.pack("<f", residual)
+        )
     components = struct.pack("<II", 8 + len(three), 9) + three + struct.pack("<II", 8 + len(six), 11) + six
     return _packet(3, struct.pack("<qII", frame["timestamp_us"], frame["frame"], 2) + components)
 
 
 class FakeQtm:
-    """One-client-at-a-time QTM RT server on 127.0.0.1; ``drop_connection_after``: close after that many frames."""
+    """One client at a time on 127.0.0.1; ``drop_connection_after``: close after that many frames."""
 
     def __init__(self, frames: list[dict], rate_hz: float = 400.0, drop_connection_after: int | None = None):
         self.frames, self.rate_hz, self.drop_after = frames, rate_hz, drop_connection_after
@@ -135,8 +151,11 @@ class FakeQtm:
                     streaming = False
                 else:
                     conn.sendall(_packet(0, b"Parse error\0"))
-            while streaming and self.next_frame < len(self.frames) and \
-                    time.perf_counter() >= start + sent_here * period:
+            while (
+                streaming
+                and self.next_frame < len(self.frames)
+                and time.perf_counter() >= start + sent_here * period
+            ):
                 if self.drop_after is not None and len(self.sent) >= self.drop_after:
                     self.drop_after = None
                     return  # the connection breaks
@@ -162,8 +181,14 @@ def _check(campaign, run: str, frames: list[dict], sent: list[int]) -> None:
     for f in expected:
         for k, name in enumerate(LABELS):
             if np.isfinite(f["markers"][k, 0]):
-                rows.append((f["frame"], (f["timestamp_us"] - expected[0]["timestamp_us"]) * 1e-6, name,
-                             *f["markers"][k, :3].astype(float)))
+                rows.append(
+                    (
+                        f["frame"],
+                        (f["timestamp_us"] - expected[0]["timestamp_us"]) * 1e-6,
+                        name,
+                        *f["markers"][k, :3].astype(float),
+                    )
+                )
     table = data.targets.data.sort_values(["frame", "target_id"])
     rows.sort(key=lambda r: (r[0], r[2]))
     assert list(zip(table["frame"], table["target_id"], strict=True)) == [(r[0], r[2]) for r in rows]
@@ -174,7 +199,8 @@ def _check(campaign, run: str, frames: list[dict], sent: list[int]) -> None:
     for i, f in enumerate(expected):
         (pb, rb, _), (pp, rp, _) = f["bodies"]
         if not np.isfinite(pp).all():
-            assert np.isnan(poses.poses[i]).all() and poses.flags[i] != 0
+            assert np.isnan(poses.poses[i]).all()
+            assert poses.flags[i] != 0
             continue
         base2inst = np.eye(4)
         base2inst[:3, :3], base2inst[:3, 3] = rb.astype(float), pb.astype(float)
@@ -183,21 +209,30 @@ def _check(campaign, run: str, frames: list[dict], sent: list[int]) -> None:
         plat2base = np.linalg.inv(base2inst) @ plat2inst
         np.testing.assert_allclose(poses.poses[i, :3], plat2base[:3, 3], atol=1e-4)
         # float32 matrices are orthonormal to ~1e-7; the pose maths re-orthonormalise
-        np.testing.assert_allclose(poses.poses[i, 3:],
-                                   Rotation.from_matrix(plat2base[:3, :3]).as_euler("xyz", degrees=True), atol=1e-4)
+        np.testing.assert_allclose(
+            poses.poses[i, 3:],
+            Rotation.from_matrix(plat2base[:3, :3]).as_euler("xyz", degrees=True),
+            atol=1e-4,
+        )
 
 
 def test_record_from_qtm_through_qtm_rt(tmp_path):
     campaign = tmp_path / "lab.h5"
     frames = _frames(120)
     with FakeQtm(frames) as server:
-        result = workflows.record_run(campaign, "qtm", server.url,
-                                      workflows.RecordOptions(platform_body="Platform", base_body="Base"),
-                                      frames=120)
+        result = workflows.record_run(
+            campaign,
+            "qtm",
+            server.url,
+            workflows.RecordOptions(platform_body="Platform", base_body="Base"),
+            frames=120,
+        )
         commands = list(server.commands)
-    assert commands[0] == "version 1.25" and "streamframes allframes 3dres 6dres" in commands
+    assert commands[0] == "version 1.25"
+    assert "streamframes allframes 3dres 6dres" in commands
     assert (result.n_frames, result.first_frame, result.last_frame, result.n_dropped) == (120, 500, 619, 0)
-    assert result.protocol == "QTM RT 1.25" and result.parts == ["targets", "poses"]
+    assert result.protocol == "QTM RT 1.25"
+    assert result.parts == ["targets", "poses"]
     _check(campaign, "qtm", frames, list(range(120)))
     attrs = Campaign(campaign).read_run("qtm").attrs
     assert attrs["provenance"]["format"] == "qtm-rt"
@@ -209,11 +244,19 @@ def test_qtm_lost_connection_and_reconnect(tmp_path):
     campaign = tmp_path / "lab.h5"
     frames = _frames(200)
     with FakeQtm(frames, rate_hz=300, drop_connection_after=60) as server:
-        result = workflows.record_run(campaign, "qtm", server.url,
-                                      workflows.RecordOptions(platform_body="Platform", base_body="Base"),
-                                      reconnect=True, frames=150)
+        result = workflows.record_run(
+            campaign,
+            "qtm",
+            server.url,
+            workflows.RecordOptions(platform_body="Platform", base_body="Base"),
+            reconnect=True,
+            frames=150,
+        )
         sent = list(server.sent)
     kinds = [e["event"] for e in result.events]
-    assert kinds[0] == "connection lost" and "reconnected" in kinds and "resumed" in kinds
-    assert result.n_frames == 150 and sent[:150] == list(range(150))  # the fake resumes where it stopped
+    assert kinds[0] == "connection lost"
+    assert "reconnected" in kinds
+    assert "resumed" in kinds
+    assert result.n_frames == 150
+    assert sent[:150] == list(range(150))
     _check(campaign, "qtm", frames, sent[:150])

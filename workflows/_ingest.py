@@ -145,8 +145,9 @@ def _measure_bodies(path: Path, run: str, bodies: BodyOptions, format: str | Non
 
 
 def pose_from_bodies(found: Mapping[str, InstrumentPoses], where: str, run: str, bodies: BodyOptions,
-                     commands: Trajectory | None) -> tuple[PoseRunResult, dict[str, Any], dict[str, Any], str]:
-    """The run's poses (and errors) from the instrument poses of its bodies (an export's or a recording's); pure."""
+                     commands: Trajectory | None
+                     ) -> tuple[PoseRunResult, dict[str, Any], dict[str, Any], str]:
+    """Derive the run's poses (and errors) from its bodies' instrument poses (export or recording); pure."""
     from metro.metrology import compute_pose_errors, pose_series_from_bodies, select_body
 
     platform = select_body(found, bodies.platform_body, where)
@@ -376,7 +377,7 @@ def store_measurements(campaign: str | os.PathLike[str], measurements: Sequence[
 def campaign_defaults(store: Campaign, layout_text: str | None, robot_text: str | None,
                       metadata: Mapping[str, Any] | None, instrument: InstrumentModel | None
                       ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The metadata of a campaign to create (or the existing one's) and the defaults a run adds to it.
+    """Return the metadata of a campaign to create (or the existing one's) and the defaults a run adds.
 
     Returns
     -------

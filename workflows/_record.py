@@ -70,17 +70,28 @@ class RecordOptions:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON form (stored in the spool's session)."""
-        return {"markers": list(self.markers), "bodies": list(self.bodies), "platform_body": self.platform_body,
-                "base_body": self.base_body, "commands": self.commands, "robot": self.robot,
-                "replace": self.replace}
+        return {
+            "markers": list(self.markers),
+            "bodies": list(self.bodies),
+            "platform_body": self.platform_body,
+            "base_body": self.base_body,
+            "commands": self.commands,
+            "robot": self.robot,
+            "replace": self.replace,
+        }
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> RecordOptions:
         """Inverse of :meth:`as_dict`."""
-        return cls(markers=tuple(values.get("markers") or ()), bodies=tuple(values.get("bodies") or ()),
-                   platform_body=values.get("platform_body"), base_body=values.get("base_body"),
-                   commands=values.get("commands"), robot=values.get("robot"),
-                   replace=bool(values.get("replace", False)))
+        return cls(
+            markers=tuple(values.get("markers") or ()),
+            bodies=tuple(values.get("bodies") or ()),
+            platform_body=values.get("platform_body"),
+            base_body=values.get("base_body"),
+            commands=values.get("commands"),
+            robot=values.get("robot"),
+            replace=bool(values.get("replace", False)),
+        )
 
 
 @dataclass(frozen=True)
@@ -140,7 +151,8 @@ class RecordResult:
         Targets and target rows stored.
     parts : list of str
     stopped : str
-        Why the recording ended (``duration``, ``frames``, ``interrupted``, ``connection lost``, ``recovered``).
+        Why the recording ended (``duration``, ``frames``, ``interrupted``, ``connection lost``,
+        ``recovered``).
     duration_s : float
         Instrument time from the first to the last frame.
     events : list of dict
@@ -172,9 +184,11 @@ class RecordResult:
         """One line: what was kept, with units."""
         kept = f"{self.n_frames} frames ({self.first_frame}-{self.last_frame}, {self.duration_s:.3f} s)"
         stored = f"{self.n_targets} targets, {self.n_rows} target rows" if self.n_rows else "no targets"
-        return (f"{self.campaign}: run {self.run!r}: {kept} from {self.source} ({self.protocol}); "
-                f"{self.n_dropped} dropped frame(s) in {len(self.gaps)} gap(s); {stored}; "
-                f"stored {', '.join(self.parts)}")
+        return (
+            f"{self.campaign}: run {self.run!r}: {kept} from {self.source} ({self.protocol}); "
+            f"{self.n_dropped} dropped frame(s) in {len(self.gaps)} gap(s); {stored}; "
+            f"stored {', '.join(self.parts)}"
+        )
 
 
 class RecordInterrupted(MetrologyError):  # noqa: N818 - an outcome, not a fault
@@ -189,26 +203,36 @@ class ConnectionLost(MetrologyError):  # noqa: N818
     """The stream stopped and no reconnection was asked for; :attr:`result` is what was committed."""
 
     def __init__(self, result: RecordResult, last_frame: int, silence_s: float) -> None:
-        super().__init__(f"connection lost: no frame for {silence_s:.1f} s after frame {last_frame}; "
-                         f"kept {result.summary()}")
+        super().__init__(
+            f"connection lost: no frame for {silence_s:.1f} s after frame {last_frame}; "
+            f"kept {result.summary()}"
+        )
         self.result = result
 
 
 def _session(url: str, client, run: str, options: RecordOptions) -> dict[str, Any]:
-    return {"run": run, "source": url, "host": client.address.host, **client.describe(),
-            "options": options.as_dict(), "started_utc": utc_timestamp()}
+    return {
+        "run": run,
+        "source": url,
+        "host": client.address.host,
+        **client.describe(),
+        "options": options.as_dict(),
+        "started_utc": utc_timestamp(),
+    }
 
 
 def _client(source: str, timeout_s: float):
-    """The stream client of a source URL (natnet:// or qtm://)."""
+    """Return the stream client of a source URL (natnet:// or qtm://)."""
     from metro.metrology._stream import NatNetAddress, NatNetClient, QtmAddress, QtmClient
 
     if source.startswith("natnet://"):
         return NatNetClient(NatNetAddress.from_url(source), timeout_s=timeout_s)
     if source.startswith("qtm://"):
         return QtmClient(QtmAddress.from_url(source), timeout_s=timeout_s)
-    raise MetrologyError(f"{source}: unknown source (natnet://HOST[:PORT][?data_port=N&multicast=GROUP] for "
-                         "OptiTrack Motive, qtm://HOST[:PORT] for Qualisys QTM)")
+    raise MetrologyError(
+        f"{source}: unknown source (natnet://HOST[:PORT][?data_port=N&multicast=GROUP] for "
+        "OptiTrack Motive, qtm://HOST[:PORT] for Qualisys QTM)"
+    )
 
 
 class _Live:
@@ -226,7 +250,7 @@ class _Live:
         self.nominal = session.get("frame_rate_hz")
 
     def add(self, frames) -> None:
-        for arrived, frame in frames:
+        for _arrived, frame in frames:
             if self.last_number is not None and frame.frame > self.last_number + 1:
                 self.dropped += frame.frame - self.last_number - 1
             if self.last_number is None or frame.frame > self.last_number:
@@ -256,9 +280,19 @@ class _Live:
                     from scipy.spatial.transform import Rotation
 
                     pose[:3] = frame.body_position_m[hit[0]] * 1000.0
-                    pose[3:] = Rotation.from_quat(frame.body_quaternion_xyzw[hit[0]]).as_euler("xyz", degrees=True)
-        return RecordStatus(elapsed_s=now - self.start, frames=self.frames, rate_hz=rate, nominal_hz=self.nominal,
-                            dropped=self.dropped, markers_per_body=visible, platform_pose=pose, event=event)
+                    pose[3:] = Rotation.from_quat(frame.body_quaternion_xyzw[hit[0]]).as_euler(
+                        "xyz", degrees=True
+                    )
+        return RecordStatus(
+            elapsed_s=now - self.start,
+            frames=self.frames,
+            rate_hz=rate,
+            nominal_hz=self.nominal,
+            dropped=self.dropped,
+            markers_per_body=visible,
+            platform_pose=pose,
+            event=event,
+        )
 
 
 def _check_options(options: RecordOptions) -> None:
@@ -288,7 +322,7 @@ def record_run(
     connect_timeout_s: float = 2.0,
     stop: threading.Event | None = None,
 ) -> RecordResult:
-    """Record run ``run`` from ``source`` (``natnet://``, ``qtm://``) into ``campaign`` until a limit or Ctrl-C.
+    """Record run ``run`` from ``source`` (``natnet://``, ``qtm://``) into ``campaign`` until a limit.
 
     Parameters
     ----------
@@ -347,8 +381,12 @@ def record_run(
         session = _session(source, client, run, options)
         spool = RecordingSpool.create(spool_path(campaign, run), session, flush_s=flush_s)
         live = _Live(session, options.platform_body)
-        stopped = _receive(client, spool, live, duration_s, frames, reconnect, status_every_s, on_status, stop)
-    result = commit_recording(campaign, spool.folder, stopped=stopped if isinstance(stopped, str) else "interrupted")
+        stopped = _receive(
+            client, spool, live, duration_s, frames, reconnect, status_every_s, on_status, stop
+        )
+    result = commit_recording(
+        campaign, spool.folder, stopped=stopped if isinstance(stopped, str) else "interrupted"
+    )
     result = dataclasses.replace(result, store_latency_s=spool.latencies_s())
     if stopped is KeyboardInterrupt:
         raise RecordInterrupted(result)
@@ -357,9 +395,18 @@ def record_run(
     return result
 
 
-def _receive(client, spool, live: _Live, duration_s: float | None, frames: int | None, reconnect: bool,
-             status_every_s: float, on_status, stop: threading.Event | None) -> str | type:
-    """The receive loop; returns why it stopped (KeyboardInterrupt for Ctrl-C). Flushes the spool."""
+def _receive(
+    client,
+    spool,
+    live: _Live,
+    duration_s: float | None,
+    frames: int | None,
+    reconnect: bool,
+    status_every_s: float,
+    on_status,
+    stop: threading.Event | None,
+) -> str | type:
+    """Receive until a limit; return why it stopped (KeyboardInterrupt for Ctrl-C); flush the spool."""
     next_status = time.monotonic() + status_every_s
     lost = False
     next_try = 0.0
@@ -379,7 +426,7 @@ def _receive(client, spool, live: _Live, duration_s: float | None, frames: int |
                 return "frames"
             got = client.receive(0.05)
             if frames is not None and live.frames + len(got) > frames:
-                got = got[:frames - live.frames]
+                got = got[: frames - live.frames]
             live.add(got)
             spool.add(got)
             now = time.monotonic()
@@ -391,8 +438,10 @@ def _receive(client, spool, live: _Live, duration_s: float | None, frames: int |
                 lost = True
                 spool.event("connection lost", after_frame=live.last_number)
                 spool.flush()
-                report(f"connection lost after frame {live.last_number} ({now - live.last_arrival:.1f} s "
-                       "without a frame)")
+                report(
+                    f"connection lost after frame {live.last_number} ({now - live.last_arrival:.1f} s "
+                    "without a frame)"
+                )
                 if not reconnect:
                     return "connection lost"
             if lost and reconnect and now >= next_try:
@@ -413,14 +462,15 @@ def _receive(client, spool, live: _Live, duration_s: float | None, frames: int |
 
 
 def recover_recordings(campaign: str | os.PathLike[str]) -> list[RecordResult]:
-    """Commit every spool a killed recording left beside ``campaign`` (each as its run); return what was stored."""
+    """Commit every spool a killed recording left beside ``campaign`` (each as its run); return results."""
     from metro.metrology._stream import find_spools
 
     return [commit_recording(campaign, folder, stopped="recovered") for folder in find_spools(campaign)]
 
 
-def commit_recording(campaign: str | os.PathLike[str], folder: str | os.PathLike[str], *,
-                     stopped: str = "recovered") -> RecordResult:
+def commit_recording(
+    campaign: str | os.PathLike[str], folder: str | os.PathLike[str], *, stopped: str = "recovered"
+) -> RecordResult:
     """Store a recording's spool as one run of ``campaign`` and remove the spool.
 
     Parameters
@@ -454,40 +504,75 @@ def commit_recording(campaign: str | os.PathLike[str], folder: str | os.PathLike
         names = [options.platform_body] + ([options.base_body] if options.base_body else [])
         found = recorded_bodies(contents, index, names)
         posed, attrs["pose_provenance"], _, _ = pose_from_bodies(
-            found, session["source"], run, BodyOptions(options.platform_body, options.base_body), commands)
+            found, session["source"], run, BodyOptions(options.platform_body, options.base_body), commands
+        )
     if table is None and posed is None:
-        raise MetrologyError(f"{session['source']}: recording {run!r}: no marker of the selection and no platform "
-                             f"body in {len(index.frame)} frame(s): nothing to store (spool kept in {spool.folder})")
+        raise MetrologyError(
+            f"{session['source']}: recording {run!r}: no marker of the selection and no platform "
+            f"body in {len(index.frame)} frame(s): nothing to store (spool kept in {spool.folder})"
+        )
     robot_text = _read_text(options.robot, "robot description") if options.robot is not None else None
     if robot_text is not None:
         attrs["robot_toml"] = robot_text
-    attrs["dropped_frames"] = {"count": index.n_dropped, "gaps": index.gaps, "duplicates": index.n_duplicates,
-                               "note": "frames missing from Motive's numbering; not interpolated"}
+    attrs["dropped_frames"] = {
+        "count": index.n_dropped,
+        "gaps": index.gaps,
+        "duplicates": index.n_duplicates,
+        "note": "frames missing from Motive's numbering; not interpolated",
+    }
     attrs["recording_events"] = contents.events
     sources = [{"path": session["source"], "sha256": None, "role": "stream"}]
-    sources += [{"path": str(path), "sha256": file_sha256(path), "role": label}
-                for label, path in (("commands", options.commands), ("robot", options.robot)) if path is not None]
-    parameters = {**options.as_dict(), "source": session["source"], "host": session.get("host"),
-                  "protocol": session["protocol"], "server": session["server"],
-                  "frame_rate_hz": session.get("frame_rate_hz"), "first_frame": int(index.frame[0]),
-                  "last_frame": int(index.frame[-1]), "time_origin_instrument_s": index.time_origin_s,
-                  "time_note": "time_s = Motive frame timestamp - time_origin_instrument_s",
-                  "started_utc": session.get("started_utc"), "stopped": stopped, "chunks": contents.n_chunks}
+    sources += [
+        {"path": str(path), "sha256": file_sha256(path), "role": label}
+        for label, path in (("commands", options.commands), ("robot", options.robot))
+        if path is not None
+    ]
+    parameters = {
+        **options.as_dict(),
+        "source": session["source"],
+        "host": session.get("host"),
+        "protocol": session["protocol"],
+        "server": session["server"],
+        "frame_rate_hz": session.get("frame_rate_hz"),
+        "first_frame": int(index.frame[0]),
+        "last_frame": int(index.frame[-1]),
+        "time_origin_instrument_s": index.time_origin_s,
+        "time_note": "time_s = Motive frame timestamp - time_origin_instrument_s",
+        "started_utc": session.get("started_utc"),
+        "stopped": stopped,
+        "chunks": contents.n_chunks,
+    }
     if posed is not None:
         parameters["pose_kind"] = posed.poses.parameters["pose_kind"]
     fmt = "qtm-rt" if str(session["source"]).startswith("qtm://") else "natnet"
-    measurement = RunMeasurement(run=run, targets=table, commands=commands, pose=posed,
-                                 provenance=run_provenance(sources, fmt, parameters), attrs=attrs)
+    measurement = RunMeasurement(
+        run=run,
+        targets=table,
+        commands=commands,
+        pose=posed,
+        provenance=run_provenance(sources, fmt, parameters),
+        attrs=attrs,
+    )
     store = Campaign(campaign)
     campaign_meta, defaults = campaign_defaults(store, None, robot_text, None, None)
     write_measurement(store, measurement, campaign_meta, defaults, replace=options.replace)
     spool.remove()
     return RecordResult(
-        campaign=store.path, run=run, source=session["source"], protocol=session["protocol"],
-        n_frames=int(index.frame.shape[0]), first_frame=int(index.frame[0]), last_frame=int(index.frame[-1]),
-        n_dropped=index.n_dropped, gaps=index.gaps, n_duplicates=index.n_duplicates,
-        n_targets=0 if table is None else len(table.target_ids), n_rows=0 if table is None else len(table),
-        parts=measurement.parts, stopped=stopped, duration_s=float(index.time_s[-1]), events=contents.events,
-        pose=posed)
-
-
+        campaign=store.path,
+        run=run,
+        source=session["source"],
+        protocol=session["protocol"],
+        n_frames=int(index.frame.shape[0]),
+        first_frame=int(index.frame[0]),
+        last_frame=int(index.frame[-1]),
+        n_dropped=index.n_dropped,
+        gaps=index.gaps,
+        n_duplicates=index.n_duplicates,
+        n_targets=0 if table is None else len(table.target_ids),
+        n_rows=0 if table is None else len(table),
+        parts=measurement.parts,
+        stopped=stopped,
+        duration_s=float(index.time_s[-1]),
+        events=contents.events,
+        pose=posed,
+    )

@@ -35,11 +35,12 @@ _HEADER = struct.Struct("<HH")
 _I32 = struct.Struct("<i")
 _COUNT_SIZE = struct.Struct("<ii")
 _U16 = struct.Struct("<H")
-_RIGID = struct.Struct("<i3f4ffh")          # id, x y z, qx qy qz qw, mean error, params
-_SUFFIX = struct.Struct("<IIdQQQ")          # timecode, subframe, timestamp, 3 hi-res stamps
-_SUFFIX_41 = struct.Struct("<II")           # precision timestamp s, fraction (4.1+)
-_LABELED = np.dtype([("id", "<i4"), ("xyz", "<f4", (3,)), ("size", "<f4"), ("params", "<i2"),
-                     ("residual", "<f4")])  # 26 bytes, packed
+_RIGID = struct.Struct("<i3f4ffh")  # id, x y z, qx qy qz qw, mean error, params
+_SUFFIX = struct.Struct("<IIdQQQ")  # timecode, subframe, timestamp, 3 hi-res stamps
+_SUFFIX_41 = struct.Struct("<II")  # precision timestamp s, fraction (4.1+)
+_LABELED = np.dtype(
+    [("id", "<i4"), ("xyz", "<f4", (3,)), ("size", "<f4"), ("params", "<i2"), ("residual", "<f4")]
+)  # 26 bytes, packed
 _XYZ = np.dtype(("<f4", (3,)))
 
 
@@ -55,9 +56,10 @@ def split_packet(data: bytes) -> tuple[int, memoryview]:
         raise MetrologyError(f"NatNet packet of {len(data)} byte(s): shorter than its 4-byte header")
     message_id, size = _HEADER.unpack_from(data)
     if len(data) < 4 + size:
-        raise MetrologyError(f"NatNet packet (message {message_id}): {len(data) - 4} payload byte(s), "
-                             f"header says {size}")
-    return message_id, memoryview(data)[4:4 + size]
+        raise MetrologyError(
+            f"NatNet packet (message {message_id}): {len(data) - 4} payload byte(s), header says {size}"
+        )
+    return message_id, memoryview(data)[4 : 4 + size]
 
 
 def encode_packet(message_id: int, payload: bytes = b"") -> bytes:
@@ -103,7 +105,7 @@ class ServerInfo:
 
 
 def _cstring(buf: memoryview, offset: int, where: str) -> tuple[str, int]:
-    raw = bytes(buf[offset:offset + 4096]) if len(buf) - offset > 4096 else bytes(buf[offset:])
+    raw = bytes(buf[offset : offset + 4096]) if len(buf) - offset > 4096 else bytes(buf[offset:])
     end = raw.find(b"\0")
     if end < 0:
         raise MetrologyError(f"{where}: unterminated string at byte {offset}")
@@ -133,8 +135,10 @@ def decode_server_info(payload: bytes | memoryview) -> ServerInfo:
 def _check_version(version: tuple[int, ...]) -> tuple[int, int]:
     major_minor = (int(version[0]), int(version[1]))
     if major_minor < (3, 0):
-        raise MetrologyError(f"NatNet {'.'.join(map(str, version))}: only NatNet 3.0 and later are decoded "
-                             "(Motive 2.0 and later stream it)")
+        raise MetrologyError(
+            f"NatNet {'.'.join(map(str, version))}: only NatNet 3.0 and later are decoded "
+            "(Motive 2.0 and later stream it)"
+        )
     return major_minor
 
 
@@ -177,8 +181,9 @@ class ModelDefinitions:
         return {b.id: b.name for b in self.rigid_bodies}
 
 
-def _rigid_description(buf: memoryview, off: int, version: tuple[int, int], where: str
-                       ) -> tuple[RigidBodyDescription, int]:
+def _rigid_description(
+    buf: memoryview, off: int, version: tuple[int, int], where: str
+) -> tuple[RigidBodyDescription, int]:
     name, off = _cstring(buf, off, where)
     body_id, parent = struct.unpack_from("<ii", buf, off)
     offset = struct.unpack_from("<3f", buf, off + 8)
@@ -199,7 +204,7 @@ def _rigid_description(buf: memoryview, off: int, version: tuple[int, int], wher
     return RigidBodyDescription(name, body_id, parent, offset, positions, labels, tuple(names)), off
 
 
-def _skip_description(kind: int, buf: memoryview, off: int, version: tuple[int, int], where: str) -> int:
+def _skip_description(kind: int, buf: memoryview, off: int, where: str) -> int:
     """Walk over a force plate (3), device (4) or camera (5) description of NatNet < 4.1."""
     if kind == 5:
         _, off = _cstring(buf, off, where)
@@ -218,7 +223,9 @@ def _skip_description(kind: int, buf: memoryview, off: int, version: tuple[int, 
     return off
 
 
-def decode_model_definitions(payload: bytes | memoryview, natnet_version: tuple[int, ...]) -> ModelDefinitions:
+def decode_model_definitions(
+    payload: bytes | memoryview, natnet_version: tuple[int, ...]
+) -> ModelDefinitions:
     """Decode a model-definition payload (message 5) of the given NatNet version."""
     version = _check_version(natnet_version)
     where = "NatNet model definitions"
@@ -260,15 +267,19 @@ def decode_model_definitions(payload: bytes | memoryview, natnet_version: tuple[
             elif end is not None:
                 out.other.append(kind)
             elif kind in (3, 4, 5):
-                off = _skip_description(kind, buf, off, version, where)
+                off = _skip_description(kind, buf, off, where)
                 out.other.append(kind)
             else:
-                raise MetrologyError(f"{where}: description type {kind} is unknown to NatNet "
-                                     f"{'.'.join(map(str, natnet_version))}")
+                raise MetrologyError(
+                    f"{where}: description type {kind} is unknown to NatNet "
+                    f"{'.'.join(map(str, natnet_version))}"
+                )
             if end is not None:
                 if kind in (0, 1, 2) and off != end:
-                    raise MetrologyError(f"{where}: description of type {kind} is {off - end + end - off} "
-                                         f"byte(s) off its stated size")
+                    raise MetrologyError(
+                        f"{where}: description of type {kind} is {off - end + end - off} "
+                        f"byte(s) off its stated size"
+                    )
                 off = end
     except struct.error as exc:
         raise MetrologyError(f"{where}: truncated ({exc})") from None
@@ -402,10 +413,23 @@ def decode_frame(payload: bytes | memoryview, natnet_version: tuple[int, ...]) -
         raise MetrologyError(f"NatNet frame of {len(buf)} byte(s) is truncated ({exc})") from None
     body = np.array(rows, dtype=float).reshape(-1, 10)
     return NatNetFrame(
-        frame=frame, timestamp_s=timestamp, timecode=(timecode, sub), stamp_camera_mid_exposure=exposure,
-        stamp_data_received=received, stamp_transmit=transmit, marker_sets=sets, unlabeled_m=unlabeled,
-        body_id=body[:, 0].astype(np.int64), body_position_m=body[:, 1:4], body_quaternion_xyzw=body[:, 4:8],
-        body_error_m=body[:, 8], body_valid=(body[:, 9].astype(np.int64) & 1).astype(bool),
-        labeled_id=labeled["id"].astype(np.int64), labeled_m=labeled["xyz"].astype(float),
-        labeled_size_m=labeled["size"].astype(float), labeled_residual_m=labeled["residual"].astype(float),
-        labeled_params=labeled["params"].astype(np.int64), params=params)
+        frame=frame,
+        timestamp_s=timestamp,
+        timecode=(timecode, sub),
+        stamp_camera_mid_exposure=exposure,
+        stamp_data_received=received,
+        stamp_transmit=transmit,
+        marker_sets=sets,
+        unlabeled_m=unlabeled,
+        body_id=body[:, 0].astype(np.int64),
+        body_position_m=body[:, 1:4],
+        body_quaternion_xyzw=body[:, 4:8],
+        body_error_m=body[:, 8],
+        body_valid=(body[:, 9].astype(np.int64) & 1).astype(bool),
+        labeled_id=labeled["id"].astype(np.int64),
+        labeled_m=labeled["xyz"].astype(float),
+        labeled_size_m=labeled["size"].astype(float),
+        labeled_residual_m=labeled["residual"].astype(float),
+        labeled_params=labeled["params"].astype(np.int64),
+        params=params,
+    )

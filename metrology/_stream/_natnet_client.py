@@ -66,7 +66,9 @@ class NatNetAddress:
         """
         parts = urllib.parse.urlsplit(url)
         if parts.scheme != "natnet" or not parts.hostname:
-            raise MetrologyError(f"{url}: not a NatNet source (natnet://HOST[:PORT][?data_port=N&multicast=GROUP])")
+            raise MetrologyError(
+                f"{url}: not a NatNet source (natnet://HOST[:PORT][?data_port=N&multicast=GROUP])"
+            )
         try:
             port = parts.port or DEFAULT_COMMAND_PORT
         except ValueError:
@@ -93,9 +95,14 @@ class NatNetAddress:
     @property
     def url(self) -> str:
         """The address as a ``natnet://`` URL."""
-        query = f"data_port={self.data_port}" if self.multicast is None else (
-            f"multicast={self.multicast}" + (f"&data_port={self.data_port}"
-                                             if self.data_port != DEFAULT_DATA_PORT else ""))
+        query = (
+            f"data_port={self.data_port}"
+            if self.multicast is None
+            else (
+                f"multicast={self.multicast}"
+                + (f"&data_port={self.data_port}" if self.data_port != DEFAULT_DATA_PORT else "")
+            )
+        )
         return f"natnet://{self.host}:{self.command_port}?{query}"
 
 
@@ -128,14 +135,17 @@ class NatNetClient:
         try:
             sock.bind(("", self.address.data_port))
             if self.address.multicast is not None:
-                membership = struct.pack("4s4s", socket.inet_aton(self.address.multicast),
-                                         socket.inet_aton("0.0.0.0"))
+                membership = struct.pack(
+                    "4s4s", socket.inet_aton(self.address.multicast), socket.inet_aton("0.0.0.0")
+                )
                 sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
         except OSError as exc:
             sock.close()
             self._command.close()
-            raise MetrologyError(f"{self.address.url}: cannot receive frames on port {self.address.data_port}"
-                                 f" ({exc.strerror or exc})") from None
+            raise MetrologyError(
+                f"{self.address.url}: cannot receive frames on port {self.address.data_port}"
+                f" ({exc.strerror or exc})"
+            ) from None
         return sock
 
     def close(self) -> None:
@@ -163,8 +173,10 @@ class NatNetClient:
             message_id, payload = split_packet(data)
             if message_id == answer:
                 return payload
-        raise MetrologyError(f"{self.address.url}: no {what} from the server within {self.timeout_s:g} s "
-                             "(is Motive streaming, and the address and command port right?)")
+        raise MetrologyError(
+            f"{self.address.url}: no {what} from the server within {self.timeout_s:g} s "
+            "(is Motive streaming, and the address and command port right?)"
+        )
 
     def connect(self) -> ServerInfo:
         """Ask for the server info (the NatNet version), the frame rate and the model definitions."""
@@ -176,23 +188,32 @@ class NatNetClient:
             self.frame_rate_hz = None  # not stated by this server
         self.models = decode_model_definitions(
             self._ask(encode_packet(NAT_REQUEST_MODELDEF), NAT_MODELDEF, "model definitions"),
-            self.server.natnet_version)
+            self.server.natnet_version,
+        )
         return self.server
 
     def describe(self) -> dict[str, Any]:
-        """The session facts a recording stores (protocol, server, rate, models)."""
+        """Return the session facts a recording stores (protocol, server, rate, models)."""
         server = self.server
         assert server is not None, "connect() first"
-        return {"protocol": server.protocol,
-                "server": {"application": server.application,
-                           "version": ".".join(map(str, server.application_version)),
-                           "natnet_version": ".".join(map(str, server.natnet_version)),
-                           "clock_frequency_hz": server.clock_frequency_hz, "data_port": server.data_port,
-                           "multicast": server.multicast, "multicast_address": server.multicast_address},
-                "frame_rate_hz": self.frame_rate_hz,
-                "models": {"bodies": {str(k): v for k, v in self.models.body_names().items()},
-                           "marker_sets": {k: list(v) for k, v in self.models.marker_sets.items()}},
-                "length_unit": "m"}
+        return {
+            "protocol": server.protocol,
+            "server": {
+                "application": server.application,
+                "version": ".".join(map(str, server.application_version)),
+                "natnet_version": ".".join(map(str, server.natnet_version)),
+                "clock_frequency_hz": server.clock_frequency_hz,
+                "data_port": server.data_port,
+                "multicast": server.multicast,
+                "multicast_address": server.multicast_address,
+            },
+            "frame_rate_hz": self.frame_rate_hz,
+            "models": {
+                "bodies": {str(k): v for k, v in self.models.body_names().items()},
+                "marker_sets": {k: list(v) for k, v in self.models.marker_sets.items()},
+            },
+            "length_unit": "m",
+        }
 
     def receive(self, timeout_s: float) -> list[tuple[float, NatNetFrame]]:
         """Frames that arrived within ``timeout_s`` (all already waiting, else the first to come).

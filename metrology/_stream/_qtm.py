@@ -67,12 +67,14 @@ def parse_parameters(xml: str) -> tuple[float | None, list[str], list[str]]:
     six = root.find("The_6D")
     bodies: list[str] = []
     if six is not None:
-        bodies = [b.findtext("Name", "") for b in six.findall("Body")] or [n.text or "" for n in six.findall("Name")]
+        bodies = [b.findtext("Name", "") for b in six.findall("Body")] or [
+            n.text or "" for n in six.findall("Name")
+        ]
     return (float(frequency) if frequency else None), labels, bodies
 
 
 def frame_from_packet(packet: Any) -> NatNetFrame:
-    """A ``qtm_rt.QRTPacket`` with 3D-residual and 6D-residual components as a frame record (m)."""
+    """Convert a ``qtm_rt.QRTPacket`` with 3D-residual and 6D-residual components as a frame record (m)."""
     from scipy.spatial.transform import Rotation
 
     markers = packet.get_3d_markers_residual()
@@ -92,12 +94,26 @@ def frame_from_packet(packet: Any) -> NatNetFrame:
     if valid.any():
         quat[valid] = Rotation.from_matrix(matrices[valid]).as_quat()
     return NatNetFrame(
-        frame=int(packet.framenumber), timestamp_s=packet.timestamp * 1e-6, timecode=(0, 0),
-        stamp_camera_mid_exposure=0, stamp_data_received=0, stamp_transmit=0, marker_sets={},
-        unlabeled_m=np.empty((0, 3)), body_id=np.arange(n, dtype=np.int64), body_position_m=position * 1e-3,
-        body_quaternion_xyzw=quat, body_error_m=error * 1e-3, body_valid=valid, labeled_id=ids.astype(np.int64),
-        labeled_m=xyz[seen] * 1e-3, labeled_size_m=np.full(ids.shape[0], np.nan),
-        labeled_residual_m=residual[seen] * 1e-3, labeled_params=np.zeros(ids.shape[0], dtype=np.int64), params=0)
+        frame=int(packet.framenumber),
+        timestamp_s=packet.timestamp * 1e-6,
+        timecode=(0, 0),
+        stamp_camera_mid_exposure=0,
+        stamp_data_received=0,
+        stamp_transmit=0,
+        marker_sets={},
+        unlabeled_m=np.empty((0, 3)),
+        body_id=np.arange(n, dtype=np.int64),
+        body_position_m=position * 1e-3,
+        body_quaternion_xyzw=quat,
+        body_error_m=error * 1e-3,
+        body_valid=valid,
+        labeled_id=ids.astype(np.int64),
+        labeled_m=xyz[seen] * 1e-3,
+        labeled_size_m=np.full(ids.shape[0], np.nan),
+        labeled_residual_m=residual[seen] * 1e-3,
+        labeled_params=np.zeros(ids.shape[0], dtype=np.int64),
+        params=0,
+    )
 
 
 class QtmClient:
@@ -135,11 +151,14 @@ class QtmClient:
         self._loop = loop
 
         async def start() -> None:
-            connection = await qtm_rt.connect(self.address.host, self.address.port, version=RT_VERSION,
-                                              timeout=self.timeout_s)
+            connection = await qtm_rt.connect(
+                self.address.host, self.address.port, version=RT_VERSION, timeout=self.timeout_s
+            )
             if connection is None:
-                raise MetrologyError(f"{self.address.url}: no QTM RT server answered within {self.timeout_s:g} s "
-                                     "(is QTM running with real-time output on, and the address and port right?)")
+                raise MetrologyError(
+                    f"{self.address.url}: no QTM RT server answered within {self.timeout_s:g} s "
+                    "(is QTM running with real-time output on, and the address and port right?)"
+                )
             self._connection = connection
             version = await connection.qtm_version()
             xml = await connection.get_parameters(parameters=["general", "3d", "6d"])
@@ -169,26 +188,35 @@ class QtmClient:
         try:
             answer = ready.get(timeout=4 * self.timeout_s + 1)
         except queue.Empty:
-            raise MetrologyError(f"{self.address.url}: QTM did not start streaming within "
-                                 f"{4 * self.timeout_s + 1:g} s") from None
+            raise MetrologyError(
+                f"{self.address.url}: QTM did not start streaming within {4 * self.timeout_s + 1:g} s"
+            ) from None
         if isinstance(answer, BaseException):
             if isinstance(answer, MetrologyError):
                 raise answer
             raise MetrologyError(f"{self.address.url}: QTM RT: {answer}") from None
         self.qtm_version, self.frame_rate_hz, self._labels, bodies = answer
-        self.models = ModelDefinitions(rigid_bodies=[RigidBodyDescription(name, i, -1, (0.0, 0.0, 0.0),
-                                                                          np.empty((0, 3)))
-                                                     for i, name in enumerate(bodies)])
+        self.models = ModelDefinitions(
+            rigid_bodies=[
+                RigidBodyDescription(name, i, -1, (0.0, 0.0, 0.0), np.empty((0, 3)))
+                for i, name in enumerate(bodies)
+            ]
+        )
         return self.describe()
 
     def describe(self) -> dict[str, Any]:
-        """The session facts a recording stores (protocol, server, rate, models)."""
-        return {"protocol": f"QTM RT {RT_VERSION}",
-                "server": {"application": "Qualisys Track Manager", "version": self.qtm_version},
-                "frame_rate_hz": self.frame_rate_hz,
-                "models": {"bodies": {str(b.id): b.name for b in self.models.rigid_bodies},
-                           "marker_labels": list(self._labels), "marker_sets": {}},
-                "length_unit": "mm"}
+        """Return the session facts a recording stores (protocol, server, rate, models)."""
+        return {
+            "protocol": f"QTM RT {RT_VERSION}",
+            "server": {"application": "Qualisys Track Manager", "version": self.qtm_version},
+            "frame_rate_hz": self.frame_rate_hz,
+            "models": {
+                "bodies": {str(b.id): b.name for b in self.models.rigid_bodies},
+                "marker_labels": list(self._labels),
+                "marker_sets": {},
+            },
+            "length_unit": "mm",
+        }
 
     def receive(self, timeout_s: float) -> list[tuple[float, NatNetFrame]]:
         """Frames that arrived within ``timeout_s`` (all already waiting, else the first to come)."""

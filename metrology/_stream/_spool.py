@@ -27,7 +27,7 @@ SESSION = "session.json"
 
 
 def spool_path(campaign: str | os.PathLike[str], run: str) -> Path:
-    """The spool folder of run ``run`` of ``campaign``: ``CAMPAIGN.record-RUN`` beside it."""
+    """Return the spool folder of run ``run`` of ``campaign``: ``CAMPAIGN.record-RUN`` beside it."""
     campaign = Path(campaign)
     return campaign.with_name(f"{campaign.name}.record-{run}")
 
@@ -88,12 +88,32 @@ class SpoolContents:
     n_chunks: int = 0
 
 
-_ARRAYS = ("frame", "timestamp_s", "received_s", "marker_row", "marker_label", "marker_m", "marker_residual_m",
-           "marker_params", "body_row", "body_id", "body_position_m", "body_quaternion_xyzw", "body_error_m",
-           "body_valid")
+_ARRAYS = (
+    "frame",
+    "timestamp_s",
+    "received_s",
+    "marker_row",
+    "marker_label",
+    "marker_m",
+    "marker_residual_m",
+    "marker_params",
+    "body_row",
+    "body_id",
+    "body_position_m",
+    "body_quaternion_xyzw",
+    "body_error_m",
+    "body_valid",
+)
 _WIDTH = {"marker_m": 3, "body_position_m": 3, "body_quaternion_xyzw": 4}
-_DTYPE = {"frame": np.int64, "marker_row": np.int64, "marker_label": np.int64, "marker_params": np.int64,
-          "body_row": np.int64, "body_id": np.int64, "body_valid": bool}
+_DTYPE = {
+    "frame": np.int64,
+    "marker_row": np.int64,
+    "marker_label": np.int64,
+    "marker_params": np.int64,
+    "body_row": np.int64,
+    "body_id": np.int64,
+    "body_valid": bool,
+}
 
 
 class RecordingSpool:
@@ -117,15 +137,17 @@ class RecordingSpool:
         self._latencies: list[np.ndarray] = []
 
     @classmethod
-    def create(cls, folder: str | os.PathLike[str], session: Mapping[str, Any], flush_s: float = 0.5
-               ) -> RecordingSpool:
+    def create(
+        cls, folder: str | os.PathLike[str], session: Mapping[str, Any], flush_s: float = 0.5
+    ) -> RecordingSpool:
         """Start a spool: the folder (must not exist) and its ``session.json``."""
         folder = Path(folder)
         try:
             folder.mkdir()
         except FileExistsError:
-            raise MetrologyError(f"{folder}: a recording spool is already there (commit it with "
-                                 "metro record's recovery first)") from None
+            raise MetrologyError(
+                f"{folder}: a recording spool is already there (commit it with metro record's recovery first)"
+            ) from None
         _write_atomic(folder / SESSION, lambda h: h.write(json.dumps(dict(session), indent=1).encode()))
         return cls(folder, flush_s)
 
@@ -165,7 +187,9 @@ class RecordingSpool:
         try:
             session = json.loads((self.folder / SESSION).read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
-            raise MetrologyError(f"{self.folder / SESSION}: cannot read the recording's session ({exc})") from None
+            raise MetrologyError(
+                f"{self.folder / SESSION}: cannot read the recording's session ({exc})"
+            ) from None
         parts: dict[str, list[np.ndarray]] = {k: [] for k in _ARRAYS}
         events: list[dict] = []
         chunks = sorted(self.folder.glob("[0-9]*.npz"))
@@ -182,9 +206,14 @@ class RecordingSpool:
             for key in _ARRAYS:
                 parts[key].append(chunk[key])
             events += json.loads(str(chunk["events_json"]))
-        joined = {k: (np.concatenate(v) if v else
-                      np.empty((0, _WIDTH[k]) if k in _WIDTH else 0, dtype=_DTYPE.get(k, float)))
-                  for k, v in parts.items()}
+        joined = {
+            k: (
+                np.concatenate(v)
+                if v
+                else np.empty((0, _WIDTH[k]) if k in _WIDTH else 0, dtype=_DTYPE.get(k, float))
+            )
+            for k, v in parts.items()
+        }
         return SpoolContents(session=session, events=events, n_chunks=len(chunks), **joined)
 
     def remove(self) -> None:

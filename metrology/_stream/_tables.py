@@ -97,9 +97,15 @@ def index_frames(contents: SpoolContents) -> FrameIndex:
     where = np.nonzero(step > 1)[0]
     gaps = [[int(frames[i] + 1), int(step[i] - 1)] for i in where]
     origin = float(contents.timestamp_s[keep[0]])
-    return FrameIndex(keep=keep, frame=frames, time_s=contents.timestamp_s[keep] - origin, time_origin_s=origin,
-                      gaps=gaps, n_dropped=int((step[where] - 1).sum()),
-                      n_duplicates=int(contents.frame.shape[0] - frames.shape[0]))
+    return FrameIndex(
+        keep=keep,
+        frame=frames,
+        time_s=contents.timestamp_s[keep] - origin,
+        time_origin_s=origin,
+        gaps=gaps,
+        n_dropped=int((step[where] - 1).sum()),
+        n_duplicates=int(contents.frame.shape[0] - frames.shape[0]),
+    )
 
 
 def _selected(names: np.ndarray, markers: Sequence[str] | None, bodies: Sequence[str] | None) -> np.ndarray:
@@ -109,9 +115,14 @@ def _selected(names: np.ndarray, markers: Sequence[str] | None, bodies: Sequence
     return np.array([any(fnmatch.fnmatchcase(n, p) for p in patterns) for n in names], dtype=bool)
 
 
-def recorded_targets(contents: SpoolContents, index: FrameIndex, *, markers: Sequence[str] | None = None,
-                     bodies: Sequence[str] | None = None) -> TargetTable | None:
-    """The recorded labelled and unlabelled markers as a target table in mm (occluded ones are missing).
+def recorded_targets(
+    contents: SpoolContents,
+    index: FrameIndex,
+    *,
+    markers: Sequence[str] | None = None,
+    bodies: Sequence[str] | None = None,
+) -> TargetTable | None:
+    """Return the recorded markers as a target table in mm (occluded ones missing).
 
     Parameters
     ----------
@@ -143,17 +154,27 @@ def recorded_targets(contents: SpoolContents, index: FrameIndex, *, markers: Seq
     rows = rows[order]
     frame_pos = pos[rows]
 
-    def locate(row: int, key: str) -> str:
+    def locate(row: int, key: str) -> str:  # noqa: ARG001 - the Locator signature
         return f"frame {int(index.frame[frame_pos[row]])}, marker {names[inverse[rows[row]]]!r}"
 
-    table = build_table(index.frame[frame_pos], index.time_s[frame_pos], names[inverse[rows]],
-                        contents.marker_m[rows] * METRES_TO_MM, None, path=source, source=[source],
-                        format=_format(contents), locate=locate, unit_note="unit m in the spool")
+    table = build_table(
+        index.frame[frame_pos],
+        index.time_s[frame_pos],
+        names[inverse[rows]],
+        contents.marker_m[rows] * METRES_TO_MM,
+        None,
+        path=source,
+        source=[source],
+        format=_format(contents),
+        locate=locate,
+        unit_note="unit m in the spool",
+    )
     return dataclasses.replace(table, metadata={**table.metadata, "instrument": _instrument(contents)})
 
 
-def recorded_bodies(contents: SpoolContents, index: FrameIndex, names: Sequence[str]
-                    ) -> dict[str, InstrumentPoses]:
+def recorded_bodies(
+    contents: SpoolContents, index: FrameIndex, names: Sequence[str]
+) -> dict[str, InstrumentPoses]:
     """Poses of the named rigid bodies over every recorded frame (NaN where not tracked or not sent).
 
     A frame whose tracking-valid flag is 0 is not tracked; the mean marker error is kept as
@@ -168,8 +189,9 @@ def recorded_bodies(contents: SpoolContents, index: FrameIndex, names: Sequence[
     for name in names:
         if name not in ids:
             known = ", ".join(repr(k) for k in ids) or "none"
-            raise MetrologyError(f"{source}: no rigid body {name!r} in Motive's model definitions "
-                                 f"(bodies: {known})")
+            raise MetrologyError(
+                f"{source}: no rigid body {name!r} in Motive's model definitions (bodies: {known})"
+            )
         rows = np.nonzero((contents.body_id == ids[name]) & (position[contents.body_row] >= 0))[0]
         at = position[contents.body_row[rows]]
         xyz, quat, error = np.full((n, 3), np.nan), np.full((n, 4), np.nan), np.full(n, np.nan)
@@ -177,14 +199,31 @@ def recorded_bodies(contents: SpoolContents, index: FrameIndex, names: Sequence[
         xyz[at[valid]] = contents.body_position_m[rows[valid]] * METRES_TO_MM
         quat[at[valid]] = contents.body_quaternion_xyzw[rows[valid]]
         error[at[valid]] = contents.body_error_m[rows[valid]] * METRES_TO_MM
-        poses = InstrumentPoses.from_quaternions(name, index.frame, index.time_s, xyz, quat, scalar_first=False)
+        poses = InstrumentPoses.from_quaternions(
+            name, index.frame, index.time_s, xyz, quat, scalar_first=False
+        )
         n_untracked = int((~poses.tracked).sum())
-        warnings = ([f"{source}: rigid body {name!r} not tracked in {n_untracked} of {n} frame(s)"]
-                    if n_untracked else [])
+        warnings = (
+            [f"{source}: rigid body {name!r} not tracked in {n_untracked} of {n} frame(s)"]
+            if n_untracked
+            else []
+        )
         out[name] = InstrumentPoses(
-            body=name, frame=poses.frame, time_s=poses.time_s, poses=poses.poses, source=[source],
-            format=_format(contents), instrument_frame="QTM global" if _format(contents) == "qtm-rt" else "Motive global", quality={"mean_marker_error_mm": error}, warnings=warnings,
-            uncertainty_note="the stream gives no pose uncertainty; the mean marker error or residual (mm) is kept as quality",
-            metadata={"instrument": _instrument(contents), "rotation": "unit quaternion X, Y, Z, W "
-                      "(scalar last)", "natnet_id": ids[name]})
+            body=name,
+            frame=poses.frame,
+            time_s=poses.time_s,
+            poses=poses.poses,
+            source=[source],
+            format=_format(contents),
+            instrument_frame="QTM global" if _format(contents) == "qtm-rt" else "Motive global",
+            quality={"mean_marker_error_mm": error},
+            warnings=warnings,
+            uncertainty_note="the stream gives no pose uncertainty; the mean marker error or residual (mm) "
+            "is kept as quality",
+            metadata={
+                "instrument": _instrument(contents),
+                "rotation": "unit quaternion X, Y, Z, W (scalar last)",
+                "natnet_id": ids[name],
+            },
+        )
     return out
