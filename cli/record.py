@@ -70,8 +70,9 @@ class _LiveView:
 @click.option(
     "--source",
     metavar="URL",
-    help="natnet://HOST[:PORT][?data_port=N&multicast=GROUP] (OptiTrack Motive; command port 1510, "
-    "default multicast 239.255.42.99:1511; data_port=N receives unicast frames on local port N).",
+    help="natnet://HOST[:PORT][?data_port=N&multicast=GROUP] for OptiTrack Motive (command port 1510, "
+    "default multicast 239.255.42.99:1511; data_port=N receives unicast frames on local port N), or "
+    "qtm://HOST[:PORT] for Qualisys QTM (real-time port 22223).",
 )
 @click.option("--duration", "duration_s", type=float, metavar="S", help="Stop after S seconds.")
 @click.option("--frames", type=int, metavar="N", help="Stop after N frames.")
@@ -126,12 +127,12 @@ def record(
     replace: bool,
     recover: bool,
 ) -> None:
-    """Record run RUN of CAMPAIGN live from Motive's NatNet stream, until --duration, --frames or Ctrl-C.
+    """Record run RUN of CAMPAIGN live from Motive (NatNet) or QTM, until --duration, --frames or Ctrl-C.
 
     Frames are kept in CAMPAIGN.record-RUN/ as they arrive (at most 0.25 s at risk); at the
     end they become one ordinary run: markers as targets in mm (Motive streams metres) and,
-    with --platform-body, that body's poses, with the frame numbers, Motive's timestamps and
-    the server in the provenance. Gaps in the frame numbers are dropped frames: counted,
+    with --platform-body, that body's poses, with the frame numbers, the instrument's
+    timestamps and the server in the provenance. Gaps in the frame numbers are dropped frames: counted,
     stored and reported, never filled. A recording killed on the way is committed by the
     next `metro record` on the campaign, or by --recover. Ctrl-C stops and keeps what came.
 
@@ -140,6 +141,7 @@ def record(
       metro record lab.h5 --run sine10 --source natnet://192.168.0.106 --duration 60 \\
           --platform-body Platform --base-body Base --commands sine10_commands.csv
       metro record lab.h5 --run static --source "natnet://10.0.0.5:1510?data_port=1511" --frames 1200
+      metro record lab.h5 --run circle --source qtm://192.168.0.20 --duration 30 --platform-body Platform
       metro record lab.h5 --recover
     """
     import signal
