@@ -419,12 +419,8 @@ def test_record_a_session_as_an_ordinary_run(tmp_path):
     assert attrs["dropped_frames"]["count"] == 0
     assert not spool_path(campaign, "live").exists()
     assert seen
-    assert (
-        seen[-1].nominal_hz == 120.0
-    )
-    assert (
-        seen[-1].markers_per_body == {"RaceQuad": 5, "Unlabeled": 1}
-    )
+    assert seen[-1].nominal_hz == 120.0
+    assert seen[-1].markers_per_body == {"RaceQuad": 5, "Unlabeled": 1}
     assert np.isfinite(seen[-1].platform_pose).all()
 
 
@@ -619,3 +615,71 @@ def test_cli_record_prints_what_it_kept_and_plain_status_lines(tmp_path):
     )
     assert again.exit_code == 1
     assert "--replace" in again.output
+
+
+def _motive_csv(path: Path, numbers: list[int]) -> None:
+    """A Motive CSV export (format 1.21, metres, quaternions) of the given captured frames."""
+    decoded = {n: _read_frame_v3(split_packet(SESSION["frames"][n - 162734])[1]) for n in numbers}
+    names = [
+        "RaceQuad:Marker1",
+        "RaceQuad:Marker2",
+        "RaceQuad:Marker3",
+        "RaceQuad:Marker4",
+        "RaceQuad:Marker5",
+        "Unlabeled:50007",
+    ]
+    types = ["Rigid Body"] * 8 + ["Marker"] * 3 * len(names)
+    heads = ["RaceQuad"] * 8 + [n for n in names for _ in range(3)]
+    kinds = ["Rotation"] * 4 + ["Position"] * 3 + ["Mean Marker Error"] + ["Position"] * 3 * len(names)
+    axes = ["X", "Y", "Z", "W", "X", "Y", "Z", ""] + ["X", "Y", "Z"] * len(names)
+    lines = [
+        f"Format Version,1.21,Take Name,replay,Capture Frame Rate,120.000000,Export Frame Rate,120.000000,"
+        f"Total Frames in Take,{len(numbers)},Rotation Type,Quaternion,Length Units,Meters,"
+        "Coordinate Space,Global",
+        "",
+        ",," + ",".join(types),
+        ",," + ",".join(heads),
+        ",," + ",".join(["1"] * len(heads)),
+        ",," + ",".join(kinds),
+        "Frame,Time," + ",".join(axes),
+    ]
+    origin = decoded[numbers[0]]["timestamp"]
+    for n in numbers:
+        ref = decoded[n]
+        (body,) = ref["bodies"]
+        cells = [*body["q"], *body["xyz"], body["error"]]
+        seen = {}
+        for m in ref["labeled"]:
+            if not m["params"] & 1:
+                seen["Unlabeled:50007" if m["model"] == 0 else f"RaceQuad:Marker{m['marker']}"] = m["xyz"]
+        row = [f"{v:.9g}" for v in cells]
+        for name in names:
+            row += [f"{v:.9g}" for v in seen[name]] if name in seen else ["", "", ""]
+        lines.append(f"{n},{ref['timestamp'] - origin:.9f}," + ",".join(row))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_a_recorded_run_has_the_parts_and_values_of_the_motive_csv_ingest(tmp_path):
+    campaign = tmp_path / "lab.h5"
+    with _server(free_udp_port(), rate_hz=600) as server:
+        workflows.record_run(
+            campaign, "recorded", server.url, workflows.RecordOptions(platform_body="RaceQuad"), frames=120
+        )
+    csv = tmp_path / "take.csv"
+    _motive_csv(csv, list(range(162734, 162734 + 120)))
+    markers = workflows.ingest_run(campaign, csv, "csv_markers")
+    body = workflows.ingest_run(campaign, csv, "csv_body", bodies=workflows.BodyOptions("RaceQuad"))
+    assert markers.parts == ["targets"]
+    assert body.parts == ["poses"]
+    store = Campaign(campaign)
+    recorded, from_csv, body_run = (store.read_run(r) for r in ("recorded", "csv_markers", "csv_body"))
+    assert recorded.targets.target_ids == from_csv.targets.target_ids
+    a = recorded.targets.data.sort_values(["frame", "target_id"]).reset_index(drop=True)
+    b = from_csv.targets.data.sort_values(["frame", "target_id"]).reset_index(drop=True)
+    assert a["frame"].tolist() == b["frame"].tolist()
+    assert a["target_id"].astype(str).tolist() == b["target_id"].astype(str).tolist()
+    np.testing.assert_allclose(a["time_s"], b["time_s"], atol=1e-9)
+    np.testing.assert_allclose(a[["x_mm", "y_mm", "z_mm"]], b[["x_mm", "y_mm", "z_mm"]], rtol=1e-8)
+    assert recorded.poses.frame.tolist() == body_run.poses.frame.tolist()
+    np.testing.assert_allclose(recorded.poses.poses, body_run.poses.poses, rtol=1e-7, atol=1e-6)
+    assert recorded.poses.parameters["pose_kind"] == body_run.poses.parameters["pose_kind"]

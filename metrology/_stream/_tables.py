@@ -143,6 +143,10 @@ def recorded_targets(
     position[index.keep] = np.arange(index.keep.shape[0])
     pos = position[contents.marker_row]
     labels, inverse = np.unique(contents.marker_label, return_inverse=True)
+    order = np.lexsort((labels, (labels >> 16) == 0))  # the bodies' markers first, unlabelled last
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.shape[0])
+    labels, inverse = labels[order], rank[inverse]
     namer = marker_namer(contents.session.get("models", {}))
     names = np.array([namer(v) for v in labels], dtype=object)
     chosen = _selected(names, markers, bodies)
