@@ -101,6 +101,23 @@ class _LiveView:
     "--robot", type=click.Path(dir_okay=False), help="Robot description TOML (stored with the run)."
 )
 @click.option(
+    "--start-when-moves",
+    "start_body",
+    metavar="BODY",
+    help="Start trigger: the commanded time 0 is the first frame in which this rigid body has moved "
+    "more than --start-mm from where it was first seen.",
+)
+@click.option(
+    "--start-mm", type=float, default=0.5, show_default=True, help="Movement of the trigger body, mm."
+)
+@click.option(
+    "--start-at",
+    "start_at_s",
+    type=float,
+    metavar="S",
+    help="Explicit start: the commanded time 0 is S seconds after the first recorded frame.",
+)
+@click.option(
     "--reconnect",
     is_flag=True,
     help="On a lost connection, reconnect and resume; the gap is recorded as dropped frames.",
@@ -123,6 +140,9 @@ def record(
     base_body: str | None,
     commands: str | None,
     robot: str | None,
+    start_body: str | None,
+    start_mm: float,
+    start_at_s: float | None,
     reconnect: bool,
     replace: bool,
     recover: bool,
@@ -132,14 +152,17 @@ def record(
     Frames are kept in CAMPAIGN.record-RUN/ as they arrive (at most 0.25 s at risk); at the
     end they become one ordinary run: markers as targets in mm (Motive streams metres) and,
     with --platform-body, that body's poses, with the frame numbers, the instrument's
-    timestamps and the server in the provenance. Gaps in the frame numbers are dropped frames: counted,
-    stored and reported, never filled. A recording killed on the way is committed by the
-    next `metro record` on the campaign, or by --recover. Ctrl-C stops and keeps what came.
+    timestamps and the server in the provenance. Gaps in the frame numbers are dropped
+    frames: counted, stored and reported, never filled. With --start-when-moves or
+    --start-at, the start is recorded and the errors against --commands are aligned on it
+    (the final line gives the matching `metro pose --align`). A recording killed on the way
+    is committed by the next `metro record` on the campaign, or by --recover. Ctrl-C stops
+    and keeps what came.
 
     \b
     Examples:
       metro record lab.h5 --run sine10 --source natnet://192.168.0.106 --duration 60 \\
-          --platform-body Platform --base-body Base --commands sine10_commands.csv
+          --platform-body Platform --base-body Base --commands sine10_commands.csv --start-when-moves Platform
       metro record lab.h5 --run static --source "natnet://10.0.0.5:1510?data_port=1511" --frames 1200
       metro record lab.h5 --run circle --source qtm://192.168.0.20 --duration 30 --platform-body Platform
       metro record lab.h5 --recover
@@ -167,6 +190,8 @@ def record(
         raise click.UsageError("--base-body applies with --platform-body only")
     if duration_s is not None and duration_s <= 0 or frames is not None and frames <= 0:
         raise click.UsageError("--duration and --frames must be positive")
+    if start_body is not None and start_at_s is not None:
+        raise click.UsageError("--start-when-moves and --start-at: give one of them")
     options = workflows.RecordOptions(
         markers=_names(markers),
         bodies=_names(bodies),
@@ -175,6 +200,9 @@ def record(
         commands=commands,
         robot=robot,
         replace=replace,
+        start_body=start_body,
+        start_threshold_mm=start_mm,
+        start_at_s=start_at_s,
     )
     stop = threading.Event()  # Ctrl-C stops the recording, which is then committed (not abandoned)
     previous = signal.signal(signal.SIGINT, lambda *_: stop.set())

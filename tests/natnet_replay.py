@@ -198,7 +198,8 @@ def synthetic_session(
     """A NatNet 3.0 session built from the packet layout: ``bodies`` rigid bodies moving slowly.
 
     Bodies ``Body1``, ``Body2`` ... (ids 1, 2 ...), each with ``markers_per_body`` labelled
-    markers; frames numbered from 1000, Motive timestamps ``i / rate_hz``.
+    markers, still for 0.1 s and then moving at 10 mm/s along x; frames numbered from 1000,
+    Motive timestamps ``i / rate_hz``.
     """
     info = b"Motive".ljust(256, b"\0") + bytes((3, 0, 0, 0)) + bytes((3, 0, 0, 0))
     info += struct.pack("<QHB4s", 10_000_000, 1511, 1, bytes((239, 255, 42, 99)))
@@ -226,7 +227,7 @@ def synthetic_session(
         parts = [struct.pack("<iii", 1000 + i, 0, 0), struct.pack("<i", bodies)]
         labeled = []
         for b in range(1, bodies + 1):
-            x, y, z = 0.1 * b + 0.01 * t, 1.0, -0.5 + 0.001 * i % 0.1
+            x, y, z = 0.1 * b + 0.01 * max(t - 0.1, 0.0), 1.0, -0.5  # still for 0.1 s, then 10 mm/s in x
             parts.append(struct.pack("<i3f4ffh", b, x, y, z, 0.0, 0.0, 0.0, 1.0, 0.0003, 1))
             labeled += [
                 struct.pack("<i3ffhf", b << 16 | k, x + 0.05 * k, y, z, 0.014, 10, 0.0002)

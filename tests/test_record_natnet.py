@@ -683,3 +683,78 @@ def test_a_recorded_run_has_the_parts_and_values_of_the_motive_csv_ingest(tmp_pa
     assert recorded.poses.frame.tolist() == body_run.poses.frame.tolist()
     np.testing.assert_allclose(recorded.poses.poses, body_run.poses.poses, rtol=1e-7, atol=1e-6)
     assert recorded.poses.parameters["pose_kind"] == body_run.poses.parameters["pose_kind"]
+
+
+def _synthetic_server(port: int, n: int, rate_hz: float) -> tuple[ReplayServer, dict]:
+    from natnet_replay import synthetic_session
+
+    session = synthetic_session(n, rate_hz)
+    server = ReplayServer(
+        session["server_info"],
+        session["model_definitions"],
+        session["frames"],
+        port,
+        rate_hz=600,
+        frame_rate_reply=session["frame_rate"],
+    )
+    return server, session
+
+
+def test_start_trigger_when_a_body_moves_aligns_the_errors(tmp_path):
+    rate = 200.0
+    server, session = _synthetic_server(free_udp_port(), 200, rate)
+    # independent: Body1's position in the packets (after the header, frame number, two empty
+    # counts, the body count and its id; float32 m); the first frame 0.5 mm away from the first
+    xyz = np.array([struct.unpack_from("<3f", f, 24) for f in session["frames"]], dtype=np.float32).astype(
+        float
+    )
+    moved = np.nonzero(np.linalg.norm(xyz - xyz[0], axis=1) * 1000.0 > 0.5)[0][0]
+    commands = tmp_path / "commands.csv"
+    t = np.arange(0, 1.0, 0.005)
+    commands.write_text(
+        "time_s,x_mm,y_mm,z_mm,alpha_deg,beta_deg,gamma_deg\n"
+        + "".join(f"{v:.6f},100,1000,-500,0,0,0\n" for v in t)
+    )
+    campaign = tmp_path / "lab.h5"
+    with server:
+        result = workflows.record_run(
+            campaign,
+            "trig",
+            server.url,
+            workflows.RecordOptions(platform_body="Body1", commands=str(commands), start_body="Body1"),
+            frames=200,
+        )
+    start = result.start
+    assert moved > 20  # the body stands still for 0.1 s
+    assert start["frame"] == 1000 + moved
+    assert start["time_s"] == pytest.approx(moved / rate, abs=1e-9)
+    assert start["align"] == f"offset={-moved / rate:.9g}"
+    assert (
+        f"start at frame {1000 + moved}" in result.summary()
+    )
+    assert (
+        "metro pose --align offset=" in result.summary()
+    )
+    data = Campaign(campaign).read_run("trig")
+    assert data.attrs["start_trigger"]["frame"] == 1000 + moved
+    assert data.errors.offset_s == pytest.approx(-moved / rate, abs=1e-9)
+
+
+def test_explicit_start_and_a_body_that_never_moves(tmp_path):
+    campaign = tmp_path / "lab.h5"
+    with _server(free_udp_port(), rate_hz=600) as server:
+        result = workflows.record_run(
+            campaign,
+            "still",
+            server.url,
+            workflows.RecordOptions(start_body="RaceQuad", start_threshold_mm=50.0),
+            frames=60,
+        )
+    assert result.start["time_s"] is None
+    assert "never moved more than 50 mm" in result.summary()
+    with _server(free_udp_port(), rate_hz=600) as server:
+        result = workflows.record_run(
+            campaign, "given", server.url, workflows.RecordOptions(start_at_s=0.1), frames=60
+        )
+    assert result.start["kind"] == "explicit"
+    assert result.start["align"] == "offset=-0.1"

@@ -58,6 +58,12 @@ class RecordOptions:
         Commanded trajectory CSV and robot description TOML (as for ingest).
     replace : bool
         Replace an existing run of that name.
+    start_body : str or None
+        Start trigger: the commanded trajectory's time 0 is the first frame in which this
+        body has moved more than ``start_threshold_mm`` from where it was first seen.
+    start_threshold_mm : float
+    start_at_s : float or None
+        Explicit start: the commanded time 0 is this recorded time (s from the first frame).
     """
 
     markers: tuple[str, ...] = ()
@@ -67,6 +73,9 @@ class RecordOptions:
     commands: str | None = None
     robot: str | None = None
     replace: bool = False
+    start_body: str | None = None
+    start_threshold_mm: float = 0.5
+    start_at_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON form (stored in the spool's session)."""
@@ -78,6 +87,9 @@ class RecordOptions:
             "commands": self.commands,
             "robot": self.robot,
             "replace": self.replace,
+            "start_body": self.start_body,
+            "start_threshold_mm": self.start_threshold_mm,
+            "start_at_s": self.start_at_s,
         }
 
     @classmethod
@@ -91,6 +103,9 @@ class RecordOptions:
             commands=values.get("commands"),
             robot=values.get("robot"),
             replace=bool(values.get("replace", False)),
+            start_body=values.get("start_body"),
+            start_threshold_mm=float(values.get("start_threshold_mm", 0.5)),
+            start_at_s=values.get("start_at_s"),
         )
 
 
@@ -157,6 +172,8 @@ class RecordResult:
         Instrument time from the first to the last frame.
     events : list of dict
     pose : PoseRunResult or None
+    start : dict or None
+        The start trigger found (:func:`start_trigger`).
     store_latency_s : numpy.ndarray or None
         Seconds from each frame's arrival to its chunk being on disk (None for a recovered spool).
     """
@@ -179,6 +196,7 @@ class RecordResult:
     events: list[dict] = field(default_factory=list)
     pose: PoseRunResult | None = None
     store_latency_s: np.ndarray | None = None
+    start: dict[str, Any] | None = None
 
     def summary(self) -> str:
         """One line: what was kept, with units."""
@@ -187,7 +205,25 @@ class RecordResult:
         return (
             f"{self.campaign}: run {self.run!r}: {kept} from {self.source} ({self.protocol}); "
             f"{self.n_dropped} dropped frame(s) in {len(self.gaps)} gap(s); {stored}; "
-            f"stored {', '.join(self.parts)}"
+            f"stored {', '.join(self.parts)}{self._start_text()}"
+        )
+
+    def _start_text(self) -> str:
+        if self.start is None:
+            return ""
+        if self.start.get("time_s") is None:
+            return (
+                f"; start trigger: body {self.start['body']!r} never moved more than "
+                f"{self.start['threshold_mm']:g} mm (commands aligned on the shared clock)"
+            )
+        what = (
+            f"body {self.start['body']!r} moved {self.start['threshold_mm']:g} mm"
+            if self.start["kind"] == "body moved"
+            else "given"
+        )
+        return (
+            f"; start at frame {self.start['frame']}, {self.start['time_s']:.4f} s ({what}): "
+            f"metro pose --align {self.start['align']}"
         )
 
 
@@ -461,6 +497,48 @@ def _receive(
         spool.flush()
 
 
+def start_trigger(contents, index, options: RecordOptions) -> dict[str, Any] | None:
+    """Find the recording's start: explicit, or the first frame the trigger body has moved.
+
+    Returns
+    -------
+    dict or None
+        ``kind``, ``frame``, ``time_s`` (s from the first frame; None when the body never
+        moved), ``align`` (the ``metro pose --align`` value that puts the commanded time 0
+        there) and the trigger's parameters; None without a trigger.
+    """
+    from metro.metrology._stream import recorded_bodies
+
+    if options.start_at_s is not None:
+        at = float(options.start_at_s)
+        after = np.nonzero(index.time_s >= at)[0]
+        frame = int(index.frame[after[0]]) if after.size else None
+        return {"kind": "explicit", "time_s": at, "frame": frame, "align": f"offset={-at:.9g}"}
+    if options.start_body is None:
+        return None
+    body = recorded_bodies(contents, index, [options.start_body])[options.start_body]
+    tracked = np.nonzero(body.tracked)[0]
+    out: dict[str, Any] = {
+        "kind": "body moved",
+        "body": options.start_body,
+        "threshold_mm": options.start_threshold_mm,
+        "frame": None,
+        "time_s": None,
+        "align": None,
+    }
+    if tracked.size:
+        moved = np.linalg.norm(body.poses[tracked, :3] - body.poses[tracked[0], :3], axis=1)
+        beyond = np.nonzero(moved > options.start_threshold_mm)[0]
+        if beyond.size:
+            i = tracked[beyond[0]]
+            out.update(
+                frame=int(index.frame[i]),
+                time_s=float(index.time_s[i]),
+                align=f"offset={-float(index.time_s[i]):.9g}",
+            )
+    return out
+
+
 def recover_recordings(campaign: str | os.PathLike[str]) -> list[RecordResult]:
     """Commit every spool a killed recording left beside ``campaign`` (each as its run); return results."""
     from metro.metrology._stream import find_spools
@@ -500,11 +578,21 @@ def commit_recording(
     table = recorded_targets(contents, index, markers=options.markers, bodies=options.bodies)
     commands = _read_commands(options.commands, None) if options.commands is not None else None
     posed, attrs = None, {}
+    trigger = start_trigger(contents, index, options)
+    align: str | float = (
+        "shared-clock" if trigger is None or trigger.get("time_s") is None else -trigger["time_s"]
+    )
+    if trigger is not None:
+        attrs["start_trigger"] = trigger
     if options.platform_body is not None:
         names = [options.platform_body] + ([options.base_body] if options.base_body else [])
         found = recorded_bodies(contents, index, names)
         posed, attrs["pose_provenance"], _, _ = pose_from_bodies(
-            found, session["source"], run, BodyOptions(options.platform_body, options.base_body), commands
+            found,
+            session["source"],
+            run,
+            BodyOptions(options.platform_body, options.base_body, align),
+            commands,
         )
     if table is None and posed is None:
         raise MetrologyError(
@@ -575,4 +663,5 @@ def commit_recording(
         duration_s=float(index.time_s[-1]),
         events=contents.events,
         pose=posed,
+        start=trigger,
     )
