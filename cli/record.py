@@ -87,7 +87,7 @@ class _LiveView:
 @click.option(
     "--platform-body",
     metavar="NAME",
-    help="Store Motive's pose of this rigid body as the run's measured poses (as ingest does).",
+    help="Store the instrument's pose of this rigid body as the run's measured poses (as ingest does).",
 )
 @click.option(
     "--base-body", metavar="NAME", help="Rigid body fixed to the base: the poses are then platform-to-base."

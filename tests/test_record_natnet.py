@@ -716,6 +716,7 @@ def test_start_trigger_when_a_body_moves_aligns_the_errors(tmp_path):
         + "".join(f"{v:.6f},100,1000,-500,0,0,0\n" for v in t)
     )
     campaign = tmp_path / "lab.h5"
+    seen = []
     with server:
         result = workflows.record_run(
             campaign,
@@ -723,18 +724,17 @@ def test_start_trigger_when_a_body_moves_aligns_the_errors(tmp_path):
             server.url,
             workflows.RecordOptions(platform_body="Body1", commands=str(commands), start_body="Body1"),
             frames=200,
+            on_status=seen.append,
         )
+    live = [s.event for s in seen if s.event and s.event.startswith("start:")]
+    assert live == [f"start: 'Body1' moved more than 0.5 mm at frame {1000 + moved}"]  # shown live too
     start = result.start
     assert moved > 20  # the body stands still for 0.1 s
     assert start["frame"] == 1000 + moved
     assert start["time_s"] == pytest.approx(moved / rate, abs=1e-9)
     assert start["align"] == f"offset={-moved / rate:.9g}"
-    assert (
-        f"start at frame {1000 + moved}" in result.summary()
-    )
-    assert (
-        "metro pose --align offset=" in result.summary()
-    )
+    assert f"start at frame {1000 + moved}" in result.summary()
+    assert "metro pose --align offset=" in result.summary()
     data = Campaign(campaign).read_run("trig")
     assert data.attrs["start_trigger"]["frame"] == 1000 + moved
     assert data.errors.offset_s == pytest.approx(-moved / rate, abs=1e-9)
@@ -758,3 +758,40 @@ def test_explicit_start_and_a_body_that_never_moves(tmp_path):
         )
     assert result.start["kind"] == "explicit"
     assert result.start["align"] == "offset=-0.1"
+
+
+def test_cli_recover_commits_a_spool_left_behind(tmp_path):
+    from click.testing import CliRunner
+
+    from metro.cli.main import metro
+    from metro.metrology._stream import RecordingSpool
+
+    campaign = tmp_path / "lab.h5"
+    session = {
+        "run": "left",
+        "source": "natnet://127.0.0.1:1510?data_port=1511",
+        "host": "127.0.0.1",
+        "protocol": "NatNet 3.0.0.0",
+        "server": {"application": "Motive", "version": "2.1.0.0"},
+        "frame_rate_hz": 120.0,
+        "models": {
+            "bodies": {"2": "RaceQuad"},
+            "marker_sets": {"RaceQuad": [f"Marker{i}" for i in range(1, 6)]},
+        },
+        "options": workflows.RecordOptions(platform_body="RaceQuad").as_dict(),
+    }
+    spool = RecordingSpool.create(spool_path(campaign, "left"), session)
+    frames = [(time.time(), decode_frame(split_packet(d)[1], V3)) for d in SESSION["frames"][:50]]
+    spool.add(frames[:30])
+    spool.flush()
+    spool.add(frames[35:])  # frames 30-34 never arrived
+    spool.flush()
+    result = CliRunner().invoke(metro, ["record", str(campaign), "--recover"])
+    assert result.exit_code == 0, result.output
+    assert "recovered a recording left by a crash" in result.output
+    assert "45 frames (162734-162783" in result.output
+    assert "5 dropped frame(s) in 1 gap(s)" in result.output
+    assert not spool.folder.exists()
+    assert Campaign(campaign).read_run("left").poses.frame.shape[0] == 45
+    again = CliRunner().invoke(metro, ["record", str(campaign), "--recover"])
+    assert "no recording left to recover" in again.output

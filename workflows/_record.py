@@ -274,7 +274,9 @@ def _client(source: str, timeout_s: float):
 class _Live:
     """Running counts for the live view (frames, drops, rate, last frame)."""
 
-    def __init__(self, session: Mapping[str, Any], platform_body: str | None) -> None:
+    def __init__(
+        self, session: Mapping[str, Any], platform_body: str | None, options: RecordOptions | None = None
+    ) -> None:
         self.start = time.monotonic()
         self.frames = self.dropped = 0
         self.last_number: int | None = None
@@ -284,6 +286,12 @@ class _Live:
         self.bodies = {int(k): v for k, v in session["models"]["bodies"].items()}
         self.platform_id = next((k for k, v in self.bodies.items() if v == platform_body), None)
         self.nominal = session.get("frame_rate_hz")
+        self.qtm_labels = session["models"].get("marker_labels")
+        options = options or RecordOptions()
+        self.trigger_id = next((k for k, v in self.bodies.items() if v == options.start_body), None)
+        self.trigger_mm = options.start_threshold_mm
+        self._trigger_origin: np.ndarray | None = None
+        self.events: list[str] = []  # start trigger seen, for the live view
 
     def add(self, frames) -> None:
         for _arrived, frame in frames:
@@ -293,8 +301,24 @@ class _Live:
                 self.last_number = frame.frame
             self.frames += 1
             self.last_frame = frame
+            if self.trigger_id is not None:
+                self._watch_trigger(frame)
         if frames:
             self.last_arrival = time.monotonic()
+
+    def _watch_trigger(self, frame) -> None:
+        hit = np.nonzero((frame.body_id == self.trigger_id) & frame.body_valid)[0]
+        if not hit.size:
+            return
+        position_mm = frame.body_position_m[hit[0]] * 1000.0
+        if self._trigger_origin is None:
+            self._trigger_origin = position_mm
+        elif np.linalg.norm(position_mm - self._trigger_origin) > self.trigger_mm:
+            self.events.append(
+                f"start: {self.bodies[self.trigger_id]!r} moved more than {self.trigger_mm:g} mm "
+                f"at frame {frame.frame}"
+            )
+            self.trigger_id = None
 
     def status(self, event: str | None = None) -> RecordStatus:
         now = time.monotonic()
@@ -306,6 +330,9 @@ class _Live:
         frame = self.last_frame
         if frame is not None:
             seen = frame.labeled_id[(frame.labeled_params & 1) == 0] >> 16
+            if self.qtm_labels is not None:  # QTM: labelled trajectories, not per body
+                seen = np.empty(0, dtype=np.int64)
+                visible[f"labelled (of {len(self.qtm_labels)})"] = int(frame.labeled_id.shape[0])
             for model, count in zip(*np.unique(seen, return_counts=True), strict=True):
                 name = "Unlabeled" if model == 0 else self.bodies.get(int(model), f"Model {int(model)}")
                 visible[name] = int(count)
@@ -416,7 +443,7 @@ def record_run(
         client.connect()
         session = _session(source, client, run, options)
         spool = RecordingSpool.create(spool_path(campaign, run), session, flush_s=flush_s)
-        live = _Live(session, options.platform_body)
+        live = _Live(session, options.platform_body, options)
         stopped = _receive(
             client, spool, live, duration_s, frames, reconnect, status_every_s, on_status, stop
         )
@@ -464,6 +491,8 @@ def _receive(
             if frames is not None and live.frames + len(got) > frames:
                 got = got[: frames - live.frames]
             live.add(got)
+            while live.events:
+                report(live.events.pop(0))
             spool.add(got)
             now = time.monotonic()
             if got and lost:
