@@ -74,6 +74,8 @@ class ReplayServer:
         Reply to ``FrameRate`` (None: answered as unrecognised).
     drop : set of int
         Indices into ``frames`` not sent.
+    multicast : str or None
+        Send the frames to this multicast group (through 127.0.0.1) instead of unicast.
     silence : (int, float) or None
         After sending frame index i, send nothing for s seconds (frames due then are not sent).
     stop_after : int or None
@@ -93,11 +95,13 @@ class ReplayServer:
         silence: tuple[int, float] | None = None,
         stop_after: int | None = None,
         loop: bool = False,
+        multicast: str | None = None,
     ) -> None:
         self.server_info, self.model_definitions = server_info, model_definitions
         self.frames, self.data_port, self.rate_hz = list(frames), data_port, rate_hz
         self.frame_rate_reply, self.drop, self.silence = frame_rate_reply, set(drop), silence
         self.stop_after, self.loop = stop_after, loop
+        self.multicast = multicast  # send the frames to this group through the loopback interface
         self.command = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.command.bind(("127.0.0.1", 0))
         self.command.settimeout(0.05)
@@ -114,6 +118,11 @@ class ReplayServer:
 
     @property
     def url(self) -> str:
+        if self.multicast is not None:
+            return (
+                f"natnet://127.0.0.1:{self.port}?multicast={self.multicast}&data_port={self.data_port}"
+                "&interface=127.0.0.1"
+            )
         return f"natnet://127.0.0.1:{self.port}?data_port={self.data_port}"
 
     def __enter__(self) -> ReplayServer:
@@ -151,6 +160,10 @@ class ReplayServer:
         if not self._go.wait(10):
             return
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as out:
+            if self.multicast is not None:
+                out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+                out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            target = (self.multicast or "127.0.0.1", self.data_port)
             period, start, i = 1.0 / self.rate_hz, time.perf_counter(), 0
             while not self._stop.is_set() and (i < len(self.frames) or self.loop):
                 due = start + i * period
@@ -167,7 +180,7 @@ class ReplayServer:
                     quiet = True
                 if k not in self.drop and not quiet:
                     self.sent_at.append(time.time())
-                    out.sendto(self.frames[k], ("127.0.0.1", self.data_port))
+                    out.sendto(self.frames[k], target)
                     self.sent.append(i)
                 i += 1
 

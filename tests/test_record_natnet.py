@@ -315,12 +315,13 @@ def test_source_urls():
     assert (default.command_port, default.data_port, default.multicast) == (1510, 1511, "239.255.42.99")
     unicast = NatNetAddress.from_url("natnet://10.0.0.5:1600?data_port=1700")
     assert (unicast.command_port, unicast.data_port, unicast.multicast) == (1600, 1700, None)
-    group = NatNetAddress.from_url("natnet://h?multicast=239.1.2.3")
-    assert group.multicast == "239.1.2.3"
+    group = NatNetAddress.from_url("natnet://h?multicast=239.1.2.3&interface=10.0.0.2")
+    assert (group.multicast, group.interface, group.data_port) == ("239.1.2.3", "10.0.0.2", 1511)
     for bad, why in [
         ("natnet://h?data_port=x", "data_port"),
         ("natnet://h?multicast=10.0.0.1", "multicast"),
         ("natnet://h?rate=3", "unknown parameter"),
+        ("natnet://h?interface=eth0", "not an IPv4 address"),
         ("qtm://h", "not a NatNet source"),
     ]:
         with pytest.raises(MetrologyError, match=why):
@@ -441,6 +442,17 @@ def test_dropped_frames_are_counted_and_stored_never_filled(tmp_path):
     ]
     _check_run(campaign, "drops", [i for i in range(518) if i not in drop])
     assert "4 dropped frame(s) in 2 gap(s)" in result.summary()
+
+
+def test_multicast_frames_through_the_loopback_interface(tmp_path):
+    campaign = tmp_path / "lab.h5"
+    with _server(free_udp_port(), rate_hz=600, multicast="239.255.42.99") as server:
+        assert "multicast=239.255.42.99" in server.url
+        result = workflows.record_run(
+            campaign, "mc", server.url, workflows.RecordOptions(platform_body="RaceQuad"), frames=200
+        )
+    assert (result.n_frames, result.n_dropped) == (200, 0)
+    _check_run(campaign, "mc", list(range(200)))
 
 
 def test_marker_and_body_selection(tmp_path):

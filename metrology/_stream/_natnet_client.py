@@ -49,16 +49,20 @@ class NatNetAddress:
         Local port the frames arrive on.
     multicast : str or None
         Multicast group joined; None for unicast (``data_port`` given).
+    interface : str
+        Local interface address the multicast group is joined on (``0.0.0.0``: the system's
+        choice; give the network card on Motive's network on a computer with several).
     """
 
     host: str
     command_port: int = DEFAULT_COMMAND_PORT
     data_port: int = DEFAULT_DATA_PORT
     multicast: str | None = DEFAULT_MULTICAST
+    interface: str = "0.0.0.0"
 
     @classmethod
     def from_url(cls, url: str) -> NatNetAddress:
-        """Parse ``natnet://HOST[:COMMAND_PORT][?data_port=N&multicast=GROUP]``.
+        """Parse ``natnet://HOST[:COMMAND_PORT][?data_port=N&multicast=GROUP&interface=IP]``.
 
         Without ``data_port`` the frames are received from Motive's default multicast
         group (239.255.42.99:1511); with it, on that local port by unicast (unless a
@@ -74,9 +78,16 @@ class NatNetAddress:
         except ValueError:
             raise MetrologyError(f"{url}: the command port is not a number from 1 to 65535") from None
         query = urllib.parse.parse_qs(parts.query, keep_blank_values=True)
-        unknown = sorted(set(query) - {"data_port", "multicast"})
+        unknown = sorted(set(query) - {"data_port", "multicast", "interface"})
         if unknown:
-            raise MetrologyError(f"{url}: unknown parameter(s) {', '.join(unknown)} (data_port, multicast)")
+            raise MetrologyError(
+                f"{url}: unknown parameter(s) {', '.join(unknown)} (data_port, multicast, interface)"
+            )
+        interface = query.get("interface", ["0.0.0.0"])[-1]
+        try:
+            socket.inet_aton(interface)
+        except OSError:
+            raise MetrologyError(f"{url}: interface {interface!r} is not an IPv4 address") from None
         data_port, group = DEFAULT_DATA_PORT, DEFAULT_MULTICAST
         if "data_port" in query:
             text = query["data_port"][-1]
@@ -90,7 +101,7 @@ class NatNetAddress:
                     raise OSError
             except OSError:
                 raise MetrologyError(f"{url}: multicast {group!r} is not a multicast group address") from None
-        return cls(parts.hostname, port, data_port, group)
+        return cls(parts.hostname, port, data_port, group, interface)
 
     @property
     def url(self) -> str:
@@ -101,6 +112,7 @@ class NatNetAddress:
             else (
                 f"multicast={self.multicast}"
                 + (f"&data_port={self.data_port}" if self.data_port != DEFAULT_DATA_PORT else "")
+                + (f"&interface={self.interface}" if self.interface != "0.0.0.0" else "")
             )
         )
         return f"natnet://{self.host}:{self.command_port}?{query}"
@@ -136,7 +148,7 @@ class NatNetClient:
             sock.bind(("", self.address.data_port))
             if self.address.multicast is not None:
                 membership = struct.pack(
-                    "4s4s", socket.inet_aton(self.address.multicast), socket.inet_aton("0.0.0.0")
+                    "4s4s", socket.inet_aton(self.address.multicast), socket.inet_aton(self.address.interface)
                 )
                 sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
         except OSError as exc:
