@@ -28,6 +28,14 @@ def status_line(status) -> str:
             else f"platform x {p[0]:.2f} y {p[1]:.2f} z {p[2]:.2f} mm, "
             f"alpha {p[3]:.3f} beta {p[4]:.3f} gamma {p[5]:.3f} deg"
         )
+    if status.error is not None:
+        e = status.error
+        parts.append(
+            "error vs commands: waiting for the start or outside the commands"
+            if e[0] != e[0]
+            else f"error vs commands x {e[0]:+.3f} y {e[1]:+.3f} z {e[2]:+.3f} mm, "
+            f"alpha {e[3]:+.4f} beta {e[4]:+.4f} gamma {e[5]:+.4f} deg"
+        )
     return "record: " + "; ".join(parts)
 
 

@@ -807,3 +807,38 @@ def test_cli_recover_commits_a_spool_left_behind(tmp_path):
     assert Campaign(campaign).read_run("left").poses.frame.shape[0] == 45
     again = CliRunner().invoke(metro, ["record", str(campaign), "--recover"])
     assert "no recording left to recover" in again.output
+
+
+def test_live_error_against_the_commands(tmp_path):
+    server, session = _synthetic_server(free_udp_port(), 300, 200.0)
+    commands = tmp_path / "commands.csv"
+    commands.write_text(
+        "time_s,x_mm,y_mm,z_mm,alpha_deg,beta_deg,gamma_deg\n"
+        + "".join(f"{t:.3f},-90,0,0,0,0,0\n" for t in np.arange(0, 2.0, 0.1))
+    )
+    seen = []
+    with server:
+        workflows.record_run(
+            tmp_path / "lab.h5",
+            "live",
+            server.url,
+            workflows.RecordOptions(platform_body="Body1", base_body="Body2", commands=str(commands)),
+            frames=300,
+            on_status=seen.append,
+            status_every_s=0.05,
+        )
+    checked = 0
+    for status in seen:
+        if status.frame is None:
+            continue
+        packet = session["frames"][status.frame - 1000]
+        # independent: the two bodies' positions (identity rotations in this stream), m
+        platform = np.array(struct.unpack_from("<3f", packet, 24), dtype=np.float32).astype(float)
+        base = np.array(struct.unpack_from("<3f", packet, 24 + 38), dtype=np.float32).astype(float)
+        expected = np.r_[(platform - base) * 1000.0 - [-90.0, 0.0, 0.0], 0.0, 0.0, 0.0]
+        np.testing.assert_allclose(status.error, expected, atol=1e-9)
+        checked += 1
+    assert checked >= 3
+    from metro.cli.record import status_line
+
+    assert "error vs commands x " in status_line(seen[-1])

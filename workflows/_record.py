@@ -130,6 +130,11 @@ class RecordStatus:
         Current platform-body pose in the instrument frame (mm, deg), NaN when not tracked.
     event : str or None
         ``"connection lost"``, ``"resumed"`` ... when this status reports one.
+    frame : int or None
+        Number of the last frame received (the one the pose and error are of).
+    error : numpy.ndarray (6,) or None
+        Measured minus commanded pose of the last frame (mm, deg), with ``--commands`` and a
+        base body (platform-to-base poses); NaN before the start or outside the commands.
     """
 
     elapsed_s: float
@@ -140,6 +145,8 @@ class RecordStatus:
     markers_per_body: dict[str, int] = field(default_factory=dict)
     platform_pose: np.ndarray | None = None
     event: str | None = None
+    frame: int | None = None
+    error: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -291,6 +298,13 @@ class _Live:
         self.trigger_id = next((k for k, v in self.bodies.items() if v == options.start_body), None)
         self.trigger_mm = options.start_threshold_mm
         self._trigger_origin: np.ndarray | None = None
+        self.base_id = next((k for k, v in self.bodies.items() if v == options.base_body), None)
+        self.commands = _read_commands(options.commands, None) if options.commands is not None else None
+        self.first_timestamp: float | None = None
+        # commanded time 0 in recorded time (s from the first frame): known at once, or at the trigger
+        self.start_s: float | None = options.start_at_s if options.start_body is None else None
+        if options.start_body is None and options.start_at_s is None:
+            self.start_s = 0.0
         self.events: list[str] = []  # start trigger seen, for the live view
 
     def add(self, frames) -> None:
@@ -301,6 +315,8 @@ class _Live:
                 self.last_number = frame.frame
             self.frames += 1
             self.last_frame = frame
+            if self.first_timestamp is None:
+                self.first_timestamp = frame.timestamp_s
             if self.trigger_id is not None:
                 self._watch_trigger(frame)
         if frames:
@@ -318,6 +334,7 @@ class _Live:
                 f"start: {self.bodies[self.trigger_id]!r} moved more than {self.trigger_mm:g} mm "
                 f"at frame {frame.frame}"
             )
+            self.start_s = frame.timestamp_s - (self.first_timestamp or frame.timestamp_s)
             self.trigger_id = None
 
     def status(self, event: str | None = None) -> RecordStatus:
@@ -347,6 +364,8 @@ class _Live:
                         "xyz", degrees=True
                     )
         return RecordStatus(
+            frame=None if frame is None else int(frame.frame),
+            error=None if frame is None else self._error(frame),
             elapsed_s=now - self.start,
             frames=self.frames,
             rate_hz=rate,
@@ -356,6 +375,30 @@ class _Live:
             platform_pose=pose,
             event=event,
         )
+
+    def _error(self, frame) -> np.ndarray | None:
+        """Measured platform-to-base minus commanded pose of ``frame`` (mm, deg); None without both."""
+        if self.commands is None or self.base_id is None or self.platform_id is None:
+            return None
+        from scipy.spatial.transform import Rotation
+
+        from metro.metrology import commanded_at
+
+        error = np.full(6, np.nan)
+        rows = [
+            np.nonzero((frame.body_id == i) & frame.body_valid)[0] for i in (self.base_id, self.platform_id)
+        ]
+        if self.start_s is None or not all(r.size for r in rows):
+            return error
+        b, p = rows[0][0], rows[1][0]
+        base = Rotation.from_quat(frame.body_quaternion_xyzw[b])
+        rotation = base.inv() * Rotation.from_quat(frame.body_quaternion_xyzw[p])
+        xyz = base.inv().apply(frame.body_position_m[p] - frame.body_position_m[b]) * 1000.0
+        measured = np.r_[xyz, rotation.as_euler("xyz", degrees=True)]
+        t = frame.timestamp_s - (self.first_timestamp or frame.timestamp_s) - self.start_s
+        error = measured - commanded_at(self.commands, np.array([t]))[0]
+        error[3:] = (error[3:] + 180.0) % 360.0 - 180.0
+        return error
 
 
 def _check_options(options: RecordOptions) -> None:
