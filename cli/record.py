@@ -36,6 +36,14 @@ def status_line(status) -> str:
             else f"error vs commands x {e[0]:+.3f} y {e[1]:+.3f} z {e[2]:+.3f} mm, "
             f"alpha {e[3]:+.4f} beta {e[4]:+.4f} gamma {e[5]:+.4f} deg"
         )
+    if status.predicted_max is not None:
+        m = status.predicted_max
+        parts.append(
+            "predicted by the model: waiting for the start or past the commands"
+            if m[0] != m[0]
+            else "predicted by the model for the next 1 s: max |x| {:.3f} |y| {:.3f} |z| {:.3f} mm, "
+            "|alpha| {:.4f} |beta| {:.4f} |gamma| {:.4f} deg".format(*m)
+        )
     return "record: " + "; ".join(parts)
 
 
@@ -126,6 +134,12 @@ class _LiveView:
     help="Explicit start: the commanded time 0 is S seconds after the first recorded frame.",
 )
 @click.option(
+    "--model",
+    type=click.Path(dir_okay=False),
+    help="Error model (metro train): the live view shows its predicted error along --commands for the "
+    "coming second.",
+)
+@click.option(
     "--reconnect",
     is_flag=True,
     help="On a lost connection, reconnect and resume; the gap is recorded as dropped frames.",
@@ -151,6 +165,7 @@ def record(
     start_body: str | None,
     start_mm: float,
     start_at_s: float | None,
+    model: str | None,
     reconnect: bool,
     replace: bool,
     recover: bool,
@@ -211,6 +226,7 @@ def record(
         start_body=start_body,
         start_threshold_mm=start_mm,
         start_at_s=start_at_s,
+        model=model,
     )
     stop = threading.Event()  # Ctrl-C stops the recording, which is then committed (not abandoned)
     previous = signal.signal(signal.SIGINT, lambda *_: stop.set())

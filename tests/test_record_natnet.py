@@ -842,3 +842,61 @@ def test_live_error_against_the_commands(tmp_path):
     from metro.cli.record import status_line
 
     assert "error vs commands x " in status_line(seen[-1])
+
+
+def test_live_prediction_of_a_model_for_the_coming_second(tmp_path):
+    from metro import models
+    from metro.models import ModelConfig, RunSeries, load_predictor, save_predictor
+
+    time_s = np.arange(200) / 100.0
+    commanded = np.zeros((200, 6))
+    commanded[:, 0] = -90.0 + 20.0 * np.sin(2 * np.pi * 0.5 * time_s)
+    error = np.zeros_like(commanded)
+    error[:, 0] = 0.3 + 0.01 * commanded[:, 0]
+    runs = [
+        RunSeries(
+            name=f"r{k}",
+            time_s=time_s,
+            commanded=commanded * (1 + 0.1 * k),
+            error=error,
+            valid=np.ones(200, bool),
+        )
+        for k in range(3)
+    ]
+    model = tmp_path / "model.pt"
+    save_predictor(models.train(runs, ModelConfig.for_kind("linear", epochs=6, lr_decay_epoch=4)), model)
+    commands = tmp_path / "commands.csv"
+    commands.write_text(
+        "time_s,x_mm,y_mm,z_mm,alpha_deg,beta_deg,gamma_deg\n"
+        + "".join(f"{t:.2f},{c[0]:.6f},0,0,0,0,0\n" for t, c in zip(time_s, commanded, strict=True))
+    )
+    server, _ = _synthetic_server(free_udp_port(), 300, 200.0)
+    seen = []
+    with server:
+        result = workflows.record_run(
+            tmp_path / "lab.h5",
+            "pred",
+            server.url,
+            workflows.RecordOptions(
+                platform_body="Body1", base_body="Body2", commands=str(commands), model=str(model)
+            ),
+            frames=300,
+            on_status=seen.append,
+            status_every_s=0.05,
+        )
+    assert result.prediction_s is not None
+    assert result.prediction_s > 0
+    predicted = load_predictor(model).predict(time_s, commanded)  # along the commands as stored (6 decimals)
+    checked = 0
+    for status in seen:
+        if status.frame is None:
+            continue
+        t = (status.frame - 1000) / 200.0  # the synthetic stream's timestamps, from its first frame
+        ahead = (time_s >= t - 1e-9) & (time_s <= t + 1.0 + 1e-9)
+        np.testing.assert_allclose(status.predicted_max, np.abs(predicted[ahead]).max(axis=0), atol=1e-6)
+        checked += 1
+    assert checked >= 3
+    from metro.cli.record import status_line
+
+    assert "predicted by the model for the next 1 s: max |x| " in status_line(seen[-1])
+    assert "error vs commands" in status_line(seen[-1])  # measured and predicted shown apart

@@ -40,6 +40,8 @@ from ._provenance import run_provenance
 
 #: seconds without a frame after which the connection counts as lost
 LOSS_AFTER_S = 0.5
+#: seconds of commanded trajectory ahead over which the live view shows the model's prediction
+PREDICTION_WINDOW_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,9 @@ class RecordOptions:
     start_threshold_mm : float
     start_at_s : float or None
         Explicit start: the commanded time 0 is this recorded time (s from the first frame).
+    model : str or None
+        Error-model checkpoint: the live view shows its predicted error along the commands
+        for the coming second (the prediction, never mixed with the measurement, is not stored).
     """
 
     markers: tuple[str, ...] = ()
@@ -76,6 +81,7 @@ class RecordOptions:
     start_body: str | None = None
     start_threshold_mm: float = 0.5
     start_at_s: float | None = None
+    model: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON form (stored in the spool's session)."""
@@ -90,6 +96,7 @@ class RecordOptions:
             "start_body": self.start_body,
             "start_threshold_mm": self.start_threshold_mm,
             "start_at_s": self.start_at_s,
+            "model": self.model,
         }
 
     @classmethod
@@ -106,6 +113,7 @@ class RecordOptions:
             start_body=values.get("start_body"),
             start_threshold_mm=float(values.get("start_threshold_mm", 0.5)),
             start_at_s=values.get("start_at_s"),
+            model=values.get("model"),
         )
 
 
@@ -135,6 +143,9 @@ class RecordStatus:
     error : numpy.ndarray (6,) or None
         Measured minus commanded pose of the last frame (mm, deg), with ``--commands`` and a
         base body (platform-to-base poses); NaN before the start or outside the commands.
+    predicted_max : numpy.ndarray (6,) or None
+        With a model: the largest predicted error magnitude per DOF along the commands over
+        the coming :data:`PREDICTION_WINDOW_S` (mm, deg); NaN before the start.
     """
 
     elapsed_s: float
@@ -147,6 +158,7 @@ class RecordStatus:
     event: str | None = None
     frame: int | None = None
     error: np.ndarray | None = None
+    predicted_max: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -181,6 +193,9 @@ class RecordResult:
     pose : PoseRunResult or None
     start : dict or None
         The start trigger found (:func:`start_trigger`).
+    prediction_s : float or None
+        Seconds the model took to predict the error along the whole commanded trajectory
+        (done once before recording; the live view then looks the coming window up).
     store_latency_s : numpy.ndarray or None
         Seconds from each frame's arrival to its chunk being on disk (None for a recovered spool).
     """
@@ -204,6 +219,7 @@ class RecordResult:
     pose: PoseRunResult | None = None
     store_latency_s: np.ndarray | None = None
     start: dict[str, Any] | None = None
+    prediction_s: float | None = None
 
     def summary(self) -> str:
         """One line: what was kept, with units."""
@@ -305,6 +321,15 @@ class _Live:
         self.start_s: float | None = options.start_at_s if options.start_body is None else None
         if options.start_body is None and options.start_at_s is None:
             self.start_s = 0.0
+        self.predicted: np.ndarray | None = None
+        self.prediction_s: float | None = None
+        if options.model is not None and self.commands is not None:
+            from metro.models import load_predictor
+
+            predictor = load_predictor(options.model)
+            began = time.perf_counter()
+            self.predicted = predictor.predict(self.commands.time_s, self.commands.poses)
+            self.prediction_s = time.perf_counter() - began
         self.events: list[str] = []  # start trigger seen, for the live view
 
     def add(self, frames) -> None:
@@ -334,7 +359,7 @@ class _Live:
                 f"start: {self.bodies[self.trigger_id]!r} moved more than {self.trigger_mm:g} mm "
                 f"at frame {frame.frame}"
             )
-            self.start_s = frame.timestamp_s - (self.first_timestamp or frame.timestamp_s)
+            self.start_s = frame.timestamp_s - self._first(frame)
             self.trigger_id = None
 
     def status(self, event: str | None = None) -> RecordStatus:
@@ -366,6 +391,7 @@ class _Live:
         return RecordStatus(
             frame=None if frame is None else int(frame.frame),
             error=None if frame is None else self._error(frame),
+            predicted_max=None if frame is None else self._predicted(frame),
             elapsed_s=now - self.start,
             frames=self.frames,
             rate_hz=rate,
@@ -375,6 +401,22 @@ class _Live:
             platform_pose=pose,
             event=event,
         )
+
+    def _first(self, frame) -> float:
+        """Timestamp of the first frame (``frame``'s own before any was added)."""
+        return frame.timestamp_s if self.first_timestamp is None else self.first_timestamp
+
+    def _predicted(self, frame) -> np.ndarray | None:
+        """Largest predicted error magnitude per DOF over the coming window (mm, deg)."""
+        if self.predicted is None or self.commands is None:
+            return None
+        if self.start_s is None:
+            return np.full(6, np.nan)
+        t = frame.timestamp_s - self._first(frame) - self.start_s
+        ahead = (self.commands.time_s >= t) & (self.commands.time_s <= t + PREDICTION_WINDOW_S)
+        if not ahead.any():
+            return np.full(6, np.nan)
+        return np.abs(self.predicted[ahead]).max(axis=0)
 
     def _error(self, frame) -> np.ndarray | None:
         """Measured platform-to-base minus commanded pose of ``frame`` (mm, deg); None without both."""
@@ -395,7 +437,7 @@ class _Live:
         rotation = base.inv() * Rotation.from_quat(frame.body_quaternion_xyzw[p])
         xyz = base.inv().apply(frame.body_position_m[p] - frame.body_position_m[b]) * 1000.0
         measured = np.r_[xyz, rotation.as_euler("xyz", degrees=True)]
-        t = frame.timestamp_s - (self.first_timestamp or frame.timestamp_s) - self.start_s
+        t = frame.timestamp_s - self._first(frame) - self.start_s
         error = measured - commanded_at(self.commands, np.array([t]))[0]
         error[3:] = (error[3:] + 180.0) % 360.0 - 180.0
         return error
@@ -410,6 +452,12 @@ def _check_options(options: RecordOptions) -> None:
         StewartPlatform.from_toml(options.robot)  # refuse a bad robot before recording
     if options.commands is not None:
         _read_commands(options.commands, None)
+    if options.model is not None:
+        from metro.models import load_predictor
+
+        if options.commands is None:
+            raise MetrologyError("a model's live prediction needs the commanded trajectory")
+        load_predictor(options.model)  # refuse a bad checkpoint before recording
 
 
 def record_run(
@@ -493,7 +541,7 @@ def record_run(
     result = commit_recording(
         campaign, spool.folder, stopped=stopped if isinstance(stopped, str) else "interrupted"
     )
-    result = dataclasses.replace(result, store_latency_s=spool.latencies_s())
+    result = dataclasses.replace(result, store_latency_s=spool.latencies_s(), prediction_s=live.prediction_s)
     if stopped is KeyboardInterrupt:
         raise RecordInterrupted(result)
     if stopped == "connection lost":
