@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.metro-installed
 export MPLBACKEND := Agg
 
-.PHONY: demo test test-all bench lint docs setup clean
+.PHONY: demo test test-all tour bench lint docs setup clean
 
 setup: $(STAMP)
 
@@ -19,7 +19,11 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -m "not slow" -q
+	$(PY) -m pytest -m "not slow" -q --durations=15
+
+# the README's CLI tour as written, twice, in a fresh copy of the repository (CI runs it)
+tour: $(STAMP)
+	$(PY) tools/readme_tour.py
 
 test-all: $(STAMP)
 	$(VENV)/bin/ruff check .
