@@ -131,9 +131,8 @@ def test_sigint_right_after_ingest_stored_the_run_says_so(data, work):
 
 @pytest.mark.parametrize("when", [pytest.param("open:c.h5", marks=pytest.mark.slow), "tmp"])
 def test_sigint_during_pose(data, work, when):
-    assert subprocess.run([*METRO, "ingest", str(data["big"]), "-o", str(work), "--run", "big", "--layout",
-                           str(data["layout"])], env={**os.environ, "PYTHONPATH": str(REPO)},
-                          capture_output=True, check=False).returncode == 0
+    # the run to pose is ingested in this process (what `metro ingest` calls); only the pose is interrupted
+    workflows.ingest_run(work, [data["big"]], "big", layout=data["layout"])
     before = sha(work)
     rc, _, err = interrupt(["pose", work.name, "--run", "big"], work.parent, when, work)
     check_unchanged_or_stored(rc, err, work, before, "big")

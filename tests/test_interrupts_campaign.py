@@ -42,6 +42,16 @@ def reference(tmp_path_factory):
     return manifest, clean
 
 
+@pytest.fixture(scope="module")
+def linear_reference(tmp_path_factory):
+    """The same mini campaign with its linear model (a Ctrl-C while the pool starts needs no long train)."""
+    folder = tmp_path_factory.mktemp("campaign_linear")
+    manifest = make_campaign(folder / "c", report=True)
+    clean = folder / "clean"
+    assert run_campaign(manifest, clean).ok
+    return manifest, clean
+
+
 def _records(out: Path) -> dict:
     try:
         return json.loads((out / "state.json").read_text(encoding="utf-8"))["records"]
@@ -136,9 +146,9 @@ def _trials(reference, tmp_path: Path, point: str, jobs: int, trials: int, seed:
         _resume_gives_the_uninterrupted_result(manifest, clean, out, jobs)
 
 
-def test_ctrl_c_while_the_pool_starts_is_one_line_and_resumes(reference, tmp_path):
+def test_ctrl_c_while_the_pool_starts_is_one_line_and_resumes(linear_reference, tmp_path):
     # The pool of two starts its fork server and workers just then: no worker's traceback.
-    _trials(reference, tmp_path, "ingest", jobs=2, trials=2, seed=1)
+    _trials(linear_reference, tmp_path, "ingest", jobs=2, trials=2, seed=1)
 
 
 @pytest.mark.slow
