@@ -60,3 +60,14 @@ def test_make_demo_runs_the_sample_manifest_the_tour_names():
 
     assert SAMPLE_MANIFEST.resolve() == (REPO / "sample_data" / "campaign" / "campaign.toml").resolve()
     assert "metro campaign run sample_data/campaign/campaign.toml" in README
+
+
+def test_the_shipped_specification_reads_with_path_and_pose_limits():
+    # the tour's `metro annotate --spec sample_data/specs/lab_hexapod.toml`: limits on the path
+    # characteristics its trajectory runs assess, and on pose characteristics they cannot assess
+    from metro.reports import Specification
+
+    spec = Specification.from_toml(REPO / "sample_data" / "specs" / "lab_hexapod.toml")
+    assert {"AT_p_mm", "RT_p_mm"} <= set(spec.limits)
+    assert {"AP_p_mm", "RP_l_mm"} <= set(spec.limits)
+    assert spec.rule == "guarded"
