@@ -2,12 +2,14 @@
 
 The tour is the ``sh`` block under the ``## CLI tour`` heading of README.md, read from the
 README itself (never a copy).  It is written to run from the repository root, so the fresh
-folder is a copy of the repository's files (what ``git ls-files`` lists, as they are in the
-working tree, i.e. what a fresh clone holds, plus uncommitted edits) with ``.venv`` linked to
-the repository's virtual environment; the tour writes its ``out/`` there.  Each pass runs the
+folder is a copy of the repository's files (what a fresh clone holds: the files ``git
+ls-files`` lists, tracked and untracked-not-ignored, as they are in the working tree; links
+stay links) with ``.venv`` linked to the repository's virtual environment, and the copy's own
+code on ``PYTHONPATH``; no ``out/`` is copied, the tour writes its own.  Each pass runs the
 block verbatim with ``bash`` (``set -euo pipefail``, ``.venv/bin`` first on ``PATH``, every
 command echoed).  The second pass runs in the same folder, over the first one's outputs: the
-tour must be repeatable.
+tour must be repeatable.  A pass fails when it writes a file outside ``out/`` (the README says
+every file lands there).
 
 Usage::
 
@@ -54,7 +56,8 @@ def _repository_files(root: Path) -> list[str]:
         ["git", "-C", str(root), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
         check=True, capture_output=True,
     ).stdout.decode()
-    return [name for name in listed.split("\0") if name and (root / name).is_file()]
+    names = [name for name in listed.split("\0") if name]
+    return [name for name in names if (root / name).is_file() or (root / name).is_symlink()]
 
 
 def fresh_copy(root: Path, folder: Path) -> None:
@@ -62,7 +65,10 @@ def fresh_copy(root: Path, folder: Path) -> None:
     for name in _repository_files(root):
         target = folder / name
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(root / name, target)
+        if (root / name).is_symlink():  # e.g. src/metro/<package> -> ../../<package>: kept a link
+            target.symlink_to(os.readlink(root / name))
+        else:
+            shutil.copy2(root / name, target)
     venv = root / ".venv"
     if not venv.exists():  # a worktree without its own: the environment running this script
         venv = Path(sys.prefix)
@@ -84,8 +90,10 @@ def run_pass(block: str, folder: Path, number: int) -> int:
     """Run the tour block once in ``folder``; the exit status of bash."""
     env = dict(os.environ)
     env["PATH"] = f"{folder / '.venv' / 'bin'}{os.pathsep}{env.get('PATH', '')}"
-    # the copy's code runs (as in a fresh clone), whatever the venv's editable install names
-    env["PYTHONPATH"] = str(folder)
+    # the copy's code runs (as in a fresh clone), whatever the venv's editable install names:
+    # the import root is src/ where the package links its folders from there, else the top
+    source = folder / "src"
+    env["PYTHONPATH"] = str(source if (source / "metro").is_dir() else folder)
     env.setdefault("MPLBACKEND", "Agg")
     env["PS4"] = f"+ [tour pass {number}] "
     script = "set -euo pipefail\nset -x\n" + block
