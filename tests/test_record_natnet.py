@@ -355,9 +355,11 @@ def _check_run(campaign: Path, run: str, sent_frames: list[int]) -> None:
     for number in expected:
         ref = _read_frame_v3(split_packet(SESSION["frames"][number - 162734])[1])
         for m in ref["labeled"]:
-            if m["params"] & 1:
+            # occluded markers are missing; unlabelled ones (model 0) are no targets, as in a
+            # Motive CSV ingest
+            if m["params"] & 1 or m["model"] == 0:
                 continue
-            name = f"Unlabeled:{m['marker']}" if m["model"] == 0 else f"RaceQuad:Marker{m['marker']}"
+            name = f"RaceQuad:Marker{m['marker']}"
             rows.append(
                 (
                     number,
@@ -620,7 +622,7 @@ def test_cli_record_prints_what_it_kept_and_plain_status_lines(tmp_path):
     assert result.exit_code == 0, result.output
     assert "run 'r1': 300 frames (162734-163034" in result.output
     assert (
-        "1 dropped frame(s) in 1 gap(s); 6 targets, 1800 target rows; stored targets, poses" in result.output
+        "1 dropped frame(s) in 1 gap(s); 5 targets, 1500 target rows; stored targets, poses" in result.output
     )
     again = CliRunner().invoke(
         metro, ["record", str(campaign), "--run", "r1", "--source", server.url, "--frames", "10"]

@@ -110,7 +110,8 @@ def index_frames(contents: SpoolContents) -> FrameIndex:
 
 def _selected(names: np.ndarray, markers: Sequence[str] | None, bodies: Sequence[str] | None) -> np.ndarray:
     if not markers and not bodies:
-        return np.ones(names.shape[0], dtype=bool)
+        # as the Motive CSV reader: an unlabelled marker is no target unless asked for by name
+        return np.array([not str(n).startswith("Unlabeled:") for n in names], dtype=bool)
     patterns = list(markers or ()) + [f"{b}:*" for b in bodies or ()]
     return np.array([any(fnmatch.fnmatchcase(n, p) for p in patterns) for n in names], dtype=bool)
 
@@ -129,7 +130,9 @@ def recorded_targets(
     contents : SpoolContents
     index : FrameIndex
     markers : sequence of str, optional
-        Marker names or shell patterns (``Platform:*``) to keep.
+        Marker names or shell patterns (``Platform:*``) to keep; without ``markers`` and
+        ``bodies``, every labelled marker (unlabelled ones, ``Unlabeled:<id>``, only by name
+        or pattern, as a Motive CSV ingest leaves them out).
     bodies : sequence of str, optional
         Rigid bodies whose markers to keep.
 
