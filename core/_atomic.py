@@ -13,6 +13,7 @@ said to be stored survives a power cut (the old or the new file, never an empty 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import errno
 import os
 import secrets
@@ -34,6 +35,8 @@ class OutputError(MetroError):
 _COMMITTED: list[Path] = []
 #: set by :func:`note_interrupt`: no further output is committed
 _INTERRUPTED = threading.Event()
+#: staging folders of this process's open :func:`atomic_directory` blocks (resolved paths)
+_STAGING: set[Path] = set()
 
 
 def note_interrupt() -> None:
@@ -250,6 +253,36 @@ def _fsync_path(path: Path, directory: bool = False) -> None:
         os.close(fd)
 
 
+def _syncfs() -> object:
+    """Return libc's ``syncfs`` (Linux), or None where there is none."""
+    try:
+        return ctypes.CDLL(None, use_errno=True).syncfs
+    except (OSError, AttributeError):
+        return None
+
+
+_SYNCFS = _syncfs()
+
+
+def _flush_files(folder: Path) -> None:
+    """Flush the data of every file under a staging ``folder`` to the disk.
+
+    One ``syncfs`` of the folder's file system where the platform has it (Linux): a
+    staging folder of 60,000 per-epoch files is flushed in one call instead of 60,000
+    ``fsync`` calls (about 5 ms each on a busy disk); elsewhere each file is flushed.
+    """
+    if _SYNCFS is not None:
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            if _SYNCFS(fd) == 0:
+                return
+        finally:
+            os.close(fd)
+    for entry in sorted(folder.rglob("*")):
+        if entry.is_file() and not entry.is_symlink():
+            _fsync_path(entry)
+
+
 def _fsync_tree(path: Path) -> None:
     """Flush a written temporary to the disk: a file, or every file and folder under a folder."""
     if not path.is_dir():
@@ -267,9 +300,24 @@ def _is_disk_full(exc: BaseException) -> bool:
     return isinstance(exc, (OSError, RuntimeError)) and "No space left on device" in str(exc)
 
 
+def _staged(final: Path) -> bool:
+    """Tell whether ``final`` lies in a staging folder of this process's :func:`atomic_directory`."""
+    if not _STAGING:
+        return False
+    name = os.fspath(final)
+    return any(name.startswith(os.fspath(folder) + os.sep) for folder in tuple(_STAGING))
+
+
 def _commit(tmp: Path, final: Path, mode: int | None) -> None:
     if _INTERRUPTED.is_set():
         raise KeyboardInterrupt
+    if _staged(final):
+        # inside a staging folder the folder's own commit flushes every file and records the
+        # output; a file here needs only its name (one rename, no fsync, no record)
+        if mode is not None and not tmp.is_dir():
+            os.chmod(tmp, mode)
+        os.replace(tmp, final)
+        return
     # durable, not only atomic: the data is on the disk before the name points at it, and the
     # rename is on the disk before the command says "stored" (a power cut leaves old or new)
     _fsync_tree(tmp)
@@ -293,7 +341,11 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     :class:`OutputError` ("No space left on device; <path> unchanged"). Temporaries
     of ``path`` left by killed processes are removed first. On success the sequence is
     write → ``fsync`` (temporary) → rename → ``fsync`` (folder): once the block is left,
-    the new file is on the disk.
+    the new file is on the disk. A ``path`` inside the staging folder of an open
+    :func:`atomic_directory` of this process is only renamed into place: that folder was
+    made empty by this process (no stale temporaries to look for) and its commit flushes
+    every file, so writing N files there costs N renames, not N folder listings and 3N
+    flushes.
 
     Parameters
     ----------
@@ -323,7 +375,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     final = output_path(path)
     mode = _check_writable(final, path)
     final.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(final)
+    if not _staged(final):
+        remove_stale_temporaries(final)
     tmp = _temporary_name(final)
     try:
         yield tmp
@@ -365,17 +418,17 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     final = output_path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(final)
+    if not _staged(final):
+        remove_stale_temporaries(final)
     staging = _temporary_name(final)
     staging.mkdir()
+    _STAGING.add(staging)
     try:
         yield staging
         if _INTERRUPTED.is_set():
             raise KeyboardInterrupt
         final.mkdir(exist_ok=True)
-        for entry in sorted(staging.rglob("*")):
-            if entry.is_file() and not entry.is_symlink():
-                _fsync_path(entry)  # each file's data, before its name moves
+        _flush_files(staging)  # every file's data, before its name moves
         folders = {final}
         with interrupts_deferred():
             for entry in sorted(staging.rglob("*")):
@@ -394,4 +447,5 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
             raise OutputError(f"No space left on device; {path} unchanged") from None
         raise
     finally:
+        _STAGING.discard(staging)
         shutil.rmtree(staging, ignore_errors=True)

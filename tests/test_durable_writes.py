@@ -45,7 +45,37 @@ def test_an_output_is_written_then_fsynced_then_renamed_then_its_folder_fsynced(
 
 
 @pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names descriptors through /proc")
+def test_a_folder_of_outputs_syncs_its_file_system_once_before_and_each_folder_after(tmp_path, monkeypatch):
+    """Where libc has syncfs (Linux), the staged files are flushed by one call, not one per file."""
+    if core._atomic._SYNCFS is None:
+        pytest.skip("no syncfs on this platform (the per-file flush is tested below)")
+    calls = _record_calls(monkeypatch)
+    syncfs = core._atomic._SYNCFS
+
+    def recorded_syncfs(fd):
+        calls.append(("syncfs", os.readlink(f"/proc/self/fd/{fd}")))
+        return syncfs(fd)
+
+    monkeypatch.setattr(core._atomic, "_SYNCFS", recorded_syncfs)
+    out = tmp_path / "report"
+    with core.atomic_directory(out) as staging:
+        (staging / "report.html").write_text("<html/>", encoding="utf-8")
+        (staging / "figures").mkdir()
+        (staging / "figures" / "a.png").write_bytes(b"png")
+        with core.atomic_path(staging / "figures" / "b.png") as tmp:  # staged: renamed only
+            tmp.write_bytes(b"png")
+    kinds = [kind for kind, _ in calls]
+    assert kinds == ["replace", "syncfs", "replace", "replace", "replace", "fsync", "fsync", "fsync"]
+    assert calls[1][1].startswith(str(tmp_path / ".report."))  # the staging folder's file system
+    assert [p for _, p in calls[5:]] == [str(out / "figures"), str(out), str(tmp_path)]
+    assert (out / "figures" / "a.png").read_bytes() == b"png"
+    assert (out / "figures" / "b.png").read_bytes() == b"png"
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names descriptors through /proc")
 def test_a_folder_of_outputs_syncs_each_file_before_and_each_folder_after(tmp_path, monkeypatch):
+    """Without syncfs, each staged file is flushed before the renames."""
+    monkeypatch.setattr(core._atomic, "_SYNCFS", None)
     calls = _record_calls(monkeypatch)
     out = tmp_path / "report"
     with core.atomic_directory(out) as staging:

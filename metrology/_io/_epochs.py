@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from metro.core import atomic_path
+
 from .._exceptions import IngestError
 from ._points import _looks_like_data, resolve_length_unit, row_problem
 from ._sniff import (
@@ -45,7 +47,6 @@ from ._sniff import (
 )
 from ._table import TargetTable
 from ._validate import build_table
-from ._writers import write_text_atomic
 
 _TIME_IN_NAME = re.compile(r"(?:^|[_\-. ])t(?:ime)?[=_]?(\d+(?:[.p]\d+)?)s?(?=$|[_\-. ])", re.IGNORECASE)
 _LAST_INTEGER = re.compile(r"(\d+)(?!.*\d)")
@@ -346,11 +347,16 @@ def write_points_per_epoch(table: TargetTable, out_dir: str | os.PathLike[str], 
     ends = np.r_[starts[1:], frame.shape[0]]
     written = []
     time_s = data["time_s"].to_numpy()
+    # the rows are formatted once for the whole table (one C-level to_csv), then cut per epoch:
+    # a call per epoch cost ~2 ms of pandas overhead, most of a 60,000-epoch export
+    rows = data[columns].to_csv(sep=" ", header=False, index=False, float_format=f"%.{digits}f",
+                                na_rep="", lineterminator="\n").split("\n")
     for start, end in zip(starts, ends, strict=True):  # one file per epoch: the loop is over files
         number = int(frame[start])
         path = out_dir / f"{stem}_{number:06d}.txt"
         lines = ["# metro points-per-epoch export", f"# Epoch: {number}",
-                 f"# Time [s]: {time_s[start]:.{digits}f}", "# Units: mm", header]
-        write_text_atomic(path, lines, data.iloc[start:end][columns], delimiter=" ", digits=digits)
+                 f"# Time [s]: {time_s[start]:.{digits}f}", "# Units: mm", header, *rows[start:end], ""]
+        with atomic_path(path) as tmp:
+            tmp.write_text("\n".join(lines), encoding="utf-8", newline="\n")
         written.append(path)
     return written
