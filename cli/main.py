@@ -1,8 +1,9 @@
 """The ``metro`` click group.
 
 Commands are loaded lazily from one module each (``cli/<command>.py``), and each
-command imports the heavy libraries (torch, open3d, matplotlib) inside its body,
-so ``metro --help`` and ``metro <command> --help`` stay fast.
+command imports the library packages inside its body, so ``metro --help`` and
+``metro <command> --help`` import click only (not even numpy: ``metro.core`` is
+imported when a command runs, or for ``--version``).
 """
 
 from __future__ import annotations
@@ -12,8 +13,6 @@ import os
 import sys
 
 import click
-
-from metro.core import MetroError, software_version
 
 from . import _guard
 from ._lazy import LazyGroup
@@ -49,6 +48,8 @@ class _MetroGroup(LazyGroup):
         return None if command is None else _guard.prepare(command, (cmd_name,))
 
     def invoke(self, ctx: click.Context) -> object:
+        from metro.core import MetroError
+
         debug = bool(ctx.params.get("debug"))
         try:
             result = super().invoke(ctx)
@@ -87,8 +88,18 @@ class _MetroGroup(LazyGroup):
                 f"for the traceback") from exc
 
 
+def _show_version(ctx: click.Context, param: click.Parameter, value: bool) -> None:  # noqa: ARG001
+    if not value or ctx.resilient_parsing:
+        return
+    from metro.core import software_version
+
+    click.echo(f"metro, version {software_version()}")
+    ctx.exit()
+
+
 @click.group(cls=_MetroGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(software_version(), "--version", prog_name="metro")
+@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_show_version,
+              help="Show the version and exit.")
 @click.option("--debug", is_flag=True, help="Show full tracebacks instead of one-line errors.")
 def metro(debug: bool) -> None:  # noqa: ARG001 - read by _MetroGroup.invoke
     """metro: metrology of 6-DOF parallel robots (6-UPS Stewart platforms).

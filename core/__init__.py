@@ -25,6 +25,7 @@ from ._atomic import (
 )
 from ._exceptions import MetroError
 from ._hashing import file_sha256
+from ._lazy import lazy_exports
 from ._poses import (
     POSE_COLUMNS,
     POSE_UNIT_ATTR,
@@ -60,6 +61,7 @@ __all__ = [
     "euler_rate_matrices",
     "file_sha256",
     "kabsch",
+    "lazy_exports",
     "matrices_from_poses",
     "poses_from_matrices",
     "rotation_matrices",

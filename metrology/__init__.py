@@ -1,7 +1,13 @@
 """Photogrammetry readers and writers, circle fits, frames, pose series with uncertainty, campaign HDF5.
 
 No workflow lives here: reading files into a campaign run is :mod:`workflows`.
+
+The readers and writers (``metrology._io``: :class:`TargetTable`, ``read_*``, ``write_*``,
+:data:`FORMATS` ...) need pandas; they are loaded on first use (``core.lazy_exports``),
+so reading a campaign (``metro info``, reports) does not import pandas.
 """
+
+from metro.core import lazy_exports
 
 from ._campaign import (
     COVARIANCE_UNIT,
@@ -25,16 +31,30 @@ from ._commands import (
 from ._exceptions import CampaignError, GeometryError, IngestError, MetrologyError
 from ._frames import poses_from_targets
 from ._instrument_poses import INSTRUMENT_FLAG_REASONS, InstrumentPoses, pose_series_from_bodies, select_body
-from ._io import *  # noqa: F403 - the readers/writers API is owned by metrology/_io
-from ._io import __all__ as _io_all
 from ._lock import CampaignBusyError, CampaignBusyWarning, campaign_write_lock, set_wait_policy
 from ._pose import FLAG_REASONS, INVALID_FLAGS, SUSPECT_FLAGS, PoseOptions, PoseSeries, derive_poses
 from ._refinement import REFINEMENT_GROUP, RefinementStep, refinement_history
 from ._registration import MIN_REGISTRATION_FRAMES, Registration, register_to_robot
 from ._uncertainty import COVERAGE_FACTOR, InstrumentModel, expanded_uncertainty, instrument_from_assumption
 
+#: the public names of ``metrology._io`` (readers and writers; loaded with pandas on first use)
+_IO_NAMES: tuple[str, ...] = (
+    "ALL_FORMATS", "BASE_BODY", "EXPORT_NAMES", "FORMATS", "PLATFORM_BODY", "POSE_FORMATS",
+    "TARGET_FORMATS", "TARGET_COLUMNS", "TargetArrays", "TargetTable", "assign_target_ids",
+    "bodies_from_simulation", "detect_format", "read_c3d", "read_instrument_poses", "read_optitrack_csv",
+    "read_optitrack_poses", "read_points", "read_points_per_epoch", "read_qualisys_6d_tsv",
+    "read_qualisys_tsv", "read_targets", "read_tracker_commands", "read_tracker_csv", "read_tracker_poses",
+    "read_vicon_csv", "table_from_simulation", "write_c3d", "write_optitrack_csv", "write_points_csv",
+    "write_points_per_epoch", "write_qualisys_6d_tsv", "write_qualisys_tsv", "write_tracker_csv",
+    "write_simulated_run", "write_vicon_csv",
+)
+
+# any name not defined above comes from the readers/writers (tests/test_cold_start.py checks
+# that _IO_NAMES lists all of metrology._io.__all__)
+__getattr__, __dir__ = lazy_exports(__name__, {}, fallback="._io", listed=_IO_NAMES)
+
 __all__ = [
-    *_io_all,
+    *_IO_NAMES,
     "COVARIANCE_UNIT",
     "COVERAGE_FACTOR",
     "FLAG_REASONS",

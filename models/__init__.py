@@ -5,10 +5,20 @@ Reading campaigns and files is the job of :mod:`workflows`; models never imports
 >>> from metro.models import ModelConfig
 >>> ModelConfig.for_kind("cnn-gru").gru_units
 6
+
+Torch is imported in this one place, and only when it is needed: the names of
+:data:`_NEEDS_TORCH` (the network, training, the predictor and its checkpoints) are
+loaded from their modules on first use (``core.lazy_exports``: a module ``__getattr__``,
+PEP 562). Importing ``metro.models`` (and so ``metro.workflows``, ``metro.reports`` ...)
+costs no torch import (about 3 s), so commands that load or train no model start fast; code that
+needs a model writes ``models.load_predictor(...)`` / ``models.train(...)`` at the
+call, never ``from metro.models import train`` at module level (tests/test_cold_start.py
+checks which commands import torch).
 """
 
+from metro.core import lazy_exports
+
 from ._baselines import LinearBase
-from ._checkpoint import SCHEMA, SCHEMA_VERSION, load_predictor, save_predictor
 from ._compensation import (
     COMPENSATION_METHODS,
     DUAL_LOOP_FORMS,
@@ -36,8 +46,6 @@ from ._dataset import (
 from ._evaluate import EvaluationResult, RunEvaluation, Scores, evaluate
 from ._exceptions import ModelError
 from ._io import training_summary, write_metrics_json
-from ._nets import SequenceNet
-from ._predictor import Predictor, TrainingHistory
 from ._refine import (
     REFINE_STATUSES,
     ErrorStats,
@@ -50,7 +58,24 @@ from ._refine import (
     pose_fingerprint,
     refine_command,
 )
-from ._train import fit_network, library_versions, resolve_device, train
+
+#: name -> module of the names that import torch (loaded on first use, core.lazy_exports)
+_NEEDS_TORCH: dict[str, str] = {
+    "SequenceNet": "._nets",
+    "Predictor": "._predictor",
+    "TrainingHistory": "._predictor",
+    "SCHEMA": "._checkpoint",
+    "SCHEMA_VERSION": "._checkpoint",
+    "load_predictor": "._checkpoint",
+    "save_predictor": "._checkpoint",
+    "fit_network": "._train",
+    "library_versions": "._train",
+    "resolve_device": "._train",
+    "train": "._train",
+}
+
+
+__getattr__, __dir__ = lazy_exports(__name__, _NEEDS_TORCH)
 
 __all__ = [
     "write_metrics_json",

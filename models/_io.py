@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from metro.core import atomic_path
 
 from ._evaluate import EvaluationResult
-from ._predictor import Predictor
+
+if TYPE_CHECKING:  # the predictor needs torch (models/__init__.py loads it on first use)
+    from ._predictor import Predictor
 
 
 def write_metrics_json(result: EvaluationResult, path: str | Path) -> Path:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from metro import models
 from metro.kinematics import StewartPlatform, Trajectory
 from metro.models import (
     CompensationConfig,
@@ -11,7 +12,6 @@ from metro.models import (
     CompensationResult,
     check_within_stroke,
     compensate,
-    load_predictor,
 )
 
 
@@ -56,12 +56,12 @@ def compensate_files(model_or_robot: str | Path, trajectory_path: str | Path, me
         if method in ("calibrated", "calibrated+residual"):
             raise CompensationError(f"{source}: method {method} needs a calibrated robot TOML as "
                                     f"MODEL_OR_ROBOT")
-        model = load_predictor(source)
+        model = models.load_predictor(source)
     if residual_model is not None:
         if method != "calibrated+residual":
             raise CompensationError(f"{residual_model}: a residual model is only used by the method "
                                     "calibrated+residual")
-        model = load_predictor(residual_model)
+        model = models.load_predictor(residual_model)
     if calibrated is not None and robot is None:
         raise CompensationError(f"{source}: a calibrated robot needs the nominal robot TOML too")
     if robot is not None:

@@ -11,8 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from metro import models
 from metro.kinematics import Trajectory
-from metro.models import ModelError, RunSeries, load_predictor
+from metro.models import ModelError, RunSeries
 
 
 def parse_run_list(text: str, what: str = "runs") -> list[str]:
@@ -120,7 +121,7 @@ def predict_trajectory_csv(model: str | Path, trajectory: str | Path, output: st
     -------
     Path
     """
-    predictor = load_predictor(model)
+    predictor = models.load_predictor(model)
     commanded = Trajectory.from_csv(trajectory)
     predicted = predictor.predict(commanded.time_s, commanded.poses)
     Trajectory(time_s=commanded.time_s, poses=predicted).to_csv(output)
