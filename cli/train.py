@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Bar
+
 # Mirrors models.MODEL_KINDS (kept here so `metro train --help` does not import torch).
 _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
 
@@ -41,7 +43,9 @@ _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
               help="Chronological tail of each training run used for validation [0.4 = 3:2].")
 @click.option("--early-stopping", "early_stopping_patience", type=int,
               help="Stop after N epochs without a better validation loss [0 = off].")
-@click.option("--progress/--no-progress", default=True, show_default=True, help="Show a progress bar.")
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Show progress on stderr: epoch k/N, losses, elapsed, ETA (a line every few "
+                   "seconds when not on a terminal).")
 def train(campaign: str, runs: str, kind: str | None, output: str, config_path: str | None, seed: int,
           progress: bool, **options: object) -> None:
     """Train an error predictor (measured − commanded pose) on runs of CAMPAIGN.
@@ -59,7 +63,23 @@ def train(campaign: str, runs: str, kind: str | None, output: str, config_path: 
         overrides["kind"] = kind
     config = models.config_from_sources(config_path, overrides)
     series = workflows.read_runs(campaign, workflows.parse_run_list(runs, "--runs"))
-    predictor = models.train(series, config, seed=seed, progress=progress)
+    with Bar(f"train {config.kind}", config.epochs if config.has_network else 0, "epoch",
+             enabled=progress) as bar:
+        predictor = models.train(series, config, seed=seed, progress=_Progress(bar))
     path = models.save_predictor(predictor, output)
     click.echo(models.training_summary(predictor))
     click.echo(f"wrote {path}")
+
+
+class _Progress:
+    """models.TrainingProgress on a progress bar: epochs with their losses; decisions as lines."""
+
+    def __init__(self, bar: Bar) -> None:
+        self.bar = bar
+
+    def epoch(self, done: int, total: int, train_loss: float, validation_loss: float | None) -> None:
+        val = "" if validation_loss is None else f", validation loss {validation_loss:.4g}"
+        self.bar.set(done, total, note=f"train loss {train_loss:.4g}{val}")
+
+    def note(self, text: str) -> None:
+        self.bar.echo(f"train: {text}")

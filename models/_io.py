@@ -58,11 +58,18 @@ def training_summary(predictor: Predictor) -> str:
                      f"{history.best_epoch}; final train loss {history.train_loss[-1]:.4g}"
                      + (f", validation loss {history.validation_loss[-1]:.4g}"
                         if history.validation_loss else ""))
-    for label, value in history.validation_mae_mm_deg.items():
-        lines.append(f"  validation MAE ({label}): {value:.5f} (mean over DOF, mm / deg)")
+    scores = history.validation_mae_mm_deg
+    labels = [label for label in ("base", "base+net", "final") if f"{label} position_mm" in scores]
+    for label in labels:
+        lines.append(f"  validation MAE ({label}): position {scores[f'{label} position_mm']:.5f} mm, "
+                     f"orientation {scores[f'{label} orientation_deg']:.5f} deg (mean over x, y, z and "
+                     f"over alpha, beta, gamma)")
+    if scores and not labels:  # a checkpoint of an older metro: one number over mm and deg
+        lines.append("  validation MAE: not shown (this checkpoint stores it averaged over mm and deg; "
+                     "retrain to see position and orientation apart)")
     if predictor.kind == "recommended":
-        lines.append("  residual network " + ("kept: it lowered the validation MAE"
+        lines.append("  residual network " + ("kept: it lowered the validation loss of the regression base"
                                               if history.residual_net_kept else
-                                              "dropped: it did not lower the validation MAE; "
-                                              "the regression base predicts alone"))
+                                              "dropped: it did not lower the validation loss of the "
+                                              "regression base, which predicts alone"))
     return "\n".join(lines)

@@ -44,10 +44,12 @@ class TrainingHistory:
     wall_s : float
         Training wall time.
     validation_mae_mm_deg : dict of str to float
-        Validation MAE (mean over DOF, native units) of the final model and, for the
-        recommended model, of its base alone (``"base"``) and base + network (``"base+net"``).
+        Validation MAE of the final model (``"final position_mm"``, mean over x, y, z, and
+        ``"final orientation_deg"``, over alpha, beta, gamma) and, for the recommended model,
+        of its base alone (``"base ..."``) and base + network (``"base+net ..."``).
     residual_net_kept : bool
-        Recommended model only: whether the residual network lowered the validation MAE.
+        Recommended model only: whether the residual network lowered the validation loss
+        (normalised per DOF) of the base alone.
     """
 
     train_loss: tuple[float, ...] = ()

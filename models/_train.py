@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -25,6 +26,19 @@ from ._nets import SequenceNet, single_thread
 from ._predictor import Predictor, TrainingHistory
 
 _LOSSES = {"mae": torch.nn.functional.l1_loss, "mse": torch.nn.functional.mse_loss}
+#: the recommended model's residual network must beat its regression base by this epoch (a fraction
+#: of the epochs), or it is dropped there and the remaining epochs are not run
+PROBE_FRACTION = 0.2
+
+
+class TrainingProgress(Protocol):
+    """What :func:`train` reports while it works (the CLI prints it on stderr)."""
+
+    def epoch(self, done: int, total: int, train_loss: float, validation_loss: float | None) -> None:
+        """Take the epochs done and planned and the epoch's losses (normalised), after each epoch."""
+
+    def note(self, text: str) -> None:
+        """Take one line when a decision is made (before the time it saves is spent)."""
 
 
 def library_versions() -> dict[str, str]:
@@ -70,13 +84,10 @@ def as_run_series(runs: Sequence[object]) -> list[RunSeries]:
     return [r if isinstance(r, RunSeries) else RunSeries.from_run_data(r) for r in runs]
 
 
-def _mae(prediction: np.ndarray, target: np.ndarray) -> float:
-    return float(np.mean(np.abs(prediction - target)))
-
-
 def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: np.ndarray,
                 validation_windows: np.ndarray, validation_targets: np.ndarray, seed: int,
-                progress: bool = False) -> tuple[dict, TrainingHistory]:
+                progress: TrainingProgress | None = None, baseline_loss: float | None = None,
+                probe_epochs: int = 0) -> tuple[dict, TrainingHistory]:
     """Train a :class:`SequenceNet` on normalised windows and targets.
 
     Parameters
@@ -90,8 +101,13 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
     validation_targets : numpy.ndarray, shape (m, 6)
     seed : int
         Seeds the initial weights (torch's initialisation) and the batch order.
-    progress : bool
-        Show a tqdm progress bar with the losses.
+    progress : TrainingProgress, optional
+        Told the losses after every epoch.
+    baseline_loss : float, optional
+        Validation loss of predicting nothing (the recommended model's base alone); with
+        ``probe_epochs``, training stops after that many epochs when no epoch's validation
+        loss was below it (the network is not going to be kept).
+    probe_epochs : int
 
     Returns
     -------
@@ -100,8 +116,6 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
         epoch with early stopping.
     history : TrainingHistory
     """
-    from tqdm import tqdm
-
     device = resolve_device(config.device)
     loss_fn = _LOSSES[config.loss]
 
@@ -126,10 +140,7 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
         train_loss, validation_loss, rates = [], [], []
         best_loss, best_epoch, best_state, stale = float("inf"), 0, None, 0
         start = time.perf_counter()
-        bar = tqdm(range(config.epochs), desc=f"train {config.kind}", unit="epoch",
-                   disable=None if progress else True,  # None: off when stderr is no terminal
-                   leave=False)
-        for epoch in bar:
+        for epoch in range(config.epochs):
             rate = config.learning_rate * (config.lr_decay_rate if epoch >= config.lr_decay_epoch else 1.0)
             for group in optimizer.param_groups:
                 group["lr"] = rate
@@ -149,9 +160,12 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
                 net.eval()
                 with torch.inference_mode():
                     validation_loss.append(float(loss_fn(net(x_val), y_val)))
-            if progress and (epoch % 10 == 0 or epoch == config.epochs - 1):
-                bar.set_postfix(loss=f"{train_loss[-1]:.4g}",
-                                val=f"{validation_loss[-1]:.4g}" if has_validation else "-")
+            if progress is not None:
+                progress.epoch(epoch + 1, config.epochs, train_loss[-1],
+                               validation_loss[-1] if has_validation else None)
+            if (baseline_loss is not None and has_validation and epoch + 1 == probe_epochs
+                    and min(validation_loss) >= baseline_loss):
+                break  # the network is not beating the base: the caller drops it
             if config.early_stopping_patience and has_validation:
                 if validation_loss[-1] < best_loss:
                     best_loss, best_epoch, stale = validation_loss[-1], epoch + 1, 0
@@ -160,7 +174,6 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
                     stale += 1
                     if stale >= config.early_stopping_patience:
                         break
-        bar.close()
         wall_s = time.perf_counter() - start
         state = best_state if best_state is not None else weights()
     if best_state is None:
@@ -172,7 +185,7 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
 
 
 def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int = 0,
-          progress: bool = False) -> Predictor:
+          progress: TrainingProgress | None = None) -> Predictor:
     """Train a predictor of the pose error on whole training runs.
 
     Parameters
@@ -185,8 +198,12 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         Defaults to ``ModelConfig.for_kind("recommended")``.
     seed : int
         Seeds the weights' initialisation and the batch order.
-    progress : bool
-        Show a progress bar with the training and validation loss.
+    progress : TrainingProgress, optional
+        Told the losses after every epoch, and each decision as it is made: the
+        recommended model's residual network is kept only when its validation loss
+        (normalised, the training loss) is below that of the regression base alone;
+        when no epoch up to :data:`PROBE_FRACTION` of the epochs got there, it is
+        dropped at that point and the other epochs are not run.
 
     Returns
     -------
@@ -224,9 +241,22 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         return np.concatenate([p[i] for p, i in zip(parts, index, strict=True)])
 
     scaled_targets = [target_norm.apply(y) for y in targets]
+    recommended = config.kind == "recommended"
+    validation_targets = gather(scaled_targets, split.validation)
+    baseline_loss, probe = None, 0
+    if recommended and validation_targets.shape[0]:
+        # the base alone predicts a zero residual: its normalised validation loss, for the decision
+        nothing = np.broadcast_to(target_norm.apply(np.zeros((1, 6))), validation_targets.shape)
+        baseline_loss = float(_LOSSES[config.loss](torch.tensor(nothing, dtype=torch.float32),
+                                                   torch.tensor(validation_targets, dtype=torch.float32)))
+        probe = max(1, int(round(PROBE_FRACTION * config.epochs)))
+        if progress is not None:
+            progress.note(f"residual network: trained only while it beats the regression base on the "
+                          f"validation data (loss {baseline_loss:.4g}); checked at epoch {probe} of "
+                          f"{config.epochs}")
     state, history = fit_network(config, gather(windows, split.train), gather(scaled_targets, split.train),
-                                 gather(windows, split.validation),
-                                 gather(scaled_targets, split.validation), seed, progress)
+                                 gather(windows, split.validation), validation_targets, seed, progress,
+                                 baseline_loss=baseline_loss, probe_epochs=probe)
     predictor = Predictor(base=base, net_state=state, input_normalisation=input_norm,
                           target_normalisation=target_norm, history=history, **common)
     validation_error = gather(errors, split.validation)
@@ -235,18 +265,31 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
     validation_runs = [(t, c, i) for t, c, i in zip(times, commands, split.validation, strict=True)
                        if i.size]
     with_net = np.concatenate([predictor.predict(t, c)[i] for t, c, i in validation_runs])
-    scores = {"final": _mae(with_net, validation_error)}
-    if config.kind != "recommended":
-        return _with_history(predictor, history, scores, kept=False)
+    if not recommended:
+        return _with_history(predictor, history, _scores("final", with_net, validation_error), kept=False)
     base_only = np.concatenate([base.predict(t, c)[i] for t, c, i in validation_runs])
-    scores.update({"base": _mae(base_only, validation_error), "base+net": scores["final"]})
-    kept = scores["base+net"] < scores["base"]
+    scores = {**_scores("base", base_only, validation_error),
+              **_scores("base+net", with_net, validation_error)}
+    kept_loss = history.validation_loss[history.best_epoch - 1]
+    kept = kept_loss < baseline_loss
     if not kept:
         # The residual network did not help on held-out data: the recommended
         # model falls back to its regression base instead of adding noise.
-        scores["final"] = scores["base"]
         predictor = Predictor(base=base, history=history, **common)
+    scores.update(_scores("final", base_only if not kept else with_net, validation_error))
+    if progress is not None:
+        early = history.epochs_run < config.epochs
+        progress.note(f"residual network {'kept' if kept else 'dropped'}: validation loss {kept_loss:.4g} "
+                      f"{'<' if kept else '>='} {baseline_loss:.4g} of the regression base"
+                      + (f"; stopped at epoch {history.epochs_run} of {config.epochs}" if early else ""))
     return _with_history(predictor, history, scores, kept=kept)
+
+
+def _scores(label: str, prediction: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """Return the MAE of position (mean over x, y, z; mm) and of orientation (alpha, beta, gamma; deg)."""
+    error = np.abs(prediction - target)
+    return {f"{label} position_mm": float(np.mean(error[:, :3])),
+            f"{label} orientation_deg": float(np.mean(error[:, 3:]))}
 
 
 def _with_history(predictor: Predictor, history: TrainingHistory, scores: dict[str, float],

@@ -348,10 +348,13 @@ def reproduce(scenarios: Sequence[str] = ("geometric", "dynamic"),
                 if kind == "recommended":
                     scores = predictor.history.validation_mae_mm_deg
                     decision = "kept" if predictor.history.residual_net_kept else "dropped"
+                    nan = float("nan")
                     notes[(scenario, trajectory)] = (
-                        f"recommended: residual GRU {decision} (validation MAE, mean over DOF: "
-                        f"regression base {scores.get('base', float('nan')):.5f}, "
-                        f"base + GRU {scores.get('base+net', float('nan')):.5f}).")
+                        f"recommended: residual GRU {decision} (validation MAE, position mm / "
+                        f"orientation deg: regression base {scores.get('base position_mm', nan):.5f} / "
+                        f"{scores.get('base orientation_deg', nan):.5f}, base + GRU "
+                        f"{scores.get('base+net position_mm', nan):.5f} / "
+                        f"{scores.get('base+net orientation_deg', nan):.5f}).")
                 for a, run in zip(test_amplitudes_mm, test_runs, strict=True):
                     predicted = result.predictions[run.name]
                     rmse, mae = _pooled(predicted - run.error)

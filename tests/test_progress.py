@@ -30,7 +30,8 @@ def test_bar_writes_plain_lines_off_a_terminal(fast_beat):
     lines = stream.getvalue().splitlines()
     assert lines[-1].startswith("report: 3/3 page(s), ")
     assert lines[-1].endswith(", done")
-    assert all(re.fullmatch(r"report: \d/3 page\(s\), \d+ s, (running|done)", line) for line in lines)
+    assert all(re.fullmatch(r"report: \d/3 page\(s\), \d+ s(, ETA \d+ s)?, (running|done)", line)
+               for line in lines)
 
 
 def test_activity_beats_while_a_call_runs_and_says_done(fast_beat):
