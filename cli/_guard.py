@@ -5,6 +5,9 @@ Kept in one place so that no command can forget them (docs/reliability.md):
 - an output (``-o``/``--out``/``--json``) that is one of the command's inputs (any other
   path parameter: campaign, trajectory, model ...) or another of its outputs is refused
   before anything runs (:func:`core.refuse_output_onto_input`);
+- an output whose suffix the command does not write (:data:`OUTPUT_SUFFIXES`), or an existing
+  file of another kind under its name (a campaign, a model, a PDF, a manifest), is refused
+  before anything runs (:func:`core.check_output`);
 - commands that write a campaign get ``--no-wait``: fail at once instead of waiting when
   another metro process is writing the same campaign (the wait is announced on stderr);
 - Ctrl-C ends with one line saying what was stored and what is unchanged, exit 130.
@@ -26,6 +29,21 @@ CAMPAIGN_WRITERS = {("ingest",), ("pose",), ("calibrate",), ("evaluate",), ("cam
 CAMPAIGN_SUFFIXES = {".h5", ".hdf5", ".hdf", ".he5"}
 #: option names of outputs
 OUTPUT_OPTS = {"-o", "--out", "--output", "--json"}
+#: the names each file output may have, (command path, parameter) -> suffixes (``core.check_output``:
+#: the suffix decides the format where there are several; a file of another kind is never replaced)
+OUTPUT_SUFFIXES: dict[tuple[tuple[str, ...], str], tuple[str, ...]] = {
+    (("export",), "output"): (".csv",),
+    (("predict",), "output"): (".csv",),
+    (("compensate",), "output"): (".csv",),
+    (("compensate",), "summary_path"): (".json",),
+    (("refine",), "output"): (".csv",),
+    (("calibrate",), "output"): (".toml",),
+    (("calibrate",), "summary_path"): (".json",),
+    (("evaluate",), "json_path"): (".json",),
+    (("train",), "output"): (".pt",),
+    (("ingest",), "campaign"): tuple(sorted(CAMPAIGN_SUFFIXES)),
+    (("report",), "out"): ("", ".html", ".pdf"),
+}
 
 _NO_WAIT = click.Option(["--no-wait"], is_flag=True,
                         help="Fail at once when another metro process is writing the campaign "
@@ -94,6 +112,7 @@ def prepare(command: click.Command, path: tuple[str, ...]) -> click.Command:
         if writer and campaign in outputs and suffix not in CAMPAIGN_SUFFIXES:
             raise click.BadParameter(f"{campaign}: a campaign is an HDF5 file; name it *.h5 (nothing was "
                                      f"written)", param_hint="'-o' / '--output'")
+        _check_output_names(command, path, kwargs)
         if writer:
             from metro import metrology
 
@@ -102,6 +121,16 @@ def prepare(command: click.Command, path: tuple[str, ...]) -> click.Command:
 
     command.callback = guarded
     return command
+
+
+def _check_output_names(command: click.Command, path: tuple[str, ...], params: dict[str, Any]) -> None:
+    """Refuse, before anything runs, an output a command cannot write or a file of another kind."""
+    from metro.core import check_output
+
+    for param in command.params:
+        suffixes = OUTPUT_SUFFIXES.get((path, param.name))
+        if suffixes is not None and params.get(param.name) is not None:
+            check_output(params[param.name], suffixes, f"metro {' '.join(path)}", param.opts[0])
 
 
 def interrupted_line() -> str:

@@ -23,7 +23,8 @@ import click
 @click.option("--format", "fmt", type=click.Choice(["html", "pdf", "both"]), default="both",
               show_default=True, help="Which files to write.")
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="Output stem: writes OUT.html and/or OUT.pdf (atomically).")
+              help="Output stem: writes OUT.html and/or OUT.pdf (atomically); OUT.pdf or OUT.html "
+                   "writes that one only.")
 def report(campaign: str, runs: str | None, spec: str | None, model: str | None, calibration: str | None,
            title: str | None, fmt: str, out: str) -> None:
     """Write the test report of CAMPAIGN (PDF and HTML from one report model).
@@ -42,7 +43,7 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     names = None if runs is None else [r.strip() for r in runs.split(",") if r.strip()]
     if names is not None and not names:
         raise click.BadParameter("expected comma-separated run names", param_hint="--runs")
-    formats = reports.FORMATS if fmt == "both" else (fmt,)
+    formats = _formats(out, fmt)
     with Bar("report", 2, "step") as bar:
         built = reports.build_report(campaign, runs=names, model=model, title=title,
                                      calibration=calibration, spec=spec)
@@ -59,3 +60,21 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     missing = [m for s in built.sections for m in s.missing]
     if missing:
         click.echo(f"{len(missing)} missing item(s) noted in the report, e.g.: {missing[0]}")
+
+
+def _formats(out: str, fmt: str) -> tuple[str, ...]:
+    """Return the formats to write: OUT's suffix decides (.html, .pdf), else --format; check targets."""
+    from pathlib import Path
+
+    from metro import core, reports
+
+    suffix = Path(out).suffix.lower()
+    given = click.get_current_context().get_parameter_source("fmt") != click.core.ParameterSource.DEFAULT
+    if suffix and given and fmt != suffix[1:]:
+        raise click.BadParameter(f"-o {out} names a {suffix[1:].upper()} file but --format is {fmt}; "
+                                 f"give one of them (nothing was written)", param_hint="'--format'")
+    formats = (suffix[1:],) if suffix else reports.FORMATS if fmt == "both" else (fmt,)
+    stem = Path(out).with_suffix("") if suffix else Path(out)
+    for name in formats:
+        core.check_output(stem.with_suffix(f".{name}"), (f".{name}",), "metro report")
+    return formats

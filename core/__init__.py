@@ -25,6 +25,7 @@ from ._atomic import (
 )
 from ._exceptions import MetroError
 from ._hashing import file_sha256
+from ._kinds import KINDS_BY_SUFFIX, check_output, file_kind
 from ._lazy import lazy_exports
 from ._poses import (
     POSE_COLUMNS,
@@ -61,6 +62,9 @@ __all__ = [
     "euler_rate_matrices",
     "file_sha256",
     "kabsch",
+    "KINDS_BY_SUFFIX",
+    "check_output",
+    "file_kind",
     "lazy_exports",
     "matrices_from_poses",
     "poses_from_matrices",
