@@ -18,5 +18,8 @@ def export(campaign: str, run: str, what: str, output: str) -> None:
     """Export one part of RUN from CAMPAIGN as a CSV file (written atomically)."""
     from metro import workflows
 
-    path = workflows.export_run(campaign, run, what, output)
+    from ._progress import Activity
+
+    with Activity("export", f"writing the {what} of run {run}"):
+        path = workflows.export_run(campaign, run, what, output)
     click.echo(f"wrote {path}")

@@ -135,8 +135,10 @@ def pose(campaign: str, run: str, robot: str | None, replace: bool, register: bo
         echo_registration(result.registration)
         echo_pose_result(campaign, run, result.pose, [])
         return
+    from ._progress import Activity
+
     chosen = pose_run_options(**options)
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, Activity("pose", f"deriving the poses of run {run}"):
         warnings.simplefilter("always", metrology.AlignmentWarning)
         try:
             result = workflows.pose_run(campaign, run, base_ids=chosen.base_ids,

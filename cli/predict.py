@@ -16,5 +16,8 @@ def predict(model: str, trajectory: str, output: str) -> None:
     """Predict the pose error (measured − commanded) of MODEL along a commanded trajectory."""
     from metro import workflows
 
-    path = workflows.predict_trajectory_csv(model, trajectory, output)
+    from ._progress import Activity
+
+    with Activity("predict", "loading the model and predicting"):
+        path = workflows.predict_trajectory_csv(model, trajectory, output)
     click.echo(f"wrote {path}")

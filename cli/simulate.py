@@ -146,10 +146,11 @@ def simulate(robot_path: str | None, errors_path: str | None, trajectory: str, a
     effects = dataclasses.replace(base, **changes)
     camera = kinematics.CameraSetup(distance_mm=camera_distance_mm)
     with Bar("simulate", 2, "stage") as bar:
+        bar.set(0, note=f"simulating {len(commanded)} samples")
         result = kinematics.simulate(robot, commanded, errors=errors, effects=effects, layout=layout,
                                      camera=camera, seed=seed, occlusions=occlusions,
                                      trajectory_info=info)
-        bar.update()
+        bar.set(1, note=f"writing the commands, truth and {len(chosen)} export format(s)")
         with core.atomic_directory(out_dir) as staging:
             if write_simulated_run is None:
                 written = kinematics.write_ground_truth(result, staging)

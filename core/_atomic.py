@@ -372,10 +372,13 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     >>> target.read_text()
     'done'
     """
-    final = output_path(path)
+    final = Path(os.path.abspath(path))
+    staged = _staged(final)  # our own staging folder holds no links: no need to resolve the name
+    if not staged:
+        final = output_path(path)
     mode = _check_writable(final, path)
     final.parent.mkdir(parents=True, exist_ok=True)
-    if not _staged(final):
+    if not staged:
         remove_stale_temporaries(final)
     tmp = _temporary_name(final)
     try:

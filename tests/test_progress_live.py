@@ -90,8 +90,9 @@ def test_simulate_beats_while_it_writes(tmp_path):
                      "-o", str(tmp_path / "sim"))
     running = [text for text, alive in lines if alive and text.startswith("simulate: ")]
     assert running, lines
-    assert all(re.fullmatch(r"simulate: \d/2 stage\(s\), \d+ s(, ETA \d+ s)?, (running|done)", t)
-               for t, _ in lines if t.startswith("simulate: "))
+    assert all(re.fullmatch(r"simulate: \d/2 stage\(s\), \d+ s(, ETA \d+ s)?, (simulating 1000 samples|"
+                            r"writing the commands, truth and \d+ export format\(s\)), (running|done)", t)
+               for t, _ in lines if t.startswith("simulate: ")), lines
 
 
 def test_a_bar_beats_while_one_long_step_runs(monkeypatch):
