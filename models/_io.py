@@ -53,9 +53,11 @@ def training_summary(predictor: Predictor) -> str:
     history = predictor.history
     lines = [f"model {predictor.kind} trained on {', '.join(predictor.training_runs)} "
              f"(seed {predictor.seed})"]
+    dropped = predictor.kind == "recommended" and not history.residual_net_kept
     if history.epochs_run:
-        lines.append(f"  {history.epochs_run} epochs in {history.wall_s:.1f} s; kept epoch "
-                     f"{history.best_epoch}; final train loss {history.train_loss[-1]:.4g}"
+        kept = "the network was dropped" if dropped else f"kept epoch {history.best_epoch}"
+        lines.append(f"  {history.epochs_run} of {predictor.config.epochs} epochs in {history.wall_s:.1f} s; "
+                     f"{kept}; final train loss {history.train_loss[-1]:.4g}"
                      + (f", validation loss {history.validation_loss[-1]:.4g}"
                         if history.validation_loss else ""))
     scores = history.validation_mae_mm_deg

@@ -78,7 +78,7 @@ def test_the_residual_network_decision_is_printed_before_the_epochs_it_saves(cam
     assert lines[decision][1]  # printed while the process still ran
     if "dropped" in texts[decision]:  # dropped at the check: the other epochs are not run
         assert "stopped at epoch 20 of 100" in texts[decision]
-        assert "20 epochs in" in out
+        assert "20 of 100 epochs in" in out
     # the summary gives position in mm and orientation in deg, never one number over both
     maes = [line for line in out.splitlines() if "validation MAE" in line]
     assert maes
