@@ -21,14 +21,18 @@ import tempfile
 import time
 from pathlib import Path
 
+import metro
+
 REPO = Path(__file__).resolve().parent.parent
+#: the folder holding the metro package this process imports (the checkout, or its src/)
+METRO_PATH = str(Path(metro.__file__).resolve().parents[1])
 EXPORTS = REPO / "sample_data" / "exports"
 ENTRY = "import sys; from metro.cli.main import main; sys.exit(main())"
 
 
 def _env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    env.update(PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    env.update(PYTHONPATH=METRO_PATH, MPLBACKEND="Agg")
     return env
 
 

@@ -20,12 +20,16 @@ import tempfile
 import time
 from pathlib import Path
 
+import metro
+
 REPO = Path(__file__).resolve().parent.parent
+#: the folder holding the metro package this process imports (the checkout, or its src/)
+METRO_PATH = str(Path(metro.__file__).resolve().parents[1])
 ENTRY = "import sys; from metro.cli.main import main; sys.exit(main())"
 
 
 def _simulate(minutes: float, formats: str, out: Path) -> float:
-    env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    env = {**os.environ, "PYTHONPATH": METRO_PATH, "MPLBACKEND": "Agg"}
     argv = [sys.executable, "-c", ENTRY, "simulate", "--frequency-hz", "0.1", "--cycles", f"{minutes * 6:g}",
             "--samples-per-cycle", "1000", "--formats", formats, "-o", str(out)]
     start = time.perf_counter()

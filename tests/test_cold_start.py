@@ -18,7 +18,11 @@ from pathlib import Path
 
 import pytest
 
+import metro
+
 REPO = Path(__file__).resolve().parent.parent
+#: the folder holding the metro package this process imports (the checkout, or its src/)
+METRO_PATH = str(Path(metro.__file__).resolve().parents[1])
 SAMPLE = REPO / "sample_data"
 EXPORTS = SAMPLE / "exports"
 HEAVY = ("torch", "matplotlib", "open3d", "pandas", "scipy")
@@ -39,7 +43,7 @@ main()
 
 def _run(tmp_path: Path, *args: str) -> tuple[subprocess.CompletedProcess, list[str]]:
     note = tmp_path / "modules.json"
-    env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    env = {**os.environ, "PYTHONPATH": METRO_PATH, "MPLBACKEND": "Agg"}
     proc = subprocess.run([sys.executable, "-c", _DRIVER, str(note), json.dumps(HEAVY), *args],
                           capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -92,7 +96,7 @@ def test_training_imports_torch_where_it_is_needed(tmp_path):
     assert "train" in models.__all__
     code = "import sys; from metro import models; models.train; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env={**os.environ, "PYTHONPATH": str(REPO)})
+                         env={**os.environ, "PYTHONPATH": METRO_PATH})
     assert out.stdout.strip() == "True"
 
 

@@ -18,9 +18,12 @@ from pathlib import Path
 
 import pytest
 
+import metro
 from metro.cli import _progress
 
 REPO = Path(__file__).resolve().parent.parent
+#: the folder holding the metro package this process imports (the checkout, or its src/)
+METRO_PATH = str(Path(metro.__file__).resolve().parents[1])
 _DRIVER = ("import sys; from metro.cli import _progress; _progress.EVERY_S = 0.2; "
            "sys.argv = ['metro', *sys.argv[1:]]; from metro.cli.main import main; main()")
 
@@ -28,7 +31,7 @@ _DRIVER = ("import sys; from metro.cli import _progress; _progress.EVERY_S = 0.2
 def _live(cwd: Path, *args: str) -> tuple[list[tuple[str, bool]], str]:
     """Run metro; return its stderr lines, each with whether the process still ran, and stdout."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
-    env.update(PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    env.update(PYTHONPATH=METRO_PATH, MPLBACKEND="Agg")
     proc = subprocess.Popen([sys.executable, "-c", _DRIVER, *args], cwd=cwd, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     lines = []
