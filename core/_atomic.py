@@ -257,7 +257,7 @@ def _syncfs() -> object:
     """Return libc's ``syncfs`` (Linux), or None where there is none."""
     try:
         return ctypes.CDLL(None, use_errno=True).syncfs
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, TypeError):  # no libc to open (Windows), no syncfs (macOS)
         return None
 
 
