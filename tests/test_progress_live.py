@@ -57,31 +57,31 @@ def campaign(tmp_path_factory) -> Path:
 
 def test_train_prints_epochs_losses_and_eta_while_it_trains(campaign, tmp_path):
     lines, out = _live(tmp_path, "train", str(campaign), "--runs", "s10,s30", "--model", "gru", "--epochs",
-                       "150", "-o", str(tmp_path / "m.pt"))
+                       "40", "-o", str(tmp_path / "m.pt"))
     epochs = [(text, alive) for text, alive in lines if text.startswith("train gru: ")]
     running = [text for text, alive in epochs if alive and text.endswith(", running")]
     assert running, lines  # lines came before the process ended, not all at its end
     line = next(text for text in running if "ETA" in text)
-    assert re.fullmatch(r"train gru: \d+/150 epoch\(s\), \d+ s, ETA \d+( min \d\d)? s, train loss [\d.e-]+, "
+    assert re.fullmatch(r"train gru: \d+/40 epoch\(s\), \d+ s, ETA \d+( min \d\d)? s, train loss [\d.e-]+, "
                         r"validation loss [\d.e-]+, running", line), line
-    assert re.fullmatch(r"train gru: 150/150 epoch\(s\), .*, done", epochs[-1][0])
+    assert re.fullmatch(r"train gru: 40/40 epoch\(s\), .*, done", epochs[-1][0])
     assert "wrote" in out
 
 
 def test_the_residual_network_decision_is_printed_before_the_epochs_it_saves(campaign, tmp_path):
-    lines, out = _live(tmp_path, "train", str(campaign), "--runs", "s10,s30", "--epochs", "100",
+    lines, out = _live(tmp_path, "train", str(campaign), "--runs", "s10,s30", "--epochs", "40",
                        "-o", str(tmp_path / "m.pt"))
     texts = [text for text, _ in lines]
     plan = next(i for i, t in enumerate(texts) if t.startswith("train: residual network: trained only while"))
-    assert "checked at epoch 20 of 100" in texts[plan]
+    assert "checked at epoch 8 of 40" in texts[plan]
     first_epoch = next(i for i, t in enumerate(texts) if re.match(r"train recommended: [1-9]", t))
     assert plan < first_epoch  # the rule is said before any epoch is spent
     decision = next(i for i, t in enumerate(texts)
                     if re.match(r"train: residual network (kept|dropped): ", t))
     assert lines[decision][1]  # printed while the process still ran
     if "dropped" in texts[decision]:  # dropped at the check: the other epochs are not run
-        assert "stopped at epoch 20 of 100" in texts[decision]
-        assert "20 of 100 epochs in" in out
+        assert "stopped at epoch 8 of 40" in texts[decision]
+        assert "8 of 40 epochs in" in out
     # the summary gives position in mm and orientation in deg, never one number over both
     maes = [line for line in out.splitlines() if "validation MAE" in line]
     assert maes
