@@ -7,6 +7,8 @@ The readers and writers (``metrology._io``: :class:`TargetTable`, ``read_*``, ``
 so reading a campaign (``metro info``, reports) does not import pandas.
 """
 
+from typing import TYPE_CHECKING
+
 from metro.core import lazy_exports
 
 from ._campaign import (
@@ -52,6 +54,9 @@ _IO_NAMES: tuple[str, ...] = (
 # any name not defined above comes from the readers/writers (tests/test_cold_start.py checks
 # that _IO_NAMES lists all of metrology._io.__all__)
 __getattr__, __dir__ = lazy_exports(__name__, {}, fallback="._io", listed=_IO_NAMES)
+
+if TYPE_CHECKING:  # the readers and writers, as type checkers see them
+    from ._io import *  # noqa: F403
 
 __all__ = [
     *_IO_NAMES,

@@ -16,6 +16,8 @@ call, never ``from metro.models import train`` at module level (tests/test_cold_
 checks which commands import torch).
 """
 
+from typing import TYPE_CHECKING
+
 from metro.core import lazy_exports
 
 from ._baselines import LinearBase
@@ -76,6 +78,12 @@ _NEEDS_TORCH: dict[str, str] = {
 
 
 __getattr__, __dir__ = lazy_exports(__name__, _NEEDS_TORCH)
+
+if TYPE_CHECKING:  # the names loaded on first use, as type checkers see them
+    from ._checkpoint import SCHEMA, SCHEMA_VERSION, load_predictor, save_predictor
+    from ._nets import SequenceNet
+    from ._predictor import Predictor, TrainingHistory
+    from ._train import fit_network, library_versions, resolve_device, train
 
 __all__ = [
     "write_metrics_json",
