@@ -32,7 +32,7 @@ OUTPUT_OPTS = {"-o", "--out", "--output", "--json"}
 #: the names each file output may have, (command path, parameter) -> suffixes (``core.check_output``:
 #: the suffix decides the format where there are several; a file of another kind is never replaced)
 OUTPUT_SUFFIXES: dict[tuple[tuple[str, ...], str], tuple[str, ...]] = {
-    (("export",), "output"): (".csv",),
+    (("export",), "output"): (".csv", ".tsv", ".c3d"),  # which part may be which: workflows.EXPORT_SUFFIXES
     (("predict",), "output"): (".csv",),
     (("compensate",), "output"): (".csv",),
     (("compensate",), "summary_path"): (".json",),

@@ -21,7 +21,7 @@ from ._atomic import OutputError
 KINDS_BY_SUFFIX: dict[str, str] = {
     ".csv": "CSV", ".json": "JSON", ".toml": "TOML", ".pt": "model checkpoint", ".h5": "campaign HDF5",
     ".hdf5": "campaign HDF5", ".hdf": "campaign HDF5", ".he5": "campaign HDF5", ".html": "HTML",
-    ".pdf": "PDF", ".md": "Markdown",
+    ".pdf": "PDF", ".md": "Markdown", ".tsv": "TSV", ".c3d": "C3D",
 }
 
 _SIGNATURES = ((b"\x89HDF\r\n\x1a\n", "campaign HDF5"), (b"PK\x03\x04", "model checkpoint"),

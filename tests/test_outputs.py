@@ -138,3 +138,38 @@ def test_file_kinds_are_read_from_the_bytes(files, tmp_path):
     assert core.file_kind(ROBOT) is None  # a robot TOML: calibrate may replace it
     assert core.file_kind(tmp_path / "missing.csv") is None
     assert core.check_output(tmp_path / "a.CSV", (".csv",), "metro export") == ".csv"
+
+
+@pytest.fixture(scope="module")
+def targets_campaign(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("export") / "c.h5"
+    exports = SAMPLE / "exports"
+    result = _invoke("ingest", exports / "targets.c3d", "-o", path, "--run", "r1", "--layout",
+                     exports / "layout.toml", "--commands", exports / "commands.csv", "--pose")
+    assert result.exit_code == 0, result.output
+    return path
+
+
+@pytest.mark.parametrize("name", ["t.csv", "t.tsv", "t.c3d"])
+def test_export_writes_the_targets_in_the_format_the_name_says(targets_campaign, tmp_path, name):
+    out = tmp_path / name
+    result = _invoke("export", targets_campaign, "--run", "r1", "--what", "targets", "-o", out)
+    assert result.exit_code == 0, result.output
+    expected = {".csv": "points", ".tsv": "qualisys-tsv", ".c3d": "c3d"}[out.suffix]
+    assert metrology.detect_format(out) == expected
+    back = metrology.read_targets(out).data
+    stored = metrology.Campaign(targets_campaign).read_run("r1", parts=("targets",)).targets.data
+    # the same targets in every frame (C3D holds float32 points: 1e-4 mm)
+    assert len(back) == len(stored)
+    key = ["frame", "target_id"]
+    a = back.sort_values(key)[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    b = stored.sort_values(key)[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    assert abs(a - b).max() < (1e-4 if out.suffix == ".c3d" else 1e-9)
+
+
+@pytest.mark.parametrize("what", ["poses", "errors"])
+def test_export_refuses_a_target_format_for_poses_and_errors(targets_campaign, tmp_path, what):
+    out = tmp_path / "x.c3d"
+    result = _invoke("export", targets_campaign, "--run", "r1", "--what", what, "-o", out)
+    _refused(result, f"{out}: the {what} are written as *.csv, not .c3d; nothing was written")
+    assert not out.exists()

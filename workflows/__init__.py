@@ -21,7 +21,7 @@ from ._annotate import ANNOTATION_FIELDS, annotate_campaign, check_annotations
 from ._calibrate import CalibrationData, CampaignCalibration, calibrate_campaign, calibration_data
 from ._compensate import compensate_files
 from ._exceptions import PosesExistError, RunExistsError
-from ._export import EXPORT_KINDS, campaign_info, export_run
+from ._export import EXPORT_KINDS, EXPORT_SUFFIXES, campaign_info, export_run
 from ._ingest import (
     BodyOptions,
     IngestResult,
@@ -39,6 +39,7 @@ from ._runs import parse_run_list, predict_trajectory_csv, read_runs, store_pred
 __all__ = [
     "ANNOTATION_FIELDS",
     "EXPORT_KINDS",
+    "EXPORT_SUFFIXES",
     "BodyOptions",
     "CalibrationData",
     "CampaignCalibration",

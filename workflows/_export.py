@@ -11,17 +11,20 @@ import numpy as np
 from metro.metrology import CampaignError, MetrologyError
 
 EXPORT_KINDS: tuple[str, ...] = ("poses", "targets", "errors")
+#: the output names :func:`export_run` writes, per part: the suffix decides the format
+EXPORT_SUFFIXES: dict[str, tuple[str, ...]] = {"poses": (".csv",), "errors": (".csv",),
+                                               "targets": (".csv", ".tsv", ".c3d")}
 
 
 def export_run(campaign: str | os.PathLike[str], run: str, what: Literal["poses", "targets", "errors"],
                out: str | os.PathLike[str]) -> Path:
-    """Write one part of a run as CSV (atomically).
+    """Write one part of a run as CSV, or its targets in the format the output's name says (atomically).
 
     ``poses``: ``frame,time_s,x_mm,y_mm,z_mm,alpha_deg,beta_deg,gamma_deg`` then, when
     computed, ``U_x_mm ... U_gamma_deg`` (k = 2), then ``flags``. ``targets``: the
     canonical points CSV (``Frame,Time [s],Point ID,X [mm],...``), which the points
-    reader reads back exactly. ``errors``: ``frame,time_s,valid``, then
-    ``commanded_*``, ``measured_*``, ``error_*`` per DOF.
+    reader reads back exactly; ``*.tsv`` a Qualisys TSV, ``*.c3d`` a C3D file. ``errors``:
+    ``frame,time_s,valid``, then ``commanded_*``, ``measured_*``, ``error_*`` per DOF.
 
     Parameters
     ----------
@@ -29,7 +32,8 @@ def export_run(campaign: str | os.PathLike[str], run: str, what: Literal["poses"
     run : str
     what : {"poses", "targets", "errors"}
     out : path-like
-        Destination CSV.
+        Destination: ``*.csv``; for targets also ``*.tsv`` or ``*.c3d``
+        (:data:`EXPORT_SUFFIXES`; another suffix is refused before anything is read).
 
     Returns
     -------
@@ -37,19 +41,26 @@ def export_run(campaign: str | os.PathLike[str], run: str, what: Literal["poses"
     """
     import pandas as pd
 
+    from metro import metrology
     from metro.core import POSE_COLUMNS, atomic_path
-    from metro.metrology import Campaign, write_points_csv
 
     if what not in EXPORT_KINDS:
         raise MetrologyError(f"export: --what must be one of {', '.join(EXPORT_KINDS)}, got {what!r}")
-    store = Campaign(campaign)
+    suffix = Path(out).suffix.lower()
+    if suffix not in EXPORT_SUFFIXES[what]:
+        names = " or ".join(f"*{s}" for s in EXPORT_SUFFIXES[what])
+        raise MetrologyError(f"{out}: the {what} are written as {names}, not "
+                             f"{suffix or 'a name without a suffix'}; nothing was written")
+    store = metrology.Campaign(campaign)
     data = store.read_run(run, parts=(what,))
     out = Path(out)
     where = f"{store.path}: run {run!r}"
     if what == "targets":
         if data.targets is None:
             raise CampaignError(f"{where} has no targets")
-        return Path(write_points_csv(data.targets, out))
+        writer = {".csv": metrology.write_points_csv, ".tsv": metrology.write_qualisys_tsv,
+                  ".c3d": metrology.write_c3d}[suffix]
+        return Path(writer(data.targets, out))
     if what == "poses":
         series = data.poses
         if series is None:
