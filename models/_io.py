@@ -70,8 +70,8 @@ def training_summary(predictor: Predictor) -> str:
         lines.append("  validation MAE: not shown (this checkpoint stores it averaged over mm and deg; "
                      "retrain to see position and orientation apart)")
     if predictor.kind == "recommended":
-        lines.append("  residual network " + ("kept: it lowered the validation loss of the regression base"
+        lines.append("  residual network " + ("kept: it lowered the validation MAE of the regression base"
                                               if history.residual_net_kept else
-                                              "dropped: it did not lower the validation loss of the "
+                                              "dropped: it did not lower the validation MAE of the "
                                               "regression base, which predicts alone"))
     return "\n".join(lines)

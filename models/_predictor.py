@@ -48,8 +48,8 @@ class TrainingHistory:
         ``"final orientation_deg"``, over alpha, beta, gamma) and, for the recommended model,
         of its base alone (``"base ..."``) and base + network (``"base+net ..."``).
     residual_net_kept : bool
-        Recommended model only: whether the residual network lowered the validation loss
-        (normalised per DOF) of the base alone.
+        Recommended model only: whether the residual network lowered the validation MAE
+        of the base alone (over the six DOF: the decision; reported per group above).
     """
 
     train_loss: tuple[float, ...] = ()

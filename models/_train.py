@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -86,7 +86,8 @@ def as_run_series(runs: Sequence[object]) -> list[RunSeries]:
 
 def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: np.ndarray,
                 validation_windows: np.ndarray, validation_targets: np.ndarray, seed: int,
-                progress: TrainingProgress | None = None, baseline_loss: float | None = None,
+                progress: TrainingProgress | None = None,
+                probe: Callable[[np.ndarray], bool] | None = None,
                 probe_epochs: int = 0) -> tuple[dict, TrainingHistory]:
     """Train a :class:`SequenceNet` on normalised windows and targets.
 
@@ -103,10 +104,10 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
         Seeds the initial weights (torch's initialisation) and the batch order.
     progress : TrainingProgress, optional
         Told the losses after every epoch.
-    baseline_loss : float, optional
-        Validation loss of predicting nothing (the recommended model's base alone); with
-        ``probe_epochs``, training stops after that many epochs when no epoch's validation
-        loss was below it (the network is not going to be kept).
+    probe : callable, optional
+        Called once, after ``probe_epochs`` epochs, with the network's (normalised)
+        predictions of the validation targets, shape (m, 6); when it returns False,
+        training stops there (the network is not going to be kept).
     probe_epochs : int
 
     Returns
@@ -163,9 +164,10 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
             if progress is not None:
                 progress.epoch(epoch + 1, config.epochs, train_loss[-1],
                                validation_loss[-1] if has_validation else None)
-            if (baseline_loss is not None and has_validation and epoch + 1 == probe_epochs
-                    and min(validation_loss) >= baseline_loss):
-                break  # the network is not beating the base: the caller drops it
+            if probe is not None and has_validation and epoch + 1 == probe_epochs:
+                with torch.inference_mode():
+                    if not probe(net(x_val).cpu().numpy().astype(np.float64)):
+                        break  # the network is not beating the base: the caller drops it
             if config.early_stopping_patience and has_validation:
                 if validation_loss[-1] < best_loss:
                     best_loss, best_epoch, stale = validation_loss[-1], epoch + 1, 0
@@ -200,10 +202,10 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         Seeds the weights' initialisation and the batch order.
     progress : TrainingProgress, optional
         Told the losses after every epoch, and each decision as it is made: the
-        recommended model's residual network is kept only when its validation loss
-        (normalised, the training loss) is below that of the regression base alone;
-        when no epoch up to :data:`PROBE_FRACTION` of the epochs got there, it is
-        dropped at that point and the other epochs are not run.
+        recommended model's residual network is kept only when it lowers the
+        regression base's validation MAE (:func:`_decision_mae`); this is checked
+        after :data:`PROBE_FRACTION` of the epochs too, and a network that has not
+        got there is dropped at that point (the other epochs are not run).
 
     Returns
     -------
@@ -242,21 +244,22 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
 
     scaled_targets = [target_norm.apply(y) for y in targets]
     recommended = config.kind == "recommended"
-    validation_targets = gather(scaled_targets, split.validation)
-    baseline_loss, probe = None, 0
-    if recommended and validation_targets.shape[0]:
-        # the base alone predicts a zero residual: its normalised validation loss, for the decision
-        nothing = np.broadcast_to(target_norm.apply(np.zeros((1, 6))), validation_targets.shape)
-        baseline_loss = float(_LOSSES[config.loss](torch.tensor(nothing, dtype=torch.float32),
-                                                   torch.tensor(validation_targets, dtype=torch.float32)))
-        probe = max(1, int(round(PROBE_FRACTION * config.epochs)))
-        if progress is not None:
-            progress.note(f"residual network: trained only while it beats the regression base on the "
-                          f"validation data (loss {baseline_loss:.4g}); checked at epoch {probe} of "
-                          f"{config.epochs}")
+    residual = gather(targets, split.validation)      # what the base leaves on the validation data
+    verdicts: list[bool] = []
+
+    def helps(scaled_prediction: np.ndarray) -> bool:
+        left = residual - target_norm.invert(scaled_prediction)
+        verdicts.append(_decision_mae(left) < _decision_mae(residual))
+        return verdicts[-1]
+
+    probe = max(1, int(round(PROBE_FRACTION * config.epochs))) if recommended and residual.shape[0] else 0
+    if probe and progress is not None:
+        progress.note(f"residual network: kept only if it lowers the regression base's validation MAE "
+                      f"(mean over the six DOF); checked at epoch {probe} of {config.epochs}, dropped "
+                      f"there if it has not")
     state, history = fit_network(config, gather(windows, split.train), gather(scaled_targets, split.train),
-                                 gather(windows, split.validation), validation_targets, seed, progress,
-                                 baseline_loss=baseline_loss, probe_epochs=probe)
+                                 gather(windows, split.validation), gather(scaled_targets, split.validation),
+                                 seed, progress, probe=helps if probe else None, probe_epochs=probe)
     predictor = Predictor(base=base, net_state=state, input_normalisation=input_norm,
                           target_normalisation=target_norm, history=history, **common)
     validation_error = gather(errors, split.validation)
@@ -270,19 +273,33 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
     base_only = np.concatenate([base.predict(t, c)[i] for t, c, i in validation_runs])
     scores = {**_scores("base", base_only, validation_error),
               **_scores("base+net", with_net, validation_error)}
-    kept_loss = history.validation_loss[history.best_epoch - 1]
-    kept = kept_loss < baseline_loss
+    stopped = bool(verdicts) and not verdicts[-1]
+    kept = (not stopped
+            and _decision_mae(with_net - validation_error) < _decision_mae(base_only - validation_error))
     if not kept:
         # The residual network did not help on held-out data: the recommended
         # model falls back to its regression base instead of adding noise.
         predictor = Predictor(base=base, history=history, **common)
     scores.update(_scores("final", base_only if not kept else with_net, validation_error))
     if progress is not None:
-        early = history.epochs_run < config.epochs
-        progress.note(f"residual network {'kept' if kept else 'dropped'}: validation loss {kept_loss:.4g} "
-                      f"{'<' if kept else '>='} {baseline_loss:.4g} of the regression base"
-                      + (f"; stopped at epoch {history.epochs_run} of {config.epochs}" if early else ""))
+        where = f" at epoch {history.epochs_run} of {config.epochs}" if stopped else ""
+        progress.note(f"residual network {'kept' if kept else 'dropped'}{where}: validation MAE with it "
+                      f"position {scores['base+net position_mm']:.5f} mm, orientation "
+                      f"{scores['base+net orientation_deg']:.5f} deg; regression base alone "
+                      f"{scores['base position_mm']:.5f} mm, {scores['base orientation_deg']:.5f} deg")
     return _with_history(predictor, history, scores, kept=kept)
+
+
+def _decision_mae(error: np.ndarray) -> float:
+    """Return the keep-or-drop statistic of the residual network: the MAE over the six DOF.
+
+    mm and deg alike: the decision metro has always made (it weighs a DOF by its error's
+    size, so the millimetre-sized position errors decide; a per-DOF normalised loss let an
+    immaterial 1e-5 deg gain keep a network that made positions worse and extrapolated
+    badly, tests/test_models_paper.py); it is never printed as a result: the
+    summaries give position and orientation apart (:func:`_scores`).
+    """
+    return float(np.mean(np.abs(error)))
 
 
 def _scores(label: str, prediction: np.ndarray, target: np.ndarray) -> dict[str, float]:

@@ -72,18 +72,19 @@ def test_the_residual_network_decision_is_printed_before_the_epochs_it_saves(cam
     lines, out = _live(tmp_path, "train", str(campaign), "--runs", "s10,s30", "--epochs", "40",
                        "-o", str(tmp_path / "m.pt"))
     texts = [text for text, _ in lines]
-    plan = next(i for i, t in enumerate(texts) if t.startswith("train: residual network: trained only while"))
+    plan = next(i for i, t in enumerate(texts)
+                if t.startswith("train: residual network: kept only if it lowers"))
     assert "checked at epoch 8 of 40" in texts[plan]
     first_epoch = next(i for i, t in enumerate(texts) if re.match(r"train recommended: [1-9]", t))
     assert plan < first_epoch  # the rule is said before any epoch is spent
     decision = next(i for i, t in enumerate(texts)
-                    if re.match(r"train: residual network (kept|dropped): ", t))
+                    if re.match(r"train: residual network (kept|dropped)( at epoch \d+ of 40)?: ", t))
     assert lines[decision][1]  # printed while the process still ran
-    if "dropped" in texts[decision]:  # dropped at the check: the other epochs are not run
-        assert "stopped at epoch 8 of 40" in texts[decision]
+    if "dropped at" in texts[decision]:  # dropped at the check: the other epochs are not run
+        assert "dropped at epoch 8 of 40: validation MAE with it position " in texts[decision]
         assert "8 of 40 epochs in" in out
     # the summary gives position in mm and orientation in deg, never one number over both
-    maes = [line for line in out.splitlines() if "validation MAE" in line]
+    maes = [line for line in out.splitlines() if line.startswith("  validation MAE (")]
     assert maes
     assert all(re.search(r"position [\d.]+ mm, orientation [\d.]+ deg", line) for line in maes)
 

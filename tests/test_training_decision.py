@@ -1,7 +1,7 @@
 """The recommended model decides about its residual network before spending the time (issue #20).
 
 A residual that is pure noise cannot be learnt: the network is checked at
-``PROBE_FRACTION`` of the epochs against the regression base's validation loss and dropped
+``PROBE_FRACTION`` of the epochs against the regression base's validation MAE and dropped
 there, the remaining epochs not run; the rule is told before the first epoch and the
 decision when it is made. Scores are position (mm) and orientation (deg) apart."""
 
@@ -52,8 +52,8 @@ def test_a_network_with_nothing_to_learn_is_dropped_at_the_check_and_the_rest_no
     assert notes[0] == 0  # the rule comes before any epoch
     assert "checked at epoch 12 of 60" in recorder.events[0][1]
     assert recorder.events[-1][0] == "note"
-    assert recorder.events[-1][1].startswith("residual network dropped: validation loss ")
-    assert recorder.events[-1][1].endswith("stopped at epoch 12 of 60")
+    assert recorder.events[-1][1].startswith("residual network dropped at epoch 12 of 60: validation MAE "
+                                             "with it position ")
     assert [e[1] for e in epochs] == list(range(1, 13))  # 12 epochs run, not 60
     assert all(e[2] == 60 for e in epochs)
     assert predictor.history.epochs_run == 12
