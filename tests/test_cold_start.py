@@ -65,11 +65,11 @@ def test_help_imports_no_numerical_library(tmp_path):
     assert heavy == []
 
 
-def test_info_imports_neither_torch_nor_pandas(tmp_path, campaign):
+def test_info_imports_no_torch_pandas_scipy_or_matplotlib(tmp_path, campaign):
+    # what info needs is numpy, h5py and click: each of these would cost it 0.1-3 s of start-up
     proc, heavy = _run(tmp_path, "info", str(campaign))
     assert "r1: targets" in proc.stdout
-    assert "torch" not in heavy, heavy
-    assert "pandas" not in heavy, heavy
+    assert heavy == [], heavy
 
 
 @pytest.mark.parametrize("args", [
