@@ -26,7 +26,7 @@ from .dcc import check_sign, missing_line, sign_options
               show_default=True, help="Which files to write.")
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Output stem: writes OUT.html and/or OUT.pdf, and OUT.dcc.xml beside the PDF "
-                   "(atomically).")
+                   "(atomically); OUT.pdf or OUT.html writes that one only.")
 @sign_options
 def report(campaign: str, runs: str | None, spec: str | None, model: str | None, calibration: str | None,
            title: str | None, fmt: str, out: str, key: str | None, cert: str | None) -> None:
@@ -54,10 +54,10 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     if names is not None and not names:
         raise click.BadParameter("expected comma-separated run names", param_hint="--runs")
     check_sign(key, cert)
-    if key is not None and fmt == "html":
+    formats = _formats(out, fmt)
+    if key is not None and "pdf" not in formats:
         raise click.UsageError("--sign signs the DCC, which is written beside the PDF: "
-                               "use --format pdf or both")
-    formats = reports.FORMATS if fmt == "both" else (fmt,)
+                               "write the PDF too (--format pdf or both)")
     with Bar("report", 2, "step") as bar:
         built = reports.build_report(campaign, runs=names, model=model, title=title,
                                      calibration=calibration, spec=spec)
@@ -77,3 +77,21 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     missing = [m for s in built.sections for m in s.missing]
     if missing:
         click.echo(f"{len(missing)} missing item(s) noted in the report, e.g.: {missing[0]}")
+
+
+def _formats(out: str, fmt: str) -> tuple[str, ...]:
+    """Return the formats to write: OUT's suffix decides (.html, .pdf), else --format; check targets."""
+    from pathlib import Path
+
+    from metro import core, reports
+
+    suffix = Path(out).suffix.lower()
+    given = click.get_current_context().get_parameter_source("fmt") != click.core.ParameterSource.DEFAULT
+    if suffix and given and fmt != suffix[1:]:
+        raise click.BadParameter(f"-o {out} names a {suffix[1:].upper()} file but --format is {fmt}; "
+                                 f"give one of them (nothing was written)", param_hint="'--format'")
+    formats = (suffix[1:],) if suffix else reports.FORMATS if fmt == "both" else (fmt,)
+    stem = Path(out).with_suffix("") if suffix else Path(out)
+    for name in formats:
+        core.check_output(stem.with_suffix(f".{name}"), (f".{name}",), "metro report")
+    return formats

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from metro.core import atomic_path
 
 from ._evaluate import EvaluationResult
-from ._predictor import Predictor
+
+if TYPE_CHECKING:  # the predictor needs torch (models/__init__.py loads it on first use)
+    from ._predictor import Predictor
 
 
 def write_metrics_json(result: EvaluationResult, path: str | Path) -> Path:
@@ -50,16 +53,25 @@ def training_summary(predictor: Predictor) -> str:
     history = predictor.history
     lines = [f"model {predictor.kind} trained on {', '.join(predictor.training_runs)} "
              f"(seed {predictor.seed})"]
+    dropped = predictor.kind == "recommended" and not history.residual_net_kept
     if history.epochs_run:
-        lines.append(f"  {history.epochs_run} epochs in {history.wall_s:.1f} s; kept epoch "
-                     f"{history.best_epoch}; final train loss {history.train_loss[-1]:.4g}"
+        kept = "the network was dropped" if dropped else f"kept epoch {history.best_epoch}"
+        lines.append(f"  {history.epochs_run} of {predictor.config.epochs} epochs in {history.wall_s:.1f} s; "
+                     f"{kept}; final train loss {history.train_loss[-1]:.4g}"
                      + (f", validation loss {history.validation_loss[-1]:.4g}"
                         if history.validation_loss else ""))
-    for label, value in history.validation_mae_mm_deg.items():
-        lines.append(f"  validation MAE ({label}): {value:.5f} (mean over DOF, mm / deg)")
+    scores = history.validation_mae_mm_deg
+    labels = [label for label in ("base", "base+net", "final") if f"{label} position_mm" in scores]
+    for label in labels:
+        lines.append(f"  validation MAE ({label}): position {scores[f'{label} position_mm']:.5f} mm, "
+                     f"orientation {scores[f'{label} orientation_deg']:.5f} deg (mean over x, y, z and "
+                     f"over alpha, beta, gamma)")
+    if scores and not labels:  # a checkpoint of an older metro: one number over mm and deg
+        lines.append("  validation MAE: not shown (this checkpoint stores it averaged over mm and deg; "
+                     "retrain to see position and orientation apart)")
     if predictor.kind == "recommended":
-        lines.append("  residual network " + ("kept: it lowered the validation MAE"
+        lines.append("  residual network " + ("kept: it lowered the validation MAE of the regression base"
                                               if history.residual_net_kept else
-                                              "dropped: it did not lower the validation MAE; "
-                                              "the regression base predicts alone"))
+                                              "dropped: it did not lower the validation MAE of the "
+                                              "regression base, which predicts alone"))
     return "\n".join(lines)

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -24,6 +25,19 @@ from ._nets import SequenceNet, resolve_device, single_thread
 from ._predictor import Predictor, TrainingHistory
 
 _LOSSES = {"mae": torch.nn.functional.l1_loss, "mse": torch.nn.functional.mse_loss}
+#: the recommended model's residual network must beat its regression base by this epoch (a fraction
+#: of the epochs), or it is dropped there and the remaining epochs are not run
+PROBE_FRACTION = 0.2
+
+
+class TrainingProgress(Protocol):
+    """What :func:`train` reports while it works (the CLI prints it on stderr)."""
+
+    def epoch(self, done: int, total: int, train_loss: float, validation_loss: float | None) -> None:
+        """Take the epochs done and planned and the epoch's losses (normalised), after each epoch."""
+
+    def note(self, text: str) -> None:
+        """Take one line when a decision is made (before the time it saves is spent)."""
 
 
 def library_versions() -> dict[str, str]:
@@ -51,13 +65,11 @@ def as_run_series(runs: Sequence[object]) -> list[RunSeries]:
     return [r if isinstance(r, RunSeries) else RunSeries.from_run_data(r) for r in runs]
 
 
-def _mae(prediction: np.ndarray, target: np.ndarray) -> float:
-    return float(np.mean(np.abs(prediction - target)))
-
-
 def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: np.ndarray,
                 validation_windows: np.ndarray, validation_targets: np.ndarray, seed: int,
-                progress: bool = False) -> tuple[dict, TrainingHistory]:
+                progress: TrainingProgress | None = None,
+                probe: Callable[[np.ndarray], bool] | None = None,
+                probe_epochs: int = 0) -> tuple[dict, TrainingHistory]:
     """Train a :class:`SequenceNet` on normalised windows and targets.
 
     Parameters
@@ -71,8 +83,13 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
     validation_targets : numpy.ndarray, shape (m, 6)
     seed : int
         Seeds the initial weights (torch's initialisation) and the batch order.
-    progress : bool
-        Show a tqdm progress bar with the losses.
+    progress : TrainingProgress, optional
+        Told the losses after every epoch.
+    probe : callable, optional
+        Called once, after ``probe_epochs`` epochs, with the network's (normalised)
+        predictions of the validation targets, shape (m, 6); when it returns False,
+        training stops there (the network is not going to be kept).
+    probe_epochs : int
 
     Returns
     -------
@@ -81,8 +98,6 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
         epoch with early stopping.
     history : TrainingHistory
     """
-    from tqdm import tqdm
-
     device = resolve_device(config.device)
     loss_fn = _LOSSES[config.loss]
 
@@ -107,10 +122,7 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
         train_loss, validation_loss, rates = [], [], []
         best_loss, best_epoch, best_state, stale = float("inf"), 0, None, 0
         start = time.perf_counter()
-        bar = tqdm(range(config.epochs), desc=f"train {config.kind}", unit="epoch",
-                   disable=None if progress else True,  # None: off when stderr is no terminal
-                   leave=False)
-        for epoch in bar:
+        for epoch in range(config.epochs):
             rate = config.learning_rate * (config.lr_decay_rate if epoch >= config.lr_decay_epoch else 1.0)
             for group in optimizer.param_groups:
                 group["lr"] = rate
@@ -130,9 +142,13 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
                 net.eval()
                 with torch.inference_mode():
                     validation_loss.append(float(loss_fn(net(x_val), y_val)))
-            if progress and (epoch % 10 == 0 or epoch == config.epochs - 1):
-                bar.set_postfix(loss=f"{train_loss[-1]:.4g}",
-                                val=f"{validation_loss[-1]:.4g}" if has_validation else "-")
+            if progress is not None:
+                progress.epoch(epoch + 1, config.epochs, train_loss[-1],
+                               validation_loss[-1] if has_validation else None)
+            if probe is not None and has_validation and epoch + 1 == probe_epochs:
+                with torch.inference_mode():
+                    if not probe(net(x_val).cpu().numpy().astype(np.float64)):
+                        break  # the network is not beating the base: the caller drops it
             if config.early_stopping_patience and has_validation:
                 if validation_loss[-1] < best_loss:
                     best_loss, best_epoch, stale = validation_loss[-1], epoch + 1, 0
@@ -141,7 +157,6 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
                     stale += 1
                     if stale >= config.early_stopping_patience:
                         break
-        bar.close()
         wall_s = time.perf_counter() - start
         state = best_state if best_state is not None else weights()
     if best_state is None:
@@ -153,7 +168,7 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
 
 
 def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int = 0,
-          progress: bool = False) -> Predictor:
+          progress: TrainingProgress | None = None) -> Predictor:
     """Train a predictor of the pose error on whole training runs.
 
     Parameters
@@ -166,8 +181,12 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         Defaults to ``ModelConfig.for_kind("recommended")``.
     seed : int
         Seeds the weights' initialisation and the batch order.
-    progress : bool
-        Show a progress bar with the training and validation loss.
+    progress : TrainingProgress, optional
+        Told the losses after every epoch, and each decision as it is made: the
+        recommended model's residual network is kept only when it lowers the
+        regression base's validation MAE (:func:`_decision_mae`); this is checked
+        after :data:`PROBE_FRACTION` of the epochs too, and a network that has not
+        got there is dropped at that point (the other epochs are not run).
 
     Returns
     -------
@@ -205,9 +224,23 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         return np.concatenate([p[i] for p, i in zip(parts, index, strict=True)])
 
     scaled_targets = [target_norm.apply(y) for y in targets]
+    recommended = config.kind == "recommended"
+    residual = gather(targets, split.validation)      # what the base leaves on the validation data
+    verdicts: list[bool] = []
+
+    def helps(scaled_prediction: np.ndarray) -> bool:
+        left = residual - target_norm.invert(scaled_prediction)
+        verdicts.append(_decision_mae(left) < _decision_mae(residual))
+        return verdicts[-1]
+
+    probe = max(1, int(round(PROBE_FRACTION * config.epochs))) if recommended and residual.shape[0] else 0
+    if probe and progress is not None:
+        progress.note(f"residual network: kept only if it lowers the regression base's validation MAE "
+                      f"(mean over the six DOF); checked at epoch {probe} of {config.epochs}, dropped "
+                      f"there if it has not")
     state, history = fit_network(config, gather(windows, split.train), gather(scaled_targets, split.train),
-                                 gather(windows, split.validation),
-                                 gather(scaled_targets, split.validation), seed, progress)
+                                 gather(windows, split.validation), gather(scaled_targets, split.validation),
+                                 seed, progress, probe=helps if probe else None, probe_epochs=probe)
     predictor = Predictor(base=base, net_state=state, input_normalisation=input_norm,
                           target_normalisation=target_norm, history=history, **common)
     validation_error = gather(errors, split.validation)
@@ -216,18 +249,45 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
     validation_runs = [(t, c, i) for t, c, i in zip(times, commands, split.validation, strict=True)
                        if i.size]
     with_net = np.concatenate([predictor.predict(t, c)[i] for t, c, i in validation_runs])
-    scores = {"final": _mae(with_net, validation_error)}
-    if config.kind != "recommended":
-        return _with_history(predictor, history, scores, kept=False)
+    if not recommended:
+        return _with_history(predictor, history, _scores("final", with_net, validation_error), kept=False)
     base_only = np.concatenate([base.predict(t, c)[i] for t, c, i in validation_runs])
-    scores.update({"base": _mae(base_only, validation_error), "base+net": scores["final"]})
-    kept = scores["base+net"] < scores["base"]
+    scores = {**_scores("base", base_only, validation_error),
+              **_scores("base+net", with_net, validation_error)}
+    stopped = bool(verdicts) and not verdicts[-1]
+    kept = (not stopped
+            and _decision_mae(with_net - validation_error) < _decision_mae(base_only - validation_error))
     if not kept:
         # The residual network did not help on held-out data: the recommended
         # model falls back to its regression base instead of adding noise.
-        scores["final"] = scores["base"]
         predictor = Predictor(base=base, history=history, **common)
+    scores.update(_scores("final", base_only if not kept else with_net, validation_error))
+    if progress is not None:
+        where = f" at epoch {history.epochs_run} of {config.epochs}" if stopped else ""
+        progress.note(f"residual network {'kept' if kept else 'dropped'}{where}: validation MAE with it "
+                      f"position {scores['base+net position_mm']:.5f} mm, orientation "
+                      f"{scores['base+net orientation_deg']:.5f} deg; regression base alone "
+                      f"{scores['base position_mm']:.5f} mm, {scores['base orientation_deg']:.5f} deg")
     return _with_history(predictor, history, scores, kept=kept)
+
+
+def _decision_mae(error: np.ndarray) -> float:
+    """Return the keep-or-drop statistic of the residual network: the MAE over the six DOF.
+
+    mm and deg alike: the decision metro has always made (it weighs a DOF by its error's
+    size, so the millimetre-sized position errors decide; a per-DOF normalised loss let an
+    immaterial 1e-5 deg gain keep a network that made positions worse and extrapolated
+    badly, tests/test_models_paper.py); it is never printed as a result: the
+    summaries give position and orientation apart (:func:`_scores`).
+    """
+    return float(np.mean(np.abs(error)))
+
+
+def _scores(label: str, prediction: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """Return the MAE of position (mean over x, y, z; mm) and of orientation (alpha, beta, gamma; deg)."""
+    error = np.abs(prediction - target)
+    return {f"{label} position_mm": float(np.mean(error[:, :3])),
+            f"{label} orientation_deg": float(np.mean(error[:, 3:]))}
 
 
 def _with_history(predictor: Predictor, history: TrainingHistory, scores: dict[str, float],

@@ -314,11 +314,14 @@ def _train_and_score(task: dict) -> dict:
     result = evaluate(predictor, task["test_runs"])
     note = None
     if kind == "recommended":
-        scores = predictor.history.validation_mae_mm_deg
+        mae = predictor.history.validation_mae_mm_deg
         decision = "kept" if predictor.history.residual_net_kept else "dropped"
-        note = (f"recommended: residual GRU {decision} (validation MAE, mean over DOF: "
-                f"regression base {scores.get('base', float('nan')):.5f}, "
-                f"base + GRU {scores.get('base+net', float('nan')):.5f}).")
+        nan = float("nan")
+        note = (f"recommended: residual GRU {decision} (validation MAE, position mm / "
+                f"orientation deg: regression base {mae.get('base position_mm', nan):.5f} / "
+                f"{mae.get('base orientation_deg', nan):.5f}, base + GRU "
+                f"{mae.get('base+net position_mm', nan):.5f} / "
+                f"{mae.get('base+net orientation_deg', nan):.5f}).")
     scores = []
     for run in task["test_runs"]:
         predicted = result.predictions[run.name]

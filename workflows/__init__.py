@@ -28,7 +28,7 @@ from ._calibrate import (
 )
 from ._compensate import compensate_files
 from ._exceptions import PosesExistError, RunExistsError
-from ._export import EXPORT_KINDS, campaign_info, export_run
+from ._export import EXPORT_KINDS, EXPORT_SUFFIXES, campaign_info, export_run
 from ._ingest import (
     BodyOptions,
     IngestResult,
@@ -58,6 +58,7 @@ __all__ = [
     "ANNOTATION_FIELDS",
     "RENAMED_FIELDS",
     "EXPORT_KINDS",
+    "EXPORT_SUFFIXES",
     "BodyOptions",
     "CalibrationData",
     "CampaignCalibration",
