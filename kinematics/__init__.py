@@ -5,9 +5,13 @@ gamma`` in degrees with ``R = Rz(gamma) Ry(beta) Rx(alpha)``; the convention and
 conversions live in :mod:`core`.
 """
 
-from ._design import PoseSuggestion, sample_reachable_poses, suggest_poses
+from typing import TYPE_CHECKING
+
+from metro.core import lazy_exports
+
 from ._effects import NonGeometricEffects, first_order_lag, gravity_leg_forces, play_operator
 from ._exceptions import (
+    CalibrationError,
     KinematicsError,
     RobotDescriptionError,
     SingularityWarning,
@@ -15,32 +19,9 @@ from ._exceptions import (
 )
 from ._fk import ForwardResult
 from ._geometric_errors import N_GEOMETRIC_PARAMETERS, GeometricErrors
-from ._identification import (
-    PARAMETER_NAMES,
-    CalibrationConfig,
-    CalibrationError,
-    CalibrationResult,
-    CalibrationValidation,
-    Identifiability,
-    PoseErrorStats,
-    calibrate,
-    command_lengths,
-    predict_reached_poses,
-    solve_forward,
-    validate_calibration,
-    with_parameters,
-)
 from ._layout import TargetLayout
+from ._parametrised import command_lengths, predict_reached_poses, solve_forward, with_parameters
 from ._poses import check_poses
-from ._position_calibration import (
-    MIN_POSITION_POSES,
-    POSITION_PARAMETER_NAMES,
-    SMR_NAMES,
-    PointErrorStats,
-    calibrate_positions,
-    position_model,
-    validate_positions,
-)
 from ._robot import StewartPlatform, WorkspaceCheck
 from ._simulate import (
     CameraSetup,
@@ -53,6 +34,50 @@ from ._simulate import (
 )
 from ._trajectories import AXES, PLANES, circle_trajectory, figure_eight_trajectory, sine_trajectory
 from ._trajectory import TRAJECTORY_COLUMNS, Trajectory
+
+#: name -> module of the calibration names (identification, identifiability, pose design)
+_NEEDS_SCIPY: dict[str, str] = {
+    "PoseSuggestion": "._design",
+    "sample_reachable_poses": "._design",
+    "suggest_poses": "._design",
+    "PARAMETER_NAMES": "._identification",
+    "CalibrationConfig": "._identification",
+    "CalibrationResult": "._identification",
+    "CalibrationValidation": "._identification",
+    "Identifiability": "._identification",
+    "PoseErrorStats": "._identification",
+    "calibrate": "._identification",
+    "validate_calibration": "._identification",
+    "MIN_POSITION_POSES": "._position_calibration",
+    "POSITION_PARAMETER_NAMES": "._position_calibration",
+    "SMR_NAMES": "._position_calibration",
+    "PointErrorStats": "._position_calibration",
+    "calibrate_positions": "._position_calibration",
+    "position_model": "._position_calibration",
+    "validate_positions": "._position_calibration",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _NEEDS_SCIPY)
+
+if TYPE_CHECKING:  # the names loaded on first use, as type checkers see them
+    from ._design import PoseSuggestion as PoseSuggestion
+    from ._design import sample_reachable_poses as sample_reachable_poses
+    from ._design import suggest_poses as suggest_poses
+    from ._identification import PARAMETER_NAMES as PARAMETER_NAMES
+    from ._identification import CalibrationConfig as CalibrationConfig
+    from ._identification import CalibrationResult as CalibrationResult
+    from ._identification import CalibrationValidation as CalibrationValidation
+    from ._identification import Identifiability as Identifiability
+    from ._identification import PoseErrorStats as PoseErrorStats
+    from ._identification import calibrate as calibrate
+    from ._identification import validate_calibration as validate_calibration
+    from ._position_calibration import MIN_POSITION_POSES as MIN_POSITION_POSES
+    from ._position_calibration import POSITION_PARAMETER_NAMES as POSITION_PARAMETER_NAMES
+    from ._position_calibration import SMR_NAMES as SMR_NAMES
+    from ._position_calibration import PointErrorStats as PointErrorStats
+    from ._position_calibration import calibrate_positions as calibrate_positions
+    from ._position_calibration import position_model as position_model
+    from ._position_calibration import validate_positions as validate_positions
 
 __all__ = [
     "AXES",

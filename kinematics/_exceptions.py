@@ -17,5 +17,9 @@ class TrajectoryError(KinematicsError):
     """A trajectory file or array is malformed or leaves the workspace."""
 
 
+class CalibrationError(KinematicsError):
+    """Calibration input is inconsistent or the identification failed."""
+
+
 class SingularityWarning(UserWarning):
     """Poses close to a singular configuration (ill-conditioned Jacobian)."""

@@ -15,19 +15,9 @@ from pathlib import Path
 import numpy as np
 import tomllib
 
-from metro import metrology
+from metro import kinematics, metrology
 from metro.core import POSE_COLUMNS, MetroError, atomic_path
-from metro.kinematics import (
-    CalibrationError,
-    StewartPlatform,
-    calibrate,
-    calibrate_positions,
-    command_lengths,
-    sample_reachable_poses,
-    suggest_poses,
-    validate_calibration,
-    validate_positions,
-)
+from metro.kinematics import CalibrationError, StewartPlatform
 from metro.models import CompensationError
 
 
@@ -97,7 +87,7 @@ def calibration_data(robot: StewartPlatform, runs: list) -> CalibrationData:
 
 def _commanded_lengths(robot: StewartPlatform, commanded: np.ndarray) -> np.ndarray:
     """Leg lengths the controller commanded; refuse poses outside the robot's stroke."""
-    lengths = command_lengths(robot, commanded)
+    lengths = kinematics.command_lengths(robot, commanded)
     geometric = lengths + np.asarray(robot.length_offset_mm, dtype=float).reshape(6)
     outside = (geometric < robot.min_length_mm - 1.0) | (geometric > robot.max_length_mm + 1.0)
     if outside.any():
@@ -330,11 +320,12 @@ def calibrate_campaign(campaign_path: str | Path, runs: list[str], robot_path: s
         raise CompensationError("suggested poses: not available for a position-only calibration")
     if positions:
         pdata = position_data(robot, [campaign.read_run(n) for n in runs])
-        result = calibrate_positions(robot, pdata.positions, pdata.commanded_lengths_mm, pdata.covariance,
-                                     config, commanded_poses=pdata.commanded)
+        result = kinematics.calibrate_positions(robot, pdata.positions, pdata.commanded_lengths_mm,
+                                                pdata.covariance, config, commanded_poses=pdata.commanded)
     else:
         data = calibration_data(robot, [campaign.read_run(n) for n in runs])
-        result = calibrate(robot, data.measured, data.commanded_lengths_mm, data.covariance, config)
+        result = kinematics.calibrate(robot, data.measured, data.commanded_lengths_mm, data.covariance,
+                                      config)
     if result.rms_residual_before_mm > 50.0:
         what = "leg" if result.measurement == "pose" else "position"
         raise CompensationError(f"{robot_path}: does not match the campaign: RMS {what} residual "
@@ -342,16 +333,17 @@ def calibrate_campaign(campaign_path: str | Path, runs: list[str], robot_path: s
     validation = None
     if validate_runs and positions:
         held_p = position_data(robot, [campaign.read_run(n) for n in validate_runs])
-        validation = validate_positions(result, held_p.commanded, held_p.positions)
+        validation = kinematics.validate_positions(result, held_p.commanded, held_p.positions)
     elif validate_runs:
         held = calibration_data(robot, [campaign.read_run(n) for n in validate_runs])
-        validation = validate_calibration(robot, result.robot, held.commanded, held.measured)
+        validation = kinematics.validate_calibration(robot, result.robot, held.commanded, held.measured)
     suggestion = None
     if suggest > 0:
-        candidates = sample_reachable_poses(robot, max(20 * suggest, 500), np.random.default_rng(seed))
+        candidates = kinematics.sample_reachable_poses(robot, max(20 * suggest, 500),
+                                                       np.random.default_rng(seed))
         sigma = None
         if data.covariance is not None:
             sigma = np.sqrt(np.median(np.diagonal(data.covariance, axis1=1, axis2=2), axis=0))
-        suggestion = suggest_poses(robot, data.commanded, candidates, suggest, pose_sigma=sigma)
+        suggestion = kinematics.suggest_poses(robot, data.commanded, candidates, suggest, pose_sigma=sigma)
     return CampaignCalibration(result=result, validation=validation, suggestion=suggestion,
                                runs=tuple(runs), validation_runs=tuple(validate_runs))
