@@ -123,13 +123,15 @@ def pose_cases():
     return {
         "sample_linear": (sample, sample_layout.base_ids, sample_layout.platform_ids, {"robot": robot}),
         "defects_linear": (defect, *ring, {"robot": robot}),
-        "defects_linear_layout_chunks": (defect, *ring, {"robot": robot, "layout": circle, "chunk_frames": 97}),
+        "defects_linear_layout_chunks": (defect, *ring,
+                                         {"robot": robot, "layout": circle, "chunk_frames": 97}),
         "defects_none": (defect, *ring, {"robot": robot, "uncertainty": "none"}),
         "defects_mc": (defect, *ring,
                        {"robot": robot, "uncertainty": "mc", "mc_samples": 64, "rng": 5}),
         "defects_bound_instrument": (defect, *ring, {"robot": robot, "instrument": bound, "gate_k": 2.5}),
         "sizes_no_robot": (sized, ids[:4], ids[4:], {}),
-        "rigid_linear": (rigid, rectangle.base_ids, rectangle.platform_ids, {"robot": robot, "layout": rectangle}),
+        "rigid_linear": (rigid, rectangle.base_ids, rectangle.platform_ids,
+                         {"robot": robot, "layout": rectangle}),
     }
 
 

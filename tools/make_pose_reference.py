@@ -32,8 +32,6 @@ def _corpus():
 def point_in_epoch(table, result) -> np.ndarray:
     """Per row of ``result``: which point of its epoch in ``table`` it holds (its row within the
     epoch, found by exact coordinates), int8."""
-    import pandas as pd
-
     source = table.data[["frame", "x_mm", "y_mm", "z_mm"]].copy()
     source["point"] = source.groupby("frame").cumcount()
     merged = result.data[["frame", "x_mm", "y_mm", "z_mm"]].merge(source, how="left",
