@@ -285,17 +285,18 @@ def poses_from_targets(base_points_mm: ArrayLike, platform_points_mm: ArrayLike,
 
 
 # --------------------------------------------------------------------------- fused first-order covariance
-def _ring_parameter_covariance(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.ndarray
-                               ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """Covariance of a ring's fit parameters, without any Jacobian.
+def _ring_factors(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.ndarray, lever: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Factors ``P, Q`` of one ring's camera-frame covariance of ``(dc + phi x l, phi)``: ``K = P Q^T``.
 
-    ``theta = (c_n, t_u, t_v, c_u, c_v, r, s)``: the plane and in-plane blocks of
-    :func:`metrology._circle.ring_gains` plus ``s = y . dp_first / reach``. Each block
-    depends on a target through one direction (``n`` or the radial unit vector), so
-    the covariance is a sum over targets of gain products weighted by ``sigma^2``
-    along those directions. The frame moves by ``dc = Q (c_n, c_u, c_v)`` and
-    ``phi = Q (psi, -t_v, t_u)``, ``Q = [n u v]``, ``psi = s + spin . theta``
-    (:func:`ring_frame_jacobian`).
+    The circle's plane block moves with a target through ``n`` only, its in-plane block
+    through the target's radial unit vector ``r_i`` only, and the frame's spin about z
+    also through ``e = y / reach`` for the first target (:func:`ring_frame_jacobian`). So
+    a change ``dp_ik`` moves ``w = (dc + phi x l, phi)`` by ``-(n_k X_i + r_ik Y_i) +
+    [i = 0] e_k Z``, with 6-vectors ``X_i`` (plane gains), ``Y_i`` (in-plane gains) and
+    ``Z = (n x l, n)``, and ``K = sum_ik sigma_ik^2 w w^T`` needs only the weights
+    ``n^T S_i n``, ``r_i^T S_i r_i``, ``n^T S_i r_i`` (and three of ``e`` for the first
+    target): ``P = [X_1..X_n, Y_1..Y_n, Z]`` and ``Q = P W`` with that (2n+1) weight matrix.
 
     Parameters
     ----------
@@ -303,37 +304,63 @@ def _ring_parameter_covariance(fit: RingFit, frame: RingFrame, points: np.ndarra
         Ring fit and frame of ``points``.
     points, sigma : numpy.ndarray, shape (3, n, C)
         Targets and per-coordinate standard uncertainties (NaN contributes 0).
+    lever : numpy.ndarray, shape (3, C)
+        ``l``: the platform kinematic origin relative to this ring's centre.
 
     Returns
     -------
-    theta : numpy.ndarray, shape (7, 7, C)
-        Covariance of ``theta``.
-    spin : tuple of 4 numpy.ndarray, shape (C,)
-        Coefficients of ``t_u, t_v, c_u, c_v`` in ``psi``.
+    P, Q : numpy.ndarray, shape (6, 2 n + 1, C)
     """
     gains = ring_gains(fit, points)
     gp, gr, radial = gains.plane, gains.in_plane, gains.radial  # -> (3, n, C) each
-    normal = np.nan_to_num(fit.normal)
-    var = np.nan_to_num(sigma) ** 2  # -> (3, n, C)
-    w_nn = dot0(var, (normal * normal)[:, None])  # sum_k n_k^2 s_ik^2 -> (n, C)
+    normal, axis_u, axis_v = fit.normal, fit.axis_u, fit.axis_v  # NaN in frames without a ring
+    n_targets = gp.shape[1]
+    var = np.fmax(sigma * sigma, 0.0)  # NaN (no sigma, no target) -> 0
+    n_col = normal[:, None]
+    w_nn = dot0(var, n_col * n_col)  # -> (n, C)
     w_rr = dot0(var, radial * radial)
-    w_nr = dot0(var, normal[:, None] * radial)
-    theta = np.empty((7, 7) + normal.shape[1:])
-    theta[:3, :3] = (gp[:, None] * gp[None] * w_nn).sum(axis=2)
-    theta[3:6, 3:6] = (gr[:, None] * gr[None] * w_rr).sum(axis=2)
-    theta[:3, 3:6] = (gp[:, None] * gr[None] * w_nr).sum(axis=2)
-    theta[3:6, :3] = np.swapaxes(theta[:3, 3:6], 0, 1)
-    y_axis = np.nan_to_num(frame.rotation[:, 1])
+    w_nr = dot0(var, n_col * radial)
     with np.errstate(invalid="ignore", divide="ignore"):
         inv_reach = np.where(frame.ok, 1.0 / frame.reach, 0.0)
-    lead = y_axis * inv_reach * var[:, 0]  # e_k s_0k^2, e = y / reach -> (3, C)
-    theta[:3, 6] = -gp[:, 0] * dot0(lead, normal)
-    theta[3:6, 6] = -gr[:, 0] * dot0(lead, radial[:, 0])
-    theta[6, :6] = theta[:6, 6]
-    theta[6, 6] = dot0(lead, y_axis * inv_reach)
-    height = np.nan_to_num(frame.height)
-    y_u, y_v = dot0(y_axis, fit.axis_u) * inv_reach, dot0(y_axis, fit.axis_v) * inv_reach
-    return theta, (-height * y_u, -height * y_v, -y_u, -y_v)
+    e = frame.rotation[:, 1] * inv_reach  # -> (3, C)
+    e_u, e_v = dot0(e, axis_u), dot0(e, axis_v)
+    # spin about z: psi = s - h (e.u t_u + e.v t_v) - (e.u c_u + e.v c_v), s = e . dp_first
+    spin_plane = -frame.height * (e_u * gp[1] + e_v * gp[2])  # -> (n, C)
+    spin_radial = -(e_u * gr[0] + e_v * gr[1])
+    tilt = gp[1] * axis_v[:, None] - gp[2] * axis_u[:, None] + spin_plane * n_col  # phi per n_k -> (3, n, C)
+    lever_col = lever[:, None]
+    n_cross_l = cross0(normal, lever)  # -> (3, C)
+    p = np.empty((6, 2 * n_targets + 1) + normal.shape[1:])
+    x, y, z = p[:, :n_targets], p[:, n_targets:-1], p[:, -1]
+    x[:3] = gp[0] * n_col + cross0(tilt, lever_col)
+    x[3:] = tilt
+    y[:3] = gr[0] * axis_u[:, None] + gr[1] * axis_v[:, None] + spin_radial * n_cross_l[:, None]
+    y[3:] = spin_radial * n_col
+    z[:3] = n_cross_l
+    z[3:] = normal
+    lead = var[:, 0] * e  # S_0 e -> (3, C)
+    zeta, xi_n, xi_r = dot0(lead, e), dot0(lead, normal), dot0(lead, radial[:, 0])
+    q = np.empty_like(p)
+    q[:, :n_targets] = x * w_nn + y * w_nr
+    q[:, n_targets:-1] = x * w_nr + y * w_rr
+    q[:, 0] -= z * xi_n
+    q[:, n_targets] -= z * xi_r
+    q[:, -1] = z * zeta - x[:, 0] * xi_n - y[:, 0] * xi_r
+    return p, q
+
+
+def _euler_rate_turn(to_base: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+    """``E^-1 M`` in deg per rad, (3, 3, C): Euler-angle changes from small camera-frame rotations.
+
+    ``E^-1`` of :func:`_euler_rate_inverse` applied to the rows of ``M`` (3, 3, C).
+    """
+    beta, gamma = np.deg2rad(angles_deg[1]), np.deg2rad(angles_deg[2])
+    inv_cb, sb, cg, sg = 1.0 / np.cos(beta), np.sin(beta), np.cos(gamma), np.sin(gamma)
+    turn = np.empty_like(to_base)
+    np.multiply((cg * to_base[0] + sg * to_base[1]), inv_cb * _RAD2DEG, out=turn[0])
+    np.multiply((cg * to_base[1] - sg * to_base[0]), _RAD2DEG, out=turn[1])
+    turn[2] = sb * turn[0] + to_base[2] * _RAD2DEG
+    return turn
 
 
 def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, np.ndarray, np.ndarray]]
@@ -342,9 +369,9 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
 
     Equal to :func:`pose_jacobians` of :func:`ring_frame_jacobian` fed to
     :func:`metrology._uncertainty.covariance_from_jacobian`, without forming the
-    (C, 6, 3 n) Jacobians: per ring, ``A theta A^T`` with the (7, 7) parameter
-    covariance of :func:`_ring_parameter_covariance` and ``A = map . blockdiag(Q, Q) . P``
-    (6, 7), ``P`` the parameters -> (``Q^T dc``, ``Q^T phi``) map.
+    (C, 6, 3 n) Jacobians: both rings' camera-frame covariances of ``(dc + phi x l, phi)``
+    (:func:`_ring_factors`, one product over their factors) are mapped once by
+    ``B = blockdiag(M, E^-1 M)``, ``M = R_Kb R_b^T``: ``C = B K B^T``.
 
     Parameters
     ----------
@@ -356,40 +383,21 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
     Returns
     -------
     numpy.ndarray, shape (C, 6, 6)
-        Covariance of (x, y, z mm, alpha, beta, gamma deg).
+        Covariance of (x, y, z mm, alpha, beta, gamma deg); NaN in frames without a pose.
     """
-    to_base = np.nan_to_num(chain.base_to_result)  # M -> (3, 3, C)
-    turn = np.matmul(_euler_rate_inverse(np.nan_to_num(chain.angles_deg)),
-                     to_base.transpose(2, 0, 1)) * _RAD2DEG  # E^-1 M -> (C, 3, 3)
-    turn = np.ascontiguousarray(turn.transpose(1, 2, 0))
-    levers = (np.nan_to_num(chain.lever_base), np.nan_to_num(chain.lever_platform))
-    cov = None
-    for (fit, frame, points, sigma), lever in zip(rings, levers, strict=True):
-        theta, (spin_tu, spin_tv, spin_cu, spin_cv) = _ring_parameter_covariance(fit, frame, points, sigma)
-        normal = np.nan_to_num(fit.normal)
-        n_frames = normal.shape[-1]
-        # both maps are +-[[M, -M [l]x], [0, E^-1 M]] (base: l_b, sign -; platform: l_p); the
-        # columns of map . blockdiag(Q, Q) are the images of n, u, v as dc and as phi
-        position = (_apply_each(to_base, normal), _apply_each(to_base, fit.axis_u),
-                    _apply_each(to_base, fit.axis_v))
-        moment = [-_apply_each(to_base, cross0(lever, q)) for q in (normal, fit.axis_u, fit.axis_v)]
-        rotation = (_apply_each(turn, normal), _apply_each(turn, fit.axis_u), _apply_each(turn, fit.axis_v))
-        # P: theta -> (c_n, c_u, c_v, psi, -t_v, t_u), psi = s + spin . theta
-        a = np.empty((7, 6, n_frames))  # columns of A (one per theta), rows: pose
-        phi_n = np.concatenate([moment[0], rotation[0]])  # image of psi
-        phi_u = np.concatenate([moment[1], rotation[1]])
-        phi_v = np.concatenate([moment[2], rotation[2]])
-        a[0, :3], a[0, 3:] = position[0], 0.0
-        a[1] = phi_v + spin_tu * phi_n
-        a[2] = -phi_u + spin_tv * phi_n
-        a[3, :3], a[3, 3:] = position[1], 0.0
-        a[3] += spin_cu * phi_n
-        a[4, :3], a[4, 3:] = position[2], 0.0
-        a[4] += spin_cv * phi_n
-        a[5] = 0.0
-        a[6] = phi_n
-        a_f = np.ascontiguousarray(a.transpose(2, 1, 0))  # -> (C, 6, 7)
-        theta_f = np.ascontiguousarray(theta.transpose(2, 0, 1))  # -> (C, 7, 7)
-        term = np.matmul(np.matmul(a_f, theta_f), a_f.transpose(0, 2, 1))
-        cov = term if cov is None else cov + term
-    return cov
+    to_base = chain.base_to_result  # M -> (3, 3, C)
+    turn = _euler_rate_turn(to_base, chain.angles_deg)
+    factors = [_ring_factors(fit, frame, points, sigma, lever) for (fit, frame, points, sigma), lever
+               in zip(rings, (chain.lever_base, chain.lever_platform), strict=True)]
+    p = np.concatenate([f[0] for f in factors], axis=1)
+    q = np.concatenate([f[1] for f in factors], axis=1)
+    k = np.einsum("ajc,bjc->abc", p, q)  # -> (6, 6, C), symmetric up to rounding
+    half = np.empty_like(k)  # B K
+    half[:3] = _apply_each(to_base, k[:3])
+    half[3:] = _apply_each(turn, k[3:])
+    half = half.transpose(1, 0, 2)  # (B K)^T = K B^T
+    cov = np.empty_like(k)
+    cov[:3] = _apply_each(to_base, half[:3])
+    cov[3:] = _apply_each(turn, half[3:])
+    cov = cov.transpose(2, 0, 1)
+    return 0.5 * (cov + cov.transpose(0, 2, 1))
