@@ -177,13 +177,17 @@ def check_points(points_mm: ArrayLike, min_count: int = 3) -> np.ndarray:
 # symmetric 3x3 matrix is its 6 components (xx, yy, zz, xy, xz, yz), each (..., C). Sums over
 # the few targets then add whole rows, which is much faster than reducing short inner axes.
 def dot0(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Dot product over the leading component axis, (3, ...) x (3, ...) -> (...)."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    """Dot product over the leading component axis, (3, ...) x (3, ...) -> (...) (broadcasting)."""
+    return np.einsum("i...,i...->...", a, b)  # one pass, no temporaries
 
 
 def cross0(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the leading component axis, (3, ...) x (3, ...) -> (3, ...)."""
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+        np.multiply(a[i], b[j], out=out[k])
+        out[k] -= a[j] * b[i]
+    return out
 
 
 def _normalise0(a: np.ndarray) -> np.ndarray:
@@ -197,37 +201,46 @@ def _adjugate6(s: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     return (d * f - e * e, a * f - c * c, a * d - b * b, c * e - b * f, b * e - c * d, b * c - a * e)
 
 
-def _smallest_eigenvector6(s: tuple[np.ndarray, ...]) -> np.ndarray:
+def _smallest_eigenvector6(s: tuple[np.ndarray, ...], adjugate: tuple[np.ndarray, ...] | None = None
+                           ) -> np.ndarray:
     """Eigenvector of the smallest eigenvalue of PSD 3x3 matrices (well separated), (3, C).
 
     ``adj(M) = sum_k (product of the other two eigenvalues) v_k v_k^T`` is dominated by
     the smallest eigenvalue's vector; its column with the largest diagonal is the
-    best-conditioned multiple of it.
+    best-conditioned multiple of it. ``adjugate``: ``adj(M)`` when the caller has it.
     """
-    a00, a11, a22, a01, a02, a12 = _adjugate6(s)
+    a00, a11, a22, a01, a02, a12 = _adjugate6(s) if adjugate is None else adjugate
     pick1 = (a11 >= a00) & (a11 >= a22)
     pick2 = ~pick1 & (a22 >= a00)
-    col = np.stack([np.where(pick1, a01, np.where(pick2, a02, a00)),
-                    np.where(pick1, a11, np.where(pick2, a12, a01)),
-                    np.where(pick1, a12, np.where(pick2, a22, a02))])
+    col = np.empty((3,) + a00.shape)
+    for k, (first, second, third) in enumerate(((a00, a01, a02), (a01, a11, a12), (a02, a12, a22))):
+        np.copyto(col[k], first)
+        np.copyto(col[k], second, where=pick1)
+        np.copyto(col[k], third, where=pick2)
     return _normalise0(col)
 
 
-def _solve6(s: tuple[np.ndarray, ...], rhs: np.ndarray) -> np.ndarray:
+def _solve6(s: tuple[np.ndarray, ...], rhs) -> np.ndarray:
     """Solve symmetric 3x3 systems, components (..., C) and rhs (3, ..., C) -> (3, ..., C)."""
     a00, a11, a22, a01, a02, a12 = _adjugate6(s)
     det = s[0] * a00 + s[3] * a01 + s[4] * a02
+    out = np.empty((3,) + np.broadcast_shapes(rhs[0].shape, det.shape))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # singular: no-fit frames
         inv_det = 1.0 / det
-        return np.stack([(a00 * rhs[0] + a01 * rhs[1] + a02 * rhs[2]) * inv_det,
-                         (a01 * rhs[0] + a11 * rhs[1] + a12 * rhs[2]) * inv_det,
-                         (a02 * rhs[0] + a12 * rhs[1] + a22 * rhs[2]) * inv_det])
+        for k, (c0, c1, c2) in enumerate(((a00, a01, a02), (a01, a11, a12), (a02, a12, a22))):
+            np.multiply(c0 * inv_det, rhs[0], out=out[k])
+            out[k] += (c1 * inv_det) * rhs[1]
+            out[k] += (c2 * inv_det) * rhs[2]
+    return out
 
 
-def _moments6(a: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Components of sum_i a_i a_i^T for a (3, n, C) -> 6 arrays (C,)."""
-    return ((a[0] * a[0]).sum(0), (a[1] * a[1]).sum(0), (a[2] * a[2]).sum(0),
-            (a[0] * a[1]).sum(0), (a[0] * a[2]).sum(0), (a[1] * a[2]).sum(0))
+def _moments6(a) -> tuple[np.ndarray, ...]:
+    """Components of sum_i a_i a_i^T for a (3, n, C) (or three (n, C) arrays) -> 6 arrays (C,)."""
+    def inner(x, y):
+        return np.einsum("n...,n...->...", x, y)
+
+    return (inner(a[0], a[0]), inner(a[1], a[1]), inner(a[2], a[2]), inner(a[0], a[1]), inner(a[0], a[2]),
+            inner(a[1], a[2]))
 
 
 def _next_present(use: np.ndarray) -> np.ndarray:
@@ -250,6 +263,9 @@ class RingFit:
     centre : (3, C) ; normal : (3, C) ; axis_u, axis_v : (3, C) in-plane axes
     radius : (C,) ; normal_res, radial_res : (n, C), NaN where unused
     use : (n, C) bool ; count : (C,) ; ok, degenerate, converged : (C,) bool ; iterations : int
+    offset_u, offset_v, distance : (n, C)
+        Each target's in-plane offset from the fitted centre along ``axis_u``, ``axis_v``
+        and its in-plane distance from it (what the gains of :func:`ring_gains` need).
     """
 
     centre: np.ndarray
@@ -265,6 +281,9 @@ class RingFit:
     degenerate: np.ndarray
     converged: np.ndarray
     iterations: int
+    offset_u: np.ndarray
+    offset_v: np.ndarray
+    distance: np.ndarray
 
 
 def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
@@ -275,35 +294,43 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
     (F, n, 3) front end.
     """
     full = bool(use.all())  # every target present: masks and weights are identities (fast path)
-    weight = use.astype(float)
-    count = use.sum(axis=0)
-    n_safe = np.maximum(count, 1)
-    pts = points if full else np.where(use[None], points, 0.0)
-    centroid = pts.sum(axis=1) / n_safe  # -> (3, C)
-    centred = pts - centroid[:, None, :]  # -> (3, n, C)
-    if not full:
+    n_targets = use.shape[0]
+    if full:
+        weight = None
+        count = np.full(use.shape[1:], n_targets)
+        pts = points
+        centroid = points.sum(axis=1) / n_targets  # -> (3, C)
+        centred = points - centroid[:, None, :]  # -> (3, n, C)
+    else:
+        weight = use.astype(float)
+        count = use.sum(axis=0)
+        pts = np.where(use[None], points, 0.0)
+        centroid = pts.sum(axis=1) / np.maximum(count, 1)
+        centred = pts - centroid[:, None, :]
         centred *= weight
+    n_safe = n_targets if full else np.maximum(count, 1)
 
     # 1. plane: smallest eigenvector of the scatter, sign from Newell's area vector
     scatter = _moments6(centred)
-    if full:
-        area = cross0(centred, np.roll(centred, -1, axis=1)).sum(axis=1)  # -> (3, C)
-    else:
-        following = _next_present(use)
-        area = cross0(centred, np.take_along_axis(centred, following[None], axis=1)).sum(axis=1)
-    normal = _smallest_eigenvector6(scatter)
-    side = dot0(normal, area)
-    normal = np.where(side < 0, -normal, normal)
-    trace = scatter[0] + scatter[1] + scatter[2]
+    following = (np.roll(centred, -1, axis=1) if full
+                 else np.take_along_axis(centred, _next_present(use)[None], axis=1))
+    area = cross0(centred, following).sum(axis=1)  # -> (3, C)
     adj = _adjugate6(scatter)
+    normal = _smallest_eigenvector6(scatter, adj)
+    side = dot0(normal, area)
+    np.negative(normal, out=normal, where=side < 0)
+    trace = scatter[0] + scatter[1] + scatter[2]
     with np.errstate(invalid="ignore"):
         flat = ~(adj[0] + adj[1] + adj[2] > _COLLINEAR_RATIO * trace**2)  # lambda1*lambda2 ~ 0
         no_winding = ~(np.abs(side) > 1e-6 * trace)  # the listed order must go round the ring
     degenerate = (count >= 3) & (flat | no_winding | ~np.isfinite(normal).all(axis=0))
 
     # in-plane axes: toward the first present target, then normal x that
-    first = np.argmax(use, axis=0)
-    toward = np.take_along_axis(centred, first[None, None, :], axis=1)[:, 0]  # -> (3, C)
+    if full:
+        toward = centred[:, 0]
+    else:
+        first = np.argmax(use, axis=0)
+        toward = np.take_along_axis(centred, first[None, None, :], axis=1)[:, 0]  # -> (3, C)
     axis_u = _normalise0(toward - dot0(toward, normal) * normal)
     axis_v = cross0(normal, axis_u)
     u = dot0(centred, axis_u[:, None, :])  # -> (n, C), 0 where unused
@@ -314,8 +341,10 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
     z_mean = zsq.sum(axis=0) / n_safe
     with np.errstate(invalid="ignore", divide="ignore"):
         root = 2.0 * np.sqrt(z_mean)
-        z0 = (zsq - z_mean) / root * weight
-        coeff = _smallest_eigenvector6(_moments6(np.stack([z0, u, v])))
+        z0 = (zsq - z_mean) / root
+        if weight is not None:
+            z0 *= weight
+        coeff = _smallest_eigenvector6(_moments6((z0, u, v)))
         a0 = coeff[0] / root
         a3 = -z_mean * a0
         centre_u = -coeff[1] / (2.0 * a0)
@@ -330,30 +359,33 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
     damping = np.full(count.shape, 1e-6)
     converged = np.zeros(count.shape, dtype=bool)
     active = ok.copy()
+    count_f = count.astype(float)
+    jr = -1.0 if weight is None else -weight
 
     def evaluate(p: np.ndarray) -> tuple[np.ndarray, ...]:
         du = u - p[0]
         dv = v - p[1]
         rho = np.sqrt(du * du + dv * dv)  # no overflow risk at mm scale; cheaper than hypot
         res = rho - p[2]
-        if not full:
+        if weight is not None:
             res *= weight
-        return (res * res).sum(axis=0), res, du, dv, rho
+        return np.einsum("nc,nc->c", res, res), res, du, dv, rho
 
     cost, res, du, dv, rho = evaluate(params)
     iterations = 0
     for iterations in range(1, max_iterations + 1):  # noqa: B007 - loop over iterations, not frames
         with np.errstate(invalid="ignore", divide="ignore"):
-            ju, jv = -du / rho, -dv / rho
-        if not full:
+            inv_rho = 1.0 / rho
+            ju, jv = -du * inv_rho, -dv * inv_rho
+        if weight is not None:
             ju, jv = np.where(use, ju, 0.0), np.where(use, jv, 0.0)
-        jr = -weight
-        jtj = ((ju * ju).sum(0), (jv * jv).sum(0), count.astype(float), (ju * jv).sum(0),
-               (ju * jr).sum(0), (jv * jr).sum(0))
-        grad = np.stack([(ju * res).sum(0), (jv * res).sum(0), (jr * res).sum(0)])
+        jtj = _moments6((ju, jv, np.broadcast_to(jr, ju.shape)))
+        grad = (np.einsum("nc,nc->c", ju, res), np.einsum("nc,nc->c", jv, res),
+                -res.sum(axis=0) if weight is None else np.einsum("nc,nc->c", jr, res))
         scale = 1.0 + damping
-        step = -_solve6((jtj[0] * scale, jtj[1] * scale, jtj[2] * scale, *jtj[3:]), grad)
-        step = np.where(active, step, 0.0)
+        step = _solve6((jtj[0] * scale, jtj[1] * scale, count_f * scale, *jtj[3:]), grad)
+        np.negative(step, out=step)
+        step[:, ~active] = 0.0
         trial = params + step
         trial_cost, trial_res, trial_du, trial_dv, trial_rho = evaluate(trial)
         better = active & np.isfinite(trial_cost) & (trial_cost <= cost)
@@ -374,20 +406,18 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
             break
 
     centre = centroid + params[0] * axis_u + params[1] * axis_v
-    offset = pts - centre[:, None, :]  # -> (3, n, C)
-    if not full:
-        offset *= weight
-    normal_res = dot0(offset, normal[:, None, :])
-    in_plane = offset - normal_res * normal[:, None, :]
-    radial_res = np.sqrt(dot0(in_plane, in_plane)) - params[2]
-    unused = ~use | ~ok
-    normal_res[unused] = np.nan
-    radial_res[unused] = np.nan
+    # residuals: out of plane, the height over the fitted plane (the centre lies in it); in plane, the
+    # last evaluated distance from the circle
+    normal_res = dot0(centred, normal[:, None, :])
+    radial_res = res
+    unused = ~ok if full else ~use | ~ok
+    normal_res[..., unused] = np.nan
+    radial_res[..., unused] = np.nan
     nan3 = np.where(ok, 0.0, np.nan)
     return RingFit(centre=centre + nan3, normal=normal + nan3, axis_u=axis_u, axis_v=axis_v,
                    radius=params[2] + nan3, normal_res=normal_res, radial_res=radial_res, use=use & ok,
                    count=count, ok=ok, degenerate=degenerate, converged=converged & ok,
-                   iterations=iterations)
+                   iterations=iterations, offset_u=du, offset_v=dv, distance=rho)
 
 
 @dataclass(frozen=True, eq=False)
@@ -419,27 +449,27 @@ def ring_gains(fit: RingFit, points: np.ndarray) -> RingGains:
     fit : RingFit
         Result of :func:`fit_rings` on ``points``.
     points : numpy.ndarray, shape (3, n, C)
+        The fitted points (the fit carries their in-plane offsets from the centre).
 
     Returns
     -------
     RingGains
+        Zero in frames without a ring.
     """
+    del points  # the fit's offsets are those of these points
     use = fit.use
     weight = use.astype(float)
-    normal = np.nan_to_num(fit.normal)
-    axis_u, axis_v = fit.axis_u, fit.axis_v
-    offset = np.where(use[None], points - np.nan_to_num(fit.centre)[:, None, :], 0.0)  # -> (3, n, C)
-    height = dot0(offset, normal[:, None, :])
-    radial = np.where(use[None], _normalise0(offset - height * normal[:, None, :]), 0.0)
-    # plane block: residual_i = (p_i - c) . n ; params (c_n, t_u, t_v)
-    jn = np.stack([-weight, dot0(offset, axis_u[:, None, :]) * weight,
-                   dot0(offset, axis_v[:, None, :]) * weight])  # -> (3, n, C)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv_distance = np.where(use, 1.0 / fit.distance, 0.0)
+    radial_u, radial_v = fit.offset_u * inv_distance, fit.offset_v * inv_distance  # -> (n, C)
+    radial = radial_u * fit.axis_u[:, None, :] + radial_v * fit.axis_v[:, None, :]  # -> (3, n, C)
+    # plane block: residual_i = (p_i - c) . n ; params (c_n, t_u, t_v), rows (-1, offset.u, offset.v)
+    jn = (-weight, fit.offset_u * weight, fit.offset_v * weight)
     # in-plane block: residual_i = |w_i| - r ; params (c_u, c_v, r)
-    jr = np.stack([-dot0(radial, axis_u[:, None, :]), -dot0(radial, axis_v[:, None, :]), -weight])
-    gn = _solve6(_moments6(jn), jn)
-    gr = _solve6(_moments6(jr), jr)
-    return RingGains(plane=np.where(np.isfinite(gn), gn, 0.0), in_plane=np.where(np.isfinite(gr), gr, 0.0),
-                     radial=radial)
+    jr = (-radial_u, -radial_v, jn[0])
+    ok = fit.ok
+    return RingGains(plane=np.where(ok, _solve6(_moments6(jn), jn), 0.0),
+                     in_plane=np.where(ok, _solve6(_moments6(jr), jr), 0.0), radial=radial)
 
 
 def ring_sensitivity(fit: RingFit, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

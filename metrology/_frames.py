@@ -401,3 +401,4 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
     cov[3:] = _apply_each(turn, half[3:])
     cov = cov.transpose(2, 0, 1)
     return 0.5 * (cov + cov.transpose(0, 2, 1))
+
