@@ -80,8 +80,6 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
         Same rows minus the unmatched points, IDs from the layout, with a warning
         counting unmatched points and the usual missing-target warnings.
     """
-    import open3d as o3d  # only this code path needs open3d
-
     groups = {"base": (list(layout.base_ids), np.asarray(layout.base_positions_mm, dtype=float)),
               "platform": (list(layout.platform_ids), np.asarray(layout.platform_positions_mm, dtype=float))}
     spacing = min(float(np.min(_pairwise(nominal)[np.triu_indices(len(nominal), 1)])) for _, nominal in
@@ -99,28 +97,21 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     where = table.source[0] if table.source else "targets"
     n_layout = sum(len(ids) for ids, _ in groups.values())
 
-    start = next((k for k in range(len(frames)) if ends[k] - first_row[k] >= n_layout), None)
-    if start is None:
+    counts = ends - first_row
+    complete = np.flatnonzero(counts >= n_layout)
+    if complete.size == 0:
         raise IngestError(f"{where}: uncoded targets: no epoch shows all {n_layout} layout targets; cannot "
                           "initialise the identification")
+    start = int(complete[0])
     poses = _initialise(xyz[first_row[start]:ends[start]], groups, tolerance_mm, where, int(frames[start]))
 
-    assigned = np.full(len(data), -1, dtype=np.int64)  # row -> index into all layout ids
-    all_ids = [i for ids, _ in groups.values() for i in ids]
     names = list(groups)
-    sizes = np.array([len(groups[name][0]) for name in names])
-    group_start = np.r_[0, np.cumsum(sizes)[:-1]]
-    start_poses = np.stack([poses[name] for name in names])  # -> (G, 4, 4) group2cam
-    state = _TrackState(start_poses.copy(), np.zeros_like(start_poses), np.zeros(len(names), dtype=bool))
-    context = _EpochContext(xyz, first_row, ends, frames, groups, names, group_start, tolerance_mm, step,
-                            where, assigned, o3d)
     order = np.r_[np.arange(start, len(frames)), np.arange(start - 1, -1, -1)].astype(np.int64)
-    n_forward = len(frames) - start
-    for position, k in enumerate(order):  # sequential: each epoch starts from its neighbours' poses
-        if position == n_forward:  # track backwards from the initial epoch
-            state = _TrackState(start_poses.copy(), np.zeros_like(start_poses),
-                                np.zeros(len(names), dtype=bool))
-        _track_epoch(int(k), state, context)
+    context = _EpochContext(xyz, first_row, ends, frames, groups, names, tolerance_mm, step, where,
+                            _PointIndex(xyz, frame_index, max(tolerance_mm, step)))
+    tracks = [_track_group(g, poses[name], order, len(frames) - start, context)
+              for g, name in enumerate(names)]
+    assigned = _combine(tracks, order, context)
 
     keep = assigned >= 0
     unmatched = int((~keep).sum())
@@ -128,6 +119,7 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     if unmatched:
         warnings.append(f"{where}: uncoded targets: {unmatched} point(s) matched no layout target and were "
                         "dropped")
+    all_ids = [i for ids, _ in groups.values() for i in ids]
     kept = data.loc[keep]
     new_ids = pd.Series(pd.Categorical.from_codes(assigned[keep], categories=all_ids)).astype("str")
     frame_of_row = kept["frame"].to_numpy()
@@ -143,18 +135,61 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
                        unit_note="as read", warnings=warnings, layout_groups=layout_groups)
 
 
-@dataclass
-class _TrackState:
-    """Per group (layout order): current and previous group2cam (G, 4, 4), whether a previous exists."""
+class _PointIndex:
+    """Nearest-point queries within one epoch, for many epochs at once (one ``cKDTree``).
 
-    poses: np.ndarray
-    previous: np.ndarray
-    has_previous: np.ndarray
+    Each point gets its epoch index as a fourth coordinate, scaled so far apart that a
+    query bounded by a gate never reaches another epoch's points.
+    """
+
+    def __init__(self, xyz: np.ndarray, epoch_of_row: np.ndarray, largest_gate_mm: float) -> None:
+        from scipy.spatial import cKDTree
+
+        extent = float(np.ptp(xyz, axis=0).max()) if len(xyz) else 0.0
+        self.separation = 4.0 * (extent + largest_gate_mm) + 1.0
+        self.xyz = xyz
+        self.epoch_of_row = epoch_of_row
+        self.tree = cKDTree(np.c_[xyz, epoch_of_row * self.separation])
+
+    def nearest(self, epochs: np.ndarray, predicted: np.ndarray, gate_mm: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Find the two nearest points of each query's epoch within the gate.
+
+        Parameters
+        ----------
+        epochs : (Q,) int ; predicted : (Q, 3) ; gate_mm : float
+
+        Returns
+        -------
+        row : (Q,) int
+            Nearest point, -1 where none lies within the gate.
+        first_mm2, second_mm2 : (Q,)
+            Squared distances of the nearest and the second nearest point (inf where none),
+            computed as the epoch step computes them.
+        """
+        query = np.c_[predicted, epochs * self.separation]
+        _, index = self.tree.query(query, k=2, distance_upper_bound=gate_mm * (1.0 + 1e-9))
+        n = self.tree.n
+        found = []
+        for column in (0, 1):
+            row = index[:, column]
+            has = row < n
+            safe = np.where(has, row, 0)
+            found.append(np.where(has, ((predicted - self.xyz[safe]) ** 2).sum(axis=1), np.inf))
+        return np.where(index[:, 0] < n, index[:, 0], -1), found[0], found[1]
+
+
+def _gated(row: np.ndarray, first_mm2: np.ndarray, second_mm2: np.ndarray, gate_mm: float
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Apply a gate: (row or -1, a second point within the gate too)."""
+    limit = gate_mm ** 2
+    within = first_mm2 <= limit
+    return np.where(within, row, -1), within & (second_mm2 <= limit)
 
 
 @dataclass(frozen=True, eq=False)
 class _EpochContext:
-    """What one epoch's registration needs besides the tracking state."""
+    """What the tracking of one group needs besides its state."""
 
     xyz: np.ndarray
     first_row: np.ndarray
@@ -162,52 +197,267 @@ class _EpochContext:
     frames: np.ndarray
     groups: dict
     names: list
-    group_start: np.ndarray
     tolerance_mm: float
     step_mm: float
     where: str
-    assigned: np.ndarray
-    o3d: object
+    index: _PointIndex
 
 
-def _track_epoch(k: int, state: _TrackState, ctx: _EpochContext) -> None:
-    """Identify the points of epoch ``k`` (nearest points to the prior; open3d ICP when it misses)."""
-    o3d = ctx.o3d
+@dataclass
+class _GroupTrack:
+    """One group's outcome: matched row per (epoch, target), and the first error in tracking order."""
+
+    rows: np.ndarray  # (E, m) int: row matched to each target, -1 none
+    error: tuple[int, IngestError] | None = None  # (position in the tracking order, error)
+
+
+# speculative blocks of epochs: first size, largest size, passes per block at most
+_BLOCK_FIRST, _BLOCK_MAX, _PASSES = 64, 2048, 4
+
+
+def _track_group(g: int, start_pose: np.ndarray, order: np.ndarray, n_forward: int,
+                 ctx: _EpochContext) -> _GroupTrack:
+    """Track one group over the epochs in ``order`` (forward from the initial epoch, then backward).
+
+    Sequential by definition (each epoch's prior is the constant-velocity prediction from
+    the poses fitted to the two epochs before it), computed in blocks: the block's
+    poses are guessed by extrapolation, the matches of every epoch of the block are
+    taken in bulk (:meth:`_PointIndex.nearest`) from priors built from the guessed poses,
+    the poses refitted from those matches, and so on until the matches stop changing; an
+    epoch is kept when the poses behind its prior were the final ones of their epochs.
+    An epoch the bulk rule cannot settle (fewer than 3 targets matched, two points within
+    the gate of one target) runs the full step (:func:`_register_epoch`, open3d ICP).
+    """
+    ids, nominal = ctx.groups[ctx.names[g]]
+    track = _GroupTrack(np.full((len(ctx.frames), len(ids)), -1, dtype=np.int64))
+    for offset in (0, n_forward):  # forward, then backward: each starts from the initial epoch's pose
+        segment = order[:n_forward] if offset == 0 else order[n_forward:]
+        pose, previous = start_pose.copy(), None
+        position, block = 0, _BLOCK_FIRST
+        while position < len(segment):
+            epochs = segment[position:position + block]
+            rows, poses, kept, settled = _speculate(epochs, pose, previous, nominal, ctx)
+            track.rows[epochs[:kept]] = rows[:kept]
+            if kept:
+                previous = pose if kept == 1 else poses[kept - 2]
+                pose = poses[kept - 1]
+            position += kept
+            if kept < len(epochs) and settled:  # the next epoch needs the full step, from an exact prior
+                k = int(segment[position])
+                prior = pose if previous is None else pose @ np.linalg.inv(previous) @ pose
+                label = f"{ctx.where}: uncoded targets: frame {int(ctx.frames[k])}"
+                try:
+                    matches = _register_epoch(ctx, k, prior, nominal, ids, label)
+                except IngestError as exc:
+                    track.error = (offset + position, exc)
+                    return track
+                rows_k = track.rows[k]
+                for j, point in matches:
+                    rows_k[j] = ctx.first_row[k] + point
+                previous, pose = pose, _fit(nominal, ctx.xyz, rows_k, prior)
+                position += 1
+            block = min(2 * block, _BLOCK_MAX) if kept == len(epochs) else max(_BLOCK_FIRST, kept)
+    return track
+
+
+def _fit(nominal: np.ndarray, xyz: np.ndarray, rows: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """Pose of one epoch's group: Kabsch of its matched targets (>= 3), else the prior."""
+    matched = np.flatnonzero(rows >= 0)
+    if matched.size < 3:
+        return prior
+    return kabsch(nominal[matched], xyz[rows[matched]]).transform
+
+
+def _speculate(epochs: np.ndarray, pose: np.ndarray, previous: np.ndarray | None, nominal: np.ndarray,
+               ctx: _EpochContext) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """Match a block of epochs whose priors all follow from the bulk rule; fit their poses.
+
+    The first guess of the block's poses extrapolates the state at constant velocity.
+    Each pass builds every epoch's prior from the guessed poses of the two epochs before
+    it, applies the rule (:func:`_match_block`) and refits the poses from the matches,
+    taking the matches within the motion bound where the rule gives none (a guide far
+    from the truth). An epoch's matches are final when the matches behind its prior's
+    poses are what the rule now gives for those epochs.
+
+    Returns
+    -------
+    rows : (W, m) int ; poses : (W, 4, 4)
+    kept : int
+        Leading epochs whose matches are final (their priors came from final poses).
+    settled : bool
+        Epoch ``kept`` (if any) has a final prior but needs the full step.
+    """
+    width = len(epochs)
+    velocity = np.eye(4) if previous is None else pose @ np.linalg.inv(previous)
+    guess = np.empty((width, 4, 4))
+    current = pose
+    for m in range(width):  # constant-velocity extrapolation: only the first guess
+        current = velocity @ current
+        guess[m] = current
+    behind = None  # the matches the guessed poses were fitted to
+    for _ in range(_PASSES):
+        chain = np.concatenate([[pose] if previous is None else [previous, pose], guess[:-1]])
+        if previous is None:  # the first epoch of a segment: no previous pose, the prior is the pose
+            priors = np.concatenate([[pose], chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]])
+        else:
+            priors = chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]
+        rows, regular, guide = _match_block(epochs, priors, nominal, ctx)
+        irregular = np.flatnonzero(~regular)
+        first_irregular = int(irregular[0]) if irregular.size else width
+        if behind is None:
+            first_changed = 0  # nothing to compare with: only the first epoch's prior is final
+        else:
+            changed = np.flatnonzero((rows != behind).any(axis=1))
+            first_changed = int(changed[0]) if changed.size else width
+        kept = min(first_irregular, first_changed + 1, width)
+        settled = kept == first_irregular and first_irregular <= first_changed
+        if kept == width or settled:
+            break
+        behind = np.where(regular[:, None], rows, guide)
+        guess = _fit_block(nominal, ctx.xyz, behind, (behind >= 0).sum(axis=1) >= 3, priors)
+    poses = _fit_block(nominal, ctx.xyz, rows, regular, priors)
+    return rows, poses, kept, settled
+
+
+def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ctx: _EpochContext
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bulk epoch rule: each target's nearest point within the gate of its predicted position.
+
+    Every target matched: done. Three or more matched: the group is registered by the
+    Kabsch fit of those and every target matched again from it (what ICP does when the
+    prior misses a target). Otherwise, or with a second point within a gate, the epoch
+    is irregular (the full step decides).
+
+    Returns
+    -------
+    rows : (W, m) int ; regular : (W,) bool
+    guide : (W, m) int
+        Each target's nearest point within the motion bound (``step_mm``) where unique.
+    """
+    width, m = len(epochs), len(nominal)
+    index, tolerance = ctx.index, ctx.tolerance_mm
+    wide = max(ctx.step_mm, tolerance)
+    flat_epochs = np.repeat(epochs, m)
+    predicted = np.einsum("wij,mj->wmi", priors[:, :3, :3], nominal) + priors[:, None, :3, 3]
+    found = index.nearest(flat_epochs, predicted.reshape(-1, 3), wide)
+    rows, ambiguous = (a.reshape(width, m) for a in _gated(*found, tolerance))
+    guide, guide_ambiguous = (a.reshape(width, m) for a in _gated(*found, wide))
+    guide[guide_ambiguous] = -1
+    ambiguous = ambiguous.any(axis=1)
+    count = (rows >= 0).sum(axis=1)
+    regular = ~ambiguous & (count == m)
+    partial = np.flatnonzero(~ambiguous & (count >= 3) & (count < m))
+    if partial.size:
+        registered = _fit_block(nominal, ctx.xyz, rows[partial], np.ones(partial.size, dtype=bool),
+                                priors[partial])
+        again = np.einsum("wij,mj->wmi", registered[:, :3, :3], nominal) + registered[:, None, :3, 3]
+        rows_again, ambiguous_again = _gated(*index.nearest(np.repeat(epochs[partial], m),
+                                                            again.reshape(-1, 3), tolerance), tolerance)
+        rows_again = rows_again.reshape(-1, m)
+        rows[partial] = rows_again
+        regular[partial] = ~ambiguous_again.reshape(-1, m).any(axis=1) & ((rows_again >= 0).sum(axis=1) >= 3)
+    return rows, regular, guide
+
+
+def _fit_block(nominal: np.ndarray, xyz: np.ndarray, rows: np.ndarray, regular: np.ndarray,
+               priors: np.ndarray) -> np.ndarray:
+    """Fit a block's poses, (W, 4, 4): Kabsch of the matched targets where regular, else the prior.
+
+    One batched fit: an unmatched target's nominal and measured points are both put at
+    the centroid of the matched ones, which leaves the centroids and the cross-covariance
+    (hence the fit) those of the matched targets alone.
+    """
+    poses = priors.copy()
+    members = np.flatnonzero(regular)
+    if members.size == 0:
+        return poses
+    block_rows = rows[members]
+    matched = block_rows >= 0  # -> (W', m)
+    weight = matched / matched.sum(axis=1, keepdims=True)
+    measured = xyz[np.where(matched, block_rows, 0)]  # -> (W', m, 3)
+    source = np.broadcast_to(nominal, measured.shape)
+    if not matched.all():
+        source_centre = np.einsum("wm,mi->wi", weight, nominal)
+        measured_centre = np.einsum("wm,wmi->wi", weight, measured)
+        source = np.where(matched[..., None], source, source_centre[:, None])
+        measured = np.where(matched[..., None], measured, measured_centre[:, None])
+    poses[members] = kabsch(source, measured).transform
+    return poses
+
+
+def _register_epoch(ctx: _EpochContext, k: int, prior: np.ndarray, nominal: np.ndarray, ids: list[str],
+                    label: str) -> list[tuple[int, int]]:
+    """Run the full step of one group in epoch ``k``: nearest points to the prior; ICP when it misses."""
     rows = slice(int(ctx.first_row[k]), int(ctx.ends[k]))
     points = ctx.xyz[rows]
-    cloud = None  # the open3d cloud of the epoch, built only when a group needs ICP
-    claimed: dict[int, str] = {}
-    for g, name in enumerate(ctx.names):
-        ids, nominal = ctx.groups[name]
-        # constant-velocity prior from the two previous epochs
-        pose = state.poses[g]
-        prior = pose @ np.linalg.inv(state.previous[g]) @ pose if state.has_previous[g] else pose.copy()
-        label = f"{ctx.where}: uncoded targets: frame {int(ctx.frames[k])}"
-        matches = _nearest(points, _apply(prior, nominal), ctx.tolerance_mm, ids, label)
-        if len(matches) < len(ids):  # the prior does not explain every target: register first (ICP)
-            if cloud is None:
-                cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-            source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(nominal))
-            registration = o3d.pipelines.registration
-            result = registration.registration_icp(source, cloud, ctx.step_mm, prior,
-                                                   registration.TransformationEstimationPointToPoint())
-            registered = result.fitness >= 3 / len(ids) - 1e-9
-            # a registered group matches within the tolerance; a prior alone within the motion bound
-            guess, gate = (result.transformation, ctx.tolerance_mm) if registered else (prior, ctx.step_mm)
-            matches = _nearest(points, _apply(guess, nominal), gate, ids, label)
-        for j, point in matches:
-            if point in claimed:
-                raise IngestError(f"{label}: one point matches both {claimed[point]} and {ids[j]}; the "
-                                  "match is ambiguous")
-            claimed[point] = ids[j]
-            ctx.assigned[rows.start + point] = int(ctx.group_start[g]) + j
-        state.previous[g] = pose
-        state.has_previous[g] = True
-        if len(matches) >= 3:
-            chosen = np.asarray(matches)
-            state.poses[g] = kabsch(nominal[chosen[:, 0]], points[chosen[:, 1]]).transform
-        else:
-            state.poses[g] = prior
+    matches = _nearest(points, _apply(prior, nominal), ctx.tolerance_mm, ids, label)
+    if len(matches) < len(ids):  # the prior does not explain every target: register first (ICP)
+        import open3d as o3d  # only this step needs open3d
+
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+        source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(nominal))
+        registration = o3d.pipelines.registration
+        result = registration.registration_icp(source, cloud, ctx.step_mm, prior,
+                                               registration.TransformationEstimationPointToPoint())
+        registered = result.fitness >= 3 / len(ids) - 1e-9
+        # a registered group matches within the tolerance; a prior alone within the motion bound
+        guess, gate = (result.transformation, ctx.tolerance_mm) if registered else (prior, ctx.step_mm)
+        matches = _nearest(points, _apply(guess, nominal), gate, ids, label)
+    return matches
+
+
+def _combine(tracks: list[_GroupTrack], order: np.ndarray, ctx: _EpochContext) -> np.ndarray:
+    """Map rows to indices into all layout IDs, (rows,) int, -1 unmatched.
+
+    The first error in tracking order (a group's, or one point matched by two targets)
+    is raised, as the epoch loop would have met it.
+    """
+    n_rows = len(ctx.xyz)
+    position_of = np.empty(len(order), dtype=np.int64)
+    position_of[order] = np.arange(len(order))
+    errors = []  # (position, group, stage, error)
+    for g, track in enumerate(tracks):
+        if track.error is not None:
+            errors.append((track.error[0], g, 0, track.error[1]))
+    assigned = np.full(n_rows, -1, dtype=np.int64)
+    offset = 0
+    ids_all = []
+    for g, track in enumerate(tracks):
+        ids, _ = ctx.groups[ctx.names[g]]
+        epoch, target = np.nonzero(track.rows >= 0)
+        row = track.rows[epoch, target]
+        limit = track.error[0] if track.error is not None else len(order)
+        keep = position_of[epoch] < limit
+        epoch, target, row = epoch[keep], target[keep], row[keep]
+        taken = assigned[row] >= 0
+        # a point already claimed (by an earlier target of this group or by the base): first in order
+        twice = np.flatnonzero(taken | _repeated(row))
+        for i in twice:
+            first = np.flatnonzero(row[:i] == row[i])
+            if first.size:  # within this group: the lower target index claimed it first
+                other = ids[target[first[0]]]
+            elif assigned[row[i]] >= 0:
+                other = ids_all[assigned[row[i]]]
+            else:
+                continue
+            label = f"{ctx.where}: uncoded targets: frame {int(ctx.frames[epoch[i]])}"
+            errors.append((int(position_of[epoch[i]]), g, 1,
+                           IngestError(f"{label}: one point matches both {other} and {ids[target[i]]}; the "
+                                       "match is ambiguous")))
+        assigned[row] = offset + target
+        ids_all.extend(ids)
+        offset += len(ids)
+    if errors:
+        raise min(errors, key=lambda e: e[:3])[3]
+    return assigned
+
+
+def _repeated(values: np.ndarray) -> np.ndarray:
+    """Entries whose value occurs at an earlier position too, (n,) bool."""
+    _, first = np.unique(values, return_index=True)
+    repeated = np.ones(values.shape, dtype=bool)
+    repeated[first] = False
+    return repeated
 
 
 def _apply(group2cam: np.ndarray, nominal: np.ndarray) -> np.ndarray:
