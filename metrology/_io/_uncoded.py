@@ -211,8 +211,9 @@ class _GroupTrack:
     error: tuple[int, IngestError] | None = None  # (position in the tracking order, error)
 
 
-# speculative blocks of epochs: first size, largest size, passes per block at most
-_BLOCK_FIRST, _BLOCK_MAX, _PASSES = 64, 2048, 4
+# speculative blocks of epochs: first size, largest size, passes per block at most; poses this close
+# (mm, and unitless rotation entries) are the same pose
+_BLOCK_FIRST, _BLOCK_MAX, _PASSES, _SAME_POSE = 64, 2048, 4, 1e-9
 
 
 def _track_group(g: int, start_pose: np.ndarray, order: np.ndarray, n_forward: int,
@@ -220,13 +221,7 @@ def _track_group(g: int, start_pose: np.ndarray, order: np.ndarray, n_forward: i
     """Track one group over the epochs in ``order`` (forward from the initial epoch, then backward).
 
     Sequential by definition (each epoch's prior is the constant-velocity prediction from
-    the poses fitted to the two epochs before it), computed in blocks: the block's
-    poses are guessed by extrapolation, the matches of every epoch of the block are
-    taken in bulk (:meth:`_PointIndex.nearest`) from priors built from the guessed poses,
-    the poses refitted from those matches, and so on until the matches stop changing; an
-    epoch is kept when the poses behind its prior were the final ones of their epochs.
-    An epoch the bulk rule cannot settle (fewer than 3 targets matched, two points within
-    the gate of one target) runs the full step (:func:`_register_epoch`, open3d ICP).
+    the poses fitted to the two epochs before it), computed in blocks (:func:`_speculate`).
     """
     ids, nominal = ctx.groups[ctx.names[g]]
     track = _GroupTrack(np.full((len(ctx.frames), len(ids)), -1, dtype=np.int64))
@@ -236,26 +231,14 @@ def _track_group(g: int, start_pose: np.ndarray, order: np.ndarray, n_forward: i
         position, block = 0, _BLOCK_FIRST
         while position < len(segment):
             epochs = segment[position:position + block]
-            rows, poses, kept, settled = _speculate(epochs, pose, previous, nominal, ctx)
+            rows, poses, kept, error = _speculate(epochs, pose, previous, nominal, ids, ctx)
+            if error is not None:
+                track.error = (offset + position + kept, error)
+                return track
             track.rows[epochs[:kept]] = rows[:kept]
-            if kept:
-                previous = pose if kept == 1 else poses[kept - 2]
-                pose = poses[kept - 1]
+            previous = pose if kept == 1 else poses[kept - 2]
+            pose = poses[kept - 1]
             position += kept
-            if kept < len(epochs) and settled:  # the next epoch needs the full step, from an exact prior
-                k = int(segment[position])
-                prior = pose if previous is None else pose @ np.linalg.inv(previous) @ pose
-                label = f"{ctx.where}: uncoded targets: frame {int(ctx.frames[k])}"
-                try:
-                    matches = _register_epoch(ctx, k, prior, nominal, ids, label)
-                except IngestError as exc:
-                    track.error = (offset + position, exc)
-                    return track
-                rows_k = track.rows[k]
-                for j, point in matches:
-                    rows_k[j] = ctx.first_row[k] + point
-                previous, pose = pose, _fit(nominal, ctx.xyz, rows_k, prior)
-                position += 1
             block = min(2 * block, _BLOCK_MAX) if kept == len(epochs) else max(_BLOCK_FIRST, kept)
     return track
 
@@ -269,54 +252,112 @@ def _fit(nominal: np.ndarray, xyz: np.ndarray, rows: np.ndarray, prior: np.ndarr
 
 
 def _speculate(epochs: np.ndarray, pose: np.ndarray, previous: np.ndarray | None, nominal: np.ndarray,
-               ctx: _EpochContext) -> tuple[np.ndarray, np.ndarray, int, bool]:
-    """Match a block of epochs whose priors all follow from the bulk rule; fit their poses.
+               ids: list[str], ctx: _EpochContext
+               ) -> tuple[np.ndarray, np.ndarray, int, IngestError | None]:
+    """Track a block of epochs: their matches, poses, how many are final, and an error met.
 
     The first guess of the block's poses extrapolates the state at constant velocity.
     Each pass builds every epoch's prior from the guessed poses of the two epochs before
-    it, applies the rule (:func:`_match_block`) and refits the poses from the matches,
-    taking the matches within the motion bound where the rule gives none (a guide far
-    from the truth). An epoch's matches are final when the matches behind its prior's
-    poses are what the rule now gives for those epochs.
+    it, applies the bulk rule (:func:`_match_block`) and refits the poses; an epoch the
+    rule cannot settle runs the full step (:func:`_register_epoch`) once every pose
+    before it is final, else it is fitted to its matches within the motion bound when
+    those are rigid (RMS within the tolerance); from the first epoch with no fit on, the
+    guess is extrapolated again. An epoch is final when the guessed poses behind its
+    prior were the final ones.
 
     Returns
     -------
     rows : (W, m) int ; poses : (W, 4, 4)
     kept : int
-        Leading epochs whose matches are final (their priors came from final poses).
-    settled : bool
-        Epoch ``kept`` (if any) has a final prior but needs the full step.
+        Leading epochs whose matches and poses are final (at least 1 unless ``error``).
+    error : IngestError or None
+        Raised by the full step of epoch ``kept`` (its prior final).
     """
     width = len(epochs)
-    velocity = np.eye(4) if previous is None else pose @ np.linalg.inv(previous)
     guess = np.empty((width, 4, 4))
-    current = pose
-    for m in range(width):  # constant-velocity extrapolation: only the first guess
-        current = velocity @ current
-        guess[m] = current
-    behind = None  # the matches the guessed poses were fitted to
+    _extrapolate(guess, 0, pose, previous)
+    all_rows = np.full((width, len(nominal)), -1, dtype=np.int64)
+    done = 0  # leading epochs already final: each pass redoes only the rest
     for _ in range(_PASSES):
-        chain = np.concatenate([[pose] if previous is None else [previous, pose], guess[:-1]])
-        if previous is None:  # the first epoch of a segment: no previous pose, the prior is the pose
+        behind = [previous, pose] if done == 0 else [guess[done - 2] if done > 1 else pose, guess[done - 1]]
+        if behind[0] is None:  # the first epoch of a segment: no previous pose, the prior is the pose
+            chain = np.concatenate([[pose], guess[:-1]])
             priors = np.concatenate([[pose], chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]])
         else:
+            chain = np.concatenate([behind, guess[done:-1]])
             priors = chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]
-        rows, regular, guide = _match_block(epochs, priors, nominal, ctx)
-        irregular = np.flatnonzero(~regular)
-        first_irregular = int(irregular[0]) if irregular.size else width
-        if behind is None:
-            first_changed = 0  # nothing to compare with: only the first epoch's prior is final
-        else:
-            changed = np.flatnonzero((rows != behind).any(axis=1))
-            first_changed = int(changed[0]) if changed.size else width
-        kept = min(first_irregular, first_changed + 1, width)
-        settled = kept == first_irregular and first_irregular <= first_changed
-        if kept == width or settled:
+        tail = epochs[done:]
+        rows, regular, guide = _match_block(tail, priors, nominal, ctx)
+        # where the rule gives nothing to fit, the matches within the motion bound guide the next pass
+        # if they are rigid (fit RMS within the tolerance); else the epoch keeps its guess (no compounding)
+        previous_guess = guess[done:]
+        poses = _fit_block(nominal, ctx.xyz, rows, regular, previous_guess)
+        fitted = regular.copy()
+        guided = np.flatnonzero(~regular & ((guide >= 0).sum(axis=1) >= 3))
+        if guided.size:
+            fits = _fit_block(nominal, ctx.xyz, guide[guided], np.ones(guided.size, dtype=bool),
+                              previous_guess[guided], rms=True)
+            rigid = fits[1] < ctx.tolerance_mm
+            poses[guided[rigid]] = fits[0][rigid]
+            fitted[guided[rigid]] = True
+        # an epoch with no fit between two fitted ones (a brief occlusion) is its prior, as in the full
+        # step with fewer than 3 matches
+        before = np.r_[True, True, fitted[:-1]] if done else np.r_[False, True, fitted[:-1]]
+        lone = ~fitted & before[1:] & before[:-1]
+        poses[lone] = priors[lone]
+        fitted |= lone
+        changed = np.abs(poses - previous_guess).max(axis=(1, 2)) > _SAME_POSE
+        final = regular.copy()
+        error = None
+        for w in np.flatnonzero(~regular):  # the full step, in order, while the poses before are final
+            if changed[:w].any():
+                break
+            k = int(tail[w])
+            try:
+                matches = _register_epoch(ctx, k, priors[w], nominal, ids,
+                                          f"{ctx.where}: uncoded targets: frame {int(ctx.frames[k])}")
+            except IngestError as exc:
+                error = (w, exc)
+                break
+            rows[w] = -1
+            for j, point in matches:
+                rows[w, j] = ctx.first_row[k] + point
+            poses[w] = _fit(nominal, ctx.xyz, rows[w], priors[w])
+            changed[w] = np.abs(poses[w] - previous_guess[w]).max() > _SAME_POSE
+            final[w] = fitted[w] = True
+        all_rows[done:] = rows
+        guess[done:] = poses
+        if error is not None:
+            return all_rows, guess, done + error[0], error[1]
+        moved = np.flatnonzero(changed)
+        unsettled = np.flatnonzero(~final)
+        kept = done + min(int(moved[0]) + 1 if moved.size else len(tail),
+                          int(unsettled[0]) if unsettled.size else len(tail))
+        if kept == width:
             break
-        behind = np.where(regular[:, None], rows, guide)
-        guess = _fit_block(nominal, ctx.xyz, behind, (behind >= 0).sum(axis=1) >= 3, priors)
-    poses = _fit_block(nominal, ctx.xyz, rows, regular, priors)
-    return rows, poses, kept, settled
+        unfitted = np.flatnonzero(~fitted)
+        if unfitted.size:
+            u = done + int(unfitted[0])
+            start = (guess[u - 1], guess[u - 2] if u > 1 else pose) if u else (pose, previous)
+            _extrapolate(guess, u, *start)
+        done = kept
+    return all_rows, guess, kept, None
+
+
+def _extrapolate(guess: np.ndarray, start: int, pose: np.ndarray, previous: np.ndarray | None) -> None:
+    """Fill ``guess[start:]`` with the constant-velocity continuation of ``previous -> pose``."""
+    count = len(guess) - start
+    if count <= 0:
+        return
+    velocity = np.eye(4) if previous is None else pose @ np.linalg.inv(previous)
+    powers = np.empty((count, 4, 4))  # velocity^1 .. velocity^count, by doubling
+    powers[0] = velocity
+    done = 1
+    while done < count:
+        take = min(done, count - done)
+        powers[done:done + take] = powers[:take] @ powers[done - 1]
+        done += take
+    guess[start:] = powers @ pose
 
 
 def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ctx: _EpochContext
@@ -360,17 +401,18 @@ def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ct
 
 
 def _fit_block(nominal: np.ndarray, xyz: np.ndarray, rows: np.ndarray, regular: np.ndarray,
-               priors: np.ndarray) -> np.ndarray:
+               priors: np.ndarray, rms: bool = False):
     """Fit a block's poses, (W, 4, 4): Kabsch of the matched targets where regular, else the prior.
 
     One batched fit: an unmatched target's nominal and measured points are both put at
     the centroid of the matched ones, which leaves the centroids and the cross-covariance
-    (hence the fit) those of the matched targets alone.
+    (hence the fit) those of the matched targets alone. ``rms``: also return the RMS
+    residual of the matched targets, (W',) for the regular epochs.
     """
     poses = priors.copy()
     members = np.flatnonzero(regular)
     if members.size == 0:
-        return poses
+        return (poses, np.zeros(0)) if rms else poses
     block_rows = rows[members]
     matched = block_rows >= 0  # -> (W', m)
     weight = matched / matched.sum(axis=1, keepdims=True)
@@ -381,7 +423,10 @@ def _fit_block(nominal: np.ndarray, xyz: np.ndarray, rows: np.ndarray, regular: 
         measured_centre = np.einsum("wm,wmi->wi", weight, measured)
         source = np.where(matched[..., None], source, source_centre[:, None])
         measured = np.where(matched[..., None], measured, measured_centre[:, None])
-    poses[members] = kabsch(source, measured).transform
+    fit = kabsch(source, measured)
+    poses[members] = fit.transform
+    if rms:  # of the matched targets (the centroid stand-ins have no residual)
+        return poses, fit.rms_mm * np.sqrt(matched.shape[1] / matched.sum(axis=1))
     return poses
 
 
