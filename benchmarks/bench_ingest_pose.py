@@ -14,6 +14,12 @@ view is timed too: ``metro ingest`` + ``metro pose`` and ``metro ingest --pose``
 processes (interpreter and imports included) against a fresh process running the bare
 parse, on this file and on a typical 5-minute run (30,000 frames).
 ``--quick`` uses 36,000 frames (6 minutes).
+
+Issue #25's goals: ``derive_poses`` of 1 h at 100 Hz <= 1.5 s (the previous release: 4.65 s,
+docs/performance.md) and a fresh ``metro ingest --pose`` <= 2x a fresh bare ``read_csv``.
+With ``--against=PATH`` (a checkout of the previous release, e.g. ``git worktree add --detach
+/tmp/prev ef1b5b3``) ``derive_poses`` of the same file is also timed with that tree's code in
+fresh processes of this run, interleaved, and the ratio printed.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
+PREVIOUS_RELEASE_DERIVE_1H_S = 4.65  # docs/performance.md: derive_poses, 1 h at 100 Hz, before issue #25
 ROBOT = REPO / "sample_data" / "robots" / "lab_hexapod.toml"
 LAYOUT = REPO / "sample_data" / "layouts" / "default.toml"
 
@@ -130,7 +137,25 @@ def _print_fresh(csv: Path, campaign: Path, label: str) -> None:
     print(f"{label}: fresh processes, interpreter and imports included (best of 3)")
     print(f"{'  python -c pandas.read_csv (baseline)':<44}wall {bare_fresh_s:7.2f} ( 1.00x)")
     print(f"{'  metro ingest + metro pose':<44}wall {metro_s:7.2f} ({metro_s / bare_fresh_s:5.2f}x)")
-    print(f"{'  metro ingest --pose':<44}wall {one_s:7.2f} ({one_s / bare_fresh_s:5.2f}x)")
+    print(f"{'  metro ingest --pose':<44}wall {one_s:7.2f} ({one_s / bare_fresh_s:5.2f}x; goal <= 2x: "
+          f"{'met' if one_s <= 2 * bare_fresh_s else 'MISSED'})")
+
+
+def _previous_derive(tree: str, csv: Path) -> tuple[float, float]:
+    """Best wall and CPU seconds of 3 ``derive_poses`` of ``csv`` with ``tree``'s code (a fresh process)."""
+    code = (f"import importlib.util, time\n"
+            f"spec = importlib.util.spec_from_file_location('bench', {str(Path(__file__).resolve())!r})\n"
+            f"bench = importlib.util.module_from_spec(spec); spec.loader.exec_module(bench)\n"
+            f"from metro import metrology\n"
+            f"table = metrology.read_targets({str(csv)!r})\n"
+            f"best = [min(v) for v in zip(*(bench._timed(bench._derive, table)[0] for _ in range(3)))]\n"
+            f"print(*best)\n")
+    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()))
+    # cwd: ``python -c`` puts the working directory before PYTHONPATH on sys.path
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=Path(tree).resolve(),
+                          capture_output=True, text=True, check=True)
+    wall, cpu = (float(v) for v in done.stdout.split()[-2:])
+    return wall, cpu
 
 
 def _in_memory(path: Path):
@@ -213,6 +238,17 @@ def main(quick: bool = False) -> None:
         line("read_targets (sniff, parse, validate)", read_s)
         line("derive_poses (first-order U)", derive_s)
         line("read_targets + derive_poses (in memory)", memory_s, goal=True)
+        against = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--against=")), None)
+        if against:
+            old = [_previous_derive(against, csv) for _ in range(2)]
+            old_s = (min(o[0] for o in old), min(o[1] for o in old))
+            line("derive_poses, previous release (same run)", old_s)
+            print(f"{'  previous / this':<44}wall {old_s[0] / derive_s[0]:6.2f}x        cpu "
+                  f"{old_s[1] / derive_s[1]:6.2f}x")
+        if not quick:
+            print(f"{'  goal: derive_poses 1 h <= 1.5 s':<44}wall {derive_s[0]:.2f} s, "
+                  f"cpu {derive_s[1]:.2f} s: {'met' if derive_s[0] <= 1.5 else 'MISSED'} (wall; previous "
+                  f"release {PREVIOUS_RELEASE_DERIVE_1H_S} s, docs/performance.md)")
         for name, seconds in results.items():
             line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
         for name in one_step:

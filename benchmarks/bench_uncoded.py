@@ -2,17 +2,29 @@
 
 A 100 Hz export of uncoded targets (8 anonymous points per epoch, shuffled and renumbered
 every epoch; platform on a sine/cosine with a slow rotation, 10 um camera noise) is
-identified against the nominal layout by the epoch loop (a nearest-point match per
-epoch, ICP when the constant-velocity prior misses). The baseline, in the same run: reading
-the same epochs as a coded points CSV (``metrology.read_targets``: the ingest without any
-identification). ``--quick``: 6,000 epochs.
+identified against the nominal layout (blocks of epochs tracked in bulk: constant-velocity
+priors, one ``cKDTree`` query per pass, batched Kabsch; the epoch step with ICP only where the
+bulk rule cannot settle an epoch). Baselines: reading the same epochs as a coded points CSV
+(``metrology.read_targets``: the ingest without any identification), the previous release's
+figure from docs/performance.md, and with ``--against=PATH`` (a checkout of the previous
+release, e.g. ``git worktree add --detach /tmp/prev ef1b5b3``) the same exports identified by
+that tree in a fresh process of this run, interleaved: the goal is >= 10x its epochs/s at
+100, 99 and 95 % visibility (CPU time of the identification; wall time on a shared machine
+measures the other jobs). ``--quick``: 6,000 epochs.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+# issue #25: "uncoded-target tracking: 634 epochs/s (Python loop)" (the release before this work)
+PREVIOUS_RELEASE_EPOCHS_PER_S = 634
 
 
 def _export(n_epochs: int, visible_fraction: float, seed: int = 2026):
@@ -44,27 +56,58 @@ def _export(n_epochs: int, visible_fraction: float, seed: int = 2026):
 
 def main(quick: bool = False) -> None:
     import tempfile
-    from pathlib import Path
 
     from metro.metrology import assign_target_ids, read_targets, write_points_csv
 
     n_epochs = 6_000 if quick else 30_000
-    print(f"{n_epochs} epochs at 100 Hz, 8 uncoded targets (best of 3)")
+    against = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--against=")), None)
+    print(f"{n_epochs} epochs at 100 Hz, 8 uncoded targets (best of 3; CPU s of this process); load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; previous release (docs/performance.md, issue "
+          f"#25): {PREVIOUS_RELEASE_EPOCHS_PER_S} epochs/s")
     for visible_fraction in (1.0, 0.99, 0.95):
         table, layout = _export(n_epochs, visible_fraction)
         with tempfile.TemporaryDirectory() as folder:
             csv = write_points_csv(table, Path(folder) / "coded.csv")
             read_s = min(_seconds(read_targets, csv) for _ in range(3))
-        track_s = min(_seconds(assign_target_ids, table, layout) for _ in range(3))
-        print(f"targets visible {visible_fraction:4.0%}: identification {n_epochs / track_s:9,.0f} epochs/s "
-              f"({track_s:.2f} s); baseline read_targets of the coded CSV {read_s:.2f} s: "
-              f"{track_s / read_s:.1f}x the read")
+        track_s, old_s = np.inf, np.inf
+        for _ in range(3):  # interleaved with the previous release's tree when given
+            track_s = min(track_s, _seconds(assign_target_ids, table, layout))
+            if against:
+                old_s = min(old_s, _previous(against, n_epochs, visible_fraction))
+        line = (f"targets visible {visible_fraction:4.0%}: identification {n_epochs / track_s:9,.0f} "
+                f"epochs/s ({track_s:.2f} s); baseline read_targets of the coded CSV {read_s:.2f} s: "
+                f"{track_s / read_s:.1f}x the read")
+        if against:
+            ratio = old_s / track_s
+            line += (f"; previous release (same run) {n_epochs / old_s:,.0f} epochs/s: {ratio:.1f}x "
+                     f"(goal >= 10x: {'met' if ratio >= 10 else 'MISSED'})")
+        print(line, flush=True)
+
+
+def _previous(tree: str, n_epochs: int, visible_fraction: float) -> float:
+    """CPU seconds of ``assign_target_ids`` on the same export in a fresh process of ``tree``'s code.
+
+    open3d is imported before the clock starts in both trees (this one imports it only for ICP).
+    """
+    code = (f"import importlib.util, time\n"
+            f"spec = importlib.util.spec_from_file_location('bench', {str(Path(__file__).resolve())!r})\n"
+            f"bench = importlib.util.module_from_spec(spec); spec.loader.exec_module(bench)\n"
+            f"import open3d  # imported before the clock starts (the old loop imports it in the call)\n"
+            f"from metro.metrology import assign_target_ids\n"
+            f"table, layout = bench._export({n_epochs}, {visible_fraction})\n"
+            f"print(bench._seconds(assign_target_ids, table, layout))\n")
+    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()))
+    # cwd: ``python -c`` puts the working directory before PYTHONPATH on sys.path
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=Path(tree).resolve(),
+                          capture_output=True, text=True, check=True)
+    return float(done.stdout.split()[-1])
 
 
 def _seconds(fn, *args) -> float:
-    begin = time.perf_counter()
+    """CPU seconds of one call (the process's own time: robust to other load on a shared machine)."""
+    begin = time.process_time()
     fn(*args)
-    return time.perf_counter() - begin
+    return time.process_time() - begin
 
 
 if __name__ == "__main__":
