@@ -150,11 +150,7 @@ def _previous_derive(tree: str, csv: Path) -> tuple[float, float]:
             f"table = metrology.read_targets({str(csv)!r})\n"
             f"best = [min(v) for v in zip(*(bench._timed(bench._derive, table)[0] for _ in range(3)))]\n"
             f"print(*best)\n")
-    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()))
-    # cwd: ``python -c`` puts the working directory before PYTHONPATH on sys.path
-    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=Path(tree).resolve(),
-                          capture_output=True, text=True, check=True)
-    wall, cpu = (float(v) for v in done.stdout.split()[-2:])
+    wall, cpu = (float(v) for v in _against().run_in_tree(tree, code)[-2:])
     return wall, cpu
 
 
@@ -238,7 +234,7 @@ def main(quick: bool = False) -> None:
         line("read_targets (sniff, parse, validate)", read_s)
         line("derive_poses (first-order U)", derive_s)
         line("read_targets + derive_poses (in memory)", memory_s, goal=True)
-        against = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--against=")), None)
+        against = _against().against_tree()
         if against:
             old = [_previous_derive(against, csv) for _ in range(2)]
             old_s = (min(o[0] for o in old), min(o[1] for o in old))
@@ -280,7 +276,16 @@ def main(quick: bool = False) -> None:
               f"{'met' if one_peak <= 3 * table_bytes else 'MISSED'})")
 
 
+def _against():
+    """benchmarks/_against.py (the benchmarks are loaded as files, so their folder is put on the path)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _against
+
+    return _against
+
+
 if __name__ == "__main__":
     import sys
 
     main(quick="--quick" in sys.argv)
+

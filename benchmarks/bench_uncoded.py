@@ -16,7 +16,6 @@ measures the other jobs). ``--quick``: 6,000 epochs.
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -60,7 +59,7 @@ def main(quick: bool = False) -> None:
     from metro.metrology import assign_target_ids, read_targets, write_points_csv
 
     n_epochs = 6_000 if quick else 30_000
-    against = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--against=")), None)
+    against = _against().against_tree()
     print(f"{n_epochs} epochs at 100 Hz, 8 uncoded targets (best of 3; CPU s of this process); load average "
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; previous release (docs/performance.md, issue "
           f"#25): {PREVIOUS_RELEASE_EPOCHS_PER_S} epochs/s")
@@ -96,11 +95,7 @@ def _previous(tree: str, n_epochs: int, visible_fraction: float) -> float:
             f"from metro.metrology import assign_target_ids\n"
             f"table, layout = bench._export({n_epochs}, {visible_fraction})\n"
             f"print(bench._seconds(assign_target_ids, table, layout))\n")
-    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()))
-    # cwd: ``python -c`` puts the working directory before PYTHONPATH on sys.path
-    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=Path(tree).resolve(),
-                          capture_output=True, text=True, check=True)
-    return float(done.stdout.split()[-1])
+    return float(_against().run_in_tree(tree, code)[-1])
 
 
 def _seconds(fn, *args) -> float:
@@ -110,7 +105,16 @@ def _seconds(fn, *args) -> float:
     return time.process_time() - begin
 
 
+def _against():
+    """benchmarks/_against.py (the benchmarks are loaded as files, so their folder is put on the path)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _against
+
+    return _against
+
+
 if __name__ == "__main__":
     import sys
 
     main(quick="--quick" in sys.argv)
+

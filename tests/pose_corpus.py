@@ -141,31 +141,13 @@ def warning_text(warnings) -> str:
 
 
 def uncoded_export(n_epochs: int, visible_fraction: float, seed: int = 2026):
-    """Uncoded 100 Hz export (the benchmark's motion): 8 points shuffled and renumbered every epoch."""
-    from scipy.spatial.transform import Rotation
+    """Uncoded 100 Hz export of benchmarks/bench_uncoded.py (8 points shuffled and renumbered every epoch)."""
+    import importlib.util
 
-    from metro.kinematics import TargetLayout
-    from metro.metrology import TargetTable
-
-    rng = np.random.default_rng(seed)
-    layout = TargetLayout.circle()
-    base2cam = Rotation.from_euler("xyz", [10, 5, 30], degrees=True).as_matrix()
-    time_s = np.arange(n_epochs) * 0.01
-    turn = Rotation.from_euler("xyz", np.column_stack([2 * np.sin(time_s), np.ones(n_epochs),
-                                                       5 * np.sin(0.6 * time_s)]), degrees=True).as_matrix()
-    shift = np.column_stack([60 * np.sin(2 * np.pi * 0.1 * time_s), 20 * np.cos(2 * np.pi * 0.1 * time_s),
-                             np.full(n_epochs, 400.0)])
-    platform = np.einsum("fij,nj->fni", turn, layout.platform_positions_mm) + shift[:, None]
-    base = np.broadcast_to(layout.base_positions_mm, (n_epochs, 4, 3))
-    xyz = np.concatenate([base, platform], axis=1) @ base2cam.T + [100.0, 200.0, 2000.0]
-    xyz = xyz + rng.normal(size=xyz.shape) * 0.01
-    visible = rng.random(xyz.shape[:2]) < visible_fraction
-    visible[0] = True
-    order = np.argsort(rng.random(xyz.shape[:2]), axis=1)  # every epoch numbered anew
-    shuffled = np.take_along_axis(xyz, order[:, :, None], axis=1)
-    table = TargetTable.from_arrays(np.arange(n_epochs), time_s, [str(k + 1) for k in range(8)], shuffled,
-                                    None, np.take_along_axis(visible, order, axis=1))
-    return table, layout
+    spec = importlib.util.spec_from_file_location("bench_uncoded", REPO / "benchmarks" / "bench_uncoded.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    return bench._export(n_epochs, visible_fraction, seed=seed)
 
 
 def uncoded_cases():
