@@ -212,7 +212,7 @@ def derive_poses(
     gate_k: float = 3.0,
     mc_samples: int = 1000,
     rng: np.random.Generator | int | None = None,
-    chunk_frames: int = 4096,
+    chunk_frames: int = 8192,
     layout: TargetLayout | None = None,
     frame_method: Literal["circle", "rigid"] | None = None,
 ) -> PoseSeries:
