@@ -218,7 +218,7 @@ def derive_poses(
     gate_k: float = PoseOptions.gate_k,
     mc_samples: int = PoseOptions.mc_samples,
     rng: np.random.Generator | int | None = None,
-    chunk_frames: int = 2048,
+    chunk_frames: int = 8192,
     layout: TargetLayout | None = None,
     frame_method: Literal["circle", "rigid"] | None = None,
 ) -> PoseSeries:

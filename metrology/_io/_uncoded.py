@@ -80,8 +80,6 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
         Same rows minus the unmatched points, IDs from the layout, with a warning
         counting unmatched points and the usual missing-target warnings.
     """
-    import open3d as o3d  # only this code path needs open3d
-
     groups = {"base": (list(layout.base_ids), np.asarray(layout.base_positions_mm, dtype=float)),
               "platform": (list(layout.platform_ids), np.asarray(layout.platform_positions_mm, dtype=float))}
     spacing = min(float(np.min(_pairwise(nominal)[np.triu_indices(len(nominal), 1)])) for _, nominal in
@@ -99,28 +97,21 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     where = table.source[0] if table.source else "targets"
     n_layout = sum(len(ids) for ids, _ in groups.values())
 
-    start = next((k for k in range(len(frames)) if ends[k] - first_row[k] >= n_layout), None)
-    if start is None:
+    counts = ends - first_row
+    complete = np.flatnonzero(counts >= n_layout)
+    if complete.size == 0:
         raise IngestError(f"{where}: uncoded targets: no epoch shows all {n_layout} layout targets; cannot "
                           "initialise the identification")
+    start = int(complete[0])
     poses = _initialise(xyz[first_row[start]:ends[start]], groups, tolerance_mm, where, int(frames[start]))
 
-    assigned = np.full(len(data), -1, dtype=np.int64)  # row -> index into all layout ids
-    all_ids = [i for ids, _ in groups.values() for i in ids]
     names = list(groups)
-    sizes = np.array([len(groups[name][0]) for name in names])
-    group_start = np.r_[0, np.cumsum(sizes)[:-1]]
-    start_poses = np.stack([poses[name] for name in names])  # -> (G, 4, 4) group2cam
-    state = _TrackState(start_poses.copy(), np.zeros_like(start_poses), np.zeros(len(names), dtype=bool))
-    context = _EpochContext(xyz, first_row, ends, frames, groups, names, group_start, tolerance_mm, step,
-                            where, assigned, o3d)
     order = np.r_[np.arange(start, len(frames)), np.arange(start - 1, -1, -1)].astype(np.int64)
-    n_forward = len(frames) - start
-    for position, k in enumerate(order):  # sequential: each epoch starts from its neighbours' poses
-        if position == n_forward:  # track backwards from the initial epoch
-            state = _TrackState(start_poses.copy(), np.zeros_like(start_poses),
-                                np.zeros(len(names), dtype=bool))
-        _track_epoch(int(k), state, context)
+    context = _EpochContext(xyz, first_row, ends, frames, groups, names, tolerance_mm, step, where,
+                            _PointIndex(xyz, frame_index, max(tolerance_mm, step)))
+    tracks = [_track_group(g, poses[name], order, len(frames) - start, context)
+              for g, name in enumerate(names)]
+    assigned = _combine(tracks, order, context)
 
     keep = assigned >= 0
     unmatched = int((~keep).sum())
@@ -128,6 +119,7 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     if unmatched:
         warnings.append(f"{where}: uncoded targets: {unmatched} point(s) matched no layout target and were "
                         "dropped")
+    all_ids = [i for ids, _ in groups.values() for i in ids]
     kept = data.loc[keep]
     new_ids = pd.Series(pd.Categorical.from_codes(assigned[keep], categories=all_ids)).astype("str")
     frame_of_row = kept["frame"].to_numpy()
@@ -143,18 +135,61 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
                        unit_note="as read", warnings=warnings, layout_groups=layout_groups)
 
 
-@dataclass
-class _TrackState:
-    """Per group (layout order): current and previous group2cam (G, 4, 4), whether a previous exists."""
+class _PointIndex:
+    """Nearest-point queries within one epoch, for many epochs at once (one ``cKDTree``).
 
-    poses: np.ndarray
-    previous: np.ndarray
-    has_previous: np.ndarray
+    Each point gets its epoch index as a fourth coordinate, scaled so far apart that a
+    query bounded by a gate never reaches another epoch's points.
+    """
+
+    def __init__(self, xyz: np.ndarray, epoch_of_row: np.ndarray, largest_gate_mm: float) -> None:
+        from scipy.spatial import cKDTree
+
+        extent = float(np.ptp(xyz, axis=0).max()) if len(xyz) else 0.0
+        self.separation = 4.0 * (extent + largest_gate_mm) + 1.0
+        self.xyz = xyz
+        self.epoch_of_row = epoch_of_row
+        self.tree = cKDTree(np.c_[xyz, epoch_of_row * self.separation])
+
+    def nearest(self, epochs: np.ndarray, predicted: np.ndarray, gate_mm: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Find the two nearest points of each query's epoch within the gate.
+
+        Parameters
+        ----------
+        epochs : (Q,) int ; predicted : (Q, 3) ; gate_mm : float
+
+        Returns
+        -------
+        row : (Q,) int
+            Nearest point, -1 where none lies within the gate.
+        first_mm2, second_mm2 : (Q,)
+            Squared distances of the nearest and the second nearest point (inf where none),
+            computed as the epoch step computes them.
+        """
+        query = np.c_[predicted, epochs * self.separation]
+        _, index = self.tree.query(query, k=2, distance_upper_bound=gate_mm * (1.0 + 1e-9))
+        n = self.tree.n
+        found = []
+        for column in (0, 1):
+            row = index[:, column]
+            has = row < n
+            safe = np.where(has, row, 0)
+            found.append(np.where(has, ((predicted - self.xyz[safe]) ** 2).sum(axis=1), np.inf))
+        return np.where(index[:, 0] < n, index[:, 0], -1), found[0], found[1]
+
+
+def _gated(row: np.ndarray, first_mm2: np.ndarray, second_mm2: np.ndarray, gate_mm: float
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Apply a gate: (row or -1, a second point within the gate too)."""
+    limit = gate_mm ** 2
+    within = first_mm2 <= limit
+    return np.where(within, row, -1), within & (second_mm2 <= limit)
 
 
 @dataclass(frozen=True, eq=False)
 class _EpochContext:
-    """What one epoch's registration needs besides the tracking state."""
+    """What the tracking of one group needs besides its state."""
 
     xyz: np.ndarray
     first_row: np.ndarray
@@ -162,52 +197,312 @@ class _EpochContext:
     frames: np.ndarray
     groups: dict
     names: list
-    group_start: np.ndarray
     tolerance_mm: float
     step_mm: float
     where: str
-    assigned: np.ndarray
-    o3d: object
+    index: _PointIndex
 
 
-def _track_epoch(k: int, state: _TrackState, ctx: _EpochContext) -> None:
-    """Identify the points of epoch ``k`` (nearest points to the prior; open3d ICP when it misses)."""
-    o3d = ctx.o3d
+@dataclass
+class _GroupTrack:
+    """One group's outcome: matched row per (epoch, target), and the first error in tracking order."""
+
+    rows: np.ndarray  # (E, m) int: row matched to each target, -1 none
+    error: tuple[int, IngestError] | None = None  # (position in the tracking order, error)
+
+
+# speculative blocks of epochs: first size, largest size, passes per block at most; poses this close
+# (mm, and unitless rotation entries) are the same pose
+_BLOCK_FIRST, _BLOCK_MAX, _PASSES, _SAME_POSE = 64, 2048, 4, 1e-9
+
+
+def _track_group(g: int, start_pose: np.ndarray, order: np.ndarray, n_forward: int,
+                 ctx: _EpochContext) -> _GroupTrack:
+    """Track one group over the epochs in ``order`` (forward from the initial epoch, then backward).
+
+    Sequential by definition (each epoch's prior is the constant-velocity prediction from
+    the poses fitted to the two epochs before it), computed in blocks (:func:`_speculate`).
+    """
+    ids, nominal = ctx.groups[ctx.names[g]]
+    track = _GroupTrack(np.full((len(ctx.frames), len(ids)), -1, dtype=np.int64))
+    for offset in (0, n_forward):  # forward, then backward: each starts from the initial epoch's pose
+        segment = order[:n_forward] if offset == 0 else order[n_forward:]
+        pose, previous = start_pose.copy(), None
+        position, block = 0, _BLOCK_FIRST
+        while position < len(segment):
+            epochs = segment[position:position + block]
+            rows, poses, kept, error = _speculate(epochs, pose, previous, nominal, ids, ctx)
+            if error is not None:
+                track.error = (offset + position + kept, error)
+                return track
+            track.rows[epochs[:kept]] = rows[:kept]
+            previous = pose if kept == 1 else poses[kept - 2]
+            pose = poses[kept - 1]
+            position += kept
+            block = min(2 * block, _BLOCK_MAX) if kept == len(epochs) else max(_BLOCK_FIRST, kept)
+    return track
+
+
+def _fit(nominal: np.ndarray, xyz: np.ndarray, rows: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """Pose of one epoch's group: Kabsch of its matched targets (>= 3), else the prior."""
+    matched = np.flatnonzero(rows >= 0)
+    if matched.size < 3:
+        return prior
+    return kabsch(nominal[matched], xyz[rows[matched]]).transform
+
+
+def _speculate(epochs: np.ndarray, pose: np.ndarray, previous: np.ndarray | None, nominal: np.ndarray,
+               ids: list[str], ctx: _EpochContext
+               ) -> tuple[np.ndarray, np.ndarray, int, IngestError | None]:
+    """Track a block of epochs: their matches, poses, how many are final, and an error met.
+
+    The first guess of the block's poses extrapolates the state at constant velocity.
+    Each pass builds every epoch's prior from the guessed poses of the two epochs before
+    it, applies the bulk rule (:func:`_match_block`) and refits the poses; an epoch the
+    rule cannot settle runs the full step (:func:`_register_epoch`) once every pose
+    before it is final, else it is fitted to its matches within the motion bound when
+    those are rigid (RMS within the tolerance); from the first epoch with no fit on, the
+    guess is extrapolated again. An epoch is final when the guessed poses behind its
+    prior were the final ones.
+
+    Returns
+    -------
+    rows : (W, m) int ; poses : (W, 4, 4)
+    kept : int
+        Leading epochs whose matches and poses are final (at least 1 unless ``error``).
+    error : IngestError or None
+        Raised by the full step of epoch ``kept`` (its prior final).
+    """
+    width = len(epochs)
+    guess = np.empty((width, 4, 4))
+    _extrapolate(guess, 0, pose, previous)
+    all_rows = np.full((width, len(nominal)), -1, dtype=np.int64)
+    done = 0  # leading epochs already final: each pass redoes only the rest
+    for _ in range(_PASSES):
+        behind = [previous, pose] if done == 0 else [guess[done - 2] if done > 1 else pose, guess[done - 1]]
+        if behind[0] is None:  # the first epoch of a segment: no previous pose, the prior is the pose
+            chain = np.concatenate([[pose], guess[:-1]])
+            priors = np.concatenate([[pose], chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]])
+        else:
+            chain = np.concatenate([behind, guess[done:-1]])
+            priors = chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]
+        tail = epochs[done:]
+        rows, regular, guide = _match_block(tail, priors, nominal, ctx)
+        # where the rule gives nothing to fit, the matches within the motion bound guide the next pass
+        # if they are rigid (fit RMS within the tolerance); else the epoch keeps its guess (no compounding)
+        previous_guess = guess[done:]
+        poses = _fit_block(nominal, ctx.xyz, rows, regular, previous_guess)
+        fitted = regular.copy()
+        guided = np.flatnonzero(~regular & ((guide >= 0).sum(axis=1) >= 3))
+        if guided.size:
+            fits = _fit_block(nominal, ctx.xyz, guide[guided], np.ones(guided.size, dtype=bool),
+                              previous_guess[guided], rms=True)
+            rigid = fits[1] < ctx.tolerance_mm
+            poses[guided[rigid]] = fits[0][rigid]
+            fitted[guided[rigid]] = True
+        # an epoch with no fit between two fitted ones (a brief occlusion) is its prior, as in the full
+        # step with fewer than 3 matches
+        before = np.r_[True, True, fitted[:-1]] if done else np.r_[False, True, fitted[:-1]]
+        lone = ~fitted & before[1:] & before[:-1]
+        poses[lone] = priors[lone]
+        fitted |= lone
+        changed = np.abs(poses - previous_guess).max(axis=(1, 2)) > _SAME_POSE
+        final = regular.copy()
+        error = None
+        for w in np.flatnonzero(~regular):  # the full step, in order, while the poses before are final
+            if changed[:w].any():
+                break
+            k = int(tail[w])
+            try:
+                matches = _register_epoch(ctx, k, priors[w], nominal, ids,
+                                          f"{ctx.where}: uncoded targets: frame {int(ctx.frames[k])}")
+            except IngestError as exc:
+                error = (w, exc)
+                break
+            rows[w] = -1
+            for j, point in matches:
+                rows[w, j] = ctx.first_row[k] + point
+            poses[w] = _fit(nominal, ctx.xyz, rows[w], priors[w])
+            changed[w] = np.abs(poses[w] - previous_guess[w]).max() > _SAME_POSE
+            final[w] = fitted[w] = True
+        all_rows[done:] = rows
+        guess[done:] = poses
+        if error is not None:
+            return all_rows, guess, done + error[0], error[1]
+        moved = np.flatnonzero(changed)
+        unsettled = np.flatnonzero(~final)
+        kept = done + min(int(moved[0]) + 1 if moved.size else len(tail),
+                          int(unsettled[0]) if unsettled.size else len(tail))
+        if kept == width:
+            break
+        unfitted = np.flatnonzero(~fitted)
+        if unfitted.size:
+            u = done + int(unfitted[0])
+            start = (guess[u - 1], guess[u - 2] if u > 1 else pose) if u else (pose, previous)
+            _extrapolate(guess, u, *start)
+        done = kept
+    return all_rows, guess, kept, None
+
+
+def _extrapolate(guess: np.ndarray, start: int, pose: np.ndarray, previous: np.ndarray | None) -> None:
+    """Fill ``guess[start:]`` with the constant-velocity continuation of ``previous -> pose``."""
+    count = len(guess) - start
+    if count <= 0:
+        return
+    velocity = np.eye(4) if previous is None else pose @ np.linalg.inv(previous)
+    powers = np.empty((count, 4, 4))  # velocity^1 .. velocity^count, by doubling
+    powers[0] = velocity
+    done = 1
+    while done < count:
+        take = min(done, count - done)
+        powers[done:done + take] = powers[:take] @ powers[done - 1]
+        done += take
+    guess[start:] = powers @ pose
+
+
+def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ctx: _EpochContext
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bulk epoch rule: each target's nearest point within the gate of its predicted position.
+
+    Every target matched: done. Three or more matched: the group is registered by the
+    Kabsch fit of those and every target matched again from it (what ICP does when the
+    prior misses a target). Otherwise, or with a second point within a gate, the epoch
+    is irregular (the full step decides).
+
+    Returns
+    -------
+    rows : (W, m) int ; regular : (W,) bool
+    guide : (W, m) int
+        Each target's nearest point within the motion bound (``step_mm``) where unique.
+    """
+    width, m = len(epochs), len(nominal)
+    index, tolerance = ctx.index, ctx.tolerance_mm
+    wide = max(ctx.step_mm, tolerance)
+    flat_epochs = np.repeat(epochs, m)
+    predicted = np.einsum("wij,mj->wmi", priors[:, :3, :3], nominal) + priors[:, None, :3, 3]
+    found = index.nearest(flat_epochs, predicted.reshape(-1, 3), wide)
+    rows, ambiguous = (a.reshape(width, m) for a in _gated(*found, tolerance))
+    guide, guide_ambiguous = (a.reshape(width, m) for a in _gated(*found, wide))
+    guide[guide_ambiguous] = -1
+    ambiguous = ambiguous.any(axis=1)
+    count = (rows >= 0).sum(axis=1)
+    regular = ~ambiguous & (count == m)
+    partial = np.flatnonzero(~ambiguous & (count >= 3) & (count < m))
+    if partial.size:
+        registered = _fit_block(nominal, ctx.xyz, rows[partial], np.ones(partial.size, dtype=bool),
+                                priors[partial])
+        again = np.einsum("wij,mj->wmi", registered[:, :3, :3], nominal) + registered[:, None, :3, 3]
+        rows_again, ambiguous_again = _gated(*index.nearest(np.repeat(epochs[partial], m),
+                                                            again.reshape(-1, 3), tolerance), tolerance)
+        rows_again = rows_again.reshape(-1, m)
+        rows[partial] = rows_again
+        regular[partial] = ~ambiguous_again.reshape(-1, m).any(axis=1) & ((rows_again >= 0).sum(axis=1) >= 3)
+    return rows, regular, guide
+
+
+def _fit_block(nominal: np.ndarray, xyz: np.ndarray, rows: np.ndarray, regular: np.ndarray,
+               priors: np.ndarray, rms: bool = False):
+    """Fit a block's poses, (W, 4, 4): Kabsch of the matched targets where regular, else the prior.
+
+    One batched fit: an unmatched target's nominal and measured points are both put at
+    the centroid of the matched ones, which leaves the centroids and the cross-covariance
+    (hence the fit) those of the matched targets alone. ``rms``: also return the RMS
+    residual of the matched targets, (W',) for the regular epochs.
+    """
+    poses = priors.copy()
+    members = np.flatnonzero(regular)
+    if members.size == 0:
+        return (poses, np.zeros(0)) if rms else poses
+    block_rows = rows[members]
+    matched = block_rows >= 0  # -> (W', m)
+    weight = matched / matched.sum(axis=1, keepdims=True)
+    measured = xyz[np.where(matched, block_rows, 0)]  # -> (W', m, 3)
+    source = np.broadcast_to(nominal, measured.shape)
+    if not matched.all():
+        source_centre = np.einsum("wm,mi->wi", weight, nominal)
+        measured_centre = np.einsum("wm,wmi->wi", weight, measured)
+        source = np.where(matched[..., None], source, source_centre[:, None])
+        measured = np.where(matched[..., None], measured, measured_centre[:, None])
+    fit = kabsch(source, measured)
+    poses[members] = fit.transform
+    if rms:  # of the matched targets (the centroid stand-ins have no residual)
+        return poses, fit.rms_mm * np.sqrt(matched.shape[1] / matched.sum(axis=1))
+    return poses
+
+
+def _register_epoch(ctx: _EpochContext, k: int, prior: np.ndarray, nominal: np.ndarray, ids: list[str],
+                    label: str) -> list[tuple[int, int]]:
+    """Run the full step of one group in epoch ``k``: nearest points to the prior; ICP when it misses."""
     rows = slice(int(ctx.first_row[k]), int(ctx.ends[k]))
     points = ctx.xyz[rows]
-    cloud = None  # the open3d cloud of the epoch, built only when a group needs ICP
-    claimed: dict[int, str] = {}
-    for g, name in enumerate(ctx.names):
-        ids, nominal = ctx.groups[name]
-        # constant-velocity prior from the two previous epochs
-        pose = state.poses[g]
-        prior = pose @ np.linalg.inv(state.previous[g]) @ pose if state.has_previous[g] else pose.copy()
-        label = f"{ctx.where}: uncoded targets: frame {int(ctx.frames[k])}"
-        matches = _nearest(points, _apply(prior, nominal), ctx.tolerance_mm, ids, label)
-        if len(matches) < len(ids):  # the prior does not explain every target: register first (ICP)
-            if cloud is None:
-                cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-            source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(nominal))
-            registration = o3d.pipelines.registration
-            result = registration.registration_icp(source, cloud, ctx.step_mm, prior,
-                                                   registration.TransformationEstimationPointToPoint())
-            registered = result.fitness >= 3 / len(ids) - 1e-9
-            # a registered group matches within the tolerance; a prior alone within the motion bound
-            guess, gate = (result.transformation, ctx.tolerance_mm) if registered else (prior, ctx.step_mm)
-            matches = _nearest(points, _apply(guess, nominal), gate, ids, label)
-        for j, point in matches:
-            if point in claimed:
-                raise IngestError(f"{label}: one point matches both {claimed[point]} and {ids[j]}; the "
-                                  "match is ambiguous")
-            claimed[point] = ids[j]
-            ctx.assigned[rows.start + point] = int(ctx.group_start[g]) + j
-        state.previous[g] = pose
-        state.has_previous[g] = True
-        if len(matches) >= 3:
-            chosen = np.asarray(matches)
-            state.poses[g] = kabsch(nominal[chosen[:, 0]], points[chosen[:, 1]]).transform
-        else:
-            state.poses[g] = prior
+    matches = _nearest(points, _apply(prior, nominal), ctx.tolerance_mm, ids, label)
+    if len(matches) < len(ids):  # the prior does not explain every target: register first (ICP)
+        import open3d as o3d  # only this step needs open3d
+
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+        source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(nominal))
+        registration = o3d.pipelines.registration
+        result = registration.registration_icp(source, cloud, ctx.step_mm, prior,
+                                               registration.TransformationEstimationPointToPoint())
+        registered = result.fitness >= 3 / len(ids) - 1e-9
+        # a registered group matches within the tolerance; a prior alone within the motion bound
+        guess, gate = (result.transformation, ctx.tolerance_mm) if registered else (prior, ctx.step_mm)
+        matches = _nearest(points, _apply(guess, nominal), gate, ids, label)
+    return matches
+
+
+def _combine(tracks: list[_GroupTrack], order: np.ndarray, ctx: _EpochContext) -> np.ndarray:
+    """Map rows to indices into all layout IDs, (rows,) int, -1 unmatched.
+
+    The first error in tracking order (a group's, or one point matched by two targets)
+    is raised, as the epoch loop would have met it.
+    """
+    n_rows = len(ctx.xyz)
+    position_of = np.empty(len(order), dtype=np.int64)
+    position_of[order] = np.arange(len(order))
+    errors = []  # (position, group, stage, error)
+    for g, track in enumerate(tracks):
+        if track.error is not None:
+            errors.append((track.error[0], g, 0, track.error[1]))
+    assigned = np.full(n_rows, -1, dtype=np.int64)
+    offset = 0
+    ids_all = []
+    for g, track in enumerate(tracks):
+        ids, _ = ctx.groups[ctx.names[g]]
+        epoch, target = np.nonzero(track.rows >= 0)
+        row = track.rows[epoch, target]
+        limit = track.error[0] if track.error is not None else len(order)
+        keep = position_of[epoch] < limit
+        epoch, target, row = epoch[keep], target[keep], row[keep]
+        taken = assigned[row] >= 0
+        # a point already claimed (by an earlier target of this group or by the base): first in order
+        twice = np.flatnonzero(taken | _repeated(row))
+        for i in twice:
+            first = np.flatnonzero(row[:i] == row[i])
+            if first.size:  # within this group: the lower target index claimed it first
+                other = ids[target[first[0]]]
+            elif assigned[row[i]] >= 0:
+                other = ids_all[assigned[row[i]]]
+            else:
+                continue
+            label = f"{ctx.where}: uncoded targets: frame {int(ctx.frames[epoch[i]])}"
+            errors.append((int(position_of[epoch[i]]), g, 1,
+                           IngestError(f"{label}: one point matches both {other} and {ids[target[i]]}; the "
+                                       "match is ambiguous")))
+        assigned[row] = offset + target
+        ids_all.extend(ids)
+        offset += len(ids)
+    if errors:
+        raise min(errors, key=lambda e: e[:3])[3]
+    return assigned
+
+
+def _repeated(values: np.ndarray) -> np.ndarray:
+    """Entries whose value occurs at an earlier position too, (n,) bool."""
+    _, first = np.unique(values, return_index=True)
+    repeated = np.ones(values.shape, dtype=bool)
+    repeated[first] = False
+    return repeated
 
 
 def _apply(group2cam: np.ndarray, nominal: np.ndarray) -> np.ndarray:
