@@ -130,5 +130,5 @@ def test_status_without_summary_is_one_line(tmp_path):
 
 
 def test_demo_refuses_a_missing_sample(tmp_path):
-    with pytest.raises(batch.BatchError, match="sample campaign not found"):
+    with pytest.raises(batch.BatchError, match="campaign manifest not found"):
         batch.run_demo(tmp_path / "out", manifest=tmp_path / "absent.toml")

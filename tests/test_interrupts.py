@@ -144,7 +144,10 @@ def test_sigint_during_train_writes_no_model(data, work):
             "--no-progress"]
     rc, _, err = interrupt(args, work.parent, "open:c.h5", work, delay_s=1.0)
     assert rc == 130, err
-    assert err.strip().splitlines() == ["interrupted; model.pt unchanged"]
+    # besides the training rule said before the epochs ("train: residual network: kept only if ..."),
+    # exactly the one line
+    lines = [line for line in err.strip().splitlines() if not line.startswith("train: residual network:")]
+    assert lines == ["interrupted; model.pt unchanged"]
     assert not (work.parent / "model.pt").exists()
     assert sha(work) == before
     assert not list(work.parent.glob(".*.tmp"))

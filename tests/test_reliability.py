@@ -420,7 +420,7 @@ def test_calibrate_that_did_not_converge_says_so_and_exits_non_zero(calibration_
     result = invoke(*args)
     assert result.exit_code == 1
     assert result.output.strip().splitlines()[-1] == (
-        "Error: calibration did NOT converge (maximum iterations reached after 1 iterations); nothing "
+        "Error: calibration did NOT converge (evaluation limit reached after 2 evaluations); nothing "
         "written (--allow-unconverged keeps the result)")
     assert not out.exists()
     assert sha(calibration_campaign) == before
