@@ -20,7 +20,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	$(PY) -m pytest -m "not slow" -q --durations=15
+	$(PY) -m pytest -n auto -m "not slow" -q --durations=15
 
 # the README's CLI tour as written, twice, in a fresh copy of the repository (CI runs it)
 tour: $(STAMP)
