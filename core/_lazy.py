@@ -1,9 +1,10 @@
 """Names of a package loaded from a heavy submodule on first use (PEP 562): the one mechanism.
 
-metro imports its heavy optional libraries only where a command needs them. Two packages
+metro imports its heavy optional libraries only where a command needs them. Three packages
 use this (docs/architecture.md, "Start-up"): :mod:`models` loads torch with the network,
 training and checkpoint names; :mod:`metrology` loads pandas with the readers and writers
-(``metrology._io``). Everything else is imported at module top as usual.
+(``metrology._io``); :mod:`kinematics` loads scipy's optimiser with the calibration names.
+Everything else is imported at module top as usual.
 """
 
 from __future__ import annotations
