@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import click
 
 # old option -> the option it became (still accepted, hidden from --help)
@@ -85,5 +87,20 @@ def annotate(campaign: str, spec: str | None, **fields: object) -> None:
     if not written:
         raise click.UsageError("give at least one field to set (see --help)")
     for key, value in sorted(written.items()):
-        click.echo(f"{key}: {value}")
+        click.echo(_specification_lines(value) if key == "specification" else f"{key}: {value}")
     click.echo(f"updated {len(written)} field(s) of {campaign}")
+
+
+def _specification_lines(stored: object) -> str:
+    """Return the stored specification in the lab's words: one limit a line, names and units."""
+    from metro import reports
+
+    table = json.loads(stored) if isinstance(stored, str) else dict(stored)
+    rule = str(table.get("decision_rule", "guarded"))
+    source = table.get("source")
+    lines = [f"specification{f' ({source})' if source else ''}, decided by {rule} acceptance:"]
+    for key, limit in table.items():
+        info = reports.CHARACTERISTICS.get(key)
+        if info is not None:
+            lines.append(f"  {info.name} ({info.symbol}) ≤ {limit} {info.unit}")
+    return "\n".join(lines)
