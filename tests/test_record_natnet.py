@@ -902,3 +902,38 @@ def test_live_prediction_of_a_model_for_the_coming_second(tmp_path):
 
     assert "predicted by the model for the next 1 s: max |x| " in status_line(seen[-1])
     assert "error vs commands" in status_line(seen[-1])  # measured and predicted shown apart
+
+
+# ------------------------------------------------------------------ the client's own packets
+def test_the_requests_metro_sends_are_the_real_clients_bytes():
+    # the real NatNet client's connect (message 0: 256-byte name, then its two 4-byte
+    # versions) and model-definition request (message 4, no payload), as captured
+    from metro.metrology._stream._natnet import (
+        NAT_CONNECT,
+        NAT_REQUEST_MODELDEF,
+        connect_request,
+        encode_packet,
+    )
+
+    real = (NATNET / "connect_packet_v3.bin").read_bytes()
+    message_id, size = struct.unpack_from("<HH", real)
+    assert (message_id, size, len(real)) == (NAT_CONNECT, 264, 268)
+    name = real[4:260].split(b"\0", 1)[0].decode()
+    versions = real[260:268]
+    assert (name, versions) == ("NatNetLib", bytes([3, 0, 0, 0, 3, 0, 0, 0]))
+    assert connect_request(name, (3, 0, 0, 0)) == real
+    assert encode_packet(NAT_REQUEST_MODELDEF) == (NATNET / "requestmodeldef_packet_v3.bin").read_bytes()
+
+
+@pytest.mark.parametrize(("name", "expected_id"), [("discovery_packet_v3.bin", 14),
+                                                   ("echorequest_packet_v3.bin", 12),
+                                                   ("echoresponse_packet_v3.bin", 13)])
+def test_the_other_client_messages_split_into_their_header_and_payload(name, expected_id):
+    # metro sends neither discovery nor echo messages; their framing is read like any packet
+    real = (NATNET / name).read_bytes()
+    message_id, size = struct.unpack_from("<HH", real)
+    assert message_id == expected_id
+    assert len(real) == 4 + size
+    got_id, payload = split_packet(real)
+    assert got_id == expected_id
+    assert bytes(payload) == real[4:]
