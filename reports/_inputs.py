@@ -236,7 +236,9 @@ class CalibrationInput:
                 rms_residual_before_mm=num(summary.get("rms_residual_before_mm")),
                 rms_residual_after_mm=num(summary.get("rms_residual_after_mm")),
                 chi2_reduced=num(summary.get("chi2_reduced")), rank=int(ident.get("rank", 0)),
-                condition_number=num(ident.get("condition_number")),
+                # the fit that was made (the estimated parameters), as `metro calibrate` prints it;
+                # calibrations stored before the parameter subset existed have only the full design's
+                condition_number=num(ident.get("subset_condition_number", ident.get("condition_number"))),
                 noise_amplification=num(ident.get("noise_amplification")),
                 null_combinations=tuple(ident.get("null_combinations", ())),
                 gauge=str(ident.get("gauge", "")))

@@ -194,7 +194,7 @@ def calibration(ctx: Context) -> Section:
         f"own enter only in combinations the measurements cannot separate: those the calibration did not "
         f"estimate are fixed at their nominal values (correction 0), the others stand for a combination; "
         f"neither has a U, and they are not to be used one by one. "
-        f"Condition number {condition} "
+        f"Condition number of the estimated parameters {condition} "
         f"({'below' if well else 'above'} the guidance of {CONDITION_GUIDANCE:g}); "
         + ("the identification converged." if cal.converged else f"the identification did NOT converge "
                                                                   f"({cal.reason}).")

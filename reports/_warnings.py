@@ -24,7 +24,8 @@ def calibration_warnings(ctx: Context) -> list[str]:
     if not (np.isfinite(cal.condition_number) and cal.condition_number < CONDITION_GUIDANCE):
         out.append(
             f"the kinematic calibration is ill-conditioned (condition number "
-            f"{ctx.num('summary/calibration_condition', cal.condition_number, 'significant')}, guidance "
+            f"{ctx.num('summary/calibration_condition', cal.condition_number, 'significant')} of the "
+            f"estimated parameters, guidance "
             f"< {CONDITION_GUIDANCE:g}): some parameters are poorly determined by these poses"
         )
     return out
