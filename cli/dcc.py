@@ -4,40 +4,7 @@ from __future__ import annotations
 
 import click
 
-# required DCC fields that no `metro annotate` option sets: what to do instead
-_NOT_ANNOTATED = {"results": "no ISO 9283 characteristic was computed (nothing to certify)"}
-
-
-def missing_line(fields: tuple[str, ...], out: str = "") -> str:
-    """Return the one line saying why no DCC was written: each missing field and its annotate option."""
-    from metro.workflows import ANNOTATION_FIELDS
-
-    from .annotate import annotate
-
-    options = {p.name: p.opts[0] for p in annotate.params if isinstance(p, click.Option)}
-    words = {f: what for f, (what, _) in ANNOTATION_FIELDS.items()}
-    parts = [_NOT_ANNOTATED.get(f) or f"{words.get(f, f.replace('_', ' '))} "
-             f"({options.get(f, '--' + f.replace('_', '-'))})" for f in fields]
-    where = f" {out}" if out else ""
-    return (f"no DCC{where} written: not stated: {', '.join(parts)}; set them with `metro annotate`")
-
-
-def sign_options(command: click.Command) -> click.Command:
-    """Add ``--sign KEY.pem --cert CERT.pem`` to a command."""
-    command = click.option("--cert", "cert", type=click.Path(exists=True, dir_okay=False), metavar="CERT.pem",
-                           help="The signer's X.509 certificate (PEM), with --sign.")(command)
-    return click.option("--sign", "key", type=click.Path(exists=True, dir_okay=False), metavar="KEY.pem",
-                        help="Sign the DCC with this private key (PEM; enveloped XML signature).")(command)
-
-
-def check_sign(key: str | None, cert: str | None) -> None:
-    """Refuse ``--sign`` without ``--cert`` and the reverse; check both files before any work."""
-    if (key is None) != (cert is None):
-        raise click.UsageError("--sign and --cert go together (the private key and its certificate)")
-    if key is not None:
-        from metro import reports
-
-        reports.check_signing(key, cert)
+from ._dcc_options import check_sign, missing_line, sign_options
 
 
 @click.command(epilog="Examples:\n\n\b\n  metro dcc campaign.h5 -o out/report.dcc.xml\n"

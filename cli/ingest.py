@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._pose_options import echo_pose_result, pose_options, pose_run_options
 from ._progress import Activity
-from .pose import echo_pose_result, pose_options, pose_run_options
 
 _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "optitrack-csv", "tracker-csv",
             "vicon-csv", "c3d", "trc")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .dcc import check_sign, missing_line, sign_options
+from ._dcc_options import check_sign, missing_line, sign_options
 
 
 @click.command(epilog="Examples:\n\n\b\n  metro report campaign.h5 -o out/report\n"

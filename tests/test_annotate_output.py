@@ -28,3 +28,14 @@ def test_annotate_prints_each_limit_with_its_name_and_unit(tmp_path):
     assert "  Pose repeatability (RP_l) ≤ 0.1 mm" in lines
     assert "{" not in result.output
     assert not re.search(r"\b[A-Z]{2}_[a-z]+_(mm|deg)\b", result.output)  # no raw keys such as AT_p_mm
+
+
+def test_every_annotation_field_has_the_annotate_option_of_its_name():
+    # the DCC's missing-fields line names each field's option by this rule (cli/_dcc_options.py)
+    import click
+
+    from metro.workflows import ANNOTATION_FIELDS
+
+    command = metro.get_command(click.Context(metro), "annotate")
+    options = {opt for p in command.params if isinstance(p, click.Option) for opt in p.opts}
+    assert sorted(f for f in ANNOTATION_FIELDS if f"--{f.replace('_', '-')}" not in options) == []

@@ -121,3 +121,20 @@ def test_each_package_imports_only_layers_below_it():
 
 def test_library_messages_name_no_cli_option():
     _check(_flag_violations())
+
+
+def test_cli_command_modules_do_not_import_each_other():
+    # what two commands share lives in a private cli/_*.py module (issue #21)
+    cli = Path(__file__).resolve().parent.parent / "cli"
+    commands = {p.stem for p in cli.glob("*.py") if not p.stem.startswith("_")}
+    offences = []
+    for path in sorted(cli.glob("*.py")):
+        if path.stem.startswith("_"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                module = (node.module or "").split(".")[-1] if node.level or (node.module or "").startswith(
+                    "metro.cli.") else ""
+                if module in commands and module != path.stem:
+                    offences.append(f"cli/{path.name}:{node.lineno}: imports cli/{module}.py")
+    assert offences == []

@@ -212,7 +212,7 @@ def test_every_required_field_is_named_with_its_annotate_option():
     assert set(report.dcc.missing) == {"certificate_number", "measurement_date", "lab", "lab_address",
                                        "lab_country", "measured_at", "customer", "customer_address",
                                        "operator", "robot_manufacturer", "robot_serial"}
-    from metro.cli.dcc import missing_line
+    from metro.cli._dcc_options import missing_line
 
     line = missing_line(report.dcc.missing)
     for option in ("--certificate-number", "--measurement-date", "--lab", "--lab-address", "--lab-country",
