@@ -40,6 +40,10 @@ def info(campaign: str, as_json: bool) -> None:
         for cut in entry.get("truncated") or []:
             details.append(f"TRUNCATED input accepted: {cut['path']}: {cut['field']} declares "
                            f"{cut['declared_frames']} frames, the file holds {cut['found_frames']}")
+        if "dropped_frames" in entry:
+            dropped = entry["dropped_frames"]
+            details.append(f"recorded live: {dropped['count']} dropped frame(s) in {dropped['gaps']} gap(s) "
+                           "(not interpolated)")
         if "frames" in entry:
             details.append(f"{entry['frames']} pose frames, {entry['clean_frames']} unflagged, "
                            f"uncertainty {entry['uncertainty']}")

@@ -473,6 +473,10 @@ class Campaign:
                     entry["sources"] = [s.get("path") for s in provenance.get("sources", [])]
                     if provenance.get("truncated"):
                         entry["truncated"] = provenance["truncated"]
+                dropped = attrs.get("dropped_frames")  # a recording (metro record): frames never received
+                if isinstance(dropped, dict):
+                    entry["dropped_frames"] = {"count": int(dropped.get("count", 0)),
+                                               "gaps": len(dropped.get("gaps") or [])}
                 if "targets" in group:
                     targets = group["targets"]
                     entry["target_rows"] = int(targets["frame"].shape[0])

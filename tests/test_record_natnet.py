@@ -444,6 +444,14 @@ def test_dropped_frames_are_counted_and_stored_never_filled(tmp_path):
     ]
     _check_run(campaign, "drops", [i for i in range(518) if i not in drop])
     assert "4 dropped frame(s) in 2 gap(s)" in result.summary()
+    # and `metro info` says so for the stored run
+    from click.testing import CliRunner
+
+    from metro.cli.main import metro
+
+    shown = CliRunner().invoke(metro, ["info", str(campaign)])
+    assert shown.exit_code == 0, shown.output
+    assert "recorded live: 4 dropped frame(s) in 2 gap(s) (not interpolated)" in shown.output
 
 
 def test_multicast_frames_through_the_loopback_interface(tmp_path):
