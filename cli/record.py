@@ -9,6 +9,14 @@ def _names(text: str | None) -> tuple[str, ...]:
     return tuple(n.strip() for n in (text or "").split(",") if n.strip())
 
 
+def _dof_text(values, mm: str, deg: str, absolute: bool = False) -> str:
+    """``x 1.00 y 2.00 z 3.00 mm, alpha ... deg`` (``|x|`` ... for magnitudes)."""
+    names = [f"|{n}|" if absolute else n for n in ("x", "y", "z", "alpha", "beta", "gamma")]
+    position = " ".join(f"{n} {v:{mm}}" for n, v in zip(names[:3], values[:3], strict=True))
+    orientation = " ".join(f"{n} {v:{deg}}" for n, v in zip(names[3:], values[3:], strict=True))
+    return f"{position} mm, {orientation} deg"
+
+
 def status_line(status) -> str:
     """Return the live view's line: elapsed, rate vs nominal, drops, markers per body, platform pose."""
     nominal = "not stated" if status.nominal_hz is None else f"{status.nominal_hz:.1f} Hz"
@@ -20,30 +28,15 @@ def status_line(status) -> str:
     ]
     if status.markers_per_body:
         parts.append("markers " + ", ".join(f"{k} {v}" for k, v in status.markers_per_body.items()))
-    if status.platform_pose is not None:
-        p = status.platform_pose
-        parts.append(
-            "platform not tracked"
-            if p[0] != p[0]
-            else f"platform x {p[0]:.2f} y {p[1]:.2f} z {p[2]:.2f} mm, "
-            f"alpha {p[3]:.3f} beta {p[4]:.3f} gamma {p[5]:.3f} deg"
-        )
-    if status.error is not None:
-        e = status.error
-        parts.append(
-            "error vs commands: waiting for the start or outside the commands"
-            if e[0] != e[0]
-            else f"error vs commands x {e[0]:+.3f} y {e[1]:+.3f} z {e[2]:+.3f} mm, "
-            f"alpha {e[3]:+.4f} beta {e[4]:+.4f} gamma {e[5]:+.4f} deg"
-        )
-    if status.predicted_max is not None:
-        m = status.predicted_max
-        parts.append(
-            "predicted by the model: waiting for the start or past the commands"
-            if m[0] != m[0]
-            else "predicted by the model for the next 1 s: max |x| {:.3f} |y| {:.3f} |z| {:.3f} mm, "
-            "|alpha| {:.4f} |beta| {:.4f} |gamma| {:.4f} deg".format(*m)
-        )
+    for values, label, missing, mm, deg, absolute in (
+            (status.platform_pose, "platform", "platform not tracked", ".2f", ".3f", False),
+            (status.error, "error vs commands",
+             "error vs commands: waiting for the start or outside the commands", "+.3f", "+.4f", False),
+            (status.predicted_max, "predicted by the model for the next 1 s: max",
+             "predicted by the model: waiting for the start or past the commands", ".3f", ".4f", True)):
+        if values is not None:  # NaN: nothing to show yet
+            shown = missing if values[0] != values[0] else f"{label} {_dof_text(values, mm, deg, absolute)}"
+            parts.append(shown)
     return "record: " + "; ".join(parts)
 
 
