@@ -25,6 +25,7 @@ from ._atomic import (
 )
 from ._exceptions import MetroError
 from ._hashing import file_sha256
+from ._inputs import InputFile, open_input, read_input
 from ._kinds import KINDS_BY_SUFFIX, check_output, file_kind
 from ._lazy import lazy_exports
 from ._poses import (
@@ -61,6 +62,9 @@ __all__ = [
     "euler_deg_from_matrices",
     "euler_rate_matrices",
     "file_sha256",
+    "InputFile",
+    "open_input",
+    "read_input",
     "kabsch",
     "KINDS_BY_SUFFIX",
     "check_output",

@@ -8,6 +8,8 @@ from typing import TypeVar
 
 import tomllib
 
+from metro.core import read_input
+
 from ._exceptions import KinematicsError
 
 T = TypeVar("T")
@@ -15,6 +17,10 @@ T = TypeVar("T")
 
 def read_toml(path: str | Path, error: type[KinematicsError] = KinematicsError) -> dict:
     """Parse a TOML file; a missing or malformed file raises ``error`` naming it.
+
+    The one TOML loader of the robot, layout and error files: the bytes come from
+    :func:`core.read_input`, so a file parsed here, stored as text and hashed in the
+    same command is read from disk once.
 
     Parameters
     ----------
@@ -28,9 +34,11 @@ def read_toml(path: str | Path, error: type[KinematicsError] = KinematicsError) 
     """
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(read_input(path).text())
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a directory, not a TOML file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise error(f"{path}: not valid TOML ({exc})") from None
     except RecursionError:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from metro.core import POSE_COLUMNS, atomic_path
+from metro.core import POSE_COLUMNS, atomic_path, read_input
 
 from ._exceptions import TrajectoryError
 
@@ -61,9 +61,12 @@ class Trajectory:
 
         path = Path(path)
         try:
-            frame = pd.read_csv(path, comment="#", skipinitialspace=True)
+            source = read_input(path)  # the one read of the file (its hash comes from these bytes)
+            frame = pd.read_csv(source.stream(), comment="#", skipinitialspace=True)
         except FileNotFoundError:
             raise TrajectoryError(f"{path}: no such file") from None
+        except IsADirectoryError:
+            raise TrajectoryError(f"{path}: is a directory, not a trajectory CSV") from None
         except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
             raise TrajectoryError(f"{path}: not a readable CSV ({exc})".splitlines()[0]) from None
         frame.columns = [str(c).strip() for c in frame.columns]

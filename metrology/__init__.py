@@ -43,7 +43,8 @@ from ._uncertainty import COVERAGE_FACTOR, InstrumentModel, expanded_uncertainty
 _IO_NAMES: tuple[str, ...] = (
     "ALL_FORMATS", "BASE_BODY", "EXPORT_NAMES", "FORMATS", "PLATFORM_BODY", "POSE_FORMATS",
     "TARGET_FORMATS", "TARGET_COLUMNS", "TargetArrays", "TargetTable", "assign_target_ids",
-    "bodies_from_simulation", "detect_format", "read_c3d", "read_instrument_poses", "read_optitrack_csv",
+    "bodies_from_simulation", "detect_format", "open_export", "read_c3d", "read_instrument_poses",
+    "read_optitrack_csv",
     "read_optitrack_poses", "read_points", "read_points_per_epoch", "read_qualisys_6d_tsv",
     "read_qualisys_tsv", "read_targets", "read_tracker_commands", "read_tracker_csv", "read_tracker_poses",
     "read_vicon_csv", "table_from_simulation", "write_c3d", "write_optitrack_csv", "write_points_csv",
@@ -70,6 +71,7 @@ if TYPE_CHECKING:  # the readers and writers, as type checkers see them
     from ._io import assign_target_ids as assign_target_ids
     from ._io import bodies_from_simulation as bodies_from_simulation
     from ._io import detect_format as detect_format
+    from ._io import open_export as open_export
     from ._io import read_c3d as read_c3d
     from ._io import read_instrument_poses as read_instrument_poses
     from ._io import read_optitrack_csv as read_optitrack_csv

@@ -9,6 +9,7 @@ writes measurements in one atomic step (only the runner's parent process writes)
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -16,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from metro.core import file_sha256
+from metro.core import file_sha256, read_input
 from metro.metrology import InstrumentModel, MetrologyError, PoseOptions
 
 from ._exceptions import RunExistsError
@@ -80,8 +81,9 @@ class RunMeasurement:
 
 
 def _read_text(path: str | os.PathLike[str], what: str) -> str:
+    """Return the text of a TOML input: the one read of the file this command makes (``core.read_input``)."""
     try:
-        return Path(path).read_text(encoding="utf-8")
+        return read_input(path).text()
     except FileNotFoundError:
         raise MetrologyError(f"{path}: no such {what} file") from None
     except UnicodeDecodeError:
@@ -176,14 +178,21 @@ def pose_from_bodies(found: Mapping[str, InstrumentPoses], where: str, run: str,
 
 def _read_commands(path: str | os.PathLike[str], rate_hz: float | None) -> Trajectory:
     """Commanded poses: a trajectory CSV, or the ``Goal`` columns of a tracker log (m, rad -> mm, deg)."""
-    from metro.kinematics import Trajectory
-    from metro.metrology import detect_format, read_tracker_commands
+    from metro.kinematics import Trajectory, TrajectoryError
+    from metro.metrology import detect_format, open_export, read_tracker_commands
 
     try:
-        is_log = detect_format(path) == "tracker-csv"
-    except MetrologyError:
-        is_log = False
-    return read_tracker_commands(path, rate_hz=rate_hz) if is_log else Trajectory.from_csv(path)
+        found = read_input(path)  # one read: the detection, the parse and the hash share these bytes
+    except FileNotFoundError:
+        raise TrajectoryError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise TrajectoryError(f"{path}: is a directory, not a trajectory CSV") from None
+    with open_export(found):
+        try:
+            is_log = detect_format(path) == "tracker-csv"
+        except MetrologyError:
+            is_log = False
+        return read_tracker_commands(path, rate_hz=rate_hz) if is_log else Trajectory.from_csv(path)
 
 
 def _simulation_attrs(first_input: Path) -> dict[str, Any]:
@@ -274,7 +283,7 @@ def measure_run(
         conditions (min, max, mean and unit per quantity).
     """
     from metro.kinematics import StewartPlatform, TargetLayout, Trajectory
-    from metro.metrology import parse_alignment, read_targets
+    from metro.metrology import open_export, parse_alignment, read_targets
 
     if pose is not None:
         parse_alignment(pose.align)  # refuse a bad spec before the work
@@ -299,7 +308,9 @@ def measure_run(
             raise MetrologyError(f"run {run!r}: body poses are read from one export file, got "
                                  f"{', '.join(str(i) for i in items)}")
         parse_alignment(bodies.align)
-    with BackgroundHashes(given_files(items)) as hashes:
+    with contextlib.ExitStack() as stack:
+        opened = [stack.enter_context(open_export(item)) for item in items if Path(item).is_file()]
+        hashes = stack.enter_context(BackgroundHashes(given_files(items), opened))
         commands_traj = _read_commands(commands, rate_hz) if commands is not None else None
         truth_traj = Trajectory.from_csv(truth) if truth is not None else None
         run_attrs: dict[str, Any] = dict(_simulation_attrs(Path(items[0])))

@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from metro.core import file_sha256, software_version, utc_timestamp
+from metro.core import InputFile, file_sha256, software_version, utc_timestamp
 
 
 def given_files(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
@@ -54,6 +54,10 @@ def _signature(path: Path) -> tuple[int, int] | None:
     return info.st_size, info.st_mtime_ns
 
 
+def _digest(found: InputFile | None, path: Path) -> str:
+    return found.sha256 if found is not None else file_sha256(path)
+
+
 class BackgroundHashes:
     """SHA-256 of files computed in one worker thread while the caller parses them.
 
@@ -61,21 +65,23 @@ class BackgroundHashes:
     of reading the input a second time after it.  :meth:`get` falls back to hashing in
     the calling thread for a file that was not submitted.
 
-    The parse and the hash read the file separately, so the hash is that of the
-    parsed bytes only if the file did not change in between. Each file's size and
+    A file given ``opened`` (:func:`metrology.open_export`) is hashed from the bytes
+    the parser reads (no second open); a file of a directory is read by the hash on
+    its own. Each file's size and
     modification time are taken when it is submitted (before the parse starts) and
     again when its hash is asked for (after the parse): a file that changed in that
     window (a logger still appending) is refused by name, never stored as a prefix
     with the SHA-256 of other bytes.
     """
 
-    def __init__(self, files: Sequence[Path]) -> None:
+    def __init__(self, files: Sequence[Path], opened: Sequence[InputFile] = ()) -> None:
         from concurrent.futures import ThreadPoolExecutor
 
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-sha256",
                                         initializer=_lower_priority)
+        given = {Path(f.path): f for f in opened}  # already open: hashed from the bytes the parser reads
         self._before = {Path(f): _signature(Path(f)) for f in files}
-        self._futures = {Path(f): self._pool.submit(file_sha256, Path(f)) for f in files}
+        self._futures = {Path(f): self._pool.submit(_digest, given.get(Path(f)), Path(f)) for f in files}
 
     def get(self, path: Path) -> str:
         """Return the SHA-256 of ``path`` (waits for the worker, or hashes it here).

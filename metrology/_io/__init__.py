@@ -21,6 +21,7 @@ from ._simfiles import (
     table_from_simulation,
     write_simulated_run,
 )
+from ._source import opened as open_export
 from ._table import SAMPLE_TYPES, TARGET_COLUMNS, TargetArrays, TargetTable
 from ._tracker import read_tracker_commands, read_tracker_csv, read_tracker_poses, write_tracker_csv
 from ._trc import read_trc, write_trc
@@ -42,6 +43,7 @@ __all__ = [
     "assign_target_ids",
     "bodies_from_simulation",
     "detect_format",
+    "open_export",
     "read_c3d",
     "read_instrument_poses",
     "read_optitrack_csv",

@@ -33,6 +33,7 @@ import numpy as np
 
 from .._exceptions import IngestError
 from ._sniff import length_unit_factor
+from ._source import source
 from ._table import TargetTable
 from ._truncation import check_declared_frames, truncation_warning
 from ._validate import build_table_from_dense
@@ -55,12 +56,12 @@ def _declared_frames(path: Path) -> tuple[int, int] | None:
 
     Raises for SGI/MIPS (processor type 86) files, which the C3D library cannot read.
     """
-    with open(path, "rb") as handle:
-        header = handle.read(512)
-        if len(header) < 12:
-            return None
-        handle.seek(max(0, (header[0] - 1) * 512) + 3)
-        processor = handle.read(1)
+    data = source(path).data
+    header = data[:512]
+    if len(header) < 12:
+        return None
+    at = max(0, (header[0] - 1) * 512) + 3
+    processor = data[at:at + 1]
     if processor and processor[0] == 86:
         raise IngestError(f"{path}: a C3D file written on an SGI/MIPS machine (big-endian, processor type "
                           "86); "
@@ -224,8 +225,7 @@ def _read_points(path: Path, units: str | None, strip_prefix: bool, accept_trunc
 
     if not path.is_file():
         raise IngestError(f"{path}: no such file")
-    with open(path, "rb") as handle:
-        magic = handle.read(2)
+    magic = source(path).data[:2]  # (ezc3d reads the file itself, in C++: the one read outside Python)
     if len(magic) < 2 or magic[1] != 0x50:
         raise IngestError(f"{path}: not a C3D file (byte 2 is not the C3D key 0x50)")
     declared = _declared_frames(path)
@@ -303,7 +303,7 @@ def _misplaced_offset(path: Path) -> str | None:
         ``"parameter POINT:LABELS: its offset points 6 byte(s) past the next record"``,
         or None when every offset is right (or the section cannot be walked).
     """
-    data = path.read_bytes()
+    data = bytes(source(path).data)
     if len(data) < 512:
         return None
     start = (data[0] - 1) * 512 if data[0] > 0 else 512

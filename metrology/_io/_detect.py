@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Sequence
 from pathlib import Path
 
 from .._exceptions import IngestError
 from ._sniff import read_head
+from ._source import opened, source
 
 FORMATS: tuple[str, ...] = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "optitrack-csv",
                             "tracker-csv", "vicon-csv", "c3d", "trc")
@@ -46,11 +48,12 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     path = Path(text)
     if not path.exists():
         raise IngestError(f"{path}: no such file")
-    with open(path, "rb") as handle:
-        magic = handle.read(2)
-    if (len(magic) == 2 and magic[1] == 0x50 and magic[0] in range(1, 128)) or path.suffix.lower() == ".c3d":
-        return "c3d"
-    lines = _head_lines(path)
+    with opened(path) as found:  # the read that follows (read_targets) shares this open
+        magic = found.data[:2]
+        c3d_key = len(magic) == 2 and magic[1] == 0x50 and magic[0] in range(1, 128)
+        if c3d_key or path.suffix.lower() == ".c3d":
+            return "c3d"
+        lines = _head_lines(path)
     if lines and lines[0].split("\t")[0].strip().upper() in QTM_FIRST_KEYS:
         keys = {line.split("\t")[0].strip().upper() for line in lines[:60]}
         return "qualisys-6d-tsv" if "BODY_NAMES" in keys and "MARKER_NAMES" not in keys else "qualisys-tsv"
@@ -70,8 +73,7 @@ QTM_FIRST_KEYS = ("FILE_VERSION", "NO_OF_FRAMES", "NO_OF_CAMERAS", "NO_OF_MARKER
 
 def _head_lines(path: Path) -> list[str]:
     """Return the non-blank first lines; NUL bytes ending lines (a logger's quirk) are not binary."""
-    with open(path, "rb") as handle:
-        raw = handle.read(8192)
+    raw = source(path).data[:8192]
     if b"\x00" in raw:
         import re
 
@@ -140,6 +142,20 @@ def read_targets(
     -------
     TargetTable
     """
+    items = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    if not items:
+        raise IngestError("read_targets: no input file given")
+    with contextlib.ExitStack() as stack:  # each export file opened once: detection, sniff and parse share it
+        for item in items:
+            if Path(item).is_file():
+                stack.enter_context(opened(item))
+        return _read_targets(items, format, units, columns, rate_hz, layout, strip_prefix, target_id,
+                             accept_truncated)
+
+
+def _read_targets(items, format, units, columns, rate_hz, layout, strip_prefix, target_id,  # noqa: ANN001
+                  accept_truncated):
+    """:func:`read_targets` with its exports open."""
     from ._c3d import read_c3d_files
     from ._epochs import read_points_per_epoch
     from ._optitrack import read_optitrack_csv
@@ -149,9 +165,6 @@ def read_targets(
     from ._trc import read_trc
     from ._vicon import read_vicon_csv
 
-    items = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
-    if not items:
-        raise IngestError("read_targets: no input file given")
     if format is None:
         detected = {os.fspath(item): detect_format(item) for item in items}
         formats = set(detected.values())
@@ -262,6 +275,14 @@ def read_instrument_poses(path: str | os.PathLike[str], format: str | None = Non
     dict of str to InstrumentPoses
         Body name -> poses in the project convention, in the instrument's frame.
     """
+    if not Path(path).is_file():
+        return _read_instrument_poses(path, format, units, target_id, rate_hz, accept_truncated)
+    with opened(path):  # detection, sniff and parse share one open
+        return _read_instrument_poses(path, format, units, target_id, rate_hz, accept_truncated)
+
+
+def _read_instrument_poses(path, format, units, target_id, rate_hz, accept_truncated):  # noqa: ANN001
+    """:func:`read_instrument_poses` with the export open."""
     from ._optitrack import read_optitrack_poses
     from ._qualisys import read_qualisys_6d_tsv
     from ._tracker import read_tracker_poses

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from metro.core import atomic_path
+from metro.core import atomic_path, read_input
 
 from .._exceptions import IngestError
 from ._points import _looks_like_data, resolve_length_unit, row_problem
@@ -194,7 +194,7 @@ def read_points_per_epoch(paths, *, units: str | None = None, columns: str | dic
 def _read_epoch_text(path: Path) -> tuple[dict[str, str], tuple[int, str] | None, list[tuple[int, str]], int]:
     """Return (preamble, (line, header text) or None, [(line, row text)], lines that ended in NULs)."""
     try:
-        raw = path.read_bytes()
+        raw = read_input(path).data  # (the run's hash of this file then reads these bytes, not the file)
     except OSError as exc:
         raise IngestError(f"{path}: cannot read ({exc.strerror})") from None
     if not raw.strip():

@@ -18,7 +18,6 @@ is one frame.
 
 from __future__ import annotations
 
-import io
 import mmap
 import os
 import re
@@ -28,6 +27,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from metro.core import InputFile
 
 from .._exceptions import IngestError
 from ._sniff import (
@@ -55,6 +56,7 @@ from ._sniff import (
     strip_line_end_nuls,
     time_unit_factor,
 )
+from ._source import read_csv_at, source
 from ._table import TargetTable
 from ._validate import build_table
 from ._writers import write_text_atomic
@@ -390,18 +392,15 @@ def _parse(path: Path, layout: PointsLayout) -> tuple[pd.DataFrame, int]:
         dtypes[layout.columns["time"].position] = "str"
     every_option = _every_option(layout)
     chosen = _parser_options(path, layout, every_option)
-    source, nul_lines = _source(path, layout)
+    found, nul_lines = _cleaned(path, layout)
     attempts = [chosen] if chosen == every_option else [chosen, every_option]
     failure: Exception | None = None
     for options in attempts:
-        if isinstance(source, io.BytesIO):
-            source.seek(0)
         try:
-            return pd.read_csv(
-                source, sep=layout.dialect.sep, decimal=layout.dialect.decimal, header=None,
-                names=list(range(len(layout.header))), index_col=False,
-                skiprows=layout.header_index + 1, dtype=dtypes, skip_blank_lines=True, engine="c",
-                encoding=layout.encoding, **options), nul_lines
+            return read_csv_at(
+                found, layout.header_index + 1, sep=layout.dialect.sep, decimal=layout.dialect.decimal,
+                names=list(range(len(layout.header))), index_col=False, dtype=dtypes, skip_blank_lines=True,
+                engine="c", encoding=layout.encoding, **options), nul_lines
         except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
             failure = exc
     raise IngestError(_diagnose(path, layout, failure)) from None
@@ -410,28 +409,25 @@ def _parse(path: Path, layout: PointsLayout) -> tuple[pd.DataFrame, int]:
 _COMMENT_LINE = re.compile(rb"(?:^|(?<=[\r\n]))[ \t]*(?:#|//)[^\r\n]*")  # LF, CRLF and CR line ends
 
 
-def _source(path: Path, layout: PointsLayout) -> tuple[Path | io.BytesIO, int]:
-    """Return the file, or its bytes without comment lines and line-end NULs when it has any.
+def _cleaned(path: Path, layout: PointsLayout) -> tuple[InputFile, int]:
+    """Return the export's bytes, without comment lines and line-end NULs when it has any.
 
     A comment line after the header is blanked (the parser skips blank lines; a ``#``
-    inside a field stays data). Decided by byte scans; the bytes are read once.
+    inside a field stays data). Decided by byte scans of the one open of the file.
     """
-    if layout.encoding not in _ASCII_COMPATIBLE:
-        return path, 0
-    try:
-        with open(path, "rb") as handle, mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:
-            start = _data_start(data, layout.header_index + 1)
-            has_nul = data.find(b"\x00") >= 0
-            has_comment = any(data.find(mark, start) >= 0 for mark in (b"#", b"//"))
-            if not (has_nul or has_comment):
-                return path, 0
-            raw = data[:]
-    except (OSError, ValueError):  # empty or unmappable
-        return path, 0
-    raw, nul_lines = strip_line_end_nuls(raw)
+    found = source(path)
+    if layout.encoding not in _ASCII_COMPATIBLE or found.size == 0:
+        return found, 0
+    data = found.data
+    start = _data_start(data, layout.header_index + 1)
+    has_nul = data.find(b"\x00") >= 0
+    has_comment = any(data.find(mark, start) >= 0 for mark in (b"#", b"//"))
+    if not (has_nul or has_comment):
+        return found, 0
+    raw, nul_lines = strip_line_end_nuls(bytes(data))
     if has_comment:
         raw = raw[:start] + _COMMENT_LINE.sub(b"", raw[start:])
-    return io.BytesIO(raw), nul_lines
+    return InputFile(found.path, raw, found.signature), nul_lines
 
 
 #: encodings in which the bytes of ``#``, space, delimiters and line ends are those characters
@@ -452,23 +448,20 @@ def _parser_options(path: Path, layout: PointsLayout, every_option: dict[str, An
 
     ``skipinitialspace`` when some field after the header starts with a space: it takes
     pandas off its parallel block parser (about twice the time).  Decided by a byte scan
-    at memchr speed; a file in another encoding, or one that cannot be mapped, gets it.
+    at memchr speed; a file in another encoding gets it.
     """
     options = dict(every_option)
-    if layout.encoding not in _ASCII_COMPATIBLE:
+    data = source(path).data
+    if layout.encoding not in _ASCII_COMPATIBLE or not data:
         return dict(every_option)
-    try:
-        with open(path, "rb") as handle, mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:
-            start = _data_start(data, layout.header_index + 1)
-            if "skipinitialspace" in options and not _field_starts_with_space(
-                    data, start, layout.dialect.delimiter.encode("latin-1")):
-                del options["skipinitialspace"]
-    except (OSError, ValueError):  # empty or unmappable
-        return dict(every_option)
+    start = _data_start(data, layout.header_index + 1)
+    if "skipinitialspace" in options and not _field_starts_with_space(
+            data, start, layout.dialect.delimiter.encode("latin-1")):
+        del options["skipinitialspace"]
     return options
 
 
-def _data_start(data: mmap.mmap, skipped_lines: int) -> int:
+def _data_start(data: bytes | mmap.mmap, skipped_lines: int) -> int:
     r"""Byte offset after the first ``skipped_lines`` lines, or 0 when the file has fewer.
 
     Every ``\r``, ``\n`` and ``\r\n`` ends a line here, which is at least as many line
@@ -487,7 +480,7 @@ def _data_start(data: mmap.mmap, skipped_lines: int) -> int:
     return position
 
 
-def _field_starts_with_space(data: mmap.mmap, start: int, delimiter: bytes) -> bool:
+def _field_starts_with_space(data: bytes | mmap.mmap, start: int, delimiter: bytes) -> bool:
     """Whether a space follows the delimiter or a line end (or opens the data) at or after ``start``."""
     if data.find(b" ", start) < 0:
         return False

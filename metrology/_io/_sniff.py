@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._exceptions import IngestError
+from ._source import source
 
 HEAD_BYTES = 65536
 SAMPLE_LINES = 20
@@ -150,28 +151,22 @@ def read_head(path: Path, n_bytes: int = HEAD_BYTES) -> TextHead:
     Parameters
     ----------
     path : Path
+        An export (its bytes come from :func:`_source.source`: the one open of the read).
     n_bytes : int
-        How much to read.
+        How much to look at.
 
     Returns
     -------
     TextHead
         With an empty preamble (filled by :func:`find_header`).
     """
-    try:
-        with open(path, "rb") as handle:
-            raw = handle.read(n_bytes + 1)
-            # a long line (a 100 kB comment before the header) must not push the header out of
-            # the head: read on, doubling, until it holds enough complete lines or the file ends
-            while len(raw) > n_bytes and n_bytes < MAX_HEAD_BYTES and _complete_lines(raw) < HEAD_LINES:
-                more = handle.read(n_bytes)
-                n_bytes *= 2
-                raw += more
-    except FileNotFoundError:
-        raise IngestError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise IngestError(f"{path}: is a directory (use the points-per-epoch format for a "
-                          "directory of epoch files)") from None
+    data = source(path).data  # the export opened once (metrology._io._source)
+    raw = data[:n_bytes + 1]
+    # a long line (a 100 kB comment before the header) must not push the header out of
+    # the head: read on, doubling, until it holds enough complete lines or the file ends
+    while len(raw) > n_bytes and n_bytes < MAX_HEAD_BYTES and _complete_lines(raw) < HEAD_LINES:
+        n_bytes *= 2
+        raw = data[:n_bytes + 1]
     if not raw.strip():
         raise IngestError(f"{path}: file is empty")
     complete = len(raw) <= n_bytes
@@ -243,24 +238,22 @@ def file_encoding(path: Path) -> str:
     makes the file Latin-1): ASCII blocks are passed at memory speed
     (``bytes.isascii``), only blocks with other bytes are decoded.
     """
+    data = source(path).data
     decoder = codecs.getincrementaldecoder("utf-8")()
-    with open(path, "rb") as handle:
-        first = True
-        while block := handle.read(_ENCODING_BLOCK_BYTES):
-            if first:
-                bom = block.startswith(codecs.BOM_UTF8)
-                first = False
-            if block.isascii() and not decoder.getstate()[0]:
-                continue
-            try:
-                decoder.decode(block)
-            except UnicodeDecodeError:
-                return "latin-1"
+    bom = data[:3] == codecs.BOM_UTF8
+    for start in range(0, len(data), _ENCODING_BLOCK_BYTES):
+        block = data[start:start + _ENCODING_BLOCK_BYTES]
+        if block.isascii() and not decoder.getstate()[0]:
+            continue
         try:
-            decoder.decode(b"", final=True)
-        except UnicodeDecodeError:  # the file ends inside a multi-byte sequence
+            decoder.decode(block)
+        except UnicodeDecodeError:
             return "latin-1"
-    return "utf-8-sig" if not first and bom else "utf-8"
+    try:
+        decoder.decode(b"", final=True)
+    except UnicodeDecodeError:  # the file ends inside a multi-byte sequence
+        return "latin-1"
+    return "utf-8-sig" if bom else "utf-8"
 
 
 _ENCODING_BLOCK_BYTES = 1 << 22
@@ -513,7 +506,7 @@ def _decimal_mark(delimiter: str, data_lines: Sequence[tuple[int, str]],
 
 def iter_data_lines(path: Path, start_line: int, encoding: str) -> Iterator[tuple[int, str]]:
     """Yield (1-based line number, text) of non-comment lines from ``start_line`` on (error path only)."""
-    with open(path, encoding=encoding, errors="replace") as handle:
+    with source(path).lines(encoding) as handle:
         for number, text in enumerate(handle, start=1):
             if number >= start_line and not is_comment(text):
                 yield number, text.rstrip("\r\n").rstrip("\x00")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import mmap
-import os
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -14,15 +13,14 @@ import pandas as pd
 
 from .._exceptions import IngestError
 from ._sniff import decimal_mismatch
+from ._source import count_byte, read_csv_at, source
 
 
 def last_line(path: Path, encoding: str) -> tuple[int, str]:
     """Return the 1-based number and text of the last non-blank line (reads the tail and counts lines)."""
-    size = os.path.getsize(path)
-    with open(path, "rb") as handle:
-        n_newlines = sum(chunk.count(b"\n") for chunk in iter(lambda: handle.read(1 << 20), b""))
-        handle.seek(max(0, size - 65536))
-        tail = handle.read()
+    data = source(path).data
+    n_newlines = count_byte(data, ord("\n"))
+    tail = bytes(data[max(0, len(data) - 65536):])
     lines = tail.decode(encoding, errors="replace").splitlines()
     trailing_blank = 0
     for text in reversed(lines):
@@ -72,27 +70,30 @@ def read_block(path: Path, *, skiprows: int, sep: str, n_columns: int, encoding:
     pandas.DataFrame
         Float columns ``0 .. n_columns - 1`` (those of ``usecols`` only, when given).
     """
-    source: Path | io.BytesIO = path
+    found = source(path)
+    cut_copy: io.BytesIO | None = None
     n_names = n_columns
     if not wide_selection(usecols, n_columns, sep):
         usecols = None  # most columns kept: every one is parsed, and the parser refuses a row too long
     if usecols is not None:  # a wide export: the field count of every row is checked by a byte count
         cut = 2 * (max(usecols) + 1) < n_columns  # the columns kept lead the row: the rest is cut off
-        source = _leading_fields(path, skiprows, sep, max(usecols) + 1 if cut else None, n_columns) or path
+        cut_copy = _leading_fields(path, skiprows, sep, max(usecols) + 1 if cut else None, n_columns)
         n_names = max(usecols) + 2 if cut else n_columns  # a cut line ends with its delimiter
     dtype: type | dict = float
     if text_columns:
         dtype = {c: (str if c in set(text_columns) else float) for c in (usecols or range(n_columns))}
-    skip = skiprows if source is path else 0  # the cut copy starts at the block
+    options = {"sep": sep, "nrows": nrows, "engine": "c", "names": list(range(n_names)), "dtype": dtype,
+               "encoding": encoding, "decimal": decimal, "skip_blank_lines": True, "index_col": False,
+               "usecols": None if usecols is None else sorted(set(usecols))}
     try:
         with warnings.catch_warnings():
             # pandas only warns when the FIRST row has surplus fields, and drops them: the row would
             # be read shifted (a decimal comma in a comma-delimited export); an error names it
             warnings.simplefilter("error", pd.errors.ParserWarning)
-            block = pd.read_csv(source, sep=sep, header=None, skiprows=skip, nrows=nrows, engine="c",
-                                names=list(range(n_names)), dtype=dtype, encoding=encoding,
-                                decimal=decimal, skip_blank_lines=True, index_col=False,
-                                usecols=None if usecols is None else sorted(set(usecols)))
+            if cut_copy is not None:  # the cut copy starts at the block
+                block = pd.read_csv(cut_copy, header=None, **options)
+            else:
+                block = read_csv_at(found, skiprows, **options)
     except (ValueError, pd.errors.ParserError, pd.errors.ParserWarning) as exc:
         raise IngestError(_diagnose(path, skiprows, sep, n_columns, encoding, exc, decimal,
                                     text_columns)) from None
@@ -119,25 +120,25 @@ def _leading_fields(path: Path, skiprows: int, sep: str, n_fields: int | None, n
     """
     byte = sep.encode("latin-1")[0]
     out = io.BytesIO() if n_fields is not None else None
-    with open(path, "rb") as handle:
-        for _ in range(skiprows):
-            handle.readline()
-        start = handle.tell()
-        size = os.fstat(handle.fileno()).st_size
-        if size == start:
-            return out
-        with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:  # no copy of the file
-            number, released = skiprows, 0
-            while start < size:
-                stop = data.rfind(b"\n", start, min(size, start + (1 << 22))) + 1
-                if stop <= start:  # a line longer than the block, or the last line without a line end
-                    stop = data.find(b"\n", start) + 1 or size
-                number = _cut_block(path, data, start, stop, number, byte, n_fields, n_columns, out)
-                done = stop - stop % mmap.PAGESIZE
-                if hasattr(mmap, "MADV_DONTNEED") and done > released:  # the pages read leave the
-                    data.madvise(mmap.MADV_DONTNEED, released, done - released)  # process (not the cache)
-                    released = done
-                start = stop
+    data = source(path).data  # the export's one open (a memory map when large: no copy of the file)
+    start = 0
+    for _ in range(skiprows):
+        newline = data.find(b"\n", start)
+        start = len(data) if newline < 0 else newline + 1
+    size = len(data)
+    if size == start:
+        return out
+    number, released = skiprows, 0
+    while start < size:
+        stop = data.rfind(b"\n", start, min(size, start + (1 << 22))) + 1
+        if stop <= start:  # a line longer than the block, or the last line without a line end
+            stop = data.find(b"\n", start) + 1 or size
+        number = _cut_block(path, data, start, stop, number, byte, n_fields, n_columns, out)
+        done = stop - stop % mmap.PAGESIZE
+        if isinstance(data, mmap.mmap) and hasattr(mmap, "MADV_DONTNEED") and done > released:
+            data.madvise(mmap.MADV_DONTNEED, released, done - released)  # the pages read leave the process
+            released = done  # (not the page cache: a later look at them maps them again)
+        start = stop
     if out is not None:
         out.seek(0)
     return out
@@ -163,7 +164,7 @@ def _prefix_bytes(block: bytes | mmap.mmap, start: int, byte: int, n_fields: int
     return position - start
 
 
-def _cut_block(path: Path, data: mmap.mmap, begin: int, end: int, before: int, byte: int,
+def _cut_block(path: Path, data: bytes | mmap.mmap, begin: int, end: int, before: int, byte: int,
                n_fields: int | None, n_columns: int, out: io.BytesIO | None) -> int:
     """Check (and cut, into ``out``) the lines in ``data[begin:end]``; return the line number after them."""
     buf = np.frombuffer(data, dtype=np.uint8, count=end - begin, offset=begin)  # a view of the map
@@ -201,7 +202,7 @@ def _cut_block(path: Path, data: mmap.mmap, begin: int, end: int, before: int, b
 
 def _diagnose(path: Path, skiprows: int, sep: str, n_columns: int, encoding: str, exc: Exception,
               decimal: str, text_columns: Sequence[int] = ()) -> str:
-    with open(path, encoding=encoding, errors="replace") as handle:
+    with source(path).lines(encoding) as handle:
         for number, text in enumerate(handle, start=1):
             if number <= skiprows or not text.strip():
                 continue

@@ -40,6 +40,7 @@ import pandas as pd
 from .._exceptions import IngestError
 from .._instrument_poses import InstrumentPoses
 from ._sniff import decimal_mismatch, decode, length_unit_factor
+from ._source import source
 from ._table import TargetTable
 from ._validate import build_table_from_dense
 
@@ -96,10 +97,7 @@ def normalise_tracker_name(name: str) -> tuple[str, str | None]:
 
 def read_tracker_text(path: Path) -> tuple[str, list[str]]:
     """Decode a tracker export; NUL bytes ending lines are stripped (warned), NULs elsewhere refused."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise IngestError(f"{path}: no such file") from None
+    raw = bytes(source(path).data)  # the export's one open (metrology._io._source)
     warnings: list[str] = []
     if b"\x00" in raw:
         cleaned = re.sub(rb"\x00+(?=\r?\n|$)", b"", raw)

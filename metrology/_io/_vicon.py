@@ -26,6 +26,7 @@ import pandas as pd
 
 from .._exceptions import IngestError
 from ._sniff import file_encoding, length_unit_factor
+from ._source import source
 from ._table import TargetTable
 from ._text import check_last_line, read_block
 from ._validate import build_table_from_dense
@@ -37,7 +38,7 @@ def _find_block(path: Path, encoding: str) -> tuple[int, list[str], int | None]:
     title = None
     header: list[str] = []
     n_rows = 0
-    with open(path, encoding=encoding, errors="replace") as handle:
+    with source(path).lines(encoding) as handle:
         for index, text in enumerate(handle):
             text = text.rstrip("\r\n")
             if title is None:

@@ -1,0 +1,205 @@
+"""The readers' file access: each export opened once per read, its bytes shared by every step.
+
+:func:`opened` opens an export once (:func:`core.open_input`: a read-only memory map
+of a large file) and makes it the source of every helper that asks for that path
+while the block runs (:func:`source`): format detection, the head sniffing, the
+encoding scan, the last-line check, the parse and the hash all read the same bytes.
+Nested ``opened`` calls for the same path reuse it, so a workflow that opens the
+export (to hash it beside the parse) and a reader that opens it again share one open.
+
+:func:`read_csv_at` is the one bulk parse of the text readers: ``pandas.read_csv``
+over the bytes from a line on, split at line ends into chunks parsed in threads when
+the file is large (pandas' C parser releases the GIL; a bare ``read_csv`` of a path
+does the same internally, but only for a path it opens itself).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import os
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from metro.core import InputFile, open_input, read_input
+
+from .._exceptions import IngestError
+
+_OPEN: contextvars.ContextVar[dict[str, InputFile] | None] = contextvars.ContextVar("metro_open_inputs",
+                                                                                     default=None)
+
+
+def _key(path: str | os.PathLike[str]) -> str:
+    return os.path.abspath(os.fspath(path))
+
+
+def _open(path: Path) -> InputFile:
+    try:
+        return open_input(path)
+    except FileNotFoundError:
+        raise IngestError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise IngestError(f"{path}: is a directory (use the points-per-epoch format for a directory of epoch "
+                          "files)") from None
+    except PermissionError:
+        raise IngestError(f"{path}: permission denied") from None
+
+
+@contextlib.contextmanager
+def opened(path: str | os.PathLike[str] | InputFile) -> Iterator[InputFile]:
+    """Open an export for the block (or reuse the one already open for its path).
+
+    Parameters
+    ----------
+    path : path-like or core.InputFile
+
+    Yields
+    ------
+    core.InputFile
+        Closed when the block that opened it ends.
+    """
+    if isinstance(path, InputFile):
+        key, given = _key(path.path), path
+    else:
+        key, given = _key(path), None
+    table = _OPEN.get() or {}
+    if key in table:
+        yield table[key]
+        return
+    found = given if given is not None else _open(Path(path))  # type: ignore[arg-type]
+    token = _OPEN.set({**table, key: found})
+    try:
+        yield found
+    finally:
+        _OPEN.reset(token)
+        if given is None:
+            found.close()
+
+
+def source(path: str | os.PathLike[str]) -> InputFile:
+    """Return the bytes of ``path``: the export :func:`opened` holds, else the file read now (one open).
+
+    Raises
+    ------
+    IngestError
+        The file does not exist or is a directory.
+    """
+    table = _OPEN.get()
+    found = table.get(_key(path)) if table else None
+    if found is not None:
+        return found
+    try:
+        return read_input(path)
+    except FileNotFoundError:
+        raise IngestError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise IngestError(f"{path}: is a directory (use the points-per-epoch format for a directory of epoch "
+                          "files)") from None
+
+
+def line_offset(data, n_lines: int) -> int | None:  # noqa: ANN001 - bytes or mmap
+    r"""Byte offset after the first ``n_lines`` lines ended by ``\n``; None when a lone ``\r`` ends one.
+
+    (A parser counting ``\r`` as a line end would then skip other bytes: the caller
+    lets it skip the lines itself.)
+    """
+    position = 0
+    for _ in range(n_lines):
+        newline = data.find(b"\n", position)
+        if newline < 0:
+            return None
+        position = newline + 1
+    head = bytes(data[:position])
+    if b"\r" in head.replace(b"\r\n", b""):
+        return None
+    return position
+
+
+def count_byte(data, byte: int) -> int:  # noqa: ANN001 - bytes or mmap
+    """How often ``byte`` occurs in ``data`` (in blocks: no temporary the size of the file)."""
+    if isinstance(data, bytes):
+        return data.count(bytes([byte]))
+    view = np.frombuffer(data, dtype=np.uint8)
+    try:
+        return sum(int(np.count_nonzero(view[i:i + _BLOCK] == byte)) for i in range(0, view.shape[0], _BLOCK))
+    finally:
+        del view
+
+
+_BLOCK = 1 << 24
+#: a text block at least this large is parsed in chunks, in threads
+PARALLEL_BYTES = 8 << 20
+_CHUNK_BYTES = 8 << 20
+
+
+def _workers() -> int:
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 6))
+
+
+def read_csv_at(found: InputFile, skiprows: int, **options) -> pd.DataFrame:
+    """``pandas.read_csv`` of the bytes after the first ``skiprows`` lines (no header row).
+
+    A block of at least :data:`PARALLEL_BYTES` is cut at line ends into chunks that
+    threads parse at once (the C parser releases the GIL); the chunks are joined in
+    order (categorical columns by their union), which gives the frame a single parse
+    gives. A chunk that fails sends the whole block through one parse, whose error the
+    caller diagnoses.
+
+    Parameters
+    ----------
+    found : core.InputFile
+    skiprows : int
+        Lines before the block.
+    **options
+        ``pandas.read_csv`` keywords; ``names`` is required, ``header`` is None.
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
+    start = line_offset(found.data, skiprows)
+    workers = _workers()
+    small = start is None or found.size - start < PARALLEL_BYTES
+    if small or workers < 2 or options.get("nrows") is not None or options.get("skiprows"):
+        return pd.read_csv(found.stream(), header=None, skiprows=skiprows, **options)
+    bounds = [start]
+    n_chunks = max(workers, min(4 * workers, (found.size - start) // _CHUNK_BYTES))
+    for k in range(1, n_chunks):
+        cut = found.data.find(b"\n", start + (found.size - start) * k // n_chunks)
+        if cut < 0:
+            break
+        if cut + 1 > bounds[-1]:
+            bounds.append(cut + 1)
+    bounds.append(found.size)
+    spans = list(zip(bounds[:-1], bounds[1:], strict=True))
+
+    def parse(span: tuple[int, int]) -> pd.DataFrame:
+        return pd.read_csv(found.stream(*span), header=None, **options)
+
+    try:
+        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="metro-parse") as pool:
+            parts = list(pool.map(parse, spans))
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError, OverflowError):
+        return pd.read_csv(found.stream(), header=None, skiprows=skiprows, **options)
+    return _join(parts)
+
+
+def _join(parts: list[pd.DataFrame]) -> pd.DataFrame:
+    """Concatenate chunk frames in order; categorical columns get the union of their categories."""
+    first = parts[0]
+    columns = {}
+    for name in first.columns:
+        pieces = [part[name] for part in parts]
+        if isinstance(first[name].dtype, pd.CategoricalDtype):
+            columns[name] = pd.Series(pd.api.types.union_categoricals(pieces, sort_categories=True))
+        else:
+            columns[name] = pd.concat(pieces, ignore_index=True)
+    return pd.DataFrame(columns, columns=first.columns)
