@@ -161,7 +161,7 @@ def measure_run(task: MeasureTask) -> Any:
     """Ingest one run's export files and, when asked, derive its poses and pose errors.
 
     Pure: reads the run's files, writes nothing. The workflow layer does the work
-    (:func:`workflows.measure_run`, :func:`workflows.pose_measurement`: the pipeline
+    (:func:`workflows.read_measurement`, :func:`workflows.pose_measurement`: the pipeline
     and provenance of ``metro ingest --pose``); this adds the run's roles and
     trajectory description and names the failing step.
 
@@ -196,10 +196,11 @@ def measure_run(task: MeasureTask) -> Any:
     try:
         bodies = None if run.platform_body is None else workflows.BodyOptions(
             run.platform_body, run.base_body, align=run.align)
-        measured = workflows.measure_run([str(f) for f in run.files], run.name, format=run.format,
-                                         read_options=run.format_options, commands=run.commands,
-                                         truth=run.truth, layout=task.layout, robot=task.robot, attrs=attrs,
-                                         bodies=bodies)
+        measured = workflows.read_measurement(
+            [str(f) for f in run.files], run.name,
+            reading=workflows.ReadOptions.from_mapping(run.format_options, format=run.format),
+            files=workflows.RunFiles(commands=run.commands, truth=run.truth, layout=task.layout,
+                                     robot=task.robot), attrs=attrs, bodies=bodies)
     except (core.MetroError, OSError) as exc:
         raise RunStepError("ingest", _first_line(exc)) from None
     if bodies is not None:  # the instrument measured the poses: nothing to fit

@@ -32,7 +32,8 @@ def _ingest(folder: Path) -> None:
     from metro import workflows
 
     workflows.ingest_run(folder / "c.h5", [SAMPLE / "targets_points.csv"], "sample",
-                         commands=SAMPLE / "commands.csv", layout=SAMPLE / "layout.toml")
+                         files=workflows.RunFiles(commands=SAMPLE / "commands.csv",
+                                                  layout=SAMPLE / "layout.toml"))
 
 
 def _records(folder: Path) -> None:

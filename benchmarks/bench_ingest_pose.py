@@ -87,7 +87,8 @@ def _metro(path: Path, campaign: Path, compression: str = "auto"):
     """ingest_run + pose_run into a new campaign (the caller removes an old one, untimed)."""
     from metro import workflows
 
-    workflows.ingest_run(campaign, [path], "bench", layout=LAYOUT, robot=ROBOT, compression=compression)
+    workflows.ingest_run(campaign, [path], "bench", files=workflows.RunFiles(layout=LAYOUT, robot=ROBOT),
+                         compression=compression)
     return workflows.pose_run(campaign, "bench", uncertainty="linear", compression=compression)
 
 
@@ -95,8 +96,9 @@ def _metro_one_step(path: Path, campaign: Path, compression: str = "auto"):
     """ingest_run with the poses derived in the same write (``metro ingest --pose``)."""
     from metro import metrology, workflows
 
-    return workflows.ingest_run(campaign, [path], "bench", layout=LAYOUT, robot=ROBOT,
-                                compression=compression, pose=metrology.PoseOptions(uncertainty="linear"))
+    files = workflows.RunFiles(layout=LAYOUT, robot=ROBOT)
+    return workflows.ingest_run(campaign, [path], "bench", files=files, compression=compression,
+                                pose=metrology.PoseOptions(uncertainty="linear"))
 
 
 def _derive(table):

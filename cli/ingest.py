@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import click
 
+from ._defaults import LibraryDefault
 from ._pose_options import echo_pose_result, pose_options, pose_run_options
 from ._progress import Activity
 
 _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "optitrack-csv", "tracker-csv",
             "vicon-csv", "c3d", "trc")
+_READ = "metro.workflows:ReadOptions."
 
 
 @click.command()
@@ -16,12 +18,15 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "op
 @click.option("-o", "--output", "campaign", required=True, type=click.Path(dir_okay=False),
               help="Campaign HDF5 file (created when missing).")
 @click.option("--run", "run", required=True, help="Run name inside the campaign.")
-@click.option("--format", "format_", type=click.Choice(_FORMATS),
+@click.option("--format", "format_", type=click.Choice(_FORMATS), cls=LibraryDefault,
+              default_from=_READ + "format", show_default=False,
               help="Export format (default: detected from the file).")
-@click.option("--units",
+@click.option("--units", cls=LibraryDefault, default_from=_READ + "units", show_default=False,
               help="Length unit of the coordinates when the file does not say (mm, m, cm, um or µm).")
-@click.option("--columns", metavar="MAP", help="Column names, e.g. frame=Epoch,time=T,id=Name,x=X,y=Y,z=Z.")
-@click.option("--rate-hz", type=float, help="Frame rate for exports without a time column.")
+@click.option("--columns", metavar="MAP", cls=LibraryDefault, default_from=_READ + "columns",
+              show_default=False, help="Column names, e.g. frame=Epoch,time=T,id=Name,x=X,y=Y,z=Z.")
+@click.option("--rate-hz", type=float, cls=LibraryDefault, default_from=_READ + "rate_hz", show_default=False,
+              help="Frame rate for exports without a time column.")
 @click.option("--commands", type=click.Path(dir_okay=False),
               help="Commanded trajectory CSV (time_s,x_mm,...,gamma_deg).")
 @click.option("--truth", type=click.Path(dir_okay=False),
@@ -30,10 +35,12 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "op
               help="Target layout TOML (base and platform ids; stored with the run).")
 @click.option("--robot", type=click.Path(dir_okay=False),
               help="Robot description TOML (target-to-kinematic frames; stored with the run).")
-@click.option("--instrument", type=click.Choice(["standard", "bound"]), default="standard", show_default=True,
+@click.option("--instrument", type=click.Choice(["standard", "bound"]), cls=LibraryDefault,
+              default_from="metro.metrology:InstrumentModel.kind",
               help="Read the instrument figure (5 um + 10 um/m) as a standard uncertainty or as a "
                    "rectangular bound (/sqrt 3); recorded when the campaign is created.")
-@click.option("--target-id", metavar="NAME",
+@click.option("--target-id", metavar="NAME", cls=LibraryDefault, default_from=_READ + "target_id",
+              show_default=False,
               help="Name of the one target of a single-target tracker log (its rows carry no id).")
 @click.option("--platform-body", metavar="NAME",
               help="Store the instrument's pose of this rigid body / 6-DoF probe as the run's measured "
@@ -42,7 +49,8 @@ _FORMATS = ("points", "points-per-epoch", "qualisys-tsv", "qualisys-6d-tsv", "op
               help="Rigid body fixed to the base: the poses are then platform-to-base, else "
                    "platform-to-instrument.")
 @click.option("--replace", is_flag=True, help="Replace an existing run of that name.")
-@click.option("--accept-truncated", is_flag=True,
+@click.option("--accept-truncated", is_flag=True, cls=LibraryDefault,
+              default_from=_READ + "accept_truncated", show_default=False,
               help="Read an export that holds fewer frames than its header declares (a cut file); the cut "
                    "is recorded with the run and shown by `metro info` and on the certificate.")
 @click.option("--pose", "with_pose", is_flag=True,
@@ -107,10 +115,13 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
         try:
             with Activity("ingest", what):
                 result = workflows.ingest_run(
-                    campaign, list(inputs), run, format=format_, units=units, columns=columns,
-                    rate_hz=rate_hz, commands=commands, truth=truth, layout=layout, robot=robot,
+                    campaign, list(inputs), run,
+                    reading=workflows.ReadOptions(format=format_, units=units, columns=columns,
+                                                  rate_hz=rate_hz, target_id=target_id,
+                                                  accept_truncated=accept_truncated),
+                    files=workflows.RunFiles(commands=commands, truth=truth, layout=layout, robot=robot),
                     instrument=metrology.InstrumentModel(kind=instrument), replace=replace,
-                    pose=chosen, target_id=target_id, bodies=bodies, accept_truncated=accept_truncated)
+                    pose=chosen, bodies=bodies)
         except workflows.RunExistsError as exc:
             raise click.ClickException(f"{exc} (use --replace to overwrite it)") from None
         except metrology.TruncatedFileError as exc:

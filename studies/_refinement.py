@@ -190,14 +190,14 @@ class _Lab:
     def run(self, name: str, command_csv: Path, seed: int) -> np.ndarray:
         """Execute a command file, measure it into the campaign; return the true poses (N, 6)."""
         from metro.metrology import PoseOptions, write_simulated_run
-        from metro.workflows import ingest_run
+        from metro.workflows import RunFiles, ingest_run
 
         command = Trajectory.from_csv(command_csv)
         result = simulate(self.robot, command, errors=self.errors, effects=self.effects, seed=seed)
         out = self.workdir / name
         files = write_simulated_run(result, out, formats=("c3d",))
-        ingest_run(self.campaign, files["c3d"], name, commands=command_csv, layout=out / "layout.toml",
-                   robot=self.robot_path, pose=PoseOptions())
+        ingest_run(self.campaign, files["c3d"], name, pose=PoseOptions(),
+                   files=RunFiles(commands=command_csv, layout=out / "layout.toml", robot=self.robot_path))
         return result.actual
 
 

@@ -16,7 +16,8 @@ EXPORTS = REPO / "sample_data" / "exports"
 
 def test_annotate_prints_each_limit_with_its_name_and_unit(tmp_path):
     campaign = tmp_path / "c.h5"
-    workflows.ingest_run(campaign, EXPORTS / "targets_points.csv", "r1", layout=EXPORTS / "layout.toml")
+    workflows.ingest_run(campaign, EXPORTS / "targets_points.csv", "r1",
+                         files=workflows.RunFiles(layout=EXPORTS / "layout.toml"))
     spec = REPO / "sample_data" / "specs" / "lab_hexapod.toml"
     result = CliRunner().invoke(metro, ["annotate", str(campaign), "--spec", str(spec)])
     assert result.exit_code == 0, result.output

@@ -140,7 +140,8 @@ def test_existing_run_is_refused_and_left_byte_identical(sim_dir, tmp_path):
     from metro import workflows
 
     with pytest.raises(workflows.RunExistsError) as caught:
-        workflows.ingest_run(campaign, [sim_dir["paths"]["points"]], "r", layout=sim_dir["paths"]["layout"])
+        workflows.ingest_run(campaign, [sim_dir["paths"]["points"]], "r",
+                             files=workflows.RunFiles(layout=sim_dir["paths"]["layout"]))
     assert str(caught.value) == f"{campaign}: run 'r' already exists"
 
 

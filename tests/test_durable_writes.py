@@ -129,8 +129,8 @@ def posed(tmp_path_factory):
     paths = metrology.write_simulated_run(kinematics.simulate(robot, trajectory, seed=5), folder / "sim",
                                           formats=["points"])
     campaign = folder / "c.h5"
-    workflows.ingest_run(campaign, [paths["points"]], "r1", commands=paths["commands"],
-                         layout=paths["layout"])
+    workflows.ingest_run(campaign, [paths["points"]], "r1",
+                         files=workflows.RunFiles(commands=paths["commands"], layout=paths["layout"]))
     workflows.pose_run(campaign, "r1")
     return campaign
 
@@ -182,7 +182,8 @@ def test_a_manifest_run_of_instrument_body_poses_goes_through_the_ingest_workflo
     assert result.ok, format_summary(result)
     by_runner = metrology.Campaign(tmp_path / "out" / "campaign.h5").read_run("b1")
     run = Manifest.from_toml(manifest).runs[0]
-    workflows.ingest_run(tmp_path / "by_hand.h5", [run.files[0]], "b1", commands=run.commands,
+    workflows.ingest_run(tmp_path / "by_hand.h5", [run.files[0]], "b1",
+                         files=workflows.RunFiles(commands=run.commands),
                          bodies=workflows.BodyOptions("platform", "base"))
     by_hand = metrology.Campaign(tmp_path / "by_hand.h5").read_run("b1")
     assert by_runner.targets is None  # the instrument's poses, no targets fitted

@@ -22,7 +22,8 @@ REPO = Path(__file__).resolve().parent.parent
 EXPORTS = REPO / "sample_data" / "exports"
 POINTS = str(EXPORTS / "targets_points.csv")
 ROBOT = REPO / "sample_data" / "robots" / "lab_hexapod.toml"
-INPUTS = {"layout": EXPORTS / "layout.toml", "robot": ROBOT, "commands": EXPORTS / "commands.csv"}
+FILES = workflows.RunFiles(layout=EXPORTS / "layout.toml", robot=ROBOT, commands=EXPORTS / "commands.csv")
+INPUTS = {"files": FILES}
 
 
 def _datasets(path: Path, group: str) -> dict[str, np.ndarray]:
@@ -82,8 +83,8 @@ def test_cli_ingest_with_pose_prints_what_pose_prints(tmp_path):
         assert result.exit_code == 0, result.output
         return result.output
 
-    common = ["--run", "r1", "--layout", str(INPUTS["layout"]), "--robot", str(ROBOT), "--commands",
-              str(INPUTS["commands"])]
+    common = ["--run", "r1", "--layout", str(FILES.layout), "--robot", str(ROBOT), "--commands",
+              str(FILES.commands)]
     two, one = tmp_path / "two.h5", tmp_path / "one.h5"
     run("ingest", POINTS, "-o", two, *common)
     posed = run("pose", two, "--run", "r1")
@@ -135,12 +136,12 @@ def test_measure_then_store_is_the_ingest(tmp_path):
     """The pure half (what a campaign worker runs) and the writing half give ``ingest --pose``'s file."""
     import pickle
 
-    measured = workflows.measure_run(POINTS, "r1", **INPUTS)
+    measured = workflows.read_measurement(POINTS, "r1", **INPUTS)
     assert measured.pose is None
     assert list(tmp_path.iterdir()) == []  # nothing written
     posed = workflows.pose_measurement(measured, metrology.PoseOptions())
     posed = pickle.loads(pickle.dumps(posed))  # crosses a process boundary
-    in_one = workflows.measure_run(POINTS, "r1", **INPUTS, pose=metrology.PoseOptions())
+    in_one = workflows.read_measurement(POINTS, "r1", **INPUTS, pose=metrology.PoseOptions())
     np.testing.assert_array_equal(posed.poses.poses, in_one.poses.poses)
     assert posed.provenance["sources"] == in_one.provenance["sources"]
     assert {s.get("role") for s in posed.provenance["sources"]} == {None, "commands", "layout", "robot"}

@@ -34,8 +34,8 @@ def data(tmp_path_factory):
     out = tmp_path_factory.mktemp("interrupts")
     paths = metrology.write_simulated_run(kinematics.simulate(robot, trajectory, seed=3), out / "small",
                                           formats=["points"])
-    workflows.ingest_run(out / "c.h5", [paths["points"]], "r0", commands=paths["commands"],
-                         layout=paths["layout"])
+    workflows.ingest_run(out / "c.h5", [paths["points"]], "r0",
+                         files=workflows.RunFiles(commands=paths["commands"], layout=paths["layout"]))
     workflows.pose_run(out / "c.h5", "r0")
     arrays = metrology.read_targets(paths["points"]).as_arrays()
     reps = 100
@@ -132,7 +132,7 @@ def test_sigint_right_after_ingest_stored_the_run_says_so(data, work):
 @pytest.mark.parametrize("when", [pytest.param("open:c.h5", marks=pytest.mark.slow), "tmp"])
 def test_sigint_during_pose(data, work, when):
     # the run to pose is ingested in this process (what `metro ingest` calls); only the pose is interrupted
-    workflows.ingest_run(work, [data["big"]], "big", layout=data["layout"])
+    workflows.ingest_run(work, [data["big"]], "big", files=workflows.RunFiles(layout=data["layout"]))
     before = sha(work)
     rc, _, err = interrupt(["pose", work.name, "--run", "big"], work.parent, when, work)
     check_unchanged_or_stored(rc, err, work, before, "big")

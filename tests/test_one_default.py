@@ -70,7 +70,25 @@ def test_cli_and_manifest_give_identical_monte_carlo_poses(tmp_path):
     # and the API with no settings gives the same series
     api_campaign = tmp_path / "api.h5"
     workflows.ingest_run(api_campaign, folder / "sine_10.csv", "sine_10",
-                         commands=folder / "sine_10.commands.csv", layout=folder / "layout.toml")
+                         files=workflows.RunFiles(commands=folder / "sine_10.commands.csv",
+                                                  layout=folder / "layout.toml"))
     workflows.pose_run(api_campaign, "sine_10", uncertainty="mc")
     np.testing.assert_array_equal(Campaign(api_campaign).read_run("sine_10").poses.covariance,
                                   from_cli.covariance)
+
+
+def test_ingest_reader_defaults_are_the_read_options_fields():
+    """``metro ingest``'s reader options, a manifest run's format options and the API share ReadOptions."""
+    import click
+
+    command = metro.get_command(click.Context(metro), "ingest")
+    ctx = click.Context(command)
+    defaults = {p.name: p.get_default(ctx) for p in command.params}
+    reading = workflows.ReadOptions()
+    assert defaults["format_"] == reading.format
+    for name in ("units", "columns", "rate_hz", "target_id", "accept_truncated"):
+        assert defaults[name] == getattr(reading, name), name
+    assert defaults["instrument"] == InstrumentModel().kind
+    assert workflows.ReadOptions.from_mapping({}) == reading  # a manifest run without format options
+    assert workflows.ReadOptions.from_mapping({"units": "mm"}, format="points") == workflows.ReadOptions(
+        format="points", units="mm")

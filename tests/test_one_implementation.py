@@ -25,7 +25,7 @@ def test_importing_metro_loads_no_numba():
 
 @pytest.mark.parametrize("function", [metrology.read_targets, metrology.read_points, metrology.derive_poses,
                                       metrology.assign_target_ids, workflows.ingest_run, workflows.pose_run,
-                                      workflows.measure_run])
+                                      workflows.read_measurement])
 def test_no_engine_keyword(function):
     assert "engine" not in inspect.signature(function).parameters
     assert "engine" not in {f.name for f in dataclasses.fields(metrology.PoseOptions)}

@@ -30,7 +30,7 @@ def _sources(campaign: Path) -> list[dict]:
 def test_points_file_and_layout_are_recorded_with_their_sha256(tmp_path, rng):
     csv = write_points_csv(_table(rng), tmp_path / "run.csv")
     campaign = tmp_path / "c.h5"
-    workflows.ingest_run(campaign, [csv], "r", layout=LAYOUT)
+    workflows.ingest_run(campaign, [csv], "r", files=workflows.RunFiles(layout=LAYOUT))
     assert _sources(campaign) == [{"path": str(csv), "sha256": _sha(Path(csv))},
                                   {"path": str(LAYOUT), "sha256": _sha(LAYOUT), "role": "layout"}]
 

@@ -5,7 +5,7 @@ a workflow reads its inputs completely and checks them before it touches a
 campaign, then writes in one atomic step; a failure leaves the campaign as it was.
 Messages name files, runs and fields, never CLI options.
 
-The per-run pipeline has a pure half (:func:`measure_run`, :func:`pose_measurement`:
+The per-run pipeline has a pure half (:func:`read_measurement`, :func:`pose_measurement`:
 picklable results, nothing written) and a writing half (:func:`store_measurements`),
 so the batch runner computes in workers and writes from its parent only.
 
@@ -32,10 +32,12 @@ from ._export import EXPORT_KINDS, EXPORT_SUFFIXES, campaign_info, export_run
 from ._ingest import (
     BodyOptions,
     IngestResult,
+    ReadOptions,
+    RunFiles,
     RunMeasurement,
     ingest_run,
-    measure_run,
     pose_measurement,
+    read_measurement,
     store_measurements,
 )
 from ._pose import PoseRunResult, pose_run, pose_targets
@@ -89,7 +91,9 @@ __all__ = [
     "copy_sample_data",
     "export_run",
     "ingest_run",
-    "measure_run",
+    "ReadOptions",
+    "RunFiles",
+    "read_measurement",
     "desired_name",
     "parse_run_list",
     "pose_measurement",

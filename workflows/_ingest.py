@@ -1,7 +1,7 @@
 """Ingest a run: read its exports (and commands, truth, layout, robot), optionally pose it, store it once.
 
 Split in a pure half and a writing half so that the CLI and the campaign runner run
-the same pipeline: :func:`measure_run` reads and checks everything and returns a
+the same pipeline: :func:`read_measurement` reads and checks everything and returns a
 picklable :class:`RunMeasurement` (a runner worker computes it); :func:`store_measurements`
 writes measurements in one atomic step (only the runner's parent process writes).
 :func:`ingest_run` is the two in a row, with the campaign's creation and defaults.
@@ -13,7 +13,7 @@ import contextlib
 import json
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -136,16 +136,15 @@ class BodyOptions:
     align: str | float = "shared-clock"
 
 
-def _measure_bodies(path: Path, run: str, bodies: BodyOptions, format: str | None, units: str | None,
-                    target_id: str | None, rate_hz: float | None, commands: Trajectory | None,
-                    accept_truncated: bool = False,
+def _measure_bodies(path: Path, run: str, bodies: BodyOptions, reading: ReadOptions,
+                    commands: Trajectory | None,
                     ) -> tuple[PoseRunResult, dict[str, Any], dict[str, Any], str, list]:
     """Read one body-pose export and turn it into the run's poses (and errors); pure."""
     from metro.metrology import read_instrument_poses
 
-    kwargs = {"accept_truncated": True} if accept_truncated else {}
-    found = read_instrument_poses(path, format=format, units=units, target_id=target_id, rate_hz=rate_hz,
-                                  **kwargs)
+    kwargs = {"accept_truncated": True} if reading.accept_truncated else {}
+    found = read_instrument_poses(path, format=reading.format, units=reading.units,
+                                  target_id=reading.target_id, rate_hz=reading.rate_hz, **kwargs)
     return pose_from_bodies(found, str(path), run, bodies, commands)
 
 
@@ -216,31 +215,107 @@ def _simulation_attrs(first_input: Path) -> dict[str, Any]:
     return {}
 
 
-def measure_run(
+@dataclass(frozen=True)
+class ReadOptions:
+    """How a run's exports are read: the reader settings of ``metro ingest`` and of a manifest run.
+
+    The defaults of ``metro ingest``'s reader options, of a manifest run's ``format`` /
+    ``format_options`` and of :func:`read_measurement` / :func:`ingest_run` are these fields.
+
+    Attributes
+    ----------
+    format : str or None
+        One of :data:`metrology.FORMATS`; None detects it.
+    units : str or None
+        Length unit when the export does not say (must agree when it does).
+    columns : str or mapping or None
+        Column map of the point-list formats (``"frame=Epoch,time=T,id=Name,x=X,y=Y,z=Z"``).
+    rate_hz : float or None
+        Frame rate of exports without a time column.
+    target_id : str or None
+        Name of the one target (or probe) of a single-target tracker log.
+    strip_prefix : bool
+        Drop ``subject:`` prefixes of C3D / Vicon labels.
+    accept_truncated : bool
+        Read an export that holds fewer frames than its header declares (recorded in
+        the run's ``provenance["truncated"]``).
+    """
+
+    format: str | None = None
+    units: str | None = None
+    columns: str | Mapping[str, str] | None = None
+    rate_hz: float | None = None
+    target_id: str | None = None
+    strip_prefix: bool = False
+    accept_truncated: bool = False
+
+    @classmethod
+    def from_mapping(cls, options: Mapping[str, Any], format: str | None = None) -> ReadOptions:
+        """Build from a manifest run's ``format_options`` (and ``format``); refuse an unknown key by name."""
+        known = {f.name for f in fields(cls)} - {"format"}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise MetrologyError(f"format_options: unknown reader option(s) {', '.join(map(repr, unknown))}; "
+                                 f"known: {', '.join(sorted(known))}")
+        return cls(format=format, **dict(options))
+
+    def extra(self) -> dict[str, Any]:
+        """Return the reader options beyond format, units, columns and rate (as stored in the provenance)."""
+        out: dict[str, Any] = {}
+        if self.strip_prefix:
+            out["strip_prefix"] = True
+        if self.accept_truncated:
+            out["accept_truncated"] = True
+        if self.target_id is not None:
+            out["target_id"] = self.target_id
+        return out
+
+
+@dataclass(frozen=True)
+class RunFiles:
+    """A run's files besides its exports (each optional).
+
+    Attributes
+    ----------
+    commands : path-like or None
+        Commanded poses: a trajectory CSV (``time_s,x_mm,...,gamma_deg``) or a tracker log's ``Goal``
+        columns.
+    truth : path-like or None
+        Ground-truth pose CSV of a simulated run.
+    layout, robot : path-like or None
+        Target layout and robot description TOML (their text is stored with the run).
+    """
+
+    commands: str | os.PathLike[str] | None = None
+    truth: str | os.PathLike[str] | None = None
+    layout: str | os.PathLike[str] | None = None
+    robot: str | os.PathLike[str] | None = None
+
+    def roles(self) -> tuple[tuple[str, str | os.PathLike[str]], ...]:
+        """(role, path) of the files given, in provenance order."""
+        return tuple((role, path) for role, path in (("commands", self.commands), ("truth", self.truth),
+                                                     ("layout", self.layout), ("robot", self.robot))
+                     if path is not None)
+
+
+def read_measurement(
     inputs: Sequence[str | os.PathLike[str]] | str | os.PathLike[str],
     run: str,
     *,
-    format: str | None = None,
-    units: str | None = None,
-    columns: str | Mapping[str, str] | None = None,
-    rate_hz: float | None = None,
-    read_options: Mapping[str, Any] | None = None,
-    commands: str | os.PathLike[str] | None = None,
-    truth: str | os.PathLike[str] | None = None,
-    layout: str | os.PathLike[str] | None = None,
-    robot: str | os.PathLike[str] | None = None,
+    reading: ReadOptions | None = None,
+    files: RunFiles | None = None,
     pose: PoseOptions | None = None,
     instrument: InstrumentModel | None = None,
     metadata: Mapping[str, Any] | None = None,
     attrs: Mapping[str, Any] | None = None,
     where: str | None = None,
-    target_id: str | None = None,
     bodies: BodyOptions | None = None,
 ) -> RunMeasurement:
     """Read one run's exports (and commands, truth, layout, robot) and, with ``pose``, derive its poses.
 
-    Pure: reads the files, writes nothing. The inputs' SHA-256 are computed in a
-    low-priority thread while the reader parses them.
+    Pure: reads the files, writes nothing. Each file is opened once: the export is
+    sniffed, parsed and hashed (SHA-256, in a low-priority thread while the reader
+    parses) from one open; the commands, truth, layout and robot are read once each.
 
     Parameters
     ----------
@@ -248,15 +323,10 @@ def measure_run(
         Export file(s) or a directory of epoch files.
     run : str
         Run name.
-    format, units, columns, rate_hz
-        Passed to :func:`metrology.read_targets`.
-    read_options : mapping, optional
-        Further keywords of :func:`metrology.read_targets` (``strip_prefix``, ...).
-    commands, truth : path-like, optional
-        Trajectory CSVs (``time_s,x_mm,...,gamma_deg``): commanded poses and ground truth.
-    layout, robot : path-like, optional
-        Target layout and robot description TOML (their text goes into the run
-        attributes ``layout_toml`` and ``robot_toml``).
+    reading : ReadOptions, optional
+        Reader settings (default: detect everything).
+    files : RunFiles, optional
+        Commands, truth, layout and robot files.
     pose : metrology.PoseOptions, optional
         Derive the poses (and errors against the commands) from the table just read.
     instrument : metrology.InstrumentModel, optional
@@ -267,8 +337,6 @@ def measure_run(
         Extra run attributes (they win over the simulator's description).
     where : str, optional
         Prefix of pose messages (default ``"run '<run>'"``).
-    target_id : str, optional
-        Target (or probe) name of a single-target tracker log, whose rows carry none.
     bodies : BodyOptions, optional
         Read the instrument's body poses instead of targets (6-DoF exports): the
         platform body's pose is the run's measured pose (``platform2base`` with a
@@ -290,14 +358,15 @@ def measure_run(
     items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
     if not items:
         raise MetrologyError("ingest: no input file given")
+    reading, files = reading or ReadOptions(), files or RunFiles()
+    format, units, columns, rate_hz = reading.format, reading.units, reading.columns, reading.rate_hz
+    commands, truth, layout, robot = files.commands, files.truth, files.layout, files.robot
     layout_text = _read_text(layout, "layout") if layout is not None else None
-    layout_obj = TargetLayout.from_toml(layout) if layout is not None else None
+    layout_obj = TargetLayout.from_toml(layout) if layout is not None else None  # (the same one read)
     robot_text = _read_text(robot, "robot description") if robot is not None else None
     if robot is not None:
         StewartPlatform.from_toml(robot)  # validate before the work
-    options = dict(read_options or {})
-    if target_id is not None:
-        options["target_id"] = target_id
+    options = reading.extra()
     if bodies is not None:
         if pose is not None:
             raise MetrologyError(f"run {run!r}: body poses are the measured poses; target-based pose "
@@ -323,8 +392,7 @@ def measure_run(
         if bodies is not None:
             table = None
             posed, run_attrs["pose_provenance"], conditions, read_format, truncated = _measure_bodies(
-                Path(items[0]), run, bodies, format, units, target_id, rate_hz, commands_traj,
-                bool(options.get("accept_truncated")))
+                Path(items[0]), run, bodies, reading, commands_traj)
             read_sources: Sequence[str] = [str(items[0])]
         else:
             try:
@@ -342,10 +410,9 @@ def measure_run(
                     instrument=instrument)
         if conditions:
             run_attrs["conditions"] = conditions
-        roles = (("commands", commands), ("truth", truth), ("layout", layout), ("robot", robot))
         sources = [{"path": str(p), "sha256": hashes.get(p)} for p in source_files(items, read_sources)]
-        sources += [{"path": str(path), "sha256": file_sha256(path), "role": label}
-                    for label, path in roles if path is not None]
+        sources += [{"path": str(path), "sha256": file_sha256(path), "role": label}  # (the bytes read above)
+                    for label, path in files.roles()]
     parameters = {"inputs": [str(i) for i in items], "format": format, "units": units,
                   "columns": columns if not isinstance(columns, Mapping) else dict(columns),
                   "rate_hz": rate_hz, "read_options": options,
@@ -353,8 +420,8 @@ def measure_run(
                   "truth": None if truth is None else str(truth),
                   "layout": None if layout is None else str(layout),
                   "robot": None if robot is None else str(robot)}
-    if target_id is not None:
-        parameters["target_id"] = target_id
+    if reading.target_id is not None:
+        parameters["target_id"] = reading.target_id
     if bodies is not None:
         parameters.update(platform_body=bodies.platform_body, base_body=bodies.base_body,
                           pose_kind=posed.poses.parameters["pose_kind"])
@@ -371,7 +438,7 @@ def pose_measurement(measurement: RunMeasurement, options: PoseOptions, *,
     """Derive the poses (and errors) of a measurement read without them; pure.
 
     The layout and robot come from the measurement's attributes, else ``metadata``
-    (as :func:`measure_run` with ``pose`` does).
+    (as :func:`read_measurement` with ``pose`` does).
 
     Returns
     -------
@@ -478,23 +545,15 @@ def ingest_run(
     inputs: Sequence[str | os.PathLike[str]] | str | os.PathLike[str],
     run: str,
     *,
-    format: str | None = None,
-    units: str | None = None,
-    columns: str | Mapping[str, str] | None = None,
-    rate_hz: float | None = None,
-    commands: str | os.PathLike[str] | None = None,
-    truth: str | os.PathLike[str] | None = None,
-    layout: str | os.PathLike[str] | None = None,
-    robot: str | os.PathLike[str] | None = None,
+    reading: ReadOptions | None = None,
+    files: RunFiles | None = None,
+    pose: PoseOptions | None = None,
     instrument: InstrumentModel | None = None,
     metadata: Mapping[str, Any] | None = None,
     attrs: Mapping[str, Any] | None = None,
+    bodies: BodyOptions | None = None,
     replace: bool = False,
     compression: str = "auto",
-    pose: PoseOptions | None = None,
-    target_id: str | None = None,
-    bodies: BodyOptions | None = None,
-    accept_truncated: bool = False,
 ) -> IngestResult:
     """Read target exports (and optional commands, truth, layout, robot) into a campaign run.
 
@@ -514,13 +573,16 @@ def ingest_run(
         Export file(s) or a directory of epoch files.
     run : str
         Run name.
-    format, units, columns, rate_hz
-        Passed to :func:`metrology.read_targets`.
-    commands, truth : path-like, optional
-        Trajectory CSVs (``time_s,x_mm,...,gamma_deg``): commanded poses and ground truth.
-    layout, robot : path-like, optional
-        Target layout and robot description TOML; stored with the run (and as the
-        campaign default when it has none).
+    reading : ReadOptions, optional
+        Reader settings (:func:`read_measurement`); ``accept_truncated`` reads an export
+        that holds fewer frames than its header declares (refused by default), the run's
+        ``provenance["truncated"]`` recording declared and found frames.
+    files : RunFiles, optional
+        Commands, truth, layout and robot files; the layout and robot are stored with
+        the run (and as the campaign default when it has none).
+    pose : metrology.PoseOptions or None
+        Derive and store the poses in the same step (the layout, robot and instrument
+        model are resolved as :func:`pose_run` does: from the run, else the campaign).
     instrument : metrology.InstrumentModel, optional
         Target uncertainty specification recorded as the campaign's assumption (when
         the campaign is created).
@@ -528,20 +590,12 @@ def ingest_run(
         Campaign metadata for a new campaign (``campaign``, ``operator``, ``lab``, ...).
     attrs : mapping, optional
         Extra run attributes.
+    bodies : BodyOptions, optional
+        Store the instrument's pose of a body as the run's poses (:func:`read_measurement`).
     replace : bool
         Replace an existing run of that name.
     compression : str
         HDF5 filter of the stored series (:class:`metrology.Campaign`).
-    pose : metrology.PoseOptions or None
-        Derive and store the poses in the same step (the layout, robot and instrument
-        model are resolved as :func:`pose_run` does: from the run, else the campaign).
-    target_id : str, optional
-        Name of the one target of a single-target tracker log.
-    bodies : BodyOptions, optional
-        Store the instrument's pose of a body as the run's poses (:func:`measure_run`).
-    accept_truncated : bool
-        Read an export that holds fewer frames than its header declares (refused by
-        default); the run's ``provenance["truncated"]`` records declared and found frames.
 
     Returns
     -------
@@ -555,14 +609,13 @@ def ingest_run(
     exists = store.exists()
     if exists and not replace and run in store.run_names():
         raise RunExistsError(str(store.path), run)
-    layout_text = _read_text(layout, "layout") if layout is not None else None
-    robot_text = _read_text(robot, "robot description") if robot is not None else None
+    files = files or RunFiles()
+    layout_text = _read_text(files.layout, "layout") if files.layout is not None else None
+    robot_text = _read_text(files.robot, "robot description") if files.robot is not None else None
     campaign_meta, defaults = campaign_defaults(store, layout_text, robot_text, metadata, instrument)
-    measurement = measure_run(inputs, run, format=format, units=units, columns=columns, rate_hz=rate_hz,
-                              commands=commands, truth=truth, layout=layout, robot=robot, pose=pose,
-                              metadata={**campaign_meta, **defaults}, attrs=attrs,
-                              where=f"{store.path}: run {run!r}", target_id=target_id, bodies=bodies,
-                              read_options={"accept_truncated": True} if accept_truncated else None)
+    measurement = read_measurement(inputs, run, reading=reading, files=files, pose=pose,
+                                   metadata={**campaign_meta, **defaults}, attrs=attrs,
+                                   where=f"{store.path}: run {run!r}", bodies=bodies)
     write_measurement(store, measurement, campaign_meta, defaults, replace=replace)
     table = measurement.targets
     if table is None:  # body poses: frames are the pose series'
