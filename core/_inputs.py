@@ -53,7 +53,7 @@ class InputFile:
         ``(device, inode, size, mtime_ns)`` when it was opened.
     """
 
-    __slots__ = ("_digest", "_lock", "_map", "data", "path", "signature", "size")
+    __slots__ = ("__weakref__", "_digest", "_lock", "_map", "data", "path", "signature", "size")
 
     def __init__(self, path: Path, data: bytes | mmap.mmap, signature: tuple[int, int, int, int],
                  owned_map: mmap.mmap | None = None) -> None:

@@ -56,7 +56,7 @@ from ._sniff import (
     strip_line_end_nuls,
     time_unit_factor,
 )
-from ._source import read_csv_at, source
+from ._source import byte_facts, read_csv_at, source
 from ._table import TargetTable
 from ._validate import build_table
 from ._writers import write_text_atomic
@@ -418,10 +418,10 @@ def _cleaned(path: Path, layout: PointsLayout) -> tuple[InputFile, int]:
     found = source(path)
     if layout.encoding not in _ASCII_COMPATIBLE or found.size == 0:
         return found, 0
-    data = found.data
+    data, facts = found.data, byte_facts(found)
     start = _data_start(data, layout.header_index + 1)
-    has_nul = data.find(b"\x00") >= 0
-    has_comment = any(data.find(mark, start) >= 0 for mark in (b"#", b"//"))
+    has_nul = facts.nul
+    has_comment = max(facts.last_hash, facts.last_slashes) >= start
     if not (has_nul or has_comment):
         return found, 0
     raw, nul_lines = strip_line_end_nuls(bytes(data))
@@ -451,12 +451,14 @@ def _parser_options(path: Path, layout: PointsLayout, every_option: dict[str, An
     at memchr speed; a file in another encoding gets it.
     """
     options = dict(every_option)
-    data = source(path).data
+    found = source(path)
+    data = found.data
     if layout.encoding not in _ASCII_COMPATIBLE or not data:
         return dict(every_option)
     start = _data_start(data, layout.header_index + 1)
-    if "skipinitialspace" in options and not _field_starts_with_space(
-            data, start, layout.dialect.delimiter.encode("latin-1")):
+    no_space = byte_facts(found).last_space < start
+    if "skipinitialspace" in options and (no_space or not _field_starts_with_space(
+            data, start, layout.dialect.delimiter.encode("latin-1"))):
         del options["skipinitialspace"]
     return options
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._exceptions import IngestError
-from ._source import source
+from ._source import byte_facts, source
 
 HEAD_BYTES = 65536
 SAMPLE_LINES = 20
@@ -238,9 +238,12 @@ def file_encoding(path: Path) -> str:
     makes the file Latin-1): ASCII blocks are passed at memory speed
     (``bytes.isascii``), only blocks with other bytes are decoded.
     """
-    data = source(path).data
-    decoder = codecs.getincrementaldecoder("utf-8")()
+    found = source(path)
+    data = found.data
     bom = data[:3] == codecs.BOM_UTF8
+    if byte_facts(found).ascii:  # (the one pass over the bytes the other checks share)
+        return "utf-8"
+    decoder = codecs.getincrementaldecoder("utf-8")()
     for start in range(0, len(data), _ENCODING_BLOCK_BYTES):
         block = data[start:start + _ENCODING_BLOCK_BYTES]
         if block.isascii() and not decoder.getstate()[0]:

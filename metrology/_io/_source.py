@@ -18,9 +18,12 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import os
+import weakref
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -131,6 +134,59 @@ def count_byte(data, byte: int) -> int:  # noqa: ANN001 - bytes or mmap
 
 
 _BLOCK = 1 << 24
+
+
+@dataclass(frozen=True)
+class ByteFacts:
+    """What every byte of an export says, found in one pass (:func:`byte_facts`).
+
+    Attributes
+    ----------
+    ascii : bool
+        Every byte is below 0x80.
+    nul : bool
+        A NUL byte occurs.
+    last_hash, last_slashes, last_space : int
+        Offset of the last ``#``, ``//`` and space (-1: none): one occurs at or after an
+        offset exactly when its last one does.
+    """
+
+    ascii: bool
+    nul: bool
+    last_hash: int
+    last_slashes: int
+    last_space: int
+
+
+#: blocks of this size stay in the CPU cache while each byte search runs over them
+_FACT_BLOCK = 1 << 20
+_facts: weakref.WeakKeyDictionary[InputFile, ByteFacts] = weakref.WeakKeyDictionary()
+
+
+def byte_facts(found: InputFile) -> ByteFacts:
+    """Scan the export's bytes once (in cache-sized blocks) for the facts the readers decide by.
+
+    The encoding check, the NUL and comment checks and the space check of the point
+    lists each needed a pass over the whole file; one pass of memory traffic serves them all.
+    Computed once per open file.
+    """
+    known = _facts.get(found)
+    if known is not None:
+        return known
+    data, size = found.data, found.size
+    ascii, nul = True, False
+    last = {b"#": -1, b"//": -1, b" ": -1}
+    for begin in range(0, size, _FACT_BLOCK):
+        block = data[begin:begin + _FACT_BLOCK + 1]  # one byte of overlap: a "//" across two blocks
+        ascii = ascii and block.isascii()
+        nul = nul or block.find(b"\x00") >= 0
+        for needle in last:
+            at = block.rfind(needle)
+            if at >= 0:
+                last[needle] = begin + at  # (blocks in order: the last block holding one wins)
+    known = ByteFacts(ascii, nul, last[b"#"], last[b"//"], last[b" "])
+    _facts[found] = known
+    return known
 #: a text block at least this large is parsed in chunks, in threads
 PARALLEL_BYTES = 8 << 20
 _CHUNK_BYTES = 8 << 20
@@ -193,13 +249,18 @@ def read_csv_at(found: InputFile, skiprows: int, **options) -> pd.DataFrame:
 
 
 def _join(parts: list[pd.DataFrame]) -> pd.DataFrame:
-    """Concatenate chunk frames in order; categorical columns get the union of their categories."""
+    """Concatenate chunk frames in order; categorical columns get the union of their categories.
+
+    Column by column with numpy (``pandas.concat`` of Series costs about ten times more).
+    """
     first = parts[0]
-    columns = {}
+    columns: dict[Any, Any] = {}
     for name in first.columns:
-        pieces = [part[name] for part in parts]
         if isinstance(first[name].dtype, pd.CategoricalDtype):
-            columns[name] = pd.Series(pd.api.types.union_categoricals(pieces, sort_categories=True))
-        else:
-            columns[name] = pd.concat(pieces, ignore_index=True)
-    return pd.DataFrame(columns, columns=first.columns)
+            pieces = [part[name] for part in parts]
+            columns[name] = pd.api.types.union_categoricals(pieces, sort_categories=True)
+        elif first[name].dtype.kind in "biuf":
+            columns[name] = np.concatenate([part[name].to_numpy() for part in parts])
+        else:  # text columns keep their pandas dtype
+            columns[name] = pd.concat([part[name] for part in parts], ignore_index=True)
+    return pd.DataFrame(columns, columns=first.columns, copy=False)
