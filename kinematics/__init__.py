@@ -32,6 +32,7 @@ from ._simulate import (
     trajectory_from_spec,
     write_ground_truth,
 )
+from ._toml import parse_toml
 from ._trajectories import AXES, PLANES, circle_trajectory, figure_eight_trajectory, sine_trajectory
 from ._trajectory import TRAJECTORY_COLUMNS, Trajectory
 
@@ -106,6 +107,7 @@ __all__ = [
     "SingularityWarning",
     "StewartPlatform",
     "TargetLayout",
+    "parse_toml",
     "Trajectory",
     "TrajectoryError",
     "WorkspaceCheck",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -13,6 +15,32 @@ from metro.core import read_input
 from ._exceptions import KinematicsError
 
 T = TypeVar("T")
+
+
+@functools.lru_cache(maxsize=16)
+def _parsed(text: str) -> dict:
+    return tomllib.loads(text)
+
+
+def parse_toml(text: str) -> dict:
+    """Parse TOML text: a robot, layout or error file's, or that text as a campaign stores it.
+
+    Each distinct text is parsed once per process (the cache is keyed by the text itself,
+    so it is never stale); the caller gets its own copy of the document.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    tomllib.TOMLDecodeError
+    """
+    return copy.deepcopy(_parsed(text))
 
 
 def read_toml(path: str | Path, error: type[KinematicsError] = KinematicsError) -> dict:
@@ -34,7 +62,7 @@ def read_toml(path: str | Path, error: type[KinematicsError] = KinematicsError) 
     """
     path = Path(path)
     try:
-        return tomllib.loads(read_input(path).text())
+        return parse_toml(read_input(path).text())
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
     except IsADirectoryError:

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import tomllib
 
+from metro.kinematics import parse_toml
 from metro.metrology import CampaignError, InstrumentModel, MetrologyError, PoseOptions
 
 from ._exceptions import PosesExistError
@@ -46,7 +47,7 @@ def _layout_from_text(text: str, where: str) -> TargetLayout:
     from metro.kinematics import TargetLayout
 
     try:
-        return TargetLayout.from_dict(tomllib.loads(text))
+        return TargetLayout.from_dict(parse_toml(text))  # (the text ingest parsed: not parsed again)
     except tomllib.TOMLDecodeError as exc:
         raise MetrologyError(f"{where}: stored layout is not valid TOML ({exc})") from None
 
@@ -55,7 +56,7 @@ def _robot_from_text(text: str, where: str) -> StewartPlatform:
     from metro.kinematics import StewartPlatform
 
     try:
-        return StewartPlatform.from_dict(tomllib.loads(text))
+        return StewartPlatform.from_dict(parse_toml(text))
     except tomllib.TOMLDecodeError as exc:
         raise MetrologyError(f"{where}: stored robot description is not valid TOML ({exc})") from None
 
