@@ -11,8 +11,9 @@ second pass with tracemalloc), each beside the baseline's, with ratios.  Goal: i
 
 The pose maths is the vectorised NumPy path (the one implementation). The technician's
 view is timed too: ``metro ingest`` + ``metro pose`` and ``metro ingest --pose`` as fresh
-processes (interpreter and imports included) against a fresh process running the bare
-parse, on this file and on a typical 5-minute run (30,000 frames).
+processes (interpreter and imports included, byte-compiled modules as an installed copy has
+them) against a fresh process running the bare parse, on this file and on a typical 5-minute
+run (30,000 frames).
 ``--quick`` uses 36,000 frames (6 minutes).
 
 Issue #25's goals: ``derive_poses`` of 1 h at 100 Hz <= 1.5 s (the previous release: 4.65 s,
@@ -110,30 +111,53 @@ def _derive(table):
                                   robot=StewartPlatform.from_toml(ROBOT), uncertainty="linear")
 
 
+#: the console script's entry, run with this interpreter (and the metro this process imports)
+_ENTRY = "import sys; sys.argv[0] = 'metro'; from metro.cli.main import main; sys.exit(main())"
+
+
+def _fresh_env() -> dict[str, str]:
+    """Environment of the fresh processes: byte-compiled modules, as an installed metro has them.
+
+    PYTHONDONTWRITEBYTECODE (set on the development machine) would make every fresh
+    ``metro`` compile its ~200 modules from source, a cost no installed copy pays and
+    the bare ``pandas`` baseline (installed, compiled) does not pay either; the first
+    (warm-up) run writes the ``.pyc`` files, as benchmarks/bench_cold_start.py does.
+    """
+    import metro
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(PYTHONPATH=str(Path(metro.__file__).resolve().parents[1]), MPLBACKEND="Agg")
+    return env
+
+
 def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float, float]:
     """Wall seconds of ``metro ingest`` + ``metro pose`` as new processes, of one
     ``metro ingest --pose``, and of a new process doing only the bare parse (interpreter
     and pandas import included in all)."""
-    metro = Path(sys.executable).with_name("metro")
-    ingest = [str(metro), "ingest", str(csv), "-o", str(campaign), "--run", "bench", "--layout", str(LAYOUT),
+    env = _fresh_env()
+    metro = [sys.executable, "-c", _ENTRY]
+    ingest = [*metro, "ingest", str(csv), "-o", str(campaign), "--run", "bench", "--layout", str(LAYOUT),
               "--robot", str(ROBOT)]
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"], check=True)
+    subprocess.run([sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"], check=True,
+                   env=env)
     bare = time.perf_counter() - start
     campaign.unlink(missing_ok=True)
     start = time.perf_counter()
-    subprocess.run(ingest, check=True, stdout=subprocess.DEVNULL)
-    subprocess.run([str(metro), "pose", str(campaign), "--run", "bench", "--uncertainty", "linear"],
-                   check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(ingest, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    subprocess.run([*metro, "pose", str(campaign), "--run", "bench", "--uncertainty", "linear"],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     two = time.perf_counter() - start
     campaign.unlink()
     start = time.perf_counter()
-    subprocess.run([*ingest, "--pose", "--uncertainty", "linear"], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([*ingest, "--pose", "--uncertainty", "linear"], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, env=env)
     return two, time.perf_counter() - start, bare
 
 
 def _print_fresh(csv: Path, campaign: Path, label: str) -> None:
-    """Fresh-process wall times (best of 3) beside a fresh process running the bare parse."""
+    """Fresh-process wall times (best of 3, after a warm-up) beside a fresh process running the bare parse."""
+    _fresh_processes(csv, campaign)  # warm-up: writes the .pyc files (and the page cache holds the file)
     fresh = [_fresh_processes(csv, campaign) for _ in range(3)]
     metro_s, one_s, bare_fresh_s = (min(f[k] for f in fresh) for k in range(3))
     print(f"{label}: fresh processes, interpreter and imports included (best of 3)")
