@@ -40,8 +40,10 @@ class TargetIds:
         -------
         TargetIds
         """
+        from metro import core, kinematics
+
         try:
-            doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+            doc = kinematics.parse_toml(core.read_input(path).text())  # (the one read of the layout)
         except FileNotFoundError:
             raise BatchError(f"{path}: no such layout file (layout.file)") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

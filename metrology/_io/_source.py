@@ -181,7 +181,8 @@ def byte_facts(found: InputFile) -> ByteFacts:
         ascii = ascii and block.isascii()
         nul = nul or block.find(b"\x00") >= 0
         for needle in last:
-            at = block.rfind(needle)
+            # (a one-byte search runs at memchr speed, a two-byte one some 60x slower: "/" first)
+            at = block.rfind(needle) if needle != b"//" or block.rfind(b"/") >= 0 else -1
             if at >= 0:
                 last[needle] = begin + at  # (blocks in order: the last block holding one wins)
     known = ByteFacts(ascii, nul, last[b"#"], last[b"//"], last[b" "])
