@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 from importlib import metadata
 
 
+@functools.cache  # (the code this process runs does not change: one metadata scan per process)
 def software_version() -> str:
     """Return the installed version of the ``metro-toolkit`` distribution.
 
