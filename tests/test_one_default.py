@@ -92,3 +92,17 @@ def test_ingest_reader_defaults_are_the_read_options_fields():
     assert workflows.ReadOptions.from_mapping({}) == reading  # a manifest run without format options
     assert workflows.ReadOptions.from_mapping({"units": "mm"}, format="points") == workflows.ReadOptions(
         format="points", units="mm")
+
+
+def test_a_manifest_reader_option_reaches_the_reader_and_a_misspelt_one_is_refused():
+    """``format_options = { units = "mm" }`` (docs/campaigns.md) used to collide with ``units=``."""
+    import pytest
+    from conftest import SAMPLE
+
+    from metro.metrology import MetrologyError
+
+    reading = workflows.ReadOptions.from_mapping({"units": "mm"})
+    measured = workflows.read_measurement([SAMPLE / "exports" / "targets_points.csv"], "r", reading=reading)
+    assert measured.provenance["parameters"]["units"] == "mm"
+    with pytest.raises(MetrologyError, match="unknown reader option.*'unit'"):
+        workflows.ReadOptions.from_mapping({"unit": "mm"})
