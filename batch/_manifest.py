@@ -17,7 +17,9 @@ from typing import Any
 
 import tomllib
 
+from metro import reports
 from metro.metrology import InstrumentModel, PoseOptions
+from metro.models import TrainingOptions
 
 from ._exceptions import BatchError
 
@@ -29,7 +31,6 @@ STEPS: tuple[str, ...] = ("ingest", "pose", "calibrate", "train", "evaluate", "c
                           "report")
 UNCERTAINTY_METHODS: tuple[str, ...] = ("linear", "mc", "none")
 INTERPRETATIONS: tuple[str, ...] = ("standard", "bound")
-REPORT_FORMATS: tuple[str, ...] = ("html", "pdf")
 _RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _ALIGN = re.compile(r"^(shared-clock|xcorr|offset=[-+]?[0-9.]+(e[-+]?[0-9]+)?)$")
 
@@ -287,8 +288,8 @@ class ModelPlan:
         Extra configuration passed to the trainer (epochs, window ...).
     """
 
-    kind: str = "linear"
-    seed: int = 0
+    kind: str = TrainingOptions.kind
+    seed: int = TrainingOptions.seed
     options: dict[str, Any] = field(default_factory=dict)
 
 
@@ -343,14 +344,14 @@ class ReportPlan:
 
     Attributes
     ----------
-    title : str
-        Report title.
+    title : str or None
+        Report title (``None``: ``"Test report: <campaign>"``, as ``metro report`` writes).
     formats : tuple of str
         ``html`` and/or ``pdf``.
     """
 
-    title: str = "Campaign report"
-    formats: tuple[str, ...] = REPORT_FORMATS
+    title: str | None = reports.ReportSettings.title
+    formats: tuple[str, ...] = reports.ReportSettings.formats
 
 
 @dataclass(frozen=True)
@@ -786,8 +787,8 @@ def _plan(table: _Table) -> ProcessingPlan:
     model: ModelPlan | None = None
     if "model" in table.values:
         model_t = table.table("model")
-        model = ModelPlan(kind=model_t.get("kind", str, required=True),
-                          seed=model_t.get("seed", int, 0),
+        model = ModelPlan(kind=model_t.get("kind", str, ModelPlan.kind),
+                          seed=model_t.get("seed", int, ModelPlan.seed),
                           options=_plain(model_t.get("options", dict, {})))
         model_t.finish()
     else:
@@ -833,13 +834,13 @@ def _plan(table: _Table) -> ProcessingPlan:
     report: ReportPlan | None = None
     if "report" in table.values:
         report_t = table.table("report")
-        formats = report_t.get("formats", list, list(REPORT_FORMATS))
+        formats = report_t.get("formats", list, list(ReportPlan.formats))
         for fmt in formats:
-            if fmt not in REPORT_FORMATS:
+            if fmt not in reports.FORMATS:
                 report_t.fail(f"unknown format {fmt!r} (known: html, pdf)", "formats")
         if not formats:
             report_t.fail("empty list", "formats")
-        report = ReportPlan(title=report_t.get("title", str, "Campaign report"),
+        report = ReportPlan(title=report_t.get("title", str, ReportPlan.title),
                             formats=tuple(dict.fromkeys(formats)))
         report_t.finish()
     else:

@@ -21,15 +21,15 @@ from ._dcc_options import check_sign, missing_line, sign_options
               help="Model checkpoint: add its predictions and training curves.")
 @click.option("--calibration", "calibration", type=click.Path(exists=True, dir_okay=False),
               help="Calibration summary JSON (metro calibrate), if the campaign stores none.")
-@click.option("--title", "title", help="Report title [Test report: <campaign>].")
-@click.option("--format", "fmt", type=click.Choice(["html", "pdf", "both"]), default="both",
-              show_default=True, help="Which files to write.")
+@click.option("--title", "title", default=None, help="Report title [Test report: <campaign>].")
+@click.option("--format", "fmt", type=click.Choice(["html", "pdf", "both"]), default=None,
+              help="Which files to write [both].")
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Output stem: writes OUT.html and/or OUT.pdf, and OUT.dcc.xml beside the PDF "
                    "(atomically); OUT.pdf or OUT.html writes that one only.")
 @sign_options
 def report(campaign: str, runs: str | None, spec: str | None, model: str | None, calibration: str | None,
-           title: str | None, fmt: str, out: str, key: str | None, cert: str | None) -> None:
+           title: str | None, fmt: str | None, out: str, key: str | None, cert: str | None) -> None:
     """Write the test report of CAMPAIGN (PDF and HTML from one report model).
 
     Page 1 is a certificate: robot, instrument, conditions, method, every
@@ -79,18 +79,26 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
         click.echo(f"{len(missing)} missing item(s) noted in the report, e.g.: {missing[0]}")
 
 
-def _formats(out: str, fmt: str) -> tuple[str, ...]:
-    """Return the formats to write: OUT's suffix decides (.html, .pdf), else --format; check targets."""
+def _formats(out: str, fmt: str | None) -> tuple[str, ...]:
+    """Return the formats to write: OUT's suffix decides (.html, .pdf), else --format; check targets.
+
+    Without either, the formats are ``reports.ReportSettings.formats`` (the API's and a
+    manifest's default too).
+    """
     from pathlib import Path
 
     from metro import core, reports
 
     suffix = Path(out).suffix.lower()
-    given = click.get_current_context().get_parameter_source("fmt") != click.core.ParameterSource.DEFAULT
-    if suffix and given and fmt != suffix[1:]:
+    if suffix and fmt is not None and fmt != suffix[1:]:
         raise click.BadParameter(f"-o {out} names a {suffix[1:].upper()} file but --format is {fmt}; "
                                  f"give one of them (nothing was written)", param_hint="'--format'")
-    formats = (suffix[1:],) if suffix else reports.FORMATS if fmt == "both" else (fmt,)
+    if suffix:
+        formats: tuple[str, ...] = (suffix[1:],)
+    elif fmt is None:
+        formats = reports.ReportSettings().formats
+    else:
+        formats = reports.FORMATS if fmt == "both" else (fmt,)
     stem = Path(out).with_suffix("") if suffix else Path(out)
     for name in formats:
         core.check_output(stem.with_suffix(f".{name}"), (f".{name}",), "metro report")

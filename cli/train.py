@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ._defaults import LibraryDefault
 from ._device import checked_device, device_option
 from ._progress import Bar
 
@@ -25,7 +26,8 @@ _KINDS = ("recommended", "cnn-gru", "gru", "linear", "offset", "zero")
               help="Checkpoint file to write (MODEL.pt).")
 @click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
               help="TOML file with ModelConfig fields (top level or [model]); options below win.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of weights and batch order.")
+@click.option("--seed", type=int, cls=LibraryDefault, default_from="metro.models:TrainingOptions.seed",
+              help="Seed of weights and batch order.")
 @click.option("--epochs", type=int, help="Training epochs [paper: 500].")
 @click.option("--batch-size", type=int, help="Batch size [paper: 32].")
 @click.option("--learning-rate", type=float, help="Initial Adam learning rate [paper: 0.01].")

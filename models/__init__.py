@@ -35,7 +35,7 @@ from ._compensation import (
     estimate_frequency_hz,
     fit_sinusoid,
 )
-from ._config import MODEL_KINDS, ModelConfig, config_from_sources, parse_int_list
+from ._config import MODEL_KINDS, ModelConfig, TrainingOptions, config_from_sources, parse_int_list
 from ._dataset import (
     Normalisation,
     RunSeries,
@@ -96,6 +96,7 @@ __all__ = [
     "EvaluationResult",
     "LinearBase",
     "ModelConfig",
+    "TrainingOptions",
     "ModelError",
     "Normalisation",
     "Predictor",

@@ -177,7 +177,7 @@ class ModelConfig:
             raise ModelError(f"{source}: unknown field(s) {', '.join(unknown)}; expected "
                              f"{', '.join(sorted(names))}")
         values = dict(values)
-        kind = values.pop("kind", "recommended")
+        kind = values.pop("kind", cls.kind)
         try:
             return cls.for_kind(kind, **values)
         except TypeError as exc:
@@ -254,6 +254,35 @@ class ModelConfig:
     def input_channels(self) -> int:
         """Channels of the network input (6 for ``pose``, 12 for ``pose+velocity``)."""
         return 6 if self.inputs == "pose" else 12
+
+
+@dataclass(frozen=True)
+class TrainingOptions:
+    """What a training run starts from besides the hyperparameters: the kind and the seed.
+
+    ``metro train``, a manifest's ``[plan.model]`` and :func:`train` take these defaults
+    (the hyperparameters' defaults are :class:`ModelConfig`'s, per kind), so the same runs
+    trained from the CLI and from a manifest that gives no settings get the same weights.
+
+    Attributes
+    ----------
+    kind : str
+        Model kind (:data:`MODEL_KINDS`), the default :class:`ModelConfig`'s.
+    seed : int
+        Seeds the weights' initialisation and the batch order.
+
+    Examples
+    --------
+    >>> TrainingOptions().kind, TrainingOptions().seed
+    ('recommended', 0)
+    """
+
+    kind: str = ModelConfig.kind
+    seed: int = 0
+
+    def config(self, **overrides: Any) -> ModelConfig:
+        """Return the kind's :class:`ModelConfig` with field overrides."""
+        return ModelConfig.for_kind(self.kind, **overrides)
 
 
 def parse_int_list(text: str, name: str = "value") -> tuple[int, ...]:

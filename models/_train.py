@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from ._baselines import LinearBase
-from ._config import ModelConfig
+from ._config import ModelConfig, TrainingOptions
 from ._dataset import Normalisation, RunSeries, causal_windows, input_features, split_runs
 from ._nets import SequenceNet, resolve_device, single_thread
 from ._predictor import Predictor, TrainingHistory
@@ -167,7 +167,7 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
     return state, history
 
 
-def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int = 0,
+def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int = TrainingOptions.seed,
           progress: TrainingProgress | None = None) -> Predictor:
     """Train a predictor of the pose error on whole training runs.
 
@@ -178,7 +178,7 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         the train/test split is by run; inside these runs the chronological tail
         ``config.validation_fraction`` validates.
     config : ModelConfig, optional
-        Defaults to ``ModelConfig.for_kind("recommended")``.
+        Defaults to the default kind's (:class:`TrainingOptions`, ``recommended``).
     seed : int
         Seeds the weights' initialisation and the batch order.
     progress : TrainingProgress, optional
@@ -192,7 +192,7 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
     -------
     Predictor
     """
-    config = config or ModelConfig.for_kind("recommended")
+    config = config or TrainingOptions().config()
     series = as_run_series(runs)
     split = split_runs(series, config.validation_fraction)
     names = tuple(split.run_names)

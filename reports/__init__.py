@@ -63,8 +63,9 @@ from ._model import (
     Table,
 )
 from ._pdf import render_pdf
+from ._settings import FORMATS, ReportSettings
 from ._spec import CHARACTERISTICS, FAIL, NOT_PROVEN, PASS, RULES, Decision, Specification, decide
-from ._write import FORMATS, build_report, write_report
+from ._write import build_report, write_report
 
 __all__ = [
     "CHARACTERISTICS",
@@ -102,6 +103,7 @@ __all__ = [
     "is_pose_test",
     "pose_performance",
     "FORMATS",
+    "ReportSettings",
     "STYLE",
     "CalibrationInput",
     "CalibrationParameter",

@@ -26,6 +26,7 @@ from ._sec_models import calibration, compensation, models
 from ._sec_refinement import refinement
 from ._sec_runs import provenance, run_details
 from ._sec_summary import summary
+from ._settings import ReportSettings
 from ._spec import Specification
 from ._warnings import report_warnings
 
@@ -52,7 +53,7 @@ def specification_of(inputs: ReportInputs, spec: Specification | None = None) ->
     return Specification.from_robot_toml(robot_toml_of(inputs), "robot description")
 
 
-def build_report_from_inputs(inputs: ReportInputs, title: str | None = None,
+def build_report_from_inputs(inputs: ReportInputs, title: str | None = ReportSettings.title,
                              created_utc: str | None = None,
                              spec: Specification | None = None) -> Report:
     """Build the report model from in-memory campaign data.
@@ -61,7 +62,7 @@ def build_report_from_inputs(inputs: ReportInputs, title: str | None = None,
     ----------
     inputs : ReportInputs
     title : str, optional
-        Defaults to "Test report: <campaign>".
+        Defaults to :attr:`ReportSettings.title` ("Test report: <campaign>").
     created_utc : str, optional
         Timestamp printed on the certificate (default: now), ``YYYY-MM-DD HH:MM UTC``.
     spec : Specification, optional
@@ -95,7 +96,7 @@ def build_report_from_inputs(inputs: ReportInputs, title: str | None = None,
     names = [r.name for r in inputs.runs]
     kind = "single-run report" if len(names) == 1 else f"campaign report, {len(names)} runs"
     fields = certificate_fields(ctx)
-    return Report(title=title or (f"Test report: {campaign}" if campaign else "Test report"),
+    return Report(title=ReportSettings(title=title).title_for(campaign),
                   subtitle=f"{kind} · metro {software_version()}", sections=sections,
                   numbers=dict(ctx.num.values), created_utc=created,
                   certificate_number=certificate_number(ctx), draft=fields["reviewer"] == "not stated",

@@ -9,12 +9,11 @@ from ._exceptions import ReportError
 from ._html import write_html
 from ._model import Report
 from ._pdf import render_pdf
-
-FORMATS: tuple[str, ...] = ("html", "pdf")
+from ._settings import FORMATS, ReportSettings
 
 
 def build_report(campaign_path: str | Path, runs: Sequence[str] | None = None,
-                 model: str | Path | None = None, title: str | None = None,
+                 model: str | Path | None = None, title: str | None = ReportSettings.title,
                  calibration: str | Path | None = None, spec: str | Path | None = None) -> Report:
     """Build the report model of a campaign (all runs, or the named ones).
 
@@ -46,7 +45,7 @@ def build_report(campaign_path: str | Path, runs: Sequence[str] | None = None,
     return build_report_from_inputs(inputs, title=title, spec=specification)
 
 
-def write_report(report: Report, out: str | Path, formats: Sequence[str] = FORMATS,
+def write_report(report: Report, out: str | Path, formats: Sequence[str] = ReportSettings.formats,
                  parallel: bool | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  sign_key: str | Path | None = None, sign_cert: str | Path | None = None) -> list[Path]:

@@ -123,8 +123,6 @@ def test_missing_files_are_listed(tmp_path):
      r"instrument\.uncertainty\.constant_mm: must be a non-negative"),
     ("constant_mm = 0.005", 'constant_mm = "five"', r"constant_mm: expected a number, got str"),
     ('uncertainty = "none"', 'uncertainty = "exact"', r"plan\.pose\.uncertainty: expected one of"),
-    ('kind = "linear"', 'seed = 1', r"plan\.model\.kind: missing \(required\)"),
-    ('formats = ["html"]', 'formats = ["docx"]', r"plan\.report\.formats: unknown format 'docx'"),
     ('name = "mini"', 'title = "mini"', r"campaign\.name: missing \(required\)"),
     ('role = "train"', 'role = ["train", "test"]', r"runs\[0\]\.role: a run cannot be both"),
     ('commands = "a_cmd.csv"', "", r"runs\[0\]\.commands: missing: role 'train' needs the commanded"),

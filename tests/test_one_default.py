@@ -6,17 +6,24 @@ manifest reader takes a setting it is not given from there too. So the same run 
 ``metro ingest`` + ``metro pose --uncertainty mc`` and by ``metro campaign run`` with a manifest
 that names only ``uncertainty = "mc"`` has identical poses and Monte Carlo covariances (before
 this, the CLI drew 1000 samples and a manifest 200).
+
+Training and report settings follow the same rule: ``models.TrainingOptions`` (kind, seed;
+the hyperparameters are ``models.ModelConfig``'s per kind) and ``reports.ReportSettings``
+(title, formats) give the defaults of ``metro train`` / ``metro report``, of a manifest's
+``[plan.model]`` / ``[plan.report]`` and of ``models.train`` / ``reports.build_report``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
+import click
 import numpy as np
 from click.testing import CliRunner
 from test_campaign_runner import make_campaign
 
-from metro import batch, workflows
+from metro import batch, models, reports, workflows
 from metro.batch import Manifest, run_campaign
 from metro.cli.main import metro
 from metro.metrology import Campaign, InstrumentModel, PoseOptions
@@ -33,9 +40,13 @@ def test_manifest_defaults_are_the_library_defaults(tmp_path):
         InstrumentModel.constant_mm, InstrumentModel.per_metre_mm)
 
 
-def test_cli_option_defaults_are_the_library_defaults():
-    import click
+def _cli_defaults(name: str) -> dict:
+    command = metro.get_command(click.Context(metro), name)
+    ctx = click.Context(command)
+    return {p.name: p.get_default(ctx) for p in command.params}
 
+
+def test_cli_option_defaults_are_the_library_defaults():
     command = metro.get_command(click.Context(metro), "pose")
     ctx = click.Context(command)
     defaults = {p.name: p.get_default(ctx) for p in command.params}
@@ -74,3 +85,52 @@ def test_cli_and_manifest_give_identical_monte_carlo_poses(tmp_path):
     workflows.pose_run(api_campaign, "sine_10", uncertainty="mc")
     np.testing.assert_array_equal(Campaign(api_campaign).read_run("sine_10").poses.covariance,
                                   from_cli.covariance)
+
+
+def test_training_and_report_defaults_are_one_dataclass_each(tmp_path):
+    training, settings = models.TrainingOptions(), reports.ReportSettings()
+    assert dataclasses.is_dataclass(training)
+    assert dataclasses.is_dataclass(settings)
+    # the CLI: --seed is the library's; --model, --title and --format unset mean "the library's"
+    train_cli = _cli_defaults("train")
+    assert train_cli["seed"] == training.seed
+    assert train_cli["kind"] is None
+    assert models.config_from_sources(None, {}) == models.ModelConfig.for_kind(training.kind)
+    report_cli = _cli_defaults("report")
+    assert (report_cli["title"], report_cli["fmt"]) == (None, None)
+    assert settings.title is None
+    # the API
+    assert inspect.signature(models.train).parameters["seed"].default == training.seed
+    assert inspect.signature(reports.build_report).parameters["title"].default == settings.title
+    assert tuple(inspect.signature(reports.write_report).parameters["formats"].default) == settings.formats
+    # a manifest whose [plan.model] and [plan.report] give no settings
+    path = make_campaign(tmp_path / "c", runs=ONE_RUN)
+    text = path.read_text(encoding="utf-8").replace('[plan.model]\nkind = "linear"', "[plan.model]")
+    path.write_text(text + "\n[plan.report]\n", encoding="utf-8")
+    plan = Manifest.from_toml(path).plan
+    assert (plan.model.kind, plan.model.seed, plan.model.options) == (training.kind, training.seed, {})
+    assert (plan.report.title, plan.report.formats) == (settings.title, settings.formats)
+
+
+def test_cli_and_manifest_train_the_same_model(tmp_path):
+    """The same runs trained by `metro train` and by a manifest without kind or seed."""
+    path = make_campaign(tmp_path / "c", runs=ONE_RUN)
+    text = path.read_text(encoding="utf-8")
+    text = text.replace('[plan.pose]', '[plan]\nsteps = ["ingest", "pose", "train"]\n\n[plan.pose]')
+    text = text.replace('[plan.model]\nkind = "linear"', "[plan.model]\noptions = { epochs = 3 }")
+    path.write_text(text, encoding="utf-8")
+    result = run_campaign(path, tmp_path / "out")
+    assert result.ok, batch.format_summary(result)
+
+    campaign, cli_model = tmp_path / "out" / "campaign.h5", tmp_path / "cli.pt"
+    done = CliRunner().invoke(metro, ["train", str(campaign), "--runs", "sine_10", "--epochs", "3",
+                                      "--device", "cpu", "--no-progress", "-o", str(cli_model)])
+    assert done.exit_code == 0, done.output
+
+    from_manifest = models.load_predictor(tmp_path / "out" / "model.pt")
+    from_cli = models.load_predictor(cli_model)
+    assert from_cli.kind == from_manifest.kind == models.TrainingOptions.kind
+    assert from_cli.config.differences(from_manifest.config) in ([], ["device: 'cpu' -> 'auto'"])
+    commands = Campaign(campaign).read_run("sine_10").commands
+    np.testing.assert_array_equal(from_cli.predict(commands.time_s, commands.poses),
+                                  from_manifest.predict(commands.time_s, commands.poses))
