@@ -26,6 +26,7 @@ from ._robot import StewartPlatform, WorkspaceCheck
 from ._simulate import (
     CameraSetup,
     SimulationResult,
+    TrajectorySpec,
     load_trajectory,
     sample_data_dir,
     simulate,
@@ -127,6 +128,7 @@ __all__ = [
     "sine_trajectory",
     "solve_forward",
     "suggest_poses",
+    "TrajectorySpec",
     "trajectory_from_spec",
     "validate_calibration",
     "validate_positions",

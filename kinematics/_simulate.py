@@ -38,6 +38,7 @@ from ._exceptions import KinematicsError, TrajectoryError
 from ._geometric_errors import GeometricErrors
 from ._layout import TargetLayout
 from ._robot import StewartPlatform
+from ._trajectories import circle_trajectory, sine_trajectory
 from ._trajectory import Trajectory
 
 
@@ -376,47 +377,77 @@ def sample_data_dir() -> Path:
     return Path(str(resources.files("metro") / "sample_data"))
 
 
-def trajectory_from_spec(spec: str, robot: StewartPlatform, axis: str = "x",
-                         amplitude: float = 20.0, plane: str = "xy", radius_mm: float = 20.0,
-                         frequency_hz: float = 0.1, cycles: float = 10,
-                         samples_per_cycle: int = 40) -> tuple[Trajectory, dict]:
-    """Build the commanded trajectory named by ``spec``: ``"sine"``, ``"circle"`` or a CSV path.
+@dataclass(frozen=True)
+class TrajectorySpec:
+    """The commanded trajectory of a simulated run (``metro simulate``'s trajectory options).
+
+    Attributes
+    ----------
+    source : str
+        ``"sine"`` or ``"circle"`` (generated about the robot's home pose), or the path of a
+        trajectory CSV (time_s, x_mm ... gamma_deg).
+    axis : str
+        Sine: the degree of freedom (:data:`AXES`).
+    amplitude_mm, amplitude_deg : float
+        Sine amplitude on x, y, z (mm) or on alpha, beta, gamma (deg).
+    plane : str
+        Circle: the plane (:data:`PLANES`).
+    radius_mm : float
+        Circle: the radius.
+    frequency_hz, cycles, samples_per_cycle
+        Timing of both generators.
+
+    Examples
+    --------
+    >>> TrajectorySpec(axis="gamma").amplitude
+    2.0
+    """
+
+    source: str = "sine"
+    axis: str = "x"
+    amplitude_mm: float = 20.0
+    amplitude_deg: float = 2.0
+    plane: str = "xy"
+    radius_mm: float = 20.0
+    frequency_hz: float = 0.1
+    cycles: float = 10
+    samples_per_cycle: int = 40
+
+    @property
+    def amplitude(self) -> float:
+        """The sine amplitude in the axis's unit (deg for alpha, beta, gamma; else mm)."""
+        return self.amplitude_deg if self.axis in ("alpha", "beta", "gamma") else self.amplitude_mm
+
+
+def trajectory_from_spec(spec: TrajectorySpec, robot: StewartPlatform) -> tuple[Trajectory, dict]:
+    """Build the commanded trajectory ``spec`` names: a sine, a circle or a CSV file's.
 
     Generated trajectories are centred on the robot's home pose; a CSV file is read
     with :func:`load_trajectory` (stroke-checked, errors name the line).
 
     Parameters
     ----------
-    spec : str
+    spec : TrajectorySpec
     robot : StewartPlatform
-    axis, amplitude
-        Sine: degree of freedom and amplitude (mm, or deg for angles).
-    plane, radius_mm
-        Circle: plane and radius.
-    frequency_hz, cycles, samples_per_cycle
-        Both generators.
 
     Returns
     -------
     tuple of (Trajectory, dict)
         The trajectory and a JSON-serialisable description of it.
     """
-    timing = {"frequency_hz": frequency_hz, "cycles": cycles, "samples_per_cycle": samples_per_cycle}
-    if spec == "sine":
-        from ._trajectories import sine_trajectory
-
-        trajectory = sine_trajectory(axis, amplitude, center=robot, **timing)
-        info = {"kind": "sine", "axis": axis, "amplitude": amplitude,
-                "amplitude_unit": "deg" if axis in ("alpha", "beta", "gamma") else "mm", **timing}
-    elif spec == "circle":
-        from ._trajectories import circle_trajectory
-
-        trajectory = circle_trajectory(plane, radius_mm, center=robot, **timing)
-        info = {"kind": "circle", "plane": plane, "radius_mm": radius_mm, **timing}
+    timing = {"frequency_hz": spec.frequency_hz, "cycles": spec.cycles,
+              "samples_per_cycle": spec.samples_per_cycle}
+    if spec.source == "sine":
+        trajectory = sine_trajectory(spec.axis, spec.amplitude, center=robot, **timing)
+        info = {"kind": "sine", "axis": spec.axis, "amplitude": spec.amplitude,
+                "amplitude_unit": "deg" if spec.axis in ("alpha", "beta", "gamma") else "mm", **timing}
+    elif spec.source == "circle":
+        trajectory = circle_trajectory(spec.plane, spec.radius_mm, center=robot, **timing)
+        info = {"kind": "circle", "plane": spec.plane, "radius_mm": spec.radius_mm, **timing}
     else:
-        trajectory = load_trajectory(spec, robot)
-        digest = file_sha256(spec)
-        return trajectory, {"kind": "file", "path": str(spec), "sha256": digest,
+        trajectory = load_trajectory(spec.source, robot)
+        digest = file_sha256(spec.source)
+        return trajectory, {"kind": "file", "path": str(spec.source), "sha256": digest,
                             "samples": len(trajectory)}
-    robot.check_reachable(trajectory.poses, name=f"{spec} trajectory")
+    robot.check_reachable(trajectory.poses, name=f"{spec.source} trajectory")
     return trajectory, info

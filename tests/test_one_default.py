@@ -23,7 +23,7 @@ import numpy as np
 from click.testing import CliRunner
 from test_campaign_runner import make_campaign
 
-from metro import batch, models, reports, workflows
+from metro import batch, kinematics, models, reports, workflows
 from metro.batch import Manifest, run_campaign
 from metro.cli.main import metro
 from metro.metrology import Campaign, InstrumentModel, PoseOptions
@@ -134,3 +134,13 @@ def test_cli_and_manifest_train_the_same_model(tmp_path):
     commands = Campaign(campaign).read_run("sine_10").commands
     np.testing.assert_array_equal(from_cli.predict(commands.time_s, commands.poses),
                                   from_manifest.predict(commands.time_s, commands.poses))
+
+
+def test_simulate_option_defaults_are_the_library_defaults():
+    defaults = _cli_defaults("simulate")
+    for spec_field in dataclasses.fields(kinematics.TrajectorySpec):
+        assert defaults[spec_field.name] == spec_field.default, spec_field.name
+    effects = kinematics.NonGeometricEffects()
+    assert (defaults["noise_floor_mm"], defaults["noise_per_m_mm"]) == (effects.noise_floor_mm,
+                                                                      effects.noise_per_m_mm)
+    assert defaults["camera_distance_mm"] == kinematics.CameraSetup().distance_mm
