@@ -24,7 +24,8 @@ _HASH = re.compile(r"^[0-9a-f]{64}$")
 _DECISIONS = {"pass": "decision pass", "fail": "decision fail", "not proven": "decision unproven"}
 
 
-def _classify(value: str) -> str:
+def classify_cell(value: str) -> str:
+    """Return how a table cell is set: ``hash``, a decision's class, ``num`` or ``text``."""
     if _HASH.match(value):
         return "hash"
     if value in _DECISIONS:
@@ -81,7 +82,7 @@ def render_html(report: Report, layouts: dict[str, dict[str, float]] | None = No
     template = _environment().get_template("report.html.j2")
     return template.render(report=report, css=css, svgs=svgs, figure_numbers=numbers,
                            table_numbers=table_numbers,
-                           classify=_classify, version=software_version(), draft_mark=DRAFT_MARK,
+                           classify=classify_cell, version=software_version(), draft_mark=DRAFT_MARK,
                            issued=iso_datetime(report.created_utc))
 
 

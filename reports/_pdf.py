@@ -24,10 +24,13 @@ written with pypdf).
 
 from __future__ import annotations
 
+import contextlib
+import io
+import multiprocessing
 import os
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -35,637 +38,14 @@ from metro.core import atomic_path, software_version
 
 from ._figures import RASTER_DPI, STYLE, Canvas, compact_svg, draw, svg_of
 from ._format import iso_datetime
-from ._model import DRAFT_MARK, Columns, Figure, KeyValues, Paragraph, Report, Table
+from ._model import DRAFT_MARK, Figure, Report
+from ._pdf_layout import Layout, Page
+from ._pdf_style import DRAFT, MARGIN_BOTTOM_IN, MARGIN_TOP_IN, MARGIN_X_IN, MUTED, PAGE_H_IN, PAGE_W_IN, RULE
+from ._pdf_text import Measure, PageText, overlay_text, text_layer_path, write_text_layer
 
-PAGE_W_IN, PAGE_H_IN = 8.27, 11.69          # A4
-MARGIN_X_IN, MARGIN_TOP_IN, MARGIN_BOTTOM_IN = 0.7, 0.75, 0.8
-TEXT_W_IN = PAGE_W_IN - 2 * MARGIN_X_IN
-ACCENT, MUTED, WARN, RULE = "#1f4e79", "#555555", "#8a4b00", "#b0b0b0"
-DRAFT = "#b3261e"                           # the DRAFT mark of a certificate nobody reviewed
-BODY_PT, TABLE_PT, CAPTION_PT = 9.0, 7.5, 8.0
-CELL_PAD_IN = 0.06
-KEEP_WHOLE_TABLE_IN = 4.5
-MONO = "DejaVu Sans Mono"                   # checksums
 
-
-def _family(cell: str) -> str | None:
-    """Return the face a table cell is set in: checksums monospaced, everything else the body font."""
-    from ._html import _classify
-
-    return MONO if _classify(cell) == "hash" else None
-
-
-class _Measure:
-    """Text widths in inches, from the font metrics the text layer draws with."""
-
-    def __init__(self) -> None:
-        from reportlab.pdfbase.pdfmetrics import stringWidth
-
-        self._string_width = stringWidth
-        self._cache: dict[tuple, float] = {}
-
-    def width(self, text: str, size: float, weight: str = "normal", family: str | None = None) -> float:
-        """Width of ``text`` (body font unless ``family``; advances summed, the text layer does not kern)."""
-        key = (text, size, weight, family)
-        cached = self._cache.get(key)
-        if cached is None:
-            cached = self._string_width(text, _font_name(family, weight, "normal"), size) / 72.0
-            self._cache[key] = cached
-        return cached
-
-    def line_width(self, text: str, size: float, weight: str = "normal", family: str | None = None) -> float:
-        """Width of one line as the wrapper estimates it: words plus spaces (no kerning across)."""
-        words = text.split(" ")
-        return (sum(self.width(w, size, weight, family) for w in words)
-                + (len(words) - 1) * self.width(" ", size, weight, family))
-
-    def wrap(self, text: str, width_in: float, size: float, weight: str = "normal",
-             family: str | None = None) -> list[str]:
-        """Greedy word wrap; words longer than a line are broken, after a separator where one is near.
-
-        A line's width is estimated as in :meth:`line_width` (cached per word, so
-        wrapping stays linear in the text length).
-        """
-        width_in += 1e-6
-        space = self.width(" ", size, weight, family)
-        lines: list[str] = []
-        for paragraph in text.split("\n"):
-            current, current_w = "", 0.0
-            for word in paragraph.split(" "):
-                word_w = self.width(word, size, weight, family)
-                if current and current_w + space + word_w <= width_in:
-                    current, current_w = f"{current} {word}", current_w + space + word_w
-                    continue
-                if current:
-                    lines.append(current)
-                while word_w > width_in and len(word) > 1:
-                    cut = len(word)
-                    while cut > 1 and self.width(word[:cut], size, weight, family) > width_in:
-                        cut -= 1
-                    # a path or a name breaks after a separator when one is in the fitting part
-                    for marks in ("/\\", "_-"):
-                        seam = max(word.rfind(mark, 0, cut) for mark in marks)
-                        if seam >= cut // 3:
-                            cut = seam + 1
-                            break
-                    lines.append(word[:cut])
-                    word = word[cut:]
-                    word_w = self.width(word, size, weight, family)
-                current, current_w = word, word_w
-            lines.append(current)
-        return lines
-
-
-def _line_h(size: float) -> float:
-    return size * 1.38 / 72.0
-
-
-@dataclass
-class _Page:
-    ops: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
-
-
-class _Flow:
-    """Top-to-bottom placement of blocks on A4 pages (coordinates in inches from the top left)."""
-
-    def __init__(self) -> None:
-        self.pages: list[_Page] = [_Page()]
-        self.y = MARGIN_TOP_IN
-
-    @property
-    def bottom(self) -> float:
-        return PAGE_H_IN - MARGIN_BOTTOM_IN
-
-    def room(self) -> float:
-        return self.bottom - self.y
-
-    def new_page(self) -> None:
-        self.pages.append(_Page())
-        self.y = MARGIN_TOP_IN
-
-    def ensure(self, height: float) -> None:
-        if height > self.room() and self.y > MARGIN_TOP_IN + 1e-6:
-            self.new_page()
-
-    def text(self, x: float, y: float, text: str, size: float, **kw: Any) -> None:
-        self.pages[-1].ops.append(("text", {"x": x, "y": y, "s": text, "size": size, **kw}))
-
-    def line(self, x0: float, x1: float, y: float, width: float = 0.5, color: str = RULE) -> None:
-        self.pages[-1].ops.append(("line", {"x0": x0, "x1": x1, "y": y, "width": width, "color": color}))
-
-    def rect(self, x: float, y: float, w: float, h: float, color: str) -> None:
-        self.pages[-1].ops.append(("rect", {"x": x, "y": y, "w": w, "h": h, "color": color}))
-
-    def figure(self, spec: Figure, x: float, y: float, w: float, h: float) -> None:
-        self.pages[-1].ops.append(("figure", {"spec": spec, "x": x, "y": y, "w": w, "h": h}))
-
-
-class _Layout:
-    def __init__(self, report: Report) -> None:
-        self.report = report
-        self.measure = _Measure()
-        self.flow = _Flow()
-        self.figure_number = 0
-        self.table_number = 0
-
-    # -- primitives -----------------------------------------------------------------------
-    def paragraph_lines(self, text: str, size: float, width: float = TEXT_W_IN,
-                        weight: str = "normal") -> list[str]:
-        return self.measure.wrap(text, width, size, weight)
-
-    def put_lines(self, lines: list[str], size: float, x: float = MARGIN_X_IN, **kw: Any) -> None:
-        flow = self.flow
-        for line in lines:
-            flow.ensure(_line_h(size))
-            flow.text(x, flow.y, line, size, **kw)
-            flow.y += _line_h(size)
-
-    # -- blocks ---------------------------------------------------------------------------
-    def title(self, text: str) -> None:
-        flow = self.flow
-        flow.text(MARGIN_X_IN, flow.y, text, 16, weight="bold", color=ACCENT)
-        flow.y += _line_h(16) + 0.02
-        flow.text(MARGIN_X_IN, flow.y, self.report.title, 9, color=MUTED)
-        flow.y += _line_h(9) + 0.05
-        flow.line(MARGIN_X_IN, PAGE_W_IN - MARGIN_X_IN, flow.y, 1.5, ACCENT)
-        flow.y += 0.12
-
-    def heading(self, text: str, next_height: float) -> None:
-        flow = self.flow
-        height = _line_h(13) + 0.25
-        flow.ensure(height + min(next_height, 2.0))
-        if flow.y > MARGIN_TOP_IN + 1e-6:
-            flow.y += 0.12
-        flow.text(MARGIN_X_IN, flow.y, text, 13, weight="bold", color=ACCENT)
-        flow.y += _line_h(13)
-        flow.line(MARGIN_X_IN, PAGE_W_IN - MARGIN_X_IN, flow.y, 0.6, RULE)
-        flow.y += 0.1
-
-    def subheading(self, block: Paragraph) -> None:
-        lines = self.paragraph_lines(block.text, BODY_PT, weight="bold")
-        self.flow.ensure(len(lines) * _line_h(BODY_PT) + 1.5)
-        self.flow.y += 0.1
-        self.put_lines(lines, BODY_PT, weight="bold", color=ACCENT)
-        self.flow.y += 0.06
-
-    def contents(self, page: _Page, starts: list[tuple[str, int]]) -> None:
-        """Fill the reserved contents page: one line per section with its page number."""
-        y = MARGIN_TOP_IN
-        page.ops.append(("text", {"x": MARGIN_X_IN, "y": y, "s": "Contents", "size": 13, "weight": "bold",
-                                  "color": ACCENT}))
-        y += _line_h(13) + 0.15
-        right = PAGE_W_IN - MARGIN_X_IN
-        for text, number in starts:
-            page.ops.append(("text", {"x": MARGIN_X_IN, "y": y, "s": text, "size": BODY_PT + 1}))
-            page.ops.append(("text", {"x": right, "y": y, "s": str(number), "size": BODY_PT + 1,
-                                      "ha": "right"}))
-            page.ops.append(("line", {"x0": MARGIN_X_IN, "x1": right, "y": y + _line_h(BODY_PT + 1),
-                                      "width": 0.3, "color": RULE}))
-            y += _line_h(BODY_PT + 1) + 0.08
-
-    def paragraph(self, block: Paragraph) -> None:
-        size = BODY_PT
-        if block.style == "subheading":
-            self.subheading(block)
-            return
-        style = {"body": {}, "verdict": {"weight": "bold", "color": ACCENT},
-                 "warning": {"weight": "bold", "color": WARN},
-                 "missing": {"color": WARN, "style": "italic"}}[block.style]
-        lines = self.paragraph_lines(block.text, size, TEXT_W_IN - (0.15 if block.style == "verdict" else 0),
-                                     style.get("weight", "normal"))
-        height = len(lines) * _line_h(size)
-        if height <= 3.0:
-            self.flow.ensure(height)
-        if block.style == "verdict":
-            self.flow.rect(MARGIN_X_IN, self.flow.y - 0.03, 0.05, height + 0.04, ACCENT)
-            self.put_lines(lines, size, MARGIN_X_IN + 0.15, **style)
-        else:
-            self.put_lines(lines, size, **style)
-        self.flow.y += 0.08
-
-    def estimate(self, block: Any) -> float:
-        """Height of the first unbreakable part of a block (to keep headings with it)."""
-        if isinstance(block, Figure):
-            w = min(block.size_in[0], TEXT_W_IN)
-            return block.size_in[1] * w / block.size_in[0] + 0.4
-        if isinstance(block, Paragraph):
-            # a paragraph up to 3 in high is kept whole (see paragraph), a longer one may break
-            height = len(self.paragraph_lines(block.text, BODY_PT)) * _line_h(BODY_PT)
-            return height if height <= 3.0 else 3 * _line_h(BODY_PT)
-        if isinstance(block, Table | KeyValues | Columns):
-            return 0.9
-        return 0.3
-
-    def _keyvalue_lines(self, block: KeyValues, width: float) -> tuple[float, list[tuple[list, list, float]]]:
-        """Label width and, per item, its label lines, value lines and height, in a column ``width`` wide."""
-        size = BODY_PT - 0.5
-        label_w = min(2.3, 0.46 * width, max(self.measure.line_width(k, size) for k, _ in block.items) + 0.15)
-        out = []
-        for label, value in block.items:
-            label_lines = self.paragraph_lines(label, size, label_w - 0.1)
-            value_lines = self.paragraph_lines(value, size, width - label_w)
-            lines = max(len(label_lines), len(value_lines))
-            out.append((label_lines, value_lines, lines * _line_h(size) + 0.025))
-        return label_w, out
-
-    def keyvalues(self, block: KeyValues, x0: float = MARGIN_X_IN, width: float = TEXT_W_IN,
-                  breaks: bool = True) -> float:
-        """Lay a key-value list out in the column from ``x0``; return the y below it.
-
-        ``breaks``: the list may move to a new page item by item (a list beside another
-        is placed whole, see :meth:`columns`).
-        """
-        size = BODY_PT - 0.5
-        label_w, items = self._keyvalue_lines(block, width)
-        if block.caption:
-            if breaks:
-                self.flow.ensure(_line_h(size) * 3)
-            self.flow.text(x0, self.flow.y, block.caption, size, weight="bold")
-            self.flow.y += _line_h(size)
-        for label_lines, value_lines, height in items:
-            if breaks:
-                self.flow.ensure(height)
-            y0 = self.flow.y
-            for i, line in enumerate(label_lines):
-                self.flow.text(x0, y0 + i * _line_h(size), line, size, color=MUTED)
-            for i, line in enumerate(value_lines):
-                self.flow.text(x0 + label_w, y0 + i * _line_h(size), line, size)
-            self.flow.y = y0 + height
-            self.flow.line(x0, x0 + width, self.flow.y - 0.015, 0.3)
-        self.flow.y += 0.1
-        return self.flow.y
-
-    def _column_height(self, kv: KeyValues, width: float) -> float:
-        size = BODY_PT - 0.5
-        return _line_h(size) * bool(kv.caption) + sum(h for *_, h in self._keyvalue_lines(kv, width)[1])
-
-    def column_split(self, blocks: list[Columns]) -> float:
-        """Share of the left column for the side-by-side pairs of a section, the same for all of them.
-
-        The split (35-65 % of the width) that makes the pairs shortest in all: long
-        values wrap less beside short ones, and the columns stay aligned down the page.
-        """
-        room = TEXT_W_IN - 0.25
-        pairs = [b for b in blocks if len(b.blocks) == 2]
-
-        def total(f: float) -> float:
-            return sum(max(self._column_height(b.blocks[0], room * f),
-                           self._column_height(b.blocks[1], room * (1.0 - f))) for b in pairs)
-
-        return min((0.5, 0.45, 0.55, 0.4, 0.6, 0.35, 0.65), key=total) if pairs else 0.5
-
-    def columns(self, block: Columns, split: float = 0.5) -> None:
-        """Key-value lists side by side, kept on one page; two lists split ``split`` : 1 - ``split``."""
-        gap = 0.25
-        n = len(block.blocks)
-        room = TEXT_W_IN - gap * (n - 1)
-        widths = [room * split, room * (1.0 - split)] if n == 2 else [room / n] * n
-        self.flow.ensure(max(self._column_height(kv, w) for kv, w in zip(block.blocks, widths, strict=True))
-                         + 0.1)
-        top, bottom, x = self.flow.y, self.flow.y, MARGIN_X_IN
-        for kv, width in zip(block.blocks, widths, strict=True):
-            self.flow.y = top
-            bottom = max(bottom, self.keyvalues(kv, x, width, breaks=False))
-            x += width + gap
-        self.flow.y = bottom
-
-    def table(self, block: Table) -> None:
-        from ._html import _classify
-
-        self.table_number += 1
-        size = TABLE_PT
-        ncol = block.n_columns
-        pad = CELL_PAD_IN
-        natural = [0.0] * ncol
-        for row in block.rows:
-            for j, cell in enumerate(row):
-                width = self.measure.line_width(cell, size, family=_family(cell))
-                natural[j] = max(natural[j], width + 2 * pad)
-        # single-span header cells set a minimum width; spanned ones widen their last column
-        for row in block.header:
-            j = 0
-            for cell in row:
-                need = self.measure.line_width(cell.text, size, "bold") + 2 * pad
-                if cell.span == 1:
-                    natural[j] = max(natural[j], need)
-                else:
-                    have = sum(natural[j:j + cell.span])
-                    if need > have:
-                        for k in range(j, j + cell.span):
-                            natural[k] += (need - have) / cell.span
-                j += cell.span
-        widths = list(natural)
-        if sum(widths) > TEXT_W_IN:
-            minimum = [self._min_width(block, j, size) for j in range(ncol)]
-            # every column gives up width in proportion to its slack above its minimum, so
-            # no one column is squeezed into a tall stack of short lines
-            slack = [max(0.0, widths[j] - minimum[j]) for j in range(ncol)]
-            cut = min(sum(widths) - TEXT_W_IN, sum(slack))
-            if cut > 0:
-                widths = [widths[j] - cut * slack[j] / sum(slack) for j in range(ncol)]
-        line_h = _line_h(size)
-
-        def cell_lines(text: str, width: float, weight: str = "normal") -> list[str]:
-            return self.measure.wrap(text, width - 2 * pad, size, weight, _family(text))
-
-        header_rows = []
-        for row in block.header:
-            j, cells = 0, []
-            for cell in row:
-                w = sum(widths[j:j + cell.span])
-                cells.append((j, cell.span, cell_lines(cell.text, w, "bold")))
-                j += cell.span
-            header_rows.append((cells, max(len(c[2]) for c in cells) * line_h + 2 * 0.03))
-        body_rows = []
-        for row in block.rows:
-            lines = [cell_lines(c, widths[j]) for j, c in enumerate(row)]
-            body_rows.append((row, lines, max(len(x) for x in lines) * line_h + 2 * 0.025))
-        header_h = sum(h for _, h in header_rows)
-        total_w = sum(widths)
-        x0 = MARGIN_X_IN
-        xs = [x0 + sum(widths[:j]) for j in range(ncol + 1)]
-        caption = f"Table {self.table_number}. {block.caption}"
-        caption_lines = self.paragraph_lines(caption, CAPTION_PT + 0.5, TEXT_W_IN, "bold")
-
-        def start(continued: bool) -> None:
-            flow = self.flow
-            first = body_rows[0][2] if body_rows else 0.0
-            flow.ensure(len(caption_lines) * _line_h(CAPTION_PT + 0.5) + header_h + first + 0.1)
-            text = caption_lines if not continued else [f"Table {self.table_number} (continued)"]
-            self.put_lines(text, CAPTION_PT + 0.5, weight="bold")
-            flow.y += 0.03
-            flow.rect(x0, flow.y, total_w, header_h, "#eef1f5")
-            flow.line(x0, x0 + total_w, flow.y, 0.9, "#222222")
-            for cells, h in header_rows:
-                for j, span, lines in cells:
-                    cx = (xs[j] + xs[j + span]) / 2.0
-                    for i, line in enumerate(lines):
-                        flow.text(cx, flow.y + 0.03 + i * line_h, line, size, weight="bold", ha="center")
-                    if span > 1:
-                        flow.line(xs[j] + 0.04, xs[j + span] - 0.04, flow.y + h - 0.01, 0.4, "#666666")
-                flow.y += h
-            flow.line(x0, x0 + total_w, flow.y, 0.9, "#222222")
-
-        notes_lines = self.paragraph_lines(block.notes, CAPTION_PT - 0.5) if block.notes else []
-        notes_h = len(notes_lines) * _line_h(CAPTION_PT - 0.5) + 0.06
-        whole = (len(caption_lines) * _line_h(CAPTION_PT + 0.5) + header_h
-                 + sum(h for _, _, h in body_rows) + notes_h + 0.2)
-        if whole <= KEEP_WHOLE_TABLE_IN:
-            self.flow.ensure(whole)        # a short table is never split across pages
-        start(False)
-        group = ""          # first-column value of the group a row belongs to (blank = as above)
-        for index, (row, lines, h) in enumerate(body_rows):
-            last = index == len(body_rows) - 1
-            need = h + (notes_h if last else 0.0)
-            if index == len(body_rows) - 2 and index > 1:
-                need += body_rows[-1][2] + notes_h      # the last row never goes alone onto a page
-            if need > self.flow.room() and index > 0:
-                self.flow.line(x0, x0 + total_w, self.flow.y, 0.9, "#222222")
-                self.flow.new_page()
-                start(True)
-                if row[0] == "" and group:
-                    # a group continued on a new page gets its label again
-                    row = (group, *row[1:])
-                    lines = [cell_lines(group, widths[0]), *lines[1:]]
-                    h = max(h, len(lines[0]) * line_h + 2 * 0.025)
-            if row[0]:
-                group = row[0]
-            y = self.flow.y + 0.025
-            for j, cell_text in enumerate(row):
-                numeric = _classify(cell_text) == "num"
-                for i, line in enumerate(lines[j]):
-                    if numeric:
-                        self.flow.text(xs[j + 1] - pad, y + i * line_h, line, size, ha="right")
-                    else:
-                        self.flow.text(xs[j] + pad, y + i * line_h, line, size, family=_family(cell_text))
-            self.flow.y += h
-            self.flow.line(x0, x0 + total_w, self.flow.y, 0.3)
-        self.flow.line(x0, x0 + total_w, self.flow.y, 0.9, "#222222")
-        self.flow.y += 0.06
-        if notes_lines:
-            self.put_lines(notes_lines, CAPTION_PT - 0.5, color=MUTED)
-        self.flow.y += 0.14
-
-    def _min_width(self, block: Table, column: int, size: float) -> float:
-        """Narrowest a column may get: its longest header word, numbers unbroken, text words."""
-        from ._html import _classify
-
-        words = [w for row in block.header for cell in self._single_cells(row, column)
-                 for w in cell.text.split()]
-        need = max((self.measure.width(w, size, "bold") for w in words), default=0.0)
-        for row in block.rows:
-            text = row[column]
-            if _classify(text) in ("num", "hash"):         # numbers and checksums never wrap
-                need = max(need, self.measure.line_width(text, size, family=_family(text)))
-            else:
-                need = max(need, min(1.2, max(self.measure.width(w, size) for w in text.split(" "))))
-        return need + 2 * CELL_PAD_IN
-
-    @staticmethod
-    def _single_cells(row, column: int) -> list:
-        out, j = [], 0
-        for cell in row:
-            if j == column and cell.span == 1:
-                out.append(cell)
-            j += cell.span
-        return out
-
-    def figure(self, block: Figure) -> None:
-        self.figure_number += 1
-        w = min(block.size_in[0], TEXT_W_IN)
-        h = block.size_in[1] * w / block.size_in[0]
-        caption = f"Figure {self.figure_number}. {block.caption}"
-        lines = self.paragraph_lines(caption, CAPTION_PT)
-        self.flow.ensure(h + len(lines) * _line_h(CAPTION_PT) + 0.1)
-        x = MARGIN_X_IN + (TEXT_W_IN - w) / 2.0
-        self.flow.figure(block, x, self.flow.y, w, h)
-        self.flow.y += h + 0.04
-        self.put_lines(lines, CAPTION_PT, color=MUTED)
-        self.flow.y += 0.16
-
-    def run(self) -> list[_Page]:
-        """Lay every section out; ``self.starts`` gets (heading, page index) per section."""
-        self.starts: list[tuple[str, int]] = []
-        toc_page: _Page | None = None
-        for index, section in enumerate(self.report.sections):
-            heading = self.report.heading(section)
-            if index == 0 and section.key == "certificate":
-                self.title(heading)
-            elif section.key == "certificate-continued" and toc_page is None:
-                # page 2: the certificate's limits beyond page 1, before the contents (page 1 says
-                # so; a certificate that already ran onto page 2 continues there)
-                if len(self.flow.pages) == 1:
-                    self.flow.new_page()
-                else:
-                    self.flow.y += 0.2
-                self.title(heading)
-            else:
-                if toc_page is None:
-                    # page 2: the contents, filled in below once every section has its page
-                    self.flow.new_page()
-                    toc_page = self.flow.pages[-1]
-                    self.starts.append(("Contents", len(self.flow.pages) - 1))
-                    self.flow.new_page()
-                elif section.appendix and self.flow.y > MARGIN_TOP_IN + 1e-6:
-                    self.flow.new_page()
-                first = self.estimate(section.blocks[0]) if section.blocks else 0.3
-                self.heading(heading, first)
-            self.starts.append((heading, len(self.flow.pages) - 1))
-            split = self.column_split([b for b in section.blocks if isinstance(b, Columns)])
-            for block in section.blocks:
-                if isinstance(block, Paragraph):
-                    self.paragraph(block)
-                elif isinstance(block, KeyValues):
-                    self.keyvalues(block)
-                elif isinstance(block, Columns):
-                    self.columns(block, split)
-                elif isinstance(block, Table):
-                    self.table(block)
-                elif isinstance(block, Figure):
-                    self.figure(block)
-        if toc_page is not None:
-            self.contents(toc_page, [(text, page + 1) for text, page in self.starts])
-        return self.flow.pages
-
-
-_FONT_FILES: dict[tuple[str, bool, bool], str] = {
-    ("DejaVu Sans", False, False): "DejaVuSans.ttf",
-    ("DejaVu Sans", True, False): "DejaVuSans-Bold.ttf",
-    ("DejaVu Sans", False, True): "DejaVuSans-Oblique.ttf",
-    ("DejaVu Sans", True, True): "DejaVuSans-BoldOblique.ttf",
-    ("DejaVu Sans Mono", False, False): "DejaVuSansMono.ttf",
-    ("DejaVu Sans Mono", True, False): "DejaVuSansMono-Bold.ttf",
-    ("DejaVu Sans Mono", False, True): "DejaVuSansMono-Oblique.ttf",
-    ("DejaVu Sans Mono", True, True): "DejaVuSansMono-BoldOblique.ttf",
-}
-_REGISTERED: set[str] = set()
-
-
-def _font_name(family: str | None, weight: str, style: str) -> str:
-    """Return the reportlab name of a page-text font (registered on first use).
-
-    The faces are the DejaVu TrueType files shipped with matplotlib: the figures'
-    font, so page text and figure labels match.
-    """
-    key = (family or STYLE["font.family"], weight == "bold", style in ("italic", "oblique"))
-    file_name = _FONT_FILES[key]
-    name = file_name.removesuffix(".ttf")
-    if name not in _REGISTERED:
-        import matplotlib
-        from reportlab.pdfbase import pdfmetrics
-        from reportlab.pdfbase.ttfonts import TTFont
-
-        path = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / file_name
-        pdfmetrics.registerFont(TTFont(name, str(path)))
-        _REGISTERED.add(name)
-    return name
-
-
-def _ascent_em(font_name: str) -> float:
-    """Font ascender in em: the baseline of one line of top-aligned text lies this far below its top."""
-    from reportlab.pdfbase import pdfmetrics
-
-    return pdfmetrics.getFont(font_name).face.ascent / 1000.0
-
-
-class _PageText:
-    """Every line of a page's own text (not the figures'), for the text layer.
-
-    Each string is placed as top-aligned text: its baseline one font ascender
-    below the top, right and centred alignment from the same widths the layout
-    measured.
-    """
-
-    def __init__(self, measure: _Measure) -> None:
-        self.measure = measure
-        self.items: list[tuple[float, float, str, str, float, str]] = []
-
-    def add(self, op: dict[str, Any]) -> None:
-        weight, size = op.get("weight", "normal"), op["size"]
-        font = _font_name(op.get("family"), weight, op.get("style", "normal"))
-        x_in = op["x"]
-        ha = op.get("ha", "left")
-        if ha != "left":
-            width = self.measure.width(op["s"], size, weight, op.get("family"))
-            x_in -= width if ha == "right" else width / 2.0
-        baseline_in = op["y"] + _ascent_em(font) * size / 72.0
-        self.items.append((x_in, baseline_in, op["s"], font, size, op.get("color") or "#1a1a1a"))
-
-
-def _write_text_layer(pages: list[list[tuple[float, float, str, str, float, str]]], path: str) -> None:
-    """Write the text of ``pages`` (one list of placed strings per page) as a PDF of A4 pages."""
-    from reportlab.pdfgen.canvas import Canvas as TextCanvas
-
-    body = _font_name(None, "normal", "normal")          # not reportlab's default, Helvetica (not embedded)
-    canvas = TextCanvas(path, pagesize=(PAGE_W_IN * 72.0, PAGE_H_IN * 72.0), pageCompression=1,
-                        invariant=1, initialFontName=body, initialFontSize=BODY_PT)
-    for items in pages:
-        current: tuple[str, float] | None = None
-        color = None
-        for x_in, baseline_in, text, font, size, fill in items:
-            if (font, size) != current:
-                canvas.setFont(font, size)
-                current = (font, size)
-            if fill != color:
-                canvas.setFillColor(fill)
-                color = fill
-            canvas.drawString(x_in * 72.0, (PAGE_H_IN - baseline_in) * 72.0, text)
-        canvas.showPage()
-    canvas.save()
-
-
-def _text_layer_path(part: str | Path) -> Path:
-    return Path(str(part) + ".text.pdf")
-
-
-def _overlay_text(writer, page, text_page, name: str) -> None:
-    """Draw ``text_page`` over ``page`` (a page of ``writer``) as the form XObject ``name``.
-
-    The figure layer's content is kept as it is (wrapped in q/Q so the text starts
-    from the default graphics state); nothing is parsed or re-encoded.
-    """
-    from pypdf.generic import (
-        ArrayObject,
-        DecodedStreamObject,
-        NameObject,
-        RectangleObject,
-    )
-
-    def stream(data: bytes):
-        obj = DecodedStreamObject()
-        obj.set_data(data)
-        return obj
-
-    contents = text_page["/Contents"].get_object()
-    parts = contents if isinstance(contents, ArrayObject) else [contents]
-    form = stream(b"\n".join(part.get_object().get_data() for part in parts))
-    form.update({
-        NameObject("/Type"): NameObject("/XObject"),
-        NameObject("/Subtype"): NameObject("/Form"),
-        NameObject("/BBox"): RectangleObject(text_page.mediabox),
-        NameObject("/Resources"): text_page["/Resources"].get_object().clone(writer),
-    })
-    form_ref = writer._add_object(form.flate_encode())
-    resources = page["/Resources"].get_object()
-    xobjects = resources.get("/XObject")
-    if xobjects is None:
-        from pypdf.generic import DictionaryObject
-
-        xobjects = DictionaryObject()
-        resources[NameObject("/XObject")] = xobjects
-    xobjects.get_object()[NameObject(name)] = form_ref
-    figure_layer = page["/Contents"].get_object()
-    figure_parts = (list(figure_layer) if isinstance(figure_layer, ArrayObject)
-                    else [page.raw_get("/Contents")])
-    page[NameObject("/Contents")] = ArrayObject([
-        writer._add_object(stream(b"q\n")),
-        *figure_parts,
-        writer._add_object(stream(f"\nQ q {name} Do Q\n".encode("ascii"))),
-    ])
-
-
-def _draw_page(fig, page: _Page, number: int, total: int, report: Report,
-               layouts: dict[str, dict[str, float]], measure: _Measure) -> tuple[list, _PageText]:
+def _draw_page(fig, page: Page, number: int, total: int, report: Report,
+               layouts: dict[str, dict[str, float]], measure: Measure) -> tuple[list, PageText]:
     """Draw a page's figures, rules and shading on ``fig``; return them and the page's text."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
@@ -676,7 +56,7 @@ def _draw_page(fig, page: _Page, number: int, total: int, report: Report,
     def fy(y: float) -> float:
         return 1.0 - y / PAGE_H_IN
 
-    page_text = _PageText(measure)
+    page_text = PageText(measure)
     drawn: list[tuple[Figure, dict[str, Any], list, bool]] = []
     for kind, op in page.ops:
         if kind == "text":
@@ -740,8 +120,6 @@ def _draw_watermark(fig) -> None:
 
 def _svg_of_slot(fig, op: dict[str, Any], artists: list) -> str:
     """SVG of one report figure drawn on a page: its slot, with the rest of the page hidden."""
-    import io
-
     from matplotlib.transforms import Bbox
 
     mine = {id(a) for a in artists} | {id(fig.patch)}
@@ -760,12 +138,12 @@ def _svg_of_slot(fig, op: dict[str, Any], artists: list) -> str:
     return compact_svg(text[text.index("<svg"):])
 
 
-def _page_cost(page: _Page) -> float:
+def _page_cost(page: Page) -> float:
     """Relative drawing time of a page: its text ~0.3, each figure ~1.5 (measured on the demo report)."""
     return 0.3 + 1.5 * sum(1 for kind, _ in page.ops if kind == "figure")
 
 
-def _split_at(pages: list[_Page]) -> int:
+def _split_at(pages: list[Page]) -> int:
     """Index of the first page the second process draws.
 
     This process takes somewhat less than half the drawing: it also reads the
@@ -781,7 +159,7 @@ def _split_at(pages: list[_Page]) -> int:
     return len(pages) - 1
 
 
-def _render_pages(report: Report, pages: list[_Page], first: int, total: int,
+def _render_pages(report: Report, pages: list[Page], first: int, total: int,
                   layouts: dict[str, dict[str, float]], path: str, svgs: dict[str, str] | None,
                   progress: Callable[[int, int], None] | None = None) -> dict[str, str] | None:
     """Draw ``pages`` (numbered from ``first`` of ``total``) into the PDF file ``path``.
@@ -795,7 +173,7 @@ def _render_pages(report: Report, pages: list[_Page], first: int, total: int,
     from matplotlib.backends.backend_pdf import PdfPages
     from matplotlib.figure import Figure as MplFigure
 
-    measure = _Measure()
+    measure = Measure()
     metadata = {"Title": report.title, "Creator": f"metro {software_version()}",
                 "Subject": report.subtitle}
     texts = []
@@ -811,7 +189,7 @@ def _render_pages(report: Report, pages: list[_Page], first: int, total: int,
             pdf.savefig(fig, dpi=RASTER_DPI)
             if progress is not None:
                 progress(number, total)
-    _write_text_layer(texts, str(_text_layer_path(path)))
+    write_text_layer(texts, str(text_layer_path(path)))
     return svgs
 
 
@@ -823,8 +201,6 @@ def _two_processes() -> bool:
     start-up and the fonts are subset twice), and not inside a daemonic worker (a
     process pool's), which may not start children.
     """
-    import multiprocessing
-
     cpus = os.cpu_count() or 1
     if cpus < 2 or multiprocessing.current_process().daemon:
         return False
@@ -866,10 +242,6 @@ def render_pdf(report: Report, path: str | Path,
     -------
     Path
     """
-    import contextlib
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     import matplotlib as mpl
 
     if parallel is None:
@@ -883,18 +255,18 @@ def render_pdf(report: Report, path: str | Path,
             pool = stack.enter_context(ProcessPoolExecutor(1, mp_context=spawn))
             pool.submit(_warm_up)
         with mpl.rc_context(STYLE):
-            layout = _Layout(report)
+            layout = Layout(report)
             pages = layout.run()
         total = len(pages)
         tmp = stack.enter_context(atomic_path(path))
-        stack.enter_context(_removed_after(_text_layer_path(tmp)))
+        stack.enter_context(_removed_after(text_layer_path(tmp)))
         if pool is None or total < 4:
             _render_pages(report, pages, 1, total, layouts or {}, str(tmp), svgs, progress)
             _add_outline(tmp, [tmp], layout.starts)
             return Path(path)
         split = _split_at(pages)
         tail = stack.enter_context(_removed_after(Path(str(tmp) + ".tail.pdf")))
-        stack.enter_context(_removed_after(_text_layer_path(tail)))
+        stack.enter_context(_removed_after(text_layer_path(tail)))
         # on an error here the second process may still be writing its part: wait for it
         # before the parts are removed (the stack unwinds in reverse order)
         stack.callback(pool.shutdown, wait=True, cancel_futures=True)
@@ -936,10 +308,10 @@ def _add_outline(path: Path, parts: list[Path], starts: list[tuple[str, int]]) -
     writer = pypdf.PdfWriter(clone_from=str(parts[0]))
     for part in parts[1:]:
         writer.append(str(part))
-    text_pages = [page for part in parts for page in pypdf.PdfReader(_text_layer_path(part)).pages]
+    text_pages = [page for part in parts for page in pypdf.PdfReader(text_layer_path(part)).pages]
     # strict: a figure page without its text page (or the reverse) is an error, never a shift
     for number, (page, text_page) in enumerate(zip(writer.pages, text_pages, strict=True), start=1):
-        _overlay_text(writer, page, text_page, f"/MetroText{number}")
+        overlay_text(writer, page, text_page, f"/MetroText{number}")
     for text, page in starts:
         writer.add_outline_item(title=text, page_number=page)
     writer.page_mode = "/UseOutlines"

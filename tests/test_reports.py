@@ -283,9 +283,9 @@ def test_html_and_pdf_hold_the_same_numbers(tmp_path):
                 if re.fullmatch(r"-?\d+\.\d+", cell):
                     assert cell in pdf_tokens
                     assert cell in html_tokens
-    from metro.reports._pdf import _Layout
+    from metro.reports._pdf_layout import Layout
 
-    expected_pages = len(_Layout(report).run())
+    expected_pages = len(Layout(report).run())
     assert _pdf_pages_rendered(pdf_path, tmp_path / "png") == expected_pages
     assert f"page {expected_pages} of {expected_pages}" in pdf_text
     for section in report.sections:
