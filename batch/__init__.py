@@ -11,21 +11,18 @@ from ._demo import SAMPLE_MANIFEST, DemoResult, run_demo
 from ._digest import TIME_ATTRS, campaign_differences, campaign_digest, campaign_items
 from ._exceptions import BatchError, CampaignInterrupted
 from ._executors import EXECUTORS, DaskExecutor, LocalExecutor, default_jobs, make_executor
-from ._manifest import (
-    ROLES,
+from ._manifest import CampaignInfo, InstrumentSpec, Manifest
+from ._plan import (
     STEPS,
-    CampaignInfo,
+    CalibrationPlan,
     CompensationPlan,
-    InstrumentSpec,
-    Manifest,
     ModelPlan,
     PosePlan,
     ProcessingPlan,
     RefinementPlan,
-    RefinementSpec,
     ReportPlan,
-    RunSpec,
 )
+from ._run_spec import ROLES, RefinementSpec, RunSpec
 from ._runner import CampaignResult, RunSummary, StepOutcome, format_summary, run_campaign
 from ._state import StepState, sha256_json
 
@@ -39,6 +36,7 @@ __all__ = [
     "CampaignInterrupted",
     "CampaignInfo",
     "CampaignResult",
+    "CalibrationPlan",
     "CompensationPlan",
     "DaskExecutor",
     "DemoResult",

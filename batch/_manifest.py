@@ -10,108 +10,24 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import tomllib
 
-from metro import reports
+from metro import metrology, reports, workflows
 from metro.metrology import InstrumentModel, PoseOptions
-from metro.models import TrainingOptions
 
 from ._exceptions import BatchError
+from ._plan import ProcessingPlan, parse_plan
+from ._run_spec import RUN_NAME, RunSpec, parse_run
+from ._toml_table import TomlTable
 
 MANIFEST_SCHEMA = "metro-campaign-manifest"
 MANIFEST_VERSION = 1
 
-ROLES: tuple[str, ...] = ("train", "test", "compensate")
-STEPS: tuple[str, ...] = ("ingest", "pose", "calibrate", "train", "evaluate", "compensate", "refine",
-                          "report")
-UNCERTAINTY_METHODS: tuple[str, ...] = ("linear", "mc", "none")
 INTERPRETATIONS: tuple[str, ...] = ("standard", "bound")
-_RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-_ALIGN = re.compile(r"^(shared-clock|xcorr|offset=[-+]?[0-9.]+(e[-+]?[0-9]+)?)$")
-
-
-class _Table:
-    """A TOML table being validated: remembers its key path and rejects unknown keys."""
-
-    def __init__(self, source: Path, key: str, value: object) -> None:
-        self.source = source
-        self.key = key
-        if not isinstance(value, dict):
-            self.fail(f"expected a table, got {type(value).__name__}")
-        self.values: dict[str, Any] = dict(value)
-        self.seen: set[str] = set()
-
-    def where(self, name: str | None = None) -> str:
-        if name is None:
-            return self.key or "(top level)"
-        return f"{self.key}.{name}" if self.key else name
-
-    def fail(self, message: str, name: str | None = None) -> None:
-        raise BatchError(f"{self.source}: {self.where(name)}: {message}")
-
-    def get(self, name: str, kind: type | tuple[type, ...], default: object = None,
-            required: bool = False) -> Any:
-        self.seen.add(name)
-        if name not in self.values:
-            if required:
-                self.fail("missing (required)", name)
-            return default
-        value = self.values[name]
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if isinstance(value, bool) and kind is not bool and bool not in (
-                kind if isinstance(kind, tuple) else (kind,)):
-            self.fail(f"expected {_kind_name(kind)}, got a boolean", name)
-        if not isinstance(value, kind):
-            self.fail(f"expected {_kind_name(kind)}, got {type(value).__name__}", name)
-        return value
-
-    def choice(self, name: str, choices: tuple[str, ...], default: str | None = None,
-               required: bool = False) -> str | None:
-        value = self.get(name, str, default, required)
-        if value is not None and value not in choices:
-            self.fail(f"expected one of {', '.join(choices)}, got {value!r}", name)
-        return value
-
-    def table(self, name: str, required: bool = False) -> _Table:
-        value = self.get(name, dict, {}, required)
-        return _Table(self.source, self.where(name), value)
-
-    def path(self, name: str, base: Path, required: bool = False) -> Path | None:
-        value = self.get(name, str, None, required)
-        if value is None:
-            return None
-        if not value.strip():
-            self.fail("empty path", name)
-        return (base / value).resolve() if not Path(value).is_absolute() else Path(value)
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.values) - self.seen)
-        if unknown:
-            self.fail(f"unknown key(s) {', '.join(unknown)}", unknown[0] if len(unknown) == 1 else None)
-
-
-def _kind_name(kind: type | tuple[type, ...]) -> str:
-    names = {str: "a string", int: "an integer", float: "a number", bool: "true or false",
-             dict: "a table", list: "an array"}
-    kinds = kind if isinstance(kind, tuple) else (kind,)
-    return " or ".join(names.get(k, k.__name__) for k in kinds)
-
-
-def _plain(value: object) -> object:
-    """Make a TOML value JSON-serialisable (TOML dates become ISO strings)."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, str | int | float | bool) or value is None:
-        return value
-    return str(value)
 
 
 @dataclass(frozen=True)
@@ -162,224 +78,6 @@ class InstrumentSpec:
         return {"instrument": self.name, "constant_mm": self.constant_mm,
                 "per_metre_mm": self.per_metre_mm, "interpretation": self.interpretation,
                 "use_export_sigmas": self.use_export_sigmas}
-
-
-@dataclass(frozen=True)
-class RefinementSpec:
-    """A run that executed iteration ``iteration`` of an iterative-learning loop.
-
-    Attributes
-    ----------
-    desired : Path
-        The desired trajectory CSV (iteration 0 is this trajectory itself).
-    iteration : int
-        Iteration of the command the run executed (its ``commands``), >= 0.
-    name : str
-        Name of the loop (``/refinement/<name>`` in the campaign); default: the desired
-        file's stem.
-    """
-
-    desired: Path
-    iteration: int
-    name: str
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One measured run of the campaign.
-
-    Attributes
-    ----------
-    name : str
-        Run name (the group name in the campaign HDF5).
-    files : tuple of Path
-        Export files (or one folder of per-epoch files).
-    roles : tuple of str
-        Any of ``train``, ``test``, ``compensate``; empty: ingested and posed only.
-    format : str or None
-        Reader name; ``None`` = auto-detect.
-    format_options : dict
-        Reader options (``units``, ``columns``, ``rate_hz`` ...).
-    commands : Path or None
-        Commanded trajectory (pose CSV).
-    truth : Path or None
-        Ground-truth poses (pose CSV) of a simulated run.
-    trajectory : dict
-        Description of the commanded motion (``kind``, ``amplitude_mm``, ``frequency_hz`` ...),
-        stored as run attributes.
-    options : dict
-        Per-run processing options: ``align`` (``shared-clock`` | ``xcorr`` | ``offset=S``).
-    compensated_from : str or None
-        This run executed a compensated command of the named run: its ``commands`` are
-        that run's desired trajectory, so its error is the accuracy achieved after
-        compensation.
-    compensation_method : str or None
-        The compensator that made the command (with ``compensated_from``).
-    refinement : RefinementSpec or None
-        This run executed an iteration of a refinement loop (``[runs.refinement]``); its
-        ``commands`` are the command executed, scored against ``refinement.desired``.
-    platform_body : str or None
-        The export holds the instrument's body poses (a 6-DoF export): this body's pose
-        is the run's measured pose, as ``metro ingest`` takes it; no targets are fitted.
-    base_body : str or None
-        With ``platform_body``: the body fixed to the base, so the poses are
-        ``platform2base`` (else ``platform2instrument``).
-    """
-
-    name: str
-    files: tuple[Path, ...]
-    roles: tuple[str, ...] = ()
-    format: str | None = None
-    format_options: dict[str, Any] = field(default_factory=dict)
-    commands: Path | None = None
-    truth: Path | None = None
-    trajectory: dict[str, Any] = field(default_factory=dict)
-    options: dict[str, Any] = field(default_factory=dict)
-    compensated_from: str | None = None
-    compensation_method: str | None = None
-    refinement: RefinementSpec | None = None
-    platform_body: str | None = None
-    base_body: str | None = None
-
-    def has_role(self, role: str) -> bool:
-        """Return whether the run plays ``role``."""
-        return role in self.roles
-
-    @property
-    def align(self) -> str:
-        """Clock alignment of commands and measurement (default ``shared-clock``)."""
-        return str(self.options.get("align", "shared-clock"))
-
-
-@dataclass(frozen=True)
-class PosePlan:
-    """How poses are derived: uncertainty method, residual gate, Monte Carlo size.
-
-    Attributes
-    ----------
-    uncertainty : str
-        ``linear`` (first order), ``mc`` (Monte Carlo) or ``none``.
-    gate_k : float
-        Residual gate: flag a frame with a target beyond ``gate_k`` sigma.
-    mc_samples : int
-        Monte Carlo draws per frame when ``uncertainty = "mc"``.
-    seed : int
-        Seed of the Monte Carlo draws.
-    """
-
-    # the defaults are metrology.PoseOptions' (one source for the CLI, manifests and the API)
-    uncertainty: str = PoseOptions.uncertainty
-    gate_k: float = PoseOptions.gate_k
-    mc_samples: int = PoseOptions.mc_samples
-    seed: int = PoseOptions.seed
-
-
-@dataclass(frozen=True)
-class ModelPlan:
-    """Which error model to train on the ``train`` runs.
-
-    Attributes
-    ----------
-    kind : str
-        Model name as ``metro train --model`` knows it (``linear``, ``cnn-gru`` ...).
-    seed : int
-        Training seed.
-    options : dict
-        Extra configuration passed to the trainer (epochs, window ...).
-    """
-
-    kind: str = TrainingOptions.kind
-    seed: int = TrainingOptions.seed
-    options: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class CalibrationPlan:
-    """Kinematic calibration of the 42 geometric parameters from the ``train`` runs.
-
-    Attributes
-    ----------
-    options : dict
-        ``kinematics.CalibrationConfig`` fields (``rcond``, ``leg_sigma_mm`` ...).
-    validate : bool
-        Validate the calibrated robot on the ``test`` runs.
-    """
-
-    options: dict[str, Any] = field(default_factory=dict)
-    validate: bool = True
-
-
-@dataclass(frozen=True)
-class CompensationPlan:
-    """Which compensators to apply to the ``compensate`` runs' commanded trajectories.
-
-    Attributes
-    ----------
-    methods : tuple of str
-        Compensator names (``dual-loop``, ``iterative`` ...).
-    options : dict
-        Extra options passed to the compensator.
-    """
-
-    methods: tuple[str, ...] = ("dual-loop",)
-    options: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class RefinementPlan:
-    """How the next command of each refinement loop is computed (``metro refine``).
-
-    Attributes
-    ----------
-    gain : float
-        Learning gain (0 < gain <= 1 never amplifies the measured error).
-    """
-
-    gain: float = 1.0
-
-
-@dataclass(frozen=True)
-class ReportPlan:
-    """The campaign report.
-
-    Attributes
-    ----------
-    title : str or None
-        Report title (``None``: ``"Test report: <campaign>"``, as ``metro report`` writes).
-    formats : tuple of str
-        ``html`` and/or ``pdf``.
-    """
-
-    title: str | None = reports.ReportSettings.title
-    formats: tuple[str, ...] = reports.ReportSettings.formats
-
-
-@dataclass(frozen=True)
-class ProcessingPlan:
-    """What the runner does after ingest and pose.
-
-    Attributes
-    ----------
-    steps : tuple of str
-        The steps to run, in pipeline order (default: all).
-    pose : PosePlan
-    calibration : CalibrationPlan or None
-        ``None``: no kinematic calibration (and no ``calibrated`` compensation).
-    model : ModelPlan or None
-        ``None``: no model is trained (and nothing is evaluated or compensated).
-    compensation : CompensationPlan or None
-    refinement : RefinementPlan
-        Settings of the ``refine`` step (runs only for runs with ``[runs.refinement]``).
-    report : ReportPlan or None
-    """
-
-    steps: tuple[str, ...] = STEPS
-    pose: PosePlan = field(default_factory=PosePlan)
-    calibration: CalibrationPlan | None = None
-    model: ModelPlan | None = None
-    compensation: CompensationPlan | None = None
-    report: ReportPlan | None = None
-    refinement: RefinementPlan = field(default_factory=RefinementPlan)
 
 
 @dataclass(frozen=True)
@@ -470,7 +168,7 @@ class Manifest:
         """
         path = Path(path).resolve()
         base = path.parent
-        top = _Table(path, "", doc)
+        top = TomlTable(path, "", doc)
         schema = top.get("schema", str, MANIFEST_SCHEMA)
         if schema != MANIFEST_SCHEMA:
             top.fail(f"expected {MANIFEST_SCHEMA!r}, got {schema!r}", "schema")
@@ -478,104 +176,23 @@ class Manifest:
         if version != MANIFEST_VERSION:
             top.fail(f"unsupported manifest version {version} (this metro reads version "
                      f"{MANIFEST_VERSION})", "version")
-
-        info_t = top.table("campaign", required=True)
-        info = CampaignInfo(
-            name=info_t.get("name", str, required=True),
-            operator=info_t.get("operator", str, ""),
-            lab=info_t.get("lab", str, ""),
-            description=info_t.get("description", str, ""),
-            date=str(info_t.get("date", (str, object), "")),
-        )
-        if not info.name.strip():
-            info_t.fail("empty", "name")
-        if not _RUN_NAME.fullmatch(info.name):  # the default output folder is out/<name>: a name, not a path
-            info_t.fail(f"invalid campaign name {info.name!r} (a name, not a path: letters, digits, '_', "
-                        f"'.', '-'; no leading punctuation)", "name")
-        info_t.finish()
-
+        info = _campaign_info(top.table("campaign", required=True))
         robot_t = top.table("robot")
         robot = robot_t.path("file", base)
         robot_t.finish()
         layout_t = top.table("layout")
         layout = layout_t.path("file", base)
         layout_t.finish()
-
-        inst_t = top.table("instrument")
-        unc_t = inst_t.table("uncertainty")
-        instrument = InstrumentSpec(
-            name=inst_t.get("name", str, InstrumentSpec.name),
-            constant_mm=unc_t.get("constant_mm", float, InstrumentSpec.constant_mm),
-            per_metre_mm=unc_t.get("per_metre_mm", float, InstrumentSpec.per_metre_mm),
-            interpretation=unc_t.choice("interpretation", INTERPRETATIONS, InstrumentSpec.interpretation),
-            use_export_sigmas=unc_t.get("use_export_sigmas", bool, InstrumentSpec.use_export_sigmas),
-        )
-        for name in ("constant_mm", "per_metre_mm"):
-            if not getattr(instrument, name) >= 0.0:
-                unc_t.fail("must be a non-negative number", name)
-        unc_t.finish()
-        inst_t.finish()
-
+        instrument = _instrument(top.table("instrument"))
         certificate = _certificate(top.table("certificate"))
         specification = _specification(top.table("specification"), path)
-
-        defaults_t = top.table("defaults")
-        defaults = {
-            "format": defaults_t.get("format", str),
-            "format_options": defaults_t.get("format_options", dict, {}),
-            "options": defaults_t.get("options", dict, {}),
-        }
-        defaults_t.finish()
-
-        plan = _plan(top.table("plan"))
-
-        raw_runs = top.get("runs", list, required=True)
-        if not raw_runs:
-            top.fail("no runs listed (add [[runs]] tables)", "runs")
-        runs = tuple(_run(_Table(path, f"runs[{i}]", item), base, defaults)
-                     for i, item in enumerate(raw_runs))
-        seen: dict[str, int] = {}
-        for i, run in enumerate(runs):
-            if run.name in seen:
-                raise BatchError(f"{path}: runs[{i}].name: duplicate run name {run.name!r} "
-                                    f"(also runs[{seen[run.name]}])")
-            seen[run.name] = i
-        for i, run in enumerate(runs):
-            source = run.compensated_from
-            if source is not None and (source not in seen or source == run.name):
-                raise BatchError(f"{path}: runs[{i}].compensated_from: {source!r} is not another "
-                                    f"run of this manifest")
+        defaults = _run_defaults(top.table("defaults"))
+        plan = parse_plan(top.table("plan"))
+        runs = _runs(top, base, defaults)
         if not any(r.refinement is not None for r in runs):  # no loop declared: nothing to refine
             plan = dataclasses.replace(plan, steps=tuple(s for s in plan.steps if s != "refine"))
-        loops: dict[tuple[str, int], int] = {}
-        for i, run in enumerate(runs):
-            ref = run.refinement
-            if ref is None:
-                continue
-            key = (ref.name, ref.iteration)
-            if key in loops:
-                raise BatchError(f"{path}: runs[{i}].refinement: iteration {ref.iteration} of "
-                                    f"{ref.name!r} is also declared by runs[{loops[key]}]")
-            loops[key] = i
-        for i, run in enumerate(runs):
-            ref = run.refinement
-            if ref is not None and any(r.refinement is not None and r.refinement.name == ref.name
-                                       and r.refinement.desired != ref.desired for r in runs):
-                raise BatchError(f"{path}: runs[{i}].refinement.desired: loop {ref.name!r} is declared "
-                                    "with different desired trajectories")
         top.finish()
-
-        if plan.calibration is not None:
-            if robot is None:
-                raise BatchError(f"{path}: plan.calibration: needs robot.file (the nominal robot "
-                                    f"to calibrate)")
-            if not any(r.has_role("train") for r in runs):
-                raise BatchError(f"{path}: plan.calibration: no run has role 'train' (the runs "
-                                    f"the calibration identifies from)")
-        wants_model = plan.model is not None and "train" in plan.steps
-        if wants_model and not any(r.has_role("train") for r in runs):
-            raise BatchError(f"{path}: runs: plan.model is set but no run has role 'train' "
-                                f"(set role = \"train\" on some runs, or remove [plan.model])")
+        _check_plan_inputs(path, plan, robot, runs)
         return cls(path=path, campaign=info, robot=robot, layout=layout,
                    instrument=instrument, runs=runs, plan=plan, certificate=certificate,
                    specification=specification)
@@ -641,10 +258,8 @@ class Manifest:
         }
 
 
-def _certificate(table: _Table) -> dict[str, Any]:
+def _certificate(table: TomlTable) -> dict[str, Any]:
     """``[certificate]``: checked like ``metro annotate``'s options."""
-    from metro import metrology, workflows
-
     for name in table.values:
         table.seen.add(name)
         if workflows.RENAMED_FIELDS.get(name, name) not in workflows.ANNOTATION_FIELDS:
@@ -656,10 +271,8 @@ def _certificate(table: _Table) -> dict[str, Any]:
     return {}
 
 
-def _specification(table: _Table, path: Path) -> dict[str, Any]:
+def _specification(table: TomlTable, path: Path) -> dict[str, Any]:
     """``[specification]``: limits checked by ``reports.Specification``."""
-    from metro import reports
-
     table.seen.update(table.values)
     if not table.values:
         return {}
@@ -670,189 +283,107 @@ def _specification(table: _Table, path: Path) -> dict[str, Any]:
     return {**spec.limits, "decision_rule": spec.rule}
 
 
-def _run(table: _Table, base: Path, defaults: dict[str, Any]) -> RunSpec:
-    name = table.get("name", str, required=True)
-    if not _RUN_NAME.fullmatch(name):  # fullmatch: '$' would let a trailing newline through
-        table.fail(f"invalid run name {name!r} (letters, digits, '_', '.', '-'; no leading "
-                   f"punctuation)", "name")
-    raw_files = table.get("files", (list, str), required=True)
-    if isinstance(raw_files, str):
-        raw_files = [raw_files]
-    if not raw_files:
-        table.fail("empty list of export files", "files")
-    files = []
-    for j, item in enumerate(raw_files):
-        if not isinstance(item, str) or not item.strip():
-            table.fail("expected a non-empty path string", f"files[{j}]")
-        files.append((base / item).resolve() if not Path(item).is_absolute() else Path(item))
-    raw_roles = table.get("role", (str, list), [])
-    roles = [raw_roles] if isinstance(raw_roles, str) else list(raw_roles)
-    for role in roles:
-        if role not in ROLES:
-            table.fail(f"expected one of {', '.join(ROLES)}, got {role!r}", "role")
-    if "train" in roles and "test" in roles:
-        table.fail("a run cannot be both 'train' and 'test' (the split is by run)", "role")
-    fmt = table.get("format", str, defaults["format"])
-    format_options = {**defaults["format_options"], **table.get("format_options", dict, {})}
-    options = {**defaults["options"], **table.get("options", dict, {})}
-    unknown = sorted(set(options) - {"align"})
-    if unknown:
-        table.fail(f"unknown option(s) {', '.join(unknown)} (known: align)", "options")
-    align = str(options.get("align", "shared-clock"))
-    if not _ALIGN.match(align):
-        table.fail(f"expected shared-clock, xcorr or offset=SECONDS, got {align!r}",
-                   "options.align")
-    trajectory = table.get("trajectory", dict, {})
-    compensated_from = table.get("compensated_from", str)
-    compensation_method = table.get("compensation_method", str)
-    if compensation_method is not None and compensated_from is None:
-        table.fail("needs compensated_from (the run whose command was compensated)",
-                   "compensation_method")
-    if compensated_from is not None and "train" in roles:
-        table.fail("a run measured with a compensated command cannot train the model", "role")
-    refinement = None
-    if "refinement" in table.values:
-        ref_t = table.table("refinement")
-        desired = ref_t.path("desired", base, required=True)
-        iteration = ref_t.get("iteration", int, required=True)
-        if iteration < 0:
-            ref_t.fail(f"expected an integer >= 0, got {iteration}", "iteration")
-        loop = ref_t.get("name", str, re.sub(r"[^A-Za-z0-9_.-]+", "_", desired.stem).strip("_.") or "desired")
-        if not _RUN_NAME.match(loop):
-            ref_t.fail(f"invalid loop name {loop!r} (letters, digits, '_', '.', '-')", "name")
-        ref_t.finish()
-        if compensated_from is not None:
-            table.fail("a run is either compensated_from a run or an iteration of a refinement, not both",
-                       "refinement")
-        if "train" in roles:
-            table.fail("a run executing a refined command cannot train the model", "role")
-        refinement = RefinementSpec(desired=desired, iteration=iteration, name=loop)
-    else:
-        table.seen.add("refinement")
-    platform_body = table.get("platform_body", str)
-    base_body = table.get("base_body", str)
-    for key, body in (("platform_body", platform_body), ("base_body", base_body)):
-        if body is not None and not body.strip():
-            table.fail("expected a body name of the export", key)
-    if base_body is not None and platform_body is None:
-        table.fail("applies with platform_body only (the body whose pose is the platform's)", "base_body")
-    if base_body is not None and base_body == platform_body:
-        table.fail(f"the platform and base body are both {base_body!r}", "base_body")
-    commands = table.path("commands", base)
-    if commands is None and (roles or compensated_from is not None or refinement is not None):
-        why = (f"role {roles[0]!r}" if roles else "compensated_from" if compensated_from is not None
-               else "refinement (the command the run executed)")
-        table.fail(f"missing: {why} needs the commanded trajectory (pose errors are measured - "
-                   f"commanded)", "commands")
-    spec = RunSpec(
-        name=name,
-        files=tuple(files),
-        roles=tuple(dict.fromkeys(roles)),
-        format=fmt,
-        format_options=_plain(format_options),
-        commands=commands,
-        truth=table.path("truth", base),
-        trajectory=_plain(trajectory),
-        options=_plain(options),
-        compensated_from=compensated_from,
-        compensation_method=compensation_method,
-        refinement=refinement,
-        platform_body=platform_body,
-        base_body=base_body,
+def _campaign_info(table: TomlTable) -> CampaignInfo:
+    """``[campaign]``: the name (it names the default output folder) and free-text fields."""
+    info = CampaignInfo(
+        name=table.get("name", str, required=True),
+        operator=table.get("operator", str, ""),
+        lab=table.get("lab", str, ""),
+        description=table.get("description", str, ""),
+        date=str(table.get("date", (str, object), "")),
     )
+    if not info.name.strip():
+        table.fail("empty", "name")
+    if not RUN_NAME.fullmatch(info.name):  # the default output folder is out/<name>: a name, not a path
+        table.fail(f"invalid campaign name {info.name!r} (a name, not a path: letters, digits, '_', "
+                   f"'.', '-'; no leading punctuation)", "name")
     table.finish()
-    return spec
+    return info
 
 
-def _plan(table: _Table) -> ProcessingPlan:
-    steps = table.get("steps", list, list(STEPS))
-    for step in steps:
-        if step not in STEPS:
-            table.fail(f"unknown step {step!r} (known: {', '.join(STEPS)})", "steps")
-    ordered = tuple(s for s in STEPS if s in steps)
-
-    pose_t = table.table("pose")
-    pose = PosePlan(
-        uncertainty=pose_t.choice("uncertainty", UNCERTAINTY_METHODS, PosePlan.uncertainty),
-        gate_k=pose_t.get("gate_k", float, PosePlan.gate_k),
-        mc_samples=pose_t.get("mc_samples", int, PosePlan.mc_samples),
-        seed=pose_t.get("seed", int, PosePlan.seed),
+def _instrument(table: TomlTable) -> InstrumentSpec:
+    """``[instrument]`` and its ``[instrument.uncertainty]`` (the library's defaults where not given)."""
+    unc_t = table.table("uncertainty")
+    instrument = InstrumentSpec(
+        name=table.get("name", str, InstrumentSpec.name),
+        constant_mm=unc_t.get("constant_mm", float, InstrumentSpec.constant_mm),
+        per_metre_mm=unc_t.get("per_metre_mm", float, InstrumentSpec.per_metre_mm),
+        interpretation=unc_t.choice("interpretation", INTERPRETATIONS, InstrumentSpec.interpretation),
+        use_export_sigmas=unc_t.get("use_export_sigmas", bool, InstrumentSpec.use_export_sigmas),
     )
-    if not pose.gate_k > 0:
-        pose_t.fail("must be positive", "gate_k")
-    if pose.mc_samples < 10:
-        pose_t.fail("must be at least 10", "mc_samples")
-    pose_t.finish()
-
-    model: ModelPlan | None = None
-    if "model" in table.values:
-        model_t = table.table("model")
-        model = ModelPlan(kind=model_t.get("kind", str, ModelPlan.kind),
-                          seed=model_t.get("seed", int, ModelPlan.seed),
-                          options=_plain(model_t.get("options", dict, {})))
-        model_t.finish()
-    else:
-        table.seen.add("model")
-
-    calibration: CalibrationPlan | None = None
-    if "calibration" in table.values:
-        cal_t = table.table("calibration")
-        calibration = CalibrationPlan(options=_plain(cal_t.get("options", dict, {})),
-                                      validate=cal_t.get("validate", bool, True))
-        cal_t.finish()
-    else:
-        table.seen.add("calibration")
-
-    compensation: CompensationPlan | None = None
-    if "compensation" in table.values:
-        comp_t = table.table("compensation")
-        methods = comp_t.get("methods", (list, str), ["dual-loop"])
-        methods = [methods] if isinstance(methods, str) else methods
-        if not methods or not all(isinstance(m, str) and m for m in methods):
-            comp_t.fail("expected a non-empty list of method names", "methods")
-        needs_calibration = sorted({"calibrated", "calibrated+residual"} & set(methods))
-        if needs_calibration and "calibration" not in table.values:
-            comp_t.fail(f"{needs_calibration[0]} needs [plan.calibration] (the calibrated robot)", "methods")
-        if "calibrated+residual" in methods and "model" not in table.values:
-            comp_t.fail("calibrated+residual needs [plan.model] (the kind of its residual model)", "methods")
-        compensation = CompensationPlan(methods=tuple(methods),
-                                        options=_plain(comp_t.get("options", dict, {})))
-        comp_t.finish()
-    else:
-        table.seen.add("compensation")
-
-    refinement = RefinementPlan()
-    if "refinement" in table.values:
-        ref_t = table.table("refinement")
-        refinement = RefinementPlan(gain=ref_t.get("gain", float, 1.0))
-        if not (refinement.gain > 0 and refinement.gain < float("inf")):
-            ref_t.fail(f"expected a positive number, got {refinement.gain}", "gain")
-        ref_t.finish()
-    else:
-        table.seen.add("refinement")
-
-    report: ReportPlan | None = None
-    if "report" in table.values:
-        report_t = table.table("report")
-        formats = report_t.get("formats", list, list(ReportPlan.formats))
-        for fmt in formats:
-            if fmt not in reports.FORMATS:
-                report_t.fail(f"unknown format {fmt!r} (known: html, pdf)", "formats")
-        if not formats:
-            report_t.fail("empty list", "formats")
-        report = ReportPlan(title=report_t.get("title", str, ReportPlan.title),
-                            formats=tuple(dict.fromkeys(formats)))
-        report_t.finish()
-    else:
-        table.seen.add("report")
+    for name in ("constant_mm", "per_metre_mm"):
+        if not getattr(instrument, name) >= 0.0:
+            unc_t.fail("must be a non-negative number", name)
+    unc_t.finish()
     table.finish()
-    if calibration is None:
-        ordered = tuple(s for s in ordered if s != "calibrate")
-    if model is None:
-        ordered = tuple(s for s in ordered if s not in ("train", "evaluate", "compensate"))
-    if compensation is None:
-        ordered = tuple(s for s in ordered if s != "compensate")
-    if report is None:
-        ordered = tuple(s for s in ordered if s != "report")
-    return ProcessingPlan(steps=ordered, pose=pose, calibration=calibration, model=model,
-                          compensation=compensation, report=report, refinement=refinement)
+    return instrument
+
+
+def _run_defaults(table: TomlTable) -> dict[str, Any]:
+    """``[defaults]``: reader and processing options every run starts from."""
+    defaults = {
+        "format": table.get("format", str),
+        "format_options": table.get("format_options", dict, {}),
+        "options": table.get("options", dict, {}),
+    }
+    table.finish()
+    return defaults
+
+
+def _runs(top: TomlTable, base: Path, defaults: dict[str, Any]) -> tuple[RunSpec, ...]:
+    """Read ``[[runs]]``: every run, with unique names, compensation sources and refinement iterations."""
+    path = top.source
+    raw_runs = top.get("runs", list, required=True)
+    if not raw_runs:
+        top.fail("no runs listed (add [[runs]] tables)", "runs")
+    runs = tuple(parse_run(TomlTable(path, f"runs[{i}]", item), base, defaults)
+                 for i, item in enumerate(raw_runs))
+    seen: dict[str, int] = {}
+    for i, run in enumerate(runs):
+        if run.name in seen:
+            raise BatchError(f"{path}: runs[{i}].name: duplicate run name {run.name!r} "
+                             f"(also runs[{seen[run.name]}])")
+        seen[run.name] = i
+    for i, run in enumerate(runs):
+        source = run.compensated_from
+        if source is not None and (source not in seen or source == run.name):
+            raise BatchError(f"{path}: runs[{i}].compensated_from: {source!r} is not another "
+                             f"run of this manifest")
+    _check_refinement_loops(path, runs)
+    return runs
+
+
+def _check_refinement_loops(path: Path, runs: tuple[RunSpec, ...]) -> None:
+    """Each loop iteration is declared once, and a loop has one desired trajectory."""
+    loops: dict[tuple[str, int], int] = {}
+    for i, run in enumerate(runs):
+        ref = run.refinement
+        if ref is None:
+            continue
+        key = (ref.name, ref.iteration)
+        if key in loops:
+            raise BatchError(f"{path}: runs[{i}].refinement: iteration {ref.iteration} of "
+                             f"{ref.name!r} is also declared by runs[{loops[key]}]")
+        loops[key] = i
+    for i, run in enumerate(runs):
+        ref = run.refinement
+        if ref is not None and any(r.refinement is not None and r.refinement.name == ref.name
+                                   and r.refinement.desired != ref.desired for r in runs):
+            raise BatchError(f"{path}: runs[{i}].refinement.desired: loop {ref.name!r} is declared "
+                             "with different desired trajectories")
+
+
+def _check_plan_inputs(path: Path, plan: ProcessingPlan, robot: Path | None,
+                       runs: tuple[RunSpec, ...]) -> None:
+    """Check that the plan's steps have what they need: a robot to calibrate, runs to train on."""
+    if plan.calibration is not None:
+        if robot is None:
+            raise BatchError(f"{path}: plan.calibration: needs robot.file (the nominal robot "
+                             f"to calibrate)")
+        if not any(r.has_role("train") for r in runs):
+            raise BatchError(f"{path}: plan.calibration: no run has role 'train' (the runs "
+                             f"the calibration identifies from)")
+    wants_model = plan.model is not None and "train" in plan.steps
+    if wants_model and not any(r.has_role("train") for r in runs):
+        raise BatchError(f"{path}: runs: plan.model is set but no run has role 'train' "
+                         f"(set role = \"train\" on some runs, or remove [plan.model])")

@@ -34,7 +34,9 @@ from metro.core import atomic_path, file_sha256, software_version
 
 from ._exceptions import BatchError, CampaignInterrupted
 from ._executors import DaskExecutor, LocalExecutor
-from ._manifest import STEPS, Manifest, RunSpec
+from ._manifest import Manifest
+from ._plan import STEPS
+from ._run_spec import RunSpec
 from ._state import StepState, sha256_json
 from ._steps import MeasureTask, TargetIds, measure_run, measurement_summary
 

@@ -18,7 +18,9 @@ import numpy as np
 import tomllib
 
 from ._exceptions import BatchError, RunStepError
-from ._manifest import CalibrationPlan, InstrumentSpec, ModelPlan, PosePlan, ReportPlan, RunSpec
+from ._manifest import InstrumentSpec
+from ._plan import CalibrationPlan, ModelPlan, PosePlan, ReportPlan
+from ._run_spec import RunSpec
 
 
 @dataclass(frozen=True)
