@@ -468,20 +468,8 @@ def refine_command(time_s: ArrayLike, desired: ArrayLike, executed: ArrayLike, m
     RefinementResult
     """
     config = config or RefineConfig()
-    time_s = np.asarray(time_s, dtype=float).reshape(-1)
-    desired = check_poses(desired, "desired trajectory")
-    executed = np.asarray(executed, dtype=float)
-    measured = np.asarray(measured, dtype=float)
+    time_s, desired, executed, measured = _checked_inputs(time_s, desired, executed, measured, iteration)
     n = time_s.size
-    for name, arr in (("desired", desired), ("executed command", executed), ("measured poses", measured)):
-        if arr.shape != (n, 6):
-            raise RefineError(f"{name}: expected shape ({n}, 6) on the desired time base, got {arr.shape}")
-    if n < 2 or np.any(np.diff(time_s) <= 0):
-        raise RefineError("desired trajectory: time_s must increase (at least 2 samples)")
-    if not np.all(np.isfinite(executed)):
-        raise RefineError("executed command: not finite")
-    if int(iteration) != iteration or iteration < 1:
-        raise RefineError(f"iteration: expected an integer >= 1, got {iteration}")
     notes: list[str] = []
 
     error = desired - measured
@@ -500,40 +488,13 @@ def refine_command(time_s: ArrayLike, desired: ArrayLike, executed: ArrayLike, m
         notes.append(f"Q-filter off: cut-off {cutoff:g} Hz is above the Nyquist frequency")
 
     period = detect_period_samples(time_s, desired, config.period_s) if config.cycle_average else None
-    filled = _fill_gaps(time_s, error)
-    cycles_averaged = 1
-    scatter = None
-    if period is not None:
-        learned, cycles_averaged = _cycle_average(np.where(valid[:, None], error, np.nan), period)
-        learned = _fill_gaps(time_s, learned)
-        cycles = n // period
-        steady = np.where(valid[:, None], error, np.nan)[period:cycles * period].reshape(cycles - 1,
-                                                                                         period, 6)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            dev = steady[..., :3] - np.nanmean(steady[..., :3], axis=0)
-        k = np.sum(np.isfinite(dev[..., 0]))
-        if k > period:
-            scatter = float(np.sqrt(np.nansum(dev**2) / (k - period)))  # unbiased over the cycle means
-    else:
-        learned = filled
-        if config.cycle_average:
-            notes.append("trajectory not periodic (or < 3 cycles): no cycle averaging")
+    learned, cycles_averaged, scatter = _learned_error(time_s, error, valid, period)
+    if period is None and config.cycle_average:
+        notes.append("trajectory not periodic (or < 3 cycles): no cycle averaging")
     floor = noise_floor_mm if noise_floor_mm is not None else scatter
     stats = ErrorStats.from_error(error, floor)
 
-    if learning_matrix is not None:
-        lm = np.asarray(learning_matrix, dtype=float)
-        if lm.shape == (6, 6):
-            step = learned @ lm.T
-        elif lm.shape == (n, 6, 6):
-            step = np.einsum("nij,nj->ni", lm, learned)
-        else:
-            raise RefineError(f"learning_matrix: expected shape (6, 6) or ({n}, 6, 6), got {lm.shape}")
-        if not np.all(np.isfinite(step)):
-            raise RefineError("learning_matrix: not finite")
-    else:
-        step = learned
+    step = _learning_step(learned, learning_matrix)
     correction = _apply_q(sos, (executed - desired) + config.gain * step)
     commanded = desired + correction
 
@@ -548,19 +509,7 @@ def refine_command(time_s: ArrayLike, desired: ArrayLike, executed: ArrayLike, m
         g = config.gain
         expected = floor * math.sqrt(1.0 + g * power / (2.0 - g))
 
-    ratio = None if previous is None else stats.rms_position_mm / max(previous.rms_position_mm, 1e-12)
-    at_floor = floor is not None and stats.rms_position_mm <= math.sqrt(2.0) * max(floor, expected or 0.0)
-    diverging = (ratio is not None and ratio > 1.0 + config.divergence_tolerance and not at_floor)
-    if previous is None:
-        status = "at noise floor" if at_floor else "first"
-    elif diverging:
-        status = "diverging"
-    elif at_floor:
-        status = "at noise floor"
-    elif ratio < 1.0:
-        status = "converging"
-    else:
-        status = "stalled"
+    status, diverging, ratio = _iteration_status(stats, previous, floor, expected, config)
     if not config.monotone:
         notes.append(f"gain {config.gain:g} > 1: outside the monotone range, the correction amplifies "
                      "the measured error")
@@ -578,3 +527,84 @@ def refine_command(time_s: ArrayLike, desired: ArrayLike, executed: ArrayLike, m
                             cycles_averaged=int(cycles_averaged), cutoff_hz=float(cutoff),
                             noise_gain=noise_gain, expected_floor_mm=expected, leg_lengths_mm=legs,
                             config=config, notes=notes)
+
+
+def _checked_inputs(time_s: ArrayLike, desired: ArrayLike, executed: ArrayLike, measured: ArrayLike,
+                    iteration: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return the arrays of :func:`refine_command` as floats, each checked against the time base."""
+    time_s = np.asarray(time_s, dtype=float).reshape(-1)
+    desired = check_poses(desired, "desired trajectory")
+    executed = np.asarray(executed, dtype=float)
+    measured = np.asarray(measured, dtype=float)
+    n = time_s.size
+    for name, arr in (("desired", desired), ("executed command", executed), ("measured poses", measured)):
+        if arr.shape != (n, 6):
+            raise RefineError(f"{name}: expected shape ({n}, 6) on the desired time base, got {arr.shape}")
+    if n < 2 or np.any(np.diff(time_s) <= 0):
+        raise RefineError("desired trajectory: time_s must increase (at least 2 samples)")
+    if not np.all(np.isfinite(executed)):
+        raise RefineError("executed command: not finite")
+    if int(iteration) != iteration or iteration < 1:
+        raise RefineError(f"iteration: expected an integer >= 1, got {iteration}")
+    return time_s, desired, executed, measured
+
+
+def _learned_error(time_s: np.ndarray, error: np.ndarray, valid: np.ndarray,
+                   period: int | None) -> tuple[np.ndarray, int, float | None]:
+    """Return the error to learn from, the cycles averaged into it and the cycle-to-cycle scatter.
+
+    A periodic trajectory's error is averaged over its cycles (gaps filled after); the
+    scatter of the cycles after the first about their mean is the measurement's noise
+    floor (mm RMS, ``None`` when too few samples). Otherwise the error with its gaps filled.
+    """
+    if period is None:
+        return _fill_gaps(time_s, error), 1, None
+    masked = np.where(valid[:, None], error, np.nan)
+    learned, cycles_averaged = _cycle_average(masked, period)
+    learned = _fill_gaps(time_s, learned)
+    cycles = time_s.size // period
+    steady = masked[period:cycles * period].reshape(cycles - 1, period, 6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        dev = steady[..., :3] - np.nanmean(steady[..., :3], axis=0)
+    k = np.sum(np.isfinite(dev[..., 0]))
+    scatter = None
+    if k > period:
+        scatter = float(np.sqrt(np.nansum(dev**2) / (k - period)))  # unbiased over the cycle means
+    return learned, cycles_averaged, scatter
+
+
+def _learning_step(learned: np.ndarray, learning_matrix: ArrayLike | None) -> np.ndarray:
+    """Return ``L`` applied to the learned error, (N, 6); ``L`` is (6, 6), (N, 6, 6) or identity."""
+    if learning_matrix is None:
+        return learned
+    n = learned.shape[0]
+    lm = np.asarray(learning_matrix, dtype=float)
+    if lm.shape == (6, 6):
+        step = learned @ lm.T
+    elif lm.shape == (n, 6, 6):
+        step = np.einsum("nij,nj->ni", lm, learned)
+    else:
+        raise RefineError(f"learning_matrix: expected shape (6, 6) or ({n}, 6, 6), got {lm.shape}")
+    if not np.all(np.isfinite(step)):
+        raise RefineError("learning_matrix: not finite")
+    return step
+
+
+def _iteration_status(stats: ErrorStats, previous: ErrorStats | None, floor: float | None,
+                      expected: float | None, config: RefineConfig) -> tuple[str, bool, float | None]:
+    """Return the status (one of :data:`REFINE_STATUSES`), whether it diverges, and the RMS ratio."""
+    ratio = None if previous is None else stats.rms_position_mm / max(previous.rms_position_mm, 1e-12)
+    at_floor = floor is not None and stats.rms_position_mm <= math.sqrt(2.0) * max(floor, expected or 0.0)
+    diverging = (ratio is not None and ratio > 1.0 + config.divergence_tolerance and not at_floor)
+    if previous is None:
+        status = "at noise floor" if at_floor else "first"
+    elif diverging:
+        status = "diverging"
+    elif at_floor:
+        status = "at noise floor"
+    elif ratio is not None and ratio < 1.0:
+        status = "converging"
+    else:
+        status = "stalled"
+    return status, diverging, ratio
