@@ -227,25 +227,7 @@ def simulate(robot: StewartPlatform, trajectory: Trajectory,
     robot.check_workspace(commanded)  # SingularityWarning near singular commanded poses
     real = errors.apply(robot)
 
-    # Actuators: the controller drives each leg to l_cmd; what the leg really does.
-    drive = leg_commands.copy()
-    if effects.leg_gain_error is not None:
-        home_lengths = robot.inverse(robot.home_pose)
-        drive = home_lengths + (1.0 + np.asarray(effects.leg_gain_error)) * (drive - home_lengths)
-    if effects.servo_gain_per_s is not None:
-        drive = first_order_lag(time_s, drive, effects.servo_gain_per_s, effects.dead_time_s,
-                                effects.servo_substeps)
-    if effects.backlash_mm is not None:
-        drive = play_operator(drive, effects.backlash_mm)
-    leg_actual = drive + real.length_offset_mm
-    if effects.leg_stiffness_n_per_mm is not None and effects.payload_kg > 0:
-        # Loads at the commanded pose: the actual pose differs by ~1 mm, a
-        # second-order change of the (already small) deflection.
-        forces = gravity_leg_forces(real.twist_jacobian(commanded),
-                                    rotation_matrices(commanded[:, 3:6]), effects.payload_kg,
-                                    effects.payload_center_mm, effects.gravity_m_per_s2)
-        leg_actual = leg_actual + forces / np.asarray(effects.leg_stiffness_n_per_mm)
-
+    leg_actual = _leg_actual(robot, real, time_s, commanded, leg_commands, effects)
     solved = real.forward(leg_actual, initial=commanded)
     if not solved.all_converged:
         row = int(solved.failures()[0])
@@ -263,29 +245,9 @@ def simulate(robot: StewartPlatform, trajectory: Trajectory,
             actual[:, 3:] += pose_rng.uniform(-effects.random_error_deg, effects.random_error_deg,
                                               (actual.shape[0], 3))
 
-    # Targets in the camera frame.
-    base_target2kin, platform_target2kin = robot.target_frames()
-    kin2cam = np.linalg.inv(camera.cam2base(robot))
-    base2cam = kin2cam @ base_target2kin
-    platform2base = matrices_from_poses(actual)  # -> (N, 4, 4)
-    platform_target2cam = kin2cam @ platform2base @ platform_target2kin  # -> (N, 4, 4)
+    base2cam, true_cam = _targets_in_camera(robot, camera, layout, actual)
     n = time_s.size
-    base_cam = layout.base_positions_mm @ base2cam[:3, :3].T + base2cam[:3, 3]  # -> (nb, 3)
-    platform_cam = (np.einsum("nij,kj->nki", platform_target2cam[:, :3, :3],
-                              layout.platform_positions_mm)
-                    + platform_target2cam[:, None, :3, 3])  # -> (N, np, 3)
-    true_cam = np.concatenate([np.broadcast_to(base_cam, (n, *base_cam.shape)), platform_cam], axis=1)
-    distance_m = np.linalg.norm(true_cam, axis=-1) / 1000.0  # camera at the origin
-    figure = effects.noise_floor_mm + effects.noise_per_m_mm * distance_m  # -> (N, T)
-    if not effects.measurement_noise:
-        sigma = np.zeros_like(figure)
-        measured = true_cam.copy()
-    elif effects.noise_is_bound:
-        sigma = figure / math.sqrt(3.0)
-        measured = true_cam + noise_rng.uniform(-1.0, 1.0, true_cam.shape) * figure[..., None]
-    else:
-        sigma = figure
-        measured = true_cam + noise_rng.standard_normal(true_cam.shape) * figure[..., None]
+    measured, sigma = _measured_targets(true_cam, effects, noise_rng)
     ids = layout.target_ids
     visible = _occlusion_mask(occlusions, ids, n)
     measured[~visible] = np.nan
@@ -310,6 +272,68 @@ def simulate(robot: StewartPlatform, trajectory: Trajectory,
         leg_actual_mm=leg_actual, actual=actual, target_ids=ids, targets_cam_mm=measured,
         targets_true_cam_mm=true_cam, target_sigma_mm=sigma, visible=visible, layout=layout,
         base2cam=base2cam, parameters=parameters)
+
+
+def _leg_actual(robot: StewartPlatform, real: StewartPlatform, time_s: np.ndarray, commanded: np.ndarray,
+                leg_commands: np.ndarray, effects: NonGeometricEffects) -> np.ndarray:
+    """Return the leg lengths the real robot reaches, (N, 6) mm: actuator effects, zero offsets, deflection.
+
+    The controller drives each leg to its commanded length; gain error, servo lag and backlash
+    change what the actuator does, the real robot's zero offsets are added, and the legs
+    deflect under the payload's weight.
+    """
+    drive = leg_commands.copy()
+    if effects.leg_gain_error is not None:
+        home_lengths = robot.inverse(robot.home_pose)
+        drive = home_lengths + (1.0 + np.asarray(effects.leg_gain_error)) * (drive - home_lengths)
+    if effects.servo_gain_per_s is not None:
+        drive = first_order_lag(time_s, drive, effects.servo_gain_per_s, effects.dead_time_s,
+                                effects.servo_substeps)
+    if effects.backlash_mm is not None:
+        drive = play_operator(drive, effects.backlash_mm)
+    leg_actual = drive + real.length_offset_mm
+    if effects.leg_stiffness_n_per_mm is not None and effects.payload_kg > 0:
+        # Loads at the commanded pose: the actual pose differs by ~1 mm, a
+        # second-order change of the (already small) deflection.
+        forces = gravity_leg_forces(real.twist_jacobian(commanded),
+                                    rotation_matrices(commanded[:, 3:6]), effects.payload_kg,
+                                    effects.payload_center_mm, effects.gravity_m_per_s2)
+        leg_actual = leg_actual + forces / np.asarray(effects.leg_stiffness_n_per_mm)
+    return leg_actual
+
+
+def _targets_in_camera(robot: StewartPlatform, camera: CameraSetup, layout: TargetLayout,
+                       actual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``base2cam`` (4, 4) and every target's true position in the camera frame, (N, T, 3) mm."""
+    base_target2kin, platform_target2kin = robot.target_frames()
+    kin2cam = np.linalg.inv(camera.cam2base(robot))
+    base2cam = kin2cam @ base_target2kin
+    platform2base = matrices_from_poses(actual)  # -> (N, 4, 4)
+    platform_target2cam = kin2cam @ platform2base @ platform_target2kin  # -> (N, 4, 4)
+    n = actual.shape[0]
+    base_cam = layout.base_positions_mm @ base2cam[:3, :3].T + base2cam[:3, 3]  # -> (nb, 3)
+    platform_cam = (np.einsum("nij,kj->nki", platform_target2cam[:, :3, :3],
+                              layout.platform_positions_mm)
+                    + platform_target2cam[:, None, :3, 3])  # -> (N, np, 3)
+    true_cam = np.concatenate([np.broadcast_to(base_cam, (n, *base_cam.shape)), platform_cam], axis=1)
+    return base2cam, true_cam
+
+
+def _measured_targets(true_cam: np.ndarray, effects: NonGeometricEffects,
+                      noise_rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Return the measured target positions (N, T, 3) mm and their standard uncertainty (N, T) mm.
+
+    The instrument figure grows with the distance to the camera (at the origin); it is a
+    standard uncertainty (normal noise) or, with ``noise_is_bound``, a bound (uniform noise).
+    """
+    distance_m = np.linalg.norm(true_cam, axis=-1) / 1000.0  # camera at the origin
+    figure = effects.noise_floor_mm + effects.noise_per_m_mm * distance_m  # -> (N, T)
+    if not effects.measurement_noise:
+        return true_cam.copy(), np.zeros_like(figure)
+    if effects.noise_is_bound:
+        return (true_cam + noise_rng.uniform(-1.0, 1.0, true_cam.shape) * figure[..., None],
+                figure / math.sqrt(3.0))
+    return true_cam + noise_rng.standard_normal(true_cam.shape) * figure[..., None], figure
 
 
 def write_ground_truth(result: SimulationResult, out_dir: str | Path) -> dict[str, Path]:
