@@ -217,55 +217,65 @@ def _um(value_mm: float) -> float:
 
 def budget(ctx: Context, results: list[Result]) -> Section:
     """Per-DOF pose uncertainty and the budget of each reported characteristic."""
-    num = ctx.num
     missing: list[str] = []
+    tables = (_dof_table(ctx, missing), _budget_table(ctx, results))
+    blocks: list[Any] = [_assumptions(ctx), *(t for t in tables if t is not None)]
+    blocks += missing_paragraphs(missing)
+    return Section("uncertainty", "Measurement uncertainty", tuple(blocks), tuple(missing))
+
+
+def _assumptions(ctx: Context) -> KeyValues:
+    """Return the assumptions of the uncertainty evaluation, one line each."""
     a = assumption(ctx)
-    blocks: list[Any] = [
-        KeyValues(
+    return KeyValues(
+        (
+            ("Instrument", f"{units_text(ctx.meta.get('instrument'))}: {accuracy_statement(ctx)}"
+             if ctx.meta.get("instrument", default="") else accuracy_statement(ctx)),
             (
-                ("Instrument", f"{units_text(ctx.meta.get('instrument'))}: {accuracy_statement(ctx)}"
-                 if ctx.meta.get("instrument", default="") else accuracy_statement(ctx)),
-                (
-                    "Per-target uncertainties from the export",
-                    "used where the export gives them"
-                    if a.get("use_export_sigmas")
-                    else "not used (the accuracy statement applies to every target)",
-                ),
-                (
-                    "Instrument terms",
-                    "the accuracy statement a + b·L is one standard uncertainty per target coordinate "
-                    "(L: the target's distance from the instrument); its two terms add linearly, so the "
-                    "budget shows the part of the pose variance due to a alone, to b·L alone, and their "
-                    "cross term (2·u_a·u_b for targets at one distance, correlation +1); these lines and "
-                    "the export's per-target uncertainties are parts of the same pose covariance and "
-                    "combine in quadrature to it. Where the poses were derived without this split "
-                    "(older campaigns, Monte Carlo propagation, an instrument's own 6-DoF poses) the "
-                    "budget shows one instrument line",
-                ),
-                (
-                    "Target fit residuals",
-                    "the residuals of the circle or layout fits, against the stated target uncertainty: "
-                    "s0² = Σ(r/σ)² / ν over the usable frames (ν degrees of freedom); when s0² exceeds the "
-                    "95 % quantile of χ²/ν the targets scatter more than stated and (s0² − 1)·u² is added "
-                    "(type A); otherwise nothing is added",
-                ),
-                (
-                    "Propagation",
-                    "first order (JCGM 102) from the target coordinates through the circle fits, the "
-                    "base and platform frames and the pose: the 6×6 pose covariance of every frame",
-                ),
-                ("Registration and alignment", _registration_text(ctx)),
-                (
-                    "Time base",
-                    "commands and poses share the clock of the recording; a time offset moves points "
-                    "along the path and does not change the ISO 9283 path characteristics",
-                ),
-                ("Model residual", "not applicable: no reported value depends on an error model"),
-                ("Coverage factor", "k = 2 (about 95 % for a normal distribution); U = k·u_c"),
+                "Per-target uncertainties from the export",
+                "used where the export gives them"
+                if a.get("use_export_sigmas")
+                else "not used (the accuracy statement applies to every target)",
             ),
-            "Assumptions",
-        )
-    ]
+            (
+                "Instrument terms",
+                "the accuracy statement a + b·L is one standard uncertainty per target coordinate "
+                "(L: the target's distance from the instrument); its two terms add linearly, so the "
+                "budget shows the part of the pose variance due to a alone, to b·L alone, and their "
+                "cross term (2·u_a·u_b for targets at one distance, correlation +1); these lines and "
+                "the export's per-target uncertainties are parts of the same pose covariance and "
+                "combine in quadrature to it. Where the poses were derived without this split "
+                "(older campaigns, Monte Carlo propagation, an instrument's own 6-DoF poses) the "
+                "budget shows one instrument line",
+            ),
+            (
+                "Target fit residuals",
+                "the residuals of the circle or layout fits, against the stated target uncertainty: "
+                "s0² = Σ(r/σ)² / ν over the usable frames (ν degrees of freedom); when s0² exceeds the "
+                "95 % quantile of χ²/ν the targets scatter more than stated and (s0² − 1)·u² is added "
+                "(type A); otherwise nothing is added",
+            ),
+            (
+                "Propagation",
+                "first order (JCGM 102) from the target coordinates through the circle fits, the "
+                "base and platform frames and the pose: the 6×6 pose covariance of every frame",
+            ),
+            ("Registration and alignment", _registration_text(ctx)),
+            (
+                "Time base",
+                "commands and poses share the clock of the recording; a time offset moves points "
+                "along the path and does not change the ISO 9283 path characteristics",
+            ),
+            ("Model residual", "not applicable: no reported value depends on an error model"),
+            ("Coverage factor", "k = 2 (about 95 % for a normal distribution); U = k·u_c"),
+        ),
+        "Assumptions",
+    )
+
+
+def _dof_table(ctx: Context, missing: list[str]) -> Table | None:
+    """Return the median standard uncertainty per DOF of each run (a run without one: ``missing``)."""
+    num = ctx.num
     rows = []
     for run in ctx.inputs.runs:
         u = expanded_uncertainty(run)
@@ -286,16 +296,20 @@ def budget(ctx: Context, results: list[Result]) -> Section:
                 ),
             )
         )
-    if rows:
-        blocks.append(
-            Table.simple(
-                "uncertainty-dof",
-                "Standard uncertainty u of the measured pose per DOF (median over the usable frames)",
-                ("run", *(f"{t} (µm)" for t in DOF_TITLES[:3]), *(f"{t} (deg)" for t in DOF_TITLES[3:])),
-                rows,
-                "from the pose covariance; the expanded uncertainty is U = 2u.",
-            )
-        )
+    if not rows:
+        return None
+    return Table.simple(
+        "uncertainty-dof",
+        "Standard uncertainty u of the measured pose per DOF (median over the usable frames)",
+        ("run", *(f"{t} (µm)" for t in DOF_TITLES[:3]), *(f"{t} (deg)" for t in DOF_TITLES[3:])),
+        rows,
+        "from the pose covariance; the expanded uncertainty is U = 2u.",
+    )
+
+
+def _budget_table(ctx: Context, results: list[Result]) -> Table | None:
+    """Return the uncertainty budget (contributions, combined, expanded) of each characteristic."""
+    num = ctx.num
     budget_rows = []
     for r in results:
         if r.key.startswith("max_error"):
@@ -326,22 +340,19 @@ def budget(ctx: Context, results: list[Result]) -> Section:
                 f"U = {num(f'{key}/U', scale * r.expanded_u, unit)} {unit}",
             )
         )
-    if budget_rows:
-        blocks.append(
-            Table.simple(
-                "uncertainty-budget",
-                "Uncertainty budget of each reported characteristic",
-                ("characteristic, robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
-                budget_rows,
-                "instrument: the pose uncertainty in its worst direction (per DOF for orientation), split "
-                "into the accuracy statement's terms a, b·L (L: mean target distance) and their cross term "
-                "where the poses store the split, taken as fully correlated between cycles (averaging does "
-                "not reduce it); target fit residuals: s0² = Σ(r/σ)²/ν, nothing added when consistent "
-                "with the statement (χ² test, 95 %), else (s0² − 1)·u²; cycles: for AP and AT the "
-                "standard uncertainty of the barycentre, sqrt(Σ l² / (3 n (n − 1))); for RP and RT that "
-                "of l̄ + 3·S_l, S_l·sqrt(1/n + 9/(2(n − 1))). Contributions uncorrelated, combined in "
-                "quadrature.",
-            )
-        )
-    blocks += missing_paragraphs(missing)
-    return Section("uncertainty", "Measurement uncertainty", tuple(blocks), tuple(missing))
+    if not budget_rows:
+        return None
+    return Table.simple(
+        "uncertainty-budget",
+        "Uncertainty budget of each reported characteristic",
+        ("characteristic, robot state", "contribution", "type", "u(x_i)", "c_i", "|c_i|·u(x_i)"),
+        budget_rows,
+        "instrument: the pose uncertainty in its worst direction (per DOF for orientation), split "
+        "into the accuracy statement's terms a, b·L (L: mean target distance) and their cross term "
+        "where the poses store the split, taken as fully correlated between cycles (averaging does "
+        "not reduce it); target fit residuals: s0² = Σ(r/σ)²/ν, nothing added when consistent "
+        "with the statement (χ² test, 95 %), else (s0² − 1)·u²; cycles: for AP and AT the "
+        "standard uncertainty of the barycentre, sqrt(Σ l² / (3 n (n − 1))); for RP and RT that "
+        "of l̄ + 3·S_l, S_l·sqrt(1/n + 9/(2(n − 1))). Contributions uncorrelated, combined in "
+        "quadrature.",
+    )
