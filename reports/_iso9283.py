@@ -240,28 +240,9 @@ def path_performance(
     time_s = np.asarray(time_s, dtype=float)
     measured = np.asarray(measured, dtype=float)
     usable = np.ones(time_s.shape[0], dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
-    attrs = attrs or {}
-    period = _period_from_attrs(attrs)
-    if period is not None:
-        source = "run attribute"
-    elif commanded is not None:
-        period, source = estimate_period(time_s, commanded), "estimated from the commanded poses"
-    else:
-        period = estimate_period(time_s[usable], measured[usable])
-        source = "estimated from the measured poses"
-    t0 = float(time_s[0])
-    dt = float(np.median(np.diff(time_s)))
-    points = int(min(MAX_PATH_POINTS, max(8, round(period / dt))))
-    # a cycle is complete when its last path point (phase (m - 1) / m) was recorded
-    total = int(np.floor((time_s[-1] - t0 + period / points) / period + 1e-9))
-    cycles = total - int(skip_cycles)
-    if cycles < 2:
-        raise ReportError(f"path accuracy needs at least 2 complete cycles, the run holds {total} "
-                          f"of period {period:.3f} s")
-    phase = np.arange(points) / points
-    # -> (n, m): time of path point i in cycle j
-    times = t0 + (np.arange(skip_cycles, total)[:, None] + phase[None, :]) * period
-    times = np.minimum(times, time_s[-1])
+    period, source = _path_period(time_s, measured, commanded, usable, attrs or {})
+    phase, times, cycles = _path_points(time_s, period, skip_cycles)
+    points = phase.size
     ok = np.interp(times, time_s, usable.astype(float)) > 1.0 - 1e-9                 # (n, m)
 
     def sample(series: np.ndarray) -> np.ndarray:       # (F, 6) -> (n, m, 6)
@@ -271,25 +252,13 @@ def path_performance(
 
     attained = sample(measured)
     count = ok.sum(axis=0)                                              # (m,)
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)      # all-NaN path points stay NaN
-        barycentre = np.nanmean(attained, axis=0)                        # (m, 6)
-        distance = np.linalg.norm(attained[..., :3] - barycentre[None, :, :3], axis=-1)   # (n, m)
-        rt_point = np.nanmean(distance, axis=0) + 3.0 * np.nanstd(distance, axis=0, ddof=1)
-        rt_orient = 3.0 * np.nanstd(attained[..., 3:], axis=0, ddof=1)    # (m, 3)
-    rt_point[count < 2] = np.nan
-    rt_orient[count < 2] = np.nan
+    barycentre, rt_point, rt_orient = _repeatability_per_point(attained, count)
+    reference = None
     if commanded is not None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             reference = np.nanmean(sample(np.asarray(commanded, dtype=float)), axis=0)   # (m, 6)
-        at_point = np.linalg.norm(barycentre[:, :3] - reference[:, :3], axis=1)
-        at_orient = np.abs(barycentre[:, 3:] - reference[:, 3:])
-        at_p = float(np.nanmax(at_point)) if np.isfinite(at_point).any() else float("nan")
-        at_o = np.nanmax(at_orient, axis=0) if np.isfinite(at_orient).any() else np.full(3, np.nan)
-    else:
-        at_point = np.full(points, np.nan)
-        at_p, at_o = float("nan"), np.full(3, np.nan)
+    at_point, at_p, at_o = _accuracy_per_point(barycentre, reference, points)
     rt_p = float(np.nanmax(rt_point)) if np.isfinite(rt_point).any() else float("nan")
     rt_o = np.nanmax(rt_orient, axis=0) if np.isfinite(rt_orient).any() else np.full(3, np.nan)
     n_eff = max(int(count.max()), 2)
@@ -316,6 +285,68 @@ def path_performance(
         at_orientation_sampling_deg=at_o_sampling, rt_orientation_sampling_deg=rt_o_sampling,
         orientation_pairing=pairing,
     )
+
+
+def _path_points(time_s: np.ndarray, period: float, skip_cycles: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Return the path points' phases (m,), their times in each complete cycle (n, m) and n.
+
+    m path points per cycle (one per sample interval, at most :data:`MAX_PATH_POINTS`); a cycle
+    is complete when its last path point was recorded; the first ``skip_cycles`` are left out.
+    """
+    t0 = float(time_s[0])
+    dt = float(np.median(np.diff(time_s)))
+    points = int(min(MAX_PATH_POINTS, max(8, round(period / dt))))
+    # a cycle is complete when its last path point (phase (m - 1) / m) was recorded
+    total = int(np.floor((time_s[-1] - t0 + period / points) / period + 1e-9))
+    cycles = total - int(skip_cycles)
+    if cycles < 2:
+        raise ReportError(f"path accuracy needs at least 2 complete cycles, the run holds {total} "
+                          f"of period {period:.3f} s")
+    phase = np.arange(points) / points
+    # -> (n, m): time of path point i in cycle j
+    times = t0 + (np.arange(skip_cycles, total)[:, None] + phase[None, :]) * period
+    return phase, np.minimum(times, time_s[-1]), cycles
+
+
+def _accuracy_per_point(barycentre: np.ndarray, reference: np.ndarray | None,
+                        points: int) -> tuple[np.ndarray, float, np.ndarray]:
+    """Return AT_p per path point (m,) mm, its maximum, the orientation AT (3,) deg (NaN: no commands)."""
+    if reference is None:
+        return np.full(points, np.nan), float("nan"), np.full(3, np.nan)
+    at_point = np.linalg.norm(barycentre[:, :3] - reference[:, :3], axis=1)
+    at_orient = np.abs(barycentre[:, 3:] - reference[:, 3:])
+    at_p = float(np.nanmax(at_point)) if np.isfinite(at_point).any() else float("nan")
+    at_o = np.nanmax(at_orient, axis=0) if np.isfinite(at_orient).any() else np.full(3, np.nan)
+    return at_point, at_p, at_o
+
+
+def _path_period(time_s: np.ndarray, measured: np.ndarray, commanded: np.ndarray | None,
+                 usable: np.ndarray, attrs: Mapping[str, Any]) -> tuple[float, str]:
+    """Return the path's period (s) and where it came from: the run's attributes, else estimated."""
+    period = _period_from_attrs(attrs)
+    if period is not None:
+        return period, "run attribute"
+    if commanded is not None:
+        return estimate_period(time_s, commanded), "estimated from the commanded poses"
+    return estimate_period(time_s[usable], measured[usable]), "estimated from the measured poses"
+
+
+def _repeatability_per_point(attained: np.ndarray,
+                             count: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the barycentre (m, 6), RT_p (m,) mm and orientation RT (m, 3) deg of each path point.
+
+    ``attained`` is (n, m, 6) (NaN where a cycle lacks the point); a point seen in fewer than
+    two cycles has no repeatability (NaN).
+    """
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # all-NaN path points stay NaN
+        barycentre = np.nanmean(attained, axis=0)                        # (m, 6)
+        distance = np.linalg.norm(attained[..., :3] - barycentre[None, :, :3], axis=-1)   # (n, m)
+        rt_point = np.nanmean(distance, axis=0) + 3.0 * np.nanstd(distance, axis=0, ddof=1)
+        rt_orient = 3.0 * np.nanstd(attained[..., 3:], axis=0, ddof=1)    # (m, 3)
+    rt_point[count < 2] = np.nan
+    rt_orient[count < 2] = np.nan
+    return barycentre, rt_point, rt_orient
 
 
 def _normal_plane(commanded: np.ndarray, attained: np.ndarray) -> _NormalPlane:
