@@ -356,6 +356,54 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
 
     # 3. geometric Levenberg-Marquardt on the in-plane distances (centre_u, centre_v, radius)
     params = np.where(ok, np.stack([centre_u, centre_v, radius]), 0.0)  # -> (3, C)
+    params, res, du, dv, rho, converged, iterations = _geometric_fit(
+        u, v, use, weight, count, ok, params, max_iterations, tolerance)
+
+    centre = centroid + params[0] * axis_u + params[1] * axis_v
+    # residuals: out of plane, the height over the fitted plane (the centre lies in it); in plane, the
+    # last evaluated distance from the circle
+    normal_res = dot0(centred, normal[:, None, :])
+    radial_res = res
+    unused = ~ok if full else ~use | ~ok
+    normal_res[..., unused] = np.nan
+    radial_res[..., unused] = np.nan
+    nan3 = np.where(ok, 0.0, np.nan)
+    return RingFit(centre=centre + nan3, normal=normal + nan3, axis_u=axis_u, axis_v=axis_v,
+                   radius=params[2] + nan3, normal_res=normal_res, radial_res=radial_res, use=use & ok,
+                   count=count, ok=ok, degenerate=degenerate, converged=converged & ok,
+                   iterations=iterations, offset_u=du, offset_v=dv, distance=rho)
+
+
+@dataclass(frozen=True, eq=False)
+class RingGains:
+    """Least-squares gains of a ring fit, ``d params = -G (d residual / d points) d points``.
+
+    Attributes
+    ----------
+    plane : numpy.ndarray, shape (3, n, C)
+        ``(J_n^T J_n)^-1 J_n^T`` for the plane block (offset along the normal, tilts
+        toward ``axis_u`` and ``axis_v``), from the out-of-plane residuals.
+    in_plane : numpy.ndarray, shape (3, n, C)
+        ``(J_r^T J_r)^-1 J_r^T`` for the in-plane block (centre along ``axis_u``,
+        ``axis_v``, radius), from the radial residuals.
+    radial : numpy.ndarray, shape (3, n, C)
+        Unit radial direction of each target (zero for unused targets).
+    """
+
+    plane: np.ndarray
+    in_plane: np.ndarray
+    radial: np.ndarray
+
+
+def _geometric_fit(u: np.ndarray, v: np.ndarray, use: np.ndarray, weight: np.ndarray | None,
+                   count: np.ndarray, ok: np.ndarray, params: np.ndarray, max_iterations: int,
+                   tolerance: float) -> tuple[np.ndarray, ...]:
+    """Levenberg-Marquardt on the in-plane distances, every frame at once (step 3 of :func:`fit_rings`).
+
+    ``params`` (3, C) starts at Taubin's (centre_u, centre_v, radius); frames not ``ok`` stay
+    where they are. Returns the parameters, the last residuals, offsets and distances (n, C), the
+    converged mask (C,) and the iterations run.
+    """
     damping = np.full(count.shape, 1e-6)
     converged = np.zeros(count.shape, dtype=bool)
     active = ok.copy()
@@ -404,41 +452,7 @@ def fit_rings(points: np.ndarray, use: np.ndarray, *, max_iterations: int = 20,
         active &= ~converged & (damping < 1e8)
         if not active.any():
             break
-
-    centre = centroid + params[0] * axis_u + params[1] * axis_v
-    # residuals: out of plane, the height over the fitted plane (the centre lies in it); in plane, the
-    # last evaluated distance from the circle
-    normal_res = dot0(centred, normal[:, None, :])
-    radial_res = res
-    unused = ~ok if full else ~use | ~ok
-    normal_res[..., unused] = np.nan
-    radial_res[..., unused] = np.nan
-    nan3 = np.where(ok, 0.0, np.nan)
-    return RingFit(centre=centre + nan3, normal=normal + nan3, axis_u=axis_u, axis_v=axis_v,
-                   radius=params[2] + nan3, normal_res=normal_res, radial_res=radial_res, use=use & ok,
-                   count=count, ok=ok, degenerate=degenerate, converged=converged & ok,
-                   iterations=iterations, offset_u=du, offset_v=dv, distance=rho)
-
-
-@dataclass(frozen=True, eq=False)
-class RingGains:
-    """Least-squares gains of a ring fit, ``d params = -G (d residual / d points) d points``.
-
-    Attributes
-    ----------
-    plane : numpy.ndarray, shape (3, n, C)
-        ``(J_n^T J_n)^-1 J_n^T`` for the plane block (offset along the normal, tilts
-        toward ``axis_u`` and ``axis_v``), from the out-of-plane residuals.
-    in_plane : numpy.ndarray, shape (3, n, C)
-        ``(J_r^T J_r)^-1 J_r^T`` for the in-plane block (centre along ``axis_u``,
-        ``axis_v``, radius), from the radial residuals.
-    radial : numpy.ndarray, shape (3, n, C)
-        Unit radial direction of each target (zero for unused targets).
-    """
-
-    plane: np.ndarray
-    in_plane: np.ndarray
-    radial: np.ndarray
+    return params, res, du, dv, rho, converged, iterations
 
 
 def ring_gains(fit: RingFit, points: np.ndarray) -> RingGains:
