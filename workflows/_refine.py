@@ -31,6 +31,8 @@ import numpy as np
 
 from metro.core import POSE_COLUMNS, MetroError, atomic_path, software_version, utc_timestamp
 from metro.kinematics import StewartPlatform, Trajectory
+from metro.metrology import Campaign, RunData
+from metro.models import ErrorStats, RefineError, RefinementResult
 
 _NAME = re.compile(r"[^A-Za-z0-9_.-]+")
 
@@ -184,15 +186,7 @@ def refine_run(campaign: str | os.PathLike[str], run: str, desired_csv: str | os
 
     campaign, desired_csv, output = Path(campaign), Path(desired_csv), Path(output)
     camp = metrology.Campaign(campaign)
-    if not camp.has_run(run):
-        runs = ', '.join(camp.run_names()) or 'none'
-        raise models.RefineError(f"{campaign}: no run {run!r} (runs: {runs})")
-    data = camp.read_run(run, parts=("poses", "commands", "errors"))
-    if data.commands is None:
-        raise models.RefineError(f"{campaign}: run {run!r} has no commands (ingest it with the command "
-                                 "that was executed)")
-    if data.poses is None:
-        raise models.RefineError(f"{campaign}: run {run!r} has no poses (derive its poses first)")
+    data = _source_run(camp, campaign, run)
     desired = Trajectory.from_csv(desired_csv)
     models.check_time_base(desired.time_s, data.commands.time_s, str(desired_csv), f"{campaign}: run {run!r}")
     config = config or models.RefineConfig(gain=gain)
@@ -212,31 +206,14 @@ def refine_run(campaign: str | os.PathLike[str], run: str, desired_csv: str | os
     if stroke_robot is not None:
         stroke_robot.check_reachable(desired.poses, str(desired_csv), row_word="line", row_offset=2)
 
-    if data.errors is not None:
-        frame_t = data.errors.time_s + data.errors.offset_s
-        measured_frames, valid = data.errors.measured, data.errors.valid
-    else:
-        frame_t, measured_frames, valid = data.poses.time_s, data.poses.poses, data.poses.valid
-    measured = _on_time_base(desired.time_s, frame_t, measured_frames, valid)
+    measured = _measured_on_time_base(desired.time_s, data)
     floor = _noise_floor_mm(data.poses, data.poses.valid)
 
     name = (_NAME.sub("_", name).strip("_.") or "desired") if name else desired_name(desired_csv)
     records = _previous_records(camp, name, models.pose_fingerprint(desired.time_s, desired.poses))
     notes: list[str] = []
     executed_iteration = _executed_iteration(data, data.commands, desired, records, name, notes)
-    previous = None
-    rec = records.get(executed_iteration)
-    if rec is not None:
-        measured_before = (rec["attrs"].get("summary") or {}).get("measured")
-        if measured_before:
-            previous = models.ErrorStats(
-                rms_position_mm=float(measured_before["rms_position_mm"]),
-                mean_position_mm=float(measured_before["mean_position_mm"]),
-                max_position_mm=float(measured_before["max_position_mm"]),
-                rms_dof=np.array([measured_before["rms_dof"][c] for c in POSE_COLUMNS]),
-                valid_samples=int(measured_before["valid_samples"]),
-                noise_floor_mm=measured_before.get("noise_floor_mm"),
-                repeatable_rms_mm=measured_before.get("repeatable_rms_mm"))
+    previous = _previous_stats(records.get(executed_iteration))
     result = models.refine_command(desired.time_s, desired.poses, data.commands.poses, measured,
                                    iteration=executed_iteration + 1, config=config, previous=previous,
                                    noise_floor_mm=floor, robot=stroke_robot)
@@ -259,14 +236,8 @@ def refine_run(campaign: str | os.PathLike[str], run: str, desired_csv: str | os
         "status": result.status, "diverging": result.diverging,
         "created_utc": utc_timestamp(), "software_version": software_version(),
         "summary": result.summary()}
-    header = [f"metro refine: iteration {result.iteration} of {name} ({desired_csv.name})",
-              f"computed from run {run} of {campaign.name}, which executed iteration {executed_iteration} "
-              f"(command sha256 {lineage['source_command_sha256'][:16]})",
-              f"measured error of that run: RMS {result.stats.rms_position_mm:.4f} mm position, "
-              f"status {result.status}; gain {config.gain:g}",
-              f"lineage: {output.stem}.lineage.json"]
     lineage_path = output.with_name(f"{output.stem}.lineage.json")
-    _write_command_csv(output, result, header)
+    _write_command_csv(output, result, _command_header(result, lineage, desired_csv, campaign, lineage_path))
     with atomic_path(lineage_path) as tmp:
         tmp.write_text(json.dumps(lineage, indent=2, default=float) + "\n", encoding="utf-8")
     group = None
@@ -278,3 +249,56 @@ def refine_run(campaign: str | os.PathLike[str], run: str, desired_csv: str | os
                                  "error": (result.error, metrology.POSE_UNIT)}, attrs=attrs)
     return RefineRunResult(result=result, run=run, desired_name=name, executed_iteration=executed_iteration,
                            output=output, lineage_path=lineage_path, group=group, lineage=lineage)
+
+
+def _previous_stats(record: dict | None) -> ErrorStats | None:
+    """Return the measured error a registered command's record summarises (``None``: no record)."""
+    measured_before = None if record is None else (record["attrs"].get("summary") or {}).get("measured")
+    if not measured_before:
+        return None
+    return ErrorStats(
+        rms_position_mm=float(measured_before["rms_position_mm"]),
+        mean_position_mm=float(measured_before["mean_position_mm"]),
+        max_position_mm=float(measured_before["max_position_mm"]),
+        rms_dof=np.array([measured_before["rms_dof"][c] for c in POSE_COLUMNS]),
+        valid_samples=int(measured_before["valid_samples"]),
+        noise_floor_mm=measured_before.get("noise_floor_mm"),
+        repeatable_rms_mm=measured_before.get("repeatable_rms_mm"))
+
+
+def _command_header(result: RefinementResult, lineage: dict, desired_csv: Path, campaign: Path,
+                    lineage_path: Path) -> list[str]:
+    """Return the comment lines the next command CSV opens with: what it is, whence, its lineage file."""
+    return [f"metro refine: iteration {result.iteration} of {lineage['desired']} ({desired_csv.name})",
+            f"computed from run {lineage['source_run']} of {campaign.name}, which executed iteration "
+            f"{lineage['source_iteration']} (command sha256 {lineage['source_command_sha256'][:16]})",
+            f"measured error of that run: RMS {result.stats.rms_position_mm:.4f} mm position, "
+            f"status {result.status}; gain {result.config.gain:g}",
+            f"lineage: {lineage_path.name}"]
+
+
+def _source_run(camp: Campaign, campaign: Path, run: str) -> RunData:
+    """Return the run's poses, commands and errors; refuse a run that lacks them."""
+    if not camp.has_run(run):
+        runs = ', '.join(camp.run_names()) or 'none'
+        raise RefineError(f"{campaign}: no run {run!r} (runs: {runs})")
+    data = camp.read_run(run, parts=("poses", "commands", "errors"))
+    if data.commands is None:
+        raise RefineError(f"{campaign}: run {run!r} has no commands (ingest it with the command "
+                          "that was executed)")
+    if data.poses is None:
+        raise RefineError(f"{campaign}: run {run!r} has no poses (derive its poses first)")
+    return data
+
+
+def _measured_on_time_base(time_s: np.ndarray, data: RunData) -> np.ndarray:
+    """Return the run's measured poses on ``time_s`` (N, 6), NaN where no valid pose is near.
+
+    The pose errors' clock (with their alignment offset) when stored, else the poses' own.
+    """
+    if data.errors is not None:
+        frame_t = data.errors.time_s + data.errors.offset_s
+        measured_frames, valid = data.errors.measured, data.errors.valid
+    else:
+        frame_t, measured_frames, valid = data.poses.time_s, data.poses.poses, data.poses.valid
+    return _on_time_base(time_s, frame_t, measured_frames, valid)
