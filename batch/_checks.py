@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from metro import core, metrology, models
+
 from ._exceptions import BatchError
 from ._manifest import Manifest
 
@@ -32,16 +34,12 @@ def check_plan(manifest: Manifest) -> None:
     steps = manifest.plan.steps
     _check_cycles(manifest)
     if manifest.plan.model is not None and {"train", "evaluate", "compensate"} & set(steps):
-        from metro import models
-
         plan = manifest.plan.model
         try:
             models.ModelConfig.from_dict({"kind": plan.kind, **plan.options}, source="model")
         except models.ModelError as exc:
             raise BatchError(f"{where}: plan.model: {_tail(str(exc))}") from None
     if manifest.plan.compensation is not None and "compensate" in steps:
-        from metro import models
-
         plan = manifest.plan.compensation
         unknown = [m for m in plan.methods if m not in models.COMPENSATION_METHODS]
         if unknown:
@@ -88,8 +86,6 @@ def check_bodies(manifest: Manifest) -> None:
     BatchError
         Naming the manifest, the run's key and the bodies the export holds.
     """
-    from metro import core, metrology
-
     for i, run in enumerate(manifest.runs):
         if run.platform_body is None or not run.files or not run.files[0].is_file():
             continue

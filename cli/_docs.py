@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from .main import metro
+
 
 def _walk(command: click.Command, path: list[str], ctx: click.Context | None) -> list[str]:
     sub_ctx = command.make_context(path[-1], [], parent=ctx, resilient_parsing=True,
@@ -26,8 +28,6 @@ def cli_reference() -> str:
     str
         The text of docs/cli.md.
     """
-    from .main import metro
-
     header = ["# metro command-line reference", "",
               "Generated from `--help` by `make docs` (tools/gen_cli_docs.py); a test fails "
               "when this file is stale.", ""]

@@ -9,6 +9,7 @@ when it should end (a command done within ``EVERY_S`` writes nothing).
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from typing import Any
 
@@ -30,8 +31,6 @@ class Bar:
 
     def __init__(self, desc: str, total: int, unit: str = "step", enabled: bool = True,
                  stream: Any = None) -> None:
-        import threading
-
         self.desc, self.total, self.unit, self.done = desc, int(total), unit, 0
         self.note = ""
         self.stream = stream or sys.stderr
@@ -144,8 +143,6 @@ class Activity:
     """
 
     def __init__(self, desc: str, what: str = "working", stream: Any = None, enabled: bool = True) -> None:
-        import threading
-
         self.desc, self.what, self.enabled = desc, what, enabled
         self.stream = stream or sys.stderr
         self._stop = threading.Event()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Bar
+
 
 @click.command(epilog="Examples:\n\n\b\n"
                       "  metro reproduce compensation --quick\n"
@@ -37,8 +39,6 @@ def compensation(scenario: str, out_dir: str, robot_path: str | None, errors_pat
     re-measured through a target export file (--format) and the pose derivation.
     """
     from metro import studies
-
-    from ._progress import Bar
 
     with Bar("compensation", 0, "trajectory") as bar:               # the study sets the total
         _, written = studies.reproduce_compensation(scenario, out_dir, robot_path, errors_path,

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import sys
+
 import click
 
 from ._device import checked_device, device_option
+from ._progress import Activity, Bar
 
 
 @click.command(epilog="Examples:\n\n\b\n"
@@ -43,11 +46,7 @@ def prediction(scenario: str, trajectories: str, out_dir: str | None, epochs: in
     error and the noise-free truth. The trainings are independent: they run side by
     side, one per core (same results as one after the other).
     """
-    import sys
-
     from metro import batch, studies
-
-    from ._progress import Activity, Bar
 
     scenarios = ("geometric", "dynamic") if scenario == "both" else (scenario,)
     chosen = ("sine", "circle") if trajectories == "both" else (trajectories,)

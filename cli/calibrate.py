@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from ._progress import Activity
@@ -56,8 +58,6 @@ def calibrate(campaign: str, runs: str, robot_path: str, output: str, summary_pa
     stay at their nominal values (one line names them); it fails only when nothing
     can be identified.
     """
-    from pathlib import Path
-
     from metro import kinematics, workflows
 
     if name is not None and (not name or "/" in name):

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import click
+
+from ._progress import Reporter
 
 
 @click.group()
@@ -42,8 +47,6 @@ def run(manifest: str, out_dir: str | None, jobs: int | None, force: bool, execu
     targets) fails alone; the summary names it and the exit status is 1.
     """
     from metro import batch
-
-    from ._progress import Reporter
 
     pool = batch.make_executor(executor, jobs=jobs, scheduler=scheduler)
     try:
@@ -104,9 +107,6 @@ def validate(manifest: str) -> None:
 @click.argument("out_dir", type=click.Path(exists=True, file_okay=False))
 def status(out_dir: str) -> None:
     """Show the last summary of a campaign output folder (written by `metro campaign run`)."""
-    import json
-    from pathlib import Path
-
     from metro import batch
 
     summary = Path(out_dir) / "summary.json"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from ._device import checked_device, device_option
@@ -52,8 +54,6 @@ def compensate(model_or_robot: str, trajectory: str, method: str, output: str, r
     calibrated+residual and model-based iterative. Commands outside the stroke are
     refused; nothing is written on error.
     """
-    from pathlib import Path
-
     from metro import models, workflows
 
     # the library names no options; say which one is missing or misplaced

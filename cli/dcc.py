@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 import click
 
 from ._dcc_options import check_sign, missing_line, sign_options
+from ._progress import Bar
 
 
 @click.command(epilog="Examples:\n\n\b\n  metro dcc campaign.h5 -o out/report.dcc.xml\n"
@@ -29,12 +33,7 @@ def dcc(campaign: str, runs: str | None, spec: str | None, calibration: str | No
     schema before it is written. A field the schema requires and the campaign does
     not state is named with its `metro annotate` option, and nothing is written.
     """
-    import tempfile
-    from pathlib import Path
-
     from metro import reports
-
-    from ._progress import Bar
 
     check_sign(key, cert)
     names = None if runs is None else [r.strip() for r in runs.split(",") if r.strip()]

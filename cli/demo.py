@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Reporter
+
 
 @click.command(epilog="Examples:\n\n\b\n  metro demo\n  metro demo --out lab-demo --jobs 1")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="out/demo",
@@ -21,8 +23,6 @@ def demo(out_dir: str, jobs: int | None, force: bool, progress: bool) -> None:
     trajectories and writes the campaign HDF5, model, and HTML and PDF reports.
     """
     from metro import batch
-
-    from ._progress import Reporter
 
     try:
         outcome = batch.run_demo(out_dir, jobs=jobs, force=force, progress=Reporter(progress))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Activity
+
 
 @click.command(epilog="Examples:\n\n\b\n"
                       "  metro export lab.h5 --run sine_x_20 --what poses -o sine_x_20_poses.csv\n"
@@ -23,8 +25,6 @@ def export(campaign: str, run: str, what: str, output: str) -> None:
     C3D file, each read back by `metro ingest`.
     """
     from metro import workflows
-
-    from ._progress import Activity
 
     with Activity("export", f"writing the {what} of run {run}"):
         path = workflows.export_run(campaign, run, what, output)

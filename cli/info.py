@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import click
 
 
@@ -14,8 +16,6 @@ def info(campaign: str, as_json: bool) -> None:
     Refined trajectories (`metro refine`) are listed with their measured error per
     iteration, whether the loop converges, and a warning when it diverged.
     """
-    import json
-
     from metro import metrology, workflows
 
     summary = workflows.campaign_info(campaign)

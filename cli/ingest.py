@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import warnings
+from pathlib import Path
+
 import click
 
 from ._pose_options import echo_pose_result, pose_options, pose_run_options
@@ -75,9 +78,6 @@ def ingest(inputs: tuple[str, ...], campaign: str, run: str, format_: str | None
       metro ingest take_part1.c3d take_part2.c3d -o lab.h5 --run long_take
       metro ingest cut_take.trc -o lab.h5 --run cut --accept-truncated
     """
-    import warnings
-    from pathlib import Path
-
     from metro import metrology, workflows
 
     for item in inputs:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import sys
 
 import click
@@ -115,8 +116,6 @@ def metro(debug: bool) -> None:  # noqa: ARG001 - read by _MetroGroup.invoke
 
 def main() -> None:
     """Console-script entry point."""
-    import signal
-
     signal.signal(signal.SIGINT, _guard.on_sigint)  # Ctrl-C: noted, then KeyboardInterrupt
     sys.unraisablehook = _guard.quiet_interrupts(sys.unraisablehook)
     metro.main(prog_name="metro")

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+
 import click
 
 from ._pose_options import echo_pose_result, pose_options, pose_run_options
+from ._progress import Activity, Bar
 
 
 def echo_registration(registration) -> None:
@@ -48,8 +51,6 @@ def pose(campaign: str, run: str, robot: str | None, replace: bool, register: bo
       metro pose campaign.h5 --run r1 --frame-method rigid --uncertainty mc
       metro pose campaign.h5 --run qtm1 --measured-only --replace
     """
-    import warnings
-
     from metro import metrology, workflows
 
     if register:
@@ -60,7 +61,6 @@ def pose(campaign: str, run: str, robot: str | None, replace: bool, register: bo
             given.append("--robot")
         if given:
             raise click.UsageError(f"{', '.join(given)}: not used with --register (only --align is)")
-        from ._progress import Bar
 
         with Bar("register", 1, "fit") as bar:  # least squares over every frame: seconds on long runs
             result = workflows.register_run(campaign, run, align=options["align"])
@@ -68,7 +68,6 @@ def pose(campaign: str, run: str, robot: str | None, replace: bool, register: bo
         echo_registration(result.registration)
         echo_pose_result(campaign, run, result.pose, [])
         return
-    from ._progress import Activity
 
     chosen = pose_run_options(**options)
     with warnings.catch_warnings(record=True) as caught, Activity("pose", f"deriving the poses of run {run}"):

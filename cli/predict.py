@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._progress import Activity
+
 
 @click.command(epilog="Examples:\n\n\b\n"
                       "  metro predict model.pt --trajectory planned.csv -o predicted_error.csv")
@@ -15,8 +17,6 @@ import click
 def predict(model: str, trajectory: str, output: str) -> None:
     """Predict the pose error (measured − commanded) of MODEL along a commanded trajectory."""
     from metro import workflows
-
-    from ._progress import Activity
 
     with Activity("predict", "loading the model and predicting"):
         path = workflows.predict_trajectory_csv(model, trajectory, output)

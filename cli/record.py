@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import signal
+import sys
+import threading
+import time
+
 import click
 
 
@@ -44,9 +49,6 @@ class _LiveView:
     """One status line on stderr: rewritten in place on a terminal, else a plain line every few seconds."""
 
     def __init__(self, every_s: float) -> None:
-        import sys
-        import time
-
         self.stream = sys.stderr
         self.tty = self.stream.isatty()
         self.every_s = every_s
@@ -183,9 +185,6 @@ def record(
       metro record lab.h5 --run circle --source qtm://192.168.0.20 --duration 30 --platform-body Platform
       metro record lab.h5 --recover
     """
-    import signal
-    import threading
-
     from metro import workflows
 
     view = _LiveView(every_s=5.0)

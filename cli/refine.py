@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import click
 
 from ._progress import Activity
@@ -40,8 +42,6 @@ def refine(campaign: str, run: str, desired: str, output: str, gain: float, robo
       # run circle40_it1.csv on the robot, measure, ingest as circle40_it1, then:
       metro refine lab.h5 --run circle40_it1 --desired circle40.csv -o circle40_it2.csv --robot robot.toml
     """
-    import json
-
     from metro import workflows
 
     with Activity("refine", "learning the next command"):

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from ._dcc_options import check_sign, missing_line, sign_options
+from ._progress import Bar
 
 
 @click.command(epilog="Examples:\n\n\b\n  metro report campaign.h5 -o out/report\n"
@@ -48,8 +51,6 @@ def report(campaign: str, runs: str | None, spec: str | None, model: str | None,
     """
     from metro import reports
 
-    from ._progress import Bar
-
     names = None if runs is None else [r.strip() for r in runs.split(",") if r.strip()]
     if names is not None and not names:
         raise click.BadParameter("expected comma-separated run names", param_hint="--runs")
@@ -85,8 +86,6 @@ def _formats(out: str, fmt: str | None) -> tuple[str, ...]:
     Without either, the formats are ``reports.ReportSettings.formats`` (the API's and a
     manifest's default too).
     """
-    from pathlib import Path
-
     from metro import core, reports
 
     suffix = Path(out).suffix.lower()

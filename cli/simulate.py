@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from ._defaults import LibraryDefault
+from ._progress import Bar
 
 _SPEC = "metro.kinematics:TrajectorySpec."
 _EFFECTS = "metro.kinematics:NonGeometricEffects."
@@ -137,8 +138,6 @@ def simulate(robot_path: str | None, errors_path: str | None, preset: str, layou
     seed) and the target exports.  Nothing is written when an input is invalid.
     """
     from metro import core, kinematics
-
-    from ._progress import Bar
 
     try:
         from metro.metrology import ALL_FORMATS, write_simulated_run

@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike
 from metro.core import euler_rate_matrices, matrices_from_poses, rotation_matrices
 
 from ._exceptions import KinematicsError, RobotDescriptionError, SingularityWarning, TrajectoryError
+from ._fk import ForwardResult, forward_kinematics
 from ._poses import check_poses
 from ._toml import build_from_toml
 
@@ -389,8 +390,6 @@ class StewartPlatform:
         >>> bool(result.converged[0]), bool(np.allclose(result.poses, pose, atol=1e-9))
         (True, True)
         """
-        from ._fk import forward_kinematics
-
         start = self.home_pose if initial is None else initial
         return forward_kinematics(self.base_joints_mm, self.platform_joints_mm, lengths_mm,
                                   start, tol_mm=tol_mm, max_iterations=max_iterations,
@@ -425,8 +424,6 @@ class StewartPlatform:
         -------
         ForwardResult
         """
-        from ._fk import ForwardResult
-
         lengths = np.atleast_2d(np.asarray(lengths_mm, dtype=float))
         if lengths.ndim != 2 or lengths.shape[1] != 6:
             raise KinematicsError(

@@ -17,6 +17,7 @@ A second writer waits, telling :func:`set_wait_policy`'s ``on_wait`` callback on
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import threading
 import warnings
@@ -83,8 +84,6 @@ def campaign_write_lock(campaign: str | os.PathLike[str]) -> Iterator[None]:
     CampaignBusyError
         Another process holds the lock and the wait policy says not to wait.
     """
-    import fcntl
-
     path = lock_file(campaign)
     key = (str(path), threading.get_ident())
     with _guard:

@@ -45,6 +45,7 @@ import numpy as np
 
 from metro.core import kabsch
 
+from ._circle import fit_rings
 from ._frames import RingFrame
 
 # second / first singular value of the centred nominal positions below this: collinear
@@ -238,8 +239,6 @@ def on_circle(nominal_mm: np.ndarray, tolerance_mm: float = 1e-3) -> bool:
     bool
         False for fewer than 3, collinear, or non-concyclic positions.
     """
-    from ._circle import fit_rings
-
     points = np.ascontiguousarray(np.asarray(nominal_mm, dtype=float).T[:, :, None])  # -> (3, n, 1)
     if points.shape[1] < 3:
         return False

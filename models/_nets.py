@@ -12,6 +12,7 @@ across threads: training and inference on the CPU run on one intra-op thread
 from __future__ import annotations
 
 import contextlib
+import warnings
 from collections.abc import Iterator, Sequence
 
 import numpy as np
@@ -161,8 +162,6 @@ def frozen(net: SequenceNet, window: int) -> torch.jit.ScriptModule:
     torch.jit.ScriptModule
         Callable as ``module(windows)`` with windows (B, T, C) -> (B, 6).
     """
-    import warnings
-
     parameter = net.head.bias
     example = torch.zeros((2, window, net.in_channels), dtype=parameter.dtype, device=parameter.device)
     net.eval()

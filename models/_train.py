@@ -18,6 +18,8 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from metro.core import software_version
+
 from ._baselines import LinearBase
 from ._config import ModelConfig, TrainingOptions
 from ._dataset import Normalisation, RunSeries, causal_windows, input_features, split_runs
@@ -48,8 +50,6 @@ def library_versions() -> dict[str, str]:
     dict of str to str
     """
     import scipy
-
-    from metro.core import software_version
 
     return {"metro": software_version(), "torch": str(torch.__version__), "numpy": str(np.__version__),
             "scipy": str(scipy.__version__)}

@@ -11,6 +11,7 @@ what they share is computed once in :class:`reports._context.Context`.
 from __future__ import annotations
 
 import datetime as _dt
+import json
 
 from metro.core import software_version
 
@@ -41,8 +42,6 @@ def specification_of(inputs: ReportInputs, spec: Specification | None = None) ->
         return spec
     stored = inputs.metadata.get("specification")
     if isinstance(stored, str) and stored.strip():
-        import json
-
         try:
             stored = json.loads(stored)
         except json.JSONDecodeError:

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from metro import metrology, models
 from metro.core import file_sha256
 
 from ._exceptions import ReportError
@@ -112,8 +113,6 @@ def _run_input(data: Any) -> RunInput:
 def _model_inputs(model: str | Path, runs: list[RunInput]) -> tuple[
         list[RunInput], tuple[str, TrainingHistory] | None, str, tuple[str, ...]]:
     """Predictions of a checkpoint on every run with errors, and its training history."""
-    from metro import models
-
     path = Path(model)
     if not path.is_file():
         raise ReportError(f"model {path}: no such file")
@@ -135,8 +134,6 @@ def _model_inputs(model: str | Path, runs: list[RunInput]) -> tuple[
 
 def _compensation(store: Any, names: list[str], runs: list[RunInput]) -> tuple[
         list[CompensationPair], list[PredictedCompensation]]:
-    from metro import metrology
-
     pairs = []
     for run in runs:
         source = run.attrs.get("compensated_from")
@@ -163,8 +160,6 @@ def _compensation(store: Any, names: list[str], runs: list[RunInput]) -> tuple[
 
 
 def _calibration(store: Any) -> CalibrationInput | None:
-    from metro import metrology
-
     try:
         group = store.read_group("/calibration")
     except metrology.CampaignError:
@@ -204,8 +199,6 @@ def inputs_from_campaign(campaign_path: str | Path, runs: Sequence[str] | None =
     -------
     ReportInputs
     """
-    from metro import metrology
-
     path = Path(campaign_path)
     if not path.is_file():
         raise ReportError(f"{path}: no such campaign file")

@@ -8,6 +8,8 @@ with its expanded uncertainty goes through :func:`format_measurement` (GUM 7.2.6
 from __future__ import annotations
 
 import math
+import re
+from decimal import ROUND_HALF_UP, Decimal
 
 # decimals per unit: 10 nm and 1e-5 deg, as `metro evaluate` prints its scores, so that a
 # report's numbers equal the ones printed there.
@@ -50,8 +52,6 @@ def iso_datetime(text: str) -> str:
     >>> iso_datetime("2026-12-16 23:54 UTC"), iso_datetime("2026-12-16T23:23:37Z")
     ('2026-12-16T23:54Z', '2026-12-16T23:23Z')
     """
-    import re
-
     match = re.fullmatch(r"\s*(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2})(:\d{2}(\.\d+)?)?\s*(Z|UTC|\+00:?00)?\s*",
                          str(text))
     return f"{match.group(1)}T{match.group(2)}Z" if match else str(text)
@@ -65,8 +65,6 @@ def units_text(text: str) -> str:
     >>> units_text("MoveInspect XR (5 um + 10 um/m)")
     'MoveInspect XR (5 µm + 10 µm/m)'
     """
-    import re
-
     return re.sub(r"(?<![A-Za-z])um(?=/|\b)", "µm", str(text))
 
 
@@ -121,8 +119,6 @@ def _decimals_of_u(expanded_u: float) -> int:
 
 def _rounded(number: float, decimals: int) -> str:
     """Round ``number`` half up to ``decimals`` places (negative: to tens...); never "-0"."""
-    from decimal import ROUND_HALF_UP, Decimal
-
     quantum = Decimal(1).scaleb(-decimals)
     text = format(Decimal(repr(float(number))).quantize(quantum, rounding=ROUND_HALF_UP), "f")
     if decimals < 0:

@@ -37,8 +37,6 @@ from ._pdf_text import Measure
 
 def cell_family(cell: str) -> str | None:
     """Return the face a table cell is set in: checksums monospaced, everything else the body font."""
-    from ._html import classify_cell
-
     return MONO if classify_cell(cell) == "hash" else None
 
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import os
 from typing import Any
 
 import numpy as np
+import tomllib
 
 from metro.core import POSE_UNITS, software_version
 
@@ -154,7 +156,6 @@ def robot_text(robot_toml: Any) -> str:
     """One line describing a robot TOML: name, joint radii, stroke, home pose."""
     if not robot_toml:
         return "not stated"
-    import tomllib
 
     try:
         data = tomllib.loads(str(robot_toml))
@@ -193,8 +194,6 @@ def _input_files(ctx: Context) -> Table | None:
 
     Paths are shown relative to the folder all of them share, named in the caption.
     """
-    import os
-
     users: dict[tuple[str, str], list[str]] = {}
     for source in ctx.inputs.sources:
         # named when the report is made (campaign, model): relative to this working folder

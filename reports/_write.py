@@ -5,11 +5,15 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from ._build import build_report_from_inputs
+from ._campaign import inputs_from_campaign
+from ._dcc import write_dcc
 from ._exceptions import ReportError
 from ._html import write_html
 from ._model import Report
 from ._pdf import render_pdf
 from ._settings import FORMATS, ReportSettings
+from ._spec import Specification
 
 
 def build_report(campaign_path: str | Path, runs: Sequence[str] | None = None,
@@ -36,10 +40,6 @@ def build_report(campaign_path: str | Path, runs: Sequence[str] | None = None,
     -------
     Report
     """
-    from ._build import build_report_from_inputs
-    from ._campaign import inputs_from_campaign
-    from ._spec import Specification
-
     specification = None if spec is None else Specification.from_toml(spec)
     inputs = inputs_from_campaign(campaign_path, runs=runs, model=model, calibration=calibration)
     return build_report_from_inputs(inputs, title=title, spec=specification)
@@ -99,8 +99,6 @@ def write_report(report: Report, out: str | Path, formats: Sequence[str] = Repor
 def _dcc_beside(report: Report, stem: Path, pdf_path: Path, key: str | Path | None,
                 cert: str | Path | None) -> list[Path]:
     """Write ``STEM.dcc.xml`` when the report's DCC is complete, else remove a stale one."""
-    from ._dcc import write_dcc
-
     path = stem.with_name(stem.name + ".dcc.xml")
     if report.dcc is None or report.dcc.missing:
         path.unlink(missing_ok=True)

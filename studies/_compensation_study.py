@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +46,7 @@ from metro.kinematics import (
     simulate,
     sine_trajectory,
 )
-from metro.models import CompensationConfig, CompensationError, KinematicErrorModel, compensate
+from metro.models import CompensationConfig, CompensationError, KinematicErrorModel, RunSeries, compensate
 
 SCENARIOS: tuple[str, ...] = ("geometric", "dynamic", "combined")
 STUDY_METHODS: tuple[str, ...] = ("none", "offset only", "dual-loop (paper)", "dual-loop (phase-aware)",
@@ -160,8 +160,6 @@ def run_and_measure(robot: StewartPlatform, trajectory: Trajectory, errors: Geom
     -------
     Measured
     """
-    from dataclasses import replace
-
     from metro.metrology import derive_poses, read_targets, write_simulated_run
 
     result = simulate(robot, trajectory, errors=errors, effects=effects, seed=seed)
@@ -373,8 +371,6 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
     -------
     CompensationStudy
     """
-    from metro.models import RunSeries
-
     cycles = 3 if quick else 10
     rows: list[StudyRow] = []
     calibrations: dict[str, dict] = {}

@@ -17,6 +17,7 @@ DOF (mm), as the paper reports a single RMSE/MAE per amplitude.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +25,16 @@ from pathlib import Path
 
 import numpy as np
 
-from metro.kinematics import sample_data_dir
+from metro.core import atomic_path
+from metro.kinematics import (
+    GeometricErrors,
+    NonGeometricEffects,
+    StewartPlatform,
+    circle_trajectory,
+    sample_data_dir,
+    simulate,
+    sine_trajectory,
+)
 from metro.models import ModelConfig, ModelError, RunSeries
 
 PAPER_TABLE3 = {  # amplitude mm -> (RMSE, MAE) in mm
@@ -78,8 +88,6 @@ def commanded_trajectory(trajectory: str, amplitude_mm: float, robot: object,
     -------
     kinematics.Trajectory
     """
-    from metro.kinematics import circle_trajectory, sine_trajectory
-
     if trajectory == "sine":
         return sine_trajectory("x", amplitude_mm, frequency_hz, cycles, samples_per_cycle, center=robot)
     if trajectory == "circle":
@@ -116,8 +124,6 @@ def simulate_run(name: str, trajectory: str, amplitude_mm: float, dynamic: bool,
     RunSeries
         ``error`` = noisy measured − commanded, ``truth_error`` = true − commanded.
     """
-    from metro.kinematics import GeometricErrors, NonGeometricEffects, StewartPlatform, simulate
-
     robot_path, errors_path = _sample_paths()
     nominal = StewartPlatform.from_toml(robot_path)
     table1 = GeometricErrors.from_toml(errors_path)
@@ -266,10 +272,6 @@ def write_reproduction(result: ReproductionResult, out_dir: str | Path) -> list[
     -------
     list of Path
     """
-    import json
-
-    from metro.core import atomic_path
-
     out_dir = Path(out_dir)
     paths = [out_dir / "prediction.md", out_dir / "prediction.json"]
     with atomic_path(paths[0]) as tmp:

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from metro import metrology, models
 from metro.core import atomic_path
 from metro.kinematics import (
     GeometricErrors,
@@ -54,6 +55,9 @@ from metro.kinematics import (
     simulate,
     sine_trajectory,
 )
+from metro.models import CompensationError
+from metro.workflows import ingest_run, refine_run
+from metro.workflows._refine import _noise_floor_mm, _on_time_base
 
 TRAJECTORIES: tuple[str, ...] = ("circle", "eight")
 AMPLITUDE_MM = 40.0
@@ -190,7 +194,6 @@ class _Lab:
     def run(self, name: str, command_csv: Path, seed: int) -> np.ndarray:
         """Execute a command file, measure it into the campaign; return the true poses (N, 6)."""
         from metro.metrology import PoseOptions, write_simulated_run
-        from metro.workflows import ingest_run
 
         command = Trajectory.from_csv(command_csv)
         result = simulate(self.robot, command, errors=self.errors, effects=self.effects, seed=seed)
@@ -209,9 +212,6 @@ def _true_error(desired: Trajectory, actual: np.ndarray) -> tuple[float, float]:
 
 def _measured(campaign: Path, run: str, desired_csv: Path) -> tuple[float, float | None]:
     """Measured position error RMS of a run against the desired trajectory, and the noise floor."""
-    from metro import metrology, models
-    from metro.workflows._refine import _noise_floor_mm, _on_time_base
-
     data = metrology.Campaign(campaign).read_run(run, parts=("poses", "errors"))
     desired = Trajectory.from_csv(desired_csv)
     measured = _on_time_base(desired.time_s, data.errors.time_s + data.errors.offset_s,
@@ -222,8 +222,6 @@ def _measured(campaign: Path, run: str, desired_csv: Path) -> tuple[float, float
 
 
 def _train_model(lab: _Lab, cycles: int, seed: int) -> object:
-    from metro import metrology, models
-
     rows = []
     for k, traj in enumerate((sine_trajectory("x", 30.0, cycles=cycles, center=lab.robot),
                               circle_trajectory("xy", 30.0, cycles=cycles, center=lab.robot))):
@@ -257,9 +255,6 @@ def run_study(robot_path: str | Path | None = None, errors_path: str | Path | No
     -------
     RefinementStudy
     """
-    from metro import models
-    from metro.workflows import refine_run
-
     say = progress or (lambda _line: None)
     samples = sample_data_dir()
     robot_path = Path(robot_path or samples / "robots" / "lab_hexapod.toml")
@@ -348,8 +343,6 @@ def write_study(study: RefinementStudy, out_dir: str | Path,
     -------
     list of Path
     """
-    from metro.models import CompensationError
-
     out_dir = Path(out_dir)
     doc = None
     if results_md is not None:

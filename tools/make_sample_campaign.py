@@ -19,9 +19,12 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from metro import batch, kinematics, metrology
 
 REPO = Path(__file__).resolve().parent.parent
 SAMPLE = REPO / "sample_data"
@@ -56,8 +59,6 @@ def _occlusions() -> dict[str, np.ndarray]:
 
 def _write_targets(result, run_dir: Path, fmt: str) -> tuple[str, str]:
     """Write the run's target export with the metrology writers; return (file name, reader)."""
-    from metro import metrology
-
     table = metrology.table_from_simulation(result)
     ids = list(result.target_ids)
     # 5 decimals = 0.01 um: far below the 5-30 um measurement noise, and small files.
@@ -93,8 +94,6 @@ def _toml(value) -> str:
 def _simulate_to(run_dir: Path, trajectory, fmt: str, seed: int, setup: dict, info: dict,
                  occlusions=None) -> str:
     """Simulate a commanded trajectory, write its export and ground truth; return the file name."""
-    from metro import kinematics
-
     result = kinematics.simulate(setup["robot"], trajectory, errors=setup["errors"],
                                  effects=setup["effects"], layout=setup["layout"], seed=seed,
                                  occlusions=occlusions, trajectory_info=info)
@@ -106,8 +105,6 @@ def _simulate_to(run_dir: Path, trajectory, fmt: str, seed: int, setup: dict, in
 
 def _measured_runs(out: Path, setup: dict) -> list[str]:
     """Stage 1: the 12 measured runs; return their manifest blocks."""
-    from metro import kinematics
-
     robot = setup["robot"]
     blocks = []
     seeds = np.random.SeedSequence(SEED).generate_state(len(FORMATS) + len(COMPENSATED))
@@ -137,10 +134,6 @@ def _measured_runs(out: Path, setup: dict) -> list[str]:
 
 def _compensated_runs(out: Path, manifest: Path, setup: dict) -> list[str]:
     """Stage 2: run the stage-1 campaign, execute its dual-loop commands, measure them again."""
-    import tempfile
-
-    from metro import batch, kinematics
-
     seeds = np.random.SeedSequence(SEED).generate_state(len(FORMATS) + len(COMPENSATED))
     blocks = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -176,11 +169,6 @@ def _refinement_block(loop: str, iteration: int) -> str:
 
 def _refinement_runs(out: Path, blocks: list[str], setup: dict) -> list[str]:
     """Stage 3: the refinement loop, each command refined by the campaign runner itself."""
-    import shutil
-    import tempfile
-
-    from metro import batch, kinematics
-
     loop = _run_name(*REFINED)
     info = {"kind": "circle", "plane": "xy", "radius_mm": REFINED[1], "frequency_hz": 0.1}
     seeds = np.random.SeedSequence(SEED + 16).generate_state(REFINED_ITERATIONS)
@@ -235,8 +223,6 @@ def make(out: Path) -> Path:
 
 
 def _setup() -> dict:
-    from metro import kinematics
-
     return {"robot": kinematics.StewartPlatform.from_toml(ROBOT),
             "errors": kinematics.GeometricErrors.from_toml(ERRORS),
             "layout": kinematics.TargetLayout.from_toml(LAYOUT),

@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from metro.metrology import MetrologyError
+
 # field -> (what it is, kind): "text", "date" (YYYY-MM-DD), "count" (a whole number >= 1),
 # "country" (ISO 3166-1 alpha-2), "site" (where the robot was measured:
 # reports.PERFORMANCE_LOCATIONS) or a numeric range (lo, hi, unit)
@@ -56,8 +58,6 @@ RENAMED_FIELDS: dict[str, str] = {
 
 
 def _checked(field: str, value: Any) -> Any:
-    from metro.metrology import MetrologyError
-
     what, kind = ANNOTATION_FIELDS[field]
     if kind == "text":
         text = str(value).strip()
@@ -117,8 +117,6 @@ def check_annotations(fields: Mapping[str, Any]) -> dict[str, Any]:
     metrology.MetrologyError
         An unknown field or a value out of range.
     """
-    from metro.metrology import MetrologyError
-
     out: dict[str, Any] = {}
     for field, value in fields.items():
         if value is None:

@@ -8,7 +8,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from metro.metrology import CampaignError, MetrologyError
+from metro import metrology
+from metro.core import POSE_COLUMNS, atomic_path
+from metro.metrology import Campaign, CampaignError, MetrologyError
 
 EXPORT_KINDS: tuple[str, ...] = ("poses", "targets", "errors")
 #: the output names :func:`export_run` writes, per part: the suffix decides the format
@@ -40,9 +42,6 @@ def export_run(campaign: str | os.PathLike[str], run: str, what: Literal["poses"
     Path
     """
     import pandas as pd
-
-    from metro import metrology
-    from metro.core import POSE_COLUMNS, atomic_path
 
     if what not in EXPORT_KINDS:
         raise MetrologyError(f"export: --what must be one of {', '.join(EXPORT_KINDS)}, got {what!r}")
@@ -95,6 +94,4 @@ def campaign_info(campaign: str | os.PathLike[str]) -> dict[str, Any]:
         ``file``, ``root`` (schema, version, creator, created), ``metadata`` (stored
         TOML replaced by a note), ``runs`` (per run: parts, counts, key attributes).
     """
-    from metro.metrology import Campaign
-
     return Campaign(campaign).describe()

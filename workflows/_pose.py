@@ -11,7 +11,19 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import tomllib
 
-from metro.metrology import CampaignError, InstrumentModel, MetrologyError, PoseOptions
+from metro.kinematics import StewartPlatform, TargetLayout
+from metro.metrology import (
+    Campaign,
+    CampaignError,
+    InstrumentModel,
+    MetrologyError,
+    PoseOptions,
+    campaign_write_lock,
+    compute_pose_errors,
+    derive_poses,
+    instrument_from_assumption,
+    parse_alignment,
+)
 
 from ._exceptions import PosesExistError
 from ._provenance import pose_provenance
@@ -43,8 +55,6 @@ class PoseRunResult:
 
 
 def _layout_from_text(text: str, where: str) -> TargetLayout:
-    from metro.kinematics import TargetLayout
-
     try:
         return TargetLayout.from_dict(tomllib.loads(text))
     except tomllib.TOMLDecodeError as exc:
@@ -52,8 +62,6 @@ def _layout_from_text(text: str, where: str) -> TargetLayout:
 
 
 def _robot_from_text(text: str, where: str) -> StewartPlatform:
-    from metro.kinematics import StewartPlatform
-
     try:
         return StewartPlatform.from_dict(tomllib.loads(text))
     except tomllib.TOMLDecodeError as exc:
@@ -96,9 +104,6 @@ def pose_targets(targets: TargetTable, commands: Trajectory | None, run: str, ru
     tuple
         The :class:`PoseRunResult` and the ``pose_provenance`` record.
     """
-    from metro.kinematics import StewartPlatform
-    from metro.metrology import compute_pose_errors, derive_poses, instrument_from_assumption
-
     base_ids, platform_ids = options.base_ids, options.platform_ids
     layout_text = run_attrs.get("layout_toml") or metadata.get("layout_toml")
     layout = _layout_from_text(str(layout_text), where) if layout_text else None
@@ -206,8 +211,6 @@ def pose_run(
     PosesExistError
         The run already has poses and ``replace`` is false; nothing was changed.
     """
-    from metro.metrology import Campaign, campaign_write_lock, parse_alignment
-
     parse_alignment(align)  # refuse a bad spec before the work
     store = Campaign(campaign, compression=compression)
     _refuse_posed(store, campaign, run, replace)

@@ -11,10 +11,12 @@ import contextlib
 import os
 import threading
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from metro.core import file_sha256, software_version, utc_timestamp
+from metro.metrology import IngestError
 
 
 def given_files(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
@@ -70,8 +72,6 @@ class BackgroundHashes:
     """
 
     def __init__(self, files: Sequence[Path]) -> None:
-        from concurrent.futures import ThreadPoolExecutor
-
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-sha256",
                                         initializer=_lower_priority)
         self._before = {Path(f): _signature(Path(f)) for f in files}
@@ -85,8 +85,6 @@ class BackgroundHashes:
         metrology.IngestError
             The file changed (size or modification time) since it was submitted.
         """
-        from metro.metrology import IngestError
-
         path = Path(path)
         future = self._futures.get(path)
         digest = future.result() if future is not None else file_sha256(path)

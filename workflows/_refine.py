@@ -24,11 +24,13 @@ import json
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
+from metro import metrology, models
 from metro.core import POSE_COLUMNS, MetroError, atomic_path, software_version, utc_timestamp
 from metro.kinematics import StewartPlatform, Trajectory
 from metro.metrology import Campaign, RunData
@@ -102,8 +104,6 @@ def _noise_floor_mm(poses: object, valid: np.ndarray) -> float | None:
 
 def _previous_records(camp: object, name: str, desired_sha256: str | None = None) -> dict[int, dict]:
     """Return the registered iterations of one desired trajectory: iteration -> {commanded, attrs}."""
-    from metro import metrology, models
-
     out: dict[int, dict] = {}
     for step in metrology.refinement_history(camp).get(name, []):
         group = camp.read_group(f"{metrology.REFINEMENT_GROUP}/{name}/iteration_{step.next_iteration}")
@@ -182,8 +182,6 @@ def refine_run(campaign: str | os.PathLike[str], run: str, desired_csv: str | os
     -------
     RefineRunResult
     """
-    from metro import metrology, models
-
     campaign, desired_csv, output = Path(campaign), Path(desired_csv), Path(output)
     camp = metrology.Campaign(campaign)
     data = _source_run(camp, campaign, run)
@@ -196,8 +194,6 @@ def refine_run(campaign: str | os.PathLike[str], run: str, desired_csv: str | os
         nominal = StewartPlatform.from_toml(robot)
     stroke_robot = nominal
     if stroke_robot is None and camp.metadata().get("robot_toml"):
-        import tomllib
-
         try:
             stroke_robot = StewartPlatform.from_dict(tomllib.loads(str(camp.metadata()["robot_toml"])))
             stored_note = "stroke checked against the robot stored in the campaign"
@@ -218,8 +214,6 @@ def refine_run(campaign: str | os.PathLike[str], run: str, desired_csv: str | os
                                    iteration=executed_iteration + 1, config=config, previous=previous,
                                    noise_floor_mm=floor, robot=stroke_robot)
     if nominal is None and result.leg_lengths_mm is not None:
-        from dataclasses import replace
-
         result = replace(result, leg_lengths_mm=None)  # leg columns only for the robot asked for
     if data.errors is not None and data.errors.alignment == "xcorr":
         notes.append(f"the run's clock offset ({data.errors.offset_s:.6g} s) was estimated by cross-"

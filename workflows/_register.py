@@ -9,7 +9,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from metro.metrology import CampaignError, MetrologyError
+from metro.core import matrices_from_poses, poses_from_matrices
+from metro.metrology import (
+    Campaign,
+    CampaignError,
+    MetrologyError,
+    commanded_at,
+    compute_pose_errors,
+    expanded_uncertainty,
+    parse_alignment,
+    register_to_robot,
+)
 
 from ._pose import PoseRunResult
 from ._provenance import pose_provenance
@@ -62,15 +72,6 @@ def register_run(campaign: str | os.PathLike[str], run: str, *, align: str | flo
         The run has targets (base targets give its poses against the base), no
         instrument poses, poses already against a base body, or no commands.
     """
-    from metro.metrology import (
-        Campaign,
-        commanded_at,
-        compute_pose_errors,
-        expanded_uncertainty,
-        parse_alignment,
-        register_to_robot,
-    )
-
     mode, offset = parse_alignment(align)
     if mode == "xcorr":
         raise MetrologyError(f"run {run!r}: registration needs a known clock alignment (shared clock or an "
@@ -141,8 +142,6 @@ def _registered_covariance(poses: np.ndarray, covariance: np.ndarray, instrument
     numpy.ndarray, shape (F, 6, 6)
         Covariance of the registered poses (NaN where the pose or its covariance is not finite).
     """
-    from metro.core import matrices_from_poses, poses_from_matrices
-
     y = matrices_from_poses(np.asarray(instrument2base)[None])[0]
     x_inv = np.linalg.inv(matrices_from_poses(np.asarray(body2platform)[None])[0])
     ok = np.all(np.isfinite(poses), axis=1) & np.all(np.isfinite(covariance.reshape(len(poses), -1)), axis=1)

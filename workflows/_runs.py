@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from metro import models
+from metro import metrology, models
 from metro.kinematics import Trajectory
 from metro.models import ModelError, RunSeries
 
@@ -54,8 +54,6 @@ def read_runs(campaign: str | Path, names: Sequence[str]) -> list[RunSeries]:
     -------
     list of RunSeries
     """
-    from metro import metrology
-
     path = Path(campaign)
     if not path.is_file():
         raise ModelError(f"{path}: no such campaign file")
@@ -96,8 +94,6 @@ def store_predictions(campaign: str | Path, runs: Sequence[RunSeries],
     attrs : dict, optional
         ``model_sha256``, ``model_kind``, ...
     """
-    from metro import metrology
-
     store = metrology.Campaign(campaign)
     for run in runs:
         store.write_predictions(run.name, model_name, predictions[run.name], attrs=attrs or {})
