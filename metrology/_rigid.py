@@ -53,7 +53,7 @@ _COLLINEAR_RATIO = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
-class RigidFit:
+class LayoutFit:
     """Rigid fits of one group over many frames (component layout, frame axis last).
 
     Attributes
@@ -93,7 +93,7 @@ class RigidFit:
         return self.frame.ok
 
 
-def fit_rigid(points: np.ndarray, use: np.ndarray, nominal_mm: np.ndarray) -> RigidFit:
+def fit_rigid(points: np.ndarray, use: np.ndarray, nominal_mm: np.ndarray) -> LayoutFit:
     """Fit the nominal layout to measured targets, vectorised over frames.
 
     Parameters
@@ -107,7 +107,7 @@ def fit_rigid(points: np.ndarray, use: np.ndarray, nominal_mm: np.ndarray) -> Ri
 
     Returns
     -------
-    RigidFit
+    LayoutFit
     """
     nominal = np.asarray(nominal_mm, dtype=float)
     weight = use.T.astype(float)  # -> (C, n)
@@ -139,7 +139,7 @@ def fit_rigid(points: np.ndarray, use: np.ndarray, nominal_mm: np.ndarray) -> Ri
     frame = RingFrame(rotation=np.where(ok, rotation.transpose(1, 2, 0), np.nan),
                       origin=np.where(ok, fit.translation_mm.T, np.nan), ok=ok, first_present=ok,
                       height=np.zeros(ok.shape), reach=np.ones(ok.shape))
-    return RigidFit(frame=frame, count=count, degenerate=degenerate, residual_mm=residual,
+    return LayoutFit(frame=frame, count=count, degenerate=degenerate, residual_mm=residual,
                     residual_vector_mm=residual_vector,
                     centred_rotated=centred_rotated, centred_measured=centred_measured,
                     centroid_rotated=centroid_rotated, use=use)
@@ -154,7 +154,7 @@ def _skew(vectors: np.ndarray) -> np.ndarray:
     return out
 
 
-def rigid_frame_jacobian(fit: RigidFit) -> np.ndarray:
+def rigid_frame_jacobian(fit: LayoutFit) -> np.ndarray:
     """First-order change of the rigid frames with respect to the measured targets.
 
     Rows ``dc`` (origin, 3) then ``phi`` (small rotation in the camera frame, 3), as
@@ -162,7 +162,7 @@ def rigid_frame_jacobian(fit: RigidFit) -> np.ndarray:
 
     Parameters
     ----------
-    fit : RigidFit
+    fit : LayoutFit
 
     Returns
     -------
@@ -184,12 +184,12 @@ def rigid_frame_jacobian(fit: RigidFit) -> np.ndarray:
     return np.ascontiguousarray(jac.transpose(0, 2, 1, 3).reshape(n_frames, 6, 3 * n_targets))
 
 
-def gate_ratios(fit: RigidFit, sigma_mm: np.ndarray) -> np.ndarray:
+def gate_ratios(fit: LayoutFit, sigma_mm: np.ndarray) -> np.ndarray:
     """Normal-equivalent residual ratios of each target (see the module docstring).
 
     Parameters
     ----------
-    fit : RigidFit
+    fit : LayoutFit
     sigma_mm : numpy.ndarray, shape (n, C)
         Per-coordinate standard uncertainty of each target.
 

@@ -66,8 +66,8 @@ _NEEDS_TORCH: dict[str, str] = {
     "SequenceNet": "._nets",
     "Predictor": "._predictor",
     "TrainingHistory": "._predictor",
-    "SCHEMA": "._checkpoint",
-    "SCHEMA_VERSION": "._checkpoint",
+    "CHECKPOINT_SCHEMA": "._checkpoint",
+    "CHECKPOINT_SCHEMA_VERSION": "._checkpoint",
     "load_predictor": "._checkpoint",
     "save_predictor": "._checkpoint",
     "fit_network": "._train",
@@ -80,7 +80,7 @@ _NEEDS_TORCH: dict[str, str] = {
 __getattr__, __dir__ = lazy_exports(__name__, _NEEDS_TORCH)
 
 if TYPE_CHECKING:  # the names loaded on first use, as type checkers see them
-    from ._checkpoint import SCHEMA, SCHEMA_VERSION, load_predictor, save_predictor
+    from ._checkpoint import CHECKPOINT_SCHEMA, CHECKPOINT_SCHEMA_VERSION, load_predictor, save_predictor
     from ._nets import SequenceNet, resolve_device
     from ._predictor import Predictor, TrainingHistory
     from ._train import fit_network, library_versions, train
@@ -91,8 +91,8 @@ __all__ = [
     "parse_int_list",
     "config_from_sources",
     "MODEL_KINDS",
-    "SCHEMA",
-    "SCHEMA_VERSION",
+    "CHECKPOINT_SCHEMA",
+    "CHECKPOINT_SCHEMA_VERSION",
     "EvaluationResult",
     "LinearBase",
     "ModelConfig",

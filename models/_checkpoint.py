@@ -31,8 +31,8 @@ from ._dataset import Normalisation
 from ._exceptions import ModelError
 from ._predictor import Predictor, TrainingHistory
 
-SCHEMA = "metro-model"
-SCHEMA_VERSION = 1
+CHECKPOINT_SCHEMA = "metro-model"
+CHECKPOINT_SCHEMA_VERSION = 1
 
 
 def _norm_to_dict(norm: Normalisation | None) -> dict | None:
@@ -66,7 +66,7 @@ def save_predictor(predictor: Predictor, path: str | Path) -> Path:
                 "coef": torch.from_numpy(np.array(predictor.base.coef, dtype=np.float64)),
                 "normalisation": _norm_to_dict(predictor.base.normalisation)}
     checkpoint = {
-        "schema": SCHEMA, "schema_version": SCHEMA_VERSION, "kind": predictor.kind,
+        "schema": CHECKPOINT_SCHEMA, "schema_version": CHECKPOINT_SCHEMA_VERSION, "kind": predictor.kind,
         "created_utc": utc_timestamp(),
         "columns": list(POSE_COLUMNS), "units": POSE_UNIT_ATTR,
         "config": predictor.config.to_dict(),
@@ -111,13 +111,13 @@ def load_predictor(path: str | Path, expected: ModelConfig | None = None, device
     except Exception as exc:  # noqa: BLE001 - any unpickling failure means "not a checkpoint"
         raise ModelError(f"{path}: not a metro model checkpoint "
                          f"({type(exc).__name__})") from None
-    if not isinstance(checkpoint, dict) or checkpoint.get("schema") != SCHEMA:
+    if not isinstance(checkpoint, dict) or checkpoint.get("schema") != CHECKPOINT_SCHEMA:
         raise ModelError(f"{path}: not a metro model checkpoint (schema field is "
                          f"{checkpoint.get('schema') if isinstance(checkpoint, dict) else None!r})")
     version = checkpoint.get("schema_version")
-    if version != SCHEMA_VERSION:
+    if version != CHECKPOINT_SCHEMA_VERSION:
         raise ModelError(f"{path}: schema_version {version!r} is not supported (this metro reads "
-                         f"{SCHEMA_VERSION})")
+                         f"{CHECKPOINT_SCHEMA_VERSION})")
     if list(checkpoint.get("columns", [])) != list(POSE_COLUMNS):
         raise ModelError(f"{path}: field columns = {checkpoint.get('columns')!r}; this metro predicts "
                          f"{', '.join(POSE_COLUMNS)}")

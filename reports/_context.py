@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from metro.metrology import expanded_uncertainty
+
 from ._exceptions import ReportError
 from ._format import format_measurement, format_value
 from ._inputs import ReportInputs, RunInput
@@ -105,12 +107,15 @@ def group_of(run: RunInput) -> str:
     return AS_LEFT if run.attrs.get("compensated_from") else AS_FOUND
 
 
-def expanded_uncertainty(run: RunInput) -> np.ndarray | None:
-    """U (k = 2) per frame and DOF: stored, else 2 sqrt(diag(covariance)); shape (F, 6)."""
+def run_expanded_uncertainty(run: RunInput) -> np.ndarray | None:
+    """U (k = 2) per frame and DOF of a run: stored, else from its covariance; shape (F, 6).
+
+    ``metrology.expanded_uncertainty`` computes it from a covariance; this picks the run's.
+    """
     if run.expanded_uncertainty is not None:
         return run.expanded_uncertainty
     if run.covariance is not None:
-        return 2.0 * np.sqrt(np.clip(np.diagonal(run.covariance, axis1=1, axis2=2), 0.0, None))
+        return expanded_uncertainty(run.covariance)
     return None
 
 
@@ -158,7 +163,7 @@ def instrument_u(run: RunInput, rotation: bool = False) -> tuple[float, np.ndarr
     if mean is not None:
         u_pos = float(np.sqrt(max(np.linalg.eigvalsh(mean[:3, :3]).max(), 0.0)))
         return u_pos, np.sqrt(np.clip(np.diag(mean), 0.0, None))
-    u = expanded_uncertainty(run)
+    u = run_expanded_uncertainty(run)
     if u is not None and ok.any():
         finite = ok & np.all(np.isfinite(u), axis=1)
         if finite.any():

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from ._characteristics import Result
-from ._context import DOF_TITLES, Context, expanded_uncertainty, missing_paragraphs
+from ._context import DOF_TITLES, Context, missing_paragraphs, run_expanded_uncertainty
 from ._format import units_text
 from ._model import HeaderCell, KeyValues, Paragraph, Section, Table
 from ._sec_certificate import accuracy_statement, assumption
@@ -278,7 +278,7 @@ def _dof_table(ctx: Context, missing: list[str]) -> Table | None:
     num = ctx.num
     rows = []
     for run in ctx.inputs.runs:
-        u = expanded_uncertainty(run)
+        u = run_expanded_uncertainty(run)
         if u is None:
             missing.append(f"run {run.name}: no pose uncertainty stored")
             continue
