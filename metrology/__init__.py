@@ -34,7 +34,26 @@ from ._exceptions import CampaignError, GeometryError, IngestError, MetrologyErr
 from ._frames import poses_from_targets
 from ._instrument_poses import INSTRUMENT_FLAG_REASONS, InstrumentPoses, pose_series_from_bodies, select_body
 from ._lock import CampaignBusyError, CampaignBusyWarning, campaign_write_lock, set_wait_policy
-from ._pose import FLAG_REASONS, INVALID_FLAGS, SUSPECT_FLAGS, PoseOptions, PoseSeries, derive_poses
+from ._pose import (
+    FLAG_BASE_DEGENERATE,
+    FLAG_BASE_GATE,
+    FLAG_BASE_NO_X_TARGET,
+    FLAG_BASE_NOT_CONVERGED,
+    FLAG_BASE_TOO_FEW,
+    FLAG_BASE_UNCHECKED,
+    FLAG_PLATFORM_DEGENERATE,
+    FLAG_PLATFORM_GATE,
+    FLAG_PLATFORM_NO_X_TARGET,
+    FLAG_PLATFORM_NOT_CONVERGED,
+    FLAG_PLATFORM_TOO_FEW,
+    FLAG_PLATFORM_UNCHECKED,
+    FLAG_REASONS,
+    INVALID_FLAGS,
+    SUSPECT_FLAGS,
+    PoseOptions,
+    PoseSeries,
+    derive_poses,
+)
 from ._refinement import REFINEMENT_GROUP, RefinementStep, refinement_history
 from ._registration import MIN_REGISTRATION_FRAMES, Registration, register_to_robot
 from ._uncertainty import COVERAGE_FACTOR, InstrumentModel, expanded_uncertainty, instrument_from_assumption
@@ -100,6 +119,18 @@ __all__ = [
     *_IO_NAMES,
     "COVARIANCE_UNIT",
     "COVERAGE_FACTOR",
+    "FLAG_BASE_DEGENERATE",
+    "FLAG_BASE_GATE",
+    "FLAG_BASE_NOT_CONVERGED",
+    "FLAG_BASE_NO_X_TARGET",
+    "FLAG_BASE_TOO_FEW",
+    "FLAG_BASE_UNCHECKED",
+    "FLAG_PLATFORM_DEGENERATE",
+    "FLAG_PLATFORM_GATE",
+    "FLAG_PLATFORM_NOT_CONVERGED",
+    "FLAG_PLATFORM_NO_X_TARGET",
+    "FLAG_PLATFORM_TOO_FEW",
+    "FLAG_PLATFORM_UNCHECKED",
     "FLAG_REASONS",
     "INSTRUMENT_FLAG_REASONS",
     "INVALID_FLAGS",

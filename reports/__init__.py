@@ -18,9 +18,10 @@ against the vendored schema); :func:`read_dcc` reads and checks any DCC.
 ['certificate', 'summary', 'method']
 """
 
-from ._build import build_report_from_inputs
+from ._build import build_report_from_inputs, specification_of
 from ._campaign import inputs_from_campaign
 from ._characteristics import Contribution, Result, characteristics
+from ._context import Context
 from ._dcc import DccError, DccMissing, check_signing, dcc_bytes, write_dcc
 from ._dcc_model import PERFORMANCE_LOCATIONS, DccRecord, DccResult
 from ._dcc_read import DccReading, DccRow, format_dsi_unit, read_dcc
@@ -80,6 +81,7 @@ __all__ = [
     "NOT_PROVEN",
     "PASS",
     "RULES",
+    "Context",
     "Contribution",
     "DCC_SCHEMA_VERSION",
     "DccError",
@@ -99,6 +101,7 @@ __all__ = [
     "Result",
     "Specification",
     "characteristics",
+    "specification_of",
     "decide",
     "is_pose_test",
     "pose_performance",

@@ -21,6 +21,9 @@ from metro.kinematics import (
     validate_calibration,
     with_parameters,
 )
+
+# private on purpose: the analytic Jacobian is checked against finite differences; the public calibrate()
+# only uses it
 from metro.kinematics._identification import _residuals_and_jacobian
 
 

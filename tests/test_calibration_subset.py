@@ -31,6 +31,8 @@ from metro.kinematics import (
     sample_reachable_poses,
     sine_trajectory,
 )
+
+# private on purpose: the design matrix the subset selection ranks; calibrate() does not return it
 from metro.kinematics._identification import _residuals_and_jacobian
 
 # per-pose standard uncertainty of the tour's simulated photogrammetry (median of its

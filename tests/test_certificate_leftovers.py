@@ -12,7 +12,7 @@ from metro import reports
 from metro.core import matrices_from_poses
 from metro.kinematics import StewartPlatform, TargetLayout
 from metro.metrology import InstrumentModel, TargetTable, derive_poses
-from metro.reports._iso9283 import path_performance
+from metro.reports import path_performance
 
 # ---------------------------------------------------------------------------- 1. budget split
 
@@ -57,9 +57,7 @@ def _pose_run(robot, distance_mm: float, rng, export_sigma_mm: float | None = No
 
 
 def _results(run) -> dict[str, reports.Result]:
-    from metro.reports._context import Context
-
-    ctx = Context(reports.ReportInputs("x.h5", runs=(run,)), reports.Specification.none())
+    ctx = reports.Context(reports.ReportInputs("x.h5", runs=(run,)), reports.Specification.none())
     return {r.key: r for r in reports.characteristics(ctx)}
 
 
@@ -259,6 +257,7 @@ def test_tracker_cube_test_gives_ap_rp_with_u_and_cycles_on_page_1(tmp_path):
 def test_condition_number_and_times_read_as_a_reviewer_expects():
     assert reports.format_value(6451.1843, "significant") == "6.45 × 10³"
     assert reports.format_value(57.5, "significant") == "57.5"
+    # private on purpose: the formatting rules themselves; the report shows them only inside rendered pages
     from metro.reports._format import iso_datetime, units_text
 
     assert iso_datetime("2026-12-16 23:54 UTC") == iso_datetime("2026-12-16T23:54:37Z") == "2026-12-16T23:54Z"
@@ -290,6 +289,8 @@ def test_a_predicted_residual_zero_by_construction_is_not_a_row():
 
 
 def test_registration_carries_the_pose_covariance_through_its_transforms():
+    # private on purpose: the covariance carried through a registration, stored only inside register_run's
+    # write
     from metro.workflows._register import _registered_covariance
 
     rng = np.random.default_rng(5)

@@ -56,6 +56,9 @@ def campaign(tmp_path_factory) -> Path:
     path = folder / "c.h5"
     _run(folder, "ingest", str(EXPORTS / "targets.c3d"), "-o", str(path), "--run", "r1",
          "--commands", str(EXPORTS / "commands.csv"), "--layout", str(EXPORTS / "layout.toml"))
+    # posed here, so the commands that read poses (export, report) do not depend on the pose
+    # test having run first in this worker (pytest -n distributes the tests)
+    _run(folder, "pose", str(path), "--run", "r1")
     return path
 
 

@@ -82,6 +82,8 @@ def test_euler_is_bit_identical_to_every_former_layout():
 
 
 def test_fk_state_conversion_is_bit_identical():
+    # private on purpose: the FK's internal quaternion state is not public; its round trip is the property
+    # under test
     from metro.kinematics._fk import _poses_from_state, _quat_from_poses  # the adapter under test
 
     rng = np.random.default_rng(3)
@@ -93,6 +95,7 @@ def test_fk_state_conversion_is_bit_identical():
 
 
 def test_frames_compose_angles_are_bit_identical():
+    # private on purpose: the pose chain's internal frame layout; derive_poses returns only poses
     from metro.metrology._frames import RingFrame, compose  # the adapter under test
 
     rng = np.random.default_rng(4)

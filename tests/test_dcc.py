@@ -180,11 +180,8 @@ def _half_last_digit(text: str) -> float:
 
 
 def _context(path):
-    from metro.reports._build import specification_of
-    from metro.reports._context import Context
-
     inputs = reports.inputs_from_campaign(path)
-    return Context(inputs, specification_of(inputs))
+    return reports.Context(inputs, reports.specification_of(inputs))
 
 
 # ---------------------------------------------------------------------------- what is not known
@@ -212,6 +209,8 @@ def test_every_required_field_is_named_with_its_annotate_option():
     assert set(report.dcc.missing) == {"certificate_number", "measurement_date", "lab", "lab_address",
                                        "lab_country", "measured_at", "customer", "customer_address",
                                        "operator", "robot_manufacturer", "robot_serial"}
+    # private on purpose: the CLI's wording of missing DCC fields, shared by two commands; no library path
+    # prints it
     from metro.cli._dcc_options import missing_line
 
     line = missing_line(report.dcc.missing)

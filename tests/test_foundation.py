@@ -8,6 +8,8 @@ import sys
 
 from click.testing import CliRunner
 
+# private on purpose: the generator of docs/cli.md (tools/gen_cli_docs.py); the test checks the file is
+# current
 from metro.cli._docs import cli_reference
 from metro.cli.main import COMMANDS, metro
 

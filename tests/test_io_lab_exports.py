@@ -448,6 +448,7 @@ def test_cli_refuses_a_cut_file_and_records_an_accepted_one(real_data, tmp_path)
 
 
 def test_certificate_names_an_accepted_truncated_input():
+    # private on purpose: the note's wording for a truncated input, checked without building a whole report
     from metro.reports._sec_certificate import _truncation_note
 
     class Run:

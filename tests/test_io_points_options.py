@@ -13,6 +13,8 @@ import pytest
 from io_corpus import assert_same_outcome
 
 from metro.metrology import IngestError, read_targets
+
+# private on purpose: the points reader's column-option parsing, reached publicly only through whole files
 from metro.metrology._io import _points
 
 HEADER = "Frame,Time [s],Point ID,X [mm],Y [mm],Z [mm]\n"

@@ -7,6 +7,8 @@ general check (order, duplicates, time) could have something to say.
 import numpy as np
 import pytest
 
+# private on purpose: the frame-run detection the validator uses; read_targets reaches it only through whole
+# files
 from metro.metrology._io._table import frame_runs
 from metro.metrology._io._validate import _regular_rows
 

@@ -16,6 +16,8 @@ import pytest
 from click.testing import CliRunner
 
 from metro import core, metrology
+
+# private on purpose: the table of output kinds every CLI writer is checked against
 from metro.cli._guard import OUTPUT_SUFFIXES
 from metro.cli.main import COMMANDS, metro
 

@@ -8,20 +8,18 @@ import pytest
 from metro.core import matrices_from_poses
 from metro.kinematics import StewartPlatform, TargetLayout
 from metro.metrology import (
-    FLAG_REASONS,
-    InstrumentModel,
-    MetrologyError,
-    TargetTable,
-    derive_poses,
-    poses_from_targets,
-)
-from metro.metrology._pose import (
     FLAG_BASE_DEGENERATE,
     FLAG_BASE_NO_X_TARGET,
     FLAG_PLATFORM_DEGENERATE,
     FLAG_PLATFORM_GATE,
     FLAG_PLATFORM_TOO_FEW,
     FLAG_PLATFORM_UNCHECKED,
+    FLAG_REASONS,
+    InstrumentModel,
+    MetrologyError,
+    TargetTable,
+    derive_poses,
+    poses_from_targets,
 )
 
 BASE2CAM = [150.0, -2400.0, 900.0, -70.0, 5.0, 10.0]

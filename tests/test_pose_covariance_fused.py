@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from metro.core import matrices_from_poses
+
+# private on purpose: the fused covariance is compared with the per-step Jacobians of the batched kernels,
+# which derive_poses does not expose
 from metro.metrology._circle import fit_rings
 from metro.metrology._frames import compose, pose_covariance, pose_jacobians, ring_frame, ring_frame_jacobian
 from metro.metrology._uncertainty import covariance_from_jacobian

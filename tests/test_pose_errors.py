@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from metro.kinematics import Trajectory
-from metro.metrology import AlignmentWarning, MetrologyError, PoseSeries
-from metro.metrology._commands import compute_pose_errors, parse_alignment
+from metro.metrology import AlignmentWarning, MetrologyError, PoseSeries, compute_pose_errors, parse_alignment
 
 
 def sine(time_s, lag_s=0.0):

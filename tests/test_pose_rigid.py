@@ -11,8 +11,14 @@ from click.testing import CliRunner
 from metro import kinematics, metrology
 from metro.cli.main import metro
 from metro.kinematics import TargetLayout
-from metro.metrology import MetrologyError, TargetTable, derive_poses
-from metro.metrology._pose import FLAG_BASE_DEGENERATE, FLAG_PLATFORM_GATE, FLAG_PLATFORM_TOO_FEW
+from metro.metrology import (
+    FLAG_BASE_DEGENERATE,
+    FLAG_PLATFORM_GATE,
+    FLAG_PLATFORM_TOO_FEW,
+    MetrologyError,
+    TargetTable,
+    derive_poses,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -212,6 +218,7 @@ def test_metro_pose_frame_method_is_recorded(sample_robot, tmp_path):
 @pytest.mark.parametrize("n_targets", [3, 4, 5])
 def test_gate_ratio_is_calibrated_like_a_normal_deviation(n_targets):
     """Clean Gaussian noise: each target's normal-equivalent ratio exceeds 2 in 4.55 % of frames."""
+    # private on purpose: the layout fit's gate ratios, which derive_poses turns into flags only
     from metro.metrology._rigid import fit_rigid, gate_ratios
 
     rng = np.random.default_rng(n_targets)

@@ -23,6 +23,9 @@ from scipy.spatial.transform import Rotation
 
 from metro import workflows
 from metro.metrology import Campaign, MetrologyError
+
+# private on purpose: NatNet packet decoding against captured bytes; metro record reaches it only over a
+# live socket
 from metro.metrology._stream import (
     NatNetAddress,
     decode_frame,
@@ -786,6 +789,8 @@ def test_cli_recover_commits_a_spool_left_behind(tmp_path):
     from click.testing import CliRunner
 
     from metro.cli.main import metro
+
+    # private on purpose: the spool's crash-safe append, which metro record reaches only while recording
     from metro.metrology._stream import RecordingSpool
 
     campaign = tmp_path / "lab.h5"
@@ -916,6 +921,7 @@ def test_live_prediction_of_a_model_for_the_coming_second(tmp_path):
 def test_the_requests_metro_sends_are_the_real_clients_bytes():
     # the real NatNet client's connect (message 0: 256-byte name, then its two 4-byte
     # versions) and model-definition request (message 4, no payload), as captured
+    # private on purpose: the client side of the NatNet handshake, to play a server in the test
     from metro.metrology._stream._natnet import (
         NAT_CONNECT,
         NAT_REQUEST_MODELDEF,

@@ -22,6 +22,9 @@ from scipy.spatial.transform import Rotation
 
 from metro import workflows
 from metro.metrology import Campaign, MetrologyError
+
+# private on purpose: QTM protocol parsing against captured replies; metro record reaches it only over a
+# live socket
 from metro.metrology._stream import QtmAddress, parse_parameters
 
 LABELS = ["base1", "base2", "plat1", "plat2"]

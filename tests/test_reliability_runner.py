@@ -127,6 +127,7 @@ def test_a_compensated_from_loop_is_refused(tmp_path):
     text = text.replace('name = "a"', 'name = "a"\ncompensated_from = "b"').replace(
         'name = "b"', 'name = "b"\ncompensated_from = "a"')
     manifest.write_text(text, encoding="utf-8")
+    # private on purpose: the runner's preflight check alone, without running a campaign
     from metro.batch._checks import check_plan
 
     with pytest.raises(BatchError, match=r"runs: compensated_from makes a loop \(a -> b -> a\)"):

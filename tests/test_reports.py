@@ -283,6 +283,7 @@ def test_html_and_pdf_hold_the_same_numbers(tmp_path):
                 if re.fullmatch(r"-?\d+\.\d+", cell):
                     assert cell in pdf_tokens
                     assert cell in html_tokens
+    # private on purpose: the layout's page count, compared with the pages the PDF really has
     from metro.reports._pdf_layout import Layout
 
     expected_pages = len(Layout(report).run())
@@ -725,6 +726,7 @@ def test_a_long_figure_legend_wraps_onto_rows_inside_the_figure():
 
 
 def test_compact_svg_rounds_geometry_and_keeps_text():
+    # private on purpose: the SVG compaction rule, seen publicly only inside whole HTML files
     from metro.reports._figures import compact_svg
 
     svg = ('<svg><metadata><rdf:RDF>x</rdf:RDF></metadata><path d="M 38.254999 170.951234 L 1 2"/>'

@@ -142,9 +142,7 @@ def _with_limit(inputs, factor: float | None, key: str = "AT_p_mm"):
 
 
 def _ctx(inputs):
-    from metro.reports._context import Context
-
-    return Context(inputs, Specification.none())
+    return reports.Context(inputs, Specification.none())
 
 
 @pytest.mark.parametrize(

@@ -85,8 +85,7 @@ def test_the_section_reaches_pdf_and_html(tmp_path):
 
 def test_refinement_iterations_are_not_scored_as_found_on_the_certificate():
     """An iteration k >= 1 stores its error against its learnt command, not the desired path."""
-    from metro.reports import Specification, characteristics
-    from metro.reports._context import Context
+    from metro.reports import Context, Specification, characteristics
 
     def characteristics_of(inputs):
         return characteristics(Context(inputs, Specification(limits={})))

@@ -213,6 +213,8 @@ def test_near_singular_commands_warn(sample_robot):
 
 @pytest.mark.parametrize("steps", [1, 16, 17, 700])
 def test_blocked_linear_recurrence_matches_the_sequential_one(rng, steps):
+    # private on purpose: the servo model's recurrence against a closed form; simulate() reaches it only
+    # mixed with the other effects
     from metro.kinematics._effects import _linear_recurrence
 
     forcing = rng.normal(size=(steps, 3))

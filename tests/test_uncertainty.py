@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from metro.metrology import InstrumentModel, MetrologyError, expanded_uncertainty
+
+# private on purpose: the propagation steps checked one by one; derive_poses returns only their product
 from metro.metrology._uncertainty import covariance_from_jacobian, target_sigma
 
 

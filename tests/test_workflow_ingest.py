@@ -82,6 +82,8 @@ def test_file_appended_to_while_read_is_refused_by_name(tmp_path, rng, monkeypat
 def test_background_hash_refuses_a_file_changed_after_submission(tmp_path, change, match):
     import os
 
+    # private on purpose: the hashing thread's error handling, which ingest reaches only when a file
+    # vanishes mid-read
     from metro.workflows._provenance import BackgroundHashes
 
     path = tmp_path / "a.txt"
