@@ -527,9 +527,19 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
         residual[pick] = lm_res[better]
         iterations[retry] += lm_it
     poses = _poses_from_state(quat_all, pos_all)
-    # The residual was measured on the quaternion state; the Euler angles returned
-    # reproduce it to rounding (~1e-13 mm).  Re-measure on the returned poses wherever
-    # that rounding could matter for the tolerance test.
+    _remeasure_residual(problem, poses, target_all, residual, tol_mm)
+    return ForwardResult(poses=poses, converged=residual <= tol_mm, iterations=iterations,
+                         residual_mm=residual)
+
+
+def _remeasure_residual(problem: _Problem, poses: np.ndarray, target_all: np.ndarray, residual: np.ndarray,
+                        tol_mm: float) -> None:
+    """Measure ``residual`` (N,) again on the returned poses where rounding could decide the tolerance test.
+
+    The residual was measured on the quaternion state; the Euler angles returned reproduce it
+    to rounding (~1e-13 mm). Updated in place; a non-finite residual becomes inf.
+    """
+    n = poses.shape[0]
     recheck = np.flatnonzero(~(residual <= 0.5 * tol_mm)) if tol_mm >= 1e-11 else np.arange(n)
     if recheck.size:
         subset = poses[recheck]
@@ -537,5 +547,3 @@ def forward_kinematics(base_joints_mm: np.ndarray, platform_joints_mm: np.ndarra
                                       np.ascontiguousarray(subset[:, :3].T), target_all[:, recheck])
         final = np.abs(final_error).max(axis=0)
         residual[recheck] = np.where(np.isfinite(final), final, np.inf)
-    return ForwardResult(poses=poses, converged=residual <= tol_mm, iterations=iterations,
-                         residual_mm=residual)
