@@ -263,12 +263,17 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         predictor = Predictor(base=base, history=history, **common)
     scores.update(_scores("final", base_only if not kept else with_net, validation_error))
     if progress is not None:
-        where = f" at epoch {history.epochs_run} of {config.epochs}" if stopped else ""
-        progress.note(f"residual network {'kept' if kept else 'dropped'}{where}: validation MAE with it "
-                      f"position {scores['base+net position_mm']:.5f} mm, orientation "
-                      f"{scores['base+net orientation_deg']:.5f} deg; regression base alone "
-                      f"{scores['base position_mm']:.5f} mm, {scores['base orientation_deg']:.5f} deg")
+        progress.note(_decision_note(kept, stopped, history.epochs_run, config.epochs, scores))
     return _with_history(predictor, history, scores, kept=kept)
+
+
+def _decision_note(kept: bool, stopped: bool, epochs_run: int, epochs: int, scores: dict[str, float]) -> str:
+    """Return the line that says whether the residual network was kept, and the MAEs that decided."""
+    where = f" at epoch {epochs_run} of {epochs}" if stopped else ""
+    return (f"residual network {'kept' if kept else 'dropped'}{where}: validation MAE with it "
+            f"position {scores['base+net position_mm']:.5f} mm, orientation "
+            f"{scores['base+net orientation_deg']:.5f} deg; regression base alone "
+            f"{scores['base position_mm']:.5f} mm, {scores['base orientation_deg']:.5f} deg")
 
 
 def _decision_mae(error: np.ndarray) -> float:
