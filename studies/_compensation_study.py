@@ -30,6 +30,7 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -403,39 +404,17 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
             pose_set = _calibrate_on_pose_set(robot, errors, effects, base_seed + 50, workdir,
                                               POSE_SET_SIZE // 4 if quick else POSE_SET_SIZE,
                                               export_format)
-            calibrations[scenario] = {label: {
-                "poses": c.n_poses, "rank": c.identifiability.rank,
-                "condition_number": c.identifiability.condition_number, "chi2_reduced": c.chi2_reduced,
-                "rms_leg_residual_mm": [c.rms_residual_before_mm, c.rms_residual_after_mm]}
-                for label, c in (("trajectory runs", calibration), ("pose set", pose_set))}
+            calibrations[scenario] = {label: _calibration_summary(c) for label, c in
+                                      (("trajectory runs", calibration), ("pose set", pose_set))}
             residual_runs = [RunSeries(name=r.name, time_s=r.time_s, commanded=r.commanded,
                                        error=r.error - kinematic.predict(r.time_s, r.commanded),
                                        valid=r.valid) for r in train_runs]
             residual = _train_model(residual_runs, model_kind)
 
-            tests = [("sine", a, sine_trajectory("x", a, cycles=cycles, center=robot))
-                     for a in TEST_AMPLITUDES_MM]
-            tests += [("circle", a, circle_trajectory("xy", a, cycles=cycles, center=robot))
-                      for a in TEST_AMPLITUDES_MM]
-            tests.append(("eight", 40.0, figure_eight(robot, 40.0, cycles=cycles)))
-            for t_index, (kind, amplitude, desired) in enumerate(tests):
+            for t_index, (kind, amplitude, desired) in enumerate(_test_trajectories(robot, cycles)):
                 t, q = desired.time_s, desired.poses
-                commands: dict[str, tuple[np.ndarray, str]] = {"none": (q, "")}
-                commands["offset only"] = (q - model.predict(t, q).mean(axis=0), "")
-                for label, form in (("dual-loop (paper)", "amplitude-offset"),
-                                    ("dual-loop (phase-aware)", "phase-aware")):
-                    res = compensate("dual-loop", t, q, model=model, robot=robot,
-                                     config=CompensationConfig(dual_loop_form=form, frequency_hz=0.1))
-                    commands[label] = (res.commanded, "")
-                res = compensate("iterative", t, q, model=model, robot=robot)
-                commands["iterative"] = (res.commanded, "" if res.converged else "not converged")
-                res = compensate("calibrated", t, q, robot=robot, calibrated=calibration.robot)
-                commands["calibrated"] = (res.commanded, "")
-                res = compensate("calibrated", t, q, robot=robot, calibrated=pose_set.robot)
-                commands["calibrated (pose set)"] = (res.commanded, "")
-                res = compensate("calibrated+residual", t, q, robot=robot, calibrated=calibration.robot,
-                                 model=residual)
-                commands["calibrated+residual"] = (res.commanded, "" if res.converged else "not converged")
+                commands = _compensated_commands(t, q, robot, model, residual, calibration.robot,
+                                                 pose_set.robot)
                 for m_index, (method, (command, note)) in enumerate(commands.items()):
                     run_seed = base_seed + 100 + 10 * t_index + m_index
                     m = run_and_measure(robot, Trajectory(time_s=t, poses=command), errors, effects,
@@ -462,6 +441,45 @@ def run_study(robot: StewartPlatform, table1: GeometricErrors, scenarios: tuple[
                   "random_error_mm": 0.04, "robot": robot.name}
     parameters["calibration"] = calibrations
     return CompensationStudy(rows=rows, parameters=parameters)
+
+
+def _test_trajectories(robot: StewartPlatform, cycles: float) -> list[tuple[str, float, Trajectory]]:
+    """Return the test trajectories (kind, amplitude in mm, trajectory): sines, circles, a figure eight."""
+    tests = [("sine", a, sine_trajectory("x", a, cycles=cycles, center=robot)) for a in TEST_AMPLITUDES_MM]
+    tests += [("circle", a, circle_trajectory("xy", a, cycles=cycles, center=robot))
+              for a in TEST_AMPLITUDES_MM]
+    tests.append(("eight", 40.0, figure_eight(robot, 40.0, cycles=cycles)))
+    return tests
+
+
+def _compensated_commands(t: np.ndarray, q: np.ndarray, robot: StewartPlatform, model: Any, residual: Any,
+                          calibrated: StewartPlatform,
+                          pose_set_calibrated: StewartPlatform) -> dict[str, tuple[np.ndarray, str]]:
+    """Return the command of every compared method for the desired poses ``q`` at ``t``, with a note."""
+    commands: dict[str, tuple[np.ndarray, str]] = {"none": (q, "")}
+    commands["offset only"] = (q - model.predict(t, q).mean(axis=0), "")
+    for label, form in (("dual-loop (paper)", "amplitude-offset"),
+                        ("dual-loop (phase-aware)", "phase-aware")):
+        res = compensate("dual-loop", t, q, model=model, robot=robot,
+                         config=CompensationConfig(dual_loop_form=form, frequency_hz=0.1))
+        commands[label] = (res.commanded, "")
+    res = compensate("iterative", t, q, model=model, robot=robot)
+    commands["iterative"] = (res.commanded, "" if res.converged else "not converged")
+    res = compensate("calibrated", t, q, robot=robot, calibrated=calibrated)
+    commands["calibrated"] = (res.commanded, "")
+    res = compensate("calibrated", t, q, robot=robot, calibrated=pose_set_calibrated)
+    commands["calibrated (pose set)"] = (res.commanded, "")
+    res = compensate("calibrated+residual", t, q, robot=robot, calibrated=calibrated, model=residual)
+    commands["calibrated+residual"] = (res.commanded, "" if res.converged else "not converged")
+    return commands
+
+
+def _calibration_summary(calibration: Any) -> dict[str, Any]:
+    """Return what the study records of one calibration: poses, rank, condition, chi2, leg residuals."""
+    return {"poses": calibration.n_poses, "rank": calibration.identifiability.rank,
+            "condition_number": calibration.identifiability.condition_number,
+            "chi2_reduced": calibration.chi2_reduced,
+            "rms_leg_residual_mm": [calibration.rms_residual_before_mm, calibration.rms_residual_after_mm]}
 
 
 BEGIN_MARK = "<!-- BEGIN compensation -->"
