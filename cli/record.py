@@ -45,6 +45,20 @@ def status_line(status) -> str:
     return "record: " + "; ".join(parts)
 
 
+def _check_usage(run: str | None, source: str | None, platform_body: str | None, base_body: str | None,
+                 duration_s: float | None, frames: int | None, start_body: str | None,
+                 start_at_s: float | None) -> None:
+    """Refuse option combinations that cannot record (a usage error, exit status 2)."""
+    if run is None or source is None:
+        raise click.UsageError("--run and --source are required (or --recover)")
+    if base_body is not None and platform_body is None:
+        raise click.UsageError("--base-body applies with --platform-body only")
+    if duration_s is not None and duration_s <= 0 or frames is not None and frames <= 0:
+        raise click.UsageError("--duration and --frames must be positive")
+    if start_body is not None and start_at_s is not None:
+        raise click.UsageError("--start-when-moves and --start-at: give one of them")
+
+
 class _LiveView:
     """One status line on stderr: rewritten in place on a terminal, else a plain line every few seconds."""
 
@@ -199,14 +213,7 @@ def record(
         if not results:
             click.echo(f"{campaign}: no recording left to recover")
         return
-    if run is None or source is None:
-        raise click.UsageError("--run and --source are required (or --recover)")
-    if base_body is not None and platform_body is None:
-        raise click.UsageError("--base-body applies with --platform-body only")
-    if duration_s is not None and duration_s <= 0 or frames is not None and frames <= 0:
-        raise click.UsageError("--duration and --frames must be positive")
-    if start_body is not None and start_at_s is not None:
-        raise click.UsageError("--start-when-moves and --start-at: give one of them")
+    _check_usage(run, source, platform_body, base_body, duration_s, frames, start_body, start_at_s)
     options = workflows.RecordOptions(
         markers=_names(markers),
         bodies=_names(bodies),
