@@ -18,8 +18,10 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from metro.core import software_version
+
 from ._baselines import LinearBase
-from ._config import ModelConfig
+from ._config import ModelConfig, TrainingOptions
 from ._dataset import Normalisation, RunSeries, causal_windows, input_features, split_runs
 from ._nets import SequenceNet, resolve_device, single_thread
 from ._predictor import Predictor, TrainingHistory
@@ -48,8 +50,6 @@ def library_versions() -> dict[str, str]:
     dict of str to str
     """
     import scipy
-
-    from metro.core import software_version
 
     return {"metro": software_version(), "torch": str(torch.__version__), "numpy": str(np.__version__),
             "scipy": str(scipy.__version__)}
@@ -167,7 +167,7 @@ def fit_network(config: ModelConfig, train_windows: np.ndarray, train_targets: n
     return state, history
 
 
-def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int = 0,
+def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int = TrainingOptions.seed,
           progress: TrainingProgress | None = None) -> Predictor:
     """Train a predictor of the pose error on whole training runs.
 
@@ -178,7 +178,7 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         the train/test split is by run; inside these runs the chronological tail
         ``config.validation_fraction`` validates.
     config : ModelConfig, optional
-        Defaults to ``ModelConfig.for_kind("recommended")``.
+        Defaults to the default kind's (:class:`TrainingOptions`, ``recommended``).
     seed : int
         Seeds the weights' initialisation and the batch order.
     progress : TrainingProgress, optional
@@ -192,7 +192,7 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
     -------
     Predictor
     """
-    config = config or ModelConfig.for_kind("recommended")
+    config = config or TrainingOptions().config()
     series = as_run_series(runs)
     split = split_runs(series, config.validation_fraction)
     names = tuple(split.run_names)
@@ -263,12 +263,17 @@ def train(runs: Sequence[object], config: ModelConfig | None = None, seed: int =
         predictor = Predictor(base=base, history=history, **common)
     scores.update(_scores("final", base_only if not kept else with_net, validation_error))
     if progress is not None:
-        where = f" at epoch {history.epochs_run} of {config.epochs}" if stopped else ""
-        progress.note(f"residual network {'kept' if kept else 'dropped'}{where}: validation MAE with it "
-                      f"position {scores['base+net position_mm']:.5f} mm, orientation "
-                      f"{scores['base+net orientation_deg']:.5f} deg; regression base alone "
-                      f"{scores['base position_mm']:.5f} mm, {scores['base orientation_deg']:.5f} deg")
+        progress.note(_decision_note(kept, stopped, history.epochs_run, config.epochs, scores))
     return _with_history(predictor, history, scores, kept=kept)
+
+
+def _decision_note(kept: bool, stopped: bool, epochs_run: int, epochs: int, scores: dict[str, float]) -> str:
+    """Return the line that says whether the residual network was kept, and the MAEs that decided."""
+    where = f" at epoch {epochs_run} of {epochs}" if stopped else ""
+    return (f"residual network {'kept' if kept else 'dropped'}{where}: validation MAE with it "
+            f"position {scores['base+net position_mm']:.5f} mm, orientation "
+            f"{scores['base+net orientation_deg']:.5f} deg; regression base alone "
+            f"{scores['base position_mm']:.5f} mm, {scores['base orientation_deg']:.5f} deg")
 
 
 def _decision_mae(error: np.ndarray) -> float:

@@ -18,9 +18,10 @@ against the vendored schema); :func:`read_dcc` reads and checks any DCC.
 ['certificate', 'summary', 'method']
 """
 
-from ._build import build_report_from_inputs
+from ._build import build_report_from_inputs, specification_of
 from ._campaign import inputs_from_campaign
 from ._characteristics import Contribution, Result, characteristics
+from ._context import Context
 from ._dcc import DccError, DccMissing, check_signing, dcc_bytes, write_dcc
 from ._dcc_model import PERFORMANCE_LOCATIONS, DccRecord, DccResult
 from ._dcc_read import DccReading, DccRow, format_dsi_unit, read_dcc
@@ -63,8 +64,9 @@ from ._model import (
     Table,
 )
 from ._pdf import render_pdf
+from ._settings import FORMATS, ReportSettings
 from ._spec import CHARACTERISTICS, FAIL, NOT_PROVEN, PASS, RULES, Decision, Specification, decide
-from ._write import FORMATS, build_report, write_report
+from ._write import build_report, write_report
 
 __all__ = [
     "CHARACTERISTICS",
@@ -79,6 +81,7 @@ __all__ = [
     "NOT_PROVEN",
     "PASS",
     "RULES",
+    "Context",
     "Contribution",
     "DCC_SCHEMA_VERSION",
     "DccError",
@@ -98,10 +101,12 @@ __all__ = [
     "Result",
     "Specification",
     "characteristics",
+    "specification_of",
     "decide",
     "is_pose_test",
     "pose_performance",
     "FORMATS",
+    "ReportSettings",
     "STYLE",
     "CalibrationInput",
     "CalibrationParameter",
