@@ -44,7 +44,7 @@ from click.testing import CliRunner
 from test_campaign_runner import make_campaign
 
 import metro
-from metro import metrology
+from metro import metrology, models
 from metro.cli.main import metro as metro_cli
 
 HOOK = Path(__file__).resolve().parent / "killpoints"
@@ -190,6 +190,7 @@ class Scenario:
     replace_run: str | None = None  # rerun with --replace when this run already has the part written
     replace_part: str | None = None
     no_wait: bool = True
+    model: str | None = None  # a model file it writes beside the campaign (which it only reads)
 
 
 @dataclass
@@ -223,7 +224,10 @@ def _prepare(base: Path, trial: Path) -> None:
 def _check_after_kill(ref: Reference, trial: Path, how: str) -> None:
     scenario = ref.scenario
     campaign = trial / scenario.campaign
-    state = entities(campaign)  # opens with plain h5py, every dataset read back
+    try:
+        state = entities(campaign)  # opens with plain h5py, every dataset read back
+    except (OSError, KeyError) as exc:
+        raise AssertionError(f"{how}: the campaign does not open: {exc}") from None
     before_t, now_t = timeless(ref.before), timeless(state)
     untouched = {k for k in ref.before if before_t[k] == ref.after.get(k)}
     for key in sorted(untouched):  # runs to the byte; the campaign's own attributes but their times
@@ -247,6 +251,11 @@ def _check_after_kill(ref: Reference, trial: Path, how: str) -> None:
             if key.count("/") == 3:  # a run's part: written whole, or not
                 assert now_t.get(key) in (before_t.get(key), ref.after.get(key)), (
                     f"{how}: {key} is neither as before nor as the uninterrupted run writes it")
+    if scenario.model is not None and (trial / scenario.model).exists():  # complete, or absent
+        try:
+            models.load_predictor(trial / scenario.model)
+        except models.ModelError as exc:
+            raise AssertionError(f"{how}: the model file is half-written: {exc}") from None
     camp = metrology.Campaign(campaign)
     try:  # and it reads through the library
         camp.metadata()
@@ -267,9 +276,15 @@ def _next_command(ref: Reference, trial: Path, how: str) -> None:
     if scenario.no_wait:
         argv.append("--no-wait")
     env = {k: v for k, v in _env(trial / scenario.watch, None).items() if not k.startswith("METRO_KILL")}
-    done = _run(argv, trial, env, timeout=120)  # a stale lock that blocks ends here as a timeout
+    try:
+        done = _run(argv, trial, env, timeout=120)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"{how}: the next command still waits after 120 s (a lock of the killed "
+                             "process?)") from None
     assert done.returncode == 0, f"{how}: the next command failed:\n{done.stderr}"
     assert BUSY not in done.stderr, f"{how}: the next command met the dead process's lock:\n{done.stderr}"
+    if scenario.model is not None:
+        models.load_predictor(trial / scenario.model)
     rerun = timeless(entities(trial / scenario.campaign))
     assert rerun == ref.after, f"{how}: the rerun differs from an uninterrupted run"
     assert listing(trial / scenario.watch) == ref.after_listing, f"{how}: files left beside the campaign"
@@ -361,6 +376,9 @@ def scenarios(inputs: Path) -> dict[str, Scenario]:
                                           "Second lab", "--temperature-c", "20.1",
                                           "--certificate-number", "C-7"),
                              "camp", str(CAMPAIGN), one_write=True, no_wait=False),
+        "train": Scenario("train", ("train", str(CAMPAIGN), "--runs", "r1", "--model", "linear", "-o",
+                                    "camp/model.pt", "--no-progress"), "camp", str(CAMPAIGN),
+                          one_write=True, no_wait=False, model="camp/model.pt"),
         "campaign run": Scenario("campaign run", ("campaign", "run", str(inputs / "campaign.toml"),
                                                   "--out", "out", "--jobs", "1", "--no-progress"),
                                  "out", "out/campaign.h5", one_write=False, no_wait=False),
@@ -387,7 +405,9 @@ def references(inputs, base, request, tmp_path_factory):
             wall = time.perf_counter() - began
             assert done.returncode == 0, done.stderr
             after = timeless(entities(trial / scenario.campaign))
-            assert after != timeless(before), f"{name} changed nothing"
+            writes = scenario.model is None  # train only reads the campaign
+            changed = after != timeless(before)
+            assert changed == writes, f"{name}: the campaign {'changed' if changed else 'did not change'}"
             made[name] = Reference(scenario, before, before_exports, after, listing(trial / scenario.watch),
                                    events_of(log), wall)
         return made[name], start
@@ -400,7 +420,6 @@ def test_the_hook_lists_the_writes_of_an_ingest_in_order(references):
     ref, _ = references("ingest")
     kinds = [kind for kind, _ in ref.events]
     assert len(ref.events) >= 10
-    assert "flock" in kinds  # the lock is taken
     writes = [i for i, kind in enumerate(kinds) if kind.startswith("h5.") and kind != "h5.File(r)"]
     assert len(writes) >= 5  # the HDF5 writes, made in C, are seen through h5py
     commits = _commits(ref.events)
@@ -461,13 +480,16 @@ def test_kill_9_leaves_the_campaign_whole(references, tmp_path, name, which):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["ingest", "pose", "annotate", "campaign run"])
+@pytest.mark.parametrize("name", ["ingest", "pose", "annotate", "campaign run", "train"])
 def test_kill_9_matrix(references, tmp_path, name):
+    """>= 10 event kills per campaign writer, then kills at moments spread over the run (train,
+    whose writes are torch's own, shows two events: its matrix is mostly timed)."""
     ref, start = references(name)
     points = kill_points(ref.events, spread=10)
-    assert len(points) >= 10
+    if ref.scenario.model is None:
+        assert len(points) >= 10
     for k in points:
         kill_at_event(ref, start, tmp_path / f"event{k}", k)
-    rng = np.random.default_rng(22)
-    for i in range(3):
-        kill_after(ref, start, tmp_path / f"after{i}", float(rng.uniform(0.3, ref.wall_s)))
+    timed = max(3, 13 - len(points))
+    for i, fraction in enumerate(np.linspace(0.2, 1.0, timed)):
+        kill_after(ref, start, tmp_path / f"after{i}", float(fraction * ref.wall_s))

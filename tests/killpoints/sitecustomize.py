@@ -6,7 +6,8 @@ process that touches the watched folder (``METRO_KILL_WATCH``, the campaign's fo
 
 - the audit events of writes: ``open`` for writing, ``os.rename``, ``os.replace``,
   ``os.remove``, ``os.rmdir``, ``os.mkdir``, ``os.truncate``, ``os.link``, ``os.symlink``,
-  ``os.chmod``, ``shutil.copyfile``, ``shutil.rmtree`` and every ``fcntl.flock`` (the lock);
+  ``os.chmod``, ``shutil.copyfile``, ``shutil.rmtree`` and every ``fcntl.flock`` or ``lockf``
+  (a lock);
 - the h5py calls that write an HDF5 file there (HDF5 does its own I/O in C, which raises no
   audit event): opening a file for writing, creating a group or dataset, writing a dataset
   or attribute, copying or deleting an object, flushing and closing a writable file.
@@ -82,8 +83,8 @@ def _audit(name: str, args: tuple) -> None:
             _event("open", [_absolute(path)])
     elif name in _PATH_EVENTS:
         _event(name, [_absolute(args[i]) for i in _PATH_EVENTS[name] if i < len(args)])
-    elif name == "fcntl.flock":
-        _event("flock", [_absolute(args[0])])
+    elif name in ("fcntl.flock", "fcntl.lockf"):
+        _event(name.removeprefix("fcntl."), [_absolute(args[0])])
 
 
 def _h5_name(obj: object) -> str | None:
