@@ -52,21 +52,24 @@ SOURCE = Path(metro.__file__).resolve().parent.parent  # the folder this metro i
 METRO = [sys.executable, "-c", "import sys; sys.argv[0] = 'metro'; from metro.cli.main import main; main()"]
 CAMPAIGN = Path("camp") / "campaign.h5"  # relative to a trial's folder (the command's cwd)
 TIMESTAMP = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(?:\.\d+)?(?:Z|[+-]\d\d:?\d\d)?")
-#: the hash of a model file, which holds the time it was written
-MODEL_SHA = re.compile(r"(model_sha256', \"')[0-9a-f]{64}")
+#: a SHA-256 (of a model file, which holds the time it was written, or of a stored file that
+#: holds a timestamp) and a random token in a file name (``targets.3f9a0c1b2d4e.h5``)
+SHA256 = re.compile(r"(?<![0-9a-f])[0-9a-f]{64}(?![0-9a-f])")
+TOKEN = re.compile(r"(?<=\.)[0-9a-f]{8,40}(?=\.)")
 BUSY = "another metro process"
 
 
 # ------------------------------------------------------------------ reading a campaign
 def _dataset_digest(dset) -> str:
+    """A numeric dataset's dtype, shape and SHA-256; a text dataset's dtype, shape and text
+    (so that :func:`timeless` reaches times and file names stored as text)."""
     value = dset[()]
-    if isinstance(value, np.ndarray) and value.dtype.kind == "O":
-        data = repr(value.ravel().tolist()).encode()
-    elif isinstance(value, np.ndarray):
-        data = np.ascontiguousarray(value).tobytes()
-    else:
-        data = repr(value).encode()
-    return hashlib.sha256(f"{dset.dtype.str}{dset.shape}".encode() + data).hexdigest()
+    head = f"{dset.dtype.str}{dset.shape}"
+    if not isinstance(value, np.ndarray):
+        return f"{head} {value!r}"
+    if value.dtype.kind in "OSU":
+        return f"{head} {value.ravel().tolist()!r}"
+    return f"{head} {hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest()}"
 
 
 def _attrs_text(obj) -> str:
@@ -120,8 +123,13 @@ def entities(campaign: Path) -> dict[str, str]:
 
 
 def timeless(state: dict[str, str]) -> dict[str, str]:
-    """``state`` with its timestamps (and model hashes) blanked: two identical runs differ only there."""
-    return {k: MODEL_SHA.sub(r"\1<sha256>", TIMESTAMP.sub("<utc>", v)) for k, v in state.items()}
+    """``state`` with its timestamps, file hashes and file-name tokens blanked: two identical
+    runs differ only there."""
+    return {k: _timeless(v) for k, v in state.items()}
+
+
+def _timeless(text: str) -> str:
+    return TOKEN.sub("<token>", SHA256.sub("<sha256>", TIMESTAMP.sub("<utc>", text)))
 
 
 EXPORTS = ("targets", "poses", "errors")
@@ -147,7 +155,8 @@ def exports(campaign: Path, folder: Path,
 
 
 def listing(folder: Path) -> list[str]:
-    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+    """The files and folders under ``folder``, random tokens in their names blanked."""
+    return sorted(_timeless(str(p.relative_to(folder))) for p in folder.rglob("*"))
 
 
 # ------------------------------------------------------------------ running and killing
