@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from test_campaign_runner import make_campaign
+from test_campaign_runner import RUNS, make_campaign
 
 import metro
 from metro import metrology, models
@@ -61,7 +61,7 @@ BUSY = "another metro process"
 
 # ------------------------------------------------------------------ reading a campaign
 def _dataset_digest(dset) -> str:
-    """A numeric dataset's dtype, shape and SHA-256; a text dataset's dtype, shape and text
+    """A numeric dataset's dtype, shape and SHA-512; a text dataset's dtype, shape and text
     (so that :func:`timeless` reaches times and file names stored as text)."""
     value = dset[()]
     head = f"{dset.dtype.str}{dset.shape}"
@@ -69,7 +69,8 @@ def _dataset_digest(dset) -> str:
         return f"{head} {value!r}"
     if value.dtype.kind in "OSU":
         return f"{head} {value.ravel().tolist()!r}"
-    return f"{head} {hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest()}"
+    # SHA-512, so that the SHA-256 blanking of timeless() never reaches a dataset's content
+    return f"{head} sha512:{hashlib.sha512(np.ascontiguousarray(value).tobytes()).hexdigest()}"
 
 
 def _attrs_text(obj) -> str:
@@ -210,6 +211,7 @@ class Reference:
     before: dict[str, str]
     before_exports: dict[tuple[str, str], bytes]
     after: dict[str, str]  # timeless
+    after_raw: dict[str, str]
     after_listing: list[str]
     events: list[tuple[str, str]]
     wall_s: float
@@ -238,7 +240,8 @@ def _check_after_kill(ref: Reference, trial: Path, how: str) -> None:
     except (OSError, KeyError) as exc:
         raise AssertionError(f"{how}: the campaign does not open: {exc}") from None
     before_t, now_t = timeless(ref.before), timeless(state)
-    untouched = {k for k in ref.before if before_t[k] == ref.after.get(k)}
+    # what an uninterrupted run leaves as it was (a part it rewrites, same but for a time, is not)
+    untouched = {k for k in ref.before if ref.before[k] == ref.after_raw.get(k)}
     for key in sorted(untouched):  # runs to the byte; the campaign's own attributes but their times
         if key.startswith("/runs/"):
             same = state.get(key) == ref.before[key]
@@ -333,11 +336,12 @@ def kill_after(ref: Reference, base: Path, trial: Path, delay_s: float) -> bool:
 # ------------------------------------------------------------------ the starting campaigns
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> Path:
-    """The mini campaign's exports (60 frames, 8 targets each) and manifests."""
+    """The mini campaign's exports (60 frames, 8 targets each) and manifests: ``first.toml``
+    with sine_10 (train) and sine_20 (test), ``campaign.toml`` adding circle_10 and circle_20."""
     folder = tmp_path_factory.mktemp("inputs")
-    manifest = make_campaign(folder)
+    manifest = make_campaign(folder, runs=(*RUNS, ("circle_20", "circle", 20.0, "train")))
     head, *blocks = manifest.read_text(encoding="utf-8").split("\n[[runs]]")
-    first = head + "".join("\n[[runs]]" + b for b in blocks if 'name = "circle_10"' not in b)
+    first = head + "".join("\n[[runs]]" + b for b in blocks if 'name = "circle_' not in b)
     (folder / "first.toml").write_text(first, encoding="utf-8")
     return folder
 
@@ -385,6 +389,10 @@ def scenarios(inputs: Path) -> dict[str, Scenario]:
                                           "Second lab", "--temperature-c", "20.1",
                                           "--certificate-number", "C-7"),
                              "camp", str(CAMPAIGN), one_write=True, no_wait=False),
+        "campaign run --jobs 2": Scenario("campaign run --jobs 2",
+                                          ("campaign", "run", str(inputs / "campaign.toml"), "--out", "out",
+                                           "--jobs", "2", "--no-progress"),
+                                          "out", "out/campaign.h5", one_write=False, no_wait=False),
         "train": Scenario("train", ("train", str(CAMPAIGN), "--runs", "r1", "--model", "linear", "-o",
                                     "camp/model.pt", "--no-progress"), "camp", str(CAMPAIGN),
                           one_write=True, no_wait=False, model="camp/model.pt"),
@@ -402,7 +410,7 @@ def references(inputs, base, request, tmp_path_factory):
 
     def get(name: str) -> tuple[Reference, Path]:
         scenario = scenarios(inputs)[name]
-        start = request.getfixturevalue("campaign_base") if name == "campaign run" else base
+        start = request.getfixturevalue("campaign_base") if name.startswith("campaign run") else base
         if name not in made:
             trial = folder / name.replace(" ", "_")
             _prepare(start, trial)
@@ -413,12 +421,13 @@ def references(inputs, base, request, tmp_path_factory):
             done = _run(list(scenario.argv), trial, _env(trial / scenario.watch, log))
             wall = time.perf_counter() - began
             assert done.returncode == 0, done.stderr
-            after = timeless(entities(trial / scenario.campaign))
+            after_raw = entities(trial / scenario.campaign)
+            after = timeless(after_raw)
             writes = scenario.model is None  # train only reads the campaign
             changed = after != timeless(before)
             assert changed == writes, f"{name}: the campaign {'changed' if changed else 'did not change'}"
-            made[name] = Reference(scenario, before, before_exports, after, listing(trial / scenario.watch),
-                                   events_of(log), wall)
+            made[name] = Reference(scenario, before, before_exports, after, after_raw,
+                                   listing(trial / scenario.watch), events_of(log), wall)
         return made[name], start
 
     return get
@@ -452,6 +461,13 @@ def test_the_checks_see_a_half_written_campaign(references, tmp_path):
         handle["runs/r1/poses"].attrs["uncertainty_method"] = "none"
     with pytest.raises(AssertionError, match="committed /runs/r1/poses changed"):
         _check_after_kill(ref, trial2, "altered run")
+    trial3 = tmp_path / "trial3"
+    _prepare(start, trial3)
+    with h5py.File(trial3 / ref.scenario.campaign, "a") as handle:  # one coordinate of a committed run
+        handle["runs/r1/targets/xyz_mm"][0, 0] += 0.001
+    assert timeless(entities(trial3 / ref.scenario.campaign)) != timeless(ref.before)  # data never blanked
+    with pytest.raises(AssertionError, match="committed /runs/r1/targets changed"):
+        _check_after_kill(ref, trial3, "altered coordinate")
 
 
 def test_kill_points_cover_the_commit_and_spread_over_the_run():
@@ -501,4 +517,12 @@ def test_kill_9_matrix(references, tmp_path, name):
         kill_at_event(ref, start, tmp_path / f"event{k}", k)
     timed = max(3, 13 - len(points))
     for i, fraction in enumerate(np.linspace(0.2, 1.0, timed)):
+        kill_after(ref, start, tmp_path / f"after{i}", float(fraction * ref.wall_s))
+
+
+@pytest.mark.slow
+def test_kill_9_of_a_campaign_run_with_two_workers(references, tmp_path):
+    """Two worker processes write at once: killed (the whole group) at 8 moments spread over the run."""
+    ref, start = references("campaign run --jobs 2")
+    for i, fraction in enumerate(np.linspace(0.15, 1.0, 8)):
         kill_after(ref, start, tmp_path / f"after{i}", float(fraction * ref.wall_s))
