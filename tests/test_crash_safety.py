@@ -217,12 +217,19 @@ class Reference:
     wall_s: float
 
 
-def kill_points(events: list[tuple[str, str]], spread: int) -> list[int]:
-    """1-based event numbers to kill at: each rename onto the campaign's files and the events
-    either side of it, the last two events, and ``spread`` more evenly over the run."""
+def kill_points(events: list[tuple[str, str]], spread: int, most_commits: int = 6) -> list[int]:
+    """1-based event numbers to kill at: renames onto the campaign's files and the events
+    either side of each (the last ``most_commits`` of them, and as many more spread over the
+    earlier ones), the last two events, and ``spread`` more evenly over the run."""
     n = len(events)
     chosen = {n - 1, n}
-    for i in _commits(events):
+    commits = _commits(events)
+    if len(commits) > most_commits:
+        half = most_commits // 2
+        earlier = commits[:-half]
+        picked = np.linspace(0, len(earlier) - 1, most_commits - half).astype(int)
+        commits = [earlier[i] for i in picked] + commits[-half:]
+    for i in commits:
         chosen |= {i - 1, i, i + 1}
     chosen |= {int(round(k)) for k in np.linspace(1, n, spread)}
     return sorted(k for k in chosen if 1 <= k <= n)
@@ -476,6 +483,10 @@ def test_kill_points_cover_the_commit_and_spread_over_the_run():
     assert {30, 31, 32} <= set(points)  # before, at and after the commit rename
     assert min(points) == 1
     assert len(points) >= 10
+    many = ([("open", "x")] * 9 + [("os.rename", "t campaign.h5.d/p.h5")]) * 40 + [("flock", ".lock")]
+    points = kill_points(many, spread=10)
+    assert {399, 400, 401} <= set(points)  # the last commit's, of 40
+    assert len(points) <= 3 * 6 + 10 + 2
 
 
 # ------------------------------------------------------------------ the matrix
