@@ -13,6 +13,8 @@ from ._exceptions import TrajectoryError
 
 TRAJECTORY_COLUMNS: tuple[str, ...] = ("time_s", *POSE_COLUMNS)
 
+_CSV_BLOCK_ROWS = 8192  # rows formatted per call of Trajectory.to_csv (~1 MB of text)
+
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
@@ -104,12 +106,18 @@ class Trajectory:
 
         Notes
         -----
-        Every value is written ``%.9g``; a non-finite value as ``nan`` / ``inf``.
-        ``numpy.savetxt`` formats a row per call: 3.2x less CPU than pandas' ``to_csv``
-        with a float format (one call per value) for 360,000 rows, with the same text.
+        Every value is written ``%.9g``; a non-finite value as ``nan`` / ``inf``.  Blocks
+        of rows are formatted by one ``%`` of a repeated row format over the block's
+        values as Python floats: the text of ``numpy.savetxt`` (a format call per row,
+        1.3x the CPU) and of pandas' ``to_csv`` with that float format (a call per value,
+        ~4x).
         """
         columns = [*TRAJECTORY_COLUMNS, *(extra or {})]
         table = np.column_stack([self.time_s, self.poses,
                                  *(np.asarray(c, dtype=float).reshape(-1) for c in (extra or {}).values())])
-        with atomic_path(path) as tmp:
-            np.savetxt(tmp, table, fmt="%.9g", delimiter=",", header=",".join(columns), comments="")
+        row = ",".join(["%.9g"] * len(columns)) + "\n"
+        with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as handle:
+            handle.write(",".join(columns) + "\n")
+            for start in range(0, len(table), _CSV_BLOCK_ROWS):
+                block = table[start:start + _CSV_BLOCK_ROWS]
+                handle.write((row * len(block)) % tuple(block.ravel().tolist()))

@@ -50,7 +50,14 @@ class CompensationError(ModelError):
 
 
 class ErrorModel(Protocol):
-    """Anything that predicts the pose error (measured - commanded) along commands."""
+    """Anything that predicts the pose error (measured - commanded) along commands.
+
+    A model may also state ``context_samples`` (int: its error at sample i depends on
+    the commands at samples i - k ... i only) and accept ``predict(..., rows=...)``
+    (predict at those samples only): :func:`fixed_point` then re-predicts only where a
+    command changed.  :class:`~models.Predictor`, :class:`KinematicErrorModel` and
+    :class:`SumErrorModel` do.
+    """
 
     def predict(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
         """Return the (N, 6) predicted error for (N,) times and (N, 6) commands."""
@@ -79,9 +86,17 @@ class KinematicErrorModel:
         """Model kind, ``"calibrated"``."""
         return "calibrated"
 
-    def predict(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:  # noqa: ARG002
-        """Predicted pose error, shape (N, 6), for (N, 6) commanded poses."""
+    @property
+    def context_samples(self) -> int:
+        """0: each pose's error depends on that pose alone."""
+        return 0
+
+    def predict(self, time_s: np.ndarray, commanded: np.ndarray,  # noqa: ARG002
+                rows: np.ndarray | None = None) -> np.ndarray:
+        """Predicted pose error, shape (N, 6) (or (B, 6) at ``rows``), for (N, 6) commanded poses."""
         commanded = check_poses(commanded, "commanded poses")
+        if rows is not None:
+            commanded = commanded[np.asarray(rows, dtype=np.intp)]
         return predict_reached_poses(self.nominal, self.calibrated, commanded) - commanded
 
 
@@ -101,9 +116,18 @@ class SumErrorModel:
         """Kinds of the parts joined by ``+``."""
         return "+".join(str(getattr(p, "kind", type(p).__name__)) for p in self.parts)
 
-    def predict(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
-        """Sum of the parts' predictions, shape (N, 6)."""
-        return sum(np.asarray(p.predict(time_s, commanded), dtype=float) for p in self.parts)
+    @property
+    def context_samples(self) -> int | None:
+        """The largest of the parts' (None when a part states none)."""
+        reaches = [getattr(p, "context_samples", None) for p in self.parts]
+        return None if None in reaches else max(reaches, default=0)
+
+    def predict(self, time_s: np.ndarray, commanded: np.ndarray,
+                rows: np.ndarray | None = None) -> np.ndarray:
+        """Sum of the parts' predictions, shape (N, 6) (or (B, 6) at ``rows``)."""
+        if rows is None:
+            return sum(np.asarray(p.predict(time_s, commanded), dtype=float) for p in self.parts)
+        return sum(np.asarray(p.predict(time_s, commanded, rows=rows), dtype=float) for p in self.parts)
 
 
 @dataclass(frozen=True)
@@ -393,14 +417,44 @@ def check_within_stroke(robot: StewartPlatform, poses: np.ndarray, what: str,
     return lengths
 
 
-def _predict(model: ErrorModel, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
-    error = np.asarray(model.predict(time_s, commanded), dtype=float)
-    if error.shape != commanded.shape:
-        raise CompensationError(f"error model returned shape {error.shape} for {commanded.shape} "
+def _predict(model: ErrorModel, time_s: np.ndarray, commanded: np.ndarray,
+             rows: np.ndarray | None = None) -> np.ndarray:
+    if rows is None:
+        error = np.asarray(model.predict(time_s, commanded), dtype=float)
+        expected = commanded.shape
+    else:
+        error = np.asarray(model.predict(time_s, commanded, rows=rows), dtype=float)
+        expected = (rows.size, 6)
+    if error.shape != expected:
+        raise CompensationError(f"error model returned shape {error.shape} for {expected} "
                                 f"commands; expected (N, 6) in {', '.join(POSE_COLUMNS)}")
     if not np.all(np.isfinite(error)):
         raise CompensationError("error model returned non-finite predictions")
     return error
+
+
+def _repredict(model: ErrorModel, time_s: np.ndarray, commanded: np.ndarray, error: np.ndarray,
+               moved: np.ndarray) -> np.ndarray:
+    """The error along ``commanded``, re-predicted only where the model's context moved.
+
+    ``error`` is the prediction along the previous command, which differs from
+    ``commanded`` at the ``moved`` rows only.  With a model stating ``context_samples``
+    k, the samples whose prediction can change are the moved ones and the k after each;
+    the others keep theirs.  Without it, everything is predicted again.
+    """
+    reach = getattr(model, "context_samples", None)
+    if reach is None:
+        return _predict(model, time_s, commanded)
+    affected = moved.copy()
+    for lag in range(1, min(reach, moved.size - 1) + 1):
+        affected[lag:] |= moved[:-lag]
+    if affected.all():
+        return _predict(model, time_s, commanded)
+    out = error.copy()
+    rows = np.flatnonzero(affected)
+    if rows.size:
+        out[rows] = _predict(model, time_s, commanded, rows)
+    return out
 
 
 # ---------------------------------------------------------------- methods
@@ -433,6 +487,12 @@ def fixed_point(model: ErrorModel, time_s: np.ndarray, desired: np.ndarray,
                 ) -> tuple[np.ndarray, np.ndarray, int, bool, str]:
     """Solve ``q + e(q) = desired`` by relaxed fixed-point iteration.
 
+    Each step moves the rows whose residual ``|q + e(q) - desired|`` is at least half
+    the tolerance (the others keep their command) and re-predicts the error only where
+    a moved row is in the model's context (``context_samples``; the whole trajectory
+    for a model that states none).  It stops when the largest residual is below the
+    tolerance.
+
     Parameters
     ----------
     model : ErrorModel
@@ -453,25 +513,33 @@ def fixed_point(model: ErrorModel, time_s: np.ndarray, desired: np.ndarray,
     command = desired.copy() if initial is None else np.array(initial, dtype=float)
     error = _predict(model, time_s, command)
     residual = command + error - desired
-    worst = float(np.max(np.abs(residual)))
+    row_worst = np.max(np.abs(residual), axis=1)
+    worst = float(row_worst.max())
     relaxation = config.relaxation
     evaluations = 1
     while evaluations <= config.max_iterations:
         if worst < config.tolerance:
             return command, error, evaluations, True, (
                 f"max residual predicted error {worst:.3g} < tolerance {config.tolerance:g}")
-        trial = command - relaxation * residual
-        trial_error = _predict(model, time_s, trial)
+        # rows already within half the tolerance keep their command, so the model predicts
+        # again only where a command moved (and the samples whose context holds it); half,
+        # not the whole tolerance: a kept row's error still moves with its neighbours
+        moved = row_worst >= 0.5 * config.tolerance
+        trial = command.copy()
+        trial[moved] -= relaxation * residual[moved]
+        trial_error = _repredict(model, time_s, trial, error, moved)
         evaluations += 1
         trial_residual = trial + trial_error - desired
-        trial_worst = float(np.max(np.abs(trial_residual)))
+        trial_row_worst = np.max(np.abs(trial_residual), axis=1)
+        trial_worst = float(trial_row_worst.max())
         if trial_worst >= worst:
             relaxation *= 0.5  # the model's slope makes the plain step overshoot: damp it
             if relaxation < 1e-3:
                 return command, error, evaluations, False, (
                     f"fixed point stalled at max residual {worst:.3g}")
             continue
-        command, error, residual, worst = trial, trial_error, trial_residual, trial_worst
+        command, error, residual, row_worst, worst = (trial, trial_error, trial_residual,
+                                                      trial_row_worst, trial_worst)
     converged = worst < config.tolerance
     return command, error, evaluations, converged, (
         f"{'converged' if converged else 'stopped'} after {config.max_iterations} model evaluations,"

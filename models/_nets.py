@@ -12,6 +12,7 @@ across threads: training and inference on the CPU run on one intra-op thread
 from __future__ import annotations
 
 import contextlib
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterator, Sequence
 
 import numpy as np
@@ -24,6 +25,9 @@ OUTPUTS = 6
 
 INFERENCE_CHUNK = 16384
 """Windows per forward call at inference: the GRU's gates of one chunk stay in cache."""
+
+PARALLEL_CHUNK = 4096
+"""Smallest chunk shared among threads: a batch below twice this is one call."""
 
 
 def resolve_device(device: str) -> torch.device:
@@ -173,42 +177,71 @@ def frozen(net: SequenceNet, window: int) -> torch.jit.ScriptModule:
 
 
 def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndarray,
-                    parameter: torch.Tensor) -> np.ndarray:
-    """Run ``module`` over windows in chunks of :data:`INFERENCE_CHUNK`, one thread, no autograd.
+                    parameter: torch.Tensor, rows: np.ndarray | None = None) -> np.ndarray:
+    """Run ``module`` over windows in chunks of :data:`INFERENCE_CHUNK`, one thread each, no autograd.
 
-    Each chunk is copied into one input buffer allocated per call (float32 or the
-    module's dtype, laid out (B, C, T) so the first Conv1d reads it as it is) and the
-    outputs go into one preallocated (B, 6) tensor: no per-chunk allocation.
+    Each chunk is copied into an input buffer allocated once per worker (the module's
+    dtype, laid out (B, C, T) so the first Conv1d reads it as it is) and the outputs go
+    into one preallocated (B, 6) tensor: no per-chunk allocation.  On the CPU the chunks
+    are shared among as many threads as the caller's torch intra-op setting
+    (``torch.get_num_threads()``; 1 in the batch runner's workers and inside training),
+    each running its chunks on one intra-op thread: the network is too small for
+    intra-op threads (their barriers spin when the other core is busy), but whole
+    chunks run side by side without any synchronisation.  A batch below
+    ``2 * PARALLEL_CHUNK`` windows is one call in the calling thread.
 
     Parameters
     ----------
     module : SequenceNet or its :func:`frozen` form
-    windows : numpy.ndarray, shape (B, T, C)
+    windows : numpy.ndarray, shape (N, T, C)
         Normalised input windows (a strided view is fine: nothing is copied whole).
     parameter : torch.Tensor
         A weight of the module: gives its device and dtype.
+    rows : numpy.ndarray of int, shape (B,), optional
+        Evaluate only these windows (default: all, B = N).
 
     Returns
     -------
     numpy.ndarray, shape (B, 6), float64
     """
-    count, window, channels = windows.shape
+    count = windows.shape[0] if rows is None else rows.shape[0]
+    _, window, channels = windows.shape
     dtype = torch.float64 if parameter.dtype == torch.float64 else torch.float32
     device = parameter.device
     if count == 0:
         return np.zeros((0, OUTPUTS))
+    workers = torch.get_num_threads() if device.type == "cpu" else 1
     chunk = min(count, INFERENCE_CHUNK)
-    staging = np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
-    buffer = torch.from_numpy(staging)
-    staging = staging.transpose(0, 2, 1)                                # (chunk, T, C) view
-    with single_thread(device), torch.inference_mode():
-        if count == chunk:                                              # one call: no output buffer
-            np.copyto(staging, windows, casting="unsafe")
-            out = module(buffer.to(device).transpose(1, 2))             # (B, T, C) view
-        else:
-            out = torch.empty((count, OUTPUTS), dtype=dtype, device=device)
-            for start in range(0, count, chunk):
+    if workers > 1 and count >= 2 * PARALLEL_CHUNK:
+        chunk = min(chunk, max(PARALLEL_CHUNK, -(-count // workers)))
+    workers = min(workers, -(-count // chunk))
+    out = torch.empty((count, OUTPUTS), dtype=dtype, device=device) if count > chunk else None
+
+    def run(first: int) -> torch.Tensor:
+        """Chunks ``first``, ``first + workers``, ... through one buffer (the last output when one chunk)."""
+        staging = np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
+        buffer = torch.from_numpy(staging)
+        view = staging.transpose(0, 2, 1)                               # (chunk, T, C) view
+        result = None
+        with torch.inference_mode():                                    # per thread
+            for start in range(first * chunk, count, workers * chunk):
                 size = min(chunk, count - start)
-                np.copyto(staging[:size], windows[start:start + size], casting="unsafe")
-                out[start:start + size] = module(buffer[:size].to(device).transpose(1, 2))
+                part = windows[start:start + size] if rows is None else windows[rows[start:start + size]]
+                np.copyto(view[:size], part, casting="unsafe")
+                result = module(buffer[:size].to(device).transpose(1, 2))  # (B, T, C) view
+                if out is not None:
+                    out[start:start + size] = result
+        return result
+
+    with single_thread(device):
+        if out is None:                                                 # one call: no output buffer
+            out = run(0)
+        elif workers == 1:
+            run(0)
+        else:
+            with ThreadPoolExecutor(workers - 1) as pool:
+                others = [pool.submit(run, first) for first in range(1, workers)]
+                run(0)
+                for other in others:
+                    other.result()
         return out.cpu().numpy().astype(np.float64)

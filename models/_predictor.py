@@ -21,6 +21,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from ._baselines import LinearBase
 from ._config import ModelConfig
@@ -181,22 +182,44 @@ class Predictor:
         """Whether predictions include a sequence network."""
         return self._net is not None
 
-    def network_windows(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
+    def network_windows(self, time_s: np.ndarray, commanded: np.ndarray,
+                        dtype: type = np.float64) -> np.ndarray:
         """Normalised causal input windows of the network.
 
         Parameters
         ----------
         time_s : numpy.ndarray, shape (N,)
         commanded : numpy.ndarray, shape (N, 6)
+        dtype : numpy dtype
+            Of the windows: the features are normalised in float64 and cast once per
+            sample (predictions use the network's float32, 1/T of casting every window).
 
         Returns
         -------
         numpy.ndarray, shape (N, T, C)
+            A read-only strided view.
         """
         features = self.input_normalisation.apply(input_features(time_s, commanded, self.config.inputs))
-        return causal_windows(features, self.config.window)
+        return causal_windows(features.astype(dtype, copy=False), self.config.window)
 
-    def predict(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
+    @property
+    def context_samples(self) -> int:
+        """How far back a prediction looks: the error at sample i depends on samples i - k ... i.
+
+        The network's window (T samples, plus one where its inputs hold backward-difference
+        velocities) and the base's features (one sample back for velocities); the times
+        of those samples too.  Compensation re-predicts only the samples whose context
+        changed (:func:`models.fixed_point`).
+        """
+        reach = 0
+        if self._net is not None:
+            reach = self.config.window - 1 + (self.config.inputs != "pose")
+        if self.base is not None and self.base.feature_set not in (None, "pose"):
+            reach = max(reach, 1)
+        return reach
+
+    def predict(self, time_s: np.ndarray, commanded: np.ndarray,
+                rows: np.ndarray | None = None) -> np.ndarray:
         """Predicted pose error (measured − commanded) along a commanded trajectory.
 
         Parameters
@@ -205,10 +228,13 @@ class Predictor:
             Strictly increasing sample times in seconds.
         commanded : array_like, shape (N, 6)
             Commanded poses (mm, deg).
+        rows : array_like of int, shape (B,), optional
+            Predict only at these samples (the windows still come from the whole
+            trajectory); default: every sample.
 
         Returns
         -------
-        numpy.ndarray, shape (N, 6)
+        numpy.ndarray, shape (N, 6) or (B, 6)
             Per DOF: mm for x, y, z and deg for alpha, beta, gamma.
         """
         time_s = np.asarray(time_s, dtype=float).reshape(-1)
@@ -220,13 +246,19 @@ class Predictor:
             raise ModelError("predict: commanded poses or time_s hold non-finite values")
         if time_s.shape[0] > 1 and np.any(np.diff(time_s) <= 0):
             raise ModelError("predict: time_s does not increase")
-        prediction = np.zeros_like(commanded)
+        if rows is not None:
+            rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        prediction = np.zeros_like(commanded if rows is None else commanded[rows])
         if self.base is not None:
-            prediction += self.base.predict(time_s, commanded)
+            base = self.base.predict(time_s, commanded)
+            prediction += base if rows is None else base[rows]
         if self._net is not None:
-            # the windows are a strided view of the features: each chunk is copied into the
-            # network's float32 input buffer, never the whole (N, T, C) array
-            raw = predict_windows(self._module(), self.network_windows(time_s, commanded),
-                                  self._net.head.bias)
+            # the windows are a strided view of the features (cast once to the network's
+            # float32): each chunk is copied into the network's input buffer, never the
+            # whole (N, T, C) array
+            bias = self._net.head.bias
+            dtype = np.float64 if bias.dtype == torch.float64 else np.float32
+            raw = predict_windows(self._module(), self.network_windows(time_s, commanded, dtype),
+                                  bias, rows)
             prediction += self.target_normalisation.invert(raw)
         return prediction

@@ -277,3 +277,41 @@ def test_geometric_scenario_paper_cnn_gru_dual_loop(sample_robot, real_robot, rn
                             config=CompensationConfig(dual_loop_form="amplitude-offset"))
         after = predict_reached_poses(sample_robot, real_robot, result.commanded) - desired
         assert mae(after)[0] <= 0.10 * mae(before)[0], amplitude
+
+
+class _CausalError:
+    """e_i = w(t_i) sin(q_i / 7) + 0.01 (q_i - q_{i-2}): samples i - 2 ... i; counts its predictions.
+
+    The slope w grows along the trajectory, so the early samples converge in fewer steps.
+    """
+
+    def __init__(self, context: bool):
+        self.predicted = 0
+        if context:
+            self.context_samples = 2
+
+    def predict(self, time_s, commanded, rows=None):
+        previous = np.concatenate([commanded[:1], commanded[:1], commanded[:-2]])
+        slope = 0.1 + 3.0 * (time_s / time_s[-1])[:, None] ** 4
+        error = slope * np.sin(commanded / 7.0) + 0.01 * (commanded - previous)
+        self.predicted += commanded.shape[0] if rows is None else len(rows)
+        return error if rows is None else error[rows]
+
+
+def test_iterative_repredicts_only_where_a_command_moved(sample_robot):
+    """A model stating its context is re-predicted only around moved rows; the command is the same
+    fixed point as with a model re-predicted everywhere, within the tolerance."""
+    time_s, desired = trajectory(sample_robot, "eight", 40.0)
+    config = CompensationConfig(tolerance=1e-6)
+    everywhere, around = _CausalError(context=False), _CausalError(context=True)
+    full = compensate("iterative", time_s, desired, model=everywhere, config=config)
+    local = compensate("iterative", time_s, desired, model=around, config=config)
+    counts = everywhere.predicted, around.predicted
+    for result in (full, local):
+        assert result.converged
+        assert np.max(np.abs(result.residual)) < config.tolerance
+        exact = result.commanded + around.predict(time_s, result.commanded) - desired
+        np.testing.assert_allclose(result.residual, exact, rtol=0, atol=1e-12)   # the kept errors are current
+    np.testing.assert_allclose(local.commanded, full.commanded, rtol=0, atol=2 * config.tolerance)
+    assert counts[0] == full.iterations * len(time_s)
+    assert counts[1] < 0.9 * counts[0], (counts, full.iterations, local.iterations)

@@ -109,3 +109,67 @@ def test_training_runs_on_one_thread_and_restores_the_setting(rng, monkeypatch):
         assert torch.get_num_threads() == 2                # inference restores it as well
     finally:
         torch.set_num_threads(caller)
+
+
+def test_batches_are_shared_among_the_callers_threads_one_intra_op_thread_each(rng, monkeypatch):
+    """With the caller on 2 threads, a large batch runs as chunks in 2 threads, each on one intra-op thread."""
+    import threading
+
+    torch.manual_seed(0)
+    net = SequenceNet(6, (6, 3), 3, 6).eval()
+    windows = rng.normal(size=(600, 10, 6))
+    monkeypatch.setattr(_nets, "INFERENCE_CHUNK", 64)
+    monkeypatch.setattr(_nets, "PARALLEL_CHUNK", 50)
+    serial_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        expected = net.predict(windows)                  # the caller on one thread: one thread
+    finally:
+        torch.set_num_threads(serial_threads)
+    seen = []
+    forward = SequenceNet.forward
+
+    def recording(self, batch):
+        seen.append((threading.get_ident(), torch.get_num_threads(), batch.shape[0]))
+        return forward(self, batch)
+
+    monkeypatch.setattr(SequenceNet, "forward", recording)
+    caller = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        got = net.predict(windows)
+        assert torch.get_num_threads() == 2              # restored
+    finally:
+        torch.set_num_threads(caller)
+    assert len({ident for ident, _, _ in seen}) == 2
+    assert {threads for _, threads, _ in seen} == {1}
+    assert sum(size for _, _, size in seen) == 600 and max(size for _, _, size in seen) <= 64
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["cnn-gru", "recommended", "linear"])
+def test_predictions_at_some_rows_and_the_context_they_depend_on(kind, rng):
+    """``predict(rows=...)`` gives the full prediction at those rows; a command moved at sample j
+    changes the predictions at j ... j + context_samples only (bit for bit elsewhere)."""
+    runs = _runs(rng)
+    if kind == "recommended":       # a regression base plus a network on pose + velocity windows
+        net = train(runs, ModelConfig.for_kind("gru", inputs="pose+velocity", **FAST), seed=0)
+        predictor = Predictor(config=ModelConfig.for_kind("recommended", **FAST),
+                              base=train(runs, ModelConfig.for_kind("linear"), seed=0).base,
+                              net_state=net.net_state, input_normalisation=net.input_normalisation,
+                              target_normalisation=net.target_normalisation)
+    else:
+        predictor = train(runs, ModelConfig.for_kind(kind, **FAST), seed=0)
+    expected_reach = {"cnn-gru": 9, "recommended": 10, "linear": 1}[kind]
+    assert predictor.context_samples == expected_reach
+    test = _runs(rng, (20.0,))[0]
+    full = predictor.predict(test.time_s, test.commanded)
+    rows = np.array([0, 3, 4, 50, 119])
+    tolerance = 1e-6 * float(np.max(predictor.target_normalisation.std)) if predictor.uses_network else 1e-12
+    np.testing.assert_allclose(predictor.predict(test.time_s, test.commanded, rows=rows), full[rows],
+                               rtol=0, atol=tolerance)
+    moved = test.commanded.copy()
+    moved[40] += 0.5
+    changed = np.any(predictor.predict(test.time_s, moved) != full, axis=1)
+    assert not changed[:40].any() and not changed[41 + expected_reach:].any()
+    assert changed[40 + expected_reach]                  # the context is not overstated
