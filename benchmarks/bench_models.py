@@ -20,11 +20,15 @@ the ratios within one run; the load average is printed):
    prepared (1, T, C) tensor, one thread.  Goal: <= 1.5x.
 3. Batched: ``Predictor.predict`` of a 200,000-sample trajectory (windows built from the
    commanded poses) against the traced and frozen module on prepared contiguous windows
-   in chunks, over chunk sizes (the curve).  Goals: >= 0.9x the module's throughput at
-   metro's chunk size, and >= 1,000,000 windows/s.
+   in chunks, over chunk sizes and the caller's thread count, 1 or 2 (the curve; on 2
+   threads the module runs either on torch's intra-op threads or as chunks in 2 threads,
+   as metro does).  Goals: >= 0.9x the module's throughput at metro's chunk size, and
+   >= 1,000,000 windows/s.
 4. ``metro compensate`` of a 1-hour trajectory at 100 Hz (360,000 poses, iterative
-   method, a CNN-GRU checkpoint): in process (``workflows.compensate_files``: read the
-   CSV, load the model, compensate, write the CSV) and as a fresh command.  Goal: <= 2 s.
+   method, a CNN-GRU checkpoint): ``workflows.compensate_files`` (read the CSV, load the
+   model, compensate, write the CSV) in fresh processes after their imports, on 1 and 2
+   torch threads, beside the previous release's tree with ``--against=PATH`` (a checkout,
+   e.g. ``git worktree add --detach``), interleaved; and as a fresh command.  Goal: <= 2 s.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -214,7 +219,7 @@ def _inference(quick: bool, predictor) -> None:
              "eager module, prepared window": eager_call,
              "metro Predictor.predict, 1-sample trajectory": lambda: predictor.predict(time_1, command_1)}
     best = {name: float("inf") for name in sides}
-    threads = torch.get_num_threads()
+    threads_default = threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         for side in sides.values():
@@ -244,34 +249,69 @@ def _inference(quick: bool, predictor) -> None:
             for part in prepared.split(chunk):
                 module(part)
 
-    chunks = (1024, 4096, 8192, 16384) if quick else (256, 1024, 2048, 4096, 8192, 16384, 65536)
+    def module_in_threads(chunk):
+        """The plain module's chunks over 2 threads of one intra-op thread each (what metro does)."""
+        def run(first):
+            with torch.inference_mode():
+                for part in parts[first::2]:
+                    module(part)
+
+        parts = prepared.split(chunk)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            with ThreadPoolExecutor(1) as pool:
+                other = pool.submit(run, 1)
+                run(0)
+                other.result()
+        finally:
+            torch.set_num_threads(threads)
+
+    chunks = (4096, 16384, 65536) if quick else (1024, 4096, 8192, 16384, 32768, 65536)
     chosen = _nets.INFERENCE_CHUNK
-    print(f"inference, {count:,} windows ({predictor.kind}), one thread, windows/s from the best CPU time of "
-          f"3 interleaved rounds ({_load()}):")
-    print(f"  {'chunk':>7s} {'traced module, prepared':>24s} {'metro Predictor.predict':>24s} {'ratio':>6s}")
+    print(f"inference, {count:,} windows ({predictor.kind}), windows/s from the best wall time of 3 "
+          f"interleaved rounds, the caller on 1 or 2 torch threads ({_load()}):")
+    print(f"  {'chunk':>7s} {'threads':>7s} {'traced module, prepared':>24s} "
+          f"{'module, chunks in threads':>26s} {'metro Predictor.predict':>24s} {'ratio':>6s}")
+    print("  (threads: the caller's torch setting; the module on 2 threads uses torch's intra-op threads, "
+          "or its chunks in 2 threads of one intra-op thread each, as metro does; ratio: metro / the "
+          "better module)")
     rates = {}
-    torch.set_num_threads(1)
     try:
-        for chunk in chunks:
-            best_module = best_metro = float("inf")
-            for _ in range(3):
-                best_module = min(best_module, _per_call(lambda c=chunk: module_chunks(c), 1))
-                _nets.INFERENCE_CHUNK = chunk
-                try:
-                    best_metro = min(best_metro, _per_call(lambda: predictor.predict(time_s, commanded), 1))
-                finally:
-                    _nets.INFERENCE_CHUNK = chosen
-            rates[chunk] = (count / best_module, count / best_metro)
-            print(f"  {chunk:7d} {rates[chunk][0]:24,.0f} {rates[chunk][1]:24,.0f} "
-                  f"{rates[chunk][1] / rates[chunk][0]:6.2f}x", flush=True)
+        for threads in (1, 2):
+            for chunk in chunks:
+                torch.set_num_threads(threads)
+                best_module = best_metro = best_split = float("inf")
+                for _ in range(3):
+                    best_module = min(best_module, _wall(lambda c=chunk: module_chunks(c)))
+                    if threads > 1:
+                        best_split = min(best_split, _wall(lambda c=chunk: module_in_threads(c)))
+                    _nets.INFERENCE_CHUNK = chunk
+                    try:
+                        best_metro = min(best_metro, _wall(lambda: predictor.predict(time_s, commanded)))
+                    finally:
+                        _nets.INFERENCE_CHUNK = chosen
+                split = count / best_split if threads > 1 else float("nan")
+                rate = rates[threads, chunk] = (max(count / best_module, split if threads > 1 else 0.0),
+                                                count / best_metro)
+                print(f"  {chunk:7d} {threads:7d} {count / best_module:24,.0f} {split:26,.0f} "
+                      f"{rate[1]:24,.0f} {rate[1] / rate[0]:6.2f}x", flush=True)
     finally:
-        torch.set_num_threads(threads)
-    top = max(rate[0] for rate in rates.values())
-    if chosen in rates:
-        ours = rates[chosen][1]
-        print(f"  metro's chunk {chosen}: {ours:,.0f} windows/s, x{ours / top:.2f} the module's best "
-              f"({top:,.0f}): goal >= 0.9x {'met' if ours >= 0.9 * top else 'MISSED'}; "
-              f">= 1,000,000 windows/s {'met' if ours >= 1e6 else 'MISSED'}")
+        torch.set_num_threads(threads_default)
+    for threads in (1, 2):
+        top = max(rate[0] for (k, _), rate in rates.items() if k == threads)
+        if (threads, chosen) in rates:
+            ours = rates[threads, chosen][1]
+            print(f"  {threads} thread(s), metro's chunk {chosen}: {ours:,.0f} windows/s, "
+                  f"x{ours / top:.2f} the module's best on {threads} thread(s) ({top:,.0f}): goal >= 0.9x "
+                  f"{'met' if ours >= 0.9 * top else 'MISSED'}; >= 1,000,000 windows/s "
+                  f"{'met' if ours >= 1e6 else 'MISSED'}")
+
+
+def _wall(function) -> float:
+    start = time.perf_counter()
+    function()
+    return time.perf_counter() - start
 
 
 def _home() -> np.ndarray:
@@ -292,14 +332,46 @@ def predictor_trajectory(time_s: np.ndarray) -> np.ndarray:
     return poses
 
 
+_COMPENSATE = """
+import sys, time, pandas, torch
+torch.set_num_threads(int(sys.argv[1]))
+from metro import kinematics, models
+from metro.workflows import compensate_files
+models.load_predictor, models.compensate, kinematics.Trajectory   # the lazy imports, before the clock
+cpu, wall = time.process_time(), time.perf_counter()
+result = compensate_files(sys.argv[2], sys.argv[3], "iterative", sys.argv[4])
+print(result.iterations, time.perf_counter() - wall, time.process_time() - cpu)
+"""
+
+
+def _compensate_in(tree: Path, threads: int, model: Path, trajectory: Path,
+                   out: Path) -> tuple[int, float, float]:
+    """``compensate_files`` in a fresh interpreter with ``tree``'s metro: evaluations, wall, CPU."""
+    source = tree / "src" if (tree / "src" / "metro").exists() else tree
+    env = {**os.environ, "PYTHONPATH": str(source)}
+    arguments = [str(threads), str(model), str(trajectory), str(out)]
+    done = subprocess.run([sys.executable, "-c", _COMPENSATE, *arguments], env=env, cwd=tree,
+                          capture_output=True, text=True, check=True)
+    evaluations, wall, cpu = done.stdout.split()[-3:]
+    return int(evaluations), float(wall), float(cpu)
+
+
 def _compensate(quick: bool, predictor) -> None:
+    import metro
     from metro.core import POSE_COLUMNS
     from metro.models import save_predictor
-    from metro.workflows import compensate_files
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))   # benchmarks are loaded as files
+    from _against import against_tree
 
     seconds = 360.0 if quick else 3600.0
     time_s = np.arange(int(seconds * 100)) / 100.0
     desired = predictor_trajectory(time_s)
+    here = Path(metro.__file__).resolve().parent.parent
+    here = here.parent if here.name == "src" else here
+    trees = {"this tree": here}
+    if against_tree():
+        trees["previous release (--against)"] = Path(against_tree()).resolve()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         model, trajectory, out = tmp / "model.pt", tmp / "desired.csv", tmp / "command.csv"
@@ -307,16 +379,22 @@ def _compensate(quick: bool, predictor) -> None:
         header = "time_s," + ",".join(POSE_COLUMNS)
         np.savetxt(trajectory, np.column_stack([time_s, desired]), delimiter=",", header=header,
                    comments="", fmt="%.9g")
-        cpu, wall = _cpu_and_wall(lambda: compensate_files(model, trajectory, "iterative", out))
-        result = compensate_files(model, trajectory, "iterative", out)
         print(f"compensate, {time_s.size:,} poses ({seconds:g} s at 100 Hz), iterative, {predictor.kind} "
-              f"checkpoint, {result.iterations} model evaluations ({_load()}):")
-        print(f"  in process (read CSV, load, compensate, write CSV): {wall:.2f} s wall, {cpu:.2f} s CPU   "
-              f"goal <= 2 s: {'met' if wall <= 2.0 else 'MISSED'}")
+              f"checkpoint; compensate_files (read the CSV, load the model, compensate, write the CSV) in a "
+              f"fresh process after its imports, best of 2 interleaved rounds ({_load()}):")
+        best = {}
+        for _ in range(2):
+            for name, tree in trees.items():
+                for threads in (1, 2):
+                    evaluations, wall, cpu = _compensate_in(tree, threads, model, trajectory, out)
+                    key = name, threads
+                    if key not in best or wall < best[key][1]:
+                        best[key] = (evaluations, wall, cpu)
+        for (name, threads), (evaluations, wall, cpu) in best.items():
+            print(f"  {name:30s} {threads} torch thread(s): {wall:6.2f} s wall, {cpu:6.2f} s CPU, "
+                  f"{evaluations} model evaluations   goal <= 2 s: {'met' if wall <= 2.0 else 'MISSED'}")
         command = [sys.executable, "-c", "from metro.cli.main import main; main()", "compensate", str(model),
                    "--trajectory", str(trajectory), "--method", "iterative", "-o", str(out)]
-        import metro
-
         # the fresh command imports the same metro as this process (a checkout or an install)
         env = {**os.environ, "PYTHONPATH": str(Path(metro.__file__).resolve().parent.parent)}
         start = time.perf_counter()
@@ -325,8 +403,8 @@ def _compensate(quick: bool, predictor) -> None:
         start = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import torch"], check=True, env=env)
         bare = time.perf_counter() - start
-        print(f"  fresh `metro compensate`: {fresh:.2f} s wall (a bare `python -c 'import torch'`: "
-              f"{bare:.2f} s)")
+        print(f"  fresh `metro compensate` (this tree): {fresh:.2f} s wall (a bare "
+              f"`python -c 'import torch'`: {bare:.2f} s)  ({_load()})")
 
 
 def main(quick: bool = False) -> None:

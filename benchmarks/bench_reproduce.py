@@ -36,6 +36,14 @@ class _TimedInProcess:
             yield index, result
 
 
+def _makespan(cpu_s: list[float], workers: int) -> float:
+    """Finish time of tasks handed in order to the first free of ``workers`` (greedy list scheduling)."""
+    free = [0.0] * workers
+    for seconds in cpu_s:
+        free[free.index(min(free))] += seconds
+    return max(free)
+
+
 def main(quick: bool = False) -> None:
     from metro.batch import LocalExecutor, default_jobs
     from metro.models import ModelConfig
@@ -74,7 +82,17 @@ def main(quick: bool = False) -> None:
     if serial_s > 1.5 * total_cpu:
         print(f"  note: the serial run had {100 * total_cpu / serial_s:.0f} % of a core (a shared machine): "
               "its wall times are the machine's, not metro's")
+    # on idle cores the parallel wall time is the schedule's: the tasks, in the study's order and
+    # with their measured CPU, handed to the first free worker (what LocalExecutor does)
+    span = _makespan(timed.cpu_s, cores)
+    print(f"  the tasks' measured CPU, scheduled as the executor hands them out over {cores} workers: "
+          f"{span:.1f} s = CPU / cores x{span / (total_cpu / cores):.3f} (the imbalance of the last tasks)")
     full_cpu = net_cpu * 500 / epochs + other_cpu
+    full_span = _makespan([c * (500 / epochs if i < networks else 1.0) for i, c in enumerate(timed.cpu_s)],
+                          cores)
+    print(f"  the same at 500 epochs: {full_span / 60:.2f} min = CPU / cores "
+          f"x{full_span / (full_cpu / cores):.3f}, + the workers' start (an interpreter and torch "
+          f"each, ~2 s CPU) on idle cores")
     full_wall = full_cpu / cores * overhead
     print(f"  extrapolated to 500 epochs (network CPU x {500 / epochs:g}): {full_cpu / 60:.1f} min CPU, "
           f"/ {cores} cores = {full_cpu / cores / 60:.1f} min on idle cores; with this run's overhead "

@@ -435,7 +435,7 @@ def _predict(model: ErrorModel, time_s: np.ndarray, commanded: np.ndarray,
 
 def _repredict(model: ErrorModel, time_s: np.ndarray, commanded: np.ndarray, error: np.ndarray,
                moved: np.ndarray) -> np.ndarray:
-    """The error along ``commanded``, re-predicted only where the model's context moved.
+    """Return the error along ``commanded``, re-predicted only where the model's context moved.
 
     ``error`` is the prediction along the previous command, which differs from
     ``commanded`` at the ``moved`` rows only.  With a model stating ``context_samples``

@@ -12,8 +12,8 @@ across threads: training and inference on the CPU run on one intra-op thread
 from __future__ import annotations
 
 import contextlib
-from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -210,7 +210,8 @@ def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndar
     device = parameter.device
     if count == 0:
         return np.zeros((0, OUTPUTS))
-    workers = torch.get_num_threads() if device.type == "cpu" else 1
+    on_cpu = device.type == "cpu"
+    workers = torch.get_num_threads() if on_cpu else 1
     chunk = min(count, INFERENCE_CHUNK)
     if workers > 1 and count >= 2 * PARALLEL_CHUNK:
         chunk = min(chunk, max(PARALLEL_CHUNK, -(-count // workers)))
@@ -227,8 +228,9 @@ def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndar
             for start in range(first * chunk, count, workers * chunk):
                 size = min(chunk, count - start)
                 part = windows[start:start + size] if rows is None else windows[rows[start:start + size]]
-                np.copyto(view[:size], part, casting="unsafe")
-                result = module(buffer[:size].to(device).transpose(1, 2))  # (B, T, C) view
+                np.copyto(view if size == chunk else view[:size], part, casting="unsafe")
+                batch = buffer if size == chunk else buffer[:size]
+                result = module((batch if on_cpu else batch.to(device)).transpose(1, 2))  # (B, T, C)
                 if out is not None:
                     out[start:start + size] = result
         return result
@@ -244,4 +246,4 @@ def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndar
                 run(0)
                 for other in others:
                     other.result()
-        return out.cpu().numpy().astype(np.float64)
+        return (out if on_cpu else out.cpu()).numpy().astype(np.float64)

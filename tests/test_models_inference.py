@@ -112,7 +112,7 @@ def test_training_runs_on_one_thread_and_restores_the_setting(rng, monkeypatch):
 
 
 def test_batches_are_shared_among_the_callers_threads_one_intra_op_thread_each(rng, monkeypatch):
-    """With the caller on 2 threads, a large batch runs as chunks in 2 threads, each on one intra-op thread."""
+    """The caller on 2 threads: a large batch runs as chunks in 2 threads, one intra-op thread each."""
     import threading
 
     torch.manual_seed(0)
@@ -143,7 +143,8 @@ def test_batches_are_shared_among_the_callers_threads_one_intra_op_thread_each(r
         torch.set_num_threads(caller)
     assert len({ident for ident, _, _ in seen}) == 2
     assert {threads for _, threads, _ in seen} == {1}
-    assert sum(size for _, _, size in seen) == 600 and max(size for _, _, size in seen) <= 64
+    assert sum(size for _, _, size in seen) == 600
+    assert max(size for _, _, size in seen) <= 64
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
 
 
@@ -171,5 +172,6 @@ def test_predictions_at_some_rows_and_the_context_they_depend_on(kind, rng):
     moved = test.commanded.copy()
     moved[40] += 0.5
     changed = np.any(predictor.predict(test.time_s, moved) != full, axis=1)
-    assert not changed[:40].any() and not changed[41 + expected_reach:].any()
+    assert not changed[:40].any()
+    assert not changed[41 + expected_reach:].any()
     assert changed[40 + expected_reach]                  # the context is not overstated
