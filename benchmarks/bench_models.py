@@ -269,8 +269,8 @@ def _inference(quick: bool, predictor) -> None:
 
     chunks = (4096, 16384, 65536) if quick else (1024, 4096, 8192, 16384, 32768, 65536)
     chosen = _nets.INFERENCE_CHUNK
-    print(f"inference, {count:,} windows ({predictor.kind}), windows/s from the best wall time of 3 "
-          f"interleaved rounds, the caller on 1 or 2 torch threads ({_load()}):")
+    print(f"inference, {count:,} windows ({predictor.kind}), windows/s from the best of 3 interleaved rounds "
+          f"(1 thread: CPU time; 2 threads: wall time), the caller on 1 or 2 torch threads ({_load()}):")
     print(f"  {'chunk':>7s} {'threads':>7s} {'traced module, prepared':>24s} "
           f"{'module, chunks in threads':>26s} {'metro Predictor.predict':>24s} {'ratio':>6s}")
     print("  (threads: the caller's torch setting; the module on 2 threads uses torch's intra-op threads, "
@@ -281,14 +281,16 @@ def _inference(quick: bool, predictor) -> None:
         for threads in (1, 2):
             for chunk in chunks:
                 torch.set_num_threads(threads)
+                # one thread: CPU time (the steadier figure on a shared machine); two: wall time
+                timer = _wall if threads > 1 else (lambda function: _per_call(function, 1))
                 best_module = best_metro = best_split = float("inf")
                 for _ in range(3):
-                    best_module = min(best_module, _wall(lambda c=chunk: module_chunks(c)))
+                    best_module = min(best_module, timer(lambda c=chunk: module_chunks(c)))
                     if threads > 1:
-                        best_split = min(best_split, _wall(lambda c=chunk: module_in_threads(c)))
+                        best_split = min(best_split, timer(lambda c=chunk: module_in_threads(c)))
                     _nets.INFERENCE_CHUNK = chunk
                     try:
-                        best_metro = min(best_metro, _wall(lambda: predictor.predict(time_s, commanded)))
+                        best_metro = min(best_metro, timer(lambda: predictor.predict(time_s, commanded)))
                     finally:
                         _nets.INFERENCE_CHUNK = chosen
                 split = count / best_split if threads > 1 else float("nan")

@@ -24,7 +24,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -61,6 +61,18 @@ class ErrorModel(Protocol):
 
     def predict(self, time_s: np.ndarray, commanded: np.ndarray) -> np.ndarray:
         """Return the (N, 6) predicted error for (N,) times and (N, 6) commands."""
+
+
+class _LocalErrorModel(Protocol):
+    """An :class:`ErrorModel` that states its context and predicts at some rows."""
+
+    @property
+    def context_samples(self) -> int | None:
+        """Samples back that a prediction depends on (None: not stated)."""
+
+    def predict(self, time_s: np.ndarray, commanded: np.ndarray,
+                rows: np.ndarray | None = None) -> np.ndarray:
+        """Return the predicted error at ``rows`` (all rows by default)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -423,7 +435,7 @@ def _predict(model: ErrorModel, time_s: np.ndarray, commanded: np.ndarray,
         error = np.asarray(model.predict(time_s, commanded), dtype=float)
         expected = commanded.shape
     else:
-        error = np.asarray(model.predict(time_s, commanded, rows=rows), dtype=float)
+        error = np.asarray(cast("_LocalErrorModel", model).predict(time_s, commanded, rows=rows), dtype=float)
         expected = (rows.size, 6)
     if error.shape != expected:
         raise CompensationError(f"error model returned shape {error.shape} for {expected} "

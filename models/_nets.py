@@ -216,13 +216,15 @@ def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndar
     if workers > 1 and count >= 2 * PARALLEL_CHUNK:
         chunk = min(chunk, max(PARALLEL_CHUNK, -(-count // workers)))
     workers = min(workers, -(-count // chunk))
-    out = torch.empty((count, OUTPUTS), dtype=dtype, device=device) if count > chunk else None
+    # one input buffer per worker, made before inference mode (a tensor made inside it costs
+    # ~10 us more per call)
+    staging = [np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
+               for _ in range(workers)]
+    buffers = [torch.from_numpy(array) for array in staging]
 
     def run(first: int) -> torch.Tensor:
         """Chunks ``first``, ``first + workers``, ... through one buffer (the last output when one chunk)."""
-        staging = np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
-        buffer = torch.from_numpy(staging)
-        view = staging.transpose(0, 2, 1)                               # (chunk, T, C) view
+        buffer, view = buffers[first], staging[first].transpose(0, 2, 1)   # view: (chunk, T, C)
         result = None
         with torch.inference_mode():                                    # per thread
             for start in range(first * chunk, count, workers * chunk):
@@ -235,12 +237,16 @@ def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndar
                     out[start:start + size] = result
         return result
 
-    with single_thread(device):
-        if out is None:                                                 # one call: no output buffer
-            out = run(0)
+    with single_thread(device), torch.inference_mode():
+        if count == chunk:                                              # one call: no output buffer
+            np.copyto(staging[0].transpose(0, 2, 1), windows if rows is None else windows[rows],
+                      casting="unsafe")
+            out = module((buffers[0] if on_cpu else buffers[0].to(device)).transpose(1, 2))
         elif workers == 1:
+            out = torch.empty((count, OUTPUTS), dtype=dtype, device=device)
             run(0)
         else:
+            out = torch.empty((count, OUTPUTS), dtype=dtype, device=device)
             with ThreadPoolExecutor(workers - 1) as pool:
                 others = [pool.submit(run, first) for first in range(1, workers)]
                 run(0)
