@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import warnings
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -25,6 +26,9 @@ OUTPUTS = 6
 
 INFERENCE_CHUNK = 16384
 """Windows per forward call at inference: the GRU's gates of one chunk stay in cache."""
+
+PARALLEL_CHUNK = 4096
+"""Smallest chunk shared among threads: a batch below twice this is one call."""
 
 
 def resolve_device(device: str) -> torch.device:
@@ -172,42 +176,79 @@ def frozen(net: SequenceNet, window: int) -> torch.jit.ScriptModule:
 
 
 def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndarray,
-                    parameter: torch.Tensor) -> np.ndarray:
-    """Run ``module`` over windows in chunks of :data:`INFERENCE_CHUNK`, one thread, no autograd.
+                    parameter: torch.Tensor, rows: np.ndarray | None = None) -> np.ndarray:
+    """Run ``module`` over windows in chunks of :data:`INFERENCE_CHUNK`, one thread each, no autograd.
 
-    Each chunk is copied into one input buffer allocated per call (float32 or the
-    module's dtype, laid out (B, C, T) so the first Conv1d reads it as it is) and the
-    outputs go into one preallocated (B, 6) tensor: no per-chunk allocation.
+    Each chunk is copied into an input buffer allocated once per worker (the module's
+    dtype, laid out (B, C, T) so the first Conv1d reads it as it is) and the outputs go
+    into one preallocated (B, 6) tensor: no per-chunk allocation.  On the CPU the chunks
+    are shared among as many threads as the caller's torch intra-op setting
+    (``torch.get_num_threads()``; 1 in the batch runner's workers and inside training),
+    each running its chunks on one intra-op thread: the network is too small for
+    intra-op threads (their barriers spin when the other core is busy), but whole
+    chunks run side by side without any synchronisation.  A batch below
+    ``2 * PARALLEL_CHUNK`` windows is one call in the calling thread.
 
     Parameters
     ----------
     module : SequenceNet or its :func:`frozen` form
-    windows : numpy.ndarray, shape (B, T, C)
+    windows : numpy.ndarray, shape (N, T, C)
         Normalised input windows (a strided view is fine: nothing is copied whole).
     parameter : torch.Tensor
         A weight of the module: gives its device and dtype.
+    rows : numpy.ndarray of int, shape (B,), optional
+        Evaluate only these windows (default: all, B = N).
 
     Returns
     -------
     numpy.ndarray, shape (B, 6), float64
     """
-    count, window, channels = windows.shape
+    count = windows.shape[0] if rows is None else rows.shape[0]
+    _, window, channels = windows.shape
     dtype = torch.float64 if parameter.dtype == torch.float64 else torch.float32
     device = parameter.device
     if count == 0:
         return np.zeros((0, OUTPUTS))
+    on_cpu = device.type == "cpu"
+    workers = torch.get_num_threads() if on_cpu else 1
     chunk = min(count, INFERENCE_CHUNK)
-    staging = np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
-    buffer = torch.from_numpy(staging)
-    staging = staging.transpose(0, 2, 1)                                # (chunk, T, C) view
+    if workers > 1 and count >= 2 * PARALLEL_CHUNK:
+        chunk = min(chunk, max(PARALLEL_CHUNK, -(-count // workers)))
+    workers = min(workers, -(-count // chunk))
+    # one input buffer per worker, made before inference mode (a tensor made inside it costs
+    # ~10 us more per call)
+    staging = [np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
+               for _ in range(workers)]
+    buffers = [torch.from_numpy(array) for array in staging]
+
+    def run(first: int) -> torch.Tensor:
+        """Chunks ``first``, ``first + workers``, ... through one buffer (the last output when one chunk)."""
+        buffer, view = buffers[first], staging[first].transpose(0, 2, 1)   # view: (chunk, T, C)
+        result = None
+        with torch.inference_mode():                                    # per thread
+            for start in range(first * chunk, count, workers * chunk):
+                size = min(chunk, count - start)
+                part = windows[start:start + size] if rows is None else windows[rows[start:start + size]]
+                np.copyto(view if size == chunk else view[:size], part, casting="unsafe")
+                batch = buffer if size == chunk else buffer[:size]
+                result = module((batch if on_cpu else batch.to(device)).transpose(1, 2))  # (B, T, C)
+                if out is not None:
+                    out[start:start + size] = result
+        return result
+
     with single_thread(device), torch.inference_mode():
         if count == chunk:                                              # one call: no output buffer
-            np.copyto(staging, windows, casting="unsafe")
-            out = module(buffer.to(device).transpose(1, 2))             # (B, T, C) view
+            np.copyto(staging[0].transpose(0, 2, 1), windows if rows is None else windows[rows],
+                      casting="unsafe")
+            out = module((buffers[0] if on_cpu else buffers[0].to(device)).transpose(1, 2))
+        elif workers == 1:
+            out = torch.empty((count, OUTPUTS), dtype=dtype, device=device)
+            run(0)
         else:
             out = torch.empty((count, OUTPUTS), dtype=dtype, device=device)
-            for start in range(0, count, chunk):
-                size = min(chunk, count - start)
-                np.copyto(staging[:size], windows[start:start + size], casting="unsafe")
-                out[start:start + size] = module(buffer[:size].to(device).transpose(1, 2))
-        return out.cpu().numpy().astype(np.float64)
+            with ThreadPoolExecutor(workers - 1) as pool:
+                others = [pool.submit(run, first) for first in range(1, workers)]
+                run(0)
+                for other in others:
+                    other.result()
+        return (out if on_cpu else out.cpu()).numpy().astype(np.float64)
