@@ -3,7 +3,8 @@
 HDF5 files are not byte-reproducible (object addresses, and the store stamps
 ``created_utc`` times), so two campaigns are compared by content: every group,
 dataset (dtype, shape, bytes) and attribute, except the attributes that depend on
-*when* something was written.  Those are ``created_utc``, ``creator`` and
+*when* something was written, and the index's file table (the run files' SHA-256, which
+change with their HDF5 time stamps).  The time-dependent attributes are ``created_utc``, ``creator`` and
 ``modified_utc`` as plain attributes, ``created_utc`` keys inside JSON-valued
 attributes (provenance), and ``model_sha256``: the hash of a model checkpoint, which
 records its creation time and training wall time (the model's predictions, stored
@@ -88,9 +89,12 @@ def campaign_items(path: str | os.PathLike[str],
         else:
             items[name] = "group"
 
+    from metro.metrology import walk_campaign
+
     with h5py.File(Path(path), "r") as handle:
         add_attrs("/", handle)
-        handle.visititems(visit)
+        for name, obj in walk_campaign(handle):  # through the index's links to the run files
+            visit(name, obj)
     return dict(sorted(items.items()))
 
 

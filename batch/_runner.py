@@ -365,15 +365,12 @@ def _intact(record: dict[str, Any] | None, *paths: Path) -> bool:
 
 
 def _stored_groups(campaign_path: Path) -> set[str]:
-    """Every group path in the campaign file (to check that recorded outputs still exist)."""
-    import h5py
+    """Every group path of the campaign (to check that recorded outputs still exist)."""
+    from metro import metrology
 
     if not campaign_path.exists():
         return set()
-    names: set[str] = set()
-    with h5py.File(campaign_path, "r") as handle:
-        handle.visititems(lambda name, obj: names.add(name) if isinstance(obj, h5py.Group) else None)
-    return names
+    return metrology.Campaign(campaign_path).group_paths()
 
 
 def _one_line(exc: BaseException) -> str:
@@ -713,7 +710,7 @@ def _step_prune(ctx: _Context) -> None:
     stored = _stored_groups(ctx.campaign_path)
     present = [g for g in groups if g in stored]
     if present:
-        metrology.Campaign(ctx.campaign_path).write(lambda _handle: None, drop=[f"/{g}" for g in present])
+        metrology.Campaign(ctx.campaign_path).delete([f"/{g}" for g in present])
     for path in files:
         path.unlink(missing_ok=True)
     for step, name in records:

@@ -118,3 +118,89 @@ def status(out_dir: str) -> None:
         raise click.ClickException(f"{summary}: unreadable summary ({exc})") from None
     click.echo(batch.format_summary(result))
     _echo_outputs(result)
+
+
+def _bar(desc: str, unit: str):
+    from ._progress import Bar
+
+    return Bar(desc, 0, unit, True)
+
+
+@campaign.command(epilog="Examples:\n\n\b\n  metro campaign check campaign.h5\n"
+                  "  metro campaign check out/lab/campaign.h5")
+@click.argument("campaign_file", metavar="CAMPAIGN", type=click.Path(exists=True, dir_okay=False))
+def check(campaign_file: str) -> None:
+    """Verify every run file of CAMPAIGN against the SHA-256 its index recorded.
+
+    Each mismatch is one line naming the run and the file; the exit status is 1 when
+    any file differs or is missing. A single-file campaign (no hashes recorded) has
+    every dataset read instead.
+    """
+    from metro import metrology, workflows
+
+    try:
+        with _bar("check", "file") as bar:
+            result = workflows.check_campaign(campaign_file,
+                                              lambda done, total, _what: bar.set(done, total))
+    except metrology.MetrologyError as exc:
+        raise click.ClickException(str(exc)) from exc
+    for problem in result.problems:
+        click.echo(f"{result.campaign}: {problem}", err=True)
+    for path in result.leftovers:
+        click.echo(f"{result.campaign}: {path}: left by an interrupted write (no index names it; removed at "
+                   "the next write of its run)", err=True)
+    if result.schema_version == 1:
+        click.echo(f"{result.campaign}: single-file campaign, {result.runs} run(s): every dataset read; no "
+                   "hashes recorded in this layout")
+    else:
+        click.echo(f"{result.campaign}: {result.runs} run(s), {result.files} file(s) checked, "
+                   f"{len(result.problems)} mismatch(es)")
+    if not result.ok:
+        raise click.ClickException(f"{len(result.problems)} run file(s) differ from what the index recorded")
+
+
+@campaign.command(epilog="Examples:\n\n\b\n  metro campaign pack campaign.h5 campaign_archive.h5\n"
+                  "  metro campaign pack out/lab/campaign.h5 lab_2026-12.h5")
+@click.argument("campaign_file", metavar="CAMPAIGN", type=click.Path(exists=True, dir_okay=False))
+@click.argument("out", metavar="OUT.h5", type=click.Path(dir_okay=False))
+def pack(campaign_file: str, out: str) -> None:
+    """Write CAMPAIGN as one self-contained HDF5 file OUT.h5, for archiving or sending.
+
+    OUT.h5 holds every run's datasets (no run folder beside it) and is read by metro
+    and by plain h5py; `metro campaign upgrade` turns it back into a campaign to add to.
+    """
+    from pathlib import Path
+
+    from metro import core, workflows
+
+    if Path(out).exists():
+        raise click.ClickException(f"{out}: already exists; nothing was written (name a new file)")
+    try:
+        with _bar("pack", "object") as bar:
+            result = workflows.pack_campaign(campaign_file, out,
+                                             lambda done, total, _what: bar.set(done, total))
+    except core.MetroError as exc:
+        raise click.ClickException(str(exc)) from exc
+    click.echo(f"{result.out}: {result.runs} run(s) in one file, {result.size_bytes / 1e6:.1f} MB")
+
+
+@campaign.command(epilog="Examples:\n\n\b\n  metro campaign upgrade campaign.h5\n"
+                  "  metro campaign upgrade archive/lab_2025.h5")
+@click.argument("campaign_file", metavar="CAMPAIGN", type=click.Path(exists=True, dir_okay=False))
+def upgrade(campaign_file: str) -> None:
+    """Convert a single-file CAMPAIGN (schema_version 1) into the index layout, in place.
+
+    The run files are written to CAMPAIGN.d/ and the new index is compared with the
+    original, object by object, before it replaces it. Refused while another process
+    writes the campaign.
+    """
+    from metro import metrology, workflows
+
+    try:
+        with _bar("upgrade", "file") as bar:
+            result = workflows.upgrade_campaign(campaign_file,
+                                                lambda done, total, _what: bar.set(done, total))
+    except metrology.MetrologyError as exc:
+        raise click.ClickException(str(exc)) from exc
+    click.echo(f"{result.campaign}: {result.runs} run(s) in {result.files} run file(s); "
+               f"{result.objects_compared} object(s) compared with the original: equal")

@@ -294,7 +294,8 @@ def _fsync_tree(path: Path) -> None:
     _fsync_path(path, directory=True)
 
 
-def _is_disk_full(exc: BaseException) -> bool:
+def is_disk_full(exc: BaseException) -> bool:
+    """Tell whether an exception says the disk (or the user's quota) is full."""
     if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
         return True
     return isinstance(exc, (OSError, RuntimeError)) and "No space left on device" in str(exc)
@@ -387,7 +388,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-        if _is_disk_full(exc):
+        if is_disk_full(exc):
             raise OutputError(f"No space left on device; {path} unchanged") from None
         raise
 
@@ -446,7 +447,7 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
             _fsync_path(folder, directory=True)  # the renames, once per folder
         _fsync_path(final.parent, directory=True)  # a new ``final`` itself
     except BaseException as exc:
-        if _is_disk_full(exc):
+        if is_disk_full(exc):
             raise OutputError(f"No space left on device; {path} unchanged") from None
         raise
     finally:

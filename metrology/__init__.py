@@ -20,7 +20,10 @@ from ._campaign import (
     Campaign,
     GroupData,
     RunData,
+    RunWrite,
+    walk_campaign,
 )
+from ._campaign_tools import CheckResult, UpgradeResult, check_campaign, pack_campaign, upgrade_campaign
 from ._circle import Circle3D, CircleFits, circle_sensitivity, fit_circles, residual_gate
 from ._commands import (
     AlignmentWarning,
@@ -128,6 +131,13 @@ __all__ = [
     "PoseSeries",
     "RefinementStep",
     "RunData",
+    "RunWrite",
+    "CheckResult",
+    "UpgradeResult",
+    "check_campaign",
+    "pack_campaign",
+    "upgrade_campaign",
+    "walk_campaign",
     "campaign_write_lock",
     "circle_sensitivity",
     "commanded_at",

@@ -1,15 +1,24 @@
-"""The campaign HDF5 store: one file per campaign, one group per run (docs/hdf5-layout.md).
+"""The campaign store: one path the user names, one group per run (docs/hdf5-layout.md).
 
-Every write is atomic: the current file is copied object by object into a
-temporary sibling (leaving out what is being replaced, so the file does not grow
-with rewrites), the change is applied there, and the temporary file is renamed
-onto the campaign. An interrupted or failed command leaves the campaign as it was.
-The HDF5 encoding underneath (attributes, series, filters) is :mod:`metrology._hdf5`.
+Two layouts, told apart by the root attribute ``schema_version``:
+
+* 2 (what metro writes): ``campaign.h5`` is a small index - metadata, run attributes and
+  HDF5 external links - and ``campaign.h5.d/`` holds one HDF5 file per run part
+  (:mod:`metrology._store`). A write stages only what it writes and commits it with a
+  new index under the campaign's write lock: its cost does not grow with the campaign,
+  workers can write their runs at the same time, and a killed writer leaves the
+  campaign as it was before or after the write. Plain h5py opening ``campaign.h5``
+  reaches every dataset through the links.
+* 1 (single file, as metro wrote before and as ``metro campaign pack`` writes): read as
+  is; ``metro campaign upgrade`` converts it before anything is added.
+
+The HDF5 encoding of the parts is :mod:`metrology._campaign_parts` and :mod:`metrology._hdf5`.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,21 +29,34 @@ import numpy as np
 from metro.core import POSE_UNIT_ATTR as POSE_UNIT
 from metro.core import utc_timestamp
 
+from ._campaign_parts import (
+    COVARIANCE_UNIT,
+    RUN_PARTS,
+    read_errors,
+    read_poses,
+    read_predictions,
+    read_targets,
+    read_trajectory,
+    write_errors,
+    write_poses,
+    write_prediction,
+    write_targets,
+    write_trajectory,
+)
 from ._commands import PoseErrorSeries
 from ._exceptions import CampaignError
-from ._hdf5 import (
-    COMPRESSIONS,
-    _attrs,
-    _copy_tree,
-    _decode_attr,
-    _decode_codes,
-    _decode_strings,
-    _encode_attr,
-    _encode_strings,
-    _put,
-    _released_in_background,
-)
+from ._hdf5 import COMPRESSIONS, _attrs, _decode_attr, _decode_strings, _encode_attr, _put
 from ._pose import PoseSeries
+from ._store import (
+    IndexModel,
+    Staging,
+    decoded,
+    new_index_model,
+    read_model,
+    remove_unnamed,
+    staging,
+    write_index,
+)
 
 if TYPE_CHECKING:
     import h5py
@@ -44,37 +66,14 @@ if TYPE_CHECKING:
     from ._io import TargetTable
 
 SCHEMA = "metro-campaign"
-SCHEMA_VERSION = 1
-COVARIANCE_UNIT = "mm,mm,mm,deg,deg,deg (outer product: unit_i*unit_j)"
-RUN_PARTS: tuple[str, ...] = ("targets", "poses", "commands", "errors", "truth", "predictions")
+#: the layout metro writes: an index with one file per run part (1: the single-file layout)
+SCHEMA_VERSION = 2
+SCHEMA_VERSIONS: tuple[int, ...] = (1, 2)
 METADATA_FIELDS: tuple[str, ...] = (
     "campaign", "operator", "lab", "instrument", "uncertainty_assumption", "robot_toml", "layout_toml",
 )
-
-# dataset -> unit, per run part; a reader refuses a dataset whose unit differs.
-_UNITS: dict[str, dict[str, str]] = {
-    "targets": {"frame": "1", "time_s": "s", "target_id": "1", "xyz_mm": "mm", "sigma_mm": "mm",
-                "sample_type": "1"},
-    "poses": {"frame": "1", "time_s": "s", "pose": POSE_UNIT, "covariance": COVARIANCE_UNIT,
-              "expanded_uncertainty": POSE_UNIT, "flags": "1"},
-    "commands": {"time_s": "s", "pose": POSE_UNIT},
-    "errors": {"time_s": "s", "commanded": POSE_UNIT, "measured": POSE_UNIT, "error": POSE_UNIT,
-               "valid": "1", "frame": "1"},
-    "truth": {"time_s": "s", "pose": POSE_UNIT},
-}
-
-
-def _get(group: h5py.Group, part: str, name: str, file: Path) -> np.ndarray:
-    if name not in group:
-        raise CampaignError(f"{file}: dataset {group.name}/{name} is missing")
-    dset = group[name]
-    unit = _decode_attr(dset.attrs.get("unit")) if "unit" in dset.attrs else None
-    expected = _UNITS[part][name] if part in _UNITS else None
-    if unit is None:
-        raise CampaignError(f"{file}: dataset {dset.name} has no unit attribute")
-    if expected is not None and unit != expected:
-        raise CampaignError(f"{file}: dataset {dset.name}: unit {unit!r}, expected {expected!r}")
-    return dset[...]
+_RESERVED_GROUPS = ("/metadata", "/runs", "/index")
+__all__ = ["COVARIANCE_UNIT", "POSE_UNIT", "RUN_PARTS"]
 
 
 def _check_run_name(name: str) -> str:
@@ -84,6 +83,8 @@ def _check_run_name(name: str) -> str:
     return name
 
 
+def _stat_key(stat: os.stat_result) -> tuple[int, ...]:
+    return (stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns)
 # --------------------------------------------------------------------------- value objects
 @dataclass(frozen=True, eq=False)
 class RunData:
@@ -142,16 +143,63 @@ class GroupData:
     attrs: dict
 
 
-class Campaign:
-    """A campaign HDF5 file (layout: docs/hdf5-layout.md).
 
-    Constructing one does no I/O; every method opens the file, checks the schema,
-    and closes it again. Writes are atomic (copy, modify, rename).
+@dataclass(frozen=True, eq=False)
+class RunWrite:
+    """The parts of one run to write, typed, as :meth:`Campaign.write_runs` takes them.
+
+    Attributes
+    ----------
+    name : str
+        Run name (no '/').
+    targets, poses, commands, errors, truth
+        The parts to write (``None``: kept as stored, or absent).
+    provenance : mapping or callable, optional
+        The run's ``provenance`` attribute; a callable is called after the datasets are
+        written (a hash may still be running).
+    attrs : mapping, optional
+        Further run attributes.
+    replace : bool
+        Drop the whole stored run first.
+    """
+
+    name: str
+    targets: TargetTable | None = None
+    poses: PoseSeries | None = None
+    commands: Trajectory | None = None
+    errors: PoseErrorSeries | None = None
+    truth: Trajectory | None = None
+    provenance: Mapping[str, Any] | Callable[[], Mapping[str, Any]] | None = None
+    attrs: Mapping[str, Any] | None = None
+    replace: bool = False
+
+    @classmethod
+    def from_mapping(cls, fields: Mapping[str, Any] | RunWrite) -> RunWrite:
+        """Return a RunWrite from the keyword arguments of :meth:`Campaign.write_run` (``name`` included)."""
+        if isinstance(fields, RunWrite):
+            return fields
+        return cls(**dict(fields))
+
+    def given(self) -> dict[str, Any]:
+        """Return the parts given (name -> value)."""
+        parts = {"targets": self.targets, "poses": self.poses, "commands": self.commands,
+                 "errors": self.errors, "truth": self.truth}
+        return {k: v for k, v in parts.items() if v is not None}
+
+
+class Campaign:
+    """A campaign: the path of its index (or single) file (layout: docs/hdf5-layout.md).
+
+    Constructing one does no I/O. Reading opens the file once and keeps its listing
+    (metadata, runs, parts) for as long as the file is unchanged (checked with ``stat``),
+    so a command that asks several questions opens it once. Writes stage their part files
+    and commit them with a new index under the campaign's write lock; a campaign in the
+    single-file layout (schema_version 1) is read only (``metro campaign upgrade``).
 
     Parameters
     ----------
     path : str or Path
-        The campaign file.
+        The campaign file (``campaign.h5``; its run files lie in ``campaign.h5.d/``).
     compression : {"auto", "gzip", "none"}
         HDF5 filter of the series this object writes (existing datasets keep theirs),
         HDF5's own gzip level 1 + shuffle, readable by any HDF5 tool: ``auto``
@@ -176,7 +224,11 @@ class Campaign:
             raise CampaignError(f"compression: expected one of {', '.join(COMPRESSIONS)}, "
                                 f"got {compression!r}")
         self.path = Path(path)
+        # the index as the file system has it: a symlinked campaign keeps its run folder beside
+        # the real index (where the index's relative links point)
+        self._index = Path(os.path.realpath(self.path))
         self.compression = compression
+        self._cache: tuple[tuple[int, ...], IndexModel] | None = None
 
     def __repr__(self) -> str:
         return f"Campaign({str(self.path)!r})"
@@ -189,52 +241,110 @@ class Campaign:
         if not self.path.exists():
             raise CampaignError(f"{self.path}: no such campaign file")
         try:
-            handle = h5py.File(self.path, "r")
+            handle = h5py.File(self._index, "r")
         except OSError as exc:
             raise CampaignError(f"{self.path}: not an HDF5 campaign file ({exc})") from None
         with handle:
-            self._check_schema(handle)
+            version = self._check_schema(handle)
+            key = _stat_key(os.fstat(handle.id.get_vfd_handle()))
+            if self._cache is None or self._cache[0] != key:
+                self._cache = (key, read_model(handle, version))
             yield handle
 
-    def _check_schema(self, handle: h5py.File) -> None:
+    def _check_schema(self, handle: h5py.File) -> int:
         schema = _decode_attr(handle.attrs.get("schema", ""))
         if schema != SCHEMA:
             raise CampaignError(f"{self.path}: not a metro campaign (root attribute schema={schema!r}, "
                                 f"expected {SCHEMA!r})")
         version = _decode_attr(handle.attrs.get("schema_version"))
-        if version != SCHEMA_VERSION:
+        if version not in SCHEMA_VERSIONS:
             raise CampaignError(f"{self.path}: unknown campaign schema_version {version!r}; this metro "
-                                f"reads version {SCHEMA_VERSION} only")
+                                f"reads versions {', '.join(map(str, SCHEMA_VERSIONS))}")
+        return int(version)
 
-    def write(self, update: Callable[[h5py.File], None], drop: Sequence[str] = ()) -> None:
-        """Apply ``update`` to a copy of the file, then rename it onto the campaign.
+    def _model(self) -> IndexModel:
+        """Return the listing of the file: the cached one while the file is unchanged, else read anew."""
+        if self._cache is not None:
+            try:
+                if _stat_key(os.stat(self._index)) == self._cache[0]:
+                    return self._cache[1]
+            except FileNotFoundError:
+                pass
+        with self._open():
+            pass
+        assert self._cache is not None
+        return self._cache[1]
+
+    @property
+    def schema_version(self) -> int:
+        """Layout of the file: 1 single file, 2 index with one file per run part."""
+        return self._model().version
+
+    def _commit(self, stage: Staging | None, change: Callable[[IndexModel], None],
+                check: Callable[[Campaign], None] | None = None, *,
+                create: Mapping[str, Any] | None = None, new: bool = False) -> None:
+        """Apply ``change`` to the index and publish the staged files, under the write lock.
 
         Parameters
         ----------
-        update : callable
-            Receives the open (writable) temporary ``h5py.File``.
-        drop : sequence of str
-            Absolute paths not copied into the new file (being replaced).
+        stage : Staging or None
+            Part files written for this change (discarded if the commit fails).
+        change : callable
+            Receives a copy of the current index model and edits it.
+        check : callable, optional
+            Receives this campaign (its listing current, under the lock) and raises to refuse.
+        create : mapping, optional
+            Metadata of the campaign to create when none exists yet.
+        new : bool
+            Start from an empty index with ``create`` as metadata, whatever exists.
         """
-        import h5py
-
-        from metro.core import atomic_path
-
         from ._lock import campaign_write_lock
 
-        with campaign_write_lock(self.path):  # read-modify-rename by one writer at a time
-            with self._open():
-                pass  # schema checked before any write
-            with _released_in_background(self.path), atomic_path(self.path) as tmp, \
-                    h5py.File(self.path, "r") as src, h5py.File(tmp, "w") as dst:
-                _copy_tree(src, dst, set(drop))
-                update(dst)
+        try:
+            with campaign_write_lock(self.path):
+                fresh = create is not None and (new or not self.path.exists())
+                if fresh:
+                    model = new_index_model({str(k): _encode_attr(v) for k, v in (create or {}).items()})
+                else:
+                    current = self._model()
+                    if current.version != 2:
+                        raise CampaignError(
+                            f"{self.path}: a single-file campaign (schema_version {current.version}): metro "
+                            f"reads it as is; convert it with 'metro campaign upgrade {self.path}' before "
+                            "adding to it")
+                    model = current.copy()
+                if check is not None and (new or not fresh):  # a campaign created here holds nothing to check
+                    check(self)
+                before = set(model.files)
+                change(model)
+                if stage is not None:
+                    stage.publish()
+                    for staged in stage.files:
+                        model.links[staged.campaign_path] = staged.relative
+                        model.files[staged.relative] = staged.record
+                model.refresh()
+                folders = stage.folders() if stage is not None else set()
+                write_index(self.path, model)
+                if stage is not None:
+                    stage.files.clear()  # committed: the index names them, a later failure keeps them
+                self._cache = (_stat_key(os.stat(self._index)), model)
+                for relative in before - set(model.files):  # replaced or deleted: no index names them
+                    with contextlib.suppress(FileNotFoundError):
+                        (self._index.parent / relative).unlink()
+                if fresh:
+                    remove_unnamed(self._index, model)  # the files of an overwritten campaign
+                elif folders:
+                    remove_unnamed(self._index, model, folders)
+        except BaseException:
+            if stage is not None:
+                stage.discard()
+            raise
 
     @classmethod
     def create(cls, path: str | Path, metadata: Mapping[str, Any] | None = None, *,
-               overwrite: bool = False, runs: Sequence[Mapping[str, Any]] = (),
+               overwrite: bool = False, runs: Sequence[Mapping[str, Any] | RunWrite] = (),
                compression: str = "auto") -> Campaign:
-        """Create a new campaign file (atomically), empty or with its first runs.
+        """Create a new campaign (index and run folder), empty or with its first runs.
 
         Parameters
         ----------
@@ -244,10 +354,9 @@ class Campaign:
             ``/metadata`` attributes: ``campaign``, ``operator``, ``lab``, ``instrument``,
             ``uncertainty_assumption`` (dict), ``robot_toml``, ``layout_toml``, or others.
         overwrite : bool
-            Replace an existing file.
-        runs : sequence of mapping
-            Runs written into the new file, as in :meth:`write_runs` (one write: no
-            copy of an empty campaign, no rename over an existing file).
+            Replace an existing campaign (its run files are removed).
+        runs : sequence of RunWrite or mapping
+            Runs written into the new campaign, as in :meth:`write_runs` (one commit).
         compression : {"auto", "gzip", "none"}
             HDF5 filter of those runs' series (and of the returned :class:`Campaign`).
 
@@ -255,30 +364,24 @@ class Campaign:
         -------
         Campaign
         """
-        import h5py
-
-        from metro.core import atomic_path, software_version
-
-        from ._lock import campaign_write_lock
-
         path = Path(path)
         if path.exists() and not overwrite:
             raise CampaignError(f"{path}: campaign already exists")
         store = cls(path, compression=compression)
-        updates = [store._run_update(**dict(run)) for run in runs]
-        with campaign_write_lock(path), atomic_path(path) as tmp, h5py.File(tmp, "w") as handle:
+        writes = [RunWrite.from_mapping(run) for run in runs]
+
+        def refuse_existing(_store: Campaign) -> None:
             if path.exists() and not overwrite:  # created by another process meanwhile
                 raise CampaignError(f"{path}: campaign already exists")
-            handle.attrs["schema"] = SCHEMA
-            handle.attrs["schema_version"] = SCHEMA_VERSION
-            handle.attrs["creator"] = f"metro {software_version()}"
-            handle.attrs["created_utc"] = utc_timestamp()
-            meta = handle.create_group("metadata")
-            for key, value in (metadata or {}).items():
-                meta.attrs[str(key)] = _encode_attr(value)
-            handle.create_group("runs")
-            for update, _ in updates:
-                update(handle)
+
+        with staging(store._index, path) as stage:
+            changes = [store._stage_run(stage, write) for write in writes]
+
+            def change(model: IndexModel) -> None:
+                for run_change in changes:
+                    run_change(model)
+
+            store._commit(stage, change, refuse_existing, create=dict(metadata or {}), new=True)
         return store
 
     # ------------------------------------------------------------------ reading
@@ -288,33 +391,59 @@ class Campaign:
 
     def root_attrs(self) -> dict[str, Any]:
         """Root attributes: ``schema``, ``schema_version``, ``creator``, ``created_utc``."""
-        with self._open() as handle:
-            return _attrs(handle)
+        return decoded(self._model().root)
 
     def metadata(self) -> dict[str, Any]:
         """Return the ``/metadata`` attributes (JSON values decoded)."""
-        with self._open() as handle:
-            return _attrs(handle["metadata"]) if "metadata" in handle else {}
+        return decoded(self._model().metadata)
 
     def run_names(self) -> list[str]:
         """Names of the stored runs, sorted."""
-        with self._open() as handle:
-            return sorted(handle["runs"]) if "runs" in handle else []
+        return sorted(self._model().runs)
 
     def has_run(self, name: str) -> bool:
         """Return True when a run of that name is stored."""
-        return name in self.run_names()
+        return name in self._model().runs
 
     def run_parts(self, name: str) -> list[str]:
         """Parts stored for a run (subset of :data:`RUN_PARTS`)."""
-        with self._open() as handle:
-            group = self._run_group(handle, name)
-            return [p for p in RUN_PARTS if p in group]
+        model = self._model()
+        if name not in model.runs:
+            self._no_run(model, name)
+        return [p for p in RUN_PARTS if p in model.parts.get(name, [])]
+
+    def run_attrs(self, name: str) -> dict[str, Any]:
+        """Attributes of a run (JSON values decoded), from the index alone."""
+        model = self._model()
+        if name not in model.runs:
+            self._no_run(model, name)
+        return decoded(model.runs[name])
+
+    def group_paths(self) -> set[str]:
+        """Paths (no leading '/') of the campaign's groups down to the run parts and step groups.
+
+        Groups inside a part or step group (written by :meth:`write_group` with nested
+        names) are not listed in the index layout.
+        """
+        model = self._model()
+        paths: set[str] = {"metadata", "runs", *(f"runs/{name}" for name in model.runs)}
+        for key in [*model.links, *model.groups]:
+            segments = key.strip("/").split("/")
+            paths.update("/".join(segments[:i]) for i in range(1, len(segments) + 1))
+        if model.version == 1:
+            import h5py
+
+            with self._open() as handle:
+                handle.visititems(lambda name, obj: paths.add(name) if isinstance(obj, h5py.Group) else None)
+        return paths
+
+    def _no_run(self, model: IndexModel, name: str) -> None:
+        known = ", ".join(sorted(model.runs))
+        raise CampaignError(f"{self.path}: no run {name!r} (runs: {known or 'none'})")
 
     def _run_group(self, handle: h5py.File, name: str) -> h5py.Group:
         if "runs" not in handle or name not in handle["runs"]:
-            known = ", ".join(sorted(handle["runs"])) if "runs" in handle else ""
-            raise CampaignError(f"{self.path}: no run {name!r} (runs: {known or 'none'})")
+            self._no_run(self._model(), name)
         return handle["runs"][name]
 
     def read_run(self, name: str, parts: Sequence[str] | None = None) -> RunData:
@@ -339,119 +468,49 @@ class Campaign:
             group = self._run_group(handle, name)
             kwargs: dict[str, Any] = {"name": name, "attrs": _attrs(group)}
             if "targets" in wanted and "targets" in group:
-                kwargs["targets"] = self._read_targets(group["targets"])
+                kwargs["targets"] = read_targets(group["targets"], self.path)
             if "poses" in wanted and "poses" in group:
                 try:
-                    kwargs["poses"] = self._read_poses(group["poses"])
+                    kwargs["poses"] = read_poses(group["poses"], self.path)
                 except (ValueError, TypeError, IndexError) as exc:  # datasets of the wrong shape
                     raise CampaignError(f"{self.path}: run {name!r}: poses: malformed ({exc})") from None
             for part in ("commands", "truth"):
                 if part in wanted and part in group:
-                    kwargs[part] = self._read_trajectory(group[part], part)
+                    kwargs[part] = read_trajectory(group[part], part, self.path)
             if "errors" in wanted and "errors" in group:
-                kwargs["errors"] = self._read_errors(group["errors"])
+                kwargs["errors"] = read_errors(group["errors"], self.path)
             if "predictions" in wanted and "predictions" in group:
-                predictions, prediction_attrs = {}, {}
-                for model, sub in group["predictions"].items():
-                    unit = _decode_attr(sub["error"].attrs.get("unit"))
-                    if unit != POSE_UNIT:
-                        raise CampaignError(f"{self.path}: dataset {sub.name}/error: unit {unit!r}, "
-                                            f"expected {POSE_UNIT!r}")
-                    predictions[model] = sub["error"][...]
-                    prediction_attrs[model] = _attrs(sub)
-                kwargs["predictions"] = predictions
-                kwargs["prediction_attrs"] = prediction_attrs
+                kwargs["predictions"], kwargs["prediction_attrs"] = read_predictions(group["predictions"],
+                                                                                     self.path)
         return RunData(**kwargs)
-
-    def _read_targets(self, group: h5py.Group) -> TargetTable:
-        import pandas as pd
-
-        from ._io import TargetTable
-        from ._io._table import frame_runs, index_key
-
-        def get(name: str) -> np.ndarray:
-            return _get(group, "targets", name, self.path)
-
-        xyz, sigma = get("xyz_mm"), get("sigma_mm")
-        codes, uniques = _decode_codes(get("target_id"))
-        # Categorical -> str is far cheaper than one validated Python string per row
-        ids = pd.Series(pd.Categorical.from_codes(codes, categories=pd.Index(uniques, dtype=object)))
-        # copy=False: columns stay views of the datasets read (no consolidating copy of 160 MB)
-        data = pd.DataFrame({
-            "frame": get("frame").astype(np.int64, copy=False),
-            "time_s": get("time_s").astype(float, copy=False),
-            "target_id": ids.astype("str"),
-            "x_mm": xyz[:, 0], "y_mm": xyz[:, 1], "z_mm": xyz[:, 2],
-            "sigma_x_mm": sigma[:, 0], "sigma_y_mm": sigma[:, 1], "sigma_z_mm": sigma[:, 2],
-        }, copy=False)
-        if "sample_type" in group:  # the export stated how each sample was obtained (QTM Type columns)
-            data["sample_type"] = get("sample_type").astype(np.uint8, copy=False)
-        frames, first_row, frame_index = frame_runs(data["frame"].to_numpy())
-        attrs = _attrs(group)
-        return TargetTable(data=data, source=list(attrs.get("source") or []),
-                           format=str(attrs.get("format", "")), warnings=list(attrs.get("warnings") or []),
-                           _index=(index_key(data), codes, uniques, frame_index, frames, first_row))
-
-    def _read_poses(self, group: h5py.Group) -> PoseSeries:
-        def get(name: str) -> np.ndarray | None:
-            return _get(group, "poses", name, self.path) if name in group else None
-
-        attrs = _attrs(group)
-        reasons = {int(k): str(v) for k, v in (attrs.get("flag_reasons") or {}).items()}
-        return PoseSeries(
-            frame=_get(group, "poses", "frame", self.path), time_s=_get(group, "poses", "time_s", self.path),
-            poses=_get(group, "poses", "pose", self.path), covariance=get("covariance"),
-            expanded_uncertainty=get("expanded_uncertainty"), flags=_get(group, "poses", "flags", self.path),
-            flag_reasons=reasons, coverage_factor=float(attrs.get("coverage_factor", 2.0)),
-            uncertainty_method=str(attrs.get("uncertainty_method", "none")),
-            warnings=list(attrs.get("warnings") or []), parameters=dict(attrs.get("parameters") or {}))
-
-    def _read_trajectory(self, group: h5py.Group, part: str) -> Trajectory:
-        from metro.kinematics import Trajectory
-
-        return Trajectory(time_s=_get(group, part, "time_s", self.path),
-                          poses=_get(group, part, "pose", self.path))
-
-    def _read_errors(self, group: h5py.Group) -> PoseErrorSeries:
-        def get(name: str) -> np.ndarray:
-            return _get(group, "errors", name, self.path)
-
-        attrs = _attrs(group)
-        return PoseErrorSeries(
-            time_s=get("time_s"), commanded=get("commanded"), measured=get("measured"),
-            error=get("error"), valid=get("valid").astype(bool),
-            frame=get("frame") if "frame" in group else None,
-            alignment=str(attrs.get("alignment", "shared-clock")),
-            offset_s=float(attrs.get("offset_s", 0.0)), notes=list(attrs.get("notes") or []))
 
     def read_group(self, path_in_file: str) -> GroupData:
         """Read a group written by :meth:`write_group` (datasets, units, attributes)."""
+        from ._hdf5 import walk
+
         with self._open() as handle:
             if path_in_file not in handle:
                 raise CampaignError(f"{self.path}: no group {path_in_file!r}")
             group = handle[path_in_file]
             datasets: dict[str, np.ndarray] = {}
             units: dict[str, str] = {}
-
-            def visit(name: str, obj: Any) -> None:
+            for name, obj in walk(group):
                 if hasattr(obj, "keys"):
-                    return
+                    continue
                 if "unit" not in obj.attrs:
                     raise CampaignError(f"{self.path}: dataset {obj.name} has no unit attribute")
                 values = obj[...]
                 datasets[name] = _decode_strings(values) if values.dtype.kind == "S" else values
                 units[name] = str(_decode_attr(obj.attrs["unit"]))
-
-            group.visititems(visit)
             return GroupData(datasets=datasets, units=units, attrs=_attrs(group))
 
     def describe(self) -> dict[str, Any]:
-        """Summarise the file (shapes, counts and attributes; no bulk data read).
+        """Summarise the campaign (shapes, counts and attributes; no bulk data read).
 
         Returns
         -------
         dict
-            ``file``, ``size_bytes``, ``root``, ``metadata`` (stored TOML texts replaced
+            ``file``, ``size_bytes`` (index and run files), ``root``, ``metadata`` (stored TOML texts replaced
             by a note), ``runs`` (name -> parts, counts, key attributes) and ``groups``
             (other top-level groups such as ``/models``).
         """
@@ -500,19 +559,75 @@ class Campaign:
                 if "predictions" in group:
                     entry["predictions"] = sorted(group["predictions"])
                 runs[name] = entry
-            groups = sorted(k for k in handle if k not in ("metadata", "runs"))
-            return {"file": str(self.path), "size_bytes": self.path.stat().st_size, "root": _attrs(handle),
-                    "metadata": meta, "runs": runs, "groups": groups}
+            model = self._model()
+            size = self.path.stat().st_size + sum(r.size_bytes for r in model.files.values())
+            return {"file": str(self.path), "size_bytes": size, "root": _attrs(handle),
+                    "metadata": meta, "runs": runs, "groups": list(model.top)}
+
+    def copy_to(self, destination: str | Path) -> Campaign:
+        """Copy the campaign - index and run files - to a new path (a plain file copy would lose the runs).
+
+        The copy's links name its own run folder (``<destination>.d``). The source's
+        write lock is held while copying, so the copy is one consistent state.
+
+        Parameters
+        ----------
+        destination : str or Path
+            The new campaign file; refused if it exists.
+
+        Returns
+        -------
+        Campaign
+        """
+        import shutil
+
+        from ._lock import campaign_write_lock
+        from ._store import store_folder
+
+        destination = Path(destination)
+        if destination.exists():
+            raise CampaignError(f"{destination}: already exists")
+        with campaign_write_lock(self.path):
+            model = self._model()
+            if model.version == 1:
+                shutil.copyfile(self.path, destination)
+                return Campaign(destination, compression=self.compression)
+            folder = store_folder(destination)
+            renamed = {rel: f"{folder.name}/{rel.split('/', 1)[1]}" for rel in model.files}
+            try:
+                for old, new in renamed.items():
+                    target = destination.parent / new
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(self._index.parent / old, target)
+                copied = model.copy()
+                copied.links = {path: renamed.get(rel, rel) for path, rel in model.links.items()}
+                copied.files = {renamed[rel]: record for rel, record in model.files.items()}
+                write_index(destination, copied)
+            except BaseException:
+                shutil.rmtree(folder, ignore_errors=True)
+                raise
+        return Campaign(destination, compression=self.compression)
 
     # ------------------------------------------------------------------ writing
     def update_metadata(self, updates: Mapping[str, Any]) -> None:
-        """Set ``/metadata`` attributes (others kept)."""
-        def apply(handle: h5py.File) -> None:
-            meta = handle.require_group("metadata")
+        """Set ``/metadata`` attributes (others kept): a new index, no run file written."""
+        def change(model: IndexModel) -> None:
             for key, value in updates.items():
-                meta.attrs[str(key)] = _encode_attr(value)
+                model.metadata[str(key)] = _encode_attr(value)
 
-        self.write(apply)
+        self._commit(None, change)
+
+    def update_run_attrs(self, name: str, attrs: Mapping[str, Any]) -> None:
+        """Set attributes of a stored run (others kept): a new index, no run file written."""
+        def check(store: Campaign) -> None:
+            if not store.has_run(name):
+                self._no_run(store._model(), name)
+
+        def change(model: IndexModel) -> None:
+            for key, value in attrs.items():
+                model.runs[name][str(key)] = _encode_attr(value)
+
+        self._commit(None, change, check)
 
     def write_run(
         self,
@@ -526,6 +641,7 @@ class Campaign:
         provenance: Mapping[str, Any] | Callable[[], Mapping[str, Any]] | None = None,
         attrs: Mapping[str, Any] | None = None,
         replace: bool = False,
+        check: Callable[[Campaign], None] | None = None,
     ) -> None:
         """Write parts of a run in one atomic step.
 
@@ -546,76 +662,117 @@ class Campaign:
             Further run attributes (``trajectory_kind``, ``amplitude_mm``, ...).
         replace : bool
             Drop the existing run (all parts) before writing.
+        check : callable, optional
+            As in :meth:`write_runs`.
         """
-        self.write_runs([{"name": name, "targets": targets, "poses": poses, "commands": commands,
-                          "errors": errors, "truth": truth, "provenance": provenance, "attrs": attrs,
-                          "replace": replace}])
+        self.write_runs([RunWrite(name=name, targets=targets, poses=poses, commands=commands, errors=errors,
+                                  truth=truth, provenance=provenance, attrs=attrs, replace=replace)],
+                        check=check)
 
-    def write_runs(self, runs: Sequence[Mapping[str, Any]]) -> None:
-        """Write several runs in one atomic step (one copy of the file instead of one per run).
+    def write_runs(self, runs: Sequence[RunWrite | Mapping[str, Any]], *,
+                   check: Callable[[Campaign], None] | None = None,
+                   create: Mapping[str, Any] | None = None,
+                   metadata_defaults: Mapping[str, Any] | None = None) -> None:
+        """Write several runs in one commit: each run's parts go to their own files.
+
+        The part files are written first, without the lock, so several processes write
+        their runs at the same time; only the index update takes the campaign's write lock.
 
         Parameters
         ----------
-        runs : sequence of mapping
-            Each mapping holds the keyword arguments of :meth:`write_run`, with the run
-            name under ``"name"``.
+        runs : sequence of RunWrite or mapping
+            Each a :class:`RunWrite`, or a mapping of the keyword arguments of
+            :meth:`write_run` with the run name under ``"name"``.
+        check : callable, optional
+            Called with this campaign under the lock, before the commit (its listing is
+            then current): raise to refuse the write (its files are removed).
+        create : mapping, optional
+            Metadata of a new campaign, created with these runs when none exists yet.
+        metadata_defaults : mapping, optional
+            Metadata attributes set only where the campaign has none (or an empty one).
         """
-        updates = [self._run_update(**dict(run)) for run in runs]
-        if not updates:
+        writes = [RunWrite.from_mapping(run) for run in runs]
+        if not writes:
             return
+        if create is None:
+            self._model()  # no such campaign, or not one: refused before anything is written
+        with staging(self._index, self.path) as stage:
+            changes = [self._stage_run(stage, write) for write in writes]
 
-        def apply(handle: h5py.File) -> None:
-            for update, _ in updates:
-                update(handle)
+            def change(model: IndexModel) -> None:
+                for key, value in (metadata_defaults or {}).items():
+                    if not _decode_attr(model.metadata.get(str(key))):
+                        model.metadata[str(key)] = _encode_attr(value)
+                for run_change in changes:
+                    run_change(model)
 
-        self.write(apply, drop=[path for _, drops in updates for path in drops])
+            self._commit(stage, change, check, create=create)
 
-    def _run_update(
-        self,
-        name: str,
-        targets: TargetTable | None = None,
-        poses: PoseSeries | None = None,
-        commands: Trajectory | None = None,
-        errors: PoseErrorSeries | None = None,
-        truth: Trajectory | None = None,
-        provenance: Mapping[str, Any] | Callable[[], Mapping[str, Any]] | None = None,
-        attrs: Mapping[str, Any] | None = None,
-        replace: bool = False,
-    ) -> tuple[Callable[[h5py.File], None], list[str]]:
-        name = _check_run_name(name)
-        given = {"targets": targets, "poses": poses, "commands": commands, "errors": errors,
-                 "truth": truth}
+    def _stage_run(self, stage: Staging, write: RunWrite) -> Callable[[IndexModel], None]:
+        """Write a run's part files; return the change of the index that names them."""
+        name = _check_run_name(write.name)
+        compression = self.compression
         run_path = f"/runs/{name}"
-        drop = [run_path] if replace else [f"{run_path}/{p}" for p, v in given.items() if v is not None]
-        if errors is not None and poses is None and not replace:
-            drop.append(f"{run_path}/predictions")  # predictions refer to the old error series
+        given = write.given()
+        writers: dict[str, Callable[[h5py.Group], None]] = {
+            "targets": lambda group: write_targets(group, write.targets, compression),
+            "poses": lambda group: write_poses(group, write.poses, compression),
+            "commands": lambda group: write_trajectory(group, write.commands, compression),
+            "errors": lambda group: write_errors(group, write.errors, compression),
+            "truth": lambda group: write_trajectory(group, write.truth, compression),
+        }
+        for part in given:
+            stage.add(f"{run_path}/{part}", writers[part])
+        provenance = write.provenance() if callable(write.provenance) else write.provenance
 
-        def apply(handle: h5py.File) -> None:
-            group = handle.require_group("runs").require_group(name)
-            for key, value in (attrs or {}).items():
-                group.attrs[str(key)] = _encode_attr(value)
-            if targets is not None:
-                _write_targets(group.create_group("targets"), targets, self.compression)
-            if poses is not None:
-                _write_poses(group.create_group("poses"), poses, self.compression)
-            for part, trajectory in (("commands", commands), ("truth", truth)):
-                if trajectory is not None:
-                    sub = group.create_group(part)
-                    _put(sub, "time_s", trajectory.time_s, "s", self.compression)
-                    _put(sub, "pose", trajectory.poses, POSE_UNIT, self.compression)
-            if errors is not None:
-                _write_errors(group.create_group("errors"), errors, self.compression)
-            if provenance is not None:  # last: a callable may wait for a hash still running
-                values = provenance() if callable(provenance) else provenance
-                group.attrs["provenance"] = _encode_attr(dict(values))
+        def change(model: IndexModel) -> None:
+            if write.replace:
+                model.drop(run_path)
+            else:
+                for part in given:
+                    model.drop(f"{run_path}/{part}")
+                if "errors" in given and "poses" not in given:
+                    model.drop(f"{run_path}/predictions")  # predictions refer to the old error series
+            run_attrs = model.runs.setdefault(name, {})
+            for key, value in (write.attrs or {}).items():
+                run_attrs[str(key)] = _encode_attr(value)
+            if provenance is not None:
+                run_attrs["provenance"] = _encode_attr(dict(provenance))
 
-        return apply, drop
+        return change
 
     def delete_run(self, name: str) -> None:
-        """Remove a run (all its parts), atomically; the file is rewritten without it."""
-        if not self.has_run(name):
-            raise CampaignError(f"{self.path}: no run {name!r} to delete")
-        self.write(lambda _handle: None, drop=[f"/runs/{name}"])
+        """Remove a run (all its parts): a new index without it; its files are removed."""
+        self.delete([f"/runs/{name}"])
+
+    def delete(self, paths: Sequence[str]) -> None:
+        """Remove objects: runs (``/runs/r``), run parts, predictions or step groups.
+
+        Parameters
+        ----------
+        paths : sequence of str
+            Campaign paths; each must be a run, or an object the index names (or a group of them).
+        """
+        wanted = ["/" + str(p).strip("/") for p in paths]
+
+        def check(store: Campaign) -> None:
+            model = store._model()
+            for path in wanted:
+                segments = path.strip("/").split("/")
+                if len(segments) == 2 and segments[0] == "runs":
+                    if segments[1] not in model.runs:
+                        raise CampaignError(f"{self.path}: no run {segments[1]!r} to delete")
+                elif model.link_above(path) is not None:
+                    raise CampaignError(f"{self.path}: {path} lies inside {model.link_above(path)}: "
+                                        "delete that group instead")
+                elif not any(k == path or k.startswith(path + "/") for k in [*model.links, *model.groups]):
+                    raise CampaignError(f"{self.path}: nothing stored at {path}")
+
+        def change(model: IndexModel) -> None:
+            for path in wanted:
+                model.drop(path)
+
+        self._commit(None, change, check)
 
     def write_predictions(self, run: str, model: str, error: np.ndarray,
                           attrs: Mapping[str, Any] | None = None) -> None:
@@ -638,15 +795,16 @@ class Campaign:
         model = _check_run_name(model)
         if not self.has_run(run):
             raise CampaignError(f"{self.path}: no run {run!r} to attach predictions to")
+        values = {"created_utc": utc_timestamp(), **dict(attrs or {})}
+        path = f"/runs/{run}/predictions/{model}"
 
-        def apply(handle: h5py.File) -> None:
-            sub = handle["runs"][run].require_group("predictions").create_group(model)
-            _put(sub, "error", error, POSE_UNIT, self.compression)
-            sub.attrs["created_utc"] = utc_timestamp()
-            for key, value in (attrs or {}).items():
-                sub.attrs[str(key)] = _encode_attr(value)
+        def check(store: Campaign) -> None:
+            if not store.has_run(run):
+                raise CampaignError(f"{self.path}: no run {run!r} to attach predictions to")
 
-        self.write(apply, drop=[f"/runs/{run}/predictions/{model}"])
+        with staging(self._index, self.path) as stage:
+            stage.add(path, lambda group: write_prediction(group, error, values, self.compression))
+            self._commit(stage, lambda index: index.drop(path), check)
 
     def write_group(self, path_in_file: str, datasets: Mapping[str, tuple[Any, str]],
                     attrs: Mapping[str, Any] | None = None) -> None:
@@ -662,7 +820,8 @@ class Campaign:
             Group attributes (dicts and lists stored as JSON).
         """
         path_in_file = "/" + str(path_in_file).strip("/")
-        if path_in_file == "/" or path_in_file in ("/metadata", "/runs"):
+        if path_in_file == "/" or any(path_in_file == r or path_in_file.startswith(r + "/")
+                                      for r in _RESERVED_GROUPS):
             raise CampaignError(f"write_group: {path_in_file!r} is reserved")
         prepared: dict[str, tuple[np.ndarray, str]] = {}
         for key, item in datasets.items():
@@ -670,74 +829,43 @@ class Campaign:
                 raise CampaignError(f"write_group {path_in_file}: dataset {key!r} must be (values, unit)")
             prepared[key] = (np.asarray(item[0]), item[1])
 
-        def apply(handle: h5py.File) -> None:
-            group = handle.require_group(path_in_file)
+        def fill(group: h5py.Group) -> None:
             for key, value in (attrs or {}).items():
                 group.attrs[str(key)] = _encode_attr(value)
             for key, (values, unit) in prepared.items():
                 parent, _, leaf = key.rpartition("/")
                 _put(group.require_group(parent) if parent else group, leaf, values, unit, self.compression)
 
-        self.write(apply, drop=[path_in_file])
+        def check(store: Campaign) -> None:
+            above = store._model().link_above(path_in_file)
+            if above is not None:
+                raise CampaignError(f"write_group: {path_in_file} lies inside the group {above} "
+                                    "(write that group whole)")
+
+        with staging(self._index, self.path) as stage:
+            stage.add(path_in_file, fill)
+            self._commit(stage, lambda index: index.drop(path_in_file), check)
 
 
-def _write_targets(group: h5py.Group, table: TargetTable, compression: str) -> None:
-    data = table.data
-    _put(group, "frame", data["frame"].to_numpy(dtype=np.int64), "1", compression)
-    _put(group, "time_s", data["time_s"].to_numpy(dtype=float), "s", compression)
-    _put(group, "target_id", _target_id_bytes(table), "1", compression)
-    from ._io._table import interleave
+def walk_campaign(handle: h5py.File) -> Iterator[tuple[str, Any]]:
+    """Yield ``(path, object)`` for every group and dataset of an open campaign file.
 
-    # the readers keep x/y/z and the sigmas interleaved in (rows, 3) buffers: written as they are
-    xyz = interleave([data[c].to_numpy(dtype=float) for c in ("x_mm", "y_mm", "z_mm")])
-    _put(group, "xyz_mm", xyz, "mm", compression)
-    sigma = interleave([data[c].to_numpy(dtype=float) for c in ("sigma_x_mm", "sigma_y_mm", "sigma_z_mm")])
-    _put(group, "sigma_mm", sigma, "mm", compression)
-    if "sample_type" in data.columns:
-        from ._io._table import SAMPLE_TYPES
+    The index's external links are followed into the run files; the index's own file
+    table (``/index``, bookkeeping of the store) is left out.
 
-        _put(group, "sample_type", data["sample_type"].to_numpy(dtype=np.uint8), "1", compression)
-        group["sample_type"].attrs["codes"] = _encode_attr({str(k): v for k, v in SAMPLE_TYPES.items()})
-    group.attrs["source"] = _encode_attr([str(s) for s in table.source])
-    group.attrs["format"] = str(table.format)
-    group.attrs["warnings"] = _encode_attr(list(table.warnings))
+    Parameters
+    ----------
+    handle : h5py.File
+        A campaign opened with h5py (either layout).
+    """
+    from ._hdf5 import walk
+    from ._store import INDEX_GROUP
 
-
-def _target_id_bytes(table: TargetTable) -> np.ndarray:
-    """Fixed-length UTF-8 ids per row, from the table's cached codes when it has them."""
-    if not table._index_valid():
-        return _encode_strings(table.data["target_id"].to_numpy())
-    codes, uniques = table._index[1], table._index[2]
-    encoded = [str(u).encode("utf-8") for u in uniques]
-    used = np.bincount(codes, minlength=len(encoded)) > 0  # width from the ids that occur
-    width = max((len(e) for e, u in zip(encoded, used, strict=True) if u), default=1) or 1
-    return np.array(encoded or [b""], dtype=f"S{width}")[codes]
-
-
-def _write_poses(group: h5py.Group, series: PoseSeries, compression: str) -> None:
-    _put(group, "frame", series.frame, "1", compression)
-    _put(group, "time_s", series.time_s, "s", compression)
-    _put(group, "pose", series.poses, POSE_UNIT, compression)
-    if series.covariance is not None:
-        _put(group, "covariance", series.covariance, COVARIANCE_UNIT, compression)
-    if series.expanded_uncertainty is not None:
-        _put(group, "expanded_uncertainty", series.expanded_uncertainty, POSE_UNIT, compression)
-    _put(group, "flags", series.flags.astype(np.uint32), "1", compression)
-    group.attrs["flag_reasons"] = _encode_attr({str(k): v for k, v in series.flag_reasons.items()})
-    group.attrs["coverage_factor"] = float(series.coverage_factor)
-    group.attrs["uncertainty_method"] = series.uncertainty_method
-    group.attrs["warnings"] = _encode_attr(list(series.warnings))
-    group.attrs["parameters"] = _encode_attr(dict(series.parameters))
-
-
-def _write_errors(group: h5py.Group, errors: PoseErrorSeries, compression: str) -> None:
-    _put(group, "time_s", errors.time_s, "s", compression)
-    _put(group, "commanded", errors.commanded, POSE_UNIT, compression)
-    _put(group, "measured", errors.measured, POSE_UNIT, compression)
-    _put(group, "error", errors.error, POSE_UNIT, compression)
-    _put(group, "valid", errors.valid.astype(np.uint8), "1", compression)
-    if errors.frame is not None:
-        _put(group, "frame", errors.frame, "1", compression)
-    group.attrs["alignment"] = errors.alignment
-    group.attrs["offset_s"] = float(errors.offset_s)
-    group.attrs["notes"] = _encode_attr(list(errors.notes))
+    indexed = _decode_attr(handle.attrs.get("schema_version")) == 2
+    for key in handle:
+        if indexed and key == INDEX_GROUP:
+            continue
+        obj = handle[key]
+        yield key, obj
+        if hasattr(obj, "keys"):
+            yield from walk(obj, key + "/")

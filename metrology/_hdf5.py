@@ -1,9 +1,8 @@
-"""HDF5 encoding of the campaign store: attributes, series and their filters, the atomic copy.
+"""HDF5 encoding of the campaign store: attributes, series and their filters, a link-following walk.
 
 What :mod:`metrology._campaign` builds its schema on: JSON attributes, chunked series with
 HDF5's own filters (:func:`_filters`: the ``compression`` policy), constant series as fill
-values, fixed-length UTF-8 strings, the object copy of a rewrite and the deferred release
-of the replaced file.
+values, fixed-length UTF-8 strings, and a walk that follows the index's external links.
 """
 
 from __future__ import annotations
@@ -11,8 +10,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -174,40 +171,14 @@ def _decode_codes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(codes).reshape(-1), table
 
 
-def _copy_tree(src: h5py.Group, dst: h5py.Group, drop: set[str]) -> None:
-    """Copy ``src`` into ``dst`` except the absolute paths in ``drop`` (and their children)."""
-    for key, value in src.attrs.items():
-        dst.attrs[key] = value
-    for key in src:
-        path = f"{src.name.rstrip('/')}/{key}"
-        if path in drop:
-            continue
-        obj = src[key]
-        if any(d.startswith(path + "/") for d in drop) and hasattr(obj, "keys"):
-            _copy_tree(obj, dst.require_group(key), drop)
-        else:
-            src.copy(obj, dst, name=key)
+def walk(group: h5py.Group, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """Yield ``(relative name, object)`` for everything below ``group``, following external links.
 
-
-@contextlib.contextmanager
-def _released_in_background(path: Path) -> Iterator[None]:
-    """Hold the file about to be replaced open across the rename; close it in a worker thread.
-
-    Dropping the last link of a large file frees its blocks inside the rename, which is
-    slow on some file systems (0.15-0.2 s for a 200-340 MB campaign on the ext4 ``discard``
-    mount of the development machine).  With the old inode still open, the rename only
-    swaps directory entries and the blocks are freed by the worker's ``close``, after
-    the caller has its result.  POSIX only (Windows refuses to replace an open file).
+    ``visititems`` stops at links; a campaign index reaches its run files through them.
     """
-    if os.name != "posix":
-        yield
-        return
-    try:
-        handle = open(path, "rb")  # noqa: SIM115 -- closed by the worker thread below
-    except OSError:
-        yield
-        return
-    try:
-        yield
-    finally:
-        threading.Thread(target=handle.close, name="metro-release-replaced", daemon=True).start()
+    for key in group:
+        obj = group[key]
+        name = f"{prefix}{key}"
+        yield name, obj
+        if hasattr(obj, "keys"):
+            yield from walk(obj, name + "/")

@@ -1,13 +1,16 @@
 """The campaign write lock: an OS file lock on a sidecar file beside the campaign.
 
-Every campaign write (:meth:`metrology.Campaign.write` and :meth:`Campaign.create`)
-holds this lock across read, modify and rename, so two processes writing one
-campaign take turns instead of one silently dropping the other's run. The lock is
+Every commit of a campaign (the index update of :class:`metrology.Campaign`: the run
+files are written before, without it) holds this lock across read, modify and rename,
+so two processes writing one campaign take turns instead of one silently dropping the
+other's run. The lock is
 an ``fcntl.flock`` on ``.<campaign name>.lock`` in the campaign's folder (a sidecar,
 because the campaign itself is replaced by a rename; the sidecar is never removed,
 which would let two writers lock two different files). The kernel releases the lock
-when its holder exits, however it exits. Readers take no lock: they open either the
-old or the new file, never a half-written one.
+when its holder exits, however it exits (kill -9 included): a lock file left behind by
+a killed process holds no lock, so it never blocks the next command; the pid and host
+it names only tell a waiting writer who holds the lock. Readers take no lock: they open
+either the old or the new index, never a half-written one.
 
 A second writer waits, telling :func:`set_wait_policy`'s ``on_wait`` callback once
 (default: a :class:`CampaignBusyWarning`), or with ``wait=False`` fails at once with
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import socket
 import threading
 import warnings
 from collections.abc import Callable, Iterator
@@ -63,20 +67,22 @@ def lock_file(campaign: str | os.PathLike[str]) -> Path:
 def _holder(handle) -> str:
     with contextlib.suppress(OSError, ValueError):
         handle.seek(0)
-        text = handle.read().strip()
-        if text.isdigit():
-            return f" (pid {text})"
+        pid, _, host = handle.read().strip().partition("@")
+        if pid.isdigit():
+            return f" (pid {pid}{f' on {host}' if host and host != socket.gethostname() else ''})"
     return ""
 
 
 @contextlib.contextmanager
-def campaign_write_lock(campaign: str | os.PathLike[str]) -> Iterator[None]:
+def campaign_write_lock(campaign: str | os.PathLike[str], wait: bool | None = None) -> Iterator[None]:
     """Hold the write lock of ``campaign`` for the body (re-entrant in one thread).
 
     Parameters
     ----------
     campaign : path-like
         The campaign file (it need not exist yet).
+    wait : bool, optional
+        Wait for another holder (default: the policy of :func:`set_wait_policy`).
 
     Raises
     ------
@@ -104,7 +110,7 @@ def campaign_write_lock(campaign: str | os.PathLike[str]) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             who = _holder(handle)
-            if not _policy["wait"]:
+            if not (_policy["wait"] if wait is None else wait):
                 raise CampaignBusyError(f"{campaign}: another metro process{who} is writing this "
                                         f"campaign; nothing was changed (try again when it is done)"
                                         ) from None
@@ -118,7 +124,7 @@ def campaign_write_lock(campaign: str | os.PathLike[str]) -> Iterator[None]:
         with contextlib.suppress(OSError):
             handle.seek(0)
             handle.truncate()
-            handle.write(str(os.getpid()))
+            handle.write(f"{os.getpid()}@{socket.gethostname()}")
             handle.flush()
         with _guard:
             _held[key] = 1

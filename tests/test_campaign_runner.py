@@ -174,7 +174,7 @@ def test_mini_campaign_runs_and_resumes(tmp_path):
     assert campaign_digest(out / "campaign.h5") == digest
 
     # A recorded output that disappeared is made again, even though its record is current.
-    camp.write(lambda _h: None, drop=["/runs/sine_20/predictions/linear", "/compensation"])
+    camp.delete(["/runs/sine_20/predictions/linear", "/compensation"])
     repaired = run_campaign(manifest, out)
     assert next(s for s in repaired.steps if s.step == "evaluate").computed == 1
     assert next(s for s in repaired.steps if s.step == "compensate").computed == 1

@@ -133,6 +133,15 @@ def test_predictions_and_generic_groups(campaign, rng):
         campaign.write_predictions("nope", "m", err)
 
 
+def _plain_walk(group, prefix=""):
+    """Every object below ``group`` with plain h5py (``visititems`` does not follow external links)."""
+    for key in group:
+        obj = group[key]
+        yield prefix + key, obj
+        if isinstance(obj, h5py.Group):
+            yield from _plain_walk(obj, prefix + key + "/")
+
+
 def test_every_dataset_has_a_unit_and_series_are_chunked(campaign, rng):
     campaign.write_run("r", targets=_table(rng), poses=_poses(rng))
     seen = []
@@ -142,7 +151,7 @@ def test_every_dataset_has_a_unit_and_series_are_chunked(campaign, rng):
     regular = {f"runs/r/targets/{name}" for name in ("frame", "time_s", "target_id", "sigma_mm")} | {
         f"runs/r/poses/{name}" for name in ("frame", "time_s", "flags")}
     with h5py.File(campaign.path, "r") as handle:
-        def visit(name, obj):
+        for name, obj in _plain_walk(handle):  # plain h5py: the index's external links are followed
             if isinstance(obj, h5py.Dataset):
                 seen.append(name)
                 assert "unit" in obj.attrs, name
@@ -153,7 +162,6 @@ def test_every_dataset_has_a_unit_and_series_are_chunked(campaign, rng):
                     assert obj.compression is None, name
                 if name in regular:
                     assert obj.compression == "gzip", name
-        handle.visititems(visit)
         # plain h5py access: coordinates and ids readable without metro
         assert handle["runs/r/targets/xyz_mm"].shape[1] == 3
         assert handle["runs/r/targets/target_id"][0] == b"B1"
@@ -185,19 +193,23 @@ def test_wrong_unit_is_refused(campaign, rng):
         campaign.read_run("r")
 
 
-def test_failed_write_leaves_file_byte_identical(campaign, rng):
+def test_failed_write_leaves_the_campaign_byte_identical(campaign, rng):
     campaign.write_run("r", targets=_table(rng))
+    folder = campaign.path.with_name("c.h5.d")
+    files_before = {p: _sha(p) for p in folder.rglob("*") if p.is_file()}
     before = _sha(campaign.path)
 
-    def boom(handle):
-        handle.create_group("half-written")
+    def boom():
         raise RuntimeError("interrupted")
 
+    # the poses' file is written, then the provenance fails: nothing is committed
     with pytest.raises(RuntimeError):
-        campaign.write(boom)
+        campaign.write_run("r", poses=_poses(rng), provenance=boom)
     assert _sha(campaign.path) == before
-    # only the campaign and its write-lock sidecar (docs/reliability.md): no temporary left
-    assert sorted(p.name for p in campaign.path.parent.iterdir()) == [".c.h5.lock", "c.h5"]
+    assert {p: _sha(p) for p in folder.rglob("*") if p.is_file()} == files_before  # no temporary left
+    # only the index, its run folder and the write-lock sidecar (docs/reliability.md)
+    assert sorted(p.name for p in campaign.path.parent.iterdir()) == [".c.h5.lock", "c.h5", "c.h5.d"]
+    assert campaign.read_run("r").poses is None
 
 
 @pytest.mark.parametrize("compression", ["gzip", "none"])

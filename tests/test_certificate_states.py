@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from metro import reports
+from metro import metrology, reports
 from metro.cli.main import metro
 from metro.reports import format_measurement
 
@@ -61,7 +61,7 @@ def campaign(tmp_path_factory) -> Path:
 
 def _copy(campaign: Path, tmp_path: Path) -> Path:
     target = tmp_path / "c.h5"
-    shutil.copyfile(campaign, target)
+    metrology.Campaign(campaign).copy_to(target)  # the index and its run files
     return target
 
 

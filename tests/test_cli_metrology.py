@@ -120,7 +120,7 @@ def test_export_poses_targets_errors_and_info(sim_dir, tmp_path):
                                stored[["x_mm", "y_mm", "z_mm"]].to_numpy(), rtol=0, atol=1e-9)
     result = invoke("info", campaign)
     assert result.exit_code == 0
-    assert "metro-campaign v1" in result.output
+    assert "metro-campaign v2" in result.output
     assert "- run1: targets, poses, commands, errors, truth" in result.output
     assert "uncertainty linear" in result.output
 

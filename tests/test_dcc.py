@@ -20,7 +20,7 @@ import tomllib
 from click.testing import CliRunner
 from lxml import etree
 
-from metro import reports
+from metro import metrology, reports
 from metro.cli.main import metro
 from metro.reports import Specification, build_report_from_inputs, example_inputs
 
@@ -74,7 +74,7 @@ def campaign(tmp_path_factory):
 def _copy(campaign, tmp_path, annotations=ANNOTATIONS):
     path, spec = campaign
     mine = tmp_path / "campaign.h5"
-    shutil.copy(path, mine)
+    metrology.Campaign(path).copy_to(mine)  # the index and its run files
     _invoke(["annotate", mine, *annotations, "--spec", spec])
     return mine
 

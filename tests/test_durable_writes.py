@@ -137,7 +137,7 @@ def posed(tmp_path_factory):
 
 def test_pose_run_keeps_existing_poses_unless_replace(posed, tmp_path):
     campaign = tmp_path / "c.h5"
-    campaign.write_bytes(posed.read_bytes())
+    metrology.Campaign(posed).copy_to(campaign)  # the index and its run files
     before = _sha(campaign)
     with pytest.raises(workflows.PosesExistError, match=r"run 'r1' already has poses$") as caught:
         workflows.pose_run(campaign, "r1", uncertainty="none")

@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -53,7 +52,7 @@ def arrays_ids(path) -> list[str]:
 @pytest.fixture
 def work(data, tmp_path):
     campaign = tmp_path / "c.h5"
-    shutil.copy(data["dir"] / "c.h5", campaign)
+    metrology.Campaign(data["dir"] / "c.h5").copy_to(campaign)  # the index and its run files
     return campaign
 
 
@@ -75,7 +74,7 @@ def interrupt(args, folder: Path, when: str, campaign: Path | None = None, delay
     inode = campaign.stat().st_ino if campaign is not None and campaign.exists() else None
     proc = subprocess.Popen([*METRO, *map(str, args)], cwd=folder, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"})
+                            env={**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"})
     deadline = time.monotonic() + 240
     while proc.poll() is None and time.monotonic() < deadline:
         if when.startswith("open:") and _opened(proc.pid, when[5:]):

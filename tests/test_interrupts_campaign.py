@@ -87,7 +87,7 @@ def _interrupt(manifest: Path, out: Path, jobs: int, point: str, rng: np.random.
     proc = subprocess.Popen([*METRO, "campaign", "run", str(manifest), "--out", str(out), "--jobs",
                              str(jobs), "--no-progress"], cwd=out.parent, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"})
+                            env={**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"})
     reached, low, high = POINTS.get(f"{point}-{jobs}", POINTS[point])
     deadline = time.monotonic() + 300
     while proc.poll() is None and time.monotonic() < deadline and not reached(out, _records(out)):
@@ -126,7 +126,7 @@ def _check_interrupted(rc: int, err: str, out: Path, point: str) -> str:
 def _resume_gives_the_uninterrupted_result(manifest: Path, clean: Path, out: Path, jobs: int) -> None:
     done = subprocess.run([*METRO, "campaign", "run", str(manifest), "--out", str(out), "--jobs", str(jobs),
                            "--no-progress"], cwd=out.parent, capture_output=True, text=True, check=False,
-                          env={**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"})
+                          env={**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"})
     assert done.returncode == 0, done.stderr
     assert not _temporaries(out)
     assert campaign_differences(clean / "campaign.h5", out / "campaign.h5") == []

@@ -34,7 +34,7 @@ def invoke(*args):
 
 
 def env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    return {**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"}
 
 
 def start(*args) -> subprocess.Popen:
@@ -212,6 +212,7 @@ def test_symlinked_campaign_is_written_through(sim, campaign, tmp_path):
     assert link.resolve() == campaign.resolve()
     assert metrology.Campaign(campaign).run_names() == ["r1", "r2"]
     assert sorted(p.name for p in link.parent.iterdir()) == ["link.h5"]  # nothing beside the link
+    assert (campaign.parent / f"{campaign.name}.d").is_dir()  # the run files beside the real index
 
 
 def test_other_outputs_are_written_through_links_too(tmp_path):

@@ -53,8 +53,13 @@ from ._refine import RefineRunResult, desired_name, refine_run
 from ._register import RegisterRunResult, register_run
 from ._runs import parse_run_list, predict_trajectory_csv, read_runs, store_predictions
 from ._sample_data import SampleDataCopy, copy_sample_data
+from ._store import PackResult, check_campaign, pack_campaign, upgrade_campaign
 
 __all__ = [
+    "PackResult",
+    "check_campaign",
+    "pack_campaign",
+    "upgrade_campaign",
     "ANNOTATION_FIELDS",
     "RENAMED_FIELDS",
     "EXPORT_KINDS",

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from metro.core import file_sha256
-from metro.metrology import InstrumentModel, MetrologyError, PoseOptions
+from metro.metrology import InstrumentModel, MetrologyError, PoseOptions, RunWrite
 
 from ._exceptions import RunExistsError
 from ._pose import PoseRunResult, pose_targets
@@ -72,11 +72,11 @@ class RunMeasurement:
                     ("errors", self.errors))
         return ([] if self.targets is None else ["targets"]) + [p for p, v in optional if v is not None]
 
-    def run_fields(self) -> dict[str, Any]:
-        """Keyword arguments of :meth:`metrology.Campaign.write_runs` for this run (replacing it)."""
-        return {"name": self.run, "targets": self.targets, "commands": self.commands, "truth": self.truth,
-                "poses": self.poses, "errors": self.errors, "provenance": self.provenance,
-                "attrs": self.attrs, "replace": True}
+    def run_write(self) -> RunWrite:
+        """Return this run as :meth:`metrology.Campaign.write_runs` stores it (typed; replacing it)."""
+        return RunWrite(name=self.run, targets=self.targets, commands=self.commands, truth=self.truth,
+                        poses=self.poses, errors=self.errors, provenance=self.provenance, attrs=self.attrs,
+                        replace=True)
 
 
 def _read_text(path: str | os.PathLike[str], what: str) -> str:
@@ -381,10 +381,10 @@ def pose_measurement(measurement: RunMeasurement, options: PoseOptions, *,
 
 def store_measurements(campaign: str | os.PathLike[str], measurements: Sequence[RunMeasurement], *,
                        compression: str = "auto") -> None:
-    """Write measured runs into an existing campaign in one atomic step (each replaces its run)."""
+    """Write measured runs into an existing campaign in one commit (each replaces its run)."""
     from metro.metrology import Campaign
 
-    Campaign(campaign, compression=compression).write_runs([m.run_fields() for m in measurements])
+    Campaign(campaign, compression=compression).write_runs([m.run_write() for m in measurements])
 
 
 def campaign_defaults(store: Campaign, layout_text: str | None, robot_text: str | None,
@@ -416,19 +416,20 @@ def campaign_defaults(store: Campaign, layout_text: str | None, robot_text: str 
 
 def write_measurement(store: Campaign, measurement: RunMeasurement, campaign_meta: Mapping[str, Any],
                       defaults: Mapping[str, Any], *, replace: bool) -> None:
-    """Store one measured run, creating the campaign with ``campaign_meta`` when missing (under the lock)."""
-    from metro.metrology import Campaign, campaign_write_lock
+    """Store one measured run, creating the campaign with ``campaign_meta`` when missing.
 
-    with campaign_write_lock(store.path):  # the check below and the write, by one writer at a time
-        if not replace and store.exists() and measurement.run in store.run_names():
+    The run's files are written without the lock (other processes write theirs at the
+    same time); the refusal of an existing run and the index update are made under it.
+    """
+    def refuse_existing(current: Campaign) -> None:
+        if not replace and current.has_run(measurement.run):
             raise RunExistsError(str(store.path), measurement.run)
-        if not store.exists():  # the new campaign and its run in one write
-            Campaign.create(store.path, dict(campaign_meta), runs=[measurement.run_fields()],
-                            compression=store.compression)
-        else:  # (another process may have created it meanwhile)
-            if defaults:
-                store.update_metadata(dict(defaults))
-            store.write_runs([measurement.run_fields()])
+
+    # the layout and robot become the campaign's defaults where it has none (also when another
+    # process created the campaign meanwhile)
+    fill = {k: v for k, v in {**campaign_meta, **defaults}.items() if k in ("layout_toml", "robot_toml")}
+    store.write_runs([measurement.run_write()], check=refuse_existing, create=dict(campaign_meta),
+                     metadata_defaults=fill)
 
 
 @dataclass(frozen=True)

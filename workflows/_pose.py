@@ -206,12 +206,12 @@ def pose_run(
     PosesExistError
         The run already has poses and ``replace`` is false; nothing was changed.
     """
-    from metro.metrology import Campaign, campaign_write_lock, parse_alignment
+    from metro.metrology import Campaign, parse_alignment
 
     parse_alignment(align)  # refuse a bad spec before the work
     store = Campaign(campaign, compression=compression)
-    _refuse_posed(store, campaign, run, replace)
-    data = store.read_run(run, parts=("targets", "commands"))
+    data = store.read_run(run, parts=("targets", "commands"))  # the one open of the campaign
+    _refuse_posed(store, campaign, run, replace)  # from the listing read with the run
     if data.targets is None:
         source = ((data.attrs.get("pose_provenance") or {}).get("parameters") or {}).get("pose_source")
         if source == "instrument":
@@ -225,9 +225,9 @@ def pose_run(
     result, provenance = pose_targets(data.targets, data.commands, run, data.attrs, store.metadata(),
                                       f"{store.path}: run {run!r}", options, robot=robot,
                                       instrument=instrument)
-    with campaign_write_lock(store.path):  # the check and the write, by one writer at a time
-        _refuse_posed(store, campaign, run, replace)
-        store.write_run(run, poses=result.poses, errors=result.errors, attrs={"pose_provenance": provenance})
+    # checked again under the lock, with the commit: two processes posing one run cannot both replace it
+    store.write_run(run, poses=result.poses, errors=result.errors, attrs={"pose_provenance": provenance},
+                    check=lambda current: _refuse_posed(current, campaign, run, replace))
     return result
 
 
