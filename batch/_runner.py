@@ -36,7 +36,7 @@ from ._exceptions import BatchError, CampaignInterrupted
 from ._executors import DaskExecutor, LocalExecutor
 from ._manifest import STEPS, Manifest, RunSpec
 from ._state import StepState, sha256_json
-from ._steps import MeasureTask, TargetIds, measure_run, measurement_summary
+from ._steps import MeasureTask, TargetIds, measure_run
 
 CAMPAIGN_FILE = "campaign.h5"
 MODEL_FILE = "model.pt"
@@ -579,7 +579,7 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
         if ctx.planned("pose"):
             _blocked(ctx, "pose", ("ingest",))
         return
-    from metro import metrology, workflows
+    from metro import metrology
 
     manifest = ctx.manifest
     do_pose = ctx.planned("pose")
@@ -607,23 +607,21 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
         else:
             tasks.append((run, ingest_digest, pose_digest))
     failed = 0
+    # Each worker writes its own run into the campaign (its run files at the same time as the
+    # other workers', only the index update under the lock) and returns the run's summary:
+    # the data never travels back to this process. Step records follow each stored run.
     task_objects = [MeasureTask(run=run, target_ids=target_ids, layout=manifest.layout,
                                 robot=manifest.robot,
                                 instrument=manifest.instrument, pose=manifest.plan.pose,
-                                do_pose=do_pose) for run, _, _ in tasks]
-    # Results are written in batches: one atomic copy of the campaign per batch instead of
-    # one per run (the copy grows with the file), flushed at least every few seconds so an
-    # interrupted campaign keeps its progress. Step records follow the write.
-    pending: list[tuple[Any, str, str | None]] = []  # (workflows.RunMeasurement, digests)
-    last_flush = time.monotonic()
+                                do_pose=do_pose, campaign=campaign.path) for run, _, _ in tasks]
+    pending: list[tuple[Any, str, str | None]] = []  # (StoredRun, digests)
 
     def flush() -> None:
         if not pending:
             return
-        workflows.store_measurements(campaign.path, [m for m, _, _ in pending])
         for m, ingest_digest, pose_digest in pending:
             stored.add(m.run)
-            summary = measurement_summary(m)
+            summary = m.summary
             ctx.run_info[m.run] = summary
             ctx.state.record("ingest", m.run, ingest_digest, summary=summary)
             if pose_digest:
@@ -646,9 +644,7 @@ def _step_measure(ctx: _Context, executor: LocalExecutor | DaskExecutor) -> None
                                  reason=f"{step}: {reason}")
             else:
                 pending.append((result, ingest_digest, pose_digest))
-                if len(pending) >= _WRITE_BATCH or time.monotonic() - last_flush > _WRITE_INTERVAL_S:
-                    flush()
-                    last_flush = time.monotonic()
+                flush()  # the worker stored the run: its step records follow at once
             bar.update(1)
         flush()
     computed = len(tasks) - failed
@@ -728,8 +724,6 @@ def _drop_run(campaign: Any, name: str, stored: set[str]) -> None:
         stored.discard(name)
 
 
-_WRITE_BATCH = 8
-_WRITE_INTERVAL_S = 3.0
 
 
 def _good_runs(ctx: _Context, role: str) -> list[RunSpec]:

@@ -73,6 +73,10 @@ class MeasureTask:
     pose : PosePlan
     do_pose : bool
         Derive poses (and errors, when the run has commands) after ingest.
+    campaign : Path or None
+        The campaign the worker writes the run into itself (its run files in parallel with
+        the other workers', the index update under the lock); ``None``: the measurement is
+        returned to the caller instead.
     """
 
     run: RunSpec
@@ -82,6 +86,22 @@ class MeasureTask:
     instrument: InstrumentSpec
     pose: PosePlan
     do_pose: bool
+    campaign: Path | None = None
+
+
+@dataclass(frozen=True)
+class StoredRun:
+    """What a worker returns for a run it wrote into the campaign itself: the name and summary.
+
+    Attributes
+    ----------
+    run : str
+    summary : dict
+        :func:`measurement_summary` of the stored measurement.
+    """
+
+    run: str
+    summary: dict[str, Any]
 
 
 def measurement_summary(measurement: Any) -> dict[str, Any]:
@@ -158,6 +178,27 @@ def _first_line(exc: BaseException) -> str:
 
 
 def measure_run(task: MeasureTask) -> Any:
+    """Measure one run (:func:`measured_run`) and, with ``task.campaign``, store it from this worker.
+
+    Parameters
+    ----------
+    task : MeasureTask
+
+    Returns
+    -------
+    StoredRun or workflows.RunMeasurement
+        The stored run's summary (the data stays in the worker), or the measurement.
+    """
+    measured = measured_run(task)
+    if task.campaign is None:
+        return measured
+    from metro import workflows
+
+    workflows.store_measurements(task.campaign, [measured])  # the typed run, written by this process
+    return StoredRun(run=measured.run, summary=measurement_summary(measured))
+
+
+def measured_run(task: MeasureTask) -> Any:
     """Ingest one run's export files and, when asked, derive its poses and pose errors.
 
     Pure: reads the run's files, writes nothing. The workflow layer does the work

@@ -12,8 +12,10 @@ a killed process holds no lock, so it never blocks the next command; the pid and
 it names only tell a waiting writer who holds the lock. Readers take no lock: they open
 either the old or the new index, never a half-written one.
 
-A second writer waits, telling :func:`set_wait_policy`'s ``on_wait`` callback once
-(default: a :class:`CampaignBusyWarning`), or with ``wait=False`` fails at once with
+A second writer waits; when the wait passes :data:`QUIET_WAIT_S` (longer than any
+index commit: another process holds the lock for a whole operation, such as
+``metro campaign pack``), it tells :func:`set_wait_policy`'s ``on_wait`` callback once
+(default: a :class:`CampaignBusyWarning`). With ``wait=False`` it fails at once with
 :class:`CampaignBusyError`.
 """
 
@@ -64,6 +66,26 @@ def lock_file(campaign: str | os.PathLike[str]) -> Path:
     return real.with_name(f".{real.name}.lock")
 
 
+#: a commit holds the lock for milliseconds: a writer waits this long before it says it waits
+QUIET_WAIT_S = 2.0
+
+
+def _acquired_soon(handle, wait: bool) -> bool:
+    """Take the lock at once, or (when waiting is allowed) within :data:`QUIET_WAIT_S`."""
+    import fcntl
+    import time
+
+    deadline = time.monotonic() + (QUIET_WAIT_S if wait else 0.0)
+    while True:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
+
+
 def _holder(handle) -> str:
     with contextlib.suppress(OSError, ValueError):
         handle.seek(0)
@@ -106,9 +128,7 @@ def campaign_write_lock(campaign: str | os.PathLike[str], wait: bool | None = No
         return
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+        if not _acquired_soon(handle, _policy["wait"] if wait is None else wait):
             who = _holder(handle)
             if not (_policy["wait"] if wait is None else wait):
                 raise CampaignBusyError(f"{campaign}: another metro process{who} is writing this "

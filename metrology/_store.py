@@ -299,6 +299,7 @@ class Staging:
                 handle.attrs["schema_version"] = 2
                 handle.attrs["object"] = campaign_path
                 handle.attrs["creator"] = f"metro {software_version()}"
+                handle.attrs["written_by"] = f"{_HOST}:{os.getpid()}"  # host and process of the writer
                 fill(handle.require_group(campaign_path))
             fsync_path(temporary)
             staged = StagedFile(temporary, final, f"{self.folder.name}/{relative}", campaign_path,
