@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from metro.core import POSE_UNIT_ATTR as POSE_UNIT
-from metro.core import utc_timestamp
+from metro.core import interrupts_deferred, utc_timestamp
 
 from ._campaign_parts import (
     COVARIANCE_UNIT,
@@ -317,16 +317,19 @@ class Campaign:
                     check(self)
                 before = set(model.files)
                 change(model)
-                if stage is not None:
-                    stage.publish()
-                    for staged in stage.files:
-                        model.links[staged.campaign_path] = staged.relative
-                        model.files[staged.relative] = staged.record
-                model.refresh()
                 folders = stage.folders() if stage is not None else set()
-                write_index(self.path, model)
-                if stage is not None:
-                    stage.files.clear()  # committed: the index names them, a later failure keeps them
+                # Ctrl-C waits for the end of the commit: once the new index is in place the
+                # staged files it names are the campaign's, never removed as a failed write's
+                with interrupts_deferred():
+                    if stage is not None:
+                        stage.publish()
+                        for staged in stage.files:
+                            model.links[staged.campaign_path] = staged.relative
+                            model.files[staged.relative] = staged.record
+                    model.refresh()
+                    write_index(self.path, model)
+                    if stage is not None:
+                        stage.files.clear()
                 self._cache = (_stat_key(os.stat(self._index)), model)
                 for relative in before - set(model.files):  # replaced or deleted: no index names them
                     with contextlib.suppress(FileNotFoundError):

@@ -105,7 +105,8 @@ def test_single_file_campaign_is_read_refused_for_writes_and_upgraded(posed, tmp
     before = _exports(old, tmp_path / "before")
     assert invoke("info", old).startswith(f"{old}: metro-campaign v1")
     refused = invoke("annotate", old, "--operator", "Someone", code=1)
-    assert "single-file campaign (schema_version 1)" in refused and "metro campaign upgrade" in refused
+    assert "single-file campaign (schema_version 1)" in refused
+    assert "metro campaign upgrade" in refused
     output = invoke("campaign", "upgrade", old)
     assert "compared with the original: equal" in output
     assert metrology.Campaign(old).schema_version == 2
@@ -180,7 +181,9 @@ def test_eight_runs_from_four_processes_at_once_are_all_stored(tmp_path):
         assert store.run_parts(name) == ["targets", "commands"]
         np.testing.assert_array_equal(store.read_run(name).targets.data["x_mm"], reference["x_mm"])
     result = metrology.check_campaign(campaign)
-    assert result.ok and result.files == 18 and result.leftovers == ()
+    assert result.ok
+    assert result.files == 18
+    assert result.leftovers == ()
 
 
 def test_a_command_opens_the_campaign_once(tmp_path, monkeypatch):
@@ -233,7 +236,8 @@ def test_dask_workers_write_the_demo_campaigns_runs(tmp_path):
         result = batch.run_campaign(manifest, tmp_path / "dask",
                                     executor=batch.DaskExecutor(scheduler=cluster.scheduler_address))
     assert result.ok, batch.format_summary(result)
-    assert len(workers) == 2 and os.getpid() not in workers
+    assert len(workers) == 2
+    assert os.getpid() not in workers
     store = metrology.Campaign(tmp_path / "dask" / "campaign.h5")
     model = store._model()
     writers = set()
@@ -241,5 +245,6 @@ def test_dask_workers_write_the_demo_campaigns_runs(tmp_path):
         if path.endswith("/targets"):
             with h5py.File(store.path.parent / relative, "r") as handle:
                 writers.add(int(str(handle.attrs["written_by"]).rpartition(":")[2]))
-    assert writers and writers <= workers  # every run's targets written by a worker, none by this process
+    assert writers
+    assert writers <= workers
     assert metrology.check_campaign(store.path).ok

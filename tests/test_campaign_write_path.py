@@ -1,9 +1,8 @@
-"""Campaign write path: the replaced file is released off the caller's thread, and nothing leaks."""
+"""Campaign write path (index layout): a replaced part's file is removed and closed, nothing leaks."""
 
 from __future__ import annotations
 
 import os
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -20,56 +19,53 @@ def _table(rng, n_frames=200):
     return TargetTable.from_arrays(np.arange(n_frames), np.arange(n_frames) * 0.01, ids, xyz)
 
 
-def _poses(n=20):
-    return PoseSeries(frame=np.arange(n), time_s=np.arange(n) * 0.01, poses=np.zeros((n, 6)),
+def _poses(n=20, value=0.0):
+    return PoseSeries(frame=np.arange(n), time_s=np.arange(n) * 0.01, poses=np.full((n, 6), value),
                       covariance=None, expanded_uncertainty=None, flags=np.zeros(n, int))
 
 
-def _open_inodes() -> set[int]:
-    inodes = set()
-    for entry in PROC_FD.iterdir():
-        try:
-            inodes.add(os.stat(entry).st_ino)
-        except OSError:  # the directory's own fd, or one closed meanwhile
-            continue
-    return inodes
+def _held() -> set[str]:
+    return {os.path.realpath(PROC_FD / name) for name in os.listdir(PROC_FD)}
 
 
-def _join_release_threads() -> None:
-    for thread in threading.enumerate():
-        if thread.name == "metro-release-replaced":
-            thread.join(10)
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.mark.skipif(not PROC_FD.is_dir(), reason="needs /proc/self/fd")
-def test_replaced_campaign_file_is_closed_after_the_write(tmp_path, rng):
+def test_a_replaced_part_is_removed_the_others_untouched_and_nothing_held_open(tmp_path, rng):
     campaign = Campaign.create(tmp_path / "c.h5")
-    campaign.write_run("r", targets=_table(rng))
-    replaced = campaign.path.stat().st_ino
-    campaign.write_run("r", poses=_poses())
-    assert campaign.path.stat().st_ino != replaced  # a new file was renamed into place
-    _join_release_threads()
-    assert replaced not in _open_inodes()
+    campaign.write_run("r", targets=_table(rng), poses=_poses())
+    folder = tmp_path / "c.h5.d" / "runs" / "r"
+    (targets_file,) = folder.glob("targets.*.h5")
+    (old_poses,) = folder.glob("poses.*.h5")
+    targets_bytes = targets_file.read_bytes()
+    index_inode = campaign.path.stat().st_ino
+    campaign.write_run("r", poses=_poses(value=1.0))
+    assert campaign.path.stat().st_ino != index_inode  # a new index was renamed into place
+    assert not old_poses.exists()  # the replaced part's file is gone ...
+    assert targets_file.read_bytes() == targets_bytes  # ... and the other part was not rewritten
+    (new_poses,) = folder.glob("poses.*.h5")
+    assert not {str(old_poses), str(new_poses), str(campaign.path)} & _held()
     run = campaign.read_run("r")
     assert run.targets is not None
-    assert run.poses is not None
+    np.testing.assert_array_equal(run.poses.poses, np.ones((20, 6)))
 
 
 @pytest.mark.skipif(not PROC_FD.is_dir(), reason="needs /proc/self/fd")
-def test_failed_write_keeps_the_file_and_closes_it(tmp_path, rng):
+def test_failed_write_keeps_the_campaign_and_closes_its_files(tmp_path, rng):
     campaign = Campaign.create(tmp_path / "c.h5")
     campaign.write_run("r", targets=_table(rng))
     before = campaign.path.read_bytes()
+    files = _files(tmp_path / "c.h5.d")
     inode = campaign.path.stat().st_ino
 
-    def boom(handle):
-        handle.create_group("half-written")
+    def boom():
         raise RuntimeError("interrupted")
 
     with pytest.raises(RuntimeError, match="interrupted"):
-        campaign.write(boom)
-    _join_release_threads()
+        campaign.write_run("r", poses=_poses(), provenance=boom)  # the poses' file staged, then the failure
     assert campaign.path.read_bytes() == before
     assert campaign.path.stat().st_ino == inode
-    held = {os.path.realpath(PROC_FD / name) for name in os.listdir(PROC_FD)}
-    assert str(campaign.path) not in held
+    assert _files(tmp_path / "c.h5.d") == files  # the staged file removed
+    assert not any(path.startswith(str(tmp_path)) for path in _held())

@@ -476,8 +476,7 @@ def test_stored_compensation_and_calibration_are_reported(simulated_campaign, tm
 
     campaign, _, _ = simulated_campaign
     copy = tmp_path / "with_results.h5"
-    shutil.copy(campaign, copy)
-    store = metrology.Campaign(copy)
+    store = metrology.Campaign(campaign).copy_to(copy)  # the index and its run files
     errors = store.read_run("circle20", parts=("errors",)).errors
     residual = 0.05 * errors.error                                   # what the model says remains
     pose_unit = "mm,mm,mm,deg,deg,deg"
