@@ -55,8 +55,8 @@ def campaign(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("cold")
     path = folder / "c.h5"
     _run(folder, "ingest", str(EXPORTS / "targets.c3d"), "-o", str(path), "--run", "r1",
-         "--commands", str(EXPORTS / "commands.csv"), "--layout", str(EXPORTS / "layout.toml"))
-    return path
+         "--commands", str(EXPORTS / "commands.csv"), "--layout", str(EXPORTS / "layout.toml"), "--pose")
+    return path  # posed: the export case needs no earlier case on the same worker
 
 
 def test_help_imports_no_numerical_library(tmp_path):
