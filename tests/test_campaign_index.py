@@ -248,3 +248,15 @@ def test_dask_workers_write_the_demo_campaigns_runs(tmp_path):
     assert writers
     assert writers <= workers
     assert metrology.check_campaign(store.path).ok
+
+
+def test_annotating_a_run_writes_the_index_only(posed, tmp_path):
+    mine = metrology.Campaign(posed).copy_to(tmp_path / "c.h5")
+    folder = tmp_path / "c.h5.d"
+    files = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    mine.update_run_attrs("r1", {"operator_note": "re-measured after warm-up"})
+    assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == files
+    attrs = metrology.Campaign(mine.path).read_run("r1", parts=()).attrs
+    assert attrs["operator_note"] == "re-measured after warm-up"
+    with pytest.raises(metrology.CampaignError, match="no run 'nope'"):
+        mine.update_run_attrs("nope", {"x": 1})
