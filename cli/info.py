@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 
@@ -26,7 +28,9 @@ def info(campaign: str, as_json: bool) -> None:
         return
     root = summary["root"]
     click.echo(f"{summary['file']}: {root.get('schema')} v{root.get('schema_version')}, "
-               f"created {root.get('created_utc')} by {root.get('creator')}, {summary['size_bytes']} bytes")
+               f"created {root.get('created_utc')} by {root.get('creator')}, {summary['size_bytes']} bytes"
+               + (f" (index and {summary['run_files']} run file(s) in {Path(summary['file']).name}.d/)"
+                  if summary.get("run_files") else ""))
     for key, value in sorted(summary["metadata"].items()):
         click.echo(f"  {key}: {_readable(value)}")
     click.echo(f"{len(summary['runs'])} run(s)")

@@ -513,7 +513,7 @@ class Campaign:
         Returns
         -------
         dict
-            ``file``, ``size_bytes`` (index and run files), ``root``, ``metadata`` (stored TOML texts replaced
+            ``file``, ``size_bytes`` (index and run files), ``run_files``, ``root``, ``metadata`` (stored TOML texts replaced
             by a note), ``runs`` (name -> parts, counts, key attributes) and ``groups``
             (other top-level groups such as ``/models``).
         """
@@ -564,8 +564,8 @@ class Campaign:
                 runs[name] = entry
             model = self._model()
             size = self.path.stat().st_size + sum(r.size_bytes for r in model.files.values())
-            return {"file": str(self.path), "size_bytes": size, "root": _attrs(handle),
-                    "metadata": meta, "runs": runs, "groups": list(model.top)}
+            return {"file": str(self.path), "size_bytes": size, "run_files": len(model.files),
+                    "root": _attrs(handle), "metadata": meta, "runs": runs, "groups": list(model.top)}
 
     def copy_to(self, destination: str | Path) -> Campaign:
         """Copy the campaign - index and run files - to a new path (a plain file copy would lose the runs).
