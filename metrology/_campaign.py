@@ -513,9 +513,9 @@ class Campaign:
         Returns
         -------
         dict
-            ``file``, ``size_bytes`` (index and run files), ``run_files``, ``root``, ``metadata`` (stored TOML texts replaced
-            by a note), ``runs`` (name -> parts, counts, key attributes) and ``groups``
-            (other top-level groups such as ``/models``).
+            ``file``, ``size_bytes`` (index and run files), ``run_files``, ``root``,
+            ``metadata`` (stored TOML texts replaced by a note), ``runs`` (name -> parts,
+            counts, key attributes) and ``groups`` (other top-level groups such as ``/models``).
         """
         with self._open() as handle:
             meta = _attrs(handle["metadata"]) if "metadata" in handle else {}

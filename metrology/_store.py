@@ -20,7 +20,6 @@ only when its process is gone). Design and measurements: docs/hdf5-layout.md.
 from __future__ import annotations
 
 import contextlib
-import copy
 import os
 import secrets
 import socket
@@ -92,8 +91,12 @@ class IndexModel:
     top: list[str] = field(default_factory=list)
 
     def copy(self) -> IndexModel:
-        """Return a deep copy (a commit changes the copy)."""
-        return copy.deepcopy(self)
+        """Return a copy a commit may change (attribute values are immutable: one level deep)."""
+        return IndexModel(self.version, dict(self.root), dict(self.metadata),
+                          {name: dict(attrs) for name, attrs in self.runs.items()},
+                          {name: list(parts) for name, parts in self.parts.items()},
+                          {path: dict(attrs) for path, attrs in self.groups.items()}, dict(self.links),
+                          dict(self.files), list(self.top))
 
     def drop(self, path: str) -> None:
         """Forget the object at ``path`` and everything below it."""
@@ -140,27 +143,37 @@ def read_model(handle: h5py.File, version: int) -> IndexModel:
         top = sorted(k for k in handle if k not in ("metadata", "runs"))
         return IndexModel(1, root, metadata, runs, parts, top=top)
     model = IndexModel(version, root, metadata, runs, {})
-
-    def walk(group: h5py.Group, path: str) -> None:
-        for key in group:
-            child = f"{path}/{key}"
-            link = group.get(key, getlink=True)
-            if isinstance(link, h5py.ExternalLink):
-                model.links[child] = link.filename
-            elif child not in ("/metadata", f"/{INDEX_GROUP}"):
-                sub = group[key]
-                if isinstance(sub, h5py.Group):
-                    if sub.attrs and path != "/runs":
-                        model.groups[child] = dict(sub.attrs)
-                    walk(sub, child)
-
-    walk(handle, "")
-    if INDEX_GROUP in handle:
-        table = handle[INDEX_GROUP]
+    table = handle.get(INDEX_GROUP)
+    if table is not None:
         files = [f.decode("utf-8") for f in table["file"][...]]
         hashes = [h.decode("ascii") for h in table["sha256"][...]]
         sizes = table["size_bytes"][...]
         model.files = {f: FileRecord(h, int(s)) for f, h, s in zip(files, hashes, sizes, strict=True)}
+        # each file holds one object: the links, read from the table in one go (no walk over
+        # every run's links, which costs a few ms per run in h5py)
+        objects = [o.decode("utf-8") for o in table["object"][...]]
+        model.links = dict(zip(objects, files, strict=True))
+
+    def walk(group: h5py.Group, path: str) -> None:  # the groups of later steps (few): their attributes
+        for key in group:
+            child = f"{path}/{key}"
+            if isinstance(group.get(key, getlink=True), h5py.ExternalLink):
+                continue
+            sub = group[key]
+            if isinstance(sub, h5py.Group):
+                if sub.attrs:
+                    model.groups[child] = dict(sub.attrs)
+                walk(sub, child)
+
+    for key in handle:
+        if key not in ("metadata", "runs", INDEX_GROUP):
+            if isinstance(handle.get(key, getlink=True), h5py.ExternalLink):
+                continue
+            top = handle[key]
+            if isinstance(top, h5py.Group):
+                if top.attrs:
+                    model.groups[f"/{key}"] = dict(top.attrs)
+                walk(top, f"/{key}")
     model.refresh()
     return model
 
@@ -177,26 +190,39 @@ def write_index(path: Path, model: IndexModel) -> None:
         meta = handle.create_group("metadata")
         for key, value in model.metadata.items():
             meta.attrs[key] = value
-        runs = handle.create_group("runs")
+        made: dict[str, h5py.Group] = {"": handle, "/metadata": meta}
+
+        def group_at(group_path: str) -> h5py.Group:  # created once, then looked up here (not in h5py)
+            if group_path not in made:
+                parent, _, leaf = group_path.rpartition("/")
+                made[group_path] = group_at(parent).create_group(leaf)
+            return made[group_path]
+
         for name in sorted(model.runs):
-            group = runs.create_group(name)
+            group = group_at(f"/runs/{name}")
             for key, value in model.runs[name].items():
                 group.attrs[key] = value
+        group_at("/runs")
         for group_path in sorted(model.groups):
-            group = handle.require_group(group_path)
+            group = group_at(group_path)
             for key, value in model.groups[group_path].items():
                 group.attrs[key] = value
         for link_path in sorted(model.links):
             parent, _, leaf = link_path.rpartition("/")
-            handle.require_group(parent or "/")[leaf] = h5py.ExternalLink(model.links[link_path], link_path)
+            group_at(parent)[leaf] = h5py.ExternalLink(model.links[link_path], link_path)
         table = handle.create_group(INDEX_GROUP)
         names = sorted(model.files)
-        encoded = [n.encode("utf-8") for n in names]
-        width = max((len(e) for e in encoded), default=1)
-        _put(table, "file", np.array(encoded, dtype=f"S{width}"), "1", "none")
+        held = {file: path for path, file in model.links.items()}
+        _put(table, "file", _utf8(names), "1", "none")
+        _put(table, "object", _utf8([held[n] for n in names]), "1", "none")
         _put(table, "sha256", np.array([model.files[n].sha256 for n in names], dtype="S64"), "1", "none")
         sizes = np.array([model.files[n].size_bytes for n in names], dtype=np.int64)
         _put(table, "size_bytes", sizes, "byte", "none")
+
+
+def _utf8(texts: list[str]) -> np.ndarray:
+    encoded = [t.encode("utf-8") for t in texts]
+    return np.array(encoded, dtype=f"S{max((len(e) for e in encoded), default=1)}")
 
 
 def new_index_model(metadata: dict[str, Any]) -> IndexModel:
