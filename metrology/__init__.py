@@ -36,7 +36,7 @@ from ._commands import (
 from ._exceptions import CampaignError, GeometryError, IngestError, MetrologyError, TruncatedFileError
 from ._frames import poses_from_targets
 from ._instrument_poses import INSTRUMENT_FLAG_REASONS, InstrumentPoses, pose_series_from_bodies, select_body
-from ._lock import CampaignBusyError, CampaignBusyWarning, campaign_write_lock, set_wait_policy
+from ._lock import QUIET_WAIT_S, CampaignBusyError, CampaignBusyWarning, campaign_write_lock, set_wait_policy
 from ._pose import FLAG_REASONS, INVALID_FLAGS, SUSPECT_FLAGS, PoseOptions, PoseSeries, derive_poses
 from ._refinement import REFINEMENT_GROUP, RefinementStep, refinement_history
 from ._registration import MIN_REGISTRATION_FRAMES, Registration, register_to_robot
@@ -132,6 +132,7 @@ __all__ = [
     "RefinementStep",
     "RunData",
     "RunWrite",
+    "QUIET_WAIT_S",
     "CheckResult",
     "UpgradeResult",
     "check_campaign",

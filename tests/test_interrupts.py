@@ -79,7 +79,7 @@ def interrupt(args, folder: Path, when: str, campaign: Path | None = None, delay
     while proc.poll() is None and time.monotonic() < deadline:
         if when.startswith("open:") and _opened(proc.pid, when[5:]):
             break
-        if when == "tmp" and any(folder.glob(".*.tmp")):
+        if when == "tmp" and any(folder.rglob(".*.tmp")):  # the index's or a run file's (CAMPAIGN.d/)
             break
         if when == "committed" and campaign.exists() and campaign.stat().st_ino != inode:
             break
@@ -104,7 +104,7 @@ def check_unchanged_or_stored(rc, err, campaign, before, run):
     else:
         assert lines[0] == f"interrupted after run {run!r} was stored in {campaign.name}"
         assert run in metrology.Campaign(campaign).run_names()
-    assert not list(campaign.parent.glob(".*.tmp"))  # nothing half-written left behind
+    assert not list(campaign.parent.rglob(".*.tmp"))  # nothing half-written left behind (run files too)
     return lines[0]
 
 

@@ -141,6 +141,8 @@ def test_a_second_writer_waits_and_says_so(sim, campaign):
     with metrology.campaign_write_lock(campaign):
         proc = start("ingest", sim["points"], "-o", campaign, "--run", "r2", "--layout", sim["layout"])
         first = proc.stderr.readline()  # blocks until the waiting writer speaks
+        while first.startswith("ingest: "):  # a progress line of a slow read (a loaded machine)
+            first = proc.stderr.readline()
         assert first.strip() == (f"{campaign}: another metro process (pid {os.getpid()}) is writing this "
                                  f"campaign; waiting for it")
         time.sleep(0.3)
@@ -175,7 +177,7 @@ def test_the_lock_is_reentrant_in_one_thread_and_exclusive_between_threads(campa
         with metrology.campaign_write_lock(campaign), metrology.campaign_write_lock(campaign):
             thread = threading.Thread(target=other)
             thread.start()
-            time.sleep(0.3)
+            time.sleep(metrology.QUIET_WAIT_S + 0.5)  # a waiter says so after the quiet wait of a commit
             order.append("holder")
         thread.join(10)
     finally:
