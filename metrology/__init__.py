@@ -20,7 +20,10 @@ from ._campaign import (
     Campaign,
     GroupData,
     RunData,
+    RunWrite,
+    walk_campaign,
 )
+from ._campaign_tools import CheckResult, UpgradeResult, check_campaign, pack_campaign, upgrade_campaign
 from ._circle import Circle3D, CircleFits, circle_sensitivity, fit_circles, residual_gate
 from ._commands import (
     AlignmentWarning,
@@ -33,7 +36,7 @@ from ._commands import (
 from ._exceptions import CampaignError, GeometryError, IngestError, MetrologyError, TruncatedFileError
 from ._frames import poses_from_targets
 from ._instrument_poses import INSTRUMENT_FLAG_REASONS, InstrumentPoses, pose_series_from_bodies, select_body
-from ._lock import CampaignBusyError, CampaignBusyWarning, campaign_write_lock, set_wait_policy
+from ._lock import QUIET_WAIT_S, CampaignBusyError, CampaignBusyWarning, campaign_write_lock, set_wait_policy
 from ._pose import (
     FLAG_BASE_DEGENERATE,
     FLAG_BASE_GATE,
@@ -161,6 +164,14 @@ __all__ = [
     "PoseSeries",
     "RefinementStep",
     "RunData",
+    "RunWrite",
+    "QUIET_WAIT_S",
+    "CheckResult",
+    "UpgradeResult",
+    "check_campaign",
+    "pack_campaign",
+    "upgrade_campaign",
+    "walk_campaign",
     "campaign_write_lock",
     "circle_sensitivity",
     "commanded_at",

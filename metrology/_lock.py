@@ -1,16 +1,21 @@
 """The campaign write lock: an OS file lock on a sidecar file beside the campaign.
 
-Every campaign write (:meth:`metrology.Campaign.write` and :meth:`Campaign.create`)
-holds this lock across read, modify and rename, so two processes writing one
-campaign take turns instead of one silently dropping the other's run. The lock is
+Every commit of a campaign (the index update of :class:`metrology.Campaign`: the run
+files are written before, without it) holds this lock across read, modify and rename,
+so two processes writing one campaign take turns instead of one silently dropping the
+other's run. The lock is
 an ``fcntl.flock`` on ``.<campaign name>.lock`` in the campaign's folder (a sidecar,
 because the campaign itself is replaced by a rename; the sidecar is never removed,
 which would let two writers lock two different files). The kernel releases the lock
-when its holder exits, however it exits. Readers take no lock: they open either the
-old or the new file, never a half-written one.
+when its holder exits, however it exits (kill -9 included): a lock file left behind by
+a killed process holds no lock, so it never blocks the next command; the pid and host
+it names only tell a waiting writer who holds the lock. Readers take no lock: they open
+either the old or the new index, never a half-written one.
 
-A second writer waits, telling :func:`set_wait_policy`'s ``on_wait`` callback once
-(default: a :class:`CampaignBusyWarning`), or with ``wait=False`` fails at once with
+A second writer waits; when the wait passes :data:`QUIET_WAIT_S` (longer than any
+index commit: another process holds the lock for a whole operation, such as
+``metro campaign pack``), it tells :func:`set_wait_policy`'s ``on_wait`` callback once
+(default: a :class:`CampaignBusyWarning`). With ``wait=False`` it fails at once with
 :class:`CampaignBusyError`.
 """
 
@@ -19,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import socket
 import threading
 import warnings
 from collections.abc import Callable, Iterator
@@ -61,23 +67,45 @@ def lock_file(campaign: str | os.PathLike[str]) -> Path:
     return real.with_name(f".{real.name}.lock")
 
 
+#: a commit holds the lock for milliseconds: a writer waits this long before it says it waits
+QUIET_WAIT_S = 2.0
+
+
+def _acquired_soon(handle, wait: bool) -> bool:
+    """Take the lock at once, or (when waiting is allowed) within :data:`QUIET_WAIT_S`."""
+    import fcntl
+    import time
+
+    deadline = time.monotonic() + (QUIET_WAIT_S if wait else 0.0)
+    while True:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
+
+
 def _holder(handle) -> str:
     with contextlib.suppress(OSError, ValueError):
         handle.seek(0)
-        text = handle.read().strip()
-        if text.isdigit():
-            return f" (pid {text})"
+        pid, _, host = handle.read().strip().partition("@")
+        if pid.isdigit():
+            return f" (pid {pid}{f' on {host}' if host and host != socket.gethostname() else ''})"
     return ""
 
 
 @contextlib.contextmanager
-def campaign_write_lock(campaign: str | os.PathLike[str]) -> Iterator[None]:
+def campaign_write_lock(campaign: str | os.PathLike[str], wait: bool | None = None) -> Iterator[None]:
     """Hold the write lock of ``campaign`` for the body (re-entrant in one thread).
 
     Parameters
     ----------
     campaign : path-like
         The campaign file (it need not exist yet).
+    wait : bool, optional
+        Wait for another holder (default: the policy of :func:`set_wait_policy`).
 
     Raises
     ------
@@ -99,11 +127,9 @@ def campaign_write_lock(campaign: str | os.PathLike[str]) -> Iterator[None]:
         return
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+        if not _acquired_soon(handle, _policy["wait"] if wait is None else wait):
             who = _holder(handle)
-            if not _policy["wait"]:
+            if not (_policy["wait"] if wait is None else wait):
                 raise CampaignBusyError(f"{campaign}: another metro process{who} is writing this "
                                         f"campaign; nothing was changed (try again when it is done)"
                                         ) from None
@@ -117,7 +143,7 @@ def campaign_write_lock(campaign: str | os.PathLike[str]) -> Iterator[None]:
         with contextlib.suppress(OSError):
             handle.seek(0)
             handle.truncate()
-            handle.write(str(os.getpid()))
+            handle.write(f"{os.getpid()}@{socket.gethostname()}")
             handle.flush()
         with _guard:
             _held[key] = 1

@@ -34,7 +34,7 @@ def invoke(*args):
 
 
 def env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    return {**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"}
 
 
 def start(*args) -> subprocess.Popen:
@@ -141,6 +141,8 @@ def test_a_second_writer_waits_and_says_so(sim, campaign):
     with metrology.campaign_write_lock(campaign):
         proc = start("ingest", sim["points"], "-o", campaign, "--run", "r2", "--layout", sim["layout"])
         first = proc.stderr.readline()  # blocks until the waiting writer speaks
+        while first.startswith("ingest: "):  # a progress line of a slow read (a loaded machine)
+            first = proc.stderr.readline()
         assert first.strip() == (f"{campaign}: another metro process (pid {os.getpid()}) is writing this "
                                  f"campaign; waiting for it")
         time.sleep(0.3)
@@ -175,7 +177,7 @@ def test_the_lock_is_reentrant_in_one_thread_and_exclusive_between_threads(campa
         with metrology.campaign_write_lock(campaign), metrology.campaign_write_lock(campaign):
             thread = threading.Thread(target=other)
             thread.start()
-            time.sleep(0.3)
+            time.sleep(metrology.QUIET_WAIT_S + 0.5)  # a waiter says so after the quiet wait of a commit
             order.append("holder")
         thread.join(10)
     finally:
@@ -212,6 +214,7 @@ def test_symlinked_campaign_is_written_through(sim, campaign, tmp_path):
     assert link.resolve() == campaign.resolve()
     assert metrology.Campaign(campaign).run_names() == ["r1", "r2"]
     assert sorted(p.name for p in link.parent.iterdir()) == ["link.h5"]  # nothing beside the link
+    assert (campaign.parent / f"{campaign.name}.d").is_dir()  # the run files beside the real index
 
 
 def test_other_outputs_are_written_through_links_too(tmp_path):
