@@ -165,7 +165,8 @@ def test_eight_runs_from_four_processes_at_once_are_all_stored(tmp_path):
         from metro import workflows
         campaign, points, commands, layout, robot, *runs = sys.argv[1:]
         for run in runs:
-            workflows.ingest_run(campaign, points, run, commands=commands, layout=layout, robot=robot)
+            workflows.ingest_run(campaign, points, run,
+                                 files=workflows.RunFiles(commands=commands, layout=layout, robot=robot))
         """)
     inputs = [str(p) for p in (campaign, EXPORTS / "targets_points.csv", EXPORTS / "commands.csv",
                                EXPORTS / "layout.toml", ROBOT)]
