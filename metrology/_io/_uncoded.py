@@ -277,26 +277,28 @@ def _speculate(epochs: np.ndarray, pose: np.ndarray, previous: np.ndarray | None
     guess = np.empty((width, 4, 4))
     _extrapolate(guess, 0, pose, previous)
     all_rows = np.full((width, len(nominal)), -1, dtype=np.int64)
+    memo = _BlockMemo.empty(width, len(nominal))
     done = 0  # leading epochs already final: each pass redoes only the rest
     for _ in range(_PASSES):
         behind = [previous, pose] if done == 0 else [guess[done - 2] if done > 1 else pose, guess[done - 1]]
         if behind[0] is None:  # the first epoch of a segment: no previous pose, the prior is the pose
             chain = np.concatenate([[pose], guess[:-1]])
-            priors = np.concatenate([[pose], chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]])
+            priors = np.concatenate([[pose], _constant_velocity(chain)])
         else:
             chain = np.concatenate([behind, guess[done:-1]])
-            priors = chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]
+            priors = _constant_velocity(chain)
         tail = epochs[done:]
-        rows, regular, guide = _match_block(tail, priors, nominal, ctx)
+        rows, regular, guide = memo.match(done, tail, priors, nominal, ctx)
         # where the rule gives nothing to fit, the matches within the motion bound guide the next pass
         # if they are rigid (fit RMS within the tolerance); else the epoch keeps its guess (no compounding)
         previous_guess = guess[done:]
-        poses = _fit_block(nominal, ctx.xyz, rows, regular, previous_guess)
+        poses = previous_guess.copy()
+        members = np.flatnonzero(regular)
+        poses[members] = memo.fit(done + members, rows[members], nominal, ctx.xyz)[0]
         fitted = regular.copy()
         guided = np.flatnonzero(~regular & ((guide >= 0).sum(axis=1) >= 3))
         if guided.size:
-            fits = _fit_block(nominal, ctx.xyz, guide[guided], np.ones(guided.size, dtype=bool),
-                              previous_guess[guided], rms=True)
+            fits = memo.fit(done + guided, guide[guided], nominal, ctx.xyz)
             rigid = fits[1] < ctx.tolerance_mm
             poses[guided[rigid]] = fits[0][rigid]
             fitted[guided[rigid]] = True
@@ -344,12 +346,88 @@ def _speculate(epochs: np.ndarray, pose: np.ndarray, previous: np.ndarray | None
     return all_rows, guess, kept, None
 
 
+@dataclass
+class _FitMemo:
+    """Rigid fits of a block's epochs by the rows they were fitted to (-2: none yet)."""
+
+    rows: np.ndarray  # (W, m) int
+    poses: np.ndarray  # (W, 4, 4)
+    rms_mm: np.ndarray  # (W,)
+
+
+@dataclass
+class _BlockMemo:
+    """What the passes over one block have computed, by the inputs it depends on.
+
+    The bulk rule is a function of an epoch's prior, a fit one of its matched rows: a pass
+    recomputes them only where those changed, so an epoch whose prior is the one of the
+    last pass costs a comparison (most epochs after the first pass).
+    """
+
+    priors: np.ndarray  # (W, 4, 4), NaN: never matched
+    rows: np.ndarray  # (W, m) bulk-rule matches, regular, guide (:func:`_match_block`)
+    regular: np.ndarray
+    guide: np.ndarray
+    fits: _FitMemo  # the last fit of each epoch (of its matches, or of its guide where irregular)
+
+    @classmethod
+    def empty(cls, width: int, m: int) -> _BlockMemo:
+        fits = _FitMemo(np.full((width, m), -2, dtype=np.int64), np.empty((width, 4, 4)), np.empty(width))
+        return cls(np.full((width, 4, 4), np.nan), np.empty((width, m), dtype=np.int64),
+                   np.empty(width, dtype=bool), np.empty((width, m), dtype=np.int64), fits)
+
+    def match(self, start: int, epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray,
+              ctx: _EpochContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`_match_block` of block positions ``start:``; copies (the caller edits rows)."""
+        at = slice(start, start + len(epochs))
+        fresh = np.flatnonzero((self.priors[at] != priors).any(axis=(1, 2)))
+        if fresh.size:
+            where = start + fresh
+            self.rows[where], self.regular[where], self.guide[where] = _match_block(
+                epochs[fresh], priors[fresh], nominal, ctx)
+            self.priors[where] = priors[fresh]
+        return self.rows[at].copy(), self.regular[at].copy(), self.guide[at].copy()
+
+    def fit(self, where: np.ndarray, rows: np.ndarray, nominal: np.ndarray, xyz: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+        """Kabsch poses (k, 4, 4) and RMS (k,) of block positions ``where`` matched to ``rows``."""
+        memo = self.fits
+        fresh = np.flatnonzero((memo.rows[where] != rows).any(axis=1))
+        if fresh.size:
+            at = where[fresh]
+            memo.poses[at], memo.rms_mm[at] = _fit_block(nominal, xyz, rows[fresh],
+                                                         np.ones(fresh.size, dtype=bool),
+                                                         memo.poses[at], rms=True)
+            memo.rows[at] = rows[fresh]
+        return memo.poses[where], memo.rms_mm[where]
+
+
+def _constant_velocity(chain: np.ndarray) -> np.ndarray:
+    """Priors of epochs 2.. from the poses (W, 4, 4) of the epochs before: ``T_k T_(k-1)^-1 T_k``, (W-1, 4, 4)."""
+    return chain[1:] @ _rigid_inverse(chain[:-1]) @ chain[1:]
+
+
+def _rigid_inverse(transforms: np.ndarray) -> np.ndarray:
+    """Inverses of rigid transforms (..., 4, 4) in closed form: ``(R^T, -R^T t)``."""
+    out = np.zeros_like(transforms)
+    rotation_t = np.swapaxes(transforms[..., :3, :3], -1, -2)
+    out[..., :3, :3] = rotation_t
+    out[..., :3, 3] = -(rotation_t @ transforms[..., :3, 3, None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _moved(poses: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """Nominal positions (m, 3) moved by each pose (W, 4, 4), (W, m, 3)."""
+    return nominal @ np.swapaxes(poses[:, :3, :3], 1, 2) + poses[:, None, :3, 3]
+
+
 def _extrapolate(guess: np.ndarray, start: int, pose: np.ndarray, previous: np.ndarray | None) -> None:
     """Fill ``guess[start:]`` with the constant-velocity continuation of ``previous -> pose``."""
     count = len(guess) - start
     if count <= 0:
         return
-    velocity = np.eye(4) if previous is None else pose @ np.linalg.inv(previous)
+    velocity = np.eye(4) if previous is None else pose @ _rigid_inverse(previous)
     powers = np.empty((count, 4, 4))  # velocity^1 .. velocity^count, by doubling
     powers[0] = velocity
     done = 1
@@ -379,7 +457,7 @@ def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ct
     index, tolerance = ctx.index, ctx.tolerance_mm
     wide = max(ctx.step_mm, tolerance)
     flat_epochs = np.repeat(epochs, m)
-    predicted = np.einsum("wij,mj->wmi", priors[:, :3, :3], nominal) + priors[:, None, :3, 3]
+    predicted = _moved(priors, nominal)
     found = index.nearest(flat_epochs, predicted.reshape(-1, 3), wide)
     rows, ambiguous = (a.reshape(width, m) for a in _gated(*found, tolerance))
     guide, guide_ambiguous = (a.reshape(width, m) for a in _gated(*found, wide))
@@ -391,7 +469,7 @@ def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ct
     if partial.size:
         registered = _fit_block(nominal, ctx.xyz, rows[partial], np.ones(partial.size, dtype=bool),
                                 priors[partial])
-        again = np.einsum("wij,mj->wmi", registered[:, :3, :3], nominal) + registered[:, None, :3, 3]
+        again = _moved(registered, nominal)
         rows_again, ambiguous_again = _gated(*index.nearest(np.repeat(epochs[partial], m),
                                                             again.reshape(-1, 3), tolerance), tolerance)
         rows_again = rows_again.reshape(-1, m)
