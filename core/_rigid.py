@@ -62,16 +62,29 @@ def kabsch(source_mm: ArrayLike, target_mm: ArrayLike) -> RigidFit:
     """
     source = np.asarray(source_mm, dtype=float)
     target = np.asarray(target_mm, dtype=float)
-    source_centre = source.mean(axis=-2, keepdims=True)  # -> (..., 1, 3)
-    target_centre = target.mean(axis=-2, keepdims=True)
+    count = source.shape[-2]
+    source_centre = source.sum(axis=-2, keepdims=True) / count  # -> (..., 1, 3)
+    target_centre = target.sum(axis=-2, keepdims=True) / count
     a = source - source_centre
     b = target - target_centre
-    covariance = np.einsum("...mi,...mj->...ij", a, b)  # -> (..., 3, 3)
+    covariance = np.swapaxes(a, -1, -2) @ b  # -> (..., 3, 3)
     u, _, vt = np.linalg.svd(covariance)
-    sign = np.sign(np.linalg.det(u @ vt))  # proper rotations only
-    u[..., :, 2] *= sign[..., None]
-    rotation = np.swapaxes(u @ vt, -1, -2)  # target = R source
-    residual = b - np.einsum("...ij,...mj->...mi", rotation, a)  # -> (..., m, 3)
-    rms = np.sqrt((residual ** 2).sum(axis=-1).mean(axis=-1))
-    translation = target_centre[..., 0, :] - np.einsum("...ij,...j->...i", rotation, source_centre[..., 0, :])
+    product = u @ vt
+    # proper rotations only: where det(U V^T) = -1, flip U's last column
+    improper = _det3(product) < 0
+    if np.any(improper):
+        u[improper, :, 2] *= -1.0
+        product[improper] = u[improper] @ vt[improper]
+    rotation = np.swapaxes(product, -1, -2)  # target = R source
+    residual = b - a @ product  # -> (..., m, 3): b - a R^T
+    rms = np.sqrt((residual ** 2).sum(axis=-1).sum(axis=-1) / count)
+    translation = target_centre[..., 0, :] - (source_centre @ product)[..., 0, :]
     return RigidFit(rotation=rotation, translation_mm=translation, rms_mm=rms)
+
+
+def _det3(matrices: np.ndarray) -> np.ndarray:
+    """Return the determinants of (..., 3, 3) matrices, in closed form (no LAPACK call per matrix)."""
+    m = matrices
+    return (m[..., 0, 0] * (m[..., 1, 1] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 1])
+            - m[..., 0, 1] * (m[..., 1, 0] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 0])
+            + m[..., 0, 2] * (m[..., 1, 0] * m[..., 2, 1] - m[..., 1, 1] * m[..., 2, 0]))

@@ -108,7 +108,7 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     names = list(groups)
     order = np.r_[np.arange(start, len(frames)), np.arange(start - 1, -1, -1)].astype(np.int64)
     context = _EpochContext(xyz, first_row, ends, frames, groups, names, tolerance_mm, step, where,
-                            _PointIndex(xyz, frame_index, max(tolerance_mm, step)))
+                            _PointIndex(xyz, first_row, ends))
     tracks = [_track_group(g, poses[name], order, len(frames) - start, context)
               for g, name in enumerate(names)]
     assigned = _combine(tracks, order, context)
@@ -136,47 +136,47 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
 
 
 class _PointIndex:
-    """Nearest-point queries within one epoch, for many epochs at once (one ``cKDTree``).
+    """Nearest points within one epoch, for many epochs at once (one distance array per block).
 
-    Each point gets its epoch index as a fourth coordinate, scaled so far apart that a
-    query bounded by a gate never reaches another epoch's points.
+    An epoch holds a few points (the layout's targets and any strays): every predicted
+    target is compared with every point of its epoch, the epochs side by side in slots
+    padded to the block's largest point count, as :func:`_nearest` does for one epoch.
     """
 
-    def __init__(self, xyz: np.ndarray, epoch_of_row: np.ndarray, largest_gate_mm: float) -> None:
-        from scipy.spatial import cKDTree
-
-        extent = float(np.ptp(xyz, axis=0).max()) if len(xyz) else 0.0
-        self.separation = 4.0 * (extent + largest_gate_mm) + 1.0
+    def __init__(self, xyz: np.ndarray, first_row: np.ndarray, ends: np.ndarray) -> None:
         self.xyz = xyz
-        self.epoch_of_row = epoch_of_row
-        self.tree = cKDTree(np.c_[xyz, epoch_of_row * self.separation])
+        self.first_row = first_row
+        self.counts = ends - first_row
 
-    def nearest(self, epochs: np.ndarray, predicted: np.ndarray, gate_mm: float
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Find the two nearest points of each query's epoch within the gate.
+    def nearest(self, epochs: np.ndarray, predicted: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Find the two nearest points of each epoch to its predicted targets.
 
         Parameters
         ----------
-        epochs : (Q,) int ; predicted : (Q, 3) ; gate_mm : float
+        epochs : (W,) int ; predicted : (W, m, 3)
 
         Returns
         -------
-        row : (Q,) int
-            Nearest point, -1 where none lies within the gate.
-        first_mm2, second_mm2 : (Q,)
-            Squared distances of the nearest and the second nearest point (inf where none),
-            computed as the epoch step computes them.
+        row : (W, m) int
+            Nearest point (any, when the epoch has one; see the distances).
+        first_mm2, second_mm2 : (W, m)
+            Squared distances of the nearest and the second nearest point (inf where none).
         """
-        query = np.c_[predicted, epochs * self.separation]
-        _, index = self.tree.query(query, k=2, distance_upper_bound=gate_mm * (1.0 + 1e-9))
-        n = self.tree.n
-        found = []
-        for column in (0, 1):
-            row = index[:, column]
-            has = row < n
-            safe = np.where(has, row, 0)
-            found.append(np.where(has, ((predicted - self.xyz[safe]) ** 2).sum(axis=1), np.inf))
-        return np.where(index[:, 0] < n, index[:, 0], -1), found[0], found[1]
+        counts = self.counts[epochs]
+        slots = np.arange(max(1, int(counts.max(initial=0))))
+        present = slots < counts[:, None]  # -> (W, P)
+        rows = np.where(present, self.first_row[epochs][:, None] + slots, 0)
+        points = self.xyz[rows]  # -> (W, P, 3)
+        dist2 = (predicted[:, :, None, 0] - points[:, None, :, 0]) ** 2  # -> (W, m, P)
+        dist2 += (predicted[:, :, None, 1] - points[:, None, :, 1]) ** 2
+        dist2 += (predicted[:, :, None, 2] - points[:, None, :, 2]) ** 2
+        dist2[~np.broadcast_to(present[:, None, :], dist2.shape)] = np.inf
+        nearest = np.argmin(dist2, axis=2)[..., None]  # -> (W, m, 1)
+        first = np.take_along_axis(dist2, nearest, axis=2)[..., 0]
+        np.put_along_axis(dist2, nearest, np.inf, axis=2)
+        second = dist2.min(axis=2)
+        return np.take_along_axis(np.broadcast_to(rows[:, None, :], dist2.shape), nearest, axis=2)[..., 0], \
+            first, second
 
 
 def _gated(row: np.ndarray, first_mm2: np.ndarray, second_mm2: np.ndarray, gate_mm: float
@@ -369,12 +369,15 @@ class _BlockMemo:
     regular: np.ndarray
     guide: np.ndarray
     fits: _FitMemo  # the last fit of each epoch (of its matches, or of its guide where irregular)
+    registrations: _FitMemo  # the bulk rule's fits of epochs with some targets unmatched
 
     @classmethod
     def empty(cls, width: int, m: int) -> _BlockMemo:
-        fits = _FitMemo(np.full((width, m), -2, dtype=np.int64), np.empty((width, 4, 4)), np.empty(width))
+        def fits() -> _FitMemo:
+            return _FitMemo(np.full((width, m), -2, dtype=np.int64), np.empty((width, 4, 4)), np.empty(width))
+
         return cls(np.full((width, 4, 4), np.nan), np.empty((width, m), dtype=np.int64),
-                   np.empty(width, dtype=bool), np.empty((width, m), dtype=np.int64), fits)
+                   np.empty(width, dtype=bool), np.empty((width, m), dtype=np.int64), fits(), fits())
 
     def match(self, start: int, epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray,
               ctx: _EpochContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -384,14 +387,15 @@ class _BlockMemo:
         if fresh.size:
             where = start + fresh
             self.rows[where], self.regular[where], self.guide[where] = _match_block(
-                epochs[fresh], priors[fresh], nominal, ctx)
+                epochs[fresh], priors[fresh], nominal, ctx,
+                lambda partial, rows: self.fit(where[partial], rows, nominal, ctx.xyz, self.registrations)[0])
             self.priors[where] = priors[fresh]
         return self.rows[at].copy(), self.regular[at].copy(), self.guide[at].copy()
 
-    def fit(self, where: np.ndarray, rows: np.ndarray, nominal: np.ndarray, xyz: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray]:
+    def fit(self, where: np.ndarray, rows: np.ndarray, nominal: np.ndarray, xyz: np.ndarray,
+            memo: _FitMemo | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Kabsch poses (k, 4, 4) and RMS (k,) of block positions ``where`` matched to ``rows``."""
-        memo = self.fits
+        memo = self.fits if memo is None else memo
         fresh = np.flatnonzero((memo.rows[where] != rows).any(axis=1))
         if fresh.size:
             at = where[fresh]
@@ -403,7 +407,7 @@ class _BlockMemo:
 
 
 def _constant_velocity(chain: np.ndarray) -> np.ndarray:
-    """Priors of epochs 2.. from the poses (W, 4, 4) of the epochs before: ``T_k T_(k-1)^-1 T_k``, (W-1, 4, 4)."""
+    """Priors ``T_k T_(k-1)^-1 T_k`` (W-1, 4, 4) from the poses (W, 4, 4) of the epochs before."""
     return chain[1:] @ _rigid_inverse(chain[:-1]) @ chain[1:]
 
 
@@ -438,8 +442,8 @@ def _extrapolate(guess: np.ndarray, start: int, pose: np.ndarray, previous: np.n
     guess[start:] = powers @ pose
 
 
-def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ctx: _EpochContext
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ctx: _EpochContext,
+                 register) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bulk epoch rule: each target's nearest point within the gate of its predicted position.
 
     Every target matched: done. Three or more matched: the group is registered by the
@@ -447,34 +451,32 @@ def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ct
     prior misses a target). Otherwise, or with a second point within a gate, the epoch
     is irregular (the full step decides).
 
+    ``register(partial, rows)``: Kabsch poses (k, 4, 4) of the epochs at positions ``partial``
+    matched to ``rows`` (k, m) (:meth:`_BlockMemo.fit`).
+
     Returns
     -------
     rows : (W, m) int ; regular : (W,) bool
     guide : (W, m) int
         Each target's nearest point within the motion bound (``step_mm``) where unique.
     """
-    width, m = len(epochs), len(nominal)
+    m = len(nominal)
     index, tolerance = ctx.index, ctx.tolerance_mm
     wide = max(ctx.step_mm, tolerance)
-    flat_epochs = np.repeat(epochs, m)
-    predicted = _moved(priors, nominal)
-    found = index.nearest(flat_epochs, predicted.reshape(-1, 3), wide)
-    rows, ambiguous = (a.reshape(width, m) for a in _gated(*found, tolerance))
-    guide, guide_ambiguous = (a.reshape(width, m) for a in _gated(*found, wide))
+    found = index.nearest(epochs, _moved(priors, nominal))
+    rows, ambiguous = _gated(*found, tolerance)
+    guide, guide_ambiguous = _gated(*found, wide)
     guide[guide_ambiguous] = -1
     ambiguous = ambiguous.any(axis=1)
     count = (rows >= 0).sum(axis=1)
     regular = ~ambiguous & (count == m)
     partial = np.flatnonzero(~ambiguous & (count >= 3) & (count < m))
     if partial.size:
-        registered = _fit_block(nominal, ctx.xyz, rows[partial], np.ones(partial.size, dtype=bool),
-                                priors[partial])
+        registered = register(partial, rows[partial])
         again = _moved(registered, nominal)
-        rows_again, ambiguous_again = _gated(*index.nearest(np.repeat(epochs[partial], m),
-                                                            again.reshape(-1, 3), tolerance), tolerance)
-        rows_again = rows_again.reshape(-1, m)
+        rows_again, ambiguous_again = _gated(*index.nearest(epochs[partial], again), tolerance)
         rows[partial] = rows_again
-        regular[partial] = ~ambiguous_again.reshape(-1, m).any(axis=1) & ((rows_again >= 0).sum(axis=1) >= 3)
+        regular[partial] = ~ambiguous_again.any(axis=1) & ((rows_again >= 0).sum(axis=1) >= 3)
     return rows, regular, guide
 
 
