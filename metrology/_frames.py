@@ -285,8 +285,8 @@ def poses_from_targets(base_points_mm: ArrayLike, platform_points_mm: ArrayLike,
 
 
 # --------------------------------------------------------------------------- fused first-order covariance
-def _ring_factors(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.ndarray, lever: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def _ring_factors(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.ndarray, lever: np.ndarray,
+                  p: np.ndarray, q: np.ndarray) -> None:
     """Factors ``P, Q`` of one ring's camera-frame covariance of ``(dc + phi x l, phi)``: ``K = P Q^T``.
 
     The circle's plane block moves with a target through ``n`` only, its in-plane block
@@ -306,10 +306,8 @@ def _ring_factors(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.
         Targets and per-coordinate standard uncertainties (NaN contributes 0).
     lever : numpy.ndarray, shape (3, C)
         ``l``: the platform kinematic origin relative to this ring's centre.
-
-    Returns
-    -------
-    P, Q : numpy.ndarray, shape (6, 2 n + 1, C)
+    p, q : numpy.ndarray, shape (6, 2 n + 1, C)
+        Written with ``P`` and ``Q`` (views into both rings' factors: no copy to join them).
     """
     gains = ring_gains(fit, points)
     gp, gr, radial = gains.plane, gains.in_plane, gains.radial  # -> (3, n, C) each
@@ -330,7 +328,6 @@ def _ring_factors(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.
     tilt = gp[1] * axis_v[:, None] - gp[2] * axis_u[:, None] + spin_plane * n_col  # phi per n_k -> (3, n, C)
     lever_col = lever[:, None]
     n_cross_l = cross0(normal, lever)  # -> (3, C)
-    p = np.empty((6, 2 * n_targets + 1) + normal.shape[1:])
     x, y, z = p[:, :n_targets], p[:, n_targets:-1], p[:, -1]
     x[:3] = gp[0] * n_col + cross0(tilt, lever_col)
     x[3:] = tilt
@@ -340,13 +337,23 @@ def _ring_factors(fit: RingFit, frame: RingFrame, points: np.ndarray, sigma: np.
     z[3:] = normal
     lead = var[:, 0] * e  # S_0 e -> (3, C)
     zeta, xi_n, xi_r = dot0(lead, e), dot0(lead, normal), dot0(lead, radial[:, 0])
-    q = np.empty_like(p)
-    q[:, :n_targets] = x * w_nn + y * w_nr
-    q[:, n_targets:-1] = x * w_nr + y * w_rr
+    np.multiply(x, w_nn, out=q[:, :n_targets])
+    q[:, :n_targets] += y * w_nr
+    np.multiply(x, w_nr, out=q[:, n_targets:-1])
+    q[:, n_targets:-1] += y * w_rr
     q[:, 0] -= z * xi_n
     q[:, n_targets] -= z * xi_r
     q[:, -1] = z * zeta - x[:, 0] * xi_n - y[:, 0] * xi_r
-    return p, q
+
+
+def _symmetric_product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``K = P Q^T`` (6, 6, C) of factors (6, J, C) with a symmetric product: the upper triangle, mirrored."""
+    k = np.empty((6, 6, p.shape[-1]))
+    for a in range(6):
+        for b in range(a, 6):
+            np.einsum("jc,jc->c", p[a], q[b], out=k[a, b])
+            k[b, a] = k[a, b]
+    return k
 
 
 def _euler_rate_turn(to_base: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
@@ -363,8 +370,8 @@ def _euler_rate_turn(to_base: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
     return turn
 
 
-def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, np.ndarray, np.ndarray]]
-                    ) -> np.ndarray:
+def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, np.ndarray, np.ndarray]],
+                    out: np.ndarray | None = None) -> np.ndarray:
     """First-order pose covariance ``sum_g J_g diag(sigma_g^2) J_g^T``, fused.
 
     Equal to :func:`pose_jacobians` of :func:`ring_frame_jacobian` fed to
@@ -379,6 +386,8 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
         From :func:`compose`.
     rings : list of (RingFit, RingFrame, points, sigma)
         Base ring then platform ring; points and sigma (3, n, C).
+    out : numpy.ndarray, shape (C, 6, 6), optional
+        Where to write the result (the caller's block of the run's covariances).
 
     Returns
     -------
@@ -387,11 +396,14 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
     """
     to_base = chain.base_to_result  # M -> (3, 3, C)
     turn = _euler_rate_turn(to_base, chain.angles_deg)
-    factors = [_ring_factors(fit, frame, points, sigma, lever) for (fit, frame, points, sigma), lever
-               in zip(rings, (chain.lever_base, chain.lever_platform), strict=True)]
-    p = np.concatenate([f[0] for f in factors], axis=1)
-    q = np.concatenate([f[1] for f in factors], axis=1)
-    k = np.einsum("ajc,bjc->abc", p, q)  # -> (6, 6, C), symmetric up to rounding
+    widths = [2 * points.shape[1] + 1 for _, _, points, _ in rings]
+    p = np.empty((6, sum(widths), to_base.shape[-1]))  # both rings' factors side by side
+    q = np.empty_like(p)
+    columns = (slice(0, widths[0]), slice(widths[0], None))
+    levers = (chain.lever_base, chain.lever_platform)
+    for (fit, frame, points, sigma), lever, at in zip(rings, levers, columns, strict=True):
+        _ring_factors(fit, frame, points, sigma, lever, p[:, at], q[:, at])
+    k = _symmetric_product(p, q)
     half = np.empty_like(k)  # B K
     half[:3] = _apply_each(to_base, k[:3])
     half[3:] = _apply_each(turn, k[3:])
@@ -400,5 +412,7 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
     cov[:3] = _apply_each(to_base, half[:3])
     cov[3:] = _apply_each(turn, half[3:])
     cov = cov.transpose(2, 0, 1)
-    return 0.5 * (cov + cov.transpose(0, 2, 1))
+    out = np.add(cov, cov.transpose(0, 2, 1), out=out)
+    out *= 0.5
+    return out
 

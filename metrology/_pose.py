@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     from metro.kinematics import StewartPlatform, TargetLayout
 
     from ._io import TargetTable
-    from ._uncertainty import InstrumentModel
+    from ._uncertainty import CovarianceParts, InstrumentModel
 
 # Flag bits of PoseSeries.flags; a frame with a bit of INVALID_FLAGS set has NaN poses.
 FLAG_BASE_TOO_FEW = 1 << 0
@@ -277,6 +277,46 @@ def derive_poses(
     """
     from ._uncertainty import InstrumentModel, expanded_uncertainty
 
+    base_ids, platform_ids = _check_request(table, base_ids, platform_ids, uncertainty, gate_k)
+    instrument = instrument or InstrumentModel()
+    method = _frame_method(frame_method, layout, base_ids, platform_ids)
+    nominal = None
+    if method == "rigid":
+        nominal = (layout.positions_for(base_ids), layout.positions_for(platform_ids))
+    frame_numbers, time_s, xyz_columns, sigma_columns = table._frame_columns([*base_ids, *platform_ids])
+    targets = _RunTargets(xyz_columns, sigma_columns, len(base_ids))
+    generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    chain = _ChainSetup(*_target_frames(robot), uncertainty, instrument, gate_k, mc_samples, generator,
+                        max(1, chunk_frames), nominal)
+    poses, covariance, flags, worst_target, worst_ratio, sigma_sources, parts = _derive_numpy(targets, chain)
+    if parts is not None:
+        _split_parts(parts, targets, chain)
+    if layout is not None:
+        _name_culprits(worst_target, targets, layout, (base_ids, platform_ids))
+    invalid = (flags & np.uint32(INVALID_FLAGS)) != 0
+    poses[invalid] = np.nan
+    expanded = None
+    if covariance is not None:
+        covariance[invalid] = np.nan
+        expanded = expanded_uncertainty(covariance)
+    named_by = "distances vs the layout" if layout is not None else "largest circle residual"
+    warnings = _summarise(flags, frame_numbers, worst_target, worst_ratio, (base_ids, platform_ids), gate_k,
+                          named_by, "fitted circle" if method == "circle" else "fitted layout position")
+    parameters = _parameters(base_ids, platform_ids, method, chain, sigma_sources, robot, parts, rng)
+    return PoseSeries(frame=frame_numbers, time_s=time_s, poses=poses, covariance=covariance,
+                      expanded_uncertainty=expanded, flags=flags, flag_reasons=dict(FLAG_REASONS),
+                      coverage_factor=2.0, uncertainty_method=uncertainty, warnings=warnings,
+                      parameters=parameters)
+
+
+def _target_frames(robot: StewartPlatform | None) -> tuple[np.ndarray, np.ndarray]:
+    """``base_target2kinematic`` and ``platform_target2kinematic`` (4, 4); identities without a robot."""
+    return robot.target_frames() if robot is not None else (np.eye(4), np.eye(4))
+
+
+def _check_request(table: TargetTable, base_ids: Sequence[str], platform_ids: Sequence[str], uncertainty: str,
+                   gate_k: float) -> tuple[list[str], list[str]]:
+    """Validate the options and the target lists against the table; the cleaned lists."""
     if uncertainty not in ("linear", "mc", "none"):
         raise MetrologyError(f"uncertainty: expected linear, mc or none, got {uncertainty!r}")
     if not gate_k > 0:
@@ -291,49 +331,101 @@ def derive_poses(
     if absent:
         known = ", ".join(sorted(present)[:20]) or "none"
         raise MetrologyError(f"target {absent[0]!r} does not occur in the table (targets: {known})")
-    instrument = instrument or InstrumentModel()
-    method = _frame_method(frame_method, layout, base_ids, platform_ids)
-    nominal = None
-    if method == "rigid":
-        nominal = (layout.positions_for(base_ids), layout.positions_for(platform_ids))
-    eye = np.eye(4)
-    base_k, platform_k = robot.target_frames() if robot is not None else (eye, eye)
-    # dense arrays in component layout (3, n, F): the frame axis last, vectorised over it
-    frame_numbers, time_s, points_all, sigma_all = table._dense([*base_ids, *platform_ids],
-                                                                components_first=True)
-    n_base = len(base_ids)
-    generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    block = _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument,
-                          gate_k, mc_samples, generator, chunk_frames, nominal)
-    poses, covariance, flags, worst_target, worst_ratio, sigma_sources, parts = block
-    if parts is not None:
-        # the instrument terms' parts of the covariance (two more propagations per frame) on at most
-        # PARTS_SAMPLE_FRAMES frames spread over the run: their mean shares, not per-frame values
-        sample = np.unique(np.linspace(0, points_all.shape[2] - 1,
-                                       min(PARTS_SAMPLE_FRAMES, points_all.shape[2])).round().astype(int))
-        split = _derive_numpy(points_all[:, :, sample], sigma_all[:, :, sample], n_base, base_k, platform_k,
-                              uncertainty, instrument, gate_k, mc_samples, generator, chunk_frames, nominal,
-                              split=True)[-1]
-        parts.adopt_split(split, int(sample.size))
-    if layout is not None:
-        for g, ids in enumerate((base_ids, platform_ids)):
-            flagged = np.flatnonzero(worst_target[g] >= 0)
-            if flagged.size:
-                group = slice(0, n_base) if g == 0 else slice(n_base, None)
-                ring = points_all[:, group][:, :, flagged].T
-                worst_target[g, flagged] = _distance_culprit(ring, layout.positions_for(ids))
-    invalid = (flags & np.uint32(INVALID_FLAGS)) != 0
-    poses[invalid] = np.nan
-    expanded = None
-    if covariance is not None:
-        covariance[invalid] = np.nan
-        expanded = expanded_uncertainty(covariance)
-    named_by = "distances vs the layout" if layout is not None else "largest circle residual"
-    warnings = _summarise(flags, frame_numbers, worst_target, worst_ratio, (base_ids, platform_ids), gate_k,
-                          named_by, "fitted circle" if method == "circle" else "fitted layout position")
+    return base_ids, platform_ids
+
+
+@dataclass(frozen=True, eq=False)
+class _RunTargets:
+    """A run's target coordinates and sigmas, frame-major; blocks are gathered in component layout.
+
+    ``xyz`` and ``sigma`` hold three (F, n) arrays each (x, y, z), usually views of the
+    table's columns: the run is never copied whole, each block is copied once into the
+    (3, n, C) layout the pose maths computes in (frame axis last, contiguous).
+    """
+
+    xyz: list
+    sigma: list
+    n_base: int
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.xyz[0].shape[0])
+
+    def groups(self) -> tuple[slice, slice]:
+        """Columns of the base targets, then of the platform targets."""
+        return slice(0, self.n_base), slice(self.n_base, None)
+
+    def block(self, frames: slice | np.ndarray, group: slice) -> tuple[np.ndarray, np.ndarray]:
+        """Points and exported sigmas of one group in ``frames``, each (3, n_g, C)."""
+        return tuple(_components(columns, frames, group) for columns in (self.xyz, self.sigma))
+
+    def points(self, frames: np.ndarray, group: slice) -> np.ndarray:
+        """Points of one group in ``frames``, (C, n_g, 3)."""
+        return np.stack([column[frames, group] for column in self.xyz], axis=-1)
+
+    def take(self, frames: np.ndarray) -> _RunTargets:
+        """Keep the targets of the given frames only."""
+        return _RunTargets([c[frames] for c in self.xyz], [c[frames] for c in self.sigma], self.n_base)
+
+
+def _components(columns: list, frames: slice | np.ndarray, group: slice) -> np.ndarray:
+    """Three (F, n) columns' ``frames`` x ``group`` block in component layout, (3, n_g, C)."""
+    first = columns[0][frames, group]
+    out = np.empty((3, first.shape[1], first.shape[0]))
+    out[0] = first.T
+    out[1] = columns[1][frames, group].T
+    out[2] = columns[2][frames, group].T
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class _ChainSetup:
+    """What every block of the pose chain uses besides its targets (:func:`_derive_numpy`).
+
+    ``nominal``: None for circle frames, else the (n_g, 3) layout positions of each group
+    (rigid frames).
+    """
+
+    base_k: np.ndarray
+    platform_k: np.ndarray
+    uncertainty: str
+    instrument: InstrumentModel
+    gate_k: float
+    mc_samples: int
+    generator: np.random.Generator
+    chunk_frames: int
+    nominal: tuple[np.ndarray, np.ndarray] | None
+
+
+def _split_parts(parts: CovarianceParts, targets: _RunTargets, chain: _ChainSetup) -> None:
+    """Add the instrument terms' parts of the covariance, from frames spread over the run.
+
+    Two more propagations per frame, so on at most :data:`PARTS_SAMPLE_FRAMES` frames: their
+    mean shares, not per-frame values.
+    """
+    sample = np.unique(np.linspace(0, targets.n_frames - 1,
+                                   min(PARTS_SAMPLE_FRAMES, targets.n_frames)).round().astype(int))
+    parts.adopt_split(_derive_numpy(targets.take(sample), chain, split=True)[-1], int(sample.size))
+
+
+def _name_culprits(worst_target: np.ndarray, targets: _RunTargets, layout: TargetLayout,
+                   ids: tuple[list[str], list[str]]) -> None:
+    """Name, in gated frames, the target whose distances to the others deviate most from the layout."""
+    for g, (group, group_ids) in enumerate(zip(targets.groups(), ids, strict=True)):
+        flagged = np.flatnonzero(worst_target[g] >= 0)
+        if flagged.size:
+            worst_target[g, flagged] = _distance_culprit(targets.points(flagged, group),
+                                                         layout.positions_for(group_ids))
+
+
+def _parameters(base_ids: list[str], platform_ids: list[str], method: str, chain: _ChainSetup,
+                sigma_sources: np.ndarray, robot: StewartPlatform | None, parts: CovarianceParts | None,
+                rng) -> dict:
+    """Collect the JSON-serialisable parameters of a pose series (:attr:`PoseSeries.parameters`)."""
     parameters = {
-        "base_ids": base_ids, "platform_ids": platform_ids, "frame_method": method, "gate_k": float(gate_k),
-        "uncertainty": uncertainty, "instrument": instrument.assumption(),
+        "base_ids": base_ids, "platform_ids": platform_ids, "frame_method": method,
+        "gate_k": float(chain.gate_k), "uncertainty": chain.uncertainty,
+        "instrument": chain.instrument.assumption(),
         "sigma_coordinates_from_export": int(sigma_sources[0]),
         "sigma_coordinates_from_instrument": int(sigma_sources[1]),
         "base_target2kinematic": [float(v) for v in (robot.base_target2kinematic if robot else np.zeros(6))],
@@ -341,15 +433,12 @@ def derive_poses(
                                       (robot.platform_target2kinematic if robot else np.zeros(6))],
     }
     if parts is not None:
-        parameters["covariance_parts"] = parts.summary(instrument)
-    if uncertainty == "mc":
-        parameters["mc_samples"] = int(mc_samples)
+        parameters["covariance_parts"] = parts.summary(chain.instrument)
+    if chain.uncertainty == "mc":
+        parameters["mc_samples"] = int(chain.mc_samples)
         if isinstance(rng, (int, np.integer)):
             parameters["seed"] = int(rng)
-    return PoseSeries(frame=frame_numbers, time_s=time_s, poses=poses, covariance=covariance,
-                      expanded_uncertainty=expanded, flags=flags, flag_reasons=dict(FLAG_REASONS),
-                      coverage_factor=2.0, uncertainty_method=uncertainty, warnings=warnings,
-                      parameters=parameters)
+    return parameters
 
 
 def _frame_method(requested, layout, base_ids: list[str], platform_ids: list[str]) -> str:
@@ -384,102 +473,155 @@ def _flag_bits(g: int, count, ok, degenerate, converged, first_present) -> np.nd
     return flags
 
 
-def _derive_numpy(points_all, sigma_all, n_base, base_k, platform_k, uncertainty, instrument, gate_k,
-                  mc_samples, generator, chunk_frames, nominal=None, split=False):
-    """Run the pose chain vectorised: component-layout (3, n, F) arrays in blocks of frames.
+@dataclass(frozen=True, eq=False)
+class _ChainResult:
+    """The per-frame outputs of the pose chain, filled block by block (:func:`_derive_numpy`)."""
+
+    poses: np.ndarray  # (F, 6), NaN where no pose
+    covariance: np.ndarray | None  # (F, 6, 6)
+    flags: np.ndarray  # (F,) uint32
+    worst_target: np.ndarray  # (2, F): per ring, the target beyond the gate (-1 none)
+    worst_ratio: np.ndarray  # (2, F): its residual in sigmas
+    sigma_sources: np.ndarray  # [from export, from instrument] coordinate counts
+    parts: CovarianceParts | None
+
+    @classmethod
+    def empty(cls, n_frames: int, uncertainty: str) -> _ChainResult:
+        from ._uncertainty import CovarianceParts
+
+        return cls(poses=np.empty((n_frames, 6)),  # every block writes its rows
+                   covariance=None if uncertainty == "none" else np.empty((n_frames, 6, 6)),
+                   flags=np.zeros(n_frames, dtype=np.uint32), worst_target=np.full((2, n_frames), -1),
+                   worst_ratio=np.full((2, n_frames), np.nan), sigma_sources=np.zeros(2, dtype=np.int64),
+                   parts=CovarianceParts.empty() if uncertainty == "linear" else None)
+
+
+@dataclass(frozen=True, eq=False)
+class _GroupBlock:
+    """One group's targets, sigmas and fitted frame in one block of frames (component layout)."""
+
+    points: np.ndarray  # (3, n, C)
+    sigma: np.ndarray  # (3, n, C), per coordinate
+    from_instrument: np.ndarray  # (3, n, C) bool: sigma from the instrument statement
+    fit: object  # RingFit or RigidGroupFit
+    frame: object  # RingFrame or the rigid fit's frame
+    chi: np.ndarray  # (C,): sum of (fit residual / sigma)^2
+    dof: np.ndarray  # (C,): residual degrees of freedom
+
+
+def _derive_numpy(targets: _RunTargets, setup: _ChainSetup, split: bool = False) -> tuple:
+    """Run the pose chain vectorised, in blocks of ``setup.chunk_frames`` frames.
 
     ``split``: also propagate the instrument statement's terms (:func:`_add_parts`) into the
     returned :class:`CovarianceParts` (linear propagation); else it holds the fit residuals only.
 
-    ``nominal``: None for circle frames, else the (n_g, 3) layout positions of each group
-    (rigid frames).
+    Returns
+    -------
+    tuple
+        ``poses, covariance, flags, worst_target, worst_ratio, sigma_sources, parts``
+        (:class:`_ChainResult`).
     """
+    result = _ChainResult.empty(targets.n_frames, setup.uncertainty)
+    for start in range(0, targets.n_frames, setup.chunk_frames):  # blocks of frames, vectorised inside
+        frames = slice(start, min(start + setup.chunk_frames, targets.n_frames))
+        rings = [_fit_group(g, *targets.block(frames, group), setup, result, frames, split)
+                 for g, group in enumerate(targets.groups())]
+        _pose_block(rings, setup, result, frames, split)
+    return (result.poses, result.covariance, result.flags, result.worst_target, result.worst_ratio,
+            result.sigma_sources, result.parts)
+
+
+def _fit_group(g: int, points: np.ndarray, exported_sigma: np.ndarray, setup: _ChainSetup,
+               result: _ChainResult, frames: slice, split: bool) -> _GroupBlock:
+    """Fit group ``g``'s frames in one block; flag and gate them into ``result``."""
     from ._circle import fit_rings, residual_gate
-    from ._frames import compose, pose_jacobians, ring_frame
-    from ._rigid import fit_rigid, gate_ratios, rigid_frame_jacobian
-    from ._uncertainty import CovarianceParts, monte_carlo_covariance, target_sigma
+    from ._frames import ring_frame
+    from ._rigid import fit_rigid, gate_ratios
+    from ._uncertainty import target_sigma
 
-    n_frames = points_all.shape[2]
-    poses = np.full((n_frames, 6), np.nan)
-    covariance = None if uncertainty == "none" else np.full((n_frames, 6, 6), np.nan)
-    flags = np.zeros(n_frames, dtype=np.uint32)
-    worst_target = np.full((2, n_frames), -1)
-    worst_ratio = np.full((2, n_frames), np.nan)
-    sigma_sources = np.zeros(2, dtype=np.int64)  # [from export, from instrument] coordinate counts
-    parts = CovarianceParts.empty() if uncertainty == "linear" else None
-    for start in range(0, n_frames, max(1, chunk_frames)):  # blocks of frames, vectorised inside
-        sl = slice(start, min(start + chunk_frames, n_frames))
-        rings = []
-        chi = np.zeros(sl.stop - sl.start)  # sum of (fit residual / sigma)^2 over both rings
-        dof = np.zeros(sl.stop - sl.start, dtype=np.int64)
-        for g, group in enumerate((slice(0, n_base), slice(n_base, None))):
-            points = np.ascontiguousarray(points_all[:, group, sl])
-            sigma, from_instrument = target_sigma(points, sigma_all[:, group, sl], instrument)
-            measured = np.isfinite(points).all(axis=0)
-            sigma_sources += [int((~from_instrument & measured).sum()),
-                              int((from_instrument & measured).sum())]
-            gate_sigma = np.sqrt((sigma**2).mean(axis=0))
-            if nominal is None:
-                fit = fit_rings(points, measured)
-                frame = ring_frame(fit, points)
-                flags[sl] |= _flag_bits(g, fit.count, fit.ok, fit.degenerate, fit.converged,
-                                        frame.first_present)
-                residual = np.sqrt(fit.normal_res**2 + fit.radial_res**2)  # -> (n, C)
-                chi += np.nansum((residual / gate_sigma) ** 2, axis=0)
-                dof += np.where(fit.ok & (fit.count > 3), 2 * fit.count - 6, 0)  # circle: 6 parameters
-            else:  # closed form, no x target needed; 3 targets leave 3 residual dof
-                fit = fit_rigid(points, measured, nominal[g])
-                frame = fit.frame
-                flags[sl] |= np.where(fit.count < 3, _GROUP_BITS[g]["too_few"], 0).astype(np.uint32)
-                flags[sl] |= np.where(fit.degenerate, _GROUP_BITS[g]["degenerate"], 0).astype(np.uint32)
-                chi += np.nansum((fit.residual_mm / gate_sigma) ** 2, axis=0)
-                dof += np.where(~fit.degenerate & (fit.count > 2), 3 * fit.count - 6, 0)  # rigid: 6
-                residual = gate_ratios(fit, gate_sigma)  # normal-equivalent: already in sigmas
-                gate_sigma = np.ones_like(gate_sigma)
-            flagged, worst, ratio = residual_gate(residual.T, gate_sigma.T, gate_k)
-            flags[sl] |= np.where(flagged, _GROUP_BITS[g]["gate"], 0).astype(np.uint32)
-            worst_target[g, sl] = np.where(flagged, worst, -1)
-            worst_ratio[g, sl] = ratio
-            if split and parts is not None:
-                parts.add_distances(points, from_instrument & measured[None])
-            rings.append((points, sigma, from_instrument, fit, frame))
-        (pb, sb, ib, fit_b, frame_b), (pp, sp, ip, fit_p, frame_p) = rings
-        chain = compose(frame_b, frame_p, base_k, platform_k)
-        block = np.concatenate([chain.position_mm, chain.angles_deg])  # -> (6, C)
-        good = frame_b.ok & frame_p.ok
-        poses[sl] = np.where(good, block, np.nan).T
-        if uncertainty == "linear":
-            if nominal is None:
-                propagate = functools.partial(_propagate_circles, chain, (fit_b, frame_b, pb),
-                                              (fit_p, frame_p, pp))
-            else:
-                jacobians = pose_jacobians(chain, rigid_frame_jacobian(fit_b), rigid_frame_jacobian(fit_p))
-                propagate = functools.partial(_propagate_rigid, list(jacobians))
-            covariance[sl] = propagate(sb, sp)
-            if split:
-                _add_parts(parts, covariance[sl], propagate, (pb, sb, ib), (pp, sp, ip), instrument,
-                           good & ((flags[sl] & np.uint32(SUSPECT_FLAGS)) == 0))
-            parts.add_residuals(chi, dof, good & ((flags[sl] & np.uint32(SUSPECT_FLAGS)) == 0))
-        elif uncertainty == "mc":
-            rect = instrument.kind == "bound"
-            covariance[sl] = monte_carlo_covariance(
-                pb, pp, sb, sp, ib & rect, ip & rect, base_k, platform_k, block, mc_samples, generator,
-                nominal=nominal)
-    return poses, covariance, flags, worst_target, worst_ratio, sigma_sources, parts
+    sigma, from_instrument = target_sigma(points, exported_sigma, setup.instrument)
+    measured = np.isfinite(points).all(axis=0)
+    result.sigma_sources[0] += int((~from_instrument & measured).sum())
+    result.sigma_sources[1] += int((from_instrument & measured).sum())
+    gate_sigma = np.sqrt((sigma**2).mean(axis=0))
+    bits = _GROUP_BITS[g]
+    if setup.nominal is None:
+        fit = fit_rings(points, measured)
+        frame = ring_frame(fit, points)
+        result.flags[frames] |= _flag_bits(g, fit.count, fit.ok, fit.degenerate, fit.converged,
+                                           frame.first_present)
+        residual = np.sqrt(fit.normal_res**2 + fit.radial_res**2)  # -> (n, C)
+        chi = np.nansum((residual / gate_sigma) ** 2, axis=0)
+        dof = np.where(fit.ok & (fit.count > 3), 2 * fit.count - 6, 0)  # circle: 6 parameters
+    else:  # closed form, no x target needed; 3 targets leave 3 residual dof
+        fit = fit_rigid(points, measured, setup.nominal[g])
+        frame = fit.frame
+        result.flags[frames] |= np.where(fit.count < 3, bits["too_few"], 0).astype(np.uint32)
+        result.flags[frames] |= np.where(fit.degenerate, bits["degenerate"], 0).astype(np.uint32)
+        chi = np.nansum((fit.residual_mm / gate_sigma) ** 2, axis=0)
+        dof = np.where(~fit.degenerate & (fit.count > 2), 3 * fit.count - 6, 0)  # rigid: 6
+        residual = gate_ratios(fit, gate_sigma)  # normal-equivalent: already in sigmas
+        gate_sigma = np.ones_like(gate_sigma)
+    flagged, worst, ratio = residual_gate(residual.T, gate_sigma.T, setup.gate_k)
+    result.flags[frames] |= np.where(flagged, bits["gate"], 0).astype(np.uint32)
+    result.worst_target[g, frames] = np.where(flagged, worst, -1)
+    result.worst_ratio[g, frames] = ratio
+    if split and result.parts is not None:
+        result.parts.add_distances(points, from_instrument & measured[None])
+    return _GroupBlock(points, sigma, from_instrument, fit, frame, chi, dof)
 
 
-def _propagate_circles(chain, base, platform, sigma_b, sigma_p) -> np.ndarray:
-    """Pose covariance of circle frames from per-coordinate sigmas of both rings, (C, 6, 6)."""
+def _pose_block(rings: list[_GroupBlock], setup: _ChainSetup, result: _ChainResult, frames: slice,
+                split: bool) -> None:
+    """Compose one block's poses from both groups' frames and propagate their covariance into ``result``."""
+    from ._frames import compose, pose_jacobians
+    from ._rigid import rigid_frame_jacobian
+    from ._uncertainty import monte_carlo_covariance
+
+    base, platform = rings
+    chain = compose(base.frame, platform.frame, setup.base_k, setup.platform_k)
+    block = np.concatenate([chain.position_mm, chain.angles_deg])  # -> (6, C)
+    good = base.frame.ok & platform.frame.ok
+    result.poses[frames] = np.where(good, block, np.nan).T
+    if setup.uncertainty == "linear":
+        if setup.nominal is None:
+            propagate = functools.partial(_propagate_circles, chain, (base.fit, base.frame, base.points),
+                                          (platform.fit, platform.frame, platform.points))
+        else:
+            jacobians = pose_jacobians(chain, rigid_frame_jacobian(base.fit),
+                                       rigid_frame_jacobian(platform.fit))
+            propagate = functools.partial(_propagate_rigid, list(jacobians))
+        propagate(base.sigma, platform.sigma, out=result.covariance[frames])
+        use = good & ((result.flags[frames] & np.uint32(SUSPECT_FLAGS)) == 0)
+        if split:
+            _add_parts(result.parts, result.covariance[frames], propagate,
+                       (base.points, base.sigma, base.from_instrument),
+                       (platform.points, platform.sigma, platform.from_instrument), setup.instrument, use)
+        result.parts.add_residuals(base.chi + platform.chi, base.dof + platform.dof, use)
+    elif setup.uncertainty == "mc":
+        rect = setup.instrument.kind == "bound"
+        result.covariance[frames] = monte_carlo_covariance(
+            base.points, platform.points, base.sigma, platform.sigma, base.from_instrument & rect,
+            platform.from_instrument & rect, setup.base_k, setup.platform_k, block, setup.mc_samples,
+            setup.generator, nominal=setup.nominal)
+
+
+def _propagate_circles(chain, base, platform, sigma_b, sigma_p, out=None) -> np.ndarray:
+    """Pose covariance of circle frames from per-coordinate sigmas of both rings, (C, 6, 6) (into ``out``)."""
     from ._frames import pose_covariance
 
-    return pose_covariance(chain, [(*base, sigma_b), (*platform, sigma_p)])
+    return pose_covariance(chain, [(*base, sigma_b), (*platform, sigma_p)], out=out)
 
 
-def _propagate_rigid(jacobians, sigma_b, sigma_p) -> np.ndarray:
-    """Pose covariance of rigid frames from per-coordinate sigmas of both groups, (C, 6, 6)."""
+def _propagate_rigid(jacobians, sigma_b, sigma_p, out=None) -> np.ndarray:
+    """Pose covariance of rigid frames from per-coordinate sigmas of both groups, (C, 6, 6) (into ``out``)."""
     from ._uncertainty import covariance_from_jacobian
 
-    return covariance_from_jacobian(jacobians, [sigma_b, sigma_p])
+    covariance = covariance_from_jacobian(jacobians, [sigma_b, sigma_p])
+    if out is None:
+        return covariance
+    out[...] = covariance
+    return out
 
 
 def _add_parts(parts, total, propagate, base, platform, instrument, use) -> None:

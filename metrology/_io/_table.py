@@ -242,22 +242,8 @@ class TargetTable:
         The component layout is the one the pose code computes in (frame axis last);
         building it directly saves a transposing pass over the dense arrays.
         """
-        ids = self.target_ids if ids is None else [str(t) for t in ids]
-        data = self.data
-        row_codes, uniques, frame_index, frames, first_row = self._row_index()
-        time_s = data["time_s"].to_numpy(dtype=float)[first_row]
-        wanted = pd.Index(list(ids), dtype=object)
-        lookup = np.append(wanted.get_indexer(np.asarray(uniques, dtype=object)), -1)
-        codes = lookup[row_codes]  # -> (rows,), -1 for IDs not requested (sentinel -1 -> appended -1)
-        keep = codes >= 0
-        all_rows = bool(keep.all())
-        n_frames, n_ids = frames.shape[0], len(ids)
-        xyz_columns = [data[name].to_numpy(dtype=float) for name in XYZ_COLUMNS]
-        sigma_columns = [data[name].to_numpy(dtype=float) for name in SIGMA_COLUMNS]
-        if not all_rows:
-            codes, frame_index = codes[keep], frame_index[keep]
-            xyz_columns = [column[keep] for column in xyz_columns]
-            sigma_columns = [column[keep] for column in sigma_columns]
+        frames, time_s, codes, frame_index, xyz_columns, sigma_columns, n_ids = self._requested_rows(ids)
+        n_frames = frames.shape[0]
         shape = (3, n_ids, n_frames) if components_first else (n_frames, n_ids, 3)
         layout = _regular_layout(codes, n_frames, n_ids)
         if layout is not None:
@@ -283,6 +269,40 @@ class TargetTable:
                 xyz[frame_index, codes, axis] = xyz_columns[axis]
                 sigma[frame_index, codes, axis] = sigma_columns[axis]
         return frames, time_s, xyz, sigma
+
+    def _frame_columns(self, ids: Sequence[str]) -> tuple[np.ndarray, np.ndarray, list, list]:
+        """``frame, time_s, xyz, sigma``; xyz/sigma: three (F, n) arrays each, one per coordinate.
+
+        Views of the table's own columns when every frame lists ``ids`` in their order (the
+        usual export: no dense copy of the run; the pose code gathers its blocks from
+        them), else the columns of :meth:`_dense`'s arrays.
+        """
+        frames, time_s, codes, _, xyz_columns, sigma_columns, n_ids = self._requested_rows(ids)
+        n_frames = frames.shape[0]
+        layout = _regular_layout(codes, n_frames, n_ids)
+        if layout is not None and np.array_equal(layout, np.arange(n_ids)):
+            return (frames, time_s, [column.reshape(n_frames, n_ids) for column in xyz_columns],
+                    [column.reshape(n_frames, n_ids) for column in sigma_columns])
+        frames, time_s, xyz, sigma = self._dense(ids, components_first=True)
+        return frames, time_s, [xyz[axis].T for axis in range(3)], [sigma[axis].T for axis in range(3)]
+
+    def _requested_rows(self, ids: Sequence[str] | None) -> tuple:
+        """Frames, their times, and the rows of ``ids``: codes, frame index, xyz and sigma columns, n."""
+        ids = self.target_ids if ids is None else [str(t) for t in ids]
+        data = self.data
+        row_codes, uniques, frame_index, frames, first_row = self._row_index()
+        time_s = data["time_s"].to_numpy(dtype=float)[first_row]
+        wanted = pd.Index(list(ids), dtype=object)
+        lookup = np.append(wanted.get_indexer(np.asarray(uniques, dtype=object)), -1)
+        codes = lookup[row_codes]  # -> (rows,), -1 for IDs not requested (sentinel -1 -> appended -1)
+        keep = codes >= 0
+        xyz_columns = [data[name].to_numpy(dtype=float) for name in XYZ_COLUMNS]
+        sigma_columns = [data[name].to_numpy(dtype=float) for name in SIGMA_COLUMNS]
+        if not keep.all():
+            codes, frame_index = codes[keep], frame_index[keep]
+            xyz_columns = [column[keep] for column in xyz_columns]
+            sigma_columns = [column[keep] for column in sigma_columns]
+        return frames, time_s, codes, frame_index, xyz_columns, sigma_columns, len(ids)
 
     def _row_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per-row ID codes, ID uniques, per-row frame index, frames, first row of each frame."""
