@@ -411,8 +411,15 @@ def pose_covariance(chain: ChainGeometry, rings: list[tuple[RingFit, RingFrame, 
     cov = np.empty_like(k)
     cov[:3] = _apply_each(to_base, half[:3])
     cov[3:] = _apply_each(turn, half[3:])
-    cov = cov.transpose(2, 0, 1)
-    out = np.add(cov, cov.transpose(0, 2, 1), out=out)
-    out *= 0.5
+    if out is None:
+        out = np.empty((cov.shape[-1], 6, 6))
+    # symmetrised and moved to the frame-first layout one (a, b) entry at a time: the frame rows of
+    # the (6, 6, C) array are read contiguously (a whole-array transposing copy reads 64 KiB apart)
+    for a in range(6):
+        for b in range(a, 6):
+            entry = cov[a, b] + cov[b, a]
+            entry *= 0.5
+            out[:, a, b] = entry
+            out[:, b, a] = entry
     return out
 
