@@ -368,16 +368,13 @@ class _BlockMemo:
     rows: np.ndarray  # (W, m) bulk-rule matches, regular, guide (:func:`_match_block`)
     regular: np.ndarray
     guide: np.ndarray
-    fits: _FitMemo  # the last fit of each epoch (of its matches, or of its guide where irregular)
-    registrations: _FitMemo  # the bulk rule's fits of epochs with some targets unmatched
+    fits: _FitMemo  # the last fit of each epoch: of its matches, its guide, or the bulk rule's registration
 
     @classmethod
     def empty(cls, width: int, m: int) -> _BlockMemo:
-        def fits() -> _FitMemo:
-            return _FitMemo(np.full((width, m), -2, dtype=np.int64), np.empty((width, 4, 4)), np.empty(width))
-
+        fits = _FitMemo(np.full((width, m), -2, dtype=np.int64), np.empty((width, 4, 4)), np.empty(width))
         return cls(np.full((width, 4, 4), np.nan), np.empty((width, m), dtype=np.int64),
-                   np.empty(width, dtype=bool), np.empty((width, m), dtype=np.int64), fits(), fits())
+                   np.empty(width, dtype=bool), np.empty((width, m), dtype=np.int64), fits)
 
     def match(self, start: int, epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray,
               ctx: _EpochContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -388,14 +385,14 @@ class _BlockMemo:
             where = start + fresh
             self.rows[where], self.regular[where], self.guide[where] = _match_block(
                 epochs[fresh], priors[fresh], nominal, ctx,
-                lambda partial, rows: self.fit(where[partial], rows, nominal, ctx.xyz, self.registrations)[0])
+                lambda partial, rows: self.fit(where[partial], rows, nominal, ctx.xyz)[0])
             self.priors[where] = priors[fresh]
         return self.rows[at].copy(), self.regular[at].copy(), self.guide[at].copy()
 
-    def fit(self, where: np.ndarray, rows: np.ndarray, nominal: np.ndarray, xyz: np.ndarray,
-            memo: _FitMemo | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def fit(self, where: np.ndarray, rows: np.ndarray, nominal: np.ndarray, xyz: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
         """Kabsch poses (k, 4, 4) and RMS (k,) of block positions ``where`` matched to ``rows``."""
-        memo = self.fits if memo is None else memo
+        memo = self.fits
         fresh = np.flatnonzero((memo.rows[where] != rows).any(axis=1))
         if fresh.size:
             at = where[fresh]
