@@ -144,7 +144,7 @@ class _PointIndex:
     """
 
     def __init__(self, xyz: np.ndarray, first_row: np.ndarray, ends: np.ndarray) -> None:
-        self.xyz = xyz
+        self.padded = np.vstack([xyz, np.full((1, 3), np.inf)])  # the last row fills empty slots
         self.first_row = first_row
         self.counts = ends - first_row
 
@@ -158,25 +158,21 @@ class _PointIndex:
         Returns
         -------
         row : (W, m) int
-            Nearest point (any, when the epoch has one; see the distances).
+            Nearest point (meaningful where its distance is finite).
         first_mm2, second_mm2 : (W, m)
             Squared distances of the nearest and the second nearest point (inf where none).
         """
         counts = self.counts[epochs]
         slots = np.arange(max(1, int(counts.max(initial=0))))
-        present = slots < counts[:, None]  # -> (W, P)
-        rows = np.where(present, self.first_row[epochs][:, None] + slots, 0)
-        points = self.xyz[rows]  # -> (W, P, 3)
+        first_row = self.first_row[epochs][:, None]
+        points = self.padded[np.where(slots < counts[:, None], first_row + slots, len(self.padded) - 1)]
         dist2 = (predicted[:, :, None, 0] - points[:, None, :, 0]) ** 2  # -> (W, m, P)
         dist2 += (predicted[:, :, None, 1] - points[:, None, :, 1]) ** 2
         dist2 += (predicted[:, :, None, 2] - points[:, None, :, 2]) ** 2
-        dist2[~np.broadcast_to(present[:, None, :], dist2.shape)] = np.inf
         nearest = np.argmin(dist2, axis=2)[..., None]  # -> (W, m, 1)
         first = np.take_along_axis(dist2, nearest, axis=2)[..., 0]
         np.put_along_axis(dist2, nearest, np.inf, axis=2)
-        second = dist2.min(axis=2)
-        return np.take_along_axis(np.broadcast_to(rows[:, None, :], dist2.shape), nearest, axis=2)[..., 0], \
-            first, second
+        return first_row + nearest[..., 0], first, dist2.min(axis=2)
 
 
 def _gated(row: np.ndarray, first_mm2: np.ndarray, second_mm2: np.ndarray, gate_mm: float
