@@ -3,8 +3,9 @@
 A 100 Hz export of uncoded targets (8 anonymous points per epoch, shuffled and renumbered
 every epoch; platform on a sine/cosine with a slow rotation, 10 um camera noise) is
 identified against the nominal layout (blocks of epochs tracked in bulk: constant-velocity
-priors, one ``cKDTree`` query per pass, batched Kabsch; the epoch step with ICP only where the
-bulk rule cannot settle an epoch). Baselines: reading the same epochs as a coded points CSV
+priors, every predicted target against the points of its epoch in one distance array per pass,
+batched Kabsch, each recomputed only where its inputs changed; the epoch step with ICP only
+where the bulk rule cannot settle an epoch). Baselines: reading the same epochs as a coded points CSV
 (``metrology.read_targets``: the ingest without any identification), the previous release's
 figure from docs/performance.md, and with ``--against=PATH`` (a checkout of the previous
 release, e.g. ``git worktree add --detach /tmp/prev ef1b5b3``) the same exports identified by
