@@ -139,6 +139,14 @@ def test_kabsch_recovers_motions_and_broadcasts():
     mirrored = kabsch(source, source * [1.0, 1.0, -1.0])  # a reflection: best proper rotation instead
     np.testing.assert_allclose(np.linalg.det(mirrored.rotation), 1.0)
     assert mirrored.rms_mm > 1.0
+    # a batch mixing motions and reflections: each fit as on its own
+    mixed = np.stack([target[0], source * [1.0, 1.0, -1.0], target[1]])
+    batch = kabsch(source, mixed)
+    for k in range(3):
+        single = kabsch(source, mixed[k])
+        np.testing.assert_allclose(batch.rotation[k], single.rotation, atol=1e-12)
+        np.testing.assert_allclose(batch.rms_mm[k], single.rms_mm, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(batch.rotation), 1.0)
 
 
 def test_utc_timestamp_format():

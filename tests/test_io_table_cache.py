@@ -55,3 +55,25 @@ def test_component_layout_equals_the_transposed_dense_arrays(rng):
             np.testing.assert_array_equal(time_s, dense.time_s)
             np.testing.assert_array_equal(components, dense.xyz_mm.transpose(2, 1, 0))
             np.testing.assert_array_equal(sigma, dense.sigma_mm.transpose(2, 1, 0))
+
+
+def test_frame_columns_equal_the_dense_arrays(rng):
+    # the pose code's per-coordinate (F, n) columns: views of the table's own columns when every
+    # frame lists the requested targets in their order, else the dense arrays' columns
+    ids = ["B1", "B2", "B3", "P1"]
+    xyz = rng.normal(size=(7, 4, 3))
+    visible = np.ones((7, 4), bool)
+    regular = TargetTable.from_arrays(np.arange(7), np.arange(7) * 0.1, ids, xyz,
+                                      sigma_mm=rng.uniform(0.001, 0.01, (7, 4)))
+    visible[2, 1] = False
+    gappy = TargetTable.from_arrays(np.arange(7), np.arange(7) * 0.1, ids, xyz, visible=visible)
+    for table in (regular, gappy):
+        for wanted in (ids, ["P1", "B1", "B2", "B3"], ["B2", "X9"], ["B1", "B2"]):
+            dense = table.as_arrays(wanted)
+            frame, time_s, xyz_columns, sigma_columns = table._frame_columns(wanted)
+            np.testing.assert_array_equal(frame, dense.frame)
+            np.testing.assert_array_equal(time_s, dense.time_s)
+            np.testing.assert_array_equal(np.stack(xyz_columns, axis=-1), dense.xyz_mm)
+            np.testing.assert_array_equal(np.stack(sigma_columns, axis=-1), dense.sigma_mm)
+    frame, time_s, xyz_columns, _ = regular._frame_columns(ids)
+    assert np.shares_memory(xyz_columns[0], regular.data["x_mm"].to_numpy())  # no copy of the run
