@@ -39,7 +39,8 @@ def test_unsorted_file_rows(tmp_path):
     np.testing.assert_array_equal(table.frames, frames_direct)
 
 
-def test_component_layout_equals_the_transposed_dense_arrays(rng):
+def _regular_and_gappy(rng):
+    """The ids and two tables of them: every frame complete (with sigmas), and one target missing once."""
     ids = ["B1", "B2", "B3", "P1"]
     xyz = rng.normal(size=(7, 4, 3))
     visible = np.ones((7, 4), bool)
@@ -47,6 +48,11 @@ def test_component_layout_equals_the_transposed_dense_arrays(rng):
                                       sigma_mm=rng.uniform(0.001, 0.01, (7, 4)))
     visible[2, 1] = False
     gappy = TargetTable.from_arrays(np.arange(7), np.arange(7) * 0.1, ids, xyz, visible=visible)
+    return ids, regular, gappy
+
+
+def test_component_layout_equals_the_transposed_dense_arrays(rng):
+    ids, regular, gappy = _regular_and_gappy(rng)
     for table in (regular, gappy):
         for wanted in (ids, ["P1", "B1", "B2", "B3"], ["B2", "X9"]):
             dense = table.as_arrays(wanted)
@@ -60,13 +66,7 @@ def test_component_layout_equals_the_transposed_dense_arrays(rng):
 def test_frame_columns_equal_the_dense_arrays(rng):
     # the pose code's per-coordinate (F, n) columns: views of the table's own columns when every
     # frame lists the requested targets in their order, else the dense arrays' columns
-    ids = ["B1", "B2", "B3", "P1"]
-    xyz = rng.normal(size=(7, 4, 3))
-    visible = np.ones((7, 4), bool)
-    regular = TargetTable.from_arrays(np.arange(7), np.arange(7) * 0.1, ids, xyz,
-                                      sigma_mm=rng.uniform(0.001, 0.01, (7, 4)))
-    visible[2, 1] = False
-    gappy = TargetTable.from_arrays(np.arange(7), np.arange(7) * 0.1, ids, xyz, visible=visible)
+    ids, regular, gappy = _regular_and_gappy(rng)
     for table in (regular, gappy):
         for wanted in (ids, ["P1", "B1", "B2", "B3"], ["B2", "X9"], ["B1", "B2"]):
             dense = table.as_arrays(wanted)
