@@ -209,7 +209,7 @@ class _GroupTrack:
 
 # speculative blocks of epochs: first size, largest size, passes per block at most; poses this close
 # (mm, and unitless rotation entries) are the same pose
-_BLOCK_FIRST, _BLOCK_MAX, _PASSES, _SAME_POSE = 64, 2048, 4, 1e-9
+_BLOCK_FIRST, _BLOCK_MAX, _PASSES, _SAME_POSE = 64, 1024, 4, 1e-9
 
 
 def _track_group(g: int, start_pose: np.ndarray, order: np.ndarray, n_forward: int,
