@@ -108,7 +108,7 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
     names = list(groups)
     order = np.r_[np.arange(start, len(frames)), np.arange(start - 1, -1, -1)].astype(np.int64)
     context = _EpochContext(xyz, first_row, ends, frames, groups, names, tolerance_mm, step, where,
-                            _PointIndex(xyz, frame_index, max(tolerance_mm, step)))
+                            _PointIndex(xyz, first_row, ends))
     tracks = [_track_group(g, poses[name], order, len(frames) - start, context)
               for g, name in enumerate(names)]
     assigned = _combine(tracks, order, context)
@@ -136,47 +136,43 @@ def assign_target_ids(table: TargetTable, layout, *, tolerance_mm: float = 2.0,
 
 
 class _PointIndex:
-    """Nearest-point queries within one epoch, for many epochs at once (one ``cKDTree``).
+    """Nearest points within one epoch, for many epochs at once (one distance array per block).
 
-    Each point gets its epoch index as a fourth coordinate, scaled so far apart that a
-    query bounded by a gate never reaches another epoch's points.
+    An epoch holds a few points (the layout's targets and any strays): every predicted
+    target is compared with every point of its epoch, the epochs side by side in slots
+    padded to the block's largest point count, as :func:`_nearest` does for one epoch.
     """
 
-    def __init__(self, xyz: np.ndarray, epoch_of_row: np.ndarray, largest_gate_mm: float) -> None:
-        from scipy.spatial import cKDTree
+    def __init__(self, xyz: np.ndarray, first_row: np.ndarray, ends: np.ndarray) -> None:
+        self.padded = np.vstack([xyz, np.full((1, 3), np.inf)])  # the last row fills empty slots
+        self.first_row = first_row
+        self.counts = ends - first_row
 
-        extent = float(np.ptp(xyz, axis=0).max()) if len(xyz) else 0.0
-        self.separation = 4.0 * (extent + largest_gate_mm) + 1.0
-        self.xyz = xyz
-        self.epoch_of_row = epoch_of_row
-        self.tree = cKDTree(np.c_[xyz, epoch_of_row * self.separation])
-
-    def nearest(self, epochs: np.ndarray, predicted: np.ndarray, gate_mm: float
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Find the two nearest points of each query's epoch within the gate.
+    def nearest(self, epochs: np.ndarray, predicted: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Find the two nearest points of each epoch to its predicted targets.
 
         Parameters
         ----------
-        epochs : (Q,) int ; predicted : (Q, 3) ; gate_mm : float
+        epochs : (W,) int ; predicted : (W, m, 3)
 
         Returns
         -------
-        row : (Q,) int
-            Nearest point, -1 where none lies within the gate.
-        first_mm2, second_mm2 : (Q,)
-            Squared distances of the nearest and the second nearest point (inf where none),
-            computed as the epoch step computes them.
+        row : (W, m) int
+            Nearest point (meaningful where its distance is finite).
+        first_mm2, second_mm2 : (W, m)
+            Squared distances of the nearest and the second nearest point (inf where none).
         """
-        query = np.c_[predicted, epochs * self.separation]
-        _, index = self.tree.query(query, k=2, distance_upper_bound=gate_mm * (1.0 + 1e-9))
-        n = self.tree.n
-        found = []
-        for column in (0, 1):
-            row = index[:, column]
-            has = row < n
-            safe = np.where(has, row, 0)
-            found.append(np.where(has, ((predicted - self.xyz[safe]) ** 2).sum(axis=1), np.inf))
-        return np.where(index[:, 0] < n, index[:, 0], -1), found[0], found[1]
+        counts = self.counts[epochs]
+        slots = np.arange(max(1, int(counts.max(initial=0))))
+        first_row = self.first_row[epochs][:, None]
+        points = self.padded[np.where(slots < counts[:, None], first_row + slots, len(self.padded) - 1)]
+        dist2 = (predicted[:, :, None, 0] - points[:, None, :, 0]) ** 2  # -> (W, m, P)
+        dist2 += (predicted[:, :, None, 1] - points[:, None, :, 1]) ** 2
+        dist2 += (predicted[:, :, None, 2] - points[:, None, :, 2]) ** 2
+        nearest = np.argmin(dist2, axis=2)[..., None]  # -> (W, m, 1)
+        first = np.take_along_axis(dist2, nearest, axis=2)[..., 0]
+        np.put_along_axis(dist2, nearest, np.inf, axis=2)
+        return first_row + nearest[..., 0], first, dist2.min(axis=2)
 
 
 def _gated(row: np.ndarray, first_mm2: np.ndarray, second_mm2: np.ndarray, gate_mm: float
@@ -213,7 +209,7 @@ class _GroupTrack:
 
 # speculative blocks of epochs: first size, largest size, passes per block at most; poses this close
 # (mm, and unitless rotation entries) are the same pose
-_BLOCK_FIRST, _BLOCK_MAX, _PASSES, _SAME_POSE = 64, 2048, 4, 1e-9
+_BLOCK_FIRST, _BLOCK_MAX, _PASSES, _SAME_POSE = 64, 1024, 4, 1e-9
 
 
 def _track_group(g: int, start_pose: np.ndarray, order: np.ndarray, n_forward: int,
@@ -277,26 +273,28 @@ def _speculate(epochs: np.ndarray, pose: np.ndarray, previous: np.ndarray | None
     guess = np.empty((width, 4, 4))
     _extrapolate(guess, 0, pose, previous)
     all_rows = np.full((width, len(nominal)), -1, dtype=np.int64)
+    memo = _BlockMemo.empty(width, len(nominal))
     done = 0  # leading epochs already final: each pass redoes only the rest
     for _ in range(_PASSES):
         behind = [previous, pose] if done == 0 else [guess[done - 2] if done > 1 else pose, guess[done - 1]]
         if behind[0] is None:  # the first epoch of a segment: no previous pose, the prior is the pose
             chain = np.concatenate([[pose], guess[:-1]])
-            priors = np.concatenate([[pose], chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]])
+            priors = np.concatenate([[pose], _constant_velocity(chain)])
         else:
             chain = np.concatenate([behind, guess[done:-1]])
-            priors = chain[1:] @ np.linalg.inv(chain[:-1]) @ chain[1:]
+            priors = _constant_velocity(chain)
         tail = epochs[done:]
-        rows, regular, guide = _match_block(tail, priors, nominal, ctx)
+        rows, regular, guide = memo.match(done, tail, priors, nominal, ctx)
         # where the rule gives nothing to fit, the matches within the motion bound guide the next pass
         # if they are rigid (fit RMS within the tolerance); else the epoch keeps its guess (no compounding)
         previous_guess = guess[done:]
-        poses = _fit_block(nominal, ctx.xyz, rows, regular, previous_guess)
+        poses = previous_guess.copy()
+        members = np.flatnonzero(regular)
+        poses[members] = memo.fit(done + members, rows[members], nominal, ctx.xyz)[0]
         fitted = regular.copy()
         guided = np.flatnonzero(~regular & ((guide >= 0).sum(axis=1) >= 3))
         if guided.size:
-            fits = _fit_block(nominal, ctx.xyz, guide[guided], np.ones(guided.size, dtype=bool),
-                              previous_guess[guided], rms=True)
+            fits = memo.fit(done + guided, guide[guided], nominal, ctx.xyz)
             rigid = fits[1] < ctx.tolerance_mm
             poses[guided[rigid]] = fits[0][rigid]
             fitted[guided[rigid]] = True
@@ -344,12 +342,89 @@ def _speculate(epochs: np.ndarray, pose: np.ndarray, previous: np.ndarray | None
     return all_rows, guess, kept, None
 
 
+@dataclass
+class _FitMemo:
+    """Rigid fits of a block's epochs by the rows they were fitted to (-2: none yet)."""
+
+    rows: np.ndarray  # (W, m) int
+    poses: np.ndarray  # (W, 4, 4)
+    rms_mm: np.ndarray  # (W,)
+
+
+@dataclass
+class _BlockMemo:
+    """What the passes over one block have computed, by the inputs it depends on.
+
+    The bulk rule is a function of an epoch's prior, a fit one of its matched rows: a pass
+    recomputes them only where those changed, so an epoch whose prior is the one of the
+    last pass costs a comparison (most epochs after the first pass).
+    """
+
+    priors: np.ndarray  # (W, 4, 4), NaN: never matched
+    rows: np.ndarray  # (W, m) bulk-rule matches, regular, guide (:func:`_match_block`)
+    regular: np.ndarray
+    guide: np.ndarray
+    fits: _FitMemo  # the last fit of each epoch: of its matches, its guide, or the bulk rule's registration
+
+    @classmethod
+    def empty(cls, width: int, m: int) -> _BlockMemo:
+        fits = _FitMemo(np.full((width, m), -2, dtype=np.int64), np.empty((width, 4, 4)), np.empty(width))
+        return cls(np.full((width, 4, 4), np.nan), np.empty((width, m), dtype=np.int64),
+                   np.empty(width, dtype=bool), np.empty((width, m), dtype=np.int64), fits)
+
+    def match(self, start: int, epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray,
+              ctx: _EpochContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`_match_block` of block positions ``start:``; copies (the caller edits rows)."""
+        at = slice(start, start + len(epochs))
+        fresh = np.flatnonzero((self.priors[at] != priors).any(axis=(1, 2)))
+        if fresh.size:
+            where = start + fresh
+            self.rows[where], self.regular[where], self.guide[where] = _match_block(
+                epochs[fresh], priors[fresh], nominal, ctx,
+                lambda partial, rows: self.fit(where[partial], rows, nominal, ctx.xyz)[0])
+            self.priors[where] = priors[fresh]
+        return self.rows[at].copy(), self.regular[at].copy(), self.guide[at].copy()
+
+    def fit(self, where: np.ndarray, rows: np.ndarray, nominal: np.ndarray, xyz: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+        """Kabsch poses (k, 4, 4) and RMS (k,) of block positions ``where`` matched to ``rows``."""
+        memo = self.fits
+        fresh = np.flatnonzero((memo.rows[where] != rows).any(axis=1))
+        if fresh.size:
+            at = where[fresh]
+            memo.poses[at], memo.rms_mm[at] = _fit_block(nominal, xyz, rows[fresh],
+                                                         np.ones(fresh.size, dtype=bool),
+                                                         memo.poses[at], rms=True)
+            memo.rows[at] = rows[fresh]
+        return memo.poses[where], memo.rms_mm[where]
+
+
+def _constant_velocity(chain: np.ndarray) -> np.ndarray:
+    """Priors ``T_k T_(k-1)^-1 T_k`` (W-1, 4, 4) from the poses (W, 4, 4) of the epochs before."""
+    return chain[1:] @ _rigid_inverse(chain[:-1]) @ chain[1:]
+
+
+def _rigid_inverse(transforms: np.ndarray) -> np.ndarray:
+    """Inverses of rigid transforms (..., 4, 4) in closed form: ``(R^T, -R^T t)``."""
+    out = np.zeros_like(transforms)
+    rotation_t = np.swapaxes(transforms[..., :3, :3], -1, -2)
+    out[..., :3, :3] = rotation_t
+    out[..., :3, 3] = -(rotation_t @ transforms[..., :3, 3, None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _moved(poses: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """Nominal positions (m, 3) moved by each pose (W, 4, 4), (W, m, 3)."""
+    return nominal @ np.swapaxes(poses[:, :3, :3], 1, 2) + poses[:, None, :3, 3]
+
+
 def _extrapolate(guess: np.ndarray, start: int, pose: np.ndarray, previous: np.ndarray | None) -> None:
     """Fill ``guess[start:]`` with the constant-velocity continuation of ``previous -> pose``."""
     count = len(guess) - start
     if count <= 0:
         return
-    velocity = np.eye(4) if previous is None else pose @ np.linalg.inv(previous)
+    velocity = np.eye(4) if previous is None else pose @ _rigid_inverse(previous)
     powers = np.empty((count, 4, 4))  # velocity^1 .. velocity^count, by doubling
     powers[0] = velocity
     done = 1
@@ -360,8 +435,8 @@ def _extrapolate(guess: np.ndarray, start: int, pose: np.ndarray, previous: np.n
     guess[start:] = powers @ pose
 
 
-def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ctx: _EpochContext
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ctx: _EpochContext,
+                 register) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bulk epoch rule: each target's nearest point within the gate of its predicted position.
 
     Every target matched: done. Three or more matched: the group is registered by the
@@ -369,34 +444,32 @@ def _match_block(epochs: np.ndarray, priors: np.ndarray, nominal: np.ndarray, ct
     prior misses a target). Otherwise, or with a second point within a gate, the epoch
     is irregular (the full step decides).
 
+    ``register(partial, rows)``: Kabsch poses (k, 4, 4) of the epochs at positions ``partial``
+    matched to ``rows`` (k, m) (:meth:`_BlockMemo.fit`).
+
     Returns
     -------
     rows : (W, m) int ; regular : (W,) bool
     guide : (W, m) int
         Each target's nearest point within the motion bound (``step_mm``) where unique.
     """
-    width, m = len(epochs), len(nominal)
+    m = len(nominal)
     index, tolerance = ctx.index, ctx.tolerance_mm
     wide = max(ctx.step_mm, tolerance)
-    flat_epochs = np.repeat(epochs, m)
-    predicted = np.einsum("wij,mj->wmi", priors[:, :3, :3], nominal) + priors[:, None, :3, 3]
-    found = index.nearest(flat_epochs, predicted.reshape(-1, 3), wide)
-    rows, ambiguous = (a.reshape(width, m) for a in _gated(*found, tolerance))
-    guide, guide_ambiguous = (a.reshape(width, m) for a in _gated(*found, wide))
+    found = index.nearest(epochs, _moved(priors, nominal))
+    rows, ambiguous = _gated(*found, tolerance)
+    guide, guide_ambiguous = _gated(*found, wide)
     guide[guide_ambiguous] = -1
     ambiguous = ambiguous.any(axis=1)
     count = (rows >= 0).sum(axis=1)
     regular = ~ambiguous & (count == m)
     partial = np.flatnonzero(~ambiguous & (count >= 3) & (count < m))
     if partial.size:
-        registered = _fit_block(nominal, ctx.xyz, rows[partial], np.ones(partial.size, dtype=bool),
-                                priors[partial])
-        again = np.einsum("wij,mj->wmi", registered[:, :3, :3], nominal) + registered[:, None, :3, 3]
-        rows_again, ambiguous_again = _gated(*index.nearest(np.repeat(epochs[partial], m),
-                                                            again.reshape(-1, 3), tolerance), tolerance)
-        rows_again = rows_again.reshape(-1, m)
+        registered = register(partial, rows[partial])
+        again = _moved(registered, nominal)
+        rows_again, ambiguous_again = _gated(*index.nearest(epochs[partial], again), tolerance)
         rows[partial] = rows_again
-        regular[partial] = ~ambiguous_again.reshape(-1, m).any(axis=1) & ((rows_again >= 0).sum(axis=1) >= 3)
+        regular[partial] = ~ambiguous_again.any(axis=1) & ((rows_again >= 0).sum(axis=1) >= 3)
     return rows, regular, guide
 
 
