@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import gc
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -41,6 +42,22 @@ PREVIOUS_RELEASE_DERIVE_1H_S = 4.65  # docs/performance.md: derive_poses, 1 h at
 ROBOT = REPO / "sample_data" / "robots" / "lab_hexapod.toml"
 LAYOUT = REPO / "sample_data" / "layouts" / "default.toml"
 
+
+
+def _run_folder(campaign: Path) -> Path:
+    return campaign.with_name(campaign.name + ".d")  # the index's run files (docs/hdf5-layout.md)
+
+
+def _campaign_bytes(campaign: Path) -> int:
+    """The campaign's size on disk: the index and every run file beside it."""
+    folder = _run_folder(campaign)
+    files = [campaign, *(folder.rglob("*") if folder.is_dir() else ())]
+    return sum(f.stat().st_size for f in files if f.is_file())
+
+
+def _remove_campaign(campaign: Path) -> None:
+    campaign.unlink(missing_ok=True)
+    shutil.rmtree(_run_folder(campaign), ignore_errors=True)
 
 def _write_campaign_file(path: Path, n_frames: int, rate_hz: float = 100.0) -> int:
     """Points CSV of a smooth synthetic motion seen by a camera; returns the row count."""
@@ -235,14 +252,14 @@ def main(quick: bool = False) -> None:
         rounds = 3  # the machine is shared and first-touch memory erratic: the best of three
         for _ in range(rounds):  # interleaved rounds, best wall and best CPU of each (shared machine)
             for name, (fn, *args) in cases.items():
-                if name in writes and campaign.exists():
-                    campaign.unlink()  # the previous round's file: freeing 200-340 MB is not ingest work
+                if name in writes:
+                    _remove_campaign(campaign)  # the previous round's: freeing 200-340 MB is not ingest work
                 seconds, value = _timed(fn, *args)
                 del value
                 old = best.get(name, (np.inf, np.inf))
                 best[name] = (min(old[0], seconds[0]), min(old[1], seconds[1]))
                 if name in writes:
-                    size_mb[name] = campaign.stat().st_size / 1e6
+                    size_mb[name] = _campaign_bytes(campaign) / 1e6
         del table, cases
         bare_s, read_s, derive_s, memory_s = best["bare"], best["read"], best["derive"], best["memory"]
         results = {name: best[name] for name in compressions}
