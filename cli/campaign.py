@@ -136,14 +136,11 @@ def check(campaign_file: str) -> None:
     any file differs or is missing. A single-file campaign (no hashes recorded) has
     every dataset read instead.
     """
-    from metro import metrology, workflows
+    from metro import workflows
 
-    try:
-        with _bar("check", "file") as bar:
-            result = workflows.check_campaign(campaign_file,
-                                              lambda done, total, _what: bar.set(done, total))
-    except metrology.MetrologyError as exc:
-        raise click.ClickException(str(exc)) from exc
+    with _bar("check", "file") as bar:  # a MetroError becomes one line in cli.main
+        result = workflows.check_campaign(campaign_file,
+                                          lambda done, total, _what: bar.set(done, total))
     for problem in result.problems:
         click.echo(f"{result.campaign}: {problem}", err=True)
     for path in result.leftovers:
@@ -171,16 +168,13 @@ def pack(campaign_file: str, out: str) -> None:
     """
     from pathlib import Path
 
-    from metro import core, workflows
+    from metro import workflows
 
     if Path(out).exists():
         raise click.ClickException(f"{out}: already exists; nothing was written (name a new file)")
-    try:
-        with _bar("pack", "object") as bar:
-            result = workflows.pack_campaign(campaign_file, out,
-                                             lambda done, total, _what: bar.set(done, total))
-    except core.MetroError as exc:
-        raise click.ClickException(str(exc)) from exc
+    with _bar("pack", "object") as bar:  # a MetroError becomes one line in cli.main
+        result = workflows.pack_campaign(campaign_file, out,
+                                         lambda done, total, _what: bar.set(done, total))
     click.echo(f"{result.out}: {result.runs} run(s) in one file, {result.size_bytes / 1e6:.1f} MB")
 
 
@@ -194,13 +188,10 @@ def upgrade(campaign_file: str) -> None:
     original, object by object, before it replaces it. Refused while another process
     writes the campaign.
     """
-    from metro import metrology, workflows
+    from metro import workflows
 
-    try:
-        with _bar("upgrade", "file") as bar:
-            result = workflows.upgrade_campaign(campaign_file,
-                                                lambda done, total, _what: bar.set(done, total))
-    except metrology.MetrologyError as exc:
-        raise click.ClickException(str(exc)) from exc
+    with _bar("upgrade", "file") as bar:  # a MetroError becomes one line in cli.main
+        result = workflows.upgrade_campaign(campaign_file,
+                                            lambda done, total, _what: bar.set(done, total))
     click.echo(f"{result.campaign}: {result.runs} run(s) in {result.files} run file(s); "
                f"{result.objects_compared} object(s) compared with the original: equal")
