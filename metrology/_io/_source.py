@@ -19,7 +19,7 @@ import contextlib
 import contextvars
 import os
 import weakref
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,9 +40,10 @@ def _key(path: str | os.PathLike[str]) -> str:
     return os.path.abspath(os.fspath(path))
 
 
-def _open(path: Path) -> InputFile:
+def _read(reader: Callable[[Path], InputFile], path: Path) -> InputFile:
+    """``reader(path)`` with the file-system errors said as one line naming the file."""
     try:
-        return open_input(path)
+        return reader(path)
     except FileNotFoundError:
         raise IngestError(f"{path}: no such file") from None
     except IsADirectoryError:
@@ -73,7 +74,7 @@ def opened(path: str | os.PathLike[str] | InputFile) -> Iterator[InputFile]:
     if key in table:
         yield table[key]
         return
-    found = given if given is not None else _open(Path(path))  # type: ignore[arg-type]
+    found = given if given is not None else _read(open_input, Path(path))  # type: ignore[arg-type]
     token = _OPEN.set({**table, key: found})
     try:
         yield found
@@ -89,19 +90,13 @@ def source(path: str | os.PathLike[str]) -> InputFile:
     Raises
     ------
     IngestError
-        The file does not exist or is a directory.
+        The file does not exist, is a directory or cannot be read (permission).
     """
     table = _OPEN.get()
     found = table.get(_key(path)) if table else None
     if found is not None:
         return found
-    try:
-        return read_input(path)
-    except FileNotFoundError:
-        raise IngestError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise IngestError(f"{path}: is a directory (use the points-per-epoch format for a directory of epoch "
-                          "files)") from None
+    return _read(read_input, Path(path))
 
 
 def line_offset(data, n_lines: int) -> int | None:  # noqa: ANN001 - bytes or mmap
