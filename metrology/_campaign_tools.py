@@ -258,6 +258,8 @@ def upgrade_campaign(path: str | os.PathLike[str], progress: Progress | None = N
 
     store = Campaign(path)
     index = store._index
+    if store.path.is_file() and not h5py.is_hdf5(store.path):  # before the lock: no sidecar left
+        raise CampaignError(f"{store.path}: not an HDF5 campaign file")
     with campaign_write_lock(store.path, wait=False):
         model = store._model()
         if model.version != 1:

@@ -261,3 +261,12 @@ def test_annotating_a_run_writes_the_index_only(posed, tmp_path):
     assert attrs["operator_note"] == "re-measured after warm-up"
     with pytest.raises(metrology.CampaignError, match="no run 'nope'"):
         mine.update_run_attrs("nope", {"x": 1})
+
+
+def test_upgrade_of_a_file_that_is_no_campaign_leaves_nothing_beside_it(tmp_path):
+    stray = tmp_path / "notes.txt"
+    stray.write_text("not a campaign\n", encoding="utf-8")
+    done = CliRunner().invoke(metro, ["campaign", "upgrade", str(stray)])
+    assert done.exit_code == 1
+    assert "notes.txt: not an HDF5 campaign file" in done.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]  # no lock sidecar, no run folder
