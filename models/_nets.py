@@ -154,6 +154,10 @@ def frozen(net: SequenceNet, window: int) -> torch.jit.ScriptModule:
     stays free; the trace is specific to the device and dtype of the weights.
     ``torch.jit`` is deprecated in favour of ``torch.compile``, which was measured
     slower here (docs/performance.md), so its warnings are silenced at this one call.
+    The tracer's own re-run check (``check_trace``) is off: it compares through
+    ``torch.testing.assert_close``, whose first call imports ``torch.distributed.tensor``
+    and sympy (0.71 s of every fresh process that predicts, against 0.02 s for the trace
+    itself); the equality with the eager module is what the tests check.
 
     Parameters
     ----------
@@ -172,7 +176,7 @@ def frozen(net: SequenceNet, window: int) -> torch.jit.ScriptModule:
     with warnings.catch_warnings(), single_thread(parameter.device), torch.inference_mode():
         warnings.simplefilter("ignore", DeprecationWarning)
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        return torch.jit.freeze(torch.jit.trace(net, example))
+        return torch.jit.freeze(torch.jit.trace(net, example, check_trace=False))
 
 
 def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndarray,

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -175,3 +177,13 @@ def test_predictions_at_some_rows_and_the_context_they_depend_on(kind, rng):
     assert not changed[:40].any()
     assert not changed[41 + expected_reach:].any()
     assert changed[40 + expected_reach]                  # the context is not overstated
+
+
+def test_freezing_does_not_import_the_tracer_check():
+    """Freezing skips the tracer's re-run check, whose comparison imports sympy (0.7 s per process)."""
+    code = ("import sys, torch\n"
+            "from metro.models import SequenceNet, _nets\n"
+            "_nets.frozen(SequenceNet(12, (6, 3), 3, 6), 10)\n"
+            "print(sorted(m for m in ('sympy', 'torch.distributed.tensor') if m in sys.modules))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
