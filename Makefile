@@ -30,8 +30,10 @@ test-all: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
+# every benchmark, each goal beside its baseline in the same run; the README's goals table is
+# rewritten from this run (benchmarks/run.py --readme)
 bench: $(STAMP)
-	$(PY) benchmarks/run.py
+	$(PY) benchmarks/run.py --readme
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -44,6 +44,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # benchmarks are loaded as files
+from _goals import goal  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -184,6 +187,15 @@ def _training(quick: bool) -> None:
     cpu, wall = _cpu_and_wall(lambda: fit_network(config, x_train, y_train, x_val, y_val, seed=0))
     print(f"train, paper protocol {epochs} epochs, metro fit_network: {wall:.1f} s wall, {cpu:.1f} s CPU "
           f"({_load()}); the lean loop at its per-epoch CPU: {reference * epochs:.1f} s CPU")
+    loader = best["DataLoader loop, 1 thread"] / reference
+    goal("models.training",
+         f"training, the paper's CNN-GRU, {epochs} epochs, batch 32, CPU one thread (`bench_models`: CPU per "
+         f"epoch, best of 5 interleaved {short}-epoch rounds)",
+         f"{best['metro fit_network'] * 1e3:.1f} ms per epoch = **{ratio:.2f}×** the lean loop; the whole "
+         f"protocol {wall:.1f} s wall, {cpu:.1f} s CPU",
+         f"lean plain one-thread PyTorch loop (fused Adam, batches split once, loss read once per epoch) "
+         f"{reference * 1e3:.1f} ms per epoch; a DataLoader loop ×{loader:.2f}",
+         "≤ 1.2× the lean loop (eager PyTorch's limit)", ratio <= 1.2)
 
 
 def _predictor(kind: str, epochs: int):
@@ -237,6 +249,14 @@ def _inference(quick: bool, predictor) -> None:
         print(f"  {name:54s} {seconds * 1e3:8.3f} ms   x{seconds / reference:5.2f}")
     ratio = best["metro Predictor.predict, 1-sample trajectory"] / reference
     print(f"  goal metro <= 1.5x the traced module: {ratio:.2f}x {'met' if ratio <= 1.5 else 'MISSED'}")
+    eager = best["eager module, prepared window"]
+    goal("models.one_window",
+         "inference, one window through `Predictor.predict` (a one-sample commanded trajectory: checks, "
+         "features, window, network, scaling), one thread, best CPU per call of 5 interleaved rounds",
+         f"{best['metro Predictor.predict, 1-sample trajectory'] * 1e3:.3f} ms = **{ratio:.2f}×**",
+         f"traced and frozen plain module on a prepared window {reference * 1e3:.3f} ms; eager module "
+         f"{eager * 1e3:.3f} ms (×{eager / reference:.2f})",
+         "≤ 1.5× the traced module", ratio <= 1.5)
 
     count = 40_000 if quick else 200_000
     time_s = np.arange(count) / 100.0
@@ -300,14 +320,29 @@ def _inference(quick: bool, predictor) -> None:
                       f"{rate[1]:24,.0f} {rate[1] / rate[0]:6.2f}x", flush=True)
     finally:
         torch.set_num_threads(threads_default)
+    summary = {}
     for threads in (1, 2):
         top = max(rate[0] for (k, _), rate in rates.items() if k == threads)
         if (threads, chosen) in rates:
             ours = rates[threads, chosen][1]
+            summary[threads] = ours, top
             print(f"  {threads} thread(s), metro's chunk {chosen}: {ours:,.0f} windows/s, "
                   f"x{ours / top:.2f} the module's best on {threads} thread(s) ({top:,.0f}): goal >= 0.9x "
                   f"{'met' if ours >= 0.9 * top else 'MISSED'}; >= 1,000,000 windows/s "
                   f"{'met' if ours >= 1e6 else 'MISSED'}")
+    if len(summary) == 2:
+        (one, one_top), (two, two_top) = summary[1], summary[2]
+        parity = min(one / one_top, two / two_top)
+        goal("models.batched",
+             f"inference, batched: `Predictor.predict` of a {count:,}-sample trajectory (windows built from "
+             f"the commanded poses), chunks of {chosen:,}; 1 thread CPU time, 2 threads wall (curve over "
+             "chunk sizes in the benchmark's output)",
+             f"2 threads: **{two:,.0f} windows/s** (×{two / two_top:.2f}); 1 thread: {one:,.0f} windows/s "
+             f"(×{one / one_top:.2f})",
+             f"the traced module on prepared contiguous windows, its best chunk: {two_top:,.0f} windows/s "
+             f"on 2 threads, {one_top:,.0f} on 1",
+             "≥ 0.9× the module; ≥ 1,000,000 windows/s on the machine's cores", parity >= 0.9 and two >= 1e6,
+             "" if two >= 1e6 else "below 1 M windows/s on these cores")
 
 
 def _wall(function) -> float:
@@ -407,6 +442,21 @@ def _compensate(quick: bool, predictor) -> None:
         bare = time.perf_counter() - start
         print(f"  fresh `metro compensate` (this tree): {fresh:.2f} s wall (a bare "
               f"`python -c 'import torch'`: {bare:.2f} s)  ({_load()})")
+        evaluations, two, two_cpu = best["this tree", 2]
+        one = best["this tree", 1][1]
+        previous = best.get(("previous release (--against)", 1))
+        goal("models.compensate",
+             f"`metro compensate`, {seconds / 3600:g} h at 100 Hz ({time_s.size:,} poses), iterative, "
+             "CNN-GRU: `compensate_files` (read the CSV, load the model, compensate, write the CSV) in a "
+             "fresh process after its imports, best of 2",
+             f"**{two:.2f} s** wall on 2 threads ({two_cpu:.2f} s CPU), {one:.2f} s on 1 thread; "
+             f"{evaluations} model evaluations; a fresh `metro compensate` {fresh:.2f} s, of it "
+             f"`import torch` {bare:.2f} s",
+             f"the previous release (--against), 1 thread: {previous[1]:.2f} s (×{previous[1] / one:.2f})"
+             if previous else "none in this run (no --against)",
+             "≤ 2 s", two <= 2.0,
+             "the network's windows (every evaluation re-predicts the rows that moved) and the "
+             "%.9g text of the output CSV")
 
 
 def main(quick: bool = False) -> None:

@@ -10,16 +10,26 @@ per epoch is constant):
   the same rows (checked).
 
 Goal (issue #25): the full protocol <= 8 min on 2 cores, or, where the trainings' CPU
-time makes that impossible, the total CPU time / cores + <= 10 %.  The full-protocol
-figures are extrapolated from the reduced run (the network tasks' CPU time x 500 / E,
-the other tasks' as measured) and printed as such.
+time makes that impossible, the total CPU time / cores + <= 10 %.  Without ``--quick``
+the full protocol is then run as the technician types it, ``metro reproduce prediction``
+(500 epochs, a fresh process and its worker processes): its wall time and the CPU time
+of all its processes (``getrusage`` of the children) are both measured, so the goal's
+two figures come from the same run; ``--quick`` only extrapolates them from the reduced
+run (the network tasks' CPU time x 500 / E, the other tasks' as measured).
 """
 
 from __future__ import annotations
 
 import os
+import resource
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # benchmarks are loaded as files
+from _goals import goal  # noqa: E402
 
 
 class _TimedInProcess:
@@ -99,6 +109,37 @@ def main(quick: bool = False) -> None:
           f"{full_wall / 60:.1f} min; goal <= 8 min: {'met' if full_wall <= 480 else 'MISSED'}, "
           f"or CPU / cores + <= 10 %: "
           f"{'met' if full_wall <= 1.1 * full_cpu / cores else 'MISSED'} (extrapolated, not measured)")
+    if quick:
+        return
+    wall, cpu = _full_protocol()
+    print(f"  the full protocol as typed, `metro reproduce prediction` (500 epochs, {cores} workers): "
+          f"{wall / 60:.2f} min wall, {cpu / 60:.2f} min CPU in all its processes; CPU / cores "
+          f"{cpu / cores / 60:.2f} min, wall = x{wall / (cpu / cores):.3f} that  (load average "
+          f"{os.getloadavg()[0]:.1f})")
+    goal("reproduce.prediction",
+         f"`metro reproduce prediction`, the paper's protocol (2 scenarios × 2 trajectories × "
+         f"{len(MODEL_VARIANTS)} models, 500 epochs, 10 cycles) as typed, on {cores} worker processes "
+         "(`bench_reproduce`: wall, and CPU of every process of the command)",
+         f"**{wall / 60:.2f} min** wall = CPU / cores ×{wall / (cpu / cores):.3f}",
+         f"the same command's CPU in all its processes {cpu / 60:.2f} min, / {cores} cores = "
+         f"{cpu / cores / 60:.2f} min; the reduced run (E = {epochs}) one after the other: rows identical "
+         f"to the parallel run: {same}",
+         "≤ 8 min, or CPU / cores + ≤ 10 %",
+         (wall <= 480 or wall <= 1.1 * cpu / cores) and same,
+         "" if same else "the parallel rows differ from the serial ones")
+
+
+def _full_protocol() -> tuple[float, float]:
+    """Wall and CPU seconds (this command's processes, workers included) of the study as typed."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory() as folder:
+        subprocess.run([sys.executable, "-c", "from metro.cli.main import main; main()", "reproduce",
+                        "prediction", "--no-progress", "--out", folder], check=True, capture_output=True)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 if __name__ == "__main__":

@@ -23,6 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # benchmarks are loaded as files
+from _goals import goal  # noqa: E402
+
 # issue #25: "uncoded-target tracking: 634 epochs/s (Python loop)" (the release before this work)
 PREVIOUS_RELEASE_EPOCHS_PER_S = 634
 
@@ -64,6 +67,7 @@ def main(quick: bool = False) -> None:
     print(f"{n_epochs} epochs at 100 Hz, 8 uncoded targets (best of 3; CPU s of this process); load average "
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; previous release (docs/performance.md, issue "
           f"#25): {PREVIOUS_RELEASE_EPOCHS_PER_S} epochs/s")
+    rates = []
     for visible_fraction in (1.0, 0.99, 0.95):
         table, layout = _export(n_epochs, visible_fraction)
         with tempfile.TemporaryDirectory() as folder:
@@ -82,6 +86,16 @@ def main(quick: bool = False) -> None:
             line += (f"; previous release (same run) {n_epochs / old_s:,.0f} epochs/s: {ratio:.1f}x "
                      f"(goal >= 10x: {'met' if ratio >= 10 else 'MISSED'})")
         print(line, flush=True)
+        rates.append((visible_fraction, n_epochs / track_s, n_epochs / old_s if against else None))
+    if against and not quick:
+        ratios = [new / old for _, new, old in rates]
+        goal("uncoded.tracking",
+             f"uncoded-target identification, {n_epochs:,} epochs at 100 / 99 / 95 % visible (`bench_uncoded "
+             "--against`, CPU time, best of 3 interleaved with the previous release in fresh processes)",
+             " / ".join(f"{new:,.0f}" for _, new, _ in rates) + " epochs/s (**×"
+             + " / ×".join(f"{r:.1f}" for r in ratios) + "**)",
+             "the previous release's per-epoch loop: " + " / ".join(f"{old:,.0f}" for _, _, old in rates)
+             + " epochs/s", "≥ 10× the previous release", min(ratios) >= 10)
 
 
 def _previous(tree: str, n_epochs: int, visible_fraction: float) -> float:

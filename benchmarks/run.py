@@ -3,16 +3,32 @@
 Each module defines ``main(quick: bool = False) -> None`` that measures its subject
 and a baseline in the same run and prints the ratio.  ``make bench`` runs them all;
 ``python benchmarks/run.py NAME ...`` runs the named ones (``fk``, ``ingest``, ...).
+
+Every goal a benchmark measures is also collected (``benchmarks/_goals.py``) into
+``out/bench/results.jsonl``; at the end the run's goals table is written to
+``out/bench/goals.md`` and, with ``--readme``, into README.md between the markers
+``<!-- bench-goals:begin -->`` and ``<!-- bench-goals:end -->`` (the rest of the README
+is left as it is).  ``--against=PATH`` is read by the benchmarks that time a previous
+release's tree beside this one.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+OUT = ROOT / "out" / "bench"
+BEGIN, END = "<!-- bench-goals:begin -->", "<!-- bench-goals:end -->"
+
+sys.path.insert(0, str(HERE))
+import _goals  # noqa: E402  (benchmarks are loaded as files, next to this one)
 
 
 def _load(path: Path):
@@ -22,12 +38,56 @@ def _load(path: Path):
     return module
 
 
+def _commit() -> str:
+    try:
+        done = subprocess.run(["git", "-C", str(ROOT), "describe", "--always", "--dirty"],
+                              capture_output=True, text=True, check=True)
+        return done.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "not a git checkout"
+
+
+def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None) -> None:
+    """Write the goals table of the run's ``results`` into ``out``/goals.md and, if given, ``readme``."""
+    records = [json.loads(line) for line in results.read_text(encoding="utf-8").splitlines() if line]
+    if not records:
+        print("no goal was measured in this run: goals table not written")
+        return
+    command = " ".join(["python benchmarks/run.py", *argv])
+    header = (f"Goals of one run: `{command}`, {records[0]['time']} to {records[-1]['time']}, tree "
+              f"`{_commit()}`, {_goals.machine()}, no GPU used. Each figure's baseline was measured in "
+              f"the same run; the load average is given per row (the machine may be shared).\n\n")
+    text = header + _goals.table(records)
+    goals = out / "goals.md"
+    temporary = goals.with_suffix(".md.tmp")
+    temporary.write_text(text, encoding="utf-8")
+    os.replace(temporary, goals)
+    print(f"\ngoals table: {goals} ({len({r['key'] for r in records})} goals)")
+    if readme is not None:
+        path = readme
+        current = path.read_text(encoding="utf-8")
+        if current.count(BEGIN) != 1 or current.count(END) != 1:
+            print(f"{path}: expected one {BEGIN} ... {END} block; not changed")
+            return
+        before, rest = current.split(BEGIN)
+        _, after = rest.split(END)
+        temporary = path.with_suffix(".md.tmp")
+        temporary.write_text(f"{before}{BEGIN}\n{text}{END}{after}", encoding="utf-8")
+        os.replace(temporary, path)
+        print(f"{path}: goals table replaced by this run's")
+
+
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
+    readme = "--readme" in argv
     names = [a for a in argv if not a.startswith("-")]
     paths = sorted(HERE.glob("bench_*.py"))
     if names:
         paths = [p for p in paths if p.stem.removeprefix("bench_") in names]
+    OUT.mkdir(parents=True, exist_ok=True)
+    results = OUT / "results.jsonl"
+    results.write_text("", encoding="utf-8")
+    os.environ[_goals.RESULTS_ENV] = str(results)
     failures = 0
     for path in paths:
         print(f"\n=== {path.stem} ===", flush=True)
@@ -38,6 +98,11 @@ def main(argv: list[str]) -> int:
             failures += 1
             print(f"FAILED: {type(exc).__name__}: {exc}")
         print(f"({time.perf_counter() - start:.1f} s)", flush=True)
+    to_readme = readme and not failures and not quick
+    write_goals(results, [a for a in argv if a != "--readme"], OUT, ROOT / "README.md" if to_readme else None)
+    if readme and (failures or quick):
+        why = "a benchmark failed" if failures else "--quick figures are not the goals'"
+        print(f"README.md not changed: {why}")
     return 1 if failures else 0
 
 
