@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-
 import click
 
 from ._device import checked_device, device_option
-from ._progress import Activity, Bar
+from ._progress import Bar
 
 
 @click.command(epilog="Examples:\n\n\b\n"
@@ -52,11 +50,11 @@ def prediction(scenario: str, trajectories: str, out_dir: str | None, epochs: in
     chosen = ("sine", "circle") if trajectories == "both" else (trajectories,)
     device = checked_device(device)
     pool = batch.make_executor(executor, jobs=jobs, scheduler=scheduler)
-    # in a log, a line every few seconds also while the first (longest) trainings run
-    beat = Activity("reproduce", f"training ({pool.description})",
-                    enabled=progress and not sys.stderr.isatty())
+    # one line every few seconds in a log (the bar's own beat), also while the first (longest)
+    # trainings run; the note says where they run
     with Bar("reproduce", len(scenarios) * len(chosen) * len(studies.MODEL_VARIANTS), "model",
-             enabled=progress) as bar, beat:
+             enabled=progress) as bar:
+        bar.set(0, note=f"training ({pool.description})")
         result = studies.reproduce_prediction(scenarios=scenarios, trajectories=chosen, epochs=epochs,
                                               cycles=cycles, seed=seed, progress=bar.set, executor=pool,
                                               device=device)
