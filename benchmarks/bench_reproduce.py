@@ -129,18 +129,44 @@ def main(quick: bool = False) -> None:
          "" if same else "the parallel rows differ from the serial ones")
 
 
-def _full_protocol() -> tuple[float, float]:
-    """Wall and CPU seconds (this command's processes, workers included) of the study as typed."""
+def _full_protocol(*options: str) -> tuple[float, float]:
+    """Wall and CPU seconds (the command's process and every process under it) of the study as typed.
+
+    The workers are children of the forkserver, not of the command, so ``getrusage`` of the
+    children misses them: every process of the tree is sampled (psutil) every 0.2 s and the
+    last CPU time seen of each is summed (each worker lives until the pool closes; at most
+    the last 0.2 s of each goes uncounted).
+    """
+    import psutil
+
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
+    seen: dict[int, float] = {}
     with tempfile.TemporaryDirectory() as folder:
-        subprocess.run([sys.executable, "-c", "from metro.cli.main import main; main()", "reproduce",
-                        "prediction", "--no-progress", "--out", folder], check=True, capture_output=True)
+        command = subprocess.Popen([sys.executable, "-c", "from metro.cli.main import main; main()",
+                                    "reproduce", "prediction", "--no-progress", "--out", folder, *options],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        root = psutil.Process(command.pid)
+        while command.poll() is None:
+            try:
+                tree = [root, *root.children(recursive=True)]
+            except psutil.NoSuchProcess:
+                break
+            for process in tree:
+                try:
+                    times = process.cpu_times()
+                except psutil.Error:
+                    continue
+                seen[process.pid] = times.user + times.system
+            time.sleep(0.2)
+        _, error = command.communicate()
+        if command.returncode:
+            raise RuntimeError(f"metro reproduce prediction failed: {error.decode()[-500:]}")
     wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
-
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)   # the command's own process, complete
+    own = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    seen[command.pid] = max(seen.get(command.pid, 0.0), own)
+    return wall, sum(seen.values())
 
 if __name__ == "__main__":
     main(quick="--quick" in sys.argv)
