@@ -12,6 +12,7 @@ across threads: training and inference on the CPU run on one intra-op thread
 from __future__ import annotations
 
 import contextlib
+import threading
 import warnings
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -29,6 +30,9 @@ INFERENCE_CHUNK = 16384
 
 PARALLEL_CHUNK = 4096
 """Smallest chunk shared among threads: a batch below twice this is one call."""
+
+_KEPT = threading.local()
+"""Per thread, the input buffer of its last :func:`predict_windows` call (reused for the same shape)."""
 
 
 def resolve_device(device: str) -> torch.device:
@@ -220,10 +224,18 @@ def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndar
         chunk = min(chunk, max(PARALLEL_CHUNK, -(-count // workers)))
     workers = min(workers, -(-count // chunk))
     # one input buffer per worker, made before inference mode (a tensor made inside it costs
-    # ~10 us more per call)
-    staging = [np.empty((chunk, channels, window), np.float64 if dtype == torch.float64 else np.float32)
-               for _ in range(workers)]
-    buffers = [torch.from_numpy(array) for array in staging]
+    # ~10 us more per call); the calling thread keeps its last one for the next call of the
+    # same shape (a one-window prediction then allocates nothing)
+    staging_dtype = np.float64 if dtype == torch.float64 else np.float32
+    kept = getattr(_KEPT, "buffer", None)
+    if kept is not None and kept[0].shape == (chunk, channels, window) and kept[0].dtype == staging_dtype:
+        first_staging, first_buffer = kept
+    else:
+        first_staging = np.empty((chunk, channels, window), staging_dtype)
+        first_buffer = torch.from_numpy(first_staging)
+        _KEPT.buffer = first_staging, first_buffer
+    staging = [first_staging, *(np.empty((chunk, channels, window), staging_dtype) for _ in range(workers - 1))]
+    buffers = [first_buffer, *(torch.from_numpy(array) for array in staging[1:])]
 
     def run(first: int) -> torch.Tensor:
         """Chunks ``first``, ``first + workers``, ... through one buffer (the last output when one chunk)."""

@@ -248,10 +248,10 @@ class Predictor:
             raise ModelError("predict: time_s does not increase")
         if rows is not None:
             rows = np.asarray(rows, dtype=np.intp).reshape(-1)
-        prediction = np.zeros_like(commanded if rows is None else commanded[rows])
+        prediction = None
         if self.base is not None:
             base = self.base.predict(time_s, commanded)
-            prediction += base if rows is None else base[rows]
+            prediction = base if rows is None else base[rows]
         if self._net is not None:
             # the windows are a strided view of the features (cast once to the network's
             # float32): each chunk is copied into the network's input buffer, never the
@@ -260,5 +260,8 @@ class Predictor:
             dtype = np.float64 if bias.dtype == torch.float64 else np.float32
             raw = predict_windows(self._module(), self.network_windows(time_s, commanded, dtype),
                                   bias, rows)
-            prediction += self.target_normalisation.invert(raw)
+            network = self.target_normalisation.invert(raw)
+            prediction = network if prediction is None else prediction + network
+        if prediction is None:                                          # neither: a zero model
+            prediction = np.zeros_like(commanded if rows is None else commanded[rows])
         return prediction
