@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from metro.core import POSE_COLUMNS, POSE_UNIT_ATTR, atomic_path, utc_timestamp
+from metro.core import POSE_COLUMNS, POSE_UNIT_ATTR, atomic_path, read_input, utc_timestamp
 
 from ._baselines import LinearBase
 from ._config import ModelConfig
@@ -107,7 +107,13 @@ def load_predictor(path: str | Path, expected: ModelConfig | None = None, device
     if not path.is_file():
         raise ModelError(f"{path}: no such model file")
     try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        # one read: the hash a command stores as the model's provenance (core.file_sha256)
+        # then comes from these bytes, not from a second open
+        source = read_input(path)
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read the model file ({exc.strerror})") from None
+    try:
+        checkpoint = torch.load(source.stream(), map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unpickling failure means "not a checkpoint"
         raise ModelError(f"{path}: not a metro model checkpoint "
                          f"({type(exc).__name__})") from None

@@ -234,7 +234,8 @@ def predict_windows(module: nn.Module | torch.jit.ScriptModule, windows: np.ndar
         first_staging = np.empty((chunk, channels, window), staging_dtype)
         first_buffer = torch.from_numpy(first_staging)
         _KEPT.buffer = first_staging, first_buffer
-    staging = [first_staging, *(np.empty((chunk, channels, window), staging_dtype) for _ in range(workers - 1))]
+    staging = [first_staging,
+               *(np.empty((chunk, channels, window), staging_dtype) for _ in range(workers - 1))]
     buffers = [first_buffer, *(torch.from_numpy(array) for array in staging[1:])]
 
     def run(first: int) -> torch.Tensor:

@@ -153,3 +153,22 @@ def test_an_export_changed_on_disk_is_read_again(tmp_path):
     assert second.sha256 != first.sha256
     assert read_input(path) is second  # unchanged since: not read again
 
+
+
+def test_a_model_is_read_once_by_the_commands_that_use_it(tmp_path):
+    """evaluate, predict and compensate load the checkpoint and store its SHA-256 from one read."""
+    campaign, model = tmp_path / "c.h5", tmp_path / "model.pt"
+    found = opens(
+        tmp_path,
+        *(["ingest", EXPORTS / name, "-o", campaign, "--run", run, "--commands", COMMANDS, "--layout",
+           LAYOUT, "--robot", ROBOT, "--pose"]
+          for run, name in (("r1", "targets_points.csv"), ("r2", "targets_vicon.csv"))),
+        ["train", campaign, "--runs", "r1", "--model", "cnn-gru", "--epochs", "2", "-o", model],
+        ["evaluate", model, campaign, "--runs", "r2"],
+        ["predict", model, "--trajectory", COMMANDS, "-o", tmp_path / "error.csv"],
+        ["compensate", model, "--trajectory", COMMANDS, "--method", "iterative", "-o",
+         tmp_path / "command.csv"])
+    *_, evaluate, predict, compensate = found
+    assert_once(evaluate, model)
+    assert_once(predict, model, COMMANDS)
+    assert_once(compensate, model, COMMANDS)
