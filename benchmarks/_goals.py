@@ -3,9 +3,10 @@
 A benchmark calls :func:`goal` once per goal it measures, with the figure, the baseline
 measured in the same run and the verdict.  ``benchmarks/run.py`` points
 ``METRO_BENCH_RESULTS`` at a JSON-lines file for the run and, at the end, writes the
-goals table (``out/bench/goals.md``) from it and, with ``--readme``, the same table into
-README.md between the markers ``<!-- bench-goals:begin -->`` and ``<!-- bench-goals:end -->``.
-So the README's figures are one run's, copied by the tool, not by hand.
+goals table (``out/bench/goals.md``) from it and, with ``--readme``, keeps each goal's
+record in ``benchmarks/goals.json`` and writes README.md's goals table (between the
+markers ``<!-- bench-goals:begin -->`` and ``<!-- bench-goals:end -->``) from there, each
+row naming its run.  So the README's figures are copied by the tool, not by hand.
 """
 
 from __future__ import annotations
@@ -65,8 +66,11 @@ def goal(key: str, what: str, measured: str, baseline: str, target: str, met: bo
         handle.write(json.dumps(record) + "\n")
 
 
-def table(records: list[dict]) -> str:
-    """The Markdown goals table of one run's records (the last record of each key)."""
+def table(records: list[dict], with_run: bool = False) -> str:
+    """The Markdown goals table of ``records`` (the last record of each key, in the order of the keys).
+
+    ``with_run``: each row names its run (time, tree) beside its load.
+    """
     latest: dict[str, dict] = {}
     for record in records:
         latest.pop(record["key"], None)
@@ -74,7 +78,8 @@ def table(records: list[dict]) -> str:
     lines = ["| what | measured | baseline in the same run | goal | verdict |",
              "| --- | --- | --- | --- | --- |"]
     for record in latest.values():
-        cells = [f"{record['what']} (load {record['load']:.1f})", record["measured"], record["baseline"],
+        run = f"{record['time']}, tree `{record['tree']}`, " if with_run else ""
+        cells = [f"{record['what']} ({run}load {record['load']:.1f})", record["measured"], record["baseline"],
                  record["goal"], record["verdict"]]
         lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     return "\n".join(lines) + "\n"

@@ -6,10 +6,12 @@ and a baseline in the same run and prints the ratio.  ``make bench`` runs them a
 
 Every goal a benchmark measures is also collected (``benchmarks/_goals.py``) into
 ``out/bench/results.jsonl``; at the end the run's goals table is written to
-``out/bench/goals.md`` and, with ``--readme``, into README.md between the markers
+``out/bench/goals.md`` and, with ``--readme``, merged into ``benchmarks/goals.json`` (the
+last run of each goal) and written from there into README.md between the markers
 ``<!-- bench-goals:begin -->`` and ``<!-- bench-goals:end -->`` (the rest of the README
-is left as it is).  ``--against=PATH`` is read by the benchmarks that time a previous
-release's tree beside this one.
+is left as it is): a run of some benchmarks rewrites their rows and keeps the others'.
+``--against=PATH`` is read by the benchmarks that time a previous release's tree beside
+this one.
 """
 
 from __future__ import annotations
@@ -47,34 +49,49 @@ def _commit() -> str:
         return "not a git checkout"
 
 
-def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None) -> None:
-    """Write the goals table of the run's ``results`` into ``out``/goals.md and, if given, ``readme``."""
+def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None, store: Path) -> None:
+    """Write the run's goals table to ``out``/goals.md; with ``readme``, merge into ``store`` and the README.
+
+    ``store`` (benchmarks/goals.json) keeps, per goal, the record of the last run that
+    measured it; the README's block is the table of all of them, each row naming its run
+    (time, tree, load), so a run of some benchmarks updates their rows and keeps the others'.
+    """
     records = [json.loads(line) for line in results.read_text(encoding="utf-8").splitlines() if line]
     if not records:
         print("no goal was measured in this run: goals table not written")
         return
     command = " ".join(["python benchmarks/run.py", *argv])
+    tree = _commit()
+    for record in records:
+        record.update(run=command, tree=tree, machine=_goals.machine())
     header = (f"Goals of one run: `{command}`, {records[0]['time']} to {records[-1]['time']}, tree "
-              f"`{_commit()}`, {_goals.machine()}, no GPU used. Each figure's baseline was measured in "
+              f"`{tree}`, {_goals.machine()}, no GPU used. Each figure's baseline was measured in "
               f"the same run; the load average is given per row (the machine may be shared).\n\n")
-    text = header + _goals.table(records)
-    goals = out / "goals.md"
-    temporary = goals.with_suffix(".md.tmp")
+    _replace(out / "goals.md", header + _goals.table(records))
+    print(f"\ngoals table: {out / 'goals.md'} ({len({r['key'] for r in records})} goals)")
+    if readme is None:
+        return
+    current = readme.read_text(encoding="utf-8")
+    if current.count(BEGIN) != 1 or current.count(END) != 1:
+        print(f"{readme}: expected one {BEGIN} ... {END} block; not changed")
+        return
+    kept = json.loads(store.read_text(encoding="utf-8")) if store.exists() else {}
+    for record in records:
+        kept[record["key"]] = record
+    _replace(store, json.dumps(kept, indent=1, ensure_ascii=False) + "\n")
+    text = (f"Written by `python benchmarks/run.py --readme` from {store.name} (the last run of each goal). "
+            "Each row names the run that measured it; its baseline was measured in that same run.\n\n"
+            + _goals.table(list(kept.values()), with_run=True))
+    before, rest = current.split(BEGIN)
+    _, after = rest.split(END)
+    _replace(readme, f"{before}{BEGIN}\n{text}{END}{after}")
+    print(f"{readme}: the rows of {len(records)} goal record(s) of this run written")
+
+
+def _replace(path: Path, text: str) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
     temporary.write_text(text, encoding="utf-8")
-    os.replace(temporary, goals)
-    print(f"\ngoals table: {goals} ({len({r['key'] for r in records})} goals)")
-    if readme is not None:
-        path = readme
-        current = path.read_text(encoding="utf-8")
-        if current.count(BEGIN) != 1 or current.count(END) != 1:
-            print(f"{path}: expected one {BEGIN} ... {END} block; not changed")
-            return
-        before, rest = current.split(BEGIN)
-        _, after = rest.split(END)
-        temporary = path.with_suffix(".md.tmp")
-        temporary.write_text(f"{before}{BEGIN}\n{text}{END}{after}", encoding="utf-8")
-        os.replace(temporary, path)
-        print(f"{path}: goals table replaced by this run's")
+    os.replace(temporary, path)
 
 
 def main(argv: list[str]) -> int:
@@ -99,7 +116,8 @@ def main(argv: list[str]) -> int:
             print(f"FAILED: {type(exc).__name__}: {exc}")
         print(f"({time.perf_counter() - start:.1f} s)", flush=True)
     to_readme = readme and not failures and not quick
-    write_goals(results, [a for a in argv if a != "--readme"], OUT, ROOT / "README.md" if to_readme else None)
+    write_goals(results, [a for a in argv if a != "--readme"], OUT, ROOT / "README.md" if to_readme else None,
+                HERE / "goals.json")
     if readme and (failures or quick):
         why = "a benchmark failed" if failures else "--quick figures are not the goals'"
         print(f"README.md not changed: {why}")
