@@ -55,6 +55,7 @@ from ._store import (
     read_model,
     remove_unnamed,
     staging,
+    store_folder,
     write_index,
 )
 
@@ -249,6 +250,11 @@ class Campaign:
             key = _stat_key(os.fstat(handle.id.get_vfd_handle()))
             if self._cache is None or self._cache[0] != key:
                 self._cache = (key, read_model(handle, version))
+            if self._cache[1].files and not store_folder(self._index).is_dir():
+                # the index was copied without its data (h5py would say only "can't open file")
+                raise CampaignError(f"{self.path}: its run data folder {store_folder(self.path).name}/ is "
+                                    "missing: a campaign is this index file and that folder beside it (copy "
+                                    "both, or make one self-contained file with metro campaign pack)")
             yield handle
 
     def _check_schema(self, handle: h5py.File) -> int:

@@ -270,3 +270,18 @@ def test_upgrade_of_a_file_that_is_no_campaign_leaves_nothing_beside_it(tmp_path
     assert done.exit_code == 1
     assert "notes.txt: not an HDF5 campaign file" in done.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]  # no lock sidecar, no run folder
+
+
+def test_an_index_copied_without_its_folder_says_what_is_missing(posed, tmp_path):
+    """Copying campaign.h5 alone: each command names the missing .d folder in one line (not a KeyError)."""
+    import shutil
+
+    alone = tmp_path / "campaign.h5"
+    shutil.copy2(posed, alone)
+    expected = (f"Error: {alone}: its run data folder campaign.h5.d/ is missing: a campaign is this index "
+                "file and that folder beside it (copy both, or make one self-contained file with metro "
+                "campaign pack)")
+    for args in (["info", alone], ["campaign", "check", alone],
+                 ["export", alone, "--run", "r1", "--what", "poses", "-o", tmp_path / "poses.csv"]):
+        assert invoke(*args, code=1).strip().splitlines() == [expected]
+    assert not (tmp_path / "poses.csv").exists()
