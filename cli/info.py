@@ -19,9 +19,7 @@ def info(campaign: str, as_json: bool) -> None:
     """
     from metro import metrology, workflows
 
-    summary = workflows.campaign_info(campaign)
-    history = metrology.refinement_history(campaign)
-    summary["refinement"] = {name: [step.as_dict() for step in steps] for name, steps in history.items()}
+    summary = workflows.campaign_info(campaign)  # the refinement history included: one open
     if as_json:
         click.echo(json.dumps(summary, indent=2, sort_keys=True, default=str))
         return
@@ -61,8 +59,8 @@ def info(campaign: str, as_json: bool) -> None:
             click.echo(f"    {detail}")
     if summary["groups"]:
         click.echo(f"other groups: {', '.join(summary['groups'])}")
-    for name, steps in history.items():
-        _echo_refinement(name, steps)
+    for name, steps in summary["refinement"].items():
+        _echo_refinement(name, [metrology.RefinementStep(**step) for step in steps])
 
 
 def _echo_refinement(name: str, steps: list) -> None:

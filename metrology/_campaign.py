@@ -521,7 +521,9 @@ class Campaign:
         dict
             ``file``, ``size_bytes`` (index and run files), ``run_files``, ``root``,
             ``metadata`` (stored TOML texts replaced by a note), ``runs`` (name -> parts,
-            counts, key attributes) and ``groups`` (other top-level groups such as ``/models``).
+            counts, key attributes), ``groups`` (other top-level groups such as ``/models``) and
+            ``refinement`` (desired trajectory -> its refinement steps as dicts,
+            :func:`metrology.refinement_history`), all from one open of the file.
         """
         with self._open() as handle:
             meta = _attrs(handle["metadata"]) if "metadata" in handle else {}
@@ -570,8 +572,13 @@ class Campaign:
                 runs[name] = entry
             model = self._model()
             size = self.path.stat().st_size + sum(r.size_bytes for r in model.files.values())
+            from ._refinement import history_in  # (it imports this module)
+
+            refinement = {name: [step.as_dict() for step in steps]
+                          for name, steps in history_in(handle).items()}
             return {"file": str(self.path), "size_bytes": size, "run_files": len(model.files),
-                    "root": _attrs(handle), "metadata": meta, "runs": runs, "groups": list(model.top)}
+                    "root": _attrs(handle), "metadata": meta, "runs": runs, "groups": list(model.top),
+                    "refinement": refinement}
 
     def copy_to(self, destination: str | Path) -> Campaign:
         """Copy the campaign - index and run files - to a new path (a plain file copy would lose the runs).

@@ -16,8 +16,13 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ._campaign import Campaign
+from ._hdf5 import _attrs
+
+if TYPE_CHECKING:
+    import h5py
 
 REFINEMENT_GROUP = "/refinement"
 
@@ -83,12 +88,32 @@ def refinement_history(campaign: str | os.PathLike[str] | Campaign) -> dict[str,
         campaign holds no refinement).
     """
     camp = campaign if isinstance(campaign, Campaign) else Campaign(campaign)
-    names = _group_names(camp)
+    with camp._open() as handle:  # same package: the store's reader, opened once
+        return history_in(handle)
+
+
+def history_in(handle: h5py.File) -> dict[str, list[RefinementStep]]:
+    """Return the refinement history of an open campaign file (what :func:`refinement_history` reads).
+
+    Parameters
+    ----------
+    handle : h5py.File
+        The campaign, open for reading.
+
+    Returns
+    -------
+    dict of str to list of RefinementStep
+    """
+    if REFINEMENT_GROUP not in handle:
+        return {}
+    root = handle[REFINEMENT_GROUP]
     out: dict[str, list[RefinementStep]] = {}
-    for desired, iterations in names.items():
+    for desired in sorted(root):
+        if not hasattr(root[desired], "keys"):
+            continue
         steps = []
-        for group in iterations:
-            attrs = camp.read_group(f"{REFINEMENT_GROUP}/{desired}/{group}").attrs
+        for group in sorted(k for k in root[desired] if k.startswith("iteration_")):
+            attrs = _attrs(root[desired][group])
             summary = attrs.get("summary") or {}
             measured = summary.get("measured") or {}
             steps.append(RefinementStep(
@@ -103,12 +128,3 @@ def refinement_history(campaign: str | os.PathLike[str] | Campaign) -> dict[str,
                 command_sha256=str(attrs.get("command_sha256", ""))))
         out[desired] = sorted(steps, key=lambda s: (s.next_iteration, s.run))
     return out
-
-
-def _group_names(camp: Campaign) -> dict[str, list[str]]:
-    with camp._open() as handle:  # same package: the store's reader
-        if REFINEMENT_GROUP not in handle:
-            return {}
-        root = handle[REFINEMENT_GROUP]
-        return {name: sorted(k for k in root[name] if k.startswith("iteration_"))
-                for name in sorted(root) if hasattr(root[name], "keys")}

@@ -201,7 +201,8 @@ def test_a_command_opens_the_campaign_once(tmp_path, monkeypatch):
     index = os.path.realpath(campaign)
     for command in (["ingest", EXPORTS / "targets_points.csv", "-o", campaign, "--run", "r1", *INGEST],
                     ["pose", campaign, "--run", "r1"],
-                    ["annotate", campaign, "--operator", "A. Tester"]):
+                    ["annotate", campaign, "--operator", "A. Tester"],
+                    ["info", campaign]):                     # summary and refinement history
         opened.clear()
         invoke(*command)
         reads = [path for path, mode in opened if mode == "r"]
