@@ -342,7 +342,10 @@ def _inference(quick: bool, predictor) -> None:
              f"the traced module on prepared contiguous windows, its best chunk: {two_top:,.0f} windows/s "
              f"on 2 threads, {one_top:,.0f} on 1",
              "≥ 0.9× the module; ≥ 1,000,000 windows/s on the machine's cores", parity >= 0.9 and two >= 1e6,
-             "" if two >= 1e6 else "below 1 M windows/s on these cores")
+             "; ".join(why for why, missed in (
+                 (f"×{one / one_top:.2f} the module on 1 thread", one < 0.9 * one_top),
+                 (f"×{two / two_top:.2f} the module on 2 threads", two < 0.9 * two_top),
+                 (f"{two:,.0f} windows/s on 2 threads", two < 1e6)) if missed))
 
 
 def _wall(function) -> float:

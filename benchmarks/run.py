@@ -49,7 +49,8 @@ def _commit() -> str:
         return "not a git checkout"
 
 
-def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None, store: Path) -> None:
+def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None, store: Path,
+                tree: str | None = None) -> None:
     """Write the run's goals table to ``out``/goals.md; with ``readme``, merge into ``store`` and the README.
 
     ``store`` (benchmarks/goals.json) keeps, per goal, the record of the last run that
@@ -61,7 +62,7 @@ def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None, 
         print("no goal was measured in this run: goals table not written")
         return
     command = " ".join(["python benchmarks/run.py", *argv])
-    tree = _commit()
+    tree = tree or _commit()
     for record in records:
         record.update(run=command, tree=tree, machine=_goals.machine())
     header = (f"Goals of one run: `{command}`, {records[0]['time']} to {records[-1]['time']}, tree "
@@ -79,7 +80,8 @@ def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None, 
     for record in records:
         kept[record["key"]] = record
     _replace(store, json.dumps(kept, indent=1, ensure_ascii=False) + "\n")
-    text = (f"Written by `python benchmarks/run.py --readme` from {store.name} (the last run of each goal). "
+    text = (f"Written by `python benchmarks/run.py --readme` from `benchmarks/{store.name}` (the last run of "
+            "each goal). "
             "Each row names the run that measured it; its baseline was measured in that same run.\n\n"
             + _goals.table(list(kept.values()), with_run=True))
     before, rest = current.split(BEGIN)
@@ -101,6 +103,7 @@ def main(argv: list[str]) -> int:
     paths = sorted(HERE.glob("bench_*.py"))
     if names:
         paths = [p for p in paths if p.stem.removeprefix("bench_") in names]
+    tree = _commit()  # the tree measured (a commit during the run does not change it)
     OUT.mkdir(parents=True, exist_ok=True)
     results = OUT / "results.jsonl"
     results.write_text("", encoding="utf-8")
@@ -117,7 +120,7 @@ def main(argv: list[str]) -> int:
         print(f"({time.perf_counter() - start:.1f} s)", flush=True)
     to_readme = readme and not failures and not quick
     write_goals(results, [a for a in argv if a != "--readme"], OUT, ROOT / "README.md" if to_readme else None,
-                HERE / "goals.json")
+                HERE / "goals.json", tree)
     if readme and (failures or quick):
         why = "a benchmark failed" if failures else "--quick figures are not the goals'"
         print(f"README.md not changed: {why}")
