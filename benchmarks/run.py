@@ -63,10 +63,11 @@ def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None, 
         return
     command = " ".join(["python benchmarks/run.py", *argv])
     tree = tree or _commit()
+    machine = _goals.machine()
     for record in records:
-        record.update(run=command, tree=tree, machine=_goals.machine())
+        record.update(run=command, tree=tree, machine=machine)
     header = (f"Goals of one run: `{command}`, {records[0]['time']} to {records[-1]['time']}, tree "
-              f"`{tree}`, {_goals.machine()}, no GPU used. Each figure's baseline was measured in "
+              f"`{tree}`, {machine}, no GPU used. Each figure's baseline was measured in "
               f"the same run; the load average is given per row (the machine may be shared).\n\n")
     _replace(out / "goals.md", header + _goals.table(records))
     print(f"\ngoals table: {out / 'goals.md'} ({len({r['key'] for r in records})} goals)")
