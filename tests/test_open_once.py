@@ -141,6 +141,42 @@ def test_a_large_export_is_parsed_in_chunks_as_one_parse_would(tmp_path):
     assert list(chunked[1].cat.categories) == ["B1", "B3", "P10", "P2"]
 
 
+def test_a_chunked_parse_joins_coordinate_columns_into_one_row_buffer(tmp_path):
+    """``rows_of``: the chunks' x/y/z columns are joined into one (rows, 3) buffer, equal to a single parse.
+
+    The table's coordinate buffer (metrology._io._table.interleave) is then that buffer itself,
+    not a copy; a group with a column that is not float64 is joined column by column.
+    """
+    import pandas as pd
+
+    from metro.core import open_input
+    from metro.metrology._io._source import PARALLEL_BYTES, read_csv_at
+    from metro.metrology._io._table import interleave
+
+    rng = np.random.default_rng(4)
+    rows = 20_000
+    ids = np.array(["B1", "P2"])[rng.integers(0, 2, rows)]
+    table = pd.DataFrame({"frame": np.arange(rows) // 4, "id": ids,
+                          **{axis: rng.normal(size=rows).round(6) for axis in "xyz"}})
+    path = tmp_path / "big.csv"
+    body = table.to_csv(index=False, header=False)
+    path.write_text(body * (PARALLEL_BYTES // len(body) + 1), encoding="utf-8")
+    options = {"sep": ",", "names": [0, 1, 2, 3, 4], "engine": "c", "index_col": False,
+               "dtype": {0: "int64", 1: "category", 2: "float64", 3: "float64", 4: "float64"}}
+    with open_input(path) as found:
+        assert found.size >= PARALLEL_BYTES  # (chunked)
+        one = pd.read_csv(found.stream(), header=None, **options)
+        chunked = read_csv_at(found, 0, rows_of=[[2, 3, 4]], **options)
+        mixed = read_csv_at(found, 0, rows_of=[[0, 2, 3]], **options)  # frame is int64: not grouped
+    pd.testing.assert_frame_equal(chunked, one)
+    pd.testing.assert_frame_equal(mixed, one)
+    columns = [chunked[k].to_numpy() for k in (2, 3, 4)]
+    rows_buffer = interleave(columns)
+    assert rows_buffer.shape == (len(one), 3)
+    assert all(np.shares_memory(rows_buffer, c) for c in columns)
+    assert not np.shares_memory(mixed[2].to_numpy(), mixed[3].to_numpy())
+
+
 def test_an_export_changed_on_disk_is_read_again(tmp_path):
     from metro.core import read_input
 

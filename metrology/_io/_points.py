@@ -394,13 +394,17 @@ def _parse(path: Path, layout: PointsLayout) -> tuple[pd.DataFrame, int]:
     chosen = _parser_options(path, layout, every_option)
     found, nul_lines = _cleaned(path, layout)
     attempts = [chosen] if chosen == every_option else [chosen, every_option]
+    # the coordinates (and sigmas) joined into the table's (rows, 3) buffers by the parse
+    rows_of = [[layout.columns[k].position for k in keys] for keys in (("x", "y", "z"), ("sx", "sy", "sz"))
+               if all(k in layout.columns for k in keys)]
     failure: Exception | None = None
     for options in attempts:
         try:
             return read_csv_at(
-                found, layout.header_index + 1, sep=layout.dialect.sep, decimal=layout.dialect.decimal,
-                names=list(range(len(layout.header))), index_col=False, dtype=dtypes, skip_blank_lines=True,
-                engine="c", encoding=layout.encoding, **options), nul_lines
+                found, layout.header_index + 1, rows_of=rows_of, sep=layout.dialect.sep,
+                decimal=layout.dialect.decimal, names=list(range(len(layout.header))), index_col=False,
+                dtype=dtypes, skip_blank_lines=True, engine="c", encoding=layout.encoding,
+                **options), nul_lines
         except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
             failure = exc
     raise IngestError(_diagnose(path, layout, failure)) from None

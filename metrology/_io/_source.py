@@ -19,7 +19,7 @@ import contextlib
 import contextvars
 import os
 import weakref
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -196,7 +196,8 @@ def _workers() -> int:
     return max(1, min(cores, 6))
 
 
-def read_csv_at(found: InputFile, skiprows: int, **options) -> pd.DataFrame:
+def read_csv_at(found: InputFile, skiprows: int, *, rows_of: Sequence[Sequence[int]] = (),
+                **options) -> pd.DataFrame:
     """``pandas.read_csv`` of the bytes after the first ``skiprows`` lines (no header row).
 
     A block of at least :data:`PARALLEL_BYTES` is cut at line ends into chunks that
@@ -210,6 +211,11 @@ def read_csv_at(found: InputFile, skiprows: int, **options) -> pd.DataFrame:
     found : core.InputFile
     skiprows : int
         Lines before the block.
+    rows_of : sequence of sequence of int
+        Groups of float64 columns (positions in ``names``) that a chunked parse joins
+        into one C-ordered (rows, k) buffer each, the frame's columns being views of it:
+        the canonical table's (rows, 3) coordinate and sigma buffers
+        (:func:`_table.interleave` takes them as they are), without a second copy.
     **options
         ``pandas.read_csv`` keywords; ``names`` is required, ``header`` is None.
 
@@ -236,27 +242,57 @@ def read_csv_at(found: InputFile, skiprows: int, **options) -> pd.DataFrame:
     def parse(span: tuple[int, int]) -> pd.DataFrame:
         return pd.read_csv(found.stream(*span), header=None, **options)
 
-    try:
-        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="metro-parse") as pool:
+    names = options["names"]
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="metro-parse") as pool:
+        try:
             parts = list(pool.map(parse, spans))
-    except (ValueError, pd.errors.ParserError, UnicodeDecodeError, OverflowError):
-        return pd.read_csv(found.stream(), header=None, skiprows=skiprows, **options)
-    return _join(parts)
+        except (ValueError, pd.errors.ParserError, UnicodeDecodeError, OverflowError):
+            return pd.read_csv(found.stream(), header=None, skiprows=skiprows, **options)
+        return _join(parts, [[names[k] for k in group] for group in rows_of], pool, workers)
 
 
-def _join(parts: list[pd.DataFrame]) -> pd.DataFrame:
+def _join(parts: list[pd.DataFrame], rows_of: Sequence[Sequence[Any]] = (),
+          pool: ThreadPoolExecutor | None = None, workers: int = 1) -> pd.DataFrame:
     """Concatenate chunk frames in order; categorical columns get the union of their categories.
 
-    Column by column with numpy (``pandas.concat`` of Series costs about ten times more).
+    Numeric columns of one dtype in every chunk are copied into their joined array by
+    slice assignments (NumPy releases the GIL for them: spread over ``workers`` threads
+    of ``pool``);
+    the columns of each group in ``rows_of`` (names) go into one (rows, k) buffer when
+    they are all float64. Others column by column with numpy (``pandas.concat`` of
+    Series costs about ten times more).
     """
     first = parts[0]
+    ends = np.cumsum([len(part) for part in parts])
+    begins = ends - [len(part) for part in parts]
+    total = int(ends[-1]) if len(parts) else 0
+    into: dict[Any, np.ndarray] = {}  # column name -> its view of a group's (rows, k) buffer
+    for group in rows_of:
+        if all(part[name].dtype == np.float64 for part in parts for name in group):
+            rows = np.empty((total, len(group)))
+            into.update({name: rows[:, k] for k, name in enumerate(group)})
     columns: dict[Any, Any] = {}
+    copies: list[tuple[np.ndarray, np.ndarray]] = []  # (destination slice, chunk column)
     for name in first.columns:
-        if isinstance(first[name].dtype, pd.CategoricalDtype):
+        dtype = first[name].dtype
+        if isinstance(dtype, pd.CategoricalDtype):
             pieces = [part[name] for part in parts]
             columns[name] = pd.api.types.union_categoricals(pieces, sort_categories=True)
-        elif first[name].dtype.kind in "biuf":
+        elif dtype.kind in "biuf" and all(part[name].dtype == dtype for part in parts):
+            joined = into[name] if name in into else np.empty(total, dtype)
+            copies += [(joined[begin:end], part[name].to_numpy())
+                       for part, begin, end in zip(parts, begins, ends, strict=True)]
+            columns[name] = joined
+        elif dtype.kind in "biuf":  # chunks of different numeric dtypes: numpy's promotion
             columns[name] = np.concatenate([part[name].to_numpy() for part in parts])
         else:  # text columns keep their pandas dtype
             columns[name] = pd.concat([part[name] for part in parts], ignore_index=True)
+    batches = [copies[k::workers] for k in range(workers)]
+    for done in (pool.map(_copy, batches) if pool is not None else map(_copy, batches)):
+        del done
     return pd.DataFrame(columns, columns=first.columns, copy=False)
+
+
+def _copy(pairs: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    for destination, piece in pairs:
+        destination[...] = piece
