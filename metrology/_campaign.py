@@ -307,6 +307,8 @@ class Campaign:
         from ._lock import campaign_write_lock
 
         try:
+            if stage is not None:
+                stage.finish()  # the part files on the disk and hashed before the lock is taken
             with campaign_write_lock(self.path):
                 fresh = create is not None and (new or not self.path.exists())
                 if fresh:

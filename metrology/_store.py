@@ -24,6 +24,7 @@ import os
 import secrets
 import socket
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -275,11 +276,16 @@ class StagedFile:
     final: Path
     relative: str          # the name the index records (relative to the index's folder)
     campaign_path: str     # the object it holds
-    record: FileRecord
+    record: FileRecord | None = None  # its SHA-256 and size, once :meth:`Staging.finish` has them
 
 
 class Staging:
     """Part files of one write, staged outside the lock and committed (or discarded) together.
+
+    Each file is written by the caller's thread; its fsync and its SHA-256 (a read back
+    from the page cache) then run on two worker threads, at the same time as each other
+    and as the writing of the next file (both release the GIL). :meth:`finish` waits for
+    them; :meth:`publish` and :meth:`discard` do so first.
 
     Parameters
     ----------
@@ -292,6 +298,8 @@ class Staging:
         self.shown = index if shown is None else shown  # the campaign as the user named it
         self.folder = store_folder(index)
         self.files: list[StagedFile] = []
+        self._pending: list[tuple[StagedFile, Future[None], Future[FileRecord]]] = []
+        self._pool: ThreadPoolExecutor | None = None
 
     def add(self, campaign_path: str, fill: Callable[[h5py.Group], None]) -> StagedFile:
         """Write one part file holding the group ``campaign_path``, filled by ``fill``.
@@ -306,6 +314,7 @@ class Staging:
         Returns
         -------
         StagedFile
+            Its ``record`` is set by :meth:`finish`.
         """
         import h5py
 
@@ -327,20 +336,51 @@ class Staging:
                 handle.attrs["creator"] = f"metro {software_version()}"
                 handle.attrs["written_by"] = f"{_HOST}:{os.getpid()}"  # host and process of the writer
                 fill(handle.require_group(campaign_path))
-            fsync_path(temporary)
-            staged = StagedFile(temporary, final, f"{self.folder.name}/{relative}", campaign_path,
-                                FileRecord(file_sha256(temporary), temporary.stat().st_size))
         except BaseException as exc:
             with contextlib.suppress(FileNotFoundError):
                 temporary.unlink()
-            if is_disk_full(exc):
-                raise OutputError(f"No space left on device; {self.shown} unchanged") from None
+            self._raise_disk_full(exc)
             raise
+        staged = StagedFile(temporary, final, f"{self.folder.name}/{relative}", campaign_path)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="metro-stage")
+        self._pending.append((staged, self._pool.submit(fsync_path, temporary),
+                              self._pool.submit(_file_record, temporary)))
         self.files.append(staged)
         return staged
 
+    def finish(self) -> None:
+        """Wait until every staged file is on the disk and hashed (its ``record`` set).
+
+        Raises
+        ------
+        core.OutputError
+            The disk is full (the campaign is unchanged: the caller discards the files).
+        """
+        pending, self._pending = self._pending, []
+        failure: BaseException | None = None
+        try:
+            for staged, synced, hashed in pending:
+                try:
+                    synced.result()
+                    staged.record = hashed.result()
+                except Exception as exc:  # (all waited for first: nothing runs on after the error)
+                    failure = failure or exc
+        finally:
+            if not self._pending and self._pool is not None:
+                self._pool.shutdown()
+                self._pool = None
+        if failure is not None:
+            self._raise_disk_full(failure)
+            raise failure
+
+    def _raise_disk_full(self, exc: BaseException) -> None:
+        if is_disk_full(exc):
+            raise OutputError(f"No space left on device; {self.shown} unchanged") from None
+
     def publish(self) -> None:
         """Rename every staged file to its final name (under the lock, just before the index)."""
+        self.finish()
         for staged in self.files:
             os.replace(staged.temporary, staged.final)
         for folder in {s.final.parent for s in self.files}:
@@ -348,6 +388,8 @@ class Staging:
 
     def discard(self) -> None:
         """Remove every staged file, under either name (a failed or refused write)."""
+        with contextlib.suppress(Exception):
+            self.finish()
         for staged in self.files:
             for path in (staged.temporary, staged.final):
                 with contextlib.suppress(FileNotFoundError):
@@ -357,6 +399,10 @@ class Staging:
     def folders(self) -> set[Path]:
         """Return the folders this write touched."""
         return {s.final.parent for s in self.files}
+
+
+def _file_record(path: Path) -> FileRecord:
+    return FileRecord(file_sha256(path), path.stat().st_size)
 
 
 def remove_unnamed(index: Path, model: IndexModel, folders: set[Path] | None = None) -> list[Path]:

@@ -248,6 +248,26 @@ def test_full_disk_is_one_line_and_the_campaign_unchanged(sim, campaign, monkeyp
     assert not list(campaign.parent.glob(".c.h5.*.tmp"))
 
 
+def test_full_disk_at_the_fsync_of_a_part_is_one_line_and_the_campaign_unchanged(sim, campaign, monkeypatch):
+    """The fsync of a staged part file runs on a worker thread: its ENOSPC still ends the write cleanly."""
+    from metro.metrology import _store
+
+    before = sha(campaign)
+    real = _store.fsync_path
+
+    def full(path, directory=False):
+        if not directory and str(path).endswith(".tmp"):
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        real(path, directory)
+
+    monkeypatch.setattr(_store, "fsync_path", full)
+    result = ingest(sim, campaign, "r2", "--pose", "--robot", sim["robot"])
+    assert result.exit_code == 1
+    assert result.output.strip() == f"Error: No space left on device; {campaign} unchanged"
+    assert sha(campaign) == before
+    assert not [p for p in campaign.parent.rglob("*") if p.name.endswith(".tmp")]
+
+
 def test_full_disk_while_writing_an_export(campaign, tmp_path, monkeypatch):
     out = tmp_path / "poses.csv"
 
