@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -49,6 +50,7 @@ from ._hdf5 import COMPRESSIONS, _attrs, _decode_attr, _decode_strings, _encode_
 from ._pose import PoseSeries
 from ._store import (
     IndexModel,
+    StagedFile,
     Staging,
     decoded,
     new_index_model,
@@ -386,7 +388,7 @@ class Campaign:
                 raise CampaignError(f"{path}: campaign already exists")
 
         with staging(store._index, path) as stage:
-            changes = [store._stage_run(stage, write) for write in writes]
+            changes = store._stage_runs(stage, writes)
 
             def change(model: IndexModel) -> None:
                 for run_change in changes:
@@ -687,7 +689,7 @@ class Campaign:
                                   truth=truth, provenance=provenance, attrs=attrs, replace=replace)],
                         check=check)
 
-    def write_runs(self, runs: Sequence[RunWrite | Mapping[str, Any]], *,
+    def write_runs(self, runs: Sequence[RunWrite | Mapping[str, Any] | Callable[[], RunWrite]], *,
                    check: Callable[[Campaign], None] | None = None,
                    create: Mapping[str, Any] | None = None,
                    metadata_defaults: Mapping[str, Any] | None = None) -> None:
@@ -695,12 +697,18 @@ class Campaign:
 
         The part files are written first, without the lock, so several processes write
         their runs at the same time; only the index update takes the campaign's write lock.
+        They are written by one worker thread, in order (HDF5 and its filters release the
+        GIL), so the caller goes on meanwhile.
 
         Parameters
         ----------
-        runs : sequence of RunWrite or mapping
+        runs : sequence of RunWrite, mapping or callable
             Each a :class:`RunWrite`, or a mapping of the keyword arguments of
-            :meth:`write_run` with the run name under ``"name"``.
+            :meth:`write_run` with the run name under ``"name"``, or a callable that
+            returns a RunWrite: it is called in this thread while the parts of the runs
+            before it are being written (``ingest --pose`` derives the poses while the
+            targets are written; a later entry of the same run, not ``replace``, adds parts
+            and attributes). A callable that raises leaves the campaign unchanged.
         check : callable, optional
             Called with this campaign under the lock, before the commit (its listing is
             then current): raise to refuse the write (its files are removed).
@@ -709,13 +717,12 @@ class Campaign:
         metadata_defaults : mapping, optional
             Metadata attributes set only where the campaign has none (or an empty one).
         """
-        writes = [RunWrite.from_mapping(run) for run in runs]
-        if not writes:
+        if not runs:
             return
         if create is None:
             self._model()  # no such campaign, or not one: refused before anything is written
         with staging(self._index, self.path) as stage:
-            changes = [self._stage_run(stage, write) for write in writes]
+            changes = self._stage_runs(stage, runs)
 
             def change(model: IndexModel) -> None:
                 for key, value in (metadata_defaults or {}).items():
@@ -726,8 +733,32 @@ class Campaign:
 
             self._commit(stage, change, check, create=create)
 
-    def _stage_run(self, stage: Staging, write: RunWrite) -> Callable[[IndexModel], None]:
-        """Write a run's part files; return the change of the index that names them."""
+    def _stage_runs(self, stage: Staging,
+                    runs: Sequence[RunWrite | Mapping[str, Any] | Callable[[], RunWrite]],
+                    ) -> list[Callable[[IndexModel], None]]:
+        """Write the runs' part files on one worker thread, in order; return the changes of the index.
+
+        A callable entry is called here while the writer writes the parts before it. On a
+        failure the writer finishes the file it is writing (no later one) before the
+        caller's staging discards them.
+        """
+        changes: list[Callable[[IndexModel], None]] = []
+        staged: list[Future[StagedFile]] = []
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-write") as writer:
+            try:
+                for run in runs:
+                    write = RunWrite.from_mapping(run() if callable(run) else run)
+                    changes.append(self._stage_run(stage, write, writer, staged))
+            except BaseException:
+                writer.shutdown(cancel_futures=True)
+                raise
+        for future in staged:
+            future.result()  # (all done: the first failure, as the file's own write raised it)
+        return changes
+
+    def _stage_run(self, stage: Staging, write: RunWrite, writer: ThreadPoolExecutor,
+                   staged: list[Future[StagedFile]]) -> Callable[[IndexModel], None]:
+        """Submit a run's part files to ``writer`` (futures into ``staged``); return the index change."""
         name = _check_run_name(write.name)
         compression = self.compression
         run_path = f"/runs/{name}"
@@ -739,8 +770,7 @@ class Campaign:
             "errors": lambda group: write_errors(group, write.errors, compression),
             "truth": lambda group: write_trajectory(group, write.truth, compression),
         }
-        for part in given:
-            stage.add(f"{run_path}/{part}", writers[part])
+        staged += [writer.submit(stage.add, f"{run_path}/{part}", writers[part]) for part in given]
         provenance = write.provenance() if callable(write.provenance) else write.provenance
 
         def change(model: IndexModel) -> None:

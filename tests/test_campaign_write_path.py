@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from metro.metrology import Campaign, PoseSeries, TargetTable
+from metro.metrology import Campaign, PoseSeries, RunWrite, TargetTable
 
 PROC_FD = Path("/proc/self/fd")
 
@@ -68,4 +68,39 @@ def test_failed_write_keeps_the_campaign_and_closes_its_files(tmp_path, rng):
     assert campaign.path.read_bytes() == before
     assert campaign.path.stat().st_ino == inode
     assert _files(tmp_path / "c.h5.d") == files  # the staged file removed
+    assert not any(path.startswith(str(tmp_path)) for path in _held())
+
+
+def test_a_part_computed_while_the_first_is_written_joins_its_run_in_one_commit(tmp_path, rng):
+    """write_runs: a callable entry runs while the parts before it are written; one commit holds both."""
+    campaign = Campaign.create(tmp_path / "c.h5")
+    table = _table(rng)
+    seen = []
+
+    def poses():
+        seen.append(campaign.run_names())  # nothing committed yet: the targets are still being staged
+        return RunWrite(name="r", poses=_poses(), attrs={"pose_provenance": {"p": 1}})
+
+    campaign.write_runs([RunWrite(name="r", targets=table, attrs={"a": 2}, replace=True), poses])
+    assert seen == [[]]
+    run = campaign.read_run("r")
+    np.testing.assert_array_equal(run.targets.data["x_mm"].to_numpy(), table.data["x_mm"].to_numpy())
+    np.testing.assert_array_equal(run.poses.poses, _poses().poses)
+    assert {k: run.attrs[k] for k in ("a", "pose_provenance")} == {"a": 2, "pose_provenance": {"p": 1}}
+
+
+@pytest.mark.skipif(not PROC_FD.is_dir(), reason="needs /proc/self/fd")
+def test_a_failing_part_computed_while_the_first_is_written_leaves_the_campaign_as_it_was(tmp_path, rng):
+    campaign = Campaign.create(tmp_path / "c.h5")
+    campaign.write_run("r", targets=_table(rng))
+    before = campaign.path.read_bytes()
+    files = _files(tmp_path / "c.h5.d")
+
+    def poses():
+        raise RuntimeError("no valid frame")
+
+    with pytest.raises(RuntimeError, match="no valid frame"):
+        campaign.write_runs([RunWrite(name="r2", targets=_table(rng), replace=True), poses])
+    assert campaign.path.read_bytes() == before
+    assert _files(tmp_path / "c.h5.d") == files  # the targets written meanwhile removed
     assert not any(path.startswith(str(tmp_path)) for path in _held())

@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -72,6 +72,11 @@ class RunMeasurement:
         optional = (("commands", self.commands), ("truth", self.truth), ("poses", self.poses),
                     ("errors", self.errors))
         return ([] if self.targets is None else ["targets"]) + [p for p, v in optional if v is not None]
+
+    def poses_write(self) -> RunWrite:
+        """Return the poses and errors with their ``pose_provenance``, as parts added to the stored run."""
+        return RunWrite(name=self.run, poses=self.poses, errors=self.errors,
+                        attrs={"pose_provenance": self.attrs["pose_provenance"]})
 
     def run_write(self) -> RunWrite:
         """Return this run as :meth:`metrology.Campaign.write_runs` stores it (typed; replacing it)."""
@@ -493,11 +498,14 @@ def campaign_defaults(store: Campaign, layout_text: str | None, robot_text: str 
 
 
 def write_measurement(store: Campaign, measurement: RunMeasurement, campaign_meta: Mapping[str, Any],
-                      defaults: Mapping[str, Any], *, replace: bool) -> None:
+                      defaults: Mapping[str, Any], *, replace: bool,
+                      then: Callable[[], RunWrite] | None = None) -> None:
     """Store one measured run, creating the campaign with ``campaign_meta`` when missing.
 
     The run's files are written without the lock (other processes write theirs at the
     same time); the refusal of an existing run and the index update are made under it.
+    ``then`` returns more parts of the run, computed while its targets are written
+    (:meth:`metrology.Campaign.write_runs`), stored in the same commit.
     """
     def refuse_existing(current: Campaign) -> None:
         if not replace and current.has_run(measurement.run):
@@ -506,8 +514,8 @@ def write_measurement(store: Campaign, measurement: RunMeasurement, campaign_met
     # the layout and robot become the campaign's defaults where it has none (also when another
     # process created the campaign meanwhile)
     fill = {k: v for k, v in {**campaign_meta, **defaults}.items() if k in ("layout_toml", "robot_toml")}
-    store.write_runs([measurement.run_write()], check=refuse_existing, create=dict(campaign_meta),
-                     metadata_defaults=fill)
+    store.write_runs([measurement.run_write(), *([then] if then is not None else [])], check=refuse_existing,
+                     create=dict(campaign_meta), metadata_defaults=fill)
 
 
 @dataclass(frozen=True)
@@ -602,7 +610,7 @@ def ingest_run(
     -------
     IngestResult
     """
-    from metro.metrology import Campaign
+    from metro.metrology import Campaign, parse_alignment
     from metro.metrology._campaign import _check_run_name
 
     run = _check_run_name(run)
@@ -614,10 +622,21 @@ def ingest_run(
     layout_text = _read_text(files.layout, "layout") if files.layout is not None else None
     robot_text = _read_text(files.robot, "robot description") if files.robot is not None else None
     campaign_meta, defaults = campaign_defaults(store, layout_text, robot_text, metadata, instrument)
-    measurement = read_measurement(inputs, run, reading=reading, files=files, pose=pose,
-                                   metadata={**campaign_meta, **defaults}, attrs=attrs,
-                                   where=f"{store.path}: run {run!r}", bodies=bodies)
-    write_measurement(store, measurement, campaign_meta, defaults, replace=replace)
+    known, where = {**campaign_meta, **defaults}, f"{store.path}: run {run!r}"
+    later = pose is not None and bodies is None  # the poses derived while the targets are written
+    if later:
+        parse_alignment(pose.align)  # refuse a bad spec before the work
+    measurement = read_measurement(inputs, run, reading=reading, files=files, pose=None if later else pose,
+                                   metadata=known, attrs=attrs, where=where, bodies=bodies)
+    posed: list[RunMeasurement] = []
+
+    def poses() -> RunWrite:
+        posed.append(pose_measurement(measurement, pose, metadata=known, where=where))
+        return posed[0].poses_write()
+
+    write_measurement(store, measurement, campaign_meta, defaults, replace=replace,
+                      then=poses if later else None)
+    measurement = posed[0] if posed else measurement
     table = measurement.targets
     if table is None:  # body poses: frames are the pose series'
         series = measurement.poses
