@@ -19,8 +19,9 @@ run (30,000 frames).
 Issue #25's goals: ``derive_poses`` of 1 h at 100 Hz <= 1.5 s (the previous release: 4.65 s,
 docs/performance.md) and a fresh ``metro ingest --pose`` <= 2x a fresh bare ``read_csv``.
 With ``--against=PATH`` (a checkout of the previous release, e.g. ``git worktree add --detach
-/tmp/prev ef1b5b3``) ``derive_poses`` of the same file is also timed with that tree's code in
-fresh processes of this run, interleaved, and the ratio printed.
+/tmp/prev ef1b5b3``; pass its ``src`` folder when it has one) ``derive_poses`` of the same file
+and the fresh ``metro ingest --pose`` are also timed with that tree's code in fresh processes of
+this run, interleaved, and the ratios printed.
 """
 
 from __future__ import annotations
@@ -147,10 +148,10 @@ def _fresh_env() -> dict[str, str]:
     return env
 
 
-def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float, float]:
+def _fresh_processes(csv: Path, campaign: Path, against: str | None = None) -> tuple[float, ...]:
     """Wall seconds of ``metro ingest`` + ``metro pose`` as new processes, of one
     ``metro ingest --pose``, and of a new process doing only the bare parse (interpreter
-    and pandas import included in all)."""
+    and pandas import included in all); with ``against``, then that tree's ``metro ingest --pose``."""
     env = _fresh_env()
     metro = [sys.executable, "-c", _ENTRY]
     ingest = [*metro, "ingest", str(csv), "-o", str(campaign), "--run", "bench", "--layout", str(LAYOUT),
@@ -159,29 +160,51 @@ def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float, float]:
     subprocess.run([sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"], check=True,
                    env=env)
     bare = time.perf_counter() - start
-    campaign.unlink(missing_ok=True)
+    _remove_campaign(campaign)
     start = time.perf_counter()
     subprocess.run(ingest, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     subprocess.run([*metro, "pose", str(campaign), "--run", "bench", "--uncertainty", "linear"],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     two = time.perf_counter() - start
-    campaign.unlink()
+    _remove_campaign(campaign)
     start = time.perf_counter()
     subprocess.run([*ingest, "--pose", "--uncertainty", "linear"], check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL, env=env)
-    return two, time.perf_counter() - start, bare
+    one = time.perf_counter() - start
+    if against is None:
+        return two, one, bare
+    _remove_campaign(campaign)
+    start = time.perf_counter()
+    subprocess.run([*ingest, "--pose", "--uncertainty", "linear"], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, env={**env, "PYTHONPATH": _metro_folder(against)})
+    return two, one, bare, time.perf_counter() - start
+
+
+def _metro_folder(tree: str) -> str:
+    """The folder to put on PYTHONPATH for ``tree``'s metro (its ``src`` when it has one)."""
+    return str(Path(tree) / "src") if (Path(tree) / "src" / "metro").is_dir() else tree
 
 
 def _print_fresh(csv: Path, campaign: Path, label: str) -> None:
-    """Fresh-process wall times (best of 3, after a warm-up) beside a fresh process running the bare parse."""
-    _fresh_processes(csv, campaign)  # warm-up: writes the .pyc files (and the page cache holds the file)
-    fresh = [_fresh_processes(csv, campaign) for _ in range(3)]
-    metro_s, one_s, bare_fresh_s = (min(f[k] for f in fresh) for k in range(3))
-    print(f"{label}: fresh processes, interpreter and imports included (best of 3)")
+    """Fresh-process wall times (best of 3, after a warm-up) beside a fresh process running the bare parse.
+
+    With ``--against=PATH``, that tree's ``metro ingest --pose`` runs in the same rounds, interleaved.
+    """
+    against = _against().against_tree()
+    _fresh_processes(csv, campaign, against)  # warm-up: writes the .pyc files, the page cache holds the file
+    fresh = [_fresh_processes(csv, campaign, against) for _ in range(3)]
+    best = [min(f[k] for f in fresh) for k in range(len(fresh[0]))]
+    metro_s, one_s, bare_fresh_s = best[:3]
+    print(f"{label}: fresh processes, interpreter and imports included (best of 3); load average "
+          f"{os.getloadavg()[0]:.1f}")
     print(f"{'  python -c pandas.read_csv (baseline)':<44}wall {bare_fresh_s:7.2f} ( 1.00x)")
     print(f"{'  metro ingest + metro pose':<44}wall {metro_s:7.2f} ({metro_s / bare_fresh_s:5.2f}x)")
     print(f"{'  metro ingest --pose':<44}wall {one_s:7.2f} ({one_s / bare_fresh_s:5.2f}x; goal <= 2x: "
           f"{'met' if one_s <= 2 * bare_fresh_s else 'MISSED'})")
+    if against is not None:
+        other = best[3]
+        print(f"{'  metro ingest --pose, --against tree':<44}wall {other:7.2f} ({other / bare_fresh_s:5.2f}x;"
+              f" this tree / that one {one_s / other:.2f})")
 
 
 def _previous_derive(tree: str, csv: Path) -> tuple[float, float]:

@@ -739,21 +739,24 @@ class Campaign:
         """Write the runs' part files on one worker thread, in order; return the changes of the index.
 
         A callable entry is called here while the writer writes the parts before it. On a
-        failure the writer finishes the file it is writing (no later one) before the
-        caller's staging discards them.
+        failure or Ctrl-C the writer finishes the file it is writing (no later one; a second
+        Ctrl-C waits for it too), so that the caller's staging then discards every file.
         """
         changes: list[Callable[[IndexModel], None]] = []
         staged: list[Future[StagedFile]] = []
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-write") as writer:
-            try:
-                for run in runs:
-                    write = RunWrite.from_mapping(run() if callable(run) else run)
-                    changes.append(self._stage_run(stage, write, writer, staged))
-            except BaseException:
+        writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="metro-write")
+        try:
+            for run in runs:
+                write = RunWrite.from_mapping(run() if callable(run) else run)
+                changes.append(self._stage_run(stage, write, writer, staged))
+            for future in staged:
+                future.result()  # the first failure, as the file's own write raised it
+        except BaseException:
+            with interrupts_deferred():
                 writer.shutdown(cancel_futures=True)
-                raise
-        for future in staged:
-            future.result()  # (all done: the first failure, as the file's own write raised it)
+            raise
+        finally:
+            writer.shutdown()
         return changes
 
     def _stage_run(self, stage: Staging, write: RunWrite, writer: ThreadPoolExecutor,
@@ -770,7 +773,8 @@ class Campaign:
             "errors": lambda group: write_errors(group, write.errors, compression),
             "truth": lambda group: write_trajectory(group, write.truth, compression),
         }
-        staged += [writer.submit(stage.add, f"{run_path}/{part}", writers[part]) for part in given]
+        with interrupts_deferred():  # (a Ctrl-C inside submit could lose the writer thread: never waited for)
+            staged += [writer.submit(stage.add, f"{run_path}/{part}", writers[part]) for part in given]
         provenance = write.provenance() if callable(write.provenance) else write.provenance
 
         def change(model: IndexModel) -> None:

@@ -32,7 +32,14 @@ from urllib.parse import quote
 
 import numpy as np
 
-from metro.core import OutputError, file_sha256, is_disk_full, software_version, utc_timestamp
+from metro.core import (
+    OutputError,
+    file_sha256,
+    interrupts_deferred,
+    is_disk_full,
+    software_version,
+    utc_timestamp,
+)
 
 from ._hdf5 import _decode_attr, _put
 
@@ -342,11 +349,12 @@ class Staging:
             self._raise_disk_full(exc)
             raise
         staged = StagedFile(temporary, final, f"{self.folder.name}/{relative}", campaign_path)
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="metro-stage")
-        self._pending.append((staged, self._pool.submit(fsync_path, temporary),
-                              self._pool.submit(_file_record, temporary)))
-        self.files.append(staged)
+        with interrupts_deferred():  # named in the staging (and its threads known) before a Ctrl-C unwinds
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="metro-stage")
+            self._pending.append((staged, self._pool.submit(fsync_path, temporary),
+                                  self._pool.submit(_file_record, temporary)))
+            self.files.append(staged)
         return staged
 
     def finish(self) -> None:
