@@ -38,6 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # benchmarks are loaded as files
+from _goals import goal  # noqa: E402
+
 REPO = Path(__file__).resolve().parent.parent
 PREVIOUS_RELEASE_DERIVE_1H_S = 4.65  # docs/performance.md: derive_poses, 1 h at 100 Hz, before issue #25
 ROBOT = REPO / "sample_data" / "robots" / "lab_hexapod.toml"
@@ -185,10 +188,11 @@ def _metro_folder(tree: str) -> str:
     return str(Path(tree) / "src") if (Path(tree) / "src" / "metro").is_dir() else tree
 
 
-def _print_fresh(csv: Path, campaign: Path, label: str) -> None:
+def _print_fresh(csv: Path, campaign: Path, label: str, key: str | None = None) -> None:
     """Fresh-process wall times (best of 3, after a warm-up) beside a fresh process running the bare parse.
 
     With ``--against=PATH``, that tree's ``metro ingest --pose`` runs in the same rounds, interleaved.
+    ``key``: record the ``metro ingest --pose`` goal under that name (:func:`_goals.goal`).
     """
     against = _against().against_tree()
     _fresh_processes(csv, campaign, against)  # warm-up: writes the .pyc files, the page cache holds the file
@@ -201,10 +205,22 @@ def _print_fresh(csv: Path, campaign: Path, label: str) -> None:
     print(f"{'  metro ingest + metro pose':<44}wall {metro_s:7.2f} ({metro_s / bare_fresh_s:5.2f}x)")
     print(f"{'  metro ingest --pose':<44}wall {one_s:7.2f} ({one_s / bare_fresh_s:5.2f}x; goal <= 2x: "
           f"{'met' if one_s <= 2 * bare_fresh_s else 'MISSED'})")
+    beside = ""
     if against is not None:
         other = best[3]
         print(f"{'  metro ingest --pose, --against tree':<44}wall {other:7.2f} ({other / bare_fresh_s:5.2f}x;"
               f" this tree / that one {one_s / other:.2f})")
+        beside = f"; the `--against` tree in the same rounds {other:.2f} s (×{other / bare_fresh_s:.2f})"
+    if key is not None:
+        met = one_s <= 2 * bare_fresh_s
+        what = (f"fresh `metro ingest --pose`, {label} (`bench_ingest_pose`, fresh processes, interpreter "
+                "and imports included, best of 3)")
+        bare = (f"fresh `python -c \"import pandas; pandas.read_csv(path)\"` of the same file: "
+                f"{bare_fresh_s:.2f} s")
+        reason = ("the critical path is the imports, the parse, `derive_poses` on one thread and the poses' "
+                  "write (docs/performance.md, \"Ingest + pose\")")
+        measured = f"{one_s:.2f} s = **×{one_s / bare_fresh_s:.2f}**{beside}"
+        goal(key, what, measured, bare, "≤ 2× the bare parse", met, "" if met else reason)
 
 
 def _previous_derive(tree: str, csv: Path) -> tuple[float, float]:
@@ -311,6 +327,13 @@ def main(quick: bool = False) -> None:
             print(f"{'  goal: derive_poses 1 h <= 1.5 s':<44}wall {derive_s[0]:.2f} s, "
                   f"cpu {derive_s[1]:.2f} s: {'met' if derive_s[0] <= 1.5 else 'MISSED'} (wall; previous "
                   f"release {PREVIOUS_RELEASE_DERIVE_1H_S} s, docs/performance.md)")
+            tree = f"; the `--against` tree in this run {old_s[0]:.2f} s" if against else ""
+            goal("pose.derive_1h", "`derive_poses`, 1 h at 100 Hz (360,000 frames × 8 targets), first-order "
+                 "U (`bench_ingest_pose`, in process, best of 3 interleaved rounds)",
+                 f"**{derive_s[0]:.2f} s** wall, {derive_s[1]:.2f} s CPU{tree}",
+                 f"bare `pandas.read_csv` of the points CSV: {bare_s[0]:.2f} s wall, {bare_s[1]:.2f} s CPU "
+                 f"(previous release, an earlier run: {PREVIOUS_RELEASE_DERIVE_1H_S} s)", "≤ 1.5 s",
+                 derive_s[0] <= 1.5)
         for name, seconds in results.items():
             line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
         for name in one_step:
@@ -319,11 +342,11 @@ def main(quick: bool = False) -> None:
             line(f"  HDF5 {name}: total - (read + derive)",
                  (seconds[0] - memory_s[0], seconds[1] - memory_s[1]))
         print("campaign file: " + ", ".join(f"{name} {mb:.1f} MB" for name, mb in size_mb.items()))
-        _print_fresh(csv, campaign, f"{n_frames} frames")
+        _print_fresh(csv, campaign, f"{n_frames} frames", key=None if quick else "ingest.fresh_pose_1h")
         if not quick:  # the typical run: 5 minutes at 100 Hz
             short = Path(folder) / "five_minutes.csv"
             _write_campaign_file(short, 30_000)
-            _print_fresh(short, campaign, "30000 frames (5 min)")
+            _print_fresh(short, campaign, "30000 frames (5 min)", key="ingest.fresh_pose_5min")
             short.unlink()
 
         bare_peak = _peak(_bare_parse, csv)
