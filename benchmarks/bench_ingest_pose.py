@@ -19,8 +19,9 @@ run (30,000 frames).
 Issue #25's goals: ``derive_poses`` of 1 h at 100 Hz <= 1.5 s (the previous release: 4.65 s,
 docs/performance.md) and a fresh ``metro ingest --pose`` <= 2x a fresh bare ``read_csv``.
 With ``--against=PATH`` (a checkout of the previous release, e.g. ``git worktree add --detach
-/tmp/prev ef1b5b3``) ``derive_poses`` of the same file is also timed with that tree's code in
-fresh processes of this run, interleaved, and the ratio printed.
+/tmp/prev ef1b5b3``; pass its ``src`` folder when it has one) ``derive_poses`` of the same file
+and the fresh ``metro ingest --pose`` are also timed with that tree's code in fresh processes of
+this run, interleaved, and the ratios printed.
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # benchmarks are loaded as files
+from _goals import goal  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 PREVIOUS_RELEASE_DERIVE_1H_S = 4.65  # docs/performance.md: derive_poses, 1 h at 100 Hz, before issue #25
@@ -147,10 +151,10 @@ def _fresh_env() -> dict[str, str]:
     return env
 
 
-def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float, float]:
+def _fresh_processes(csv: Path, campaign: Path, against: str | None = None) -> tuple[float, ...]:
     """Wall seconds of ``metro ingest`` + ``metro pose`` as new processes, of one
     ``metro ingest --pose``, and of a new process doing only the bare parse (interpreter
-    and pandas import included in all)."""
+    and pandas import included in all); with ``against``, then that tree's ``metro ingest --pose``."""
     env = _fresh_env()
     metro = [sys.executable, "-c", _ENTRY]
     ingest = [*metro, "ingest", str(csv), "-o", str(campaign), "--run", "bench", "--layout", str(LAYOUT),
@@ -159,29 +163,64 @@ def _fresh_processes(csv: Path, campaign: Path) -> tuple[float, float, float]:
     subprocess.run([sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"], check=True,
                    env=env)
     bare = time.perf_counter() - start
-    campaign.unlink(missing_ok=True)
+    _remove_campaign(campaign)
     start = time.perf_counter()
     subprocess.run(ingest, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     subprocess.run([*metro, "pose", str(campaign), "--run", "bench", "--uncertainty", "linear"],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     two = time.perf_counter() - start
-    campaign.unlink()
+    _remove_campaign(campaign)
     start = time.perf_counter()
     subprocess.run([*ingest, "--pose", "--uncertainty", "linear"], check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL, env=env)
-    return two, time.perf_counter() - start, bare
+    one = time.perf_counter() - start
+    if against is None:
+        return two, one, bare
+    _remove_campaign(campaign)
+    start = time.perf_counter()
+    subprocess.run([*ingest, "--pose", "--uncertainty", "linear"], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, env={**env, "PYTHONPATH": _metro_folder(against)})
+    return two, one, bare, time.perf_counter() - start
 
 
-def _print_fresh(csv: Path, campaign: Path, label: str) -> None:
-    """Fresh-process wall times (best of 3, after a warm-up) beside a fresh process running the bare parse."""
-    _fresh_processes(csv, campaign)  # warm-up: writes the .pyc files (and the page cache holds the file)
-    fresh = [_fresh_processes(csv, campaign) for _ in range(3)]
-    metro_s, one_s, bare_fresh_s = (min(f[k] for f in fresh) for k in range(3))
-    print(f"{label}: fresh processes, interpreter and imports included (best of 3)")
+def _metro_folder(tree: str) -> str:
+    """The folder to put on PYTHONPATH for ``tree``'s metro (its ``src`` when it has one)."""
+    return str(Path(tree) / "src") if (Path(tree) / "src" / "metro").is_dir() else tree
+
+
+def _print_fresh(csv: Path, campaign: Path, label: str, key: str | None = None) -> None:
+    """Fresh-process wall times (best of 3, after a warm-up) beside a fresh process running the bare parse.
+
+    With ``--against=PATH``, that tree's ``metro ingest --pose`` runs in the same rounds, interleaved.
+    ``key``: record the ``metro ingest --pose`` goal under that name (:func:`_goals.goal`).
+    """
+    against = _against().against_tree()
+    _fresh_processes(csv, campaign, against)  # warm-up: writes the .pyc files, the page cache holds the file
+    fresh = [_fresh_processes(csv, campaign, against) for _ in range(3)]
+    best = [min(f[k] for f in fresh) for k in range(len(fresh[0]))]
+    metro_s, one_s, bare_fresh_s = best[:3]
+    print(f"{label}: fresh processes, interpreter and imports included (best of 3); load average "
+          f"{os.getloadavg()[0]:.1f}")
     print(f"{'  python -c pandas.read_csv (baseline)':<44}wall {bare_fresh_s:7.2f} ( 1.00x)")
     print(f"{'  metro ingest + metro pose':<44}wall {metro_s:7.2f} ({metro_s / bare_fresh_s:5.2f}x)")
     print(f"{'  metro ingest --pose':<44}wall {one_s:7.2f} ({one_s / bare_fresh_s:5.2f}x; goal <= 2x: "
           f"{'met' if one_s <= 2 * bare_fresh_s else 'MISSED'})")
+    beside = ""
+    if against is not None:
+        other = best[3]
+        print(f"{'  metro ingest --pose, --against tree':<44}wall {other:7.2f} ({other / bare_fresh_s:5.2f}x;"
+              f" this tree / that one {one_s / other:.2f})")
+        beside = f"; the `--against` tree in the same rounds {other:.2f} s (×{other / bare_fresh_s:.2f})"
+    if key is not None:
+        met = one_s <= 2 * bare_fresh_s
+        what = (f"fresh `metro ingest --pose`, {label} (`bench_ingest_pose`, fresh processes, interpreter "
+                "and imports included, best of 3)")
+        bare = (f"fresh `python -c \"import pandas; pandas.read_csv(path)\"` of the same file: "
+                f"{bare_fresh_s:.2f} s")
+        reason = ("the critical path is the imports, the parse, `derive_poses` on one thread and the poses' "
+                  "write (docs/performance.md, \"Ingest + pose\")")
+        measured = f"{one_s:.2f} s = **×{one_s / bare_fresh_s:.2f}**{beside}"
+        goal(key, what, measured, bare, "≤ 2× the bare parse", met, "" if met else reason)
 
 
 def _previous_derive(tree: str, csv: Path) -> tuple[float, float]:
@@ -288,6 +327,13 @@ def main(quick: bool = False) -> None:
             print(f"{'  goal: derive_poses 1 h <= 1.5 s':<44}wall {derive_s[0]:.2f} s, "
                   f"cpu {derive_s[1]:.2f} s: {'met' if derive_s[0] <= 1.5 else 'MISSED'} (wall; previous "
                   f"release {PREVIOUS_RELEASE_DERIVE_1H_S} s, docs/performance.md)")
+            tree = f"; the `--against` tree in this run {old_s[0]:.2f} s" if against else ""
+            goal("pose.derive_1h", "`derive_poses`, 1 h at 100 Hz (360,000 frames × 8 targets), first-order "
+                 "U (`bench_ingest_pose`, in process, best of 3 interleaved rounds)",
+                 f"**{derive_s[0]:.2f} s** wall, {derive_s[1]:.2f} s CPU{tree}",
+                 f"bare `pandas.read_csv` of the points CSV: {bare_s[0]:.2f} s wall, {bare_s[1]:.2f} s CPU "
+                 f"(previous release, an earlier run: {PREVIOUS_RELEASE_DERIVE_1H_S} s)", "≤ 1.5 s",
+                 derive_s[0] <= 1.5)
         for name, seconds in results.items():
             line(f"ingest_run + pose_run, HDF5 {name}", seconds, goal=True)
         for name in one_step:
@@ -296,11 +342,11 @@ def main(quick: bool = False) -> None:
             line(f"  HDF5 {name}: total - (read + derive)",
                  (seconds[0] - memory_s[0], seconds[1] - memory_s[1]))
         print("campaign file: " + ", ".join(f"{name} {mb:.1f} MB" for name, mb in size_mb.items()))
-        _print_fresh(csv, campaign, f"{n_frames} frames")
+        _print_fresh(csv, campaign, f"{n_frames} frames", key=None if quick else "ingest.fresh_pose_1h")
         if not quick:  # the typical run: 5 minutes at 100 Hz
             short = Path(folder) / "five_minutes.csv"
             _write_campaign_file(short, 30_000)
-            _print_fresh(short, campaign, "30000 frames (5 min)")
+            _print_fresh(short, campaign, "30000 frames (5 min)", key="ingest.fresh_pose_5min")
             short.unlink()
 
         bare_peak = _peak(_bare_parse, csv)
