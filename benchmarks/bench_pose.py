@@ -23,9 +23,6 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # benchmarks are loaded as files
-from _goals import goal  # noqa: E402
-
 GOAL_1H_S = 1.5
 HERE = Path(__file__).resolve().parent
 
@@ -90,15 +87,6 @@ def main(quick: bool = False) -> None:
             print(f"goal: derive_poses 1 h <= {GOAL_1H_S} s: wall {derive[0]:.2f} s "
                   f"({'met' if derive[0] <= GOAL_1H_S else 'MISSED'}), cpu {derive[1]:.2f} s "
                   f"({'met' if derive[1] <= GOAL_1H_S else 'MISSED'})")
-            previous = (f"the previous release's code (--against) {best['previous'][0]:.2f} s wall "
-                        f"(×{best['previous'][0] / derive[0]:.2f}); " if against else "")
-            goal("pose.derive_poses",
-                 f"`derive_poses`, 1 h at 100 Hz ({n_frames:,} frames × 8 targets), first-order U, in "
-                 "process (`bench_pose`, best of 3 interleaved rounds)",
-                 f"**{derive[0]:.2f} s** wall, {derive[1]:.2f} s CPU (×{derive[1] / bare[1]:.2f} the bare "
-                 "parse's CPU)",
-                 f"{previous}bare `pandas.read_csv` of the points CSV {bare[0]:.2f} s wall, "
-                 f"{bare[1]:.2f} s CPU", f"≤ {GOAL_1H_S} s", derive[0] <= GOAL_1H_S)
 
 
 if __name__ == "__main__":
