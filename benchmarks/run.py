@@ -92,9 +92,10 @@ def write_goals(results: Path, argv: list[str], out: Path, readme: Path | None, 
 
 
 def _replace(path: Path, text: str) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(text, encoding="utf-8")
-    os.replace(temporary, path)
+    from metro.core import atomic_path  # the project's atomic write (temporary, fsync, rename)
+
+    with atomic_path(path) as temporary:
+        temporary.write_text(text, encoding="utf-8")
 
 
 def main(argv: list[str]) -> int:
