@@ -140,19 +140,10 @@ class Predictor:
             net.requires_grad_(False).eval().to(resolve_device(self.device))
         object.__setattr__(self, "_net", net)
         object.__setattr__(self, "_frozen", None)
-        # a weight of the network (its device and dtype), looked up once: nn.Module attribute
-        # access costs ~5 us a level, a tenth of a one-window prediction's overhead
-        object.__setattr__(self, "_bias", None if net is None else net.head.bias)
 
     def __getstate__(self) -> dict:
-        # the traced module does not pickle (worker processes, Dask): it is traced again on use;
-        # the weight looked up once is the unpickled network's own again
-        return {**self.__dict__, "_frozen": None, "_bias": None}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        net = self.__dict__.get("_net")
-        object.__setattr__(self, "_bias", None if net is None else net.head.bias)
+        # the traced module does not pickle (worker processes, Dask): it is traced again on use
+        return {**self.__dict__, "_frozen": None}
 
     def _module(self) -> object:
         """Return the network traced and frozen on first use (:func:`models._nets.frozen`)."""
@@ -265,7 +256,7 @@ class Predictor:
             # the windows are a strided view of the features (cast once to the network's
             # float32): each chunk is copied into the network's input buffer, never the
             # whole (N, T, C) array
-            bias = self._bias
+            bias = self._net.head.bias
             dtype = np.float64 if bias.dtype == torch.float64 else np.float32
             raw = predict_windows(self._module(), self.network_windows(time_s, commanded, dtype),
                                   bias, rows)
